@@ -1,0 +1,48 @@
+//! Shared vocabulary of the quadrotor pipeline.
+//!
+//! * [`params`]: the physical model of paper Table 1 with DECISIONS.md P1-P5,
+//!   and the coefficients `c1..c8` of eq (4).
+//! * [`mixing`]: rotor mixing of eq (2) and its inverse.
+//! * [`types`]: the in-process values passed between stages (measurement,
+//!   estimate, command, reference). Plain `Copy` data, no allocation.
+//! * [`validate`]: the one error type for config validation, naming the field.
+//! * [`wire`]: the `#[repr(C)]` shared-memory samples, service names and the
+//!   protocol version (the only place where these live).
+
+pub mod mixing;
+pub mod params;
+pub mod types;
+pub mod validate;
+pub mod wire;
+
+pub use params::{Coeffs, QuadParams};
+pub use types::*;
+pub use validate::ConfigError;
+
+/// Plant state of eq (3): `[phi, phidot, theta, thetadot, psi, psidot, z, zdot, X, Xdot, Y, Ydot]`,
+/// angles in rad, rates in rad/s, positions in m, velocities in m/s.
+pub type State = nalgebra::SVector<f64, 12>;
+
+/// Indices into [`State`] (eq 3, zero based: `x1` is `PHI`).
+pub mod idx {
+    pub const PHI: usize = 0;
+    pub const PHIDOT: usize = 1;
+    pub const THETA: usize = 2;
+    pub const THETADOT: usize = 3;
+    pub const PSI: usize = 4;
+    pub const PSIDOT: usize = 5;
+    pub const Z: usize = 6;
+    pub const ZDOT: usize = 7;
+    pub const X: usize = 8;
+    pub const XDOT: usize = 9;
+    pub const Y: usize = 10;
+    pub const YDOT: usize = 11;
+}
+
+/// Names of the twelve state components, in [`State`] order (CSV column names).
+pub const STATE_NAMES: [&str; 12] = [
+    "phi", "phidot", "theta", "thetadot", "psi", "psidot", "z", "zdot", "x", "xdot", "y", "ydot",
+];
+
+/// Channel names in the order used for sliding variables and metrics.
+pub const CHANNELS: [&str; 6] = ["phi", "theta", "psi", "z", "x", "y"];

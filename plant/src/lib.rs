@@ -1,0 +1,1 @@
+//! plant (to be written)
