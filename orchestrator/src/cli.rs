@@ -1,0 +1,90 @@
+//! Command-line options shared by the subcommands, turned into config
+//! [`Overrides`](crate::config::Overrides).
+
+use std::path::PathBuf;
+
+use clap::Args;
+
+use crate::config::{parse_set, LoadError, Overrides, Scenario};
+
+/// The flight options of `sim` (and of every subcommand that flies).
+#[derive(Debug, Clone, Args)]
+pub struct FlightArgs {
+    /// Built-in scenario supplying the defaults (DECISIONS.md section 5).
+    #[arg(long, value_parser = parse_scenario)]
+    pub scenario: Option<Scenario>,
+    /// Control law: nsmc, smc or pid.
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Estimator: smo, fd or gyro (default: smo for nsmc, fd for smc, gyro for pid).
+    #[arg(long)]
+    pub observer: Option<String>,
+    /// Seed of the disturbance and noise generators.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Flight duration [s].
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Control period [s].
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Integrator: rk4 or dopri5.
+    #[arg(long)]
+    pub integrator: Option<String>,
+    /// Turn off the disturbance and the measurement noise.
+    #[arg(long)]
+    pub no_noise: bool,
+    /// TOML file with config values (merged over the scenario defaults).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Override any config value: `--set plant.params.mass_kg=0.25` (repeatable, applied last).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+fn parse_scenario(s: &str) -> Result<Scenario, String> {
+    s.parse()
+}
+
+impl FlightArgs {
+    pub fn overrides(&self) -> Result<Overrides, LoadError> {
+        let mut sets = Vec::new();
+        let q = |s: &str| format!("\"{s}\"");
+        if let Some(c) = &self.controller {
+            sets.push(("controller".to_string(), q(c)));
+        }
+        if let Some(o) = &self.observer {
+            sets.push(("observer".to_string(), q(o)));
+        }
+        if let Some(s) = self.seed {
+            sets.push(("seed".to_string(), s.to_string()));
+        }
+        if let Some(d) = self.duration {
+            sets.push(("duration_s".to_string(), fmt_f64(d)));
+        }
+        if let Some(d) = self.dt {
+            sets.push(("dt_s".to_string(), fmt_f64(d)));
+        }
+        if let Some(i) = &self.integrator {
+            sets.push(("plant.integrator.kind".to_string(), q(i)));
+        }
+        if self.no_noise {
+            sets.push(("plant.noise.enabled".to_string(), "false".to_string()));
+        }
+        for s in &self.sets {
+            sets.push(parse_set(s)?);
+        }
+        Ok(Overrides { scenario: self.scenario, config_file: self.config.clone(), sets })
+    }
+}
+
+/// A float as a TOML literal (TOML has `nan` and `inf`, and needs a `.` or exponent).
+pub fn fmt_f64(v: f64) -> String {
+    if v.is_nan() {
+        "nan".into()
+    } else if v.is_infinite() {
+        if v > 0.0 { "inf".into() } else { "-inf".into() }
+    } else {
+        format!("{v:?}")
+    }
+}

@@ -1,0 +1,9 @@
+//! The orchestrator's library: configuration (parsed and validated once,
+//! here, at the edge), the in-process flight loop that steps the very same
+//! stage libraries the processes run, the trajectory writer and the metrics.
+
+pub mod cli;
+pub mod config;
+pub mod flight;
+pub mod metrics;
+pub mod record;
