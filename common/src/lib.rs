@@ -14,6 +14,8 @@ pub mod params;
 pub mod types;
 pub mod validate;
 pub mod wire;
+#[cfg(feature = "ipc")]
+pub mod transport;
 
 pub use params::{Coeffs, QuadParams};
 pub use types::*;

@@ -282,6 +282,7 @@ mod tests {
         let e1 = global_error(10.0, 100, |x, h| rk4_step(osc, x, h));
         let e2 = global_error(10.0, 200, |x, h| rk4_step(osc, x, h));
         let order = (e1 / e2).log2();
+        eprintln!("RK4 observed order {order:.3}");
         assert!((3.7..=4.4).contains(&order), "observed RK4 order {order} (errors {e1:e}, {e2:e})");
     }
 
@@ -296,6 +297,7 @@ mod tests {
         let e1 = global_error(10.0, 50, step);
         let e2 = global_error(10.0, 100, step);
         let order = (e1 / e2).log2();
+        eprintln!("DP5 fixed-step observed order {order:.3}");
         assert!((4.6..=5.6).contains(&order), "observed DP5 order {order} (errors {e1:e}, {e2:e})");
     }
 

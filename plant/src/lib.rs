@@ -1,1 +1,240 @@
-//! plant (to be written)
+//! Quadrotor plant of the paper (Lee et al. 2021, eq 1-5) as pure step
+//! functions: DECISIONS.md section 1 (model, integration) and section 5 (noise).
+//!
+//! * [`dynamics::derivative`]: eq (5) with P1-P5.
+//! * [`integrate`]: one fixed RK4 step or adaptive Dormand-Prince 5(4) per tick.
+//! * [`noise`]: seeded disturbance and measurement noise on independent streams.
+//! * [`Plant`]: the three tied together, one control tick at a time.
+//!
+//! Nothing here allocates, reads a clock, or touches global state while
+//! stepping; failures are returned as [`PlantError`].
+//!
+//! Tick ordering used by the simulator: `meas_k = plant.measure()`, the
+//! estimator and controller compute `u_k`, then `plant.advance(u_k)`.
+
+pub mod dynamics;
+pub mod integrate;
+pub mod noise;
+
+use std::fmt;
+
+use quad_common::{idx::*, mixing, validate, Coeffs, ConfigError, Measurement, QuadParams, State, STATE_NAMES};
+use serde::{Deserialize, Serialize};
+
+pub use integrate::{IntegrateError, IntegratorConfig, IntegratorKind, StepStats};
+pub use noise::{Noise, NoiseConfig, NoiseSnapshot};
+
+/// Plant settings (TOML section `plant`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// Physical parameters (Table 1 with P3, P4; paper-literal switches).
+    pub params: QuadParams,
+    /// Integrator over one tick.
+    pub integrator: IntegratorConfig,
+    /// Disturbance and measurement noise.
+    pub noise: NoiseConfig,
+    /// Initial state in eq (3) order (rad, rad/s, m, m/s). Default: all zero.
+    pub initial_state: [f64; 12],
+}
+
+impl PlantConfig {
+    /// Validate every nested section; the field path is prefixed with the
+    /// section (`params.mass_kg`, `integrator.rtol`, `noise.pos_std_m`, `initial_state[3]`).
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.params.validate().map_err(|e| e.within("params"))?;
+        self.integrator.validate().map_err(|e| e.within("integrator"))?;
+        self.noise.validate().map_err(|e| e.within("noise"))?;
+        validate::all_finite("initial_state", &self.initial_state)?;
+        Ok(())
+    }
+}
+
+/// Divergence bounds checked after every tick.
+/// Angles [rad]: far beyond any flight, but wrapping yaw may legitimately grow.
+pub const MAX_ABS_ANGLE_RAD: f64 = 100.0;
+/// Angular rates [rad/s].
+pub const MAX_ABS_RATE_RADPS: f64 = 1e4;
+/// Positions [m].
+pub const MAX_ABS_POS_M: f64 = 1e5;
+/// Velocities [m/s].
+pub const MAX_ABS_VEL_MPS: f64 = 1e4;
+
+/// Why a tick failed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PlantError {
+    /// A state component became non-finite or left its bound during the tick
+    /// ending at `t_s` [s]. `what` is the component name (`"phi"`, `"zdot"`, ...).
+    Diverged { t_s: f64, what: &'static str, value: f64 },
+    /// The integrator failed during the tick ending at `t_s` [s].
+    Integrator { t_s: f64, source: IntegrateError },
+}
+
+impl fmt::Display for PlantError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Self::Diverged { t_s, what, value } => {
+                write!(f, "plant diverged in the tick ending at t = {t_s:.6} s: {what} = {value:e}")
+            }
+            Self::Integrator { t_s, source } => {
+                write!(f, "plant integration failed in the tick ending at t = {t_s:.6} s: {source}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for PlantError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            Self::Integrator { source, .. } => Some(source),
+            Self::Diverged { .. } => None,
+        }
+    }
+}
+
+/// What one tick used and cost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    /// The disturbance held over the tick, `(phi, theta, psi, z, x, y)` (rad/s^2, m/s^2).
+    pub disturbance: [f64; 6],
+    /// The residual rotor speed `Omega` held over the tick [rad/s].
+    pub omega: f64,
+    /// Integrator substeps (RK4: one accepted).
+    pub stats: StepStats,
+}
+
+/// Everything needed to resume a [`Plant`] built with the same config, seed
+/// and `dt` bit for bit (e.g. in a restarted process).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlantSnapshot {
+    /// State in eq (3) order.
+    pub state: [f64; 12],
+    /// Simulated time [s] (`ticks * dt`).
+    pub time_s: f64,
+    /// Ticks advanced since the start.
+    pub ticks: u64,
+    /// RNG stream positions.
+    pub noise: NoiseSnapshot,
+}
+
+/// The simulated quadrotor, advanced one control tick at a time with
+/// `u`, `Omega` and the disturbance held over the tick.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    params: QuadParams,
+    coeffs: Coeffs,
+    integrator: IntegratorConfig,
+    noise: Noise,
+    dt_s: f64,
+    x: State,
+    ticks: u64,
+}
+
+impl Plant {
+    /// A plant at `cfg.initial_state`, time 0, with noise seeded by `seed`, advanced
+    /// in ticks of `dt_s` [s]. Call `cfg.validate()` first; a non-positive
+    /// `dt_s` makes every [`Plant::advance`] with Dormand-Prince fail.
+    pub fn new(cfg: &PlantConfig, seed: u64, dt_s: f64) -> Plant {
+        Plant {
+            params: cfg.params,
+            coeffs: cfg.params.coeffs(),
+            integrator: cfg.integrator,
+            noise: Noise::new(seed, &cfg.noise),
+            dt_s,
+            x: State::from_column_slice(&cfg.initial_state),
+            ticks: 0,
+        }
+    }
+
+    /// True state (eq 3 order; rad, rad/s, m, m/s).
+    pub fn state(&self) -> State {
+        self.x
+    }
+
+    /// Simulated time [s] = ticks advanced times `dt` (no accumulated rounding).
+    pub fn time_s(&self) -> f64 {
+        self.ticks as f64 * self.dt_s
+    }
+
+    /// Ticks advanced so far.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Tick length [s].
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// Noisy measurement of the current state (draws from the measurement stream).
+    pub fn measure(&mut self) -> Measurement {
+        self.noise.measure(&self.x)
+    }
+
+    /// Advance one tick with inputs `u = [u1, u2, u3, u4]` [N] held over it:
+    /// `Omega` from the inverse rotor mixing of eq (2), this tick's disturbance
+    /// from the disturbance stream, then the configured integrator over `dt`.
+    ///
+    /// On error the state and time are left at the start of the tick (the
+    /// disturbance of the tick has been drawn). Divergence means any
+    /// non-finite component, `|angle| > 100 rad`, `|rate| > 1e4 rad/s`,
+    /// `|position| > 1e5 m` or `|velocity| > 1e4 m/s`.
+    pub fn advance(&mut self, u: [f64; 4]) -> Result<StepInfo, PlantError> {
+        let omega = mixing::residual_omega(u, &self.params);
+        let d = self.noise.disturbance();
+        let c = self.coeffs;
+        let f = |x: &State| dynamics::derivative(x, &u, omega, &d, &c);
+        let t_end = (self.ticks + 1) as f64 * self.dt_s;
+        let (x_new, stats) = match self.integrator.kind {
+            IntegratorKind::Rk4 => {
+                (integrate::rk4_step(f, &self.x, self.dt_s), StepStats { accepted: 1, rejected: 0 })
+            }
+            IntegratorKind::Dopri5 => match integrate::dopri5_step(f, &self.x, self.dt_s, &self.integrator) {
+                Ok(r) => r,
+                Err(IntegrateError::NonFinite { .. }) => {
+                    return Err(PlantError::Diverged { t_s: t_end, what: "state (non-finite during integration)", value: f64::NAN })
+                }
+                Err(source) => return Err(PlantError::Integrator { t_s: t_end, source }),
+            },
+        };
+        check_bounds(&x_new, t_end)?;
+        self.x = x_new;
+        self.ticks += 1;
+        Ok(StepInfo { disturbance: d, omega, stats })
+    }
+
+    /// State, time and RNG positions.
+    pub fn snapshot(&self) -> PlantSnapshot {
+        let mut state = [0.0; 12];
+        state.copy_from_slice(self.x.as_slice());
+        PlantSnapshot { state, time_s: self.time_s(), ticks: self.ticks, noise: self.noise.snapshot() }
+    }
+
+    /// Resume from `s`; the plant must have been built with the same config,
+    /// seed and `dt` as the one snapshot. Time is restored from `s.ticks`.
+    pub fn restore(&mut self, s: &PlantSnapshot) {
+        self.x = State::from_column_slice(&s.state);
+        self.ticks = s.ticks;
+        self.noise.restore(&s.noise);
+    }
+}
+
+/// First component of `x` that is non-finite or out of bounds.
+fn check_bounds(x: &State, t_s: f64) -> Result<(), PlantError> {
+    for i in 0..12 {
+        let v = x[i];
+        let limit = match i {
+            PHI | THETA | PSI => MAX_ABS_ANGLE_RAD,
+            PHIDOT | THETADOT | PSIDOT => MAX_ABS_RATE_RADPS,
+            Z | X | Y => MAX_ABS_POS_M,
+            _ => MAX_ABS_VEL_MPS,
+        };
+        if !v.is_finite() || v.abs() > limit {
+            return Err(PlantError::Diverged { t_s, what: STATE_NAMES[i], value: v });
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests;

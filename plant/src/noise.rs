@@ -174,9 +174,9 @@ mod tests {
         let c = run(43, 50);
         assert!(a.iter().zip(&c).all(|(p, q)| p != q), "different seed, different numbers");
         // Pinned first draw of seed 42: changes here break run reproducibility.
+        // (ChaCha8 stream 0 of seed_from_u64(42), StandardNormal, std 1.)
         let first = Noise::new(42, &NoiseConfig::default()).disturbance()[0];
-        assert_eq!(first, run(42, 1)[0]);
-        assert!(first.is_finite() && first != 0.0);
+        assert_eq!(first, 0.47798123835102174);
     }
 
     #[test]

@@ -1,0 +1,84 @@
+//! `orchestrator sim` from the command line: outputs, determinism, refusals.
+
+use std::time::Duration;
+
+use e2e_tests::{orchestrator, out_dir, stderr, stdout};
+
+const LIMIT: Duration = Duration::from_secs(120);
+
+fn sim(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
+    let mut a = vec!["sim", "--out", out.to_str().expect("utf8 path")];
+    a.extend_from_slice(extra);
+    orchestrator(&a, LIMIT)
+}
+
+#[test]
+fn sim_writes_trajectory_and_metrics_with_the_documented_columns() {
+    let out = out_dir("sim-cols");
+    let o = sim(&out, &["--scenario", "A"]);
+    assert!(o.status.success(), "sim failed: {}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
+    let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
+    for col in [
+        "t", "phi", "phidot", "theta", "thetadot", "psi", "psidot", "z", "zdot", "x", "xdot", "y", "ydot", "phi_hat",
+        "phidot_hat", "u1", "u2", "u3", "u4", "Omega", "x_ref", "y_ref", "z_ref", "s_phi", "s_x",
+    ] {
+        assert!(header.contains(&col), "column {col} missing from {header:?}");
+    }
+    assert_eq!(csv.lines().count(), 1 + 5000, "5 s at 1 ms: header + 5000 rows");
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json")).expect("json");
+    assert_eq!(m["completed"], true);
+    assert!(m["metrics"]["phi"]["rms_error"].as_f64().expect("rms") > 0.0);
+    assert!(stdout(&o).contains("settling"), "prints the metrics table");
+}
+
+#[test]
+fn same_seed_gives_byte_identical_trajectory_other_seed_does_not() {
+    let (a, b, c) = (out_dir("det-a"), out_dir("det-b"), out_dir("det-c"));
+    for (d, seed) in [(&a, "5"), (&b, "5"), (&c, "6")] {
+        let o = sim(d, &["--scenario", "B", "--duration", "5", "--seed", seed]);
+        assert!(o.status.success(), "sim failed: {}", stderr(&o));
+    }
+    let read = |d: &std::path::Path| std::fs::read(d.join("trajectory.csv")).expect("read csv");
+    assert!(read(&a) == read(&b), "same config and seed must give identical bytes");
+    assert!(read(&a) != read(&c), "another seed must give another trajectory");
+}
+
+#[test]
+fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
+    let cases: &[(&[&str], &str)] = &[
+        (&["--set", "plant.params.mass_kg=0"], "plant.params.mass_kg"),
+        (&["--dt", "-0.001"], "dt_s"),
+        (&["--set", "plant.params.ix_kgm2=nan"], "plant.params.ix_kgm2"),
+        (&["--set", "control.nsmc.phi.q=1.0"], "phi"),
+        (&["--set", "plant.bogus=1"], "bogus"),
+        (&["--controller", "lqr"], "controller"),
+        (&["--set", "seed=\"abc\""], "seed"),
+    ];
+    for (args, field) in cases {
+        let out = out_dir("bad");
+        let o = sim(&out, args);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: exit code 2, got {:?}: {err}", o.status.code());
+        assert!(err.contains(field), "{args:?}: message `{err}` should name `{field}`");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: one-line error, got `{err}`");
+        assert!(!out.join("trajectory.csv").exists(), "{args:?}: nothing flown");
+    }
+}
+
+#[test]
+fn a_toml_file_is_read_and_unknown_keys_in_it_refused() {
+    let out = out_dir("toml");
+    let good = out.join("good.toml");
+    std::fs::write(&good, "scenario = \"A\"\nduration_s = 0.5\n[plant.params]\nmass_kg = 0.25\n").expect("write");
+    let o = sim(&out, &["--config", good.to_str().expect("utf8")]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 501);
+    let bad = out.join("bad.toml");
+    std::fs::write(&bad, "[plant.params]\nmas_kg = 0.25\n").expect("write");
+    let o = sim(&out, &["--config", bad.to_str().expect("utf8")]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("mas_kg"), "{}", stderr(&o));
+}
