@@ -19,7 +19,10 @@ fn bench(c: &mut Criterion) {
         let p = PlantConfig::default().params;
         [1e-4, -1e-4, 1e-5, p.mass_kg * p.gravity_mps2]
     };
-    for (name, kind) in [("advance_rk4", IntegratorKind::Rk4), ("advance_dopri5", IntegratorKind::Dopri5)] {
+    for (name, kind) in [
+        ("advance_rk4", IntegratorKind::Rk4),
+        ("advance_dopri5", IntegratorKind::Dopri5),
+    ] {
         let cfg = cfg(kind);
         let start = Plant::new(&cfg, 1, 1e-3);
         c.bench_function(name, |b| {

@@ -90,11 +90,20 @@ mod tests {
         let c = p.coeffs();
         assert!((dx[PHIDOT] - c.c2 * 0.5 * omega).abs() < 1e-15);
         assert!((dx[THETADOT] + c.c4 * 0.5 * omega).abs() < 1e-15);
-        assert!(dx[PHIDOT] > 0.0 && dx[THETADOT] < 0.0, "roll and pitch opposite");
+        assert!(
+            dx[PHIDOT] > 0.0 && dx[THETADOT] < 0.0,
+            "roll and pitch opposite"
+        );
         p.paper_literal_gyro_sign = true;
         let dx = derivative(&x, &u, omega, &[0.0; 6], &p.coeffs());
-        assert!(dx[PHIDOT] > 0.0 && dx[THETADOT] > 0.0, "paper-literal: both +");
-        assert!((dx[PHIDOT] - dx[THETADOT]).abs() < 1e-15, "Ix = Iy: equal magnitudes");
+        assert!(
+            dx[PHIDOT] > 0.0 && dx[THETADOT] > 0.0,
+            "paper-literal: both +"
+        );
+        assert!(
+            (dx[PHIDOT] - dx[THETADOT]).abs() < 1e-15,
+            "Ix = Iy: equal magnitudes"
+        );
     }
 
     #[test]

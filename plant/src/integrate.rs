@@ -42,7 +42,12 @@ pub struct IntegratorConfig {
 
 impl Default for IntegratorConfig {
     fn default() -> Self {
-        Self { kind: IntegratorKind::Dopri5, rtol: 1e-10, atol: 1e-12, max_substeps: 10_000 }
+        Self {
+            kind: IntegratorKind::Dopri5,
+            rtol: 1e-10,
+            atol: 1e-12,
+            max_substeps: 10_000,
+        }
     }
 }
 
@@ -223,7 +228,10 @@ where
     let h_min = 1e-12 * dt;
     loop {
         if stats.accepted + stats.rejected >= cfg.max_substeps {
-            return Err(IntegrateError::TooManySubsteps { limit: cfg.max_substeps, t_into_tick_s: t });
+            return Err(IntegrateError::TooManySubsteps {
+                limit: cfg.max_substeps,
+                t_into_tick_s: t,
+            });
         }
         // Clip onto the end of the tick (and avoid leaving a sliver).
         let last = t + 1.01 * h >= dt;
@@ -244,7 +252,11 @@ where
             }
             t += h;
             let fac_max = if just_rejected { 1.0 } else { FAC_MAX };
-            let fac = if err == 0.0 { fac_max } else { (SAFETY * err.powf(-0.2)).clamp(FAC_MIN, fac_max) };
+            let fac = if err == 0.0 {
+                fac_max
+            } else {
+                (SAFETY * err.powf(-0.2)).clamp(FAC_MIN, fac_max)
+            };
             h *= fac;
             just_rejected = false;
         } else {
@@ -253,7 +265,10 @@ where
             just_rejected = true;
         }
         if h < h_min {
-            return Err(IntegrateError::StepTooSmall { h_s: h, t_into_tick_s: t });
+            return Err(IntegrateError::StepTooSmall {
+                h_s: h,
+                t_into_tick_s: t,
+            });
         }
     }
 }
@@ -268,7 +283,11 @@ mod tests {
         Vector2::new(x[1], -x[0])
     }
 
-    fn global_error(t_end: f64, n: usize, mut step: impl FnMut(&Vector2<f64>, f64) -> Vector2<f64>) -> f64 {
+    fn global_error(
+        t_end: f64,
+        n: usize,
+        mut step: impl FnMut(&Vector2<f64>, f64) -> Vector2<f64>,
+    ) -> f64 {
         let h = t_end / n as f64;
         let mut x = Vector2::new(1.0, 0.0);
         for _ in 0..n {
@@ -283,7 +302,10 @@ mod tests {
         let e2 = global_error(10.0, 200, |x, h| rk4_step(osc, x, h));
         let order = (e1 / e2).log2();
         eprintln!("RK4 observed order {order:.3}");
-        assert!((3.7..=4.4).contains(&order), "observed RK4 order {order} (errors {e1:e}, {e2:e})");
+        assert!(
+            (3.7..=4.4).contains(&order),
+            "observed RK4 order {order} (errors {e1:e}, {e2:e})"
+        );
     }
 
     /// Fixed-step fifth-order Dormand-Prince solution (no step control).
@@ -298,7 +320,10 @@ mod tests {
         let e2 = global_error(10.0, 100, step);
         let order = (e1 / e2).log2();
         eprintln!("DP5 fixed-step observed order {order:.3}");
-        assert!((4.6..=5.6).contains(&order), "observed DP5 order {order} (errors {e1:e}, {e2:e})");
+        assert!(
+            (4.6..=5.6).contains(&order),
+            "observed DP5 order {order} (errors {e1:e}, {e2:e})"
+        );
     }
 
     /// The embedded error estimate is a local error of order 5 (ratio ~ 2^5).
@@ -317,17 +342,32 @@ mod tests {
     fn dopri5_adaptive_meets_tolerance_and_lands_on_dt() {
         let x = Vector2::new(1.0, 0.0);
         for (rtol, atol) in [(1e-6, 1e-8), (1e-10, 1e-12)] {
-            let cfg = IntegratorConfig { rtol, atol, ..Default::default() };
+            let cfg = IntegratorConfig {
+                rtol,
+                atol,
+                ..Default::default()
+            };
             let (y, st) = dopri5_step(osc, &x, 2.0, &cfg).unwrap();
             let e = (y - Vector2::new(2.0f64.cos(), -2.0f64.sin())).norm();
             assert!(e < 100.0 * rtol, "rtol {rtol}: error {e:e}");
             assert!(st.accepted > 1, "a 2 s tick needs substeps at rtol {rtol}");
         }
         // Tighter tolerance needs more substeps.
-        let loose = dopri5_step(osc, &x, 2.0, &IntegratorConfig { rtol: 1e-6, atol: 1e-8, ..Default::default() })
+        let loose = dopri5_step(
+            osc,
+            &x,
+            2.0,
+            &IntegratorConfig {
+                rtol: 1e-6,
+                atol: 1e-8,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .1;
+        let tight = dopri5_step(osc, &x, 2.0, &IntegratorConfig::default())
             .unwrap()
             .1;
-        let tight = dopri5_step(osc, &x, 2.0, &IntegratorConfig::default()).unwrap().1;
         assert!(tight.accepted > loose.accepted);
         // x' = 1: the end time is exact iff the substeps sum to dt exactly.
         let (y, _) = dopri5_step(
@@ -347,11 +387,22 @@ mod tests {
     #[test]
     fn dopri5_errors_instead_of_looping() {
         let x = SVector::<f64, 1>::new(1.0);
-        let cfg = IntegratorConfig { max_substeps: 5, ..Default::default() };
+        let cfg = IntegratorConfig {
+            max_substeps: 5,
+            ..Default::default()
+        };
         // x' = x^2 blows up at t = 1; a 2 s tick cannot be integrated.
         let r = dopri5_step(|x: &SVector<f64, 1>| x.component_mul(x), &x, 2.0, &cfg);
-        assert!(matches!(r, Err(IntegrateError::TooManySubsteps { limit: 5, .. })), "{r:?}");
-        let r = dopri5_step(|_x: &SVector<f64, 1>| SVector::<f64, 1>::new(f64::NAN), &x, 1e-3, &cfg);
+        assert!(
+            matches!(r, Err(IntegrateError::TooManySubsteps { limit: 5, .. })),
+            "{r:?}"
+        );
+        let r = dopri5_step(
+            |_x: &SVector<f64, 1>| SVector::<f64, 1>::new(f64::NAN),
+            &x,
+            1e-3,
+            &cfg,
+        );
         assert!(matches!(r, Err(IntegrateError::NonFinite { .. })), "{r:?}");
         let r = dopri5_step(osc_1, &x, 0.0, &cfg);
         assert!(matches!(r, Err(IntegrateError::BadTick { .. })));
@@ -365,17 +416,35 @@ mod tests {
     fn config_validation_and_serde_names() {
         use serde::de::{value::Error, IntoDeserializer};
         assert!(IntegratorConfig::default().validate().is_ok());
-        let e = IntegratorConfig { rtol: 0.0, ..Default::default() }.validate().unwrap_err();
+        let e = IntegratorConfig {
+            rtol: 0.0,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(e.field, "rtol");
-        let e = IntegratorConfig { atol: f64::NAN, ..Default::default() }.validate().unwrap_err();
+        let e = IntegratorConfig {
+            atol: f64::NAN,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(e.field, "atol");
-        let e = IntegratorConfig { max_substeps: 0, ..Default::default() }.validate().unwrap_err();
+        let e = IntegratorConfig {
+            max_substeps: 0,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err();
         assert_eq!(e.field, "max_substeps");
-        let k: Result<IntegratorKind, Error> = IntegratorKind::deserialize("rk4".into_deserializer());
+        let k: Result<IntegratorKind, Error> =
+            IntegratorKind::deserialize("rk4".into_deserializer());
         assert_eq!(k.unwrap(), IntegratorKind::Rk4);
-        let k: Result<IntegratorKind, Error> = IntegratorKind::deserialize("dopri5".into_deserializer());
+        let k: Result<IntegratorKind, Error> =
+            IntegratorKind::deserialize("dopri5".into_deserializer());
         assert_eq!(k.unwrap(), IntegratorKind::Dopri5);
-        let k: Result<IntegratorKind, Error> = IntegratorKind::deserialize("RK4".into_deserializer());
+        let k: Result<IntegratorKind, Error> =
+            IntegratorKind::deserialize("RK4".into_deserializer());
         assert!(k.is_err());
     }
 }

@@ -18,7 +18,9 @@ pub mod noise;
 
 use std::fmt;
 
-use quad_common::{idx::*, mixing, validate, Coeffs, ConfigError, Measurement, QuadParams, State, STATE_NAMES};
+use quad_common::{
+    idx::*, mixing, validate, Coeffs, ConfigError, Measurement, QuadParams, State, STATE_NAMES,
+};
 use serde::{Deserialize, Serialize};
 
 pub use integrate::{IntegrateError, IntegratorConfig, IntegratorKind, StepStats};
@@ -43,7 +45,9 @@ impl PlantConfig {
     /// section (`params.mass_kg`, `integrator.rtol`, `noise.pos_std_m`, `initial_state[3]`).
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.params.validate().map_err(|e| e.within("params"))?;
-        self.integrator.validate().map_err(|e| e.within("integrator"))?;
+        self.integrator
+            .validate()
+            .map_err(|e| e.within("integrator"))?;
         self.noise.validate().map_err(|e| e.within("noise"))?;
         validate::all_finite("initial_state", &self.initial_state)?;
         Ok(())
@@ -65,7 +69,11 @@ pub const MAX_ABS_VEL_MPS: f64 = 1e4;
 pub enum PlantError {
     /// A state component became non-finite or left its bound during the tick
     /// ending at `t_s` [s]. `what` is the component name (`"phi"`, `"zdot"`, ...).
-    Diverged { t_s: f64, what: &'static str, value: f64 },
+    Diverged {
+        t_s: f64,
+        what: &'static str,
+        value: f64,
+    },
     /// The integrator failed during the tick ending at `t_s` [s].
     Integrator { t_s: f64, source: IntegrateError },
 }
@@ -74,10 +82,16 @@ impl fmt::Display for PlantError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
             Self::Diverged { t_s, what, value } => {
-                write!(f, "plant diverged in the tick ending at t = {t_s:.6} s: {what} = {value:e}")
+                write!(
+                    f,
+                    "plant diverged in the tick ending at t = {t_s:.6} s: {what} = {value:e}"
+                )
             }
             Self::Integrator { t_s, source } => {
-                write!(f, "plant integration failed in the tick ending at t = {t_s:.6} s: {source}")
+                write!(
+                    f,
+                    "plant integration failed in the tick ending at t = {t_s:.6} s: {source}"
+                )
             }
         }
     }
@@ -186,28 +200,47 @@ impl Plant {
         let f = |x: &State| dynamics::derivative(x, &u, omega, &d, &c);
         let t_end = (self.ticks + 1) as f64 * self.dt_s;
         let (x_new, stats) = match self.integrator.kind {
-            IntegratorKind::Rk4 => {
-                (integrate::rk4_step(f, &self.x, self.dt_s), StepStats { accepted: 1, rejected: 0 })
-            }
-            IntegratorKind::Dopri5 => match integrate::dopri5_step(f, &self.x, self.dt_s, &self.integrator) {
-                Ok(r) => r,
-                Err(IntegrateError::NonFinite { .. }) => {
-                    return Err(PlantError::Diverged { t_s: t_end, what: "state (non-finite during integration)", value: f64::NAN })
+            IntegratorKind::Rk4 => (
+                integrate::rk4_step(f, &self.x, self.dt_s),
+                StepStats {
+                    accepted: 1,
+                    rejected: 0,
+                },
+            ),
+            IntegratorKind::Dopri5 => {
+                match integrate::dopri5_step(f, &self.x, self.dt_s, &self.integrator) {
+                    Ok(r) => r,
+                    Err(IntegrateError::NonFinite { .. }) => {
+                        return Err(PlantError::Diverged {
+                            t_s: t_end,
+                            what: "state (non-finite during integration)",
+                            value: f64::NAN,
+                        })
+                    }
+                    Err(source) => return Err(PlantError::Integrator { t_s: t_end, source }),
                 }
-                Err(source) => return Err(PlantError::Integrator { t_s: t_end, source }),
-            },
+            }
         };
         check_bounds(&x_new, t_end)?;
         self.x = x_new;
         self.ticks += 1;
-        Ok(StepInfo { disturbance: d, omega, stats })
+        Ok(StepInfo {
+            disturbance: d,
+            omega,
+            stats,
+        })
     }
 
     /// State, time and RNG positions.
     pub fn snapshot(&self) -> PlantSnapshot {
         let mut state = [0.0; 12];
         state.copy_from_slice(self.x.as_slice());
-        PlantSnapshot { state, time_s: self.time_s(), ticks: self.ticks, noise: self.noise.snapshot() }
+        PlantSnapshot {
+            state,
+            time_s: self.time_s(),
+            ticks: self.ticks,
+            noise: self.noise.snapshot(),
+        }
     }
 
     /// Resume from `s`; the plant must have been built with the same config,
@@ -230,7 +263,11 @@ fn check_bounds(x: &State, t_s: f64) -> Result<(), PlantError> {
             _ => MAX_ABS_VEL_MPS,
         };
         if !v.is_finite() || v.abs() > limit {
-            return Err(PlantError::Diverged { t_s, what: STATE_NAMES[i], value: v });
+            return Err(PlantError::Diverged {
+                t_s,
+                what: STATE_NAMES[i],
+                value: v,
+            });
         }
     }
     Ok(())

@@ -90,7 +90,11 @@ impl Noise {
         dist_rng.set_stream(DISTURBANCE_STREAM);
         let mut meas_rng = ChaCha8Rng::seed_from_u64(seed);
         meas_rng.set_stream(MEASUREMENT_STREAM);
-        Self { cfg: *cfg, dist_rng, meas_rng }
+        Self {
+            cfg: *cfg,
+            dist_rng,
+            meas_rng,
+        }
     }
 
     /// This tick's acceleration disturbance `[d_phi, d_theta, d_psi, d_z, d_x, d_y]`
@@ -172,7 +176,10 @@ mod tests {
         let b = run(42, 50);
         assert_eq!(a, b, "same seed, same numbers");
         let c = run(43, 50);
-        assert!(a.iter().zip(&c).all(|(p, q)| p != q), "different seed, different numbers");
+        assert!(
+            a.iter().zip(&c).all(|(p, q)| p != q),
+            "different seed, different numbers"
+        );
         // Pinned first draw of seed 42: changes here break run reproducibility.
         // (ChaCha8 stream 0 of seed_from_u64(42), StandardNormal, std 1.)
         let first = Noise::new(42, &NoiseConfig::default()).disturbance()[0];
@@ -192,7 +199,13 @@ mod tests {
             assert_eq!(a.disturbance(), b.disturbance());
         }
         // And the two streams give different numbers.
-        let mut c = Noise::new(7, &NoiseConfig { disturbance_std: [2e-3; 6], ..Default::default() });
+        let mut c = Noise::new(
+            7,
+            &NoiseConfig {
+                disturbance_std: [2e-3; 6],
+                ..Default::default()
+            },
+        );
         let d = c.disturbance();
         let m = c.measure(&x);
         assert_ne!(d[0], m.angles[0]);
@@ -200,7 +213,10 @@ mod tests {
 
     #[test]
     fn disabled_is_exact_truth_without_draws() {
-        let cfg = NoiseConfig { enabled: false, ..Default::default() };
+        let cfg = NoiseConfig {
+            enabled: false,
+            ..Default::default()
+        };
         let mut nz = Noise::new(1, &cfg);
         let x = State::from_fn(|i, _| 1.0 + i as f64);
         let before = nz.snapshot();
@@ -245,15 +261,26 @@ mod tests {
             let col: Vec<f64> = d.iter().map(|r| r[j]).collect();
             let (mean, s) = std_of(&col);
             let want = cfg.disturbance_std[j];
-            assert!((s / want - 1.0).abs() < 0.02, "disturbance {j}: std {s} vs {want}");
+            assert!(
+                (s / want - 1.0).abs() < 0.02,
+                "disturbance {j}: std {s} vs {want}"
+            );
             assert!(mean.abs() < 0.02 * want, "disturbance {j}: mean {mean}");
         }
-        let wants = [cfg.angle_std_rad, cfg.gyro_std_radps, cfg.pos_std_m, cfg.vel_std_mps];
+        let wants = [
+            cfg.angle_std_rad,
+            cfg.gyro_std_radps,
+            cfg.pos_std_m,
+            cfg.vel_std_mps,
+        ];
         for j in 0..12 {
             let col: Vec<f64> = m.iter().map(|r| r[j]).collect();
             let (mean, s) = std_of(&col);
             let want = wants[j / 3];
-            assert!((s / want - 1.0).abs() < 0.02, "measurement {j}: std {s} vs {want}");
+            assert!(
+                (s / want - 1.0).abs() < 0.02,
+                "measurement {j}: std {s} vs {want}"
+            );
             assert!(mean.abs() < 0.02 * want, "measurement {j}: mean {mean}");
         }
     }
@@ -282,7 +309,10 @@ mod tests {
         let mut c = NoiseConfig::default();
         c.disturbance_std[4] = -1.0;
         assert_eq!(c.validate().unwrap_err().field, "disturbance_std[4]");
-        let c = NoiseConfig { vel_std_mps: f64::INFINITY, ..Default::default() };
+        let c = NoiseConfig {
+            vel_std_mps: f64::INFINITY,
+            ..Default::default()
+        };
         assert_eq!(c.validate().unwrap_err().field, "vel_std_mps");
     }
 }

@@ -85,7 +85,10 @@ fn rk4_and_dopri5_agree_on_the_plant() {
     }
     eprintln!("max |x_rk4 - x_dopri5| over 1 s = {max_diff:e}, dopri5 substeps = {substeps}");
     assert!(max_diff < 1e-10, "max |x_rk4 - x_dopri5| = {max_diff:e}");
-    assert!(max_diff > 0.0, "the two integrators are not the same computation");
+    assert!(
+        max_diff > 0.0,
+        "the two integrators are not the same computation"
+    );
     assert!(substeps >= 1000);
 }
 
@@ -144,13 +147,20 @@ fn divergence_is_reported_with_time_and_component() {
         }
         let msg = err.to_string();
         assert!(msg.contains("0.003000 s") && msg.contains("zdot"), "{msg}");
-        assert_eq!(plant.state(), before, "state left at the start of the failed tick");
+        assert_eq!(
+            plant.state(),
+            before,
+            "state left at the start of the failed tick"
+        );
         assert_eq!(plant.ticks(), 2);
 
         // NaN input: non-finite detected in the first tick.
         let mut plant = Plant::new(&cfg, 0, 1e-3);
         let err = plant.advance([f64::NAN, 0.0, 0.0, 2.0]).unwrap_err();
-        assert!(matches!(err, PlantError::Diverged { t_s, .. } if (t_s - 1e-3).abs() < 1e-15), "{kind:?}: {err:?}");
+        assert!(
+            matches!(err, PlantError::Diverged { t_s, .. } if (t_s - 1e-3).abs() < 1e-15),
+            "{kind:?}: {err:?}"
+        );
     }
 }
 
@@ -176,7 +186,10 @@ fn omega_follows_the_inverse_mixing() {
     let u = [0.0, 0.0, 1e-3, 2.254];
     let info = plant.advance(u).unwrap();
     assert_eq!(info.omega, mixing::residual_omega(u, &cfg.params));
-    assert!(info.omega > 0.0, "positive yaw input speeds up rotors 2 and 4");
+    assert!(
+        info.omega > 0.0,
+        "positive yaw input speeds up rotors 2 and 4"
+    );
 }
 
 #[test]
