@@ -1,1 +1,39 @@
-fn main() {}
+//! Cost of one `Controller::step` (NSMC, SMC, PID) and of `Trajectory::eval`.
+
+use std::hint::black_box;
+
+use controller::{Controller, ControllerConfig, ControllerKind, Trajectory};
+use criterion::{criterion_group, criterion_main, Criterion};
+use quad_common::{Estimate, QuadParams};
+
+fn bench(c: &mut Criterion) {
+    let p = QuadParams::default();
+    let tr = Trajectory::MinJerk {
+        waypoints: vec![[3.0, 3.0, 0.0], [5.0, 3.0, 1.25], [5.0, 5.0, 2.5], [7.0, 5.0, 3.75], [7.0, 7.0, 5.0]],
+        start_s: 1.0,
+        segment_s: 8.0,
+    };
+    let est = Estimate {
+        angles: [0.05, -0.03, 0.01],
+        rates: [0.2, -0.1, 0.05],
+        angle_dot: [0.21, -0.11, 0.05],
+        accel_corr: [0.1, -0.1, 0.0],
+        pos: [3.5, 3.2, 0.4],
+        vel: [0.3, 0.1, 0.2],
+    };
+    for (name, kind) in [("nsmc", ControllerKind::Nsmc), ("smc", ControllerKind::Smc), ("pid", ControllerKind::Pid)] {
+        let mut ctl = Controller::new(kind, &ControllerConfig::default(), &p, 1e-3);
+        let r = tr.eval(5.0);
+        c.bench_function(&format!("controller_step_{name}"), |b| b.iter(|| ctl.step(black_box(&est), black_box(&r))));
+    }
+    let mut t = 0.0;
+    c.bench_function("trajectory_eval_min_jerk", |b| {
+        b.iter(|| {
+            t = (t + 1e-3) % 40.0;
+            tr.eval(black_box(t))
+        })
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

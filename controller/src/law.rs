@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 /// `sat(s) = clamp(s, -1, 1)`. Never panics; NaN passes through.
 #[inline]
 pub fn sat(s: f64) -> f64 {
-    s.max(-1.0).min(1.0)
+    s.clamp(-1.0, 1.0)
 }
 
 /// `clamp(v, lo, hi)` that never panics (also for `lo > hi` or NaN bounds).
@@ -82,7 +82,7 @@ impl ChannelGains {
         non_negative("q", self.q)?;
         positive("a", self.a)?;
         let k = self.k();
-        if !(k < 1.0) {
+        if k.is_nan() || k >= 1.0 {
             return Err(ConfigError::new(
                 "q",
                 format!(
@@ -162,6 +162,8 @@ pub fn sliding_law(g: &ChannelGains, surface: Surface, e1: f64, e2: f64, v1: f64
 #[inline]
 pub fn desired_angles(ux: f64, uy: f64, psi: f64, sin_tilt: f64) -> [f64; 2] {
     let (sp, cp) = psi.sin_cos();
+    // max/min (not clamp): a NaN limit becomes 0 (no tilt) instead of no limit.
+    #[allow(clippy::manual_clamp)]
     let s = sin_tilt.max(0.0).min(0.999_999);
     let a1 = clip(ux * sp - uy * cp, -s, s);
     let a2 = clip((ux * cp + uy * sp) / (1.0 - a1 * a1).sqrt(), -s, s);

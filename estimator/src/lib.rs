@@ -139,7 +139,7 @@ pub struct Estimator {
 /// `sat(s) = clamp(s, -1, 1)`; NaN passes through, never panics.
 #[inline]
 fn sat(s: f64) -> f64 {
-    s.max(-1.0).min(1.0)
+    s.clamp(-1.0, 1.0)
 }
 
 /// SMO corrections of eq (7) (DECISIONS O1, O2) for an output error
@@ -247,6 +247,7 @@ impl Estimator {
     /// `w' = z_c`, with `f` = [`Coeffs::angular_accel`] (eq 5 without
     /// disturbance) and `Omega = residual_omega(u)` (eq 2).
     /// No-op for FD and Gyro, and before the first `correct`.
+    #[allow(clippy::needless_range_loop)]
     pub fn propagate(&mut self, u: [f64; 4]) {
         if self.kind != EstimatorKind::Smo || !self.state.initialized {
             return;
