@@ -260,7 +260,7 @@ mod tests {
     fn layout_sizes() {
         assert_eq!(core::mem::size_of::<Header>(), 48);
         assert_eq!(core::mem::size_of::<TickMsg>(), 48 + 8 + 32);
-        assert_eq!(core::mem::size_of::<MeasurementMsg>(), 48 + 8 * 34);
+        assert_eq!(core::mem::size_of::<MeasurementMsg>(), 48 + 8 * 31);
         assert_eq!(core::mem::size_of::<EstimateMsg>(), 48 + 8 * 18);
         assert_eq!(core::mem::size_of::<CommandMsg>(), 48 + 8 * 13);
     }

@@ -213,13 +213,23 @@ impl PidConfig {
 }
 
 /// All controller configuration (the kind is chosen separately).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ControllerConfig {
     /// NSMC gains (the conventional SMC uses them with `q = 0`).
     pub nsmc: SmcConfig,
     /// PX4-style cascade.
     pub pid: PidConfig,
+    /// Close the horizontal position loop (eq 19, 20). `false` holds level
+    /// attitude, `phi_d = theta_d = 0`, with only altitude and attitude
+    /// closed: scenario A (paper Fig 5, attitude stabilisation).
+    pub horizontal_loop: bool,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self { nsmc: SmcConfig::default(), pid: PidConfig::default(), horizontal_loop: true }
+    }
 }
 
 impl ControllerConfig {

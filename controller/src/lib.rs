@@ -55,6 +55,8 @@ pub struct Controller {
     pid: PidConfig,
     sin_tilt: f64,
     u4_max_n: f64,
+    /// Close the horizontal loop (`ControllerConfig::horizontal_loop`).
+    horizontal_loop: bool,
     dt_s: f64,
     state: ControllerState,
 }
@@ -86,6 +88,7 @@ impl Controller {
             pid: cfg.pid,
             sin_tilt: tilt_deg.to_radians().sin(),
             u4_max_n: u4_factor * params.mass_kg * params.gravity_mps2,
+            horizontal_loop: cfg.horizontal_loop,
             dt_s,
             state: ControllerState::default(),
         }
@@ -130,6 +133,9 @@ impl Controller {
     /// [m/s^2]: `ux = m acc_x/u4`, `uy = m acc_y/u4`, then eq (20).
     #[inline]
     fn tilt_commands(&self, acc_x: f64, acc_y: f64, u4: f64, psi: f64) -> [f64; 2] {
+        if !self.horizontal_loop {
+            return [0.0, 0.0];
+        }
         let (ux, uy) = if u4 > U4_EPS_N {
             (self.coeffs.m * acc_x / u4, self.coeffs.m * acc_y / u4)
         } else {

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 /// The built-in scenarios of DECISIONS.md section 5.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Scenario {
-    /// Paper Fig 5: 17 deg roll and pitch, hold level attitude at the origin; 5 s.
+    /// Paper Fig 5: 17 deg roll and pitch; hold level attitude and z = 0 (horizontal loop open); 5 s.
     A,
     /// Paper Figs 6-8: minimum-jerk tour (3,3,0) -> (7,7,5) in 8 s segments from t = 1 s; 60 s.
     B,
@@ -125,6 +125,9 @@ impl FlightConfig {
             }
         };
         plant.initial_state = x0;
+        let mut control = ControllerConfig::default();
+        // A is the paper's attitude stabilisation (Fig 5): level attitude, no horizontal loop.
+        control.horizontal_loop = s != Scenario::A;
         FlightConfig {
             scenario: s,
             controller: ControllerKind::Nsmc,
@@ -134,7 +137,7 @@ impl FlightConfig {
             dt_s: 1e-3,
             plant,
             estimator: EstimatorConfig::default(),
-            control: ControllerConfig::default(),
+            control,
             reference,
         }
     }

@@ -17,11 +17,11 @@ use quad_common::idx;
 pub struct ChannelMetrics {
     /// Time after which `|e|` stays within 2 % of the channel's scale [s];
     /// the scale is `max(|e(0)|, range of the reference)`. `None`: no
-    /// motion to settle (scale < 1e-6) or never settled.
+    /// motion to settle (scale < [`MIN_SCALE`]) or never settled.
     pub settling_time_s: Option<f64>,
     /// Largest excursion past the final reference, against the direction of
     /// the initial error, in % of the step from the initial value to the
-    /// final reference. `None` when that step is < 1e-6.
+    /// final reference. `None` when that step is < [`MIN_SCALE`].
     pub overshoot_pct: Option<f64>,
     /// Root mean square of the tracking error over the whole flight [rad or m].
     pub rms_error: f64,
@@ -70,6 +70,10 @@ fn channel(r: &Row, c: usize) -> (f64, f64) {
     }
 }
 
+/// Below this scale (0.01 rad or 0.01 m) a channel has no step worth
+/// settling: its settling time and overshoot are `None`.
+pub const MIN_SCALE: f64 = 0.01;
+
 fn channel_metrics(rows: &[Row], c: usize, dt_s: f64) -> ChannelMetrics {
     let n = rows.len();
     if n == 0 {
@@ -83,7 +87,7 @@ fn channel_metrics(rows: &[Row], c: usize, dt_s: f64) -> ChannelMetrics {
     let (_, r_end) = channel(&rows[n - 1], c);
     let (rmin, rmax) = rows.iter().map(|r| channel(r, c).1).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
     let scale = (y0 - r0).abs().max(rmax - rmin);
-    let settling_time_s = if scale < 1e-6 {
+    let settling_time_s = if scale < MIN_SCALE {
         None
     } else {
         let band = 0.02 * scale;
@@ -94,7 +98,7 @@ fn channel_metrics(rows: &[Row], c: usize, dt_s: f64) -> ChannelMetrics {
         }
     };
     let step = r_end - y0;
-    let overshoot_pct = if step.abs() < 1e-6 {
+    let overshoot_pct = if step.abs() < MIN_SCALE {
         None
     } else {
         let dir = step.signum();

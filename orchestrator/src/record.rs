@@ -34,32 +34,33 @@ pub fn header() -> Vec<String> {
 /// Append one row's fields to `out` (no allocation beyond `out`'s growth).
 pub fn format_row(r: &Row, out: &mut String) {
     use std::fmt::Write as _;
-    let mut push = |v: f64| {
+    fn push(out: &mut String, v: f64) {
         let _ = write!(out, ",{v}");
-    };
+    }
     let _ = write!(out, "{}", r.tick);
-    push(r.t_s);
+    let out = &mut *out;
+    push(out, r.t_s);
     for v in r.truth.iter() {
-        push(*v);
+        push(out, *v);
     }
     for v in r.est.angles.iter().chain(r.est.rates.iter()) {
-        push(*v);
+        push(out, *v);
     }
     for v in r.meas.angles {
-        push(v);
+        push(out, v);
     }
     for v in r.cmd.u {
-        push(v);
+        push(out, v);
     }
-    push(r.omega);
+    push(out, r.omega);
     for v in r.reference.pos {
-        push(v);
+        push(out, v);
     }
     for v in r.cmd.angle_ref {
-        push(v);
+        push(out, v);
     }
     for v in r.cmd.sliding {
-        push(v);
+        push(out, v);
     }
     out.push('\n');
 }

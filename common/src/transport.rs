@@ -1,0 +1,727 @@
+//! Typed helpers over iceoryx2 (ipc::Service) so that stage binaries stay thin.
+//!
+//! * [`Node`]: one iceoryx2 node per process, named `quadpipe-v1-<run>-<stage>`.
+//! * [`Outbox<T>`]: publisher of one topic + event notifier (wakes blocked receivers).
+//! * [`Inbox<T>`]: subscriber + event listener; [`Inbox::recv`] waits per [`WaitStrategy`].
+//! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests.
+//!
+//! Service QoS (identical on every side, since iceoryx2 treats the values given
+//! on `open` as *requirements* on the existing service):
+//! history 0, subscriber buffer [`SUBSCRIBER_BUFFER`], safe overflow **off**,
+//! publishers per [`Topic::max_publishers`], subscribers [`Topic::max_subscribers`].
+//! With safe overflow off and `BackpressureStrategy::DiscardData`, a sample sent to a
+//! subscriber whose buffer is full is *not delivered to that subscriber* (nothing
+//! already queued is overwritten) and [`Outbox::send`] reports
+//! [`TransportError::Overflow`]. In lockstep the buffer holds at most 1-2 samples,
+//! so an overflow means a consumer stalled for [`SUBSCRIBER_BUFFER`] ticks.
+//! See `docs/iceoryx2.md`.
+
+use std::fmt;
+use std::rc::Rc;
+use std::str::FromStr;
+use std::time::{Duration, Instant};
+
+use iceoryx2::node::NodeView;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use crate::wire::{self, monotonic_ns, Topic, WireMsg};
+
+/// Per-subscriber queue depth. Lockstep needs 1; the rest is slack for a consumer
+/// that is late by a few ticks. Never overwritten (safe overflow is off).
+pub const SUBSCRIBER_BUFFER: usize = 16;
+/// Samples a subscriber may hold at once (`Inbox` copies out and releases at once).
+pub const SUBSCRIBER_BORROWED: usize = 2;
+/// Nodes that may open one service (3 stages + orchestrator + logger/tests + slack).
+pub const MAX_NODES: usize = 8;
+
+type Ipc = ipc::Service;
+type IoxNode = iceoryx2::node::Node<Ipc>;
+
+/// How [`Inbox::recv`] waits for the next sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitStrategy {
+    /// Sleep on the event listener (a unix datagram socket): costs a wake-up.
+    Block,
+    /// Busy-poll `Subscriber::receive`. Needs a core of its own.
+    Spin,
+    /// Spin for `spin_ns`, then block.
+    Hybrid { spin_ns: u64 },
+}
+
+impl WaitStrategy {
+    /// Whether a publisher must notify for a receiver using this strategy.
+    pub fn needs_notify(self) -> bool {
+        !matches!(self, WaitStrategy::Spin)
+    }
+}
+
+impl Default for WaitStrategy {
+    fn default() -> Self {
+        WaitStrategy::Block
+    }
+}
+
+impl fmt::Display for WaitStrategy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            WaitStrategy::Block => write!(f, "block"),
+            WaitStrategy::Spin => write!(f, "spin"),
+            WaitStrategy::Hybrid { spin_ns } => write!(f, "hybrid:{}", spin_ns / 1000),
+        }
+    }
+}
+
+/// `"block" | "spin" | "hybrid" | "hybrid:<us>"` (`hybrid` = 50 us of spinning).
+impl FromStr for WaitStrategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "block" => Ok(WaitStrategy::Block),
+            "spin" => Ok(WaitStrategy::Spin),
+            "hybrid" => Ok(WaitStrategy::Hybrid { spin_ns: 50_000 }),
+            other => match other.strip_prefix("hybrid:") {
+                Some(us) => us
+                    .parse::<u64>()
+                    .map(|us| WaitStrategy::Hybrid { spin_ns: us * 1000 })
+                    .map_err(|e| format!("wait strategy {other:?}: bad microseconds ({e})")),
+                None => Err(format!(
+                    "wait strategy {other:?}: expected block, spin, hybrid or hybrid:<us>"
+                )),
+            },
+        }
+    }
+}
+
+/// Transport failure, always naming the node or service concerned.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TransportError {
+    /// The node could not be created.
+    Node { node: String, reason: String },
+    /// A service could not be opened or created. `hint` explains common causes.
+    Open {
+        service: String,
+        type_name: String,
+        reason: String,
+        hint: &'static str,
+    },
+    /// A port (publisher, subscriber, notifier, listener) could not be created.
+    Port { service: String, port: &'static str, reason: String },
+    /// Loan / send / notify failed.
+    Send { service: String, reason: String },
+    /// Delivered to fewer subscribers than are attached: a subscriber buffer was
+    /// full, the sample was dropped for it (no queued sample was overwritten).
+    Overflow { service: String, delivered: usize, subscribers: usize },
+    /// Receive / wait failed.
+    Receive { service: String, reason: String },
+    /// SIGINT/SIGTERM arrived while waiting (iceoryx2 handles these signals;
+    /// drop the ports and exit so that the resources are removed).
+    Terminated { service: String },
+}
+
+impl fmt::Display for TransportError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            TransportError::Node { node, reason } => {
+                write!(f, "cannot create iceoryx2 node '{node}': {reason}")
+            }
+            TransportError::Open { service, type_name, reason, hint } => {
+                write!(f, "cannot open service '{service}' with payload '{type_name}': {reason}")?;
+                if !hint.is_empty() {
+                    write!(f, " ({hint})")?;
+                }
+                Ok(())
+            }
+            TransportError::Port { service, port, reason } => {
+                write!(f, "cannot create {port} on service '{service}': {reason}")
+            }
+            TransportError::Send { service, reason } => {
+                write!(f, "send on service '{service}' failed: {reason}")
+            }
+            TransportError::Overflow { service, delivered, subscribers } => write!(
+                f,
+                "overflow on service '{service}': delivered to {delivered} of {subscribers} \
+                 subscribers (a subscriber buffer of {SUBSCRIBER_BUFFER} was full; sample dropped for it)"
+            ),
+            TransportError::Receive { service, reason } => {
+                write!(f, "receive on service '{service}' failed: {reason}")
+            }
+            TransportError::Terminated { service } => {
+                write!(f, "termination requested while waiting on service '{service}'")
+            }
+        }
+    }
+}
+
+impl std::error::Error for TransportError {}
+
+fn iox_service_name(name: &str) -> Result<ServiceName, String> {
+    ServiceName::new(name).map_err(|e| format!("invalid service name ({e:?})"))
+}
+
+fn open_hint(e: &PublishSubscribeOpenOrCreateError) -> &'static str {
+    use PublishSubscribeOpenError as O;
+    match e {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(O::IncompatibleTypes) => {
+            "the service exists with a different payload type: the peer speaks another \
+             quadpipe protocol version or has a different struct layout \
+             (this process speaks protocol v1)"
+        }
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            O::IncompatibleOverflowBehavior
+            | O::DoesNotSupportRequestedMinBufferSize
+            | O::DoesNotSupportRequestedAmountOfPublishers
+            | O::DoesNotSupportRequestedAmountOfSubscribers
+            | O::DoesNotSupportRequestedMinHistorySize
+            | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples,
+        ) => "the existing service was created with other QoS settings (not by quad_common::transport?)",
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            O::ServiceInCorruptedState | O::HangsInCreation,
+        ) => "stale resources of a crashed process? run transport::cleanup_dead_nodes()",
+        _ => "",
+    }
+}
+
+/// One iceoryx2 node per process. Ports created from it keep it alive.
+pub struct Node {
+    node: Rc<IoxNode>,
+    run_id: u64,
+    name: String,
+}
+
+impl Node {
+    /// Creates the node `quadpipe-v1-<run hex>-<stage_name>` (see [`wire::node_name`]).
+    /// iceoryx2 removes stale resources of dead nodes while creating a node.
+    pub fn new(run_id: u64, stage_name: &str) -> Result<Self, TransportError> {
+        quiet_iceoryx2_logs();
+        let name = wire::node_name(run_id, stage_name);
+        let err = |reason: String| TransportError::Node { node: name.clone(), reason };
+        let node_name = NodeName::new(&name).map_err(|e| err(format!("invalid node name ({e:?})")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .create::<Ipc>()
+            .map_err(|e| err(e.to_string()))?;
+        Ok(Self { node: Rc::new(node), run_id, name })
+    }
+
+    pub fn run_id(&self) -> u64 {
+        self.run_id
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The underlying iceoryx2 node (for anything these helpers do not cover).
+    pub fn raw(&self) -> &IoxNode {
+        &self.node
+    }
+
+    /// Publisher of `T::TOPIC` for this run.
+    pub fn outbox<T: WireMsg + ZeroCopySend>(&self) -> Result<Outbox<T>, TransportError> {
+        Outbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC)
+    }
+
+    /// Subscriber of `T::TOPIC` for this run.
+    pub fn inbox<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC)
+    }
+
+    /// Opens or creates the pub/sub service `name` with the pipeline QoS.
+    fn pubsub<P: core::fmt::Debug + ZeroCopySend>(
+        &self,
+        name: &str,
+        topic: Topic,
+    ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
+        let type_name = unsafe { <P as ZeroCopySend>::type_name() }.to_string();
+        let err = |reason: String, hint: &'static str| TransportError::Open {
+            service: name.to_string(),
+            type_name: type_name.clone(),
+            reason,
+            hint,
+        };
+        let sn = iox_service_name(name).map_err(|r| err(r, ""))?;
+        self.node
+            .service_builder(&sn)
+            .publish_subscribe::<P>()
+            .history_size(0)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
+            .enable_safe_overflow(false)
+            .max_publishers(topic.max_publishers())
+            .max_subscribers(topic.max_subscribers())
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| err(e.to_string(), open_hint(&e)))
+    }
+
+    /// Opens or creates the wake-up event service of `service`.
+    fn event(
+        &self,
+        service: &str,
+        topic: Topic,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
+        let name = format!("{service}/wake");
+        let err = |reason: String| TransportError::Open {
+            service: name.clone(),
+            type_name: "event".into(),
+            reason,
+            hint: "",
+        };
+        let sn = iox_service_name(&name).map_err(err)?;
+        self.node
+            .service_builder(&sn)
+            .event()
+            .max_notifiers(topic.max_publishers())
+            .max_listeners(topic.max_subscribers())
+            .max_nodes(MAX_NODES)
+            .open_or_create()
+            .map_err(|e| err(e.to_string()))
+    }
+}
+
+/// Publisher side of one topic.
+pub struct Outbox<T: WireMsg + ZeroCopySend> {
+    // field order = drop order: ports before their services, node last.
+    publisher: Publisher<Ipc, T, ()>,
+    notifier: Notifier<Ipc>,
+    service: PubSubFactory<Ipc, T, ()>,
+    _event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    _node: Rc<IoxNode>,
+    name: String,
+    notify: bool,
+}
+
+impl<T: WireMsg + ZeroCopySend> Outbox<T> {
+    fn open(node: &Node, name: &str, topic: Topic) -> Result<Self, TransportError> {
+        let service = node.pubsub::<T>(name, topic)?;
+        let event = node.event(name, topic)?;
+        let port_err = |port: &'static str, reason: String| TransportError::Port {
+            service: name.to_string(),
+            port,
+            reason,
+        };
+        let publisher = service
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| port_err("publisher", e.to_string()))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| port_err("notifier", e.to_string()))?;
+        Ok(Self {
+            publisher,
+            notifier,
+            service,
+            _event: event,
+            _node: node.node.clone(),
+            name: name.to_string(),
+            notify: true,
+        })
+    }
+
+    /// Service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Turn the wake-up notification off when every receiver spins
+    /// (saves one `sendto` per sample). Default: on.
+    pub fn set_notify(&mut self, on: bool) {
+        self.notify = on;
+    }
+
+    /// Subscribers currently attached to the service.
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Zero-copy send: loan a slot in shared memory, write `value` into it, stamp
+    /// `header.publish_ns` (CLOCK_MONOTONIC) last, publish, notify. Returns the
+    /// number of subscribers it was delivered to.
+    pub fn send(&self, value: T) -> Result<usize, TransportError> {
+        let err = |reason: String| TransportError::Send { service: self.name.clone(), reason };
+        let sample = self.publisher.loan_uninit().map_err(|e| err(format!("loan: {e}")))?;
+        let mut sample = sample.write_payload(value);
+        sample.payload_mut().header_mut().publish_ns = monotonic_ns();
+        let delivered = sample.send().map_err(|e| err(format!("send: {e}")))?;
+        if self.notify {
+            self.notifier.notify().map_err(|e| err(format!("notify: {e}")))?;
+        }
+        let subscribers = self.subscribers();
+        if delivered < subscribers {
+            return Err(TransportError::Overflow {
+                service: self.name.clone(),
+                delivered,
+                subscribers,
+            });
+        }
+        Ok(delivered)
+    }
+}
+
+/// Subscriber side of one topic.
+pub struct Inbox<T: WireMsg + ZeroCopySend> {
+    subscriber: Subscriber<Ipc, T, ()>,
+    listener: Listener<Ipc>,
+    _service: PubSubFactory<Ipc, T, ()>,
+    _event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    node: Rc<IoxNode>,
+    name: String,
+}
+
+/// Longest single sleep while blocking without deadline, so that SIGINT/SIGTERM
+/// are noticed even if the wait is restarted after the signal.
+const BLOCK_SLICE: Duration = Duration::from_millis(100);
+/// Spin iterations between termination checks.
+const SPIN_CHECK_EVERY: u32 = 1 << 16;
+
+impl<T: WireMsg + ZeroCopySend> Inbox<T> {
+    fn open(node: &Node, name: &str, topic: Topic) -> Result<Self, TransportError> {
+        let service = node.pubsub::<T>(name, topic)?;
+        let event = node.event(name, topic)?;
+        let port_err = |port: &'static str, reason: String| TransportError::Port {
+            service: name.to_string(),
+            port,
+            reason,
+        };
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(SUBSCRIBER_BUFFER)
+            .create()
+            .map_err(|e| port_err("subscriber", e.to_string()))?;
+        let listener = event
+            .listener_builder()
+            .create()
+            .map_err(|e| port_err("listener", e.to_string()))?;
+        Ok(Self {
+            subscriber,
+            listener,
+            _service: service,
+            _event: event,
+            node: node.node.clone(),
+            name: name.to_string(),
+        })
+    }
+
+    /// Service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn err(&self, reason: String) -> TransportError {
+        TransportError::Receive { service: self.name.clone(), reason }
+    }
+
+    fn terminated(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+
+    /// Takes one sample if one is queued (copied out, slot released at once).
+    pub fn try_recv(&self) -> Result<Option<T>, TransportError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(self.err(e.to_string())),
+        }
+    }
+
+    /// Takes the oldest queued sample, waiting per `strategy` until `deadline`
+    /// (`None` = forever). `Ok(None)` = deadline passed without a sample.
+    pub fn recv(
+        &self,
+        strategy: WaitStrategy,
+        deadline: Option<Instant>,
+    ) -> Result<Option<T>, TransportError> {
+        let start = Instant::now();
+        let spin_until = match strategy {
+            WaitStrategy::Block => None,
+            WaitStrategy::Spin => Some(None), // forever
+            WaitStrategy::Hybrid { spin_ns } => Some(Some(start + Duration::from_nanos(spin_ns))),
+        };
+        let mut spins: u32 = 0;
+        loop {
+            if let Some(v) = self.try_recv()? {
+                return Ok(Some(v));
+            }
+            let now = Instant::now();
+            if deadline.is_some_and(|d| now >= d) {
+                return Ok(None);
+            }
+            let spinning = match spin_until {
+                None => false,
+                Some(None) => true,
+                Some(Some(until)) => now < until,
+            };
+            if spinning {
+                spins = spins.wrapping_add(1);
+                if spins % SPIN_CHECK_EVERY == 0 && self.terminated() {
+                    return Err(TransportError::Terminated { service: self.name.clone() });
+                }
+                core::hint::spin_loop();
+                continue;
+            }
+            // Block. A notification sent after our empty receive() is latched by
+            // the event, so the wake-up cannot be lost; spurious wake-ups just loop.
+            let slice = match deadline {
+                Some(d) => (d - now).min(BLOCK_SLICE),
+                None => BLOCK_SLICE,
+            };
+            match self.listener.timed_wait(|_| {}, slice) {
+                Ok(_) => {}
+                Err(e) => {
+                    if self.terminated() {
+                        return Err(TransportError::Terminated { service: self.name.clone() });
+                    }
+                    return Err(self.err(format!("wait: {e}")));
+                }
+            }
+            if self.terminated() {
+                return Err(TransportError::Terminated { service: self.name.clone() });
+            }
+        }
+    }
+}
+
+/// The default `Config` (no config file) makes iceoryx2 warn on first use; keep
+/// warnings unless `IOX2_LOG_LEVEL` says otherwise, but drop that one by
+/// defaulting to `Error`.
+fn quiet_iceoryx2_logs() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+}
+
+/// Removes the stale resources of every dead iceoryx2 node on this machine
+/// (process gone without dropping its node, e.g. SIGKILL). Returns how many
+/// nodes were cleaned. Safe to call at any time; alive nodes are untouched.
+pub fn cleanup_dead_nodes() -> usize {
+    quiet_iceoryx2_logs();
+    let mut dead = Vec::new();
+    let _ = iceoryx2::node::Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            dead.push(view);
+        }
+        CallbackProgression::Continue
+    });
+    dead.into_iter()
+        .filter_map(|view| view.blocking_remove_stale_resources(Duration::from_millis(500)).ok())
+        .count()
+}
+
+/// What iceoryx2 still has of run `run_id`: services (static configs in
+/// `<root>/services/`), nodes of the run (alive or dead, `<root>/nodes/<id>/`),
+/// and every file in `/dev/shm` or `<root>` carrying the id of one of their
+/// services or ports. Empty = clean. Root is `/tmp/iceoryx2` by default.
+pub fn leftovers(run_id: u64) -> Vec<String> {
+    quiet_iceoryx2_logs();
+    let config = Config::global_config();
+    let mut out = Vec::new();
+    let mut ids: Vec<String> = Vec::new();
+
+    // Services of the run (any protocol version).
+    let run_hex = format!("/{run_id:016x}/");
+    let _ = <Ipc as iceoryx2::service::Service>::list(config, |details| {
+        let s = &details.static_details;
+        let name = s.name().as_str();
+        if name.starts_with(wire::NAMESPACE) && name.contains(&run_hex) {
+            out.push(format!("service {name} ({:?}, hash {})", s.messaging_pattern(), s.service_hash()));
+            ids.push(s.unique_service_id().value().to_string());
+        }
+        CallbackProgression::Continue
+    });
+
+    // Nodes of the run and their port ids (port tag files name the port ids).
+    let root = config.global.root_path().to_string();
+    let node_dir = config.global.node_dir().to_string();
+    let node_prefix = wire::node_name_prefix(run_id);
+    let prefix = config.global.prefix.to_string();
+    let _ = iceoryx2::node::Node::<Ipc>::list(config, |state| {
+        let (id, details, kind) = match &state {
+            NodeState::Alive(v) => (v.id().value(), v.details().clone(), "alive"),
+            NodeState::Dead(v) => (v.id().value(), v.details().clone(), "dead"),
+            NodeState::Inaccessible(id) => (id.value(), None, "inaccessible"),
+            NodeState::Undefined(id) => (id.value(), None, "undefined"),
+        };
+        if let Some(d) = details {
+            let name = d.name().as_str().to_string();
+            if name.starts_with(&node_prefix) {
+                out.push(format!("node {name} ({kind}, id {id})"));
+                let dir = std::path::Path::new(&node_dir).join(id.to_string());
+                if let Ok(rd) = std::fs::read_dir(&dir) {
+                    for e in rd.flatten() {
+                        let f = e.file_name().to_string_lossy().to_string();
+                        if let Some(port) = f
+                            .strip_prefix(&prefix)
+                            .and_then(|r| r.strip_suffix(".port_tag"))
+                        {
+                            ids.push(port.to_string());
+                        }
+                    }
+                }
+                ids.push(id.to_string());
+            }
+        }
+        CallbackProgression::Continue
+    });
+
+    // Files named after those ids (data segments, connections, dynamic configs,
+    // event sockets, node dirs).
+    if !ids.is_empty() {
+        let mut files = Vec::new();
+        collect_files(std::path::Path::new("/dev/shm"), &mut files, 0);
+        collect_files(std::path::Path::new(&root), &mut files, 0);
+        for f in files {
+            let file_name = f.rsplit('/').next().unwrap_or(&f);
+            let hit = ids.iter().any(|id| {
+                file_name
+                    .split(|c: char| c == '_' || c == '.')
+                    .any(|part| part == id)
+                    || f.split('/').any(|part| part == id)
+            });
+            if hit {
+                out.push(format!("file {f}"));
+            }
+        }
+    }
+    out
+}
+
+fn collect_files(dir: &std::path::Path, out: &mut Vec<String>, depth: u32) {
+    if depth > 3 {
+        return;
+    }
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                collect_files(&p, out, depth + 1);
+            } else {
+                out.push(p.to_string_lossy().to_string());
+            }
+        }
+    }
+}
+
+/// A run id that is unique on this machine: pid in the high bits, ns clock in the low.
+pub fn unique_run_id() -> u64 {
+    ((std::process::id() as u64) << 40) ^ (monotonic_ns() & ((1u64 << 40) - 1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::wire::{Header, TickMsg, CommandMsg};
+    use std::sync::atomic::{AtomicU64, Ordering};
+
+    fn run_id() -> u64 {
+        static N: AtomicU64 = AtomicU64::new(0);
+        unique_run_id() ^ (N.fetch_add(1, Ordering::Relaxed) << 32)
+    }
+
+    #[test]
+    fn wait_strategy_parses() {
+        assert_eq!("block".parse::<WaitStrategy>(), Ok(WaitStrategy::Block));
+        assert_eq!("spin".parse::<WaitStrategy>(), Ok(WaitStrategy::Spin));
+        assert_eq!("hybrid:20".parse::<WaitStrategy>(), Ok(WaitStrategy::Hybrid { spin_ns: 20_000 }));
+        assert!("hybrid:x".parse::<WaitStrategy>().is_err());
+        assert!("nap".parse::<WaitStrategy>().is_err());
+    }
+
+    #[test]
+    fn pubsub_round_trip_and_clean_after_drop() {
+        let run = run_id();
+        {
+            let node = Node::new(run, "test").unwrap();
+            let out = node.outbox::<TickMsg>().unwrap();
+            let inbox = node.inbox::<TickMsg>().unwrap();
+            assert!(!leftovers(run).is_empty(), "resources visible while alive");
+            for strategy in [WaitStrategy::Block, WaitStrategy::Spin, WaitStrategy::Hybrid { spin_ns: 1000 }] {
+                for tick in 0..20u64 {
+                    let msg = TickMsg {
+                        header: Header::new(wire::stage::ORCHESTRATOR, run, tick, tick as f64 * 0.01),
+                        kind: wire::tick_kind::STEP,
+                        reserved: 0,
+                        arg: [1.0, 2.0, 3.0, 4.0],
+                    };
+                    assert_eq!(out.send(msg).unwrap(), 1);
+                    let got = inbox
+                        .recv(strategy, Some(Instant::now() + Duration::from_secs(2)))
+                        .unwrap()
+                        .expect("sample");
+                    assert_eq!(got.header.tick, tick);
+                    assert_eq!(got.header.protocol, wire::PROTOCOL_VERSION);
+                    assert!(got.header.publish_ns > 0);
+                    assert_eq!(got.arg, msg.arg);
+                }
+            }
+            // Deadline without sample.
+            let t0 = Instant::now();
+            let none = inbox.recv(WaitStrategy::Block, Some(t0 + Duration::from_millis(20))).unwrap();
+            assert!(none.is_none());
+            assert!(t0.elapsed() >= Duration::from_millis(20));
+        }
+        let left = leftovers(run);
+        assert!(left.is_empty(), "leftovers after drop: {left:#?}");
+    }
+
+    #[test]
+    fn overflow_is_reported_not_overwritten() {
+        let run = run_id();
+        {
+            let node = Node::new(run, "test").unwrap();
+            let out = node.outbox::<CommandMsg>().unwrap();
+            let inbox = node.inbox::<CommandMsg>().unwrap();
+            let mut msg = CommandMsg::default();
+            for tick in 0..SUBSCRIBER_BUFFER as u64 {
+                msg.header.tick = tick;
+                out.send(msg).unwrap();
+            }
+            msg.header.tick = 999;
+            let e = out.send(msg).unwrap_err();
+            assert!(matches!(e, TransportError::Overflow { delivered: 0, subscribers: 1, .. }), "{e}");
+            // The queued samples are intact and in order; the overflowing one is absent.
+            for tick in 0..SUBSCRIBER_BUFFER as u64 {
+                assert_eq!(inbox.try_recv().unwrap().unwrap().header.tick, tick);
+            }
+            assert!(inbox.try_recv().unwrap().is_none());
+        }
+        assert!(leftovers(run).is_empty());
+    }
+
+    /// Same layout as `TickMsg`, but the type identity of another protocol version.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[type_name("quadpipe.v0.TickMsg")]
+    struct OldTickMsg {
+        header: Header,
+        kind: u32,
+        reserved: u32,
+        arg: [f64; 4],
+    }
+
+    #[test]
+    fn version_mismatch_is_refused() {
+        let run = run_id();
+        {
+            let node = Node::new(run, "test").unwrap();
+            let _current = node.outbox::<TickMsg>().unwrap();
+            let name = wire::service_name(run, Topic::Tick);
+            let err = node.pubsub::<OldTickMsg>(&name, Topic::Tick).err().expect("must be refused");
+            let text = err.to_string();
+            eprintln!("version mismatch error: {text}");
+            assert!(text.contains("IncompatibleTypes"), "{text}");
+            assert!(text.contains("quadpipe.v0.TickMsg"), "{text}");
+            assert!(text.contains(&name), "{text}");
+        }
+        assert!(leftovers(run).is_empty());
+    }
+}
