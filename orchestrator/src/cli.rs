@@ -23,10 +23,10 @@ pub struct FlightArgs {
     #[arg(long)]
     pub seed: Option<u64>,
     /// Flight duration [s].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub duration: Option<f64>,
     /// Control period [s].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
     /// Integrator: rk4 or dopri5.
     #[arg(long)]

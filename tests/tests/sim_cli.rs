@@ -51,7 +51,7 @@ fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
         (&["--set", "plant.params.mass_kg=0"], "plant.params.mass_kg"),
         (&["--dt", "-0.001"], "dt_s"),
         (&["--set", "plant.params.ix_kgm2=nan"], "plant.params.ix_kgm2"),
-        (&["--set", "control.nsmc.phi.q=1.0"], "phi"),
+        (&["--set", "control.nsmc.phi.q=2.0"], "phi"),
         (&["--set", "plant.bogus=1"], "bogus"),
         (&["--controller", "lqr"], "controller"),
         (&["--set", "seed=\"abc\""], "seed"),
