@@ -16,6 +16,8 @@ pub mod validate;
 pub mod wire;
 #[cfg(feature = "ipc")]
 pub mod transport;
+#[cfg(feature = "ipc")]
+pub mod stage;
 
 pub use params::{Coeffs, QuadParams};
 pub use types::*;
@@ -48,3 +50,10 @@ pub const STATE_NAMES: [&str; 12] = [
 
 /// Channel names in the order used for sliding variables and metrics.
 pub const CHANNELS: [&str; 6] = ["phi", "theta", "psi", "z", "x", "y"];
+
+/// Time of tick `k` [s]: `k dt`, computed, never accumulated, so that every
+/// process of a run agrees on it bit for bit.
+#[inline]
+pub fn tick_time(k: u64, dt_s: f64) -> f64 {
+    k as f64 * dt_s
+}

@@ -347,12 +347,13 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
 
     /// Zero-copy send: loan a slot in shared memory, write `value` into it, stamp
     /// `header.publish_ns` (CLOCK_MONOTONIC) last, publish, notify. Returns the
-    /// number of subscribers it was delivered to.
-    pub fn send(&self, value: T) -> Result<usize, TransportError> {
+    /// number of subscribers it was delivered to and the `publish_ns` stamped.
+    pub fn send(&self, value: T) -> Result<Sent, TransportError> {
         let err = |reason: String| TransportError::Send { service: self.name.clone(), reason };
         let sample = self.publisher.loan_uninit().map_err(|e| err(format!("loan: {e}")))?;
         let mut sample = sample.write_payload(value);
-        sample.payload_mut().header_mut().publish_ns = monotonic_ns();
+        let publish_ns = monotonic_ns();
+        sample.payload_mut().header_mut().publish_ns = publish_ns;
         let delivered = sample.send().map_err(|e| err(format!("send: {e}")))?;
         if self.notify {
             self.notifier.notify().map_err(|e| err(format!("notify: {e}")))?;
@@ -365,8 +366,17 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
                 subscribers,
             });
         }
-        Ok(delivered)
+        Ok(Sent { delivered, publish_ns })
     }
+}
+
+/// What [`Outbox::send`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sent {
+    /// Subscribers the sample was delivered to.
+    pub delivered: usize,
+    /// The `header.publish_ns` stamped into the sample (CLOCK_MONOTONIC ns).
+    pub publish_ns: u64,
 }
 
 /// Subscriber side of one topic.
@@ -416,6 +426,16 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
     /// Service name.
     pub fn name(&self) -> &str {
         &self.name
+    }
+
+    /// Publishers currently attached to the service.
+    pub fn publishers(&self) -> usize {
+        self._service.dynamic_config().number_of_publishers()
+    }
+
+    /// Subscribers currently attached to the service (this one included).
+    pub fn subscribers(&self) -> usize {
+        self._service.dynamic_config().number_of_subscribers()
     }
 
     fn err(&self, reason: String) -> TransportError {
@@ -484,6 +504,11 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
                     }
                     return Err(self.err(format!("wait: {e}")));
                 }
+            }
+            // Fast path after a wake-up: the sample is there; check for a
+            // termination request (a syscall) only when it is not.
+            if let Some(v) = self.try_recv()? {
+                return Ok(Some(v));
             }
             if self.terminated() {
                 return Err(TransportError::Terminated { service: self.name.clone() });
@@ -652,7 +677,7 @@ mod tests {
                         reserved: 0,
                         arg: [1.0, 2.0, 3.0, 4.0],
                     };
-                    assert_eq!(out.send(msg).unwrap(), 1);
+                    assert_eq!(out.send(msg).unwrap().delivered, 1);
                     let got = inbox
                         .recv(strategy, Some(Instant::now() + Duration::from_secs(2)))
                         .unwrap()

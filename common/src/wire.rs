@@ -56,7 +56,7 @@ pub mod tick_kind {
     pub const STOP: u32 = 1;
 }
 
-/// Common header of every sample.
+/// Common header of every sample. 64 bytes, no padding.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 #[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("quadpipe.v1.Header"))]
@@ -68,16 +68,45 @@ pub struct Header {
     pub run_id: u64,
     /// Lockstep tick; gaps downstream are losses.
     pub tick: u64,
+    /// Simulated time of the tick, `tick * dt` [s].
     pub sim_time_s: f64,
     /// CLOCK_MONOTONIC ns just before the sample was handed to iceoryx2
     /// (stamped by `transport::Outbox::send`). Comparable across processes.
     pub publish_ns: u64,
-    /// Time the stage spent computing this sample, ns.
+    /// CLOCK_MONOTONIC ns at which the stage took the input this sample
+    /// answers (0 for the orchestrator's ticks). `recv_ns - upstream.publish_ns`
+    /// is the hop latency.
+    pub recv_ns: u64,
+    /// Time the stage spent computing this sample [ns].
     pub compute_ns: u64,
+    /// See [`flags`].
+    pub flags: u32,
+    /// With [`flags::ERROR`]: the stage where the error arose; its code in [`error_code`].
+    pub origin: u32,
+}
+
+/// `Header::flags` bits. Both travel down the chain: a stage that receives a
+/// flagged sample forwards the flag in its own output and stops.
+pub mod flags {
+    /// Orderly end of the run.
+    pub const STOP: u32 = 1;
+    /// The run failed in stage `Header::origin`; the payload holds the last values.
+    pub const ERROR: u32 = 2;
+}
+
+/// Error codes of an [`flags::ERROR`] sample, kept in bits 8..16 of
+/// `Header::flags` (see [`Header::error_code`]).
+pub mod error_code {
+    /// The plant diverged (non-finite or out-of-bounds state).
+    pub const DIVERGED: u32 = 1;
+    /// A stage received a malformed sample (non-finite values, wrong run id or protocol).
+    pub const MALFORMED: u32 = 2;
+    /// Any other stage failure.
+    pub const INTERNAL: u32 = 3;
 }
 
 impl Header {
-    /// Header with the current protocol version; `publish_ns`/`compute_ns` zero.
+    /// Header with the current protocol version; times and flags zero.
     pub fn new(stage: u32, run_id: u64, tick: u64, sim_time_s: f64) -> Self {
         Self {
             protocol: PROTOCOL_VERSION,
@@ -86,8 +115,53 @@ impl Header {
             tick,
             sim_time_s,
             publish_ns: 0,
+            recv_ns: 0,
             compute_ns: 0,
+            flags: 0,
+            origin: 0,
         }
+    }
+
+    pub fn is_stop(&self) -> bool {
+        self.flags & flags::STOP != 0
+    }
+
+    pub fn is_error(&self) -> bool {
+        self.flags & flags::ERROR != 0
+    }
+
+    /// Error code of an [`flags::ERROR`] sample (see [`error_code`]).
+    pub fn error_code(&self) -> u32 {
+        (self.flags >> 8) & 0xff
+    }
+
+    /// Mark this header as carrying an error of `code` that arose in `origin`.
+    pub fn set_error(&mut self, origin: u32, code: u32) {
+        self.flags = (self.flags & 0xff) | flags::ERROR | ((code & 0xff) << 8);
+        self.origin = origin;
+    }
+
+    /// Copy the STOP / ERROR flags (and origin) of an upstream header.
+    pub fn forward_flags(&mut self, up: &Header) {
+        self.flags = up.flags;
+        self.origin = up.origin;
+    }
+
+    /// Refuse a sample of another run or protocol version.
+    pub fn check(&self, run_id: u64) -> Result<(), String> {
+        if self.protocol != PROTOCOL_VERSION {
+            return Err(format!(
+                "sample of tick {} speaks protocol v{}, this process v{PROTOCOL_VERSION}",
+                self.tick, self.protocol
+            ));
+        }
+        if self.run_id != run_id {
+            return Err(format!(
+                "sample of tick {} belongs to run {:016x}, not {run_id:016x}",
+                self.tick, self.run_id
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -145,6 +219,77 @@ pub struct CommandMsg {
     pub angle_ref: [f64; 3],
 }
 
+// Conversions between the wire samples and the in-process values of `types`.
+
+impl MeasurementMsg {
+    /// The sensor part, as the estimator library takes it.
+    pub fn measurement(&self) -> crate::Measurement {
+        crate::Measurement { angles: self.angles, gyro: self.gyro, pos: self.pos, vel: self.vel }
+    }
+
+    /// Fill the payload from the truth and a measurement.
+    pub fn set(&mut self, truth: &crate::State, m: &crate::Measurement) {
+        self.truth.copy_from_slice(truth.as_slice());
+        self.angles = m.angles;
+        self.gyro = m.gyro;
+        self.pos = m.pos;
+        self.vel = m.vel;
+    }
+
+    /// The true state.
+    pub fn truth_state(&self) -> crate::State {
+        crate::State::from_column_slice(&self.truth)
+    }
+
+    /// All payload values finite.
+    pub fn is_finite(&self) -> bool {
+        crate::all_finite(&self.truth)
+            && [self.angles, self.gyro, self.pos, self.vel].iter().all(|v| crate::all_finite(v))
+    }
+}
+
+impl EstimateMsg {
+    pub fn estimate(&self) -> crate::Estimate {
+        crate::Estimate {
+            angles: self.angles,
+            rates: self.rates,
+            angle_dot: self.angle_dot,
+            accel_corr: self.accel_corr,
+            pos: self.pos,
+            vel: self.vel,
+        }
+    }
+
+    pub fn set(&mut self, e: &crate::Estimate) {
+        self.angles = e.angles;
+        self.rates = e.rates;
+        self.angle_dot = e.angle_dot;
+        self.accel_corr = e.accel_corr;
+        self.pos = e.pos;
+        self.vel = e.vel;
+    }
+
+    pub fn is_finite(&self) -> bool {
+        [self.angles, self.rates, self.angle_dot, self.accel_corr, self.pos, self.vel].iter().all(|v| crate::all_finite(v))
+    }
+}
+
+impl CommandMsg {
+    pub fn command(&self) -> crate::Command {
+        crate::Command { u: self.u, sliding: self.sliding, angle_ref: self.angle_ref }
+    }
+
+    pub fn set(&mut self, c: &crate::Command) {
+        self.u = c.u;
+        self.sliding = c.sliding;
+        self.angle_ref = c.angle_ref;
+    }
+
+    pub fn is_finite(&self) -> bool {
+        crate::all_finite(&self.u) && crate::all_finite(&self.sliding) && crate::all_finite(&self.angle_ref)
+    }
+}
+
 /// The pub/sub topics of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Topic {
@@ -174,9 +319,9 @@ impl Topic {
         }
     }
 
-    /// Subscribers the service admits.
+    /// Subscribers the service admits (three per topic at most in a run, one spare).
     pub fn max_subscribers(self) -> usize {
-        3
+        4
     }
 }
 
@@ -258,11 +403,11 @@ mod tests {
 
     #[test]
     fn layout_sizes() {
-        assert_eq!(core::mem::size_of::<Header>(), 48);
-        assert_eq!(core::mem::size_of::<TickMsg>(), 48 + 8 + 32);
-        assert_eq!(core::mem::size_of::<MeasurementMsg>(), 48 + 8 * 31);
-        assert_eq!(core::mem::size_of::<EstimateMsg>(), 48 + 8 * 18);
-        assert_eq!(core::mem::size_of::<CommandMsg>(), 48 + 8 * 13);
+        assert_eq!(core::mem::size_of::<Header>(), 64);
+        assert_eq!(core::mem::size_of::<TickMsg>(), 64 + 8 + 32);
+        assert_eq!(core::mem::size_of::<MeasurementMsg>(), 64 + 8 * 31);
+        assert_eq!(core::mem::size_of::<EstimateMsg>(), 64 + 8 * 18);
+        assert_eq!(core::mem::size_of::<CommandMsg>(), 64 + 8 * 13);
     }
 
     #[cfg(feature = "ipc")]

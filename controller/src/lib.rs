@@ -9,6 +9,7 @@
 //!
 //! [`Controller::step`] is pure and allocation-free; it never panics.
 
+pub mod job;
 pub mod config;
 pub mod law;
 pub mod reference;

@@ -12,6 +12,8 @@
 //! measurement, then the control law, then [`Estimator::propagate`] with that
 //! tick's input `u`. Both are pure, allocation-free and never panic.
 
+pub mod job;
+
 use quad_common::mixing::residual_omega;
 use quad_common::validate::{non_negative, positive};
 use quad_common::{Coeffs, ConfigError, Estimate, Measurement, QuadParams};

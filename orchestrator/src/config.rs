@@ -77,6 +77,179 @@ pub struct FlightConfig {
     pub control: ControllerConfig,
     /// Position reference.
     pub reference: Trajectory,
+    /// Options of the multi-process pipeline (`launch`); `sim` ignores them.
+    #[serde(default)]
+    pub pipeline: PipelineConfig,
+}
+
+/// Which core each process of the pipeline is pinned to, in the order
+/// orchestrator, plant, estimator, controller. Written as a preset name or
+/// as four comma-separated cores (`-` for "not pinned"), e.g. `0,1,1,1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Placement {
+    pub cores: [Option<usize>; 4],
+}
+
+impl Placement {
+    /// The named presets, as used by `orchestrator bench`.
+    pub const PRESETS: [(&'static str, [Option<usize>; 4]); 4] = [
+        ("one-core", [Some(0), Some(0), Some(0), Some(0)]),
+        ("orch-alone", [Some(0), Some(1), Some(1), Some(1)]),
+        ("alternate", [Some(0), Some(1), Some(0), Some(1)]),
+        ("unpinned", [None, None, None, None]),
+    ];
+
+    /// The preset name, if this is one.
+    pub fn preset_name(&self) -> Option<&'static str> {
+        Self::PRESETS.iter().find(|(_, c)| *c == self.cores).map(|(n, _)| *n)
+    }
+
+    /// Highest core used.
+    pub fn max_core(&self) -> Option<usize> {
+        self.cores.iter().flatten().copied().max()
+    }
+}
+
+impl Default for Placement {
+    fn default() -> Self {
+        Placement { cores: Self::PRESETS[0].1 }
+    }
+}
+
+impl TryFrom<String> for Placement {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<Placement> for String {
+    fn from(p: Placement) -> String {
+        p.to_string()
+    }
+}
+
+impl fmt::Display for Placement {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if let Some(n) = self.preset_name() {
+            return write!(f, "{n}");
+        }
+        let parts: Vec<String> = self.cores.iter().map(|c| c.map_or("-".to_string(), |c| c.to_string())).collect();
+        write!(f, "{}", parts.join(","))
+    }
+}
+
+impl std::str::FromStr for Placement {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        if let Some((_, c)) = Self::PRESETS.iter().find(|(n, _)| *n == s) {
+            return Ok(Placement { cores: *c });
+        }
+        let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+        if parts.len() != 4 {
+            let names: Vec<&str> = Self::PRESETS.iter().map(|(n, _)| *n).collect();
+            return Err(format!(
+                "`{s}` is neither a preset ({}) nor four cores for orchestrator,plant,estimator,controller",
+                names.join(", ")
+            ));
+        }
+        let mut cores = [None; 4];
+        for (i, p) in parts.iter().enumerate() {
+            cores[i] = match *p {
+                "-" => None,
+                v => Some(v.parse::<usize>().map_err(|_| format!("`{v}` is not a core number"))?),
+            };
+        }
+        Ok(Placement { cores })
+    }
+}
+
+/// A wait strategy as written in the config: `block`, `spin`, `hybrid` or `hybrid:<us>`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub struct Wait(pub quad_common::transport::WaitStrategy);
+
+impl TryFrom<String> for Wait {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse().map(Wait)
+    }
+}
+
+impl From<Wait> for String {
+    fn from(w: Wait) -> String {
+        w.0.to_string()
+    }
+}
+
+/// The pipeline's own options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineConfig {
+    /// Cores of orchestrator, plant, estimator, controller.
+    pub placement: Placement,
+    /// How every process waits for its next sample.
+    pub wait: Wait,
+    /// Real-time tick rate [Hz]; absent: lockstep (next tick as soon as the last command arrives).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rate_hz: Option<f64>,
+    /// How long the stages may take to start and connect [ms].
+    pub connect_timeout_ms: u64,
+    /// Deadline for one tick's chain (tick to command) before the run is declared failed [ms].
+    pub tick_timeout_ms: u64,
+    /// Folder holding the stage binaries; default: next to the orchestrator's executable.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stage_dir: Option<PathBuf>,
+    /// Run this command (program and arguments, split at whitespace) as the
+    /// controller process instead of the built-in one. It must speak the stage protocol.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_cmd: Option<String>,
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        PipelineConfig {
+            placement: Placement::default(),
+            wait: Wait(quad_common::transport::WaitStrategy::Block),
+            rate_hz: None,
+            connect_timeout_ms: 5000,
+            tick_timeout_ms: 100,
+            stage_dir: None,
+            controller_cmd: None,
+        }
+    }
+}
+
+/// Fastest real-time rate accepted [Hz]: a period below 50 us is shorter
+/// than the chain's four hops plus compute on any machine this was measured
+/// on (lockstep p50 about 20 us on a 2-core VM); use lockstep instead.
+pub const MAX_RATE_HZ: f64 = 20_000.0;
+
+impl PipelineConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if let Some(r) = self.rate_hz {
+            quad_common::validate::positive("rate_hz", r)?;
+            if r > MAX_RATE_HZ {
+                return Err(ConfigError::new(
+                    "rate_hz",
+                    format!("{r} Hz (period {:.1} us) is faster than the chain can run; at most {MAX_RATE_HZ} Hz, or leave it out for lockstep", 1e6 / r),
+                ));
+            }
+        }
+        if self.tick_timeout_ms == 0 {
+            return Err(ConfigError::new("tick_timeout_ms", "must be > 0"));
+        }
+        if self.connect_timeout_ms == 0 {
+            return Err(ConfigError::new("connect_timeout_ms", "must be > 0"));
+        }
+        if let Some(c) = &self.controller_cmd {
+            if c.split_whitespace().next().is_none() {
+                return Err(ConfigError::new("controller_cmd", "is empty"));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// The default estimator for a controller (issue: smo for nsmc, fd for smc, gyro for pid).
@@ -139,6 +312,7 @@ impl FlightConfig {
             estimator: EstimatorConfig::default(),
             control,
             reference,
+            pipeline: PipelineConfig::default(),
         }
     }
 
@@ -170,6 +344,7 @@ impl FlightConfig {
         self.estimator.validate().map_err(|e| e.within("estimator"))?;
         self.control.validate().map_err(|e| e.within("control"))?;
         self.reference.validate().map_err(|e| e.within("reference"))?;
+        self.pipeline.validate().map_err(|e| e.within("pipeline"))?;
         Ok(())
     }
 }

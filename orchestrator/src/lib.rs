@@ -5,5 +5,6 @@
 pub mod cli;
 pub mod config;
 pub mod flight;
+pub mod latency;
 pub mod metrics;
 pub mod record;
