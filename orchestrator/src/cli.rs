@@ -88,3 +88,53 @@ pub fn fmt_f64(v: f64) -> String {
         format!("{v:?}")
     }
 }
+
+/// The pipeline's own options of `launch` (and `bench`).
+#[derive(Debug, Clone, Args)]
+pub struct PipelineArgs {
+    /// Cores of orchestrator,plant,estimator,controller: a preset (one-core, orch-alone, alternate, unpinned) or e.g. `0,1,1,1`.
+    #[arg(long)]
+    pub placement: Option<String>,
+    /// Wait strategy of every process: block, spin, hybrid or hybrid:<us>.
+    #[arg(long)]
+    pub wait: Option<String>,
+    /// Real-time tick rate [Hz] (default: lockstep, as fast as the chain goes).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Folder with the stage binaries (default: next to this executable).
+    #[arg(long)]
+    pub stage_dir: Option<PathBuf>,
+    /// Run this program (with arguments) as the controller process; it must speak the stage protocol.
+    #[arg(long)]
+    pub controller_cmd: Option<String>,
+    /// Deadline for one tick's chain before the run is declared failed [ms].
+    #[arg(long)]
+    pub tick_timeout_ms: Option<u64>,
+}
+
+impl PipelineArgs {
+    /// The options as config overrides (`pipeline.*`).
+    pub fn sets(&self) -> Vec<(String, String)> {
+        let q = |s: &str| format!("{s:?}");
+        let mut v = Vec::new();
+        if let Some(p) = &self.placement {
+            v.push(("pipeline.placement".to_string(), q(p)));
+        }
+        if let Some(w) = &self.wait {
+            v.push(("pipeline.wait".to_string(), q(w)));
+        }
+        if let Some(r) = self.rate {
+            v.push(("pipeline.rate_hz".to_string(), fmt_f64(r)));
+        }
+        if let Some(d) = &self.stage_dir {
+            v.push(("pipeline.stage_dir".to_string(), q(&d.to_string_lossy())));
+        }
+        if let Some(c) = &self.controller_cmd {
+            v.push(("pipeline.controller_cmd".to_string(), q(c)));
+        }
+        if let Some(t) = self.tick_timeout_ms {
+            v.push(("pipeline.tick_timeout_ms".to_string(), t.to_string()));
+        }
+        v
+    }
+}

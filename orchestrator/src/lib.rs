@@ -7,4 +7,6 @@ pub mod config;
 pub mod flight;
 pub mod latency;
 pub mod metrics;
+pub mod pipeline;
 pub mod record;
+pub mod report;

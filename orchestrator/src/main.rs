@@ -7,7 +7,8 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use orchestrator::cli::FlightArgs;
 use orchestrator::config::{self, FlightConfig};
-use orchestrator::{flight, metrics, record};
+use orchestrator::cli::PipelineArgs;
+use orchestrator::{flight, metrics, pipeline, report};
 
 #[derive(Parser)]
 #[command(name = "orchestrator", version, about = "Run, measure and compare quadrotor flight controllers")]
@@ -26,6 +27,16 @@ enum Cmd {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Fly as a multi-process pipeline (plant, estimator, controller over iceoryx2) and measure it.
+    Launch {
+        #[command(flatten)]
+        flight: FlightArgs,
+        #[command(flatten)]
+        pipeline: PipelineArgs,
+        /// Output folder for trajectory.csv, metrics.json and the latency report.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
 }
 
 /// Exit code for refused input (config, options, output folder).
@@ -37,12 +48,23 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Sim { flight, out } => sim(&flight, &out),
+        Cmd::Launch { flight, pipeline, out } => launch(&flight, &pipeline, &out),
     }
 }
 
 /// Load and validate the config; on failure print one line and give exit code 2.
 fn load_config(args: &FlightArgs) -> Result<FlightConfig, ExitCode> {
-    let o = args.overrides().map_err(|e| usage(&e.to_string()))?;
+    load_config_with(args, None)
+}
+
+fn load_config_with(args: &FlightArgs, pipe: Option<&PipelineArgs>) -> Result<FlightConfig, ExitCode> {
+    let mut o = args.overrides().map_err(|e| usage(&e.to_string()))?;
+    if let Some(p) = pipe {
+        // Pipeline options come before the --set list so that --set still wins.
+        let mut sets = p.sets();
+        sets.append(&mut o.sets);
+        o.sets = sets;
+    }
     config::load(&o).map_err(|e| usage(&e.to_string()))
 }
 
@@ -72,7 +94,7 @@ fn sim(args: &FlightArgs, out: &Path) -> ExitCode {
     let started = std::time::Instant::now();
     let (rows, err) = flight::run(&cfg);
     let elapsed = started.elapsed();
-    match write_results(out, &cfg, &rows, err.as_ref().map(|e| e.to_string())) {
+    match report::write_flight(out, &cfg, &rows, err.as_ref().map(|e| e.to_string()), "sim") {
         Ok(m) => {
             println!(
                 "scenario {} controller {:?} observer {:?} seed {}: {} ticks in {:.3} s",
@@ -98,29 +120,50 @@ fn sim(args: &FlightArgs, out: &Path) -> ExitCode {
     ExitCode::SUCCESS
 }
 
-/// Write `trajectory.csv` and `metrics.json`; return the metrics.
-fn write_results(
-    out: &Path,
-    cfg: &FlightConfig,
-    rows: &[flight::Row],
-    error: Option<String>,
-) -> std::io::Result<metrics::Metrics> {
-    record::write_trajectory(&out.join("trajectory.csv"), rows)?;
-    let m = metrics::compute(rows, cfg.dt_s);
-    let doc = serde_json::json!({
-        "scenario": cfg.scenario.name(),
-        "controller": cfg.controller,
-        "observer": cfg.observer_kind(),
-        "seed": cfg.seed,
-        "dt_s": cfg.dt_s,
-        "ticks_planned": cfg.ticks(),
-        "ticks_completed": rows.len(),
-        "completed": error.is_none(),
-        "error": error,
-        "metrics": m,
-        "config": cfg,
-    });
-    let text = serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?;
-    std::fs::write(out.join("metrics.json"), text)?;
-    Ok(m)
+fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
+    let cfg = match load_config_with(args, Some(pargs)) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    let cmds = match pipeline::stage_commands(&cfg).and_then(|c| pipeline::check_placement(&cfg).map(|_| c)) {
+        Ok(c) => c,
+        Err(e) => return usage(&e),
+    };
+    if let Err(code) = prepare_out(out) {
+        return code;
+    }
+    let started = std::time::SystemTime::now();
+    let outcome = pipeline::launch(&cfg, &cmds, &mut |_| {});
+    let err = outcome.error.as_ref().map(|e| e.to_string());
+    let m = match report::write_flight(out, &cfg, &outcome.rows, err.clone(), "launch") {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("error: writing results to {}: {e}", out.display());
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    let md = match report::write_latency(out, &cfg, &outcome, started) {
+        Ok(md) => md,
+        Err(e) => {
+            eprintln!("error: writing the latency report to {}: {e}", out.display());
+            return ExitCode::from(EXIT_FAILED);
+        }
+    };
+    println!(
+        "pipeline run {:016x}: scenario {} controller {:?} observer {:?} seed {}: {} ticks",
+        outcome.run_id,
+        cfg.scenario.name(),
+        cfg.controller,
+        cfg.observer_kind(),
+        cfg.seed,
+        outcome.rows.len()
+    );
+    println!("{}", metrics::table(&m));
+    println!("{md}");
+    println!("wrote trajectory.csv, metrics.json, latency.json, latency.md, latency.hlog to {}", out.display());
+    if let Some(e) = err {
+        eprintln!("error: {e}");
+        return ExitCode::from(EXIT_FAILED);
+    }
+    ExitCode::SUCCESS
 }

@@ -1,0 +1,580 @@
+//! `orchestrator launch`: the flight as a multi-process pipeline.
+//!
+//! The orchestrator creates its ports, spawns the three stage processes
+//! (handing each its validated job on stdin), waits until every port of the
+//! chain is connected, pins itself, and ticks:
+//!
+//! ```text
+//!   orchestrator --tick k--> plant --measurement k--> estimator --estimate k--> controller
+//!        ^                    ^                          ^                          |
+//!        +--------------------+------- command k --------+--------------------------+
+//! ```
+//!
+//! The plant integrates command `k` when tick `k + 1` arrives; the
+//! estimator propagates with it before correcting with measurement `k + 1`.
+//! The orchestrator records every tick's truth, estimate and command (the
+//! same rows as `sim`) and the hop and compute latencies.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use controller::job::ControllerJob;
+use estimator::job::EstimatorJob;
+use plant::job::PlantJob;
+use quad_common::stage::StageArgs;
+use quad_common::transport::{self, Inbox, Node, TransportError, WaitStrategy};
+use quad_common::wire::{self, error_code, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header, MeasurementMsg, TickMsg};
+use quad_common::{mixing, tick_time};
+
+use crate::config::FlightConfig;
+use crate::flight::Row;
+use crate::latency::{Metric, Recorder, SequenceCheck};
+
+/// The processes of a pipeline, in the order of [`crate::config::Placement`].
+pub const PROCESSES: [&str; 4] = ["orchestrator", "plant", "estimator", "controller"];
+
+/// The programs to start for the three stages.
+#[derive(Debug, Clone)]
+pub struct StageCommands {
+    pub plant: PathBuf,
+    pub estimator: PathBuf,
+    /// Program and arguments of the controller process.
+    pub controller: (PathBuf, Vec<String>),
+}
+
+/// Find the stage binaries (and the external controller, if any). Refused
+/// before anything starts when one is missing.
+pub fn stage_commands(cfg: &FlightConfig) -> Result<StageCommands, String> {
+    let dir = match &cfg.pipeline.stage_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .map_err(|e| format!("cannot locate the orchestrator executable: {e}"))?
+            .parent()
+            .map(Path::to_path_buf)
+            .ok_or("the orchestrator executable has no folder")?,
+    };
+    let find = |name: &str| -> Result<PathBuf, String> {
+        let p = dir.join(name);
+        if is_executable(&p) {
+            Ok(p)
+        } else {
+            Err(format!(
+                "stage binary `{}` not found or not executable (build it with `cargo build --release --workspace`, or set --stage-dir)",
+                p.display()
+            ))
+        }
+    };
+    let controller = match &cfg.pipeline.controller_cmd {
+        Some(c) => {
+            let mut parts = c.split_whitespace().map(String::from);
+            let prog = parts.next().ok_or("pipeline.controller_cmd is empty")?;
+            let p = PathBuf::from(&prog);
+            let p = if p.components().count() > 1 { p } else { which(&prog).unwrap_or(p) };
+            if !is_executable(&p) {
+                return Err(format!("--controller-cmd: `{}` not found or not executable", p.display()));
+            }
+            (p, parts.collect())
+        }
+        None => (find("controller")?, Vec::new()),
+    };
+    Ok(StageCommands { plant: find("plant")?, estimator: find("estimator")?, controller })
+}
+
+fn is_executable(p: &Path) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(p).map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0).unwrap_or(false)
+}
+
+fn which(prog: &str) -> Option<PathBuf> {
+    std::env::var_os("PATH").and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(prog)).find(|p| is_executable(p)))
+}
+
+/// Refuse a placement that names a core this machine does not have.
+pub fn check_placement(cfg: &FlightConfig) -> Result<(), String> {
+    let n = core_affinity::get_core_ids().map(|c| c.len()).unwrap_or(0);
+    if let Some(c) = cfg.pipeline.placement.max_core() {
+        if c >= n {
+            return Err(format!("invalid config: `pipeline.placement` uses core {c}, but this machine has {n} cores (0..{})", n.saturating_sub(1)));
+        }
+    }
+    Ok(())
+}
+
+/// Why a pipeline run ended early.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PipelineError {
+    /// The pipeline could not be set up (ports, processes, connection).
+    Start(String),
+    /// A stage failed or missed its deadline at `tick`.
+    Stage { stage: &'static str, tick: u64, what: String },
+    /// SIGINT or SIGTERM: stopped on request.
+    Interrupted { tick: u64 },
+    /// The orchestrator's own transport failed.
+    Transport(String),
+}
+
+impl std::fmt::Display for PipelineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            PipelineError::Start(s) => write!(f, "pipeline did not start: {s}"),
+            PipelineError::Stage { stage, tick, what } => write!(f, "stage {stage} failed at tick {tick}: {what}"),
+            PipelineError::Interrupted { tick } => write!(f, "interrupted by signal at tick {tick}"),
+            PipelineError::Transport(s) => write!(f, "orchestrator transport: {s}"),
+        }
+    }
+}
+
+impl From<TransportError> for PipelineError {
+    fn from(e: TransportError) -> Self {
+        PipelineError::Transport(e.to_string())
+    }
+}
+
+/// Everything a pipeline run produced.
+pub struct Outcome {
+    pub run_id: u64,
+    pub rows: Vec<Row>,
+    pub latency: Recorder,
+    pub error: Option<PipelineError>,
+    /// Wall time of the tick loop [s].
+    pub loop_s: f64,
+    /// How each stage process ended.
+    pub exits: Vec<(&'static str, Option<ExitStatus>)>,
+}
+
+/// The stage processes; dropping this kills and reaps whatever still runs,
+/// so no stage outlives the orchestrator's run, whatever happens.
+struct Children {
+    procs: Vec<(&'static str, Child)>,
+    exits: Vec<(&'static str, Option<ExitStatus>)>,
+}
+
+impl Children {
+    fn spawn(&mut self, name: &'static str, prog: &Path, extra: &[String], args: &StageArgs, job: &str) -> Result<(), String> {
+        let mut c = Command::new(prog);
+        c.args(extra).args(args.to_args()).stdin(Stdio::piped()).stdout(Stdio::null()).stderr(Stdio::inherit());
+        let mut child = c.spawn().map_err(|e| format!("cannot start {name} ({}): {e}", prog.display()))?;
+        let mut stdin = child.stdin.take().ok_or_else(|| format!("{name}: no stdin"))?;
+        let r = stdin.write_all(job.as_bytes());
+        drop(stdin);
+        self.procs.push((name, child));
+        r.map_err(|e| format!("cannot hand {name} its job: {e}"))
+    }
+
+    /// The first stage that has exited, with its status.
+    fn exited(&mut self) -> Option<(&'static str, ExitStatus)> {
+        for (name, c) in &mut self.procs {
+            if let Ok(Some(st)) = c.try_wait() {
+                return Some((name, st));
+            }
+        }
+        None
+    }
+
+    /// Wait up to `grace` for every stage to exit; then SIGTERM, then SIGKILL.
+    fn stop(&mut self, grace: Duration) {
+        let until = Instant::now() + grace;
+        self.reap_until(until);
+        for (_, c) in &self.procs {
+            // SAFETY: kill(2) on our own child's pid.
+            unsafe {
+                libc::kill(c.id() as i32, libc::SIGTERM);
+            }
+        }
+        self.reap_until(Instant::now() + Duration::from_millis(500));
+        for (_, c) in &mut self.procs {
+            let _ = c.kill();
+        }
+        self.reap_until(Instant::now() + Duration::from_secs(5));
+    }
+
+    fn reap_until(&mut self, until: Instant) {
+        while !self.procs.is_empty() {
+            let mut i = 0;
+            while i < self.procs.len() {
+                match self.procs[i].1.try_wait() {
+                    Ok(Some(st)) => {
+                        let (name, _) = self.procs.remove(i);
+                        self.exits.push((name, Some(st)));
+                    }
+                    Ok(None) => i += 1,
+                    Err(_) => {
+                        let (name, _) = self.procs.remove(i);
+                        self.exits.push((name, None));
+                    }
+                }
+            }
+            if self.procs.is_empty() || Instant::now() >= until {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.procs {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn describe(st: &ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (st.code(), st.signal()) {
+        (Some(c), _) => format!("exited with code {c}"),
+        (None, Some(9)) => "was killed (SIGKILL)".into(),
+        (None, Some(s)) => format!("was killed by signal {s}"),
+        _ => "ended".into(),
+    }
+}
+
+/// The orchestrator's ports.
+struct Ports {
+    ticks: transport::Outbox<TickMsg>,
+    meas: Inbox<MeasurementMsg>,
+    est: Inbox<EstimateMsg>,
+    cmd: Inbox<CommandMsg>,
+    node: Node,
+}
+
+impl Ports {
+    fn open(run_id: u64) -> Result<Self, TransportError> {
+        let node = Node::new(run_id, "orchestrator")?;
+        Ok(Ports { ticks: node.outbox()?, meas: node.inbox()?, est: node.inbox()?, cmd: node.inbox()?, node })
+    }
+
+    /// Which part of the chain is not connected yet (`None`: all are).
+    fn missing(&self) -> Option<&'static str> {
+        if self.ticks.subscribers() < 1 || self.meas.publishers() < 1 {
+            return Some("plant");
+        }
+        if self.meas.subscribers() < 2 || self.est.publishers() < 1 {
+            return Some("estimator");
+        }
+        if self.est.subscribers() < 2 || self.cmd.publishers() < 1 {
+            return Some("controller");
+        }
+        if self.cmd.subscribers() < 3 {
+            return Some("plant or estimator (command subscription)");
+        }
+        None
+    }
+
+    fn interrupted(&self) -> bool {
+        self.node.raw().wait(Duration::ZERO).is_err()
+    }
+}
+
+/// Sleep until CLOCK_MONOTONIC reaches `deadline_ns`: a timer sleep to
+/// `deadline_ns - spin_ns`, then a busy wait for the rest.
+fn sleep_until(deadline_ns: u64, spin_ns: u64) {
+    let wake = deadline_ns.saturating_sub(spin_ns);
+    if wire::monotonic_ns() < wake {
+        let ts = libc::timespec { tv_sec: (wake / 1_000_000_000) as libc::time_t, tv_nsec: (wake % 1_000_000_000) as libc::c_long };
+        // SAFETY: valid timespec; absolute sleep on CLOCK_MONOTONIC; EINTR just ends the sleep early.
+        unsafe {
+            libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut());
+        }
+    }
+    while wire::monotonic_ns() < deadline_ns {
+        std::hint::spin_loop();
+    }
+}
+
+/// Take the sample of `tick` from `inbox`, counting what the sequence check
+/// finds; waits up to `patience` (it is normally already queued).
+fn take<T: wire::WireMsg + iceoryx2::prelude::ZeroCopySend>(
+    inbox: &Inbox<T>,
+    tick: u64,
+    seq: &mut SequenceCheck,
+    rec: &mut Recorder,
+    patience: Duration,
+) -> Result<Option<T>, TransportError> {
+    let until = Instant::now() + patience;
+    loop {
+        match inbox.recv(WaitStrategy::Spin, Some(until))? {
+            None => return Ok(None),
+            Some(v) => {
+                let h = v.header();
+                let t = h.tick;
+                // STOP/ERROR samples carry the tick they were issued at; do not count them.
+                if h.flags == 0 {
+                    rec.count(seq.observe(t));
+                }
+                if t == tick || h.flags != 0 {
+                    return Ok(Some(v));
+                }
+            }
+        }
+    }
+}
+
+/// Run the flight as a pipeline. Never leaves a stage process behind.
+pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut(u64)) -> Outcome {
+    let run_id = transport::unique_run_id();
+    // Resources of crashed earlier runs must not block this one.
+    transport::cleanup_dead_nodes();
+    let mut children = Children { procs: Vec::new(), exits: Vec::new() };
+    let mut out = Outcome {
+        run_id,
+        rows: Vec::new(),
+        latency: Recorder::new(wire::monotonic_ns()),
+        error: None,
+        loop_s: 0.0,
+        exits: Vec::new(),
+    };
+    let result = run(cfg, cmds, run_id, &mut children, &mut out, progress);
+    if let Err(e) = result {
+        out.error = Some(e);
+    }
+    // Orderly: the stages got STOP and exit by themselves; after a failure they get SIGTERM / SIGKILL.
+    let grace = if out.error.is_none() { Duration::from_secs(2) } else { Duration::from_millis(200) };
+    children.stop(grace);
+    out.exits = std::mem::take(&mut children.exits);
+    // Killed stages leave their iceoryx2 resources behind; remove them.
+    transport::cleanup_dead_nodes();
+    out
+}
+
+fn run(
+    cfg: &FlightConfig,
+    cmds: &StageCommands,
+    run_id: u64,
+    children: &mut Children,
+    out: &mut Outcome,
+    progress: &mut dyn FnMut(u64),
+) -> Result<(), PipelineError> {
+    let p = &cfg.pipeline;
+    let wait = p.wait.0;
+    let ports = Ports::open(run_id).map_err(|e| PipelineError::Start(e.to_string()))?;
+    let params = cfg.plant.params;
+    let stage_args = |i: usize| StageArgs { run_id, wait, core: p.placement.cores[i] };
+    let json = |v: &dyn erased::Json| v.json().map_err(|e| PipelineError::Start(format!("cannot encode a job: {e}")));
+    let plant_job = json(&PlantJob { seed: cfg.seed, dt_s: cfg.dt_s, plant: cfg.plant.clone(), resume: None })?;
+    let est_job = json(&EstimatorJob {
+        kind: cfg.observer_kind(),
+        dt_s: cfg.dt_s,
+        params,
+        estimator: cfg.estimator,
+        resume: None,
+    })?;
+    let ctl_job = json(&ControllerJob {
+        kind: cfg.controller,
+        dt_s: cfg.dt_s,
+        params,
+        control: cfg.control,
+        reference: cfg.reference.clone(),
+        resume: None,
+    })?;
+    children.spawn("plant", &cmds.plant, &[], &stage_args(1), &plant_job).map_err(PipelineError::Start)?;
+    children.spawn("estimator", &cmds.estimator, &[], &stage_args(2), &est_job).map_err(PipelineError::Start)?;
+    children.spawn("controller", &cmds.controller.0, &cmds.controller.1, &stage_args(3), &ctl_job).map_err(PipelineError::Start)?;
+
+    // Wait until every port of the chain is connected.
+    let until = Instant::now() + Duration::from_millis(p.connect_timeout_ms);
+    while let Some(m) = ports.missing() {
+        if let Some((name, st)) = children.exited() {
+            return Err(PipelineError::Start(format!("{name} {} during start-up", describe(&st))));
+        }
+        if Instant::now() >= until {
+            return Err(PipelineError::Start(format!("{m} did not connect within {} ms", p.connect_timeout_ms)));
+        }
+        if ports.interrupted() {
+            return Err(PipelineError::Interrupted { tick: 0 });
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    if let Some(c) = p.placement.cores[0] {
+        quad_common::stage::pin_to_core(c).map_err(PipelineError::Start)?;
+    }
+
+    let n = cfg.ticks();
+    out.rows = Vec::with_capacity(n as usize);
+    let tick_timeout = Duration::from_millis(p.tick_timeout_ms);
+    let first_timeout = tick_timeout.max(Duration::from_secs(2));
+    let period_ns = p.rate_hz.map(|r| (1e9 / r).round() as u64);
+    if period_ns.is_some() {
+        // SAFETY: prctl with PR_SET_TIMERSLACK; 1 ns slack for precise absolute sleeps.
+        unsafe {
+            libc::prctl(libc::PR_SET_TIMERSLACK, 1);
+        }
+    }
+    let spin_ns = if matches!(wait, WaitStrategy::Block) { 0 } else { 50_000 };
+    let (mut seq_m, mut seq_e, mut seq_c) = (SequenceCheck::starting_at(0), SequenceCheck::starting_at(0), SequenceCheck::starting_at(0));
+    let rec = &mut out.latency;
+    let start_ns = wire::monotonic_ns() + period_ns.unwrap_or(0);
+    *rec = Recorder::new(start_ns);
+    let loop_start = Instant::now();
+    for k in 0..n {
+        let deadline_ns = period_ns.map(|per| start_ns + k * per);
+        if let Some(d) = deadline_ns {
+            sleep_until(d, spin_ns);
+        }
+        let t_s = tick_time(k, cfg.dt_s);
+        let tick = TickMsg { header: Header::new(who::ORCHESTRATOR, run_id, k, t_s), kind: tick_kind::STEP, ..Default::default() };
+        let sent = ports.ticks.send(tick)?;
+        if let Some(d) = deadline_ns {
+            rec.record(Metric::StartJitter, sent.publish_ns.saturating_sub(d));
+        }
+        // The command of tick k ends the chain.
+        let limit = Instant::now() + if k == 0 { first_timeout } else { tick_timeout };
+        let cmd = loop {
+            match ports.cmd.recv(wait, Some(limit)) {
+                Ok(Some(c)) => {
+                    if c.header.flags != 0 {
+                        break c;
+                    }
+                    rec.count(seq_c.observe(c.header.tick));
+                    if c.header.tick == k {
+                        break c;
+                    }
+                }
+                Ok(None) => return Err(diagnose_timeout(&ports, children, k, if k == 0 { first_timeout } else { tick_timeout })),
+                Err(TransportError::Terminated { .. }) => return Err(PipelineError::Interrupted { tick: k }),
+                Err(e) => return Err(e.into()),
+            }
+        };
+        let recv_ns = wire::monotonic_ns();
+        let patience = Duration::from_millis(50);
+        let meas = take(&ports.meas, k, &mut seq_m, rec, patience)?;
+        let est = take(&ports.est, k, &mut seq_e, rec, patience)?;
+        if cmd.header.is_error() || cmd.header.is_stop() {
+            return Err(chain_error(&cmd.header, meas.as_ref(), k));
+        }
+        let (Some(meas), Some(est)) = (meas, est) else {
+            return Err(PipelineError::Stage { stage: "orchestrator", tick: k, what: "command arrived without its measurement or estimate".into() });
+        };
+        for h in [&meas.header, &est.header, &cmd.header] {
+            if let Err(e) = h.check(run_id) {
+                return Err(PipelineError::Stage { stage: who::name(h.stage), tick: k, what: format!("malformed sample: {e}") });
+            }
+        }
+        if !cmd.is_finite() {
+            return Err(PipelineError::Stage { stage: "controller", tick: k, what: "malformed sample: non-finite command".into() });
+        }
+        rec.record(Metric::HopOrchestratorToPlant, meas.header.recv_ns.saturating_sub(sent.publish_ns));
+        rec.record(Metric::ComputePlant, meas.header.compute_ns);
+        rec.record(Metric::HopPlantToEstimator, est.header.recv_ns.saturating_sub(meas.header.publish_ns));
+        rec.record(Metric::ComputeEstimator, est.header.compute_ns);
+        rec.record(Metric::HopEstimatorToController, cmd.header.recv_ns.saturating_sub(est.header.publish_ns));
+        rec.record(Metric::ComputeController, cmd.header.compute_ns);
+        rec.record(Metric::HopControllerToOrchestrator, recv_ns.saturating_sub(cmd.header.publish_ns));
+        rec.record(Metric::EndToEnd, recv_ns.saturating_sub(sent.publish_ns));
+        if let (Some(d), Some(per)) = (deadline_ns, period_ns) {
+            if recv_ns > d + per {
+                rec.deadline_misses += 1;
+            }
+        }
+        let c = cmd.command();
+        out.rows.push(Row {
+            tick: k,
+            t_s,
+            truth: meas.truth_state(),
+            meas: meas.measurement(),
+            est: est.estimate(),
+            cmd: c,
+            omega: mixing::residual_omega(c.u, &params),
+            reference: cfg.reference.eval(t_s),
+        });
+        rec.tick(recv_ns);
+        if k % 1024 == 1023 {
+            progress(k + 1);
+            if ports.interrupted() {
+                out.loop_s = loop_start.elapsed().as_secs_f64();
+                let _ = stop_chain(&ports, run_id, k + 1, cfg.dt_s);
+                return Err(PipelineError::Interrupted { tick: k + 1 });
+            }
+        }
+    }
+    out.loop_s = loop_start.elapsed().as_secs_f64();
+    rec.finish(wire::monotonic_ns());
+    progress(n);
+    stop_chain(&ports, run_id, n, cfg.dt_s)
+}
+
+/// Send STOP down the chain and wait until it comes back as a command.
+fn stop_chain(ports: &Ports, run_id: u64, k: u64, dt_s: f64) -> Result<(), PipelineError> {
+    let mut h = Header::new(who::ORCHESTRATOR, run_id, k, tick_time(k, dt_s));
+    h.flags = flags::STOP;
+    ports.ticks.send(TickMsg { header: h, kind: tick_kind::STOP, ..Default::default() })?;
+    let until = Instant::now() + Duration::from_secs(2);
+    loop {
+        match ports.cmd.recv(WaitStrategy::Block, Some(until))? {
+            Some(c) if c.header.is_stop() => return Ok(()),
+            Some(_) => continue,
+            None => return Err(PipelineError::Stage { stage: "pipeline", tick: k, what: "STOP did not come back within 2 s".into() }),
+        }
+    }
+}
+
+/// Which stage is to blame when tick `k`'s command did not arrive in time.
+fn diagnose_timeout(ports: &Ports, children: &mut Children, k: u64, waited: Duration) -> PipelineError {
+    // A killed process needs a moment to be reaped.
+    let until = Instant::now() + Duration::from_millis(20);
+    loop {
+        if let Some((name, st)) = children.exited() {
+            return PipelineError::Stage { stage: name, tick: k, what: format!("the process {}", describe(&st)) };
+        }
+        if Instant::now() >= until {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // All alive: the first stage whose output for tick k is missing is hung.
+    let newest = |tick: Option<u64>| tick.is_some_and(|t| t >= k);
+    let mut last_meas = None;
+    while let Ok(Some(m)) = ports.meas.try_recv() {
+        last_meas = Some(m.header.tick);
+    }
+    let mut last_est = None;
+    while let Ok(Some(e)) = ports.est.try_recv() {
+        last_est = Some(e.header.tick);
+    }
+    let stage = if !newest(last_meas) {
+        "plant"
+    } else if !newest(last_est) {
+        "estimator"
+    } else {
+        "controller"
+    };
+    PipelineError::Stage { stage, tick: k, what: format!("no output for tick {k} within {} ms (hung?)", waited.as_millis()) }
+}
+
+/// Turn a command flagged ERROR (or an early STOP) into an error naming its origin.
+fn chain_error(h: &Header, meas: Option<&MeasurementMsg>, k: u64) -> PipelineError {
+    if h.is_stop() {
+        return PipelineError::Stage { stage: "pipeline", tick: k, what: "unexpected STOP".into() };
+    }
+    let stage = who::name(h.origin);
+    let what = match h.error_code() {
+        error_code::DIVERGED => {
+            match meas {
+                Some(m) => format!(
+                    "the plant diverged in the tick ending at t = {:.4} s (tick {}); see its message above",
+                    m.header.sim_time_s, m.header.tick
+                ),
+                None => "the plant diverged".into(),
+            }
+        }
+        error_code::MALFORMED => "refused a malformed sample; see its message above".into(),
+        _ => "failed; see its message above".into(),
+    };
+    PipelineError::Stage { stage, tick: k, what }
+}
+
+/// Object-safe JSON encoding of the jobs.
+mod erased {
+    pub trait Json {
+        fn json(&self) -> Result<String, serde_json::Error>;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn json(&self) -> Result<String, serde_json::Error> {
+            serde_json::to_string(self)
+        }
+    }
+}
