@@ -91,3 +91,38 @@ pub fn stderr(o: &Output) -> String {
 pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
+
+/// Processes whose command line mentions `needle` (e.g. a run id), other than this one.
+pub fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
+    let me = std::process::id();
+    let mut v = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+            if pid == me {
+                continue;
+            }
+            if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
+                let cmd = String::from_utf8_lossy(&c).replace('\0', " ");
+                if cmd.contains(needle) {
+                    v.push((pid, cmd));
+                }
+            }
+        }
+    }
+    v
+}
+
+/// What iceoryx2 still holds of a run (services, nodes, files in /dev/shm and /tmp/iceoryx2).
+pub fn leftovers(run_id_hex: &str) -> Vec<String> {
+    match u64::from_str_radix(run_id_hex, 16) {
+        Ok(id) => quad_common::transport::leftovers(id),
+        Err(_) => vec![format!("bad run id {run_id_hex}")],
+    }
+}
+
+/// Parse a JSON file.
+pub fn read_json(p: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("read {}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", p.display()))
+}

@@ -1,0 +1,59 @@
+//! An external controller process for the pipeline, written against the
+//! stage protocol only (`quad_common::stage`, `quad_common::wire`): it does
+//! not use the `controller` crate. A plain PD attitude and altitude hold
+//! (level attitude, z = reference z), to show that any program that speaks
+//! the protocol can be swapped in with `--controller-cmd`.
+//!
+//! It reads the controller job (JSON on stdin) generically and uses only
+//! `params` (mass, arm, inertias, gravity) from it.
+
+use std::process::ExitCode;
+
+use quad_common::stage::{self, Stage, StageError};
+use quad_common::wire::{self, stage as who, CommandMsg, EstimateMsg, Header};
+
+fn main() -> ExitCode {
+    stage::main("pd-controller", run)
+}
+
+fn num(v: &serde_json::Value, path: &[&str]) -> Result<f64, StageError> {
+    let mut cur = v;
+    for p in path {
+        cur = cur.get(p).ok_or_else(|| StageError::Other(format!("job has no `{}`", path.join("."))))?;
+    }
+    cur.as_f64().ok_or_else(|| StageError::Other(format!("job `{}` is not a number", path.join("."))))
+}
+
+fn run(st: &Stage) -> Result<(), StageError> {
+    let job: serde_json::Value = stage::read_job().map_err(StageError::Other)?;
+    let m = num(&job, &["params", "mass_kg"])?;
+    let g = num(&job, &["params", "gravity_mps2"])?;
+    let l = num(&job, &["params", "arm_m"])?;
+    let inertia = [num(&job, &["params", "ix_kgm2"])?, num(&job, &["params", "iy_kgm2"])?, num(&job, &["params", "iz_kgm2"])?];
+    // PD gains: angular acceleration [rad/s^2] per rad and per rad/s; vertical per m and m/s.
+    let (kp, kd) = (25.0, 10.0);
+    let (kpz, kdz) = (4.0, 4.0);
+    let est_in = st.node.inbox::<EstimateMsg>()?;
+    let out = st.node.outbox::<CommandMsg>()?;
+    loop {
+        let e = st.recv(&est_in)?;
+        let recv_ns = wire::monotonic_ns();
+        let k = e.header.tick;
+        let mut msg = CommandMsg { header: Header::new(who::CONTROLLER, st.args.run_id, k, e.header.sim_time_s), ..Default::default() };
+        msg.header.recv_ns = recv_ns;
+        if e.header.is_stop() || e.header.is_error() {
+            msg.header.forward_flags(&e.header);
+            out.send(msg)?;
+            return Ok(());
+        }
+        for j in 0..3 {
+            let alpha = -kp * e.angles[j] - kd * e.rates[j];
+            msg.u[j] = alpha * inertia[j] / l;
+        }
+        let az = -kpz * e.pos[2] - kdz * e.vel[2];
+        let tilt = (e.angles[0].cos() * e.angles[1].cos()).max(0.3);
+        msg.u[3] = (m * (g + az) / tilt).clamp(0.0, 3.0 * m * g);
+        msg.header.compute_ns = stage::since(recv_ns);
+        out.send(msg)?;
+    }
+}
