@@ -6,7 +6,7 @@
 //! A stage is started by the orchestrator as
 //!
 //! ```text
-//! STAGE --run-id <16 hex digits> --wait block|spin|hybrid[:us] [--core N]
+//! STAGE --run-id <16 hex digits> --wait block|spin|hybrid[:us] [--core N] [--no-notify]
 //! ```
 //!
 //! with its job (a JSON document: the stage's validated config) on standard
@@ -33,6 +33,9 @@ pub struct StageArgs {
     pub wait: WaitStrategy,
     /// Core to pin this process to.
     pub core: Option<usize>,
+    /// Whether this stage's output must wake its receiver (false when the
+    /// receiver spins: saves a syscall per sample).
+    pub notify: bool,
 }
 
 impl StageArgs {
@@ -41,6 +44,7 @@ impl StageArgs {
         let mut run_id = None;
         let mut wait = WaitStrategy::Block;
         let mut core = None;
+        let mut notify = true;
         let mut it = args.into_iter();
         while let Some(a) = it.next() {
             let mut val = |name: &str| it.next().ok_or_else(|| format!("{name} needs a value"));
@@ -54,10 +58,11 @@ impl StageArgs {
                     let v = val("--core")?;
                     core = Some(v.parse().map_err(|e| format!("--core {v}: {e}"))?);
                 }
+                "--no-notify" => notify = false,
                 other => return Err(format!("unknown argument `{other}`")),
             }
         }
-        Ok(Self { run_id: run_id.ok_or("--run-id is required")?, wait, core })
+        Ok(Self { run_id: run_id.ok_or("--run-id is required")?, wait, core, notify })
     }
 
     /// The arguments as the orchestrator passes them.
@@ -66,6 +71,9 @@ impl StageArgs {
         if let Some(c) = self.core {
             v.push("--core".into());
             v.push(c.to_string());
+        }
+        if !self.notify {
+            v.push("--no-notify".into());
         }
         v
     }
@@ -143,6 +151,13 @@ impl From<TransportError> for StageError {
 }
 
 impl Stage {
+    /// Open the output port of this stage, honouring `--no-notify`.
+    pub fn outbox<T: WireMsg + ZeroCopySend>(&self) -> Result<crate::transport::Outbox<T>, StageError> {
+        let mut o = self.node.outbox::<T>()?;
+        o.set_notify(self.args.notify);
+        Ok(o)
+    }
+
     /// Parse the arguments, watch the parent, pin, create the node.
     pub fn start(name: &str) -> Result<Self, String> {
         let args = StageArgs::parse(std::env::args().skip(1))?;
@@ -221,7 +236,7 @@ mod tests {
 
     #[test]
     fn args_round_trip() {
-        let a = StageArgs { run_id: 0xabc, wait: WaitStrategy::Hybrid { spin_ns: 20_000 }, core: Some(1) };
+        let a = StageArgs { run_id: 0xabc, wait: WaitStrategy::Hybrid { spin_ns: 20_000 }, core: Some(1), notify: false };
         assert_eq!(StageArgs::parse(a.to_args()).expect("parse"), a);
         assert!(StageArgs::parse(vec!["--wait".into(), "block".into()]).is_err());
         assert!(StageArgs::parse(vec!["--bogus".into()]).is_err());

@@ -229,9 +229,18 @@ impl Node {
         Outbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC)
     }
 
-    /// Subscriber of `T::TOPIC` for this run.
+    /// Subscriber of `T::TOPIC` for this run, with a listener to block on.
     pub fn inbox<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC)
+        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, true)
+    }
+
+    /// Subscriber of `T::TOPIC` without a listener, for samples that are
+    /// normally queued before they are looked for (the orchestrator's copies
+    /// of the measurement and estimate, the stages' copies of the command).
+    /// Publishers then wake one listener fewer: a syscall saved per sample.
+    /// [`Inbox::recv`] on it polls (yielding the core between polls).
+    pub fn inbox_polled<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, false)
     }
 
     /// Opens or creates the pub/sub service `name` with the pipeline QoS.
@@ -382,7 +391,7 @@ pub struct Sent {
 /// Subscriber side of one topic.
 pub struct Inbox<T: WireMsg + ZeroCopySend> {
     subscriber: Subscriber<Ipc, T, ()>,
-    listener: Listener<Ipc>,
+    listener: Option<Listener<Ipc>>,
     _service: PubSubFactory<Ipc, T, ()>,
     _event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
     node: Rc<IoxNode>,
@@ -396,7 +405,7 @@ const BLOCK_SLICE: Duration = Duration::from_millis(100);
 const SPIN_CHECK_EVERY: u32 = 1 << 16;
 
 impl<T: WireMsg + ZeroCopySend> Inbox<T> {
-    fn open(node: &Node, name: &str, topic: Topic) -> Result<Self, TransportError> {
+    fn open(node: &Node, name: &str, topic: Topic, with_listener: bool) -> Result<Self, TransportError> {
         let service = node.pubsub::<T>(name, topic)?;
         let event = node.event(name, topic)?;
         let port_err = |port: &'static str, reason: String| TransportError::Port {
@@ -409,10 +418,11 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
             .buffer_size(SUBSCRIBER_BUFFER)
             .create()
             .map_err(|e| port_err("subscriber", e.to_string()))?;
-        let listener = event
-            .listener_builder()
-            .create()
-            .map_err(|e| port_err("listener", e.to_string()))?;
+        let listener = if with_listener {
+            Some(event.listener_builder().create().map_err(|e| port_err("listener", e.to_string()))?)
+        } else {
+            None
+        };
         Ok(Self {
             subscriber,
             listener,
@@ -496,14 +506,18 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
                 Some(d) => (d - now).min(BLOCK_SLICE),
                 None => BLOCK_SLICE,
             };
-            match self.listener.timed_wait(|_| {}, slice) {
-                Ok(_) => {}
-                Err(e) => {
-                    if self.terminated() {
-                        return Err(TransportError::Terminated { service: self.name.clone() });
+            match &self.listener {
+                Some(listener) => match listener.timed_wait(|_| {}, slice) {
+                    Ok(_) => {}
+                    Err(e) => {
+                        if self.terminated() {
+                            return Err(TransportError::Terminated { service: self.name.clone() });
+                        }
+                        return Err(self.err(format!("wait: {e}")));
                     }
-                    return Err(self.err(format!("wait: {e}")));
-                }
+                },
+                // No listener: poll, giving the core away between polls.
+                None => std::thread::yield_now(),
             }
             // Fast path after a wake-up: the sample is there; check for a
             // termination request (a syscall) only when it is not.

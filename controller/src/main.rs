@@ -23,7 +23,7 @@ fn run(st: &Stage) -> Result<(), StageError> {
     }
     let run_id = st.args.run_id;
     let est_in = st.node.inbox::<EstimateMsg>()?;
-    let out = st.node.outbox::<CommandMsg>()?;
+    let out = st.outbox::<CommandMsg>()?;
     loop {
         let e = st.recv(&est_in)?;
         let recv_ns = wire::monotonic_ns();

@@ -32,8 +32,8 @@ fn run(st: &Stage) -> Result<(), StageError> {
     }
     let run_id = st.args.run_id;
     let meas_in = st.node.inbox::<MeasurementMsg>()?;
-    let cmd_in = st.node.inbox::<CommandMsg>()?;
-    let out = st.node.outbox::<EstimateMsg>()?;
+    let cmd_in = st.node.inbox_polled::<CommandMsg>()?;
+    let out = st.outbox::<EstimateMsg>()?;
     loop {
         let m = st.recv(&meas_in)?;
         let recv_ns = wire::monotonic_ns();

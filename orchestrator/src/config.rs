@@ -165,21 +165,58 @@ impl std::str::FromStr for Placement {
     }
 }
 
-/// A wait strategy as written in the config: `block`, `spin`, `hybrid` or `hybrid:<us>`.
+/// Wait strategies as written in the config: one for every process
+/// (`block`, `spin`, `hybrid`, `hybrid:<us>`), or four comma-separated, for
+/// orchestrator, plant, estimator, controller (e.g. `spin,block,block,block`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
-pub struct Wait(pub quad_common::transport::WaitStrategy);
+pub struct Wait(pub [quad_common::transport::WaitStrategy; 4]);
+
+impl Wait {
+    pub fn all(w: quad_common::transport::WaitStrategy) -> Self {
+        Wait([w; 4])
+    }
+}
 
 impl TryFrom<String> for Wait {
     type Error = String;
     fn try_from(s: String) -> Result<Self, String> {
-        s.parse().map(Wait)
+        s.parse()
+    }
+}
+
+impl std::str::FromStr for Wait {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+        match parts.len() {
+            1 => Ok(Wait::all(parts[0].parse()?)),
+            4 => {
+                let mut w = [quad_common::transport::WaitStrategy::Block; 4];
+                for (i, p) in parts.iter().enumerate() {
+                    w[i] = p.parse()?;
+                }
+                Ok(Wait(w))
+            }
+            _ => Err(format!("`{s}`: give one wait strategy, or four (orchestrator,plant,estimator,controller)")),
+        }
+    }
+}
+
+impl fmt::Display for Wait {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        if self.0.iter().all(|w| *w == self.0[0]) {
+            write!(f, "{}", self.0[0])
+        } else {
+            let v: Vec<String> = self.0.iter().map(|w| w.to_string()).collect();
+            write!(f, "{}", v.join(","))
+        }
     }
 }
 
 impl From<Wait> for String {
     fn from(w: Wait) -> String {
-        w.0.to_string()
+        w.to_string()
     }
 }
 
@@ -211,7 +248,7 @@ impl Default for PipelineConfig {
     fn default() -> Self {
         PipelineConfig {
             placement: Placement::default(),
-            wait: Wait(quad_common::transport::WaitStrategy::Block),
+            wait: Wait::all(quad_common::transport::WaitStrategy::Block),
             rate_hz: None,
             connect_timeout_ms: 5000,
             tick_timeout_ms: 100,

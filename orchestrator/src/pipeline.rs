@@ -245,7 +245,7 @@ struct Ports {
 impl Ports {
     fn open(run_id: u64) -> Result<Self, TransportError> {
         let node = Node::new(run_id, "orchestrator")?;
-        Ok(Ports { ticks: node.outbox()?, meas: node.inbox()?, est: node.inbox()?, cmd: node.inbox()?, node })
+        Ok(Ports { ticks: node.outbox()?, meas: node.inbox_polled()?, est: node.inbox_polled()?, cmd: node.inbox()?, node })
     }
 
     /// Which part of the chain is not connected yet (`None`: all are).
@@ -350,10 +350,19 @@ fn run(
     progress: &mut dyn FnMut(u64),
 ) -> Result<(), PipelineError> {
     let p = &cfg.pipeline;
-    let wait = p.wait.0;
-    let ports = Ports::open(run_id).map_err(|e| PipelineError::Start(e.to_string()))?;
+    let waits = p.wait.0;
+    let wait = waits[0];
+    let mut ports = Ports::open(run_id).map_err(|e| PipelineError::Start(e.to_string()))?;
+    ports.ticks.set_notify(!matches!(waits[1], WaitStrategy::Spin));
     let params = cfg.plant.params;
-    let stage_args = |i: usize| StageArgs { run_id, wait, core: p.placement.cores[i] };
+    // Stage i's output is received by stage i + 1 (the controller's by the orchestrator):
+    // it must notify unless that receiver spins.
+    let stage_args = |i: usize| StageArgs {
+        run_id,
+        wait: waits[i],
+        core: p.placement.cores[i],
+        notify: !matches!(waits[(i + 1) % 4], WaitStrategy::Spin),
+    };
     let json = |v: &dyn erased::Json| v.json().map_err(|e| PipelineError::Start(format!("cannot encode a job: {e}")));
     let plant_job = json(&PlantJob { seed: cfg.seed, dt_s: cfg.dt_s, plant: cfg.plant.clone(), resume: None })?;
     let est_job = json(&EstimatorJob {

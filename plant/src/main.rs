@@ -28,8 +28,8 @@ fn run(st: &Stage) -> Result<(), StageError> {
     }
     let run_id = st.args.run_id;
     let ticks = st.node.inbox::<TickMsg>()?;
-    let commands = st.node.inbox::<CommandMsg>()?;
-    let out = st.node.outbox::<MeasurementMsg>()?;
+    let commands = st.node.inbox_polled::<CommandMsg>()?;
+    let out = st.outbox::<MeasurementMsg>()?;
     loop {
         let tick = st.recv(&ticks)?;
         let recv_ns = wire::monotonic_ns();

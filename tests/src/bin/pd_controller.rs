@@ -34,7 +34,7 @@ fn run(st: &Stage) -> Result<(), StageError> {
     let (kp, kd) = (25.0, 10.0);
     let (kpz, kdz) = (4.0, 4.0);
     let est_in = st.node.inbox::<EstimateMsg>()?;
-    let out = st.node.outbox::<CommandMsg>()?;
+    let out = st.outbox::<CommandMsg>()?;
     loop {
         let e = st.recv(&est_in)?;
         let recv_ns = wire::monotonic_ns();
