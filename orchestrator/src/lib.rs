@@ -3,10 +3,12 @@
 //! stage libraries the processes run, the trajectory writer and the metrics.
 
 pub mod cli;
+pub mod compare;
 pub mod config;
 pub mod flight;
 pub mod latency;
 pub mod metrics;
 pub mod pipeline;
+pub mod plot;
 pub mod record;
 pub mod report;

@@ -37,6 +37,10 @@ enum Cmd {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Draw the plots of a results folder written by sim or launch.
+    Plot(orchestrator::plot::PlotArgs),
+    /// Fly every controller on one scenario (or all) with the same noise and compare them.
+    Compare(orchestrator::compare::CompareArgs),
 }
 
 /// Exit code for refused input (config, options, output folder).
@@ -49,6 +53,8 @@ fn main() -> ExitCode {
     match cli.cmd {
         Cmd::Sim { flight, out } => sim(&flight, &out),
         Cmd::Launch { flight, pipeline, out } => launch(&flight, &pipeline, &out),
+        Cmd::Plot(a) => orchestrator::plot::cli(&a),
+        Cmd::Compare(a) => orchestrator::compare::cli(&a),
     }
 }
 
