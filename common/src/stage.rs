@@ -87,13 +87,36 @@ pub fn read_job<T: serde::de::DeserializeOwned>() -> Result<T, String> {
 }
 
 /// Pin the calling thread (the whole single-threaded process) to `core`.
+/// Cores are numbered as the machine has them online, whatever affinity
+/// mask this process inherited.
 pub fn pin_to_core(core: usize) -> Result<(), String> {
-    let ids = core_affinity::get_core_ids().ok_or("cannot list the cores")?;
-    let id = ids.into_iter().find(|c| c.id == core).ok_or_else(|| format!("core {core} does not exist"))?;
-    if core_affinity::set_for_current(id) {
+    // SAFETY: sysconf has no preconditions.
+    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    if online > 0 && core >= online as usize {
+        return Err(format!("core {core} does not exist (this machine has {online})"));
+    }
+    if core_affinity::set_for_current(core_affinity::CoreId { id: core }) {
         Ok(())
     } else {
         Err(format!("cannot pin to core {core}"))
+    }
+}
+
+/// The calling thread's affinity mask, to restore later with [`set_affinity`].
+pub fn affinity() -> libc::cpu_set_t {
+    // SAFETY: sched_getaffinity fills the set we own.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set);
+        set
+    }
+}
+
+/// Restore an affinity mask saved with [`affinity`].
+pub fn set_affinity(set: &libc::cpu_set_t) {
+    // SAFETY: sched_setaffinity with a mask obtained from sched_getaffinity.
+    unsafe {
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), set);
     }
 }
 

@@ -37,6 +37,29 @@ enum Cmd {
         #[arg(long, default_value = "out")]
         out: PathBuf,
     },
+    /// Measure the lockstep pipeline for several placements and wait strategies, next to a raw ping-pong.
+    Bench {
+        #[command(flatten)]
+        flight: FlightArgs,
+        /// Lockstep ticks per configuration.
+        #[arg(long, default_value_t = 20_000)]
+        ticks: u64,
+        /// Time budget per configuration [s] (pathological ones stop early).
+        #[arg(long, default_value_t = 5.0)]
+        budget: f64,
+        /// Only these configurations: `PLACEMENT/WAIT`, e.g. `one-core/block` (repeatable).
+        #[arg(long = "only")]
+        only: Vec<String>,
+        /// Folder for bench.md and bench.json.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// The far side of the bench's raw ping-pong (internal).
+    #[command(hide = true)]
+    Pong {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
     /// Draw the plots of a results folder written by sim or launch.
     Plot(orchestrator::plot::PlotArgs),
     /// Fly every controller on one scenario (or all) with the same noise and compare them.
@@ -53,6 +76,14 @@ fn main() -> ExitCode {
     match cli.cmd {
         Cmd::Sim { flight, out } => sim(&flight, &out),
         Cmd::Launch { flight, pipeline, out } => launch(&flight, &pipeline, &out),
+        Cmd::Bench { flight, ticks, budget, only, out } => bench(&flight, ticks, budget, &only, &out),
+        Cmd::Pong { args } => match orchestrator::bench::pong(&args) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("pong: error: {e}");
+                ExitCode::from(EXIT_FAILED)
+            }
+        },
         Cmd::Plot(a) => orchestrator::plot::cli(&a),
         Cmd::Compare(a) => orchestrator::compare::cli(&a),
     }
@@ -139,7 +170,7 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
         return code;
     }
     let started = std::time::SystemTime::now();
-    let outcome = pipeline::launch(&cfg, &cmds, &mut |_| {});
+    let outcome = pipeline::launch(&cfg, &cmds, &mut |_| true);
     let err = outcome.error.as_ref().map(|e| e.to_string());
     let m = match report::write_flight(out, &cfg, &outcome.rows, err.clone(), "launch") {
         Ok(m) => m,
@@ -172,4 +203,50 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
         return ExitCode::from(EXIT_FAILED);
     }
     ExitCode::SUCCESS
+}
+
+fn bench(args: &FlightArgs, ticks: u64, budget: f64, only: &[String], out: &Path) -> ExitCode {
+    let cfg = match load_config(args) {
+        Ok(c) => c,
+        Err(code) => return code,
+    };
+    if ticks == 0 || !(budget > 0.0 && budget.is_finite()) {
+        return usage("--ticks and --budget must be positive");
+    }
+    let mut matrix = orchestrator::bench::default_matrix();
+    if !only.is_empty() {
+        let mut m = Vec::new();
+        for o in only {
+            let Some((p, w)) = o.split_once('/') else {
+                return usage(&format!("--only `{o}`: expected PLACEMENT/WAIT"));
+            };
+            match (p.parse(), w.parse()) {
+                (Ok(p), Ok(w)) => m.push((p, w)),
+                (Err(e), _) | (_, Err(e)) => return usage(&format!("--only `{o}`: {e}")),
+            }
+        }
+        matrix = m;
+    }
+    let mut probe = cfg.clone();
+    for (p, _) in &matrix {
+        probe.pipeline.placement = *p;
+        if let Err(e) = pipeline::check_placement(&probe) {
+            return usage(&e);
+        }
+    }
+    if let Err(code) = prepare_out(out) {
+        return code;
+    }
+    match orchestrator::bench::run(&cfg, &matrix, ticks, std::time::Duration::from_secs_f64(budget), out) {
+        Ok(rows) => {
+            println!("{}\n", orchestrator::latency::cpu_description());
+            println!("{}", orchestrator::bench::table(&rows));
+            println!("wrote {}/bench.md and {}/bench.json", out.display(), out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(EXIT_FAILED)
+        }
+    }
 }

@@ -93,7 +93,8 @@ fn which(prog: &str) -> Option<PathBuf> {
 
 /// Refuse a placement that names a core this machine does not have.
 pub fn check_placement(cfg: &FlightConfig) -> Result<(), String> {
-    let n = core_affinity::get_core_ids().map(|c| c.len()).unwrap_or(0);
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(0) as usize;
     if let Some(c) = cfg.pipeline.placement.max_core() {
         if c >= n {
             return Err(format!("invalid config: `pipeline.placement` uses core {c}, but this machine has {n} cores (0..{})", n.saturating_sub(1)));
@@ -111,6 +112,8 @@ pub enum PipelineError {
     Stage { stage: &'static str, tick: u64, what: String },
     /// SIGINT or SIGTERM: stopped on request.
     Interrupted { tick: u64 },
+    /// Stopped by the caller (e.g. a bench's time budget).
+    Aborted { tick: u64 },
     /// The orchestrator's own transport failed.
     Transport(String),
 }
@@ -121,6 +124,7 @@ impl std::fmt::Display for PipelineError {
             PipelineError::Start(s) => write!(f, "pipeline did not start: {s}"),
             PipelineError::Stage { stage, tick, what } => write!(f, "stage {stage} failed at tick {tick}: {what}"),
             PipelineError::Interrupted { tick } => write!(f, "interrupted by signal at tick {tick}"),
+            PipelineError::Aborted { tick } => write!(f, "stopped by the caller at tick {tick}"),
             PipelineError::Transport(s) => write!(f, "orchestrator transport: {s}"),
         }
     }
@@ -315,7 +319,9 @@ fn take<T: wire::WireMsg + iceoryx2::prelude::ZeroCopySend>(
 }
 
 /// Run the flight as a pipeline. Never leaves a stage process behind.
-pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut(u64)) -> Outcome {
+/// `progress(ticks_done)` is called every 64 ticks; returning `false` stops
+/// the run early (it then ends with [`PipelineError::Aborted`]).
+pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut(u64) -> bool) -> Outcome {
     let run_id = transport::unique_run_id();
     // Resources of crashed earlier runs must not block this one.
     transport::cleanup_dead_nodes();
@@ -328,7 +334,9 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
         loop_s: 0.0,
         exits: Vec::new(),
     };
+    let mask = quad_common::stage::affinity();
     let result = run(cfg, cmds, run_id, &mut children, &mut out, progress);
+    quad_common::stage::set_affinity(&mask);
     if let Err(e) = result {
         out.error = Some(e);
     }
@@ -347,7 +355,7 @@ fn run(
     run_id: u64,
     children: &mut Children,
     out: &mut Outcome,
-    progress: &mut dyn FnMut(u64),
+    progress: &mut dyn FnMut(u64) -> bool,
 ) -> Result<(), PipelineError> {
     let p = &cfg.pipeline;
     let waits = p.wait.0;
@@ -491,18 +499,26 @@ fn run(
             reference: cfg.reference.eval(t_s),
         });
         rec.tick(recv_ns);
-        if k % 1024 == 1023 {
-            progress(k + 1);
-            if ports.interrupted() {
+        if k % 64 == 63 {
+            let go_on = progress(k + 1);
+            let stop = if !go_on {
+                Some(PipelineError::Aborted { tick: k + 1 })
+            } else if k % 1024 == 1023 && ports.interrupted() {
+                Some(PipelineError::Interrupted { tick: k + 1 })
+            } else {
+                None
+            };
+            if let Some(e) = stop {
                 out.loop_s = loop_start.elapsed().as_secs_f64();
+                rec.finish(wire::monotonic_ns());
                 let _ = stop_chain(&ports, run_id, k + 1, cfg.dt_s);
-                return Err(PipelineError::Interrupted { tick: k + 1 });
+                return Err(e);
             }
         }
     }
     out.loop_s = loop_start.elapsed().as_secs_f64();
     rec.finish(wire::monotonic_ns());
-    progress(n);
+    let _ = progress(n);
     stop_chain(&ports, run_id, n, cfg.dt_s)
 }
 

@@ -1,0 +1,242 @@
+//! `orchestrator bench`: the lockstep tick time of the pipeline for several
+//! placements and wait strategies, each next to a raw one-hop ping-pong over
+//! the same transport with the same placement and wait strategy (the floor).
+//! Prints a table and writes `bench.json` and `bench.md`. A benchmark, not a
+//! test: it reports what it measures and asserts nothing.
+
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use hdrhistogram::Histogram;
+use quad_common::stage::StageArgs;
+use quad_common::transport::{self, Node, WaitStrategy};
+use quad_common::wire::{self, stage as who, CommandMsg, Header, TickMsg};
+use serde::Serialize;
+
+use crate::config::{FlightConfig, Placement, Wait};
+use crate::latency::{Metric, Summary};
+use crate::pipeline;
+
+/// The placements and wait strategies measured by default.
+pub fn default_matrix() -> Vec<(Placement, Wait)> {
+    let p = |s: &str| s.parse::<Placement>().expect("preset placement");
+    let w = |s: &str| s.parse::<Wait>().expect("valid wait");
+    vec![
+        (p("one-core"), w("block")),
+        (p("one-core"), w("hybrid:5")),
+        (p("one-core"), w("spin")),
+        (p("orch-alone"), w("block")),
+        (p("orch-alone"), w("spin,block,block,block")),
+        (p("alternate"), w("block")),
+        (p("alternate"), w("spin")),
+        (p("unpinned"), w("block")),
+    ]
+}
+
+/// One row of the bench table.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    pub placement: String,
+    pub wait: String,
+    pub ticks: u64,
+    /// The run hit its time budget before all ticks were done.
+    pub truncated: bool,
+    pub ticks_per_s: f64,
+    pub tick_p50_us: f64,
+    pub tick_p99_us: f64,
+    /// Median of the four hops' medians.
+    pub hop_p50_us: f64,
+    /// Raw one-hop ping-pong median, same placement and strategy.
+    pub raw_hop_p50_us: f64,
+    /// `hop_p50 / raw_hop_p50`.
+    pub hop_over_raw: f64,
+    /// CPU time of all processes over wall time, in cores (2.0 = both cores busy).
+    pub cpu_cores: f64,
+    pub lost_samples: u64,
+}
+
+fn cpu_seconds() -> f64 {
+    let mut total = 0.0;
+    for who in [libc::RUSAGE_SELF, libc::RUSAGE_CHILDREN] {
+        // SAFETY: getrusage fills the struct we own.
+        let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+        unsafe { libc::getrusage(who, &mut ru) };
+        let t = |tv: libc::timeval| tv.tv_sec as f64 + tv.tv_usec as f64 * 1e-6;
+        total += t(ru.ru_utime) + t(ru.ru_stime);
+    }
+    total
+}
+
+/// Run the bench.
+pub fn run(base: &FlightConfig, matrix: &[(Placement, Wait)], ticks: u64, budget: Duration, out: &Path) -> Result<Vec<BenchRow>, String> {
+    let cmds = pipeline::stage_commands(base)?;
+    let me = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
+    let mut rows = Vec::new();
+    let progress = crate::progress_bar(matrix.len() as u64, "bench");
+    for (i, (placement, wait)) in matrix.iter().enumerate() {
+        let mut cfg = base.clone();
+        cfg.duration_s = ticks as f64 * cfg.dt_s;
+        cfg.pipeline.placement = *placement;
+        cfg.pipeline.wait = *wait;
+        cfg.pipeline.rate_hz = None;
+        let cpu0 = cpu_seconds();
+        let t0 = Instant::now();
+        let started = Instant::now();
+        let o = pipeline::launch(&cfg, &cmds, &mut |_| started.elapsed() < budget);
+        let wall = t0.elapsed().as_secs_f64();
+        let cpu = (cpu_seconds() - cpu0) / wall.max(1e-9);
+        let truncated = matches!(o.error, Some(pipeline::PipelineError::Aborted { .. }));
+        if let Some(e) = &o.error {
+            if !truncated {
+                return Err(format!("pipeline run ({placement}, {wait}) failed: {e}"));
+            }
+        }
+        let med = |m: Metric| o.latency.histogram(m).value_at_quantile(0.5) as f64 / 1000.0;
+        let mut hops = [
+            med(Metric::HopOrchestratorToPlant),
+            med(Metric::HopPlantToEstimator),
+            med(Metric::HopEstimatorToController),
+            med(Metric::HopControllerToOrchestrator),
+        ];
+        hops.sort_by(f64::total_cmp);
+        let hop = 0.5 * (hops[1] + hops[2]);
+        let e2e = Summary::of(o.latency.histogram(Metric::EndToEnd));
+        let raw = raw_hop(&me, placement.cores[0], placement.cores[1], wait.0[0], wait.0[1], ticks.min(20_000), budget)?;
+        let n = o.rows.len() as u64;
+        rows.push(BenchRow {
+            placement: placement.to_string(),
+            wait: wait.to_string(),
+            ticks: n,
+            truncated,
+            ticks_per_s: n as f64 / o.loop_s.max(1e-9),
+            tick_p50_us: e2e.p50_ns as f64 / 1000.0,
+            tick_p99_us: e2e.p99_ns as f64 / 1000.0,
+            hop_p50_us: hop,
+            raw_hop_p50_us: raw,
+            hop_over_raw: hop / raw,
+            cpu_cores: cpu,
+            lost_samples: o.latency.lost_samples,
+        });
+        progress.set(i as u64 + 1);
+    }
+    progress.finish();
+    let md = table(&rows);
+    std::fs::write(out.join("bench.md"), format!("{}\n\n{md}", crate::latency::cpu_description())).map_err(|e| e.to_string())?;
+    std::fs::write(out.join("bench.json"), serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+    Ok(rows)
+}
+
+/// The bench table in markdown.
+pub fn table(rows: &[BenchRow]) -> String {
+    let mut s = String::from(
+        "| placement (o,p,e,c) | wait | ticks | ticks/s | tick p50 [us] | tick p99 [us] | hop p50 [us] | raw hop p50 [us] | hop/raw | CPU [cores] |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {}{} | {:.0} | {:.1} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} |\n",
+            r.placement,
+            r.wait,
+            r.ticks,
+            if r.truncated { " (time budget)" } else { "" },
+            r.ticks_per_s,
+            r.tick_p50_us,
+            r.tick_p99_us,
+            r.hop_p50_us,
+            r.raw_hop_p50_us,
+            r.hop_over_raw,
+            r.cpu_cores
+        ));
+    }
+    s
+}
+
+/// Median one-way hop [us] of a ping-pong between this process (on
+/// `ping_core`, waiting with `ping_wait`) and a `pong` child (on `pong_core`).
+fn raw_hop(
+    me: &Path,
+    ping_core: Option<usize>,
+    pong_core: Option<usize>,
+    ping_wait: WaitStrategy,
+    pong_wait: WaitStrategy,
+    n: u64,
+    budget: Duration,
+) -> Result<f64, String> {
+    let run_id = transport::unique_run_id();
+    let node = Node::new(run_id, "ping").map_err(|e| e.to_string())?;
+    let mut out = node.outbox::<TickMsg>().map_err(|e| e.to_string())?;
+    out.set_notify(!matches!(pong_wait, WaitStrategy::Spin));
+    let inbox = node.inbox::<CommandMsg>().map_err(|e| e.to_string())?;
+    let args = StageArgs { run_id, wait: pong_wait, core: pong_core, notify: !matches!(ping_wait, WaitStrategy::Spin) };
+    let mut child = Command::new(me)
+        .arg("pong")
+        .args(args.to_args())
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .spawn()
+        .map_err(|e| format!("cannot start the pong process: {e}"))?;
+    let mask = quad_common::stage::affinity();
+    let result = (|| {
+        let until = Instant::now() + Duration::from_secs(5);
+        while inbox.publishers() < 1 || out.subscribers() < 1 {
+            if Instant::now() > until {
+                return Err("pong did not connect".to_string());
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        if let Some(c) = ping_core {
+            quad_common::stage::pin_to_core(c)?;
+        }
+        let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| e.to_string())?;
+        let started = Instant::now();
+        for k in 0..n {
+            let sent = out.send(TickMsg { header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0), ..Default::default() }).map_err(|e| e.to_string())?;
+            let r = inbox.recv(ping_wait, Some(Instant::now() + Duration::from_secs(2))).map_err(|e| e.to_string())?.ok_or("pong did not answer")?;
+            let now = wire::monotonic_ns();
+            h.saturating_record(r.header.recv_ns.saturating_sub(sent.publish_ns).max(1));
+            h.saturating_record(now.saturating_sub(r.header.publish_ns).max(1));
+            if k % 64 == 63 && started.elapsed() > budget {
+                break;
+            }
+        }
+        let mut stop = Header::new(who::ORCHESTRATOR, run_id, n, 0.0);
+        stop.flags = wire::flags::STOP;
+        let _ = out.send(TickMsg { header: stop, ..Default::default() });
+        Ok(h.value_at_quantile(0.5) as f64 / 1000.0)
+    })();
+    let until = Instant::now() + Duration::from_secs(2);
+    while child.try_wait().ok().flatten().is_none() && Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    // Unpin again for the next pipeline run.
+    quad_common::stage::set_affinity(&mask);
+    result
+}
+
+/// The pong side of the raw ping-pong (`orchestrator pong`, hidden): echo
+/// every tick as a command, stamping when it arrived.
+pub fn pong(args: &[String]) -> Result<(), String> {
+    let a = StageArgs::parse(args.iter().cloned())?;
+    if let Some(c) = a.core {
+        quad_common::stage::pin_to_core(c)?;
+    }
+    let node = Node::new(a.run_id, "pong").map_err(|e| e.to_string())?;
+    let inbox = node.inbox::<TickMsg>().map_err(|e| e.to_string())?;
+    let mut out = node.outbox::<CommandMsg>().map_err(|e| e.to_string())?;
+    out.set_notify(a.notify);
+    loop {
+        let t = match inbox.recv(a.wait, Some(Instant::now() + Duration::from_secs(5))).map_err(|e| e.to_string())? {
+            Some(t) => t,
+            None => return Err("ping went silent".into()),
+        };
+        let recv_ns = wire::monotonic_ns();
+        if t.header.is_stop() {
+            return Ok(());
+        }
+        let mut h = Header::new(who::CONTROLLER, a.run_id, t.header.tick, 0.0);
+        h.recv_ns = recv_ns;
+        out.send(CommandMsg { header: h, ..Default::default() }).map_err(|e| e.to_string())?;
+    }
+}
