@@ -83,6 +83,12 @@ pub struct Header {
     pub flags: u32,
     /// With [`flags::ERROR`]: the stage where the error arose; its code in [`error_code`].
     pub origin: u32,
+    /// Which controller slot is active for this tick (set by the
+    /// orchestrator on the tick, forwarded by plant and estimator). A
+    /// controller publishes only when it is the routed one (hot swap).
+    pub route: u32,
+    /// Explicit padding; write 0.
+    pub reserved: u32,
 }
 
 /// `Header::flags` bits. Both travel down the chain: a stage that receives a
@@ -119,6 +125,8 @@ impl Header {
             compute_ns: 0,
             flags: 0,
             origin: 0,
+            route: 0,
+            reserved: 0,
         }
     }
 
@@ -145,6 +153,13 @@ impl Header {
     pub fn forward_flags(&mut self, up: &Header) {
         self.flags = up.flags;
         self.origin = up.origin;
+    }
+
+    /// A header for the answer to `up` by `stage`: same run, tick, time and route.
+    pub fn answering(up: &Header, stage: u32) -> Self {
+        let mut h = Header::new(stage, up.run_id, up.tick, up.sim_time_s);
+        h.route = up.route;
+        h
     }
 
     /// Refuse a sample of another run or protocol version.
@@ -192,6 +207,10 @@ pub struct MeasurementMsg {
     pub vel: [f64; 3],
     pub disturbance: [f64; 6],
     pub omega: f64,
+    /// Resume snapshot: the noise streams' word positions after this
+    /// measurement (disturbance lo, hi, measurement lo, hi). With `truth`
+    /// and the tick this is everything a restarted plant needs.
+    pub noise_pos: [u64; 4],
 }
 
 /// Estimator -> controller.
@@ -206,7 +225,15 @@ pub struct EstimateMsg {
     pub accel_corr: [f64; 3],
     pub pos: [f64; 3],
     pub vel: [f64; 3],
+    /// Resume snapshot: the estimator's state after this correction
+    /// (`estimator::job::state_to_wire`).
+    pub state: [f64; ESTIMATOR_STATE_LEN],
 }
+
+/// Length of the estimator's resume snapshot on the wire.
+pub const ESTIMATOR_STATE_LEN: usize = 19;
+/// Length of the controller's resume snapshot on the wire.
+pub const CONTROLLER_STATE_LEN: usize = 11;
 
 /// Controller -> plant.
 #[repr(C)]
@@ -217,6 +244,9 @@ pub struct CommandMsg {
     pub u: [f64; 4],
     pub sliding: [f64; 6],
     pub angle_ref: [f64; 3],
+    /// Resume snapshot: the controller's state after this step
+    /// (`controller::job::state_to_wire`).
+    pub state: [f64; CONTROLLER_STATE_LEN],
 }
 
 // Conversions between the wire samples and the in-process values of `types`.
@@ -403,11 +433,11 @@ mod tests {
 
     #[test]
     fn layout_sizes() {
-        assert_eq!(core::mem::size_of::<Header>(), 64);
-        assert_eq!(core::mem::size_of::<TickMsg>(), 64 + 8 + 32);
-        assert_eq!(core::mem::size_of::<MeasurementMsg>(), 64 + 8 * 31);
-        assert_eq!(core::mem::size_of::<EstimateMsg>(), 64 + 8 * 18);
-        assert_eq!(core::mem::size_of::<CommandMsg>(), 64 + 8 * 13);
+        assert_eq!(core::mem::size_of::<Header>(), 72);
+        assert_eq!(core::mem::size_of::<TickMsg>(), 72 + 8 + 32);
+        assert_eq!(core::mem::size_of::<MeasurementMsg>(), 72 + 8 * 35);
+        assert_eq!(core::mem::size_of::<EstimateMsg>(), 72 + 8 * (18 + ESTIMATOR_STATE_LEN));
+        assert_eq!(core::mem::size_of::<CommandMsg>(), 72 + 8 * (13 + CONTROLLER_STATE_LEN));
     }
 
     #[cfg(feature = "ipc")]

@@ -30,7 +30,6 @@ fn run(st: &Stage) -> Result<(), StageError> {
         est.restore(s);
         pending = true;
     }
-    let run_id = st.args.run_id;
     let meas_in = st.node.inbox::<MeasurementMsg>()?;
     let cmd_in = st.node.inbox_polled::<CommandMsg>()?;
     let out = st.outbox::<EstimateMsg>()?;
@@ -38,7 +37,7 @@ fn run(st: &Stage) -> Result<(), StageError> {
         let m = st.recv(&meas_in)?;
         let recv_ns = wire::monotonic_ns();
         let k = m.header.tick;
-        let mut msg = EstimateMsg { header: Header::new(who::ESTIMATOR, run_id, k, m.header.sim_time_s), ..Default::default() };
+        let mut msg = EstimateMsg { header: Header::answering(&m.header, who::ESTIMATOR), ..Default::default() };
         msg.header.recv_ns = recv_ns;
         if m.header.is_stop() || m.header.is_error() {
             msg.header.forward_flags(&m.header);
@@ -67,6 +66,7 @@ fn run(st: &Stage) -> Result<(), StageError> {
         let e = est.correct(&m.measurement());
         pending = true;
         msg.set(&e);
+        msg.state = estimator::job::state_to_wire(&est.snapshot());
         msg.header.compute_ns = stage::since(recv_ns);
         out.send(msg)?;
     }

@@ -40,6 +40,12 @@ pub struct FlightArgs {
     /// Override any config value: `--set plant.params.mass_kg=0.25` (repeatable, applied last).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
+    /// Hot swap: switch the control law at this time [s] (with --to).
+    #[arg(long, requires = "to")]
+    pub swap_controller_at: Option<f64>,
+    /// Hot swap: the law to switch to: nsmc, smc or pid.
+    #[arg(long, requires = "swap_controller_at")]
+    pub to: Option<String>,
 }
 
 fn parse_scenario(s: &str) -> Result<Scenario, String> {
@@ -70,6 +76,9 @@ impl FlightArgs {
         }
         if self.no_noise {
             sets.push(("plant.noise.enabled".to_string(), "false".to_string()));
+        }
+        if let (Some(at), Some(to)) = (self.swap_controller_at, &self.to) {
+            sets.push(("swap".to_string(), format!("{{ at_s = {}, to = {} }}", fmt_f64(at), q(to))));
         }
         for s in &self.sets {
             sets.push(parse_set(s)?);
@@ -110,6 +119,9 @@ pub struct PipelineArgs {
     /// Deadline for one tick's chain before the run is declared failed [ms].
     #[arg(long)]
     pub tick_timeout_ms: Option<u64>,
+    /// When a stage process dies or hangs: stop (default) or restart it and fly on.
+    #[arg(long)]
+    pub on_stage_failure: Option<String>,
 }
 
 impl PipelineArgs {
@@ -134,6 +146,9 @@ impl PipelineArgs {
         }
         if let Some(t) = self.tick_timeout_ms {
             v.push(("pipeline.tick_timeout_ms".to_string(), t.to_string()));
+        }
+        if let Some(f) = &self.on_stage_failure {
+            v.push(("pipeline.on_stage_failure".to_string(), q(f)));
         }
         v
     }

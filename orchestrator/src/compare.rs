@@ -52,6 +52,7 @@ pub struct RunResult {
     pub scenario: Scenario,
     pub controller: &'static str,
     pub observer: &'static str,
+    pub seed: u64,
     pub dir: PathBuf,
     pub rows: Vec<Row>,
     pub metrics: Metrics,
@@ -149,7 +150,7 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
             }
             Some(cmds) => {
                 let started = std::time::SystemTime::now();
-                let outcome = pipeline::launch(cfg, cmds, &mut |_| {});
+                let outcome = pipeline::launch(cfg, cmds, &mut |_| true);
                 let err = outcome.error.as_ref().map(|e| e.to_string());
                 let h = outcome.latency.histogram(Metric::EndToEnd);
                 let p50 = (h.len() > 0).then(|| h.value_at_quantile(0.5));
@@ -166,7 +167,7 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
                 return ExitCode::from(1);
             }
         };
-        results.push(RunResult { scenario: *s, controller: c, observer: o, dir, rows, metrics, error, e2e_p50_ns });
+        results.push(RunResult { scenario: *s, controller: c, observer: o, seed: cfg.seed, dir, rows, metrics, error, e2e_p50_ns });
         progress.set(i as u64 + 1);
     }
     progress.finish();
@@ -204,19 +205,19 @@ fn opt(v: Option<f64>) -> String {
     v.map_or("-".into(), |v| format!("{v:.3}"))
 }
 
-/// Euclidean norm of the x, y, z values of a metric.
-fn pos_norm(m: &Metrics, f: impl Fn(&crate::metrics::ChannelMetrics) -> f64) -> f64 {
+/// Euclidean norm of the x, y, z values of a metric; in scenario A (the
+/// horizontal loop open, x and y left to drift) the z value alone.
+fn pos_norm(s: Scenario, m: &Metrics, f: impl Fn(&crate::metrics::ChannelMetrics) -> f64) -> f64 {
+    if s == Scenario::A {
+        return f(&m.z).abs();
+    }
     (f(&m.x).powi(2) + f(&m.y).powi(2) + f(&m.z).powi(2)).sqrt()
 }
 
 /// The comparison table (markdown).
 pub fn table(results: &[RunResult], pipeline: bool) -> String {
     let mut s = String::from("## Controller comparison\n\n");
-    if let Some(r) = results.first() {
-        let seed = r.dir.join("metrics.json");
-        let _ = seed;
-    }
-    s.push_str("Same seed (same disturbance and noise) for every controller of a scenario. Settling: 2 % band of the true angle around the desired one (`-`: never settled). Position errors: Euclidean norm over x, y, z of the per-axis RMS / final (last second) error. Chattering: total variation of u1 plus u2 per second.\n\n");
+    s.push_str("Same seed (same disturbance and noise) for every controller of a scenario. Settling: 2 % band of the true angle around the desired one (`-`: never settled). Position errors: Euclidean norm over x, y, z of the per-axis RMS / final (last second) error; scenario A: z only (its horizontal loop is open, x and y drift). Chattering: total variation of u1 plus u2 per second.\n\n");
     s.push_str("| scenario | controller | observer | settling 2% φ [s] | settling 2% θ [s] | RMS position error [m] | final position error [m] | chattering u1+u2 [N/s] |");
     if pipeline {
         s.push_str(" end-to-end tick p50 [µs] |");
@@ -235,8 +236,8 @@ pub fn table(results: &[RunResult], pipeline: bool) -> String {
             r.observer,
             opt(m.phi.settling_time_s),
             opt(m.theta.settling_time_s),
-            pos_norm(m, |c| c.rms_error),
-            pos_norm(m, |c| c.final_error),
+            pos_norm(r.scenario, m, |c| c.rms_error),
+            pos_norm(r.scenario, m, |c| c.final_error),
             m.chattering_per_s[0] + m.chattering_per_s[1],
         ));
         if pipeline {
@@ -263,7 +264,7 @@ pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec
     let Some(first) = runs.iter().find(|r| !r.rows.is_empty()) else { return Ok(files) };
     let t_ref = colv(&first.rows, |r| r.t_s);
     let ts = "time t [s]";
-    let title = |what: &str| format!("Scenario {}: {what}, every controller, seed {}", s.name(), seed_of(first));
+    let title = |what: &str| format!("Scenario {}: {what}, every controller, seed {}", s.name(), first.seed);
     let color = |i: usize| PALETTE[i % PALETTE.len()];
     if s == Scenario::A {
         let mut panels = Vec::new();
@@ -315,14 +316,6 @@ pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec
     let p = Panel::new("u1 (roll thrust)", ts, "u1 [N]", series);
     files.extend(plot::write_figure(dir, "u1", &title("control input u1"), std::slice::from_ref(&p))?);
     Ok(files)
-}
-
-fn seed_of(r: &RunResult) -> String {
-    std::fs::read_to_string(r.dir.join("metrics.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .map(|v| v["seed"].to_string())
-        .unwrap_or_else(|| "?".into())
 }
 
 #[cfg(test)]

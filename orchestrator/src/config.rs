@@ -80,8 +80,38 @@ pub struct FlightConfig {
     /// Options of the multi-process pipeline (`launch`); `sim` ignores them.
     #[serde(default)]
     pub pipeline: PipelineConfig,
+    /// Hot swap: switch to another control law during the flight.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swap: Option<SwapConfig>,
 }
 
+/// Switch the control law at a tick boundary (`--swap-controller-at S --to KIND`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SwapConfig {
+    /// When [s]; rounded to the nearest tick.
+    pub at_s: f64,
+    /// The law flown from then on (with the same estimator).
+    pub to: ControllerKind,
+}
+
+impl SwapConfig {
+    /// The first tick flown by the new law.
+    pub fn tick(&self, dt_s: f64) -> u64 {
+        (self.at_s / dt_s).round() as u64
+    }
+}
+
+/// What `launch` does when a stage process dies or hangs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum FailurePolicy {
+    /// Stop the run, keep the results up to the last completed tick, exit non-zero.
+    #[default]
+    Stop,
+    /// Restart the stage processes from the last completed tick's snapshots and fly on.
+    Restart,
+}
 /// Which core each process of the pipeline is pinned to, in the order
 /// orchestrator, plant, estimator, controller. Written as a preset name or
 /// as four comma-separated cores (`-` for "not pinned"), e.g. `0,1,1,1`.
@@ -242,6 +272,10 @@ pub struct PipelineConfig {
     /// controller process instead of the built-in one. It must speak the stage protocol.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub controller_cmd: Option<String>,
+    /// What to do when a stage process dies or hangs.
+    pub on_stage_failure: FailurePolicy,
+    /// With `restart`: how many restarts a run may take before it gives up.
+    pub max_restarts: u32,
 }
 
 impl Default for PipelineConfig {
@@ -254,6 +288,8 @@ impl Default for PipelineConfig {
             tick_timeout_ms: 100,
             stage_dir: None,
             controller_cmd: None,
+            on_stage_failure: FailurePolicy::Stop,
+            max_restarts: 3,
         }
     }
 }
@@ -350,6 +386,7 @@ impl FlightConfig {
             control,
             reference,
             pipeline: PipelineConfig::default(),
+            swap: None,
         }
     }
 
@@ -382,6 +419,15 @@ impl FlightConfig {
         self.control.validate().map_err(|e| e.within("control"))?;
         self.reference.validate().map_err(|e| e.within("reference"))?;
         self.pipeline.validate().map_err(|e| e.within("pipeline"))?;
+        if let Some(sw) = &self.swap {
+            quad_common::validate::positive("swap.at_s", sw.at_s)?;
+            if sw.at_s >= self.duration_s {
+                return Err(ConfigError::new("swap.at_s", format!("{} s is not within the flight (duration_s = {})", sw.at_s, self.duration_s)));
+            }
+            if self.pipeline.controller_cmd.is_some() {
+                return Err(ConfigError::new("swap", "cannot hot-swap away from an external controller (pipeline.controller_cmd)"));
+            }
+        }
         Ok(())
     }
 }

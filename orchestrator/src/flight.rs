@@ -70,6 +70,8 @@ pub struct Flight {
     params: quad_common::QuadParams,
     dt_s: f64,
     tick: u64,
+    /// Hot swap: at this tick, the law changes to this controller.
+    swap: Option<(u64, Controller)>,
 }
 
 impl Flight {
@@ -83,6 +85,7 @@ impl Flight {
             params,
             dt_s: cfg.dt_s,
             tick: 0,
+            swap: cfg.swap.map(|sw| (sw.tick(cfg.dt_s), Controller::new(sw.to, &cfg.control, &params, cfg.dt_s))),
         }
     }
 
@@ -99,6 +102,13 @@ impl Flight {
         let meas = self.plant.measure();
         let est = self.estimator.correct(&meas);
         let reference = self.reference.eval(t_s);
+        if self.swap.as_ref().is_some_and(|(at, _)| *at == k) {
+            if let Some((_, mut next)) = self.swap.take() {
+                // The new law takes over the previous command and its Omega (C4).
+                next.restore(controller::job::handover(&self.controller.snapshot()));
+                self.controller = next;
+            }
+        }
         let cmd = self.controller.step(&est, &reference);
         self.estimator.propagate(cmd.u);
         let omega = mixing::residual_omega(cmd.u, &self.params);

@@ -146,6 +146,8 @@ pub struct Outcome {
     pub loop_s: f64,
     /// How each stage process ended.
     pub exits: Vec<(&'static str, Option<ExitStatus>)>,
+    /// Restarts of the stage processes (`on_stage_failure = restart`).
+    pub restarts: Vec<Restart>,
 }
 
 /// The stage processes; dropping this kills and reaps whatever still runs,
@@ -153,6 +155,8 @@ pub struct Outcome {
 struct Children {
     procs: Vec<(&'static str, Child)>,
     exits: Vec<(&'static str, Option<ExitStatus>)>,
+    /// Processes expected to exit by themselves (a swapped-out controller).
+    retiring: Vec<(&'static str, Child)>,
 }
 
 impl Children {
@@ -165,6 +169,23 @@ impl Children {
         drop(stdin);
         self.procs.push((name, child));
         r.map_err(|e| format!("cannot hand {name} its job: {e}"))
+    }
+
+    /// Rename the process `from` to `to` (the stand-by controller becomes the controller).
+    fn rename(&mut self, from: &str, to: &'static str) {
+        for (name, _) in &mut self.procs {
+            if *name == from {
+                *name = to;
+            }
+        }
+    }
+
+    /// Expect the process `name` to exit by itself from now on.
+    fn retire(&mut self, name: &str) {
+        if let Some(i) = self.procs.iter().position(|(n, _)| *n == name) {
+            let p = self.procs.remove(i);
+            self.retiring.push(p);
+        }
     }
 
     /// The first stage that has exited, with its status.
@@ -195,6 +216,7 @@ impl Children {
     }
 
     fn reap_until(&mut self, until: Instant) {
+        self.procs.append(&mut self.retiring);
         while !self.procs.is_empty() {
             let mut i = 0;
             while i < self.procs.len() {
@@ -220,7 +242,7 @@ impl Children {
 
 impl Drop for Children {
     fn drop(&mut self) {
-        for (_, c) in &mut self.procs {
+        for (_, c) in self.procs.iter_mut().chain(self.retiring.iter_mut()) {
             let _ = c.kill();
             let _ = c.wait();
         }
@@ -253,17 +275,20 @@ impl Ports {
     }
 
     /// Which part of the chain is not connected yet (`None`: all are).
-    fn missing(&self) -> Option<&'static str> {
+    /// `cmd_subs` is 3 (plant, estimator, orchestrator), or 4 while a
+    /// stand-by controller watches the commands (hot swap).
+    fn missing(&self, cmd_subs: usize) -> Option<&'static str> {
         if self.ticks.subscribers() < 1 || self.meas.publishers() < 1 {
             return Some("plant");
         }
         if self.meas.subscribers() < 2 || self.est.publishers() < 1 {
             return Some("estimator");
         }
-        if self.est.subscribers() < 2 || self.cmd.publishers() < 1 {
-            return Some("controller");
+        let controllers = cmd_subs - 2;
+        if self.est.subscribers() < controllers + 1 || self.cmd.publishers() < controllers {
+            return Some(if controllers > 1 { "the stand-by controller" } else { "controller" });
         }
-        if self.cmd.subscribers() < 3 {
+        if self.cmd.subscribers() < cmd_subs {
             return Some("plant or estimator (command subscription)");
         }
         None
@@ -325,7 +350,7 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
     let run_id = transport::unique_run_id();
     // Resources of crashed earlier runs must not block this one.
     transport::cleanup_dead_nodes();
-    let mut children = Children { procs: Vec::new(), exits: Vec::new() };
+    let mut children = Children { procs: Vec::new(), exits: Vec::new(), retiring: Vec::new() };
     let mut out = Outcome {
         run_id,
         rows: Vec::new(),
@@ -333,6 +358,7 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
         error: None,
         loop_s: 0.0,
         exits: Vec::new(),
+        restarts: Vec::new(),
     };
     let mask = quad_common::stage::affinity();
     let result = run(cfg, cmds, run_id, &mut children, &mut out, progress);
@@ -349,6 +375,105 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
     out
 }
 
+/// What the orchestrator keeps of the last completed tick: everything a
+/// restarted chain needs to resume exactly there.
+#[derive(Clone, Copy)]
+struct Last {
+    meas: MeasurementMsg,
+    est: EstimateMsg,
+    cmd: CommandMsg,
+}
+
+/// The controller process currently flying, and the one waiting to take over.
+#[derive(Clone, Copy)]
+struct ControllerPlan {
+    kind: controller::ControllerKind,
+    slot: u32,
+}
+
+/// Spawns stage processes with their jobs.
+struct Spawner<'a> {
+    cfg: &'a FlightConfig,
+    cmds: &'a StageCommands,
+    run_id: u64,
+}
+
+impl Spawner<'_> {
+    fn args(&self, i: usize) -> StageArgs {
+        let p = &self.cfg.pipeline;
+        let waits = p.wait.0;
+        // Stage i's output is received by stage i + 1 (the controller's by the
+        // orchestrator): it must notify unless that receiver spins.
+        StageArgs { run_id: self.run_id, wait: waits[i], core: p.placement.cores[i], notify: !matches!(waits[(i + 1) % 4], WaitStrategy::Spin) }
+    }
+
+    fn json<T: serde::Serialize>(v: &T) -> Result<String, PipelineError> {
+        serde_json::to_string(v).map_err(|e| PipelineError::Start(format!("cannot encode a job: {e}")))
+    }
+
+    fn plant(&self, children: &mut Children, last: Option<&Last>) -> Result<(), PipelineError> {
+        let c = self.cfg;
+        let resume = last.map(|l| plant::job::snapshot_from_wire(&l.meas.truth, &l.meas.noise_pos, l.meas.header.tick, c.dt_s));
+        let job = Self::json(&PlantJob { seed: c.seed, dt_s: c.dt_s, plant: c.plant.clone(), resume })?;
+        children.spawn("plant", &self.cmds.plant, &[], &self.args(1), &job).map_err(PipelineError::Start)
+    }
+
+    fn estimator(&self, children: &mut Children, last: Option<&Last>) -> Result<(), PipelineError> {
+        let c = self.cfg;
+        let resume = last.map(|l| estimator::job::state_from_wire(&l.est.state));
+        let job = Self::json(&EstimatorJob { kind: c.observer_kind(), dt_s: c.dt_s, params: c.plant.params, estimator: c.estimator, resume })?;
+        children.spawn("estimator", &self.cmds.estimator, &[], &self.args(2), &job).map_err(PipelineError::Start)
+    }
+
+    fn controller(&self, children: &mut Children, plan: ControllerPlan, last: Option<&Last>, takeover_tick: Option<u64>) -> Result<(), PipelineError> {
+        let c = self.cfg;
+        let resume = last.map(|l| controller::job::state_from_wire(&l.cmd.state));
+        let job = Self::json(&ControllerJob {
+            kind: plan.kind,
+            dt_s: c.dt_s,
+            params: c.plant.params,
+            control: c.control,
+            reference: c.reference.clone(),
+            resume,
+            slot: plan.slot,
+            takeover_tick,
+        })?;
+        let name = if takeover_tick.is_some() { "controller (stand-by)" } else { "controller" };
+        children.spawn(name, &self.cmds.controller.0, &self.cmds.controller.1, &self.args(3), &job).map_err(PipelineError::Start)
+    }
+}
+
+/// Wait until `missing()` reports every port connected.
+fn wait_connected(ports: &Ports, children: &mut Children, timeout: Duration, missing: &dyn Fn(&Ports) -> Option<&'static str>) -> Result<(), PipelineError> {
+    let until = Instant::now() + timeout;
+    while let Some(m) = missing(ports) {
+        if let Some((name, st)) = children.exited() {
+            return Err(PipelineError::Start(format!("{name} {} during start-up", describe(&st))));
+        }
+        if Instant::now() >= until {
+            return Err(PipelineError::Start(format!("{m} did not connect within {} ms", timeout.as_millis())));
+        }
+        if ports.interrupted() {
+            return Err(PipelineError::Interrupted { tick: 0 });
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    Ok(())
+}
+
+/// A failure a restart can cure: the process died or hung (not a
+/// deterministic error such as a diverging plant, which would recur).
+fn restartable(e: &PipelineError) -> bool {
+    matches!(e, PipelineError::Stage { what, .. } if what.starts_with("the process") || what.starts_with("no output"))
+}
+
+/// One restart, for the latency report.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Restart {
+    pub tick: u64,
+    pub reason: String,
+}
+
 fn run(
     cfg: &FlightConfig,
     cmds: &StageCommands,
@@ -363,49 +488,18 @@ fn run(
     let mut ports = Ports::open(run_id).map_err(|e| PipelineError::Start(e.to_string()))?;
     ports.ticks.set_notify(!matches!(waits[1], WaitStrategy::Spin));
     let params = cfg.plant.params;
-    // Stage i's output is received by stage i + 1 (the controller's by the orchestrator):
-    // it must notify unless that receiver spins.
-    let stage_args = |i: usize| StageArgs {
-        run_id,
-        wait: waits[i],
-        core: p.placement.cores[i],
-        notify: !matches!(waits[(i + 1) % 4], WaitStrategy::Spin),
-    };
-    let json = |v: &dyn erased::Json| v.json().map_err(|e| PipelineError::Start(format!("cannot encode a job: {e}")));
-    let plant_job = json(&PlantJob { seed: cfg.seed, dt_s: cfg.dt_s, plant: cfg.plant.clone(), resume: None })?;
-    let est_job = json(&EstimatorJob {
-        kind: cfg.observer_kind(),
-        dt_s: cfg.dt_s,
-        params,
-        estimator: cfg.estimator,
-        resume: None,
-    })?;
-    let ctl_job = json(&ControllerJob {
-        kind: cfg.controller,
-        dt_s: cfg.dt_s,
-        params,
-        control: cfg.control,
-        reference: cfg.reference.clone(),
-        resume: None,
-    })?;
-    children.spawn("plant", &cmds.plant, &[], &stage_args(1), &plant_job).map_err(PipelineError::Start)?;
-    children.spawn("estimator", &cmds.estimator, &[], &stage_args(2), &est_job).map_err(PipelineError::Start)?;
-    children.spawn("controller", &cmds.controller.0, &cmds.controller.1, &stage_args(3), &ctl_job).map_err(PipelineError::Start)?;
+    let spawner = Spawner { cfg, cmds, run_id };
+    let mut plan = ControllerPlan { kind: cfg.controller, slot: 0 };
+    let swap_tick = cfg.swap.map(|s| s.tick(cfg.dt_s));
+    // The stand-by controller starts this many ticks before it takes over (0.2 s).
+    let swap_lead = ((0.2 / cfg.dt_s).round() as u64).max(1);
+    let mut standby_started = false;
 
-    // Wait until every port of the chain is connected.
-    let until = Instant::now() + Duration::from_millis(p.connect_timeout_ms);
-    while let Some(m) = ports.missing() {
-        if let Some((name, st)) = children.exited() {
-            return Err(PipelineError::Start(format!("{name} {} during start-up", describe(&st))));
-        }
-        if Instant::now() >= until {
-            return Err(PipelineError::Start(format!("{m} did not connect within {} ms", p.connect_timeout_ms)));
-        }
-        if ports.interrupted() {
-            return Err(PipelineError::Interrupted { tick: 0 });
-        }
-        std::thread::sleep(Duration::from_millis(1));
-    }
+    spawner.plant(children, None)?;
+    spawner.estimator(children, None)?;
+    spawner.controller(children, plan, None, None)?;
+    let connect_timeout = Duration::from_millis(p.connect_timeout_ms);
+    wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
     if let Some(c) = p.placement.cores[0] {
         quad_common::stage::pin_to_core(c).map_err(PipelineError::Start)?;
     }
@@ -423,57 +517,81 @@ fn run(
     }
     let spin_ns = if matches!(wait, WaitStrategy::Block) { 0 } else { 50_000 };
     let (mut seq_m, mut seq_e, mut seq_c) = (SequenceCheck::starting_at(0), SequenceCheck::starting_at(0), SequenceCheck::starting_at(0));
-    let rec = &mut out.latency;
-    let start_ns = wire::monotonic_ns() + period_ns.unwrap_or(0);
-    *rec = Recorder::new(start_ns);
+    let mut start_ns = wire::monotonic_ns() + period_ns.unwrap_or(0);
+    out.latency = Recorder::new(start_ns);
     let loop_start = Instant::now();
-    for k in 0..n {
+    let mut last: Option<Last> = None;
+    // After a (re)start the first tick may take longer (page faults, lazy connections).
+    let mut fresh = true;
+    let mut k: u64 = 0;
+    while k < n {
+        // Hot swap: start the stand-by controller ahead of its tick, make sure it is connected at it.
+        if let Some(s) = swap_tick {
+            if !standby_started && k + swap_lead >= s {
+                let next = ControllerPlan { kind: cfg.swap.map_or(plan.kind, |w| w.to), slot: 1 };
+                spawner.controller(children, next, None, Some(s))?;
+                standby_started = true;
+            }
+            if k == s && plan.slot == 0 {
+                wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(4))?;
+                plan = ControllerPlan { kind: cfg.swap.map_or(plan.kind, |w| w.to), slot: 1 };
+                // From this tick the old controller sees another route and exits by itself.
+                children.retire("controller");
+                children.rename("controller (stand-by)", "controller");
+            }
+        }
+        let rec = &mut out.latency;
         let deadline_ns = period_ns.map(|per| start_ns + k * per);
         if let Some(d) = deadline_ns {
             sleep_until(d, spin_ns);
         }
         let t_s = tick_time(k, cfg.dt_s);
-        let tick = TickMsg { header: Header::new(who::ORCHESTRATOR, run_id, k, t_s), kind: tick_kind::STEP, ..Default::default() };
+        let mut tick = TickMsg { header: Header::new(who::ORCHESTRATOR, run_id, k, t_s), kind: tick_kind::STEP, ..Default::default() };
+        tick.header.route = plan.slot;
         let sent = ports.ticks.send(tick)?;
         if let Some(d) = deadline_ns {
             rec.record(Metric::StartJitter, sent.publish_ns.saturating_sub(d));
         }
-        // The command of tick k ends the chain.
-        let limit = Instant::now() + if k == 0 { first_timeout } else { tick_timeout };
-        let cmd = loop {
-            match ports.cmd.recv(wait, Some(limit)) {
-                Ok(Some(c)) => {
-                    if c.header.flags != 0 {
-                        break c;
-                    }
-                    rec.count(seq_c.observe(c.header.tick));
-                    if c.header.tick == k {
-                        break c;
-                    }
+        let timeout = if fresh { first_timeout } else { tick_timeout };
+        let step = await_tick(&ports, children, wait, k, timeout, &mut seq_c, &mut seq_m, &mut seq_e, rec);
+        let (meas, est, cmd, recv_ns) = match step {
+            Ok(v) => v,
+            Err(e) if p.on_stage_failure == crate::config::FailurePolicy::Restart && restartable(&e) => {
+                if out.restarts.len() as u32 >= p.max_restarts {
+                    return Err(PipelineError::Stage {
+                        stage: "pipeline",
+                        tick: k,
+                        what: format!("gave up after {} restarts; last failure: {e}", out.restarts.len()),
+                    });
                 }
-                Ok(None) => return Err(diagnose_timeout(&ports, children, k, if k == 0 { first_timeout } else { tick_timeout })),
-                Err(TransportError::Terminated { .. }) => return Err(PipelineError::Interrupted { tick: k }),
-                Err(e) => return Err(e.into()),
+                eprintln!("orchestrator: {e}; restarting the stages from tick {k}");
+                out.restarts.push(Restart { tick: k, reason: e.to_string() });
+                children.stop(Duration::ZERO);
+                transport::cleanup_dead_nodes();
+                // Anything the old chain left in our queues is stale.
+                while let Ok(Some(_)) = ports.meas.try_recv() {}
+                while let Ok(Some(_)) = ports.est.try_recv() {}
+                while let Ok(Some(_)) = ports.cmd.try_recv() {}
+                spawner.plant(children, last.as_ref())?;
+                spawner.estimator(children, last.as_ref())?;
+                spawner.controller(children, plan, last.as_ref(), None)?;
+                if swap_tick.is_some_and(|s| k < s) {
+                    standby_started = false;
+                }
+                wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
+                seq_m = SequenceCheck::starting_at(k);
+                seq_e = SequenceCheck::starting_at(k);
+                seq_c = SequenceCheck::starting_at(k);
+                fresh = true;
+                if let Some(per) = period_ns {
+                    // Real time resumes on a fresh schedule from this tick.
+                    start_ns = wire::monotonic_ns() + per - k * per;
+                }
+                continue;
             }
+            Err(e) => return Err(e),
         };
-        let recv_ns = wire::monotonic_ns();
-        let patience = Duration::from_millis(50);
-        let meas = take(&ports.meas, k, &mut seq_m, rec, patience)?;
-        let est = take(&ports.est, k, &mut seq_e, rec, patience)?;
-        if cmd.header.is_error() || cmd.header.is_stop() {
-            return Err(chain_error(&cmd.header, meas.as_ref(), k));
-        }
-        let (Some(meas), Some(est)) = (meas, est) else {
-            return Err(PipelineError::Stage { stage: "orchestrator", tick: k, what: "command arrived without its measurement or estimate".into() });
-        };
-        for h in [&meas.header, &est.header, &cmd.header] {
-            if let Err(e) = h.check(run_id) {
-                return Err(PipelineError::Stage { stage: who::name(h.stage), tick: k, what: format!("malformed sample: {e}") });
-            }
-        }
-        if !cmd.is_finite() {
-            return Err(PipelineError::Stage { stage: "controller", tick: k, what: "malformed sample: non-finite command".into() });
-        }
+        fresh = false;
         rec.record(Metric::HopOrchestratorToPlant, meas.header.recv_ns.saturating_sub(sent.publish_ns));
         rec.record(Metric::ComputePlant, meas.header.compute_ns);
         rec.record(Metric::HopPlantToEstimator, est.header.recv_ns.saturating_sub(meas.header.publish_ns));
@@ -498,34 +616,98 @@ fn run(
             omega: mixing::residual_omega(c.u, &params),
             reference: cfg.reference.eval(t_s),
         });
+        last = Some(Last { meas, est, cmd });
         rec.tick(recv_ns);
-        if k % 64 == 63 {
-            let go_on = progress(k + 1);
-            let stop = if !go_on {
-                Some(PipelineError::Aborted { tick: k + 1 })
-            } else if k % 1024 == 1023 && ports.interrupted() {
-                Some(PipelineError::Interrupted { tick: k + 1 })
+        k += 1;
+        if k % 64 == 0 {
+            let stop = if !progress(k) {
+                Some(PipelineError::Aborted { tick: k })
+            } else if ports.interrupted() {
+                Some(PipelineError::Interrupted { tick: k })
             } else {
                 None
             };
             if let Some(e) = stop {
                 out.loop_s = loop_start.elapsed().as_secs_f64();
-                rec.finish(wire::monotonic_ns());
-                let _ = stop_chain(&ports, run_id, k + 1, cfg.dt_s);
+                out.latency.finish(wire::monotonic_ns());
+                let _ = stop_chain(&ports, run_id, k, cfg.dt_s, plan.slot);
                 return Err(e);
             }
         }
     }
     out.loop_s = loop_start.elapsed().as_secs_f64();
-    rec.finish(wire::monotonic_ns());
+    out.latency.finish(wire::monotonic_ns());
     let _ = progress(n);
-    stop_chain(&ports, run_id, n, cfg.dt_s)
+    stop_chain(&ports, run_id, n, cfg.dt_s, plan.slot)
+}
+
+/// Wait for the command of tick `k` and take its measurement and estimate.
+#[allow(clippy::too_many_arguments)]
+fn await_tick(
+    ports: &Ports,
+    children: &mut Children,
+    wait: WaitStrategy,
+    k: u64,
+    timeout: Duration,
+    seq_c: &mut SequenceCheck,
+    seq_m: &mut SequenceCheck,
+    seq_e: &mut SequenceCheck,
+    rec: &mut Recorder,
+) -> Result<(MeasurementMsg, EstimateMsg, CommandMsg, u64), PipelineError> {
+    let limit = Instant::now() + timeout;
+    // Waits are sliced so that a dead stage is noticed within a slice, not at the deadline.
+    let slice = Duration::from_millis(10);
+    let cmd = loop {
+        let now = Instant::now();
+        match ports.cmd.recv(wait, Some((now + slice).min(limit))) {
+            Ok(Some(c)) => {
+                if c.header.flags != 0 {
+                    break c;
+                }
+                rec.count(seq_c.observe(c.header.tick));
+                if c.header.tick == k {
+                    break c;
+                }
+            }
+            Ok(None) => {
+                if let Some((name, st)) = children.exited() {
+                    return Err(PipelineError::Stage { stage: name, tick: k, what: format!("the process {}", describe(&st)) });
+                }
+                if Instant::now() >= limit {
+                    return Err(diagnose_timeout(ports, children, k, timeout));
+                }
+            }
+            Err(TransportError::Terminated { .. }) => return Err(PipelineError::Interrupted { tick: k }),
+            Err(e) => return Err(e.into()),
+        }
+    };
+    let recv_ns = wire::monotonic_ns();
+    let patience = Duration::from_millis(50);
+    let meas = take(&ports.meas, k, seq_m, rec, patience)?;
+    let est = take(&ports.est, k, seq_e, rec, patience)?;
+    if cmd.header.is_error() || cmd.header.is_stop() {
+        return Err(chain_error(&cmd.header, meas.as_ref(), k));
+    }
+    let (Some(meas), Some(est)) = (meas, est) else {
+        return Err(PipelineError::Stage { stage: "orchestrator", tick: k, what: "command arrived without its measurement or estimate".into() });
+    };
+    let run_id = ports.node.run_id();
+    for h in [&meas.header, &est.header, &cmd.header] {
+        if let Err(e) = h.check(run_id) {
+            return Err(PipelineError::Stage { stage: who::name(h.stage), tick: k, what: format!("malformed sample: {e}") });
+        }
+    }
+    if !cmd.is_finite() {
+        return Err(PipelineError::Stage { stage: "controller", tick: k, what: "malformed sample: non-finite command".into() });
+    }
+    Ok((meas, est, cmd, recv_ns))
 }
 
 /// Send STOP down the chain and wait until it comes back as a command.
-fn stop_chain(ports: &Ports, run_id: u64, k: u64, dt_s: f64) -> Result<(), PipelineError> {
+fn stop_chain(ports: &Ports, run_id: u64, k: u64, dt_s: f64, route: u32) -> Result<(), PipelineError> {
     let mut h = Header::new(who::ORCHESTRATOR, run_id, k, tick_time(k, dt_s));
     h.flags = flags::STOP;
+    h.route = route;
     ports.ticks.send(TickMsg { header: h, kind: tick_kind::STOP, ..Default::default() })?;
     let until = Instant::now() + Duration::from_secs(2);
     loop {
@@ -592,14 +774,3 @@ fn chain_error(h: &Header, meas: Option<&MeasurementMsg>, k: u64) -> PipelineErr
     PipelineError::Stage { stage, tick: k, what }
 }
 
-/// Object-safe JSON encoding of the jobs.
-mod erased {
-    pub trait Json {
-        fn json(&self) -> Result<String, serde_json::Error>;
-    }
-    impl<T: serde::Serialize> Json for T {
-        fn json(&self) -> Result<String, serde_json::Error> {
-            serde_json::to_string(self)
-        }
-    }
-}

@@ -242,14 +242,14 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         let style = s.color.stroke_width(if s.dashed { 2 } else { 1 });
         let c = s.color;
         let dashed = s.dashed;
+        if s.pts.len() < 100 {
+            chart.draw_series(s.pts.iter().map(|q| Circle::new(*q, 3, c.filled()))).map_err(&e)?;
+        }
         let anno = if s.dashed {
             chart.draw_series(DashedLineSeries::new(s.pts.iter().copied(), 8, 5, style)).map_err(&e)?
         } else {
             chart.draw_series(LineSeries::new(s.pts.iter().copied(), style)).map_err(&e)?
         };
-        if s.pts.len() < 100 {
-            chart.draw_series(s.pts.iter().map(|q| Circle::new(*q, 3, c.filled()))).map_err(&e)?;
-        }
         anno.label(s.name.as_str()).legend(move |(x, y)| {
             if dashed {
                 PathElement::new(vec![(x, y), (x + 7, y)], c.stroke_width(2))

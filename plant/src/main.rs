@@ -10,6 +10,8 @@ use plant::job::PlantJob;
 use plant::Plant;
 use quad_common::stage::{self, Stage, StageError};
 use quad_common::wire::{self, error_code, flags, stage as who, CommandMsg, Header, MeasurementMsg, TickMsg};
+#[allow(unused_imports)]
+use quad_common::tick_time;
 
 /// How long the command of the previous tick may lag behind the next tick
 /// (it is normally queued before the tick is even sent).
@@ -26,7 +28,6 @@ fn run(st: &Stage) -> Result<(), StageError> {
     if let Some(s) = &job.resume {
         plant.restore(s);
     }
-    let run_id = st.args.run_id;
     let ticks = st.node.inbox::<TickMsg>()?;
     let commands = st.node.inbox_polled::<CommandMsg>()?;
     let out = st.outbox::<MeasurementMsg>()?;
@@ -34,7 +35,7 @@ fn run(st: &Stage) -> Result<(), StageError> {
         let tick = st.recv(&ticks)?;
         let recv_ns = wire::monotonic_ns();
         let k = tick.header.tick;
-        let mut msg = MeasurementMsg { header: Header::new(who::PLANT, run_id, k, quad_common::tick_time(k, job.dt_s)), ..Default::default() };
+        let mut msg = MeasurementMsg { header: Header::answering(&tick.header, who::PLANT), ..Default::default() };
         msg.header.recv_ns = recv_ns;
         if tick.header.is_stop() || tick.kind == wire::tick_kind::STOP {
             msg.header.flags = flags::STOP;
@@ -72,6 +73,7 @@ fn run(st: &Stage) -> Result<(), StageError> {
         let truth = plant.state();
         let m = plant.measure();
         msg.set(&truth, &m);
+        msg.noise_pos = plant::job::noise_to_wire(&plant.snapshot().noise);
         msg.header.compute_ns = stage::since(recv_ns);
         out.send(msg)?;
     }

@@ -38,8 +38,7 @@ fn run(st: &Stage) -> Result<(), StageError> {
     loop {
         let e = st.recv(&est_in)?;
         let recv_ns = wire::monotonic_ns();
-        let k = e.header.tick;
-        let mut msg = CommandMsg { header: Header::new(who::CONTROLLER, st.args.run_id, k, e.header.sim_time_s), ..Default::default() };
+        let mut msg = CommandMsg { header: Header::answering(&e.header, who::CONTROLLER), ..Default::default() };
         msg.header.recv_ns = recv_ns;
         if e.header.is_stop() || e.header.is_error() {
             msg.header.forward_flags(&e.header);
