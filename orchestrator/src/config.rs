@@ -421,6 +421,9 @@ impl FlightConfig {
         self.pipeline.validate().map_err(|e| e.within("pipeline"))?;
         if let Some(sw) = &self.swap {
             quad_common::validate::positive("swap.at_s", sw.at_s)?;
+            if sw.tick(self.dt_s) < 1 {
+                return Err(ConfigError::new("swap.at_s", "must be at least one tick (dt_s) into the flight"));
+            }
             if sw.at_s >= self.duration_s {
                 return Err(ConfigError::new("swap.at_s", format!("{} s is not within the flight (duration_s = {})", sw.at_s, self.duration_s)));
             }

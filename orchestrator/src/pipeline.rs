@@ -532,8 +532,11 @@ fn run(
                 spawner.controller(children, next, None, Some(s))?;
                 standby_started = true;
             }
-            if k == s && plan.slot == 0 {
+            if k + 1 == s && plan.slot == 0 {
+                // Connected before tick s - 1 is sent, so that it sees the command of s - 1.
                 wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(4))?;
+            }
+            if k == s && plan.slot == 0 {
                 plan = ControllerPlan { kind: cfg.swap.map_or(plan.kind, |w| w.to), slot: 1 };
                 // From this tick the old controller sees another route and exits by itself.
                 children.retire("controller");
