@@ -238,6 +238,11 @@ where
     };
     let r = body(&stage);
     drop(stage);
+    if matches!(r, Err(StageError::Orphaned) | Err(StageError::Terminated)) {
+        // The orchestrator is gone (or stopping us): remove what its dead
+        // node left, so that nothing of the run outlives the last stage.
+        crate::transport::cleanup_dead_nodes();
+    }
     match r {
         Ok(()) | Err(StageError::Terminated) => ExitCode::SUCCESS,
         Err(e) => {

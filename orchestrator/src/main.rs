@@ -144,6 +144,7 @@ fn sim(args: &FlightArgs, out: &Path) -> ExitCode {
             );
             println!("{}", metrics::table(&m));
             println!("wrote {}/trajectory.csv and {}/metrics.json", out.display(), out.display());
+            plots(out, false);
         }
         Err(e) => {
             eprintln!("error: writing results to {}: {e}", out.display());
@@ -170,7 +171,12 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
         return code;
     }
     let started = std::time::SystemTime::now();
-    let outcome = pipeline::launch(&cfg, &cmds, &mut |_| true);
+    let bar = orchestrator::progress_bar(cfg.ticks(), "launch");
+    let outcome = pipeline::launch(&cfg, &cmds, &mut |k| {
+        bar.set(k);
+        true
+    });
+    bar.finish();
     let err = outcome.error.as_ref().map(|e| e.to_string());
     let m = match report::write_flight(out, &cfg, &outcome.rows, err.clone(), "launch") {
         Ok(m) => m,
@@ -198,6 +204,7 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
     println!("{}", metrics::table(&m));
     println!("{md}");
     println!("wrote trajectory.csv, metrics.json, latency.json, latency.md, latency.hlog to {}", out.display());
+    plots(out, true);
     if let Some(e) = err {
         eprintln!("error: {e}");
         return ExitCode::from(EXIT_FAILED);
@@ -249,4 +256,23 @@ fn bench(args: &FlightArgs, ticks: u64, budget: f64, only: &[String], out: &Path
             ExitCode::from(EXIT_FAILED)
         }
     }
+}
+
+/// Draw the plots next to the results; a missing font only warns (the
+/// numbers are written already).
+fn plots(out: &Path, latency: bool) {
+    let mut files = match orchestrator::plot::write_flight_plots(out) {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("warning: no plots: {e}");
+            return;
+        }
+    };
+    if latency {
+        match orchestrator::plot::write_latency_plots(out) {
+            Ok(mut f) => files.append(&mut f),
+            Err(e) => eprintln!("warning: no latency plots: {e}"),
+        }
+    }
+    println!("wrote {} plots to {}", files.len(), out.display());
 }

@@ -148,6 +148,24 @@ pub struct Outcome {
     pub exits: Vec<(&'static str, Option<ExitStatus>)>,
     /// Restarts of the stage processes (`on_stage_failure = restart`).
     pub restarts: Vec<Restart>,
+    /// Resident memory [kB] of each process after the first 1000 ticks and at the end.
+    pub memory: Vec<Memory>,
+}
+
+/// Resident set size of one process at the start and at the end of the run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Memory {
+    pub process: &'static str,
+    pub rss_kb_start: u64,
+    pub rss_kb_end: u64,
+}
+
+/// VmRSS of a process [kB] from /proc.
+fn rss_kb(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmRSS:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()))
+        .unwrap_or(0)
 }
 
 /// The stage processes; dropping this kills and reaps whatever still runs,
@@ -178,6 +196,13 @@ impl Children {
                 *name = to;
             }
         }
+    }
+
+    /// `(name, pid)` of the running stages, the orchestrator first.
+    fn pids(&self) -> Vec<(&'static str, u32)> {
+        let mut v = vec![("orchestrator", std::process::id())];
+        v.extend(self.procs.iter().map(|(n, c)| (*n, c.id())));
+        v
     }
 
     /// Expect the process `name` to exit by itself from now on.
@@ -359,6 +384,7 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
         loop_s: 0.0,
         exits: Vec::new(),
         restarts: Vec::new(),
+        memory: Vec::new(),
     };
     let mask = quad_common::stage::affinity();
     let result = run(cfg, cmds, run_id, &mut children, &mut out, progress);
@@ -622,6 +648,9 @@ fn run(
         last = Some(Last { meas, est, cmd });
         rec.tick(recv_ns);
         k += 1;
+        if k == 1000.min(n) {
+            out.memory = children.pids().into_iter().map(|(process, pid)| Memory { process, rss_kb_start: rss_kb(pid), rss_kb_end: 0 }).collect();
+        }
         if k % 64 == 0 {
             let stop = if !progress(k) {
                 Some(PipelineError::Aborted { tick: k })
@@ -640,6 +669,11 @@ fn run(
     }
     out.loop_s = loop_start.elapsed().as_secs_f64();
     out.latency.finish(wire::monotonic_ns());
+    for (process, pid) in children.pids() {
+        if let Some(m) = out.memory.iter_mut().find(|m| m.process == process) {
+            m.rss_kb_end = rss_kb(pid);
+        }
+    }
     let _ = progress(n);
     stop_chain(&ports, run_id, n, cfg.dt_s, plan.slot)
 }

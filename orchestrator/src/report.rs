@@ -8,7 +8,7 @@ use serde_json::json;
 
 use crate::config::FlightConfig;
 use crate::flight::Row;
-use crate::latency::{self, Metric};
+use crate::latency;
 use crate::metrics::{self, Metrics};
 use crate::pipeline::{Outcome, PROCESSES};
 use crate::record;
@@ -70,6 +70,9 @@ pub fn write_latency(out: &Path, cfg: &FlightConfig, o: &Outcome, started: std::
         "controller": cfg.controller,
         "observer": cfg.observer_kind(),
         "histograms": hist,
+        "restarts": o.restarts,
+        "memory": o.memory,
+        "swap": cfg.swap,
     });
     std::fs::write(out.join("latency.json"), serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?)?;
     let mut md = String::new();
@@ -95,8 +98,19 @@ pub fn write_latency(out: &Path, cfg: &FlightConfig, o: &Outcome, started: std::
         o.latency.deadline_misses,
     ));
     md.push_str(&latency::markdown_table(&summaries));
+    if !o.restarts.is_empty() {
+        md.push_str("\nRestarts:\n");
+        for r in &o.restarts {
+            md.push_str(&format!("- at tick {}: {}\n", r.tick, r.reason));
+        }
+    }
+    if !o.memory.is_empty() {
+        md.push_str("\n| process | RSS after 1000 ticks [kB] | RSS at the end [kB] |\n|---|---:|---:|\n");
+        for m in &o.memory {
+            md.push_str(&format!("| {} | {} | {} |\n", m.process, m.rss_kb_start, m.rss_kb_end));
+        }
+    }
     std::fs::write(out.join("latency.md"), &md)?;
     o.latency.write_hlog(&out.join("latency.hlog"), started)?;
-    let _ = Metric::ALL;
     Ok(md)
 }
