@@ -60,6 +60,12 @@ enum Cmd {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
+    /// Check that nothing of a finished run is left: no process mentioning
+    /// its run id, no iceoryx2 service, node or file (exit 1 if something is).
+    CheckClean {
+        /// Run id (16 hex digits) as written in latency.json.
+        run_id: String,
+    },
     /// Draw the plots of a results folder written by sim or launch.
     Plot(orchestrator::plot::PlotArgs),
     /// Fly every controller on one scenario (or all) with the same noise and compare them.
@@ -84,6 +90,7 @@ fn main() -> ExitCode {
                 ExitCode::from(EXIT_FAILED)
             }
         },
+        Cmd::CheckClean { run_id } => check_clean(&run_id),
         Cmd::Plot(a) => orchestrator::plot::cli(&a),
         Cmd::Compare(a) => orchestrator::compare::cli(&a),
     }
@@ -275,4 +282,36 @@ fn plots(out: &Path, latency: bool) {
         }
     }
     println!("wrote {} plots to {}", files.len(), out.display());
+}
+
+fn check_clean(run_id: &str) -> ExitCode {
+    let Ok(id) = u64::from_str_radix(run_id, 16) else {
+        return usage(&format!("`{run_id}` is not a run id (16 hex digits)"));
+    };
+    let mut found = Vec::new();
+    let me = std::process::id();
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+            if pid == me {
+                continue;
+            }
+            if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
+                let cmd = String::from_utf8_lossy(&c).replace('\0', " ");
+                if cmd.contains(run_id) {
+                    found.push(format!("process {pid}: {cmd}"));
+                }
+            }
+        }
+    }
+    found.extend(quad_common::transport::leftovers(id));
+    if found.is_empty() {
+        println!("run {run_id}: no process and no shared-memory resource left");
+        ExitCode::SUCCESS
+    } else {
+        for f in &found {
+            println!("left behind: {f}");
+        }
+        ExitCode::from(EXIT_FAILED)
+    }
 }

@@ -126,3 +126,291 @@ pub fn read_json(p: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("read {}: {e}", p.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("parse {}: {e}", p.display()))
 }
+
+// ---------------------------------------------------------------------------
+// Fault-injection helpers: a launched orchestrator that is always cleaned up,
+// its stage processes, signals, and checks of a written trajectory.
+
+/// Send `sig` to `pid` (a process this test found itself). Returns whether kill(2) succeeded.
+pub fn signal(pid: u32, sig: i32) -> bool {
+    // SAFETY: kill(2) has no memory-safety preconditions.
+    unsafe { libc::kill(pid as i32, sig) == 0 }
+}
+
+/// `(state, ppid)` of a process from /proc/<pid>/stat; `None` if it is gone.
+pub fn proc_stat(pid: u32) -> Option<(char, u32)> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name is in parentheses and may contain spaces: parse after the last ')'.
+    let rest = &s[s.rfind(')')? + 1..];
+    let mut it = rest.split_whitespace();
+    let state = it.next()?.chars().next()?;
+    let ppid = it.next()?.parse().ok()?;
+    Some((state, ppid))
+}
+
+/// Whether `pid` still runs (a zombie counts as gone: it has exited).
+pub fn alive(pid: u32) -> bool {
+    matches!(proc_stat(pid), Some((s, _)) if s != 'Z' && s != 'X')
+}
+
+fn cmdline(pid: u32) -> Option<Vec<String>> {
+    let c = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
+    Some(c.split(|b| *b == 0).filter(|p| !p.is_empty()).map(|p| String::from_utf8_lossy(p).into_owned()).collect())
+}
+
+/// A stage process: pid, program name (basename of argv[0]) and run id (from `--run-id`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageProc {
+    pub pid: u32,
+    pub name: String,
+    pub run_id: String,
+}
+
+/// The live child processes of `parent` (scan of /proc/*/stat for ppid == parent).
+pub fn stage_children(parent: u32) -> Vec<StageProc> {
+    let mut v = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+            let Some((state, ppid)) = proc_stat(pid) else { continue };
+            if ppid != parent || state == 'Z' {
+                continue;
+            }
+            let Some(args) = cmdline(pid) else { continue };
+            let name = args.first().map(|a| a.rsplit('/').next().unwrap_or(a).to_string()).unwrap_or_default();
+            let run_id = args.iter().position(|a| a == "--run-id").and_then(|i| args.get(i + 1)).cloned().unwrap_or_default();
+            v.push(StageProc { pid, name, run_id });
+        }
+    }
+    v.sort_by_key(|p| p.pid);
+    v
+}
+
+/// Live processes (not zombies) whose command line carries `run_id` (the run's stages).
+pub fn run_processes(run_id: &str) -> Vec<(u32, String)> {
+    processes_mentioning(run_id).into_iter().filter(|(pid, _)| alive(*pid)).collect()
+}
+
+/// Poll `cond` every millisecond until it holds or `limit` passes; returns the time it took, if it held.
+pub fn wait_for(limit: Duration, mut cond: impl FnMut() -> bool) -> Option<Duration> {
+    let start = Instant::now();
+    loop {
+        if cond() {
+            return Some(start.elapsed());
+        }
+        if start.elapsed() > limit {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
+/// An `orchestrator` process started by a test, with stdout and stderr in
+/// files of its output folder. Dropping it kills the orchestrator and every
+/// process of its run (found by parent pid and by run id), so nothing a
+/// test started outlives the test, even when an assertion fails.
+pub struct Launched {
+    pub child: std::process::Child,
+    pub out: PathBuf,
+    /// Run id (hex), once known from a stage's command line.
+    pub run_id: Option<String>,
+    /// Every stage pid seen so far.
+    pub seen: Vec<StageProc>,
+    status: Option<std::process::ExitStatus>,
+}
+
+impl Launched {
+    /// Start `orchestrator <sub> --out <out> <args>` with extra environment variables.
+    pub fn start(sub: &str, out: &Path, args: &[&str], envs: &[(&str, &str)]) -> Self {
+        let mut c = Command::new(bin("orchestrator"));
+        c.arg(sub).arg("--out").arg(out).args(args);
+        for (k, v) in envs {
+            c.env(k, v);
+        }
+        let so = std::fs::File::create(out.join("orchestrator.stdout")).expect("stdout file");
+        let se = std::fs::File::create(out.join("orchestrator.stderr")).expect("stderr file");
+        c.stdin(Stdio::null()).stdout(so).stderr(se);
+        let child = c.spawn().expect("spawn orchestrator");
+        Launched { child, out: out.to_path_buf(), run_id: None, seen: Vec::new(), status: None }
+    }
+
+    pub fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// The orchestrator's live stage processes now (and remember them).
+    pub fn stages(&mut self) -> Vec<StageProc> {
+        let v = stage_children(self.pid());
+        for p in &v {
+            if self.run_id.is_none() && !p.run_id.is_empty() {
+                self.run_id = Some(p.run_id.clone());
+            }
+            if !self.seen.iter().any(|s| s.pid == p.pid) {
+                self.seen.push(p.clone());
+            }
+        }
+        v
+    }
+
+    /// Wait until at least `n` stages run; panics after `limit`.
+    pub fn wait_stages(&mut self, n: usize, limit: Duration) -> Vec<StageProc> {
+        let start = Instant::now();
+        loop {
+            let v = self.stages();
+            if v.len() >= n {
+                return v;
+            }
+            if let Some(st) = self.try_wait() {
+                panic!("orchestrator exited ({st:?}) before {n} stages ran; stderr:\n{}", self.stderr());
+            }
+            assert!(start.elapsed() < limit, "{n} stages did not start within {limit:?} (saw {v:?})");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// The live stage named `name` (basename of its program).
+    pub fn stage(&mut self, name: &str) -> StageProc {
+        self.stages().into_iter().find(|p| p.name == name).unwrap_or_else(|| panic!("no live `{name}` stage"))
+    }
+
+    pub fn try_wait(&mut self) -> Option<std::process::ExitStatus> {
+        if self.status.is_none() {
+            self.status = self.child.try_wait().expect("try_wait");
+        }
+        self.status
+    }
+
+    /// Wait for the orchestrator to exit; `None` if it still runs after `limit`.
+    pub fn wait_exit(&mut self, limit: Duration) -> Option<std::process::ExitStatus> {
+        let start = Instant::now();
+        loop {
+            if let Some(s) = self.try_wait() {
+                return Some(s);
+            }
+            if start.elapsed() > limit {
+                return None;
+            }
+            std::thread::sleep(Duration::from_micros(500));
+        }
+    }
+
+    pub fn stderr(&self) -> String {
+        std::fs::read_to_string(self.out.join("orchestrator.stderr")).unwrap_or_default()
+    }
+
+    pub fn stdout(&self) -> String {
+        std::fs::read_to_string(self.out.join("orchestrator.stdout")).unwrap_or_default()
+    }
+
+    /// Kill whatever of this run still runs: the orchestrator, its children, the run's processes.
+    pub fn kill_all(&mut self) {
+        if self.try_wait().is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        let mut pids: Vec<u32> = stage_children(self.pid()).into_iter().map(|p| p.pid).collect();
+        if let Some(id) = &self.run_id {
+            pids.extend(run_processes(id).into_iter().map(|(p, _)| p));
+        }
+        for s in &self.seen {
+            // Only if it is still the same process (the run id on its command line).
+            if cmdline(s.pid).is_some_and(|a| a.iter().any(|x| *x == s.run_id)) {
+                pids.push(s.pid);
+            }
+        }
+        pids.sort_unstable();
+        pids.dedup();
+        for p in pids {
+            signal(p, libc::SIGKILL);
+        }
+    }
+}
+
+impl Drop for Launched {
+    fn drop(&mut self) {
+        self.kill_all();
+    }
+}
+
+/// The `tick` column of a trajectory.csv, after checking that every row is
+/// complete (as many fields as the header, each a number) and the file ends
+/// with a newline.
+pub fn trajectory_ticks(p: &Path) -> Vec<u64> {
+    let text = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("read {}: {e}", p.display()));
+    assert!(text.ends_with('\n'), "{}: last row is cut off", p.display());
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let ti = header.iter().position(|h| *h == "tick").expect("tick column");
+    let mut ticks = Vec::new();
+    for (i, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f.len(), header.len(), "{}: row {i} has {} fields, header {}", p.display(), f.len(), header.len());
+        for v in &f {
+            assert!(v.parse::<f64>().is_ok(), "{}: row {i}: `{v}` is not a number", p.display());
+        }
+        ticks.push(f[ti].parse().unwrap_or_else(|_| panic!("row {i}: tick `{}`", f[ti])));
+    }
+    ticks
+}
+
+/// Assert the trajectory's ticks are exactly 0, 1, ..., n-1; returns n.
+pub fn assert_continuous(p: &Path) -> u64 {
+    let t = trajectory_ticks(p);
+    for (i, k) in t.iter().enumerate() {
+        assert_eq!(*k, i as u64, "{}: row {i} has tick {k} (gap or repeat)", p.display());
+    }
+    t.len() as u64
+}
+
+/// Compare two trajectory.csv files byte for byte; on a difference, say
+/// which line, column and values differ first.
+pub fn assert_same_trajectory(a: &Path, b: &Path) {
+    let x = std::fs::read_to_string(a.join("trajectory.csv")).expect("csv a");
+    let y = std::fs::read_to_string(b.join("trajectory.csv")).expect("csv b");
+    assert!(!x.is_empty(), "{} is empty", a.display());
+    if x == y {
+        return;
+    }
+    let header: Vec<&str> = x.lines().next().unwrap_or("").split(',').collect();
+    let (lx, ly): (Vec<&str>, Vec<&str>) = (x.lines().collect(), y.lines().collect());
+    for (i, (p, q)) in lx.iter().zip(ly.iter()).enumerate() {
+        if p != q {
+            let (fp, fq): (Vec<&str>, Vec<&str>) = (p.split(',').collect(), q.split(',').collect());
+            let diffs: Vec<String> = fp
+                .iter()
+                .zip(fq.iter())
+                .enumerate()
+                .filter(|(_, (u, v))| u != v)
+                .take(6)
+                .map(|(j, (u, v))| format!("{}: {u} vs {v}", header.get(j).unwrap_or(&"?")))
+                .collect();
+            panic!("trajectories differ first at line {i} (row tick {}): {diffs:?}\n  {}\n  {}", fp[0], a.display(), b.display());
+        }
+    }
+    panic!("trajectories differ in length: {} vs {} lines ({} vs {})", lx.len(), ly.len(), a.display(), b.display());
+}
+
+/// A folder of fake `plant` / `estimator` / `controller` executables that
+/// only create `<dir>/marker-<name>` when run (proof that a stage was started).
+pub fn fake_stage_dir(tag: &str, leave_out: Option<&str>) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let d = out_dir(tag);
+    for n in ["plant", "estimator", "controller"] {
+        if Some(n) == leave_out {
+            continue;
+        }
+        let p = d.join(n);
+        std::fs::write(&p, format!("#!/bin/sh\ntouch '{}/marker-{n}'\nexit 0\n", d.display())).expect("write fake stage");
+        std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    }
+    d
+}
+
+/// The marker files of a [`fake_stage_dir`] (stages that were started).
+pub fn markers(d: &Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(d)
+        .map(|rd| rd.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with("marker-")).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}

@@ -6,6 +6,11 @@
 //!
 //! It reads the controller job (JSON on stdin) generically and uses only
 //! `params` (mass, arm, inertias, gravity) from it.
+//!
+//! For the fault tests it can misbehave on purpose: `PD_MISBEHAVE` selects
+//! how its command of tick `PD_MISBEHAVE_AT` (default 10) is malformed:
+//! `nan` (non-finite inputs), `wrong_run` (another run id in the header),
+//! `wrong_protocol` (another protocol version in the header).
 
 use std::process::ExitCode;
 
@@ -35,6 +40,8 @@ fn run(st: &Stage) -> Result<(), StageError> {
     let (kpz, kdz) = (4.0, 4.0);
     let est_in = st.node.inbox::<EstimateMsg>()?;
     let out = st.outbox::<CommandMsg>()?;
+    let misbehave = std::env::var("PD_MISBEHAVE").ok();
+    let misbehave_at: u64 = std::env::var("PD_MISBEHAVE_AT").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
     loop {
         let e = st.recv(&est_in)?;
         let recv_ns = wire::monotonic_ns();
@@ -53,6 +60,15 @@ fn run(st: &Stage) -> Result<(), StageError> {
         let tilt = (e.angles[0].cos() * e.angles[1].cos()).max(0.3);
         msg.u[3] = (m * (g + az) / tilt).clamp(0.0, 3.0 * m * g);
         msg.header.compute_ns = stage::since(recv_ns);
+        if e.header.tick == misbehave_at {
+            match misbehave.as_deref() {
+                None | Some("") => {}
+                Some("nan") => msg.u[0] = f64::NAN,
+                Some("wrong_run") => msg.header.run_id ^= 0x5a5a,
+                Some("wrong_protocol") => msg.header.protocol = wire::PROTOCOL_VERSION + 98,
+                Some(other) => return Err(StageError::Other(format!("unknown PD_MISBEHAVE `{other}`"))),
+            }
+        }
         out.send(msg)?;
     }
 }
