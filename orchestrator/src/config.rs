@@ -263,8 +263,15 @@ pub struct PipelineConfig {
     pub rate_hz: Option<f64>,
     /// How long the stages may take to start and connect [ms].
     pub connect_timeout_ms: u64,
-    /// Deadline for one tick's chain (tick to command) before the run is declared failed [ms].
+    /// Deadline for one tick's chain (tick to command) before the run is
+    /// declared failed [ms]: how long a hung stage goes unnoticed. A stage
+    /// that dies is noticed within 10 ms regardless (its process status is
+    /// polled). Default 500: a shared machine can stall a process for tens
+    /// of milliseconds.
     pub tick_timeout_ms: u64,
+    /// Real time: how long before each tick's deadline the orchestrator stops
+    /// sleeping and spins, so that ticks start on time [us].
+    pub rt_spin_us: u64,
     /// Folder holding the stage binaries; default: next to the orchestrator's executable.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stage_dir: Option<PathBuf>,
@@ -285,11 +292,12 @@ impl Default for PipelineConfig {
             wait: Wait::all(quad_common::transport::WaitStrategy::Block),
             rate_hz: None,
             connect_timeout_ms: 5000,
-            tick_timeout_ms: 100,
+            tick_timeout_ms: 500,
             stage_dir: None,
             controller_cmd: None,
             on_stage_failure: FailurePolicy::Stop,
             max_restarts: 3,
+            rt_spin_us: 200,
         }
     }
 }
