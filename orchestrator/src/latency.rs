@@ -68,12 +68,20 @@ impl Metric {
 
 /// Largest value recorded [ns]; larger ones are clamped (60 s).
 const MAX_NS: u64 = 60_000_000_000;
-/// Interval of the interval log [ns].
+/// Interval of the interval log [ns]. The total histograms have 3
+/// significant digits, the per-interval ones 2.
 const INTERVAL_NS: u64 = 1_000_000_000;
 
 fn new_hist() -> Histogram<u64> {
     // 3 significant digits from 1 ns to 60 s: fixed size, recording never allocates.
     Histogram::new_with_bounds(1, MAX_NS, 3).expect("static histogram bounds are valid")
+}
+
+/// Histograms of one interval of the interval log: 2 significant digits
+/// (1 % resolution), about 16 kB each instead of 300 kB, so that a long run's
+/// log stays small in memory (9 of them close every second).
+fn new_interval_hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, MAX_NS, 2).expect("static histogram bounds are valid")
 }
 
 /// One closed interval of the interval log.
@@ -106,7 +114,7 @@ impl Recorder {
     pub fn new(start_ns: u64) -> Self {
         Recorder {
             total: Metric::ALL.iter().map(|_| new_hist()).collect(),
-            current: Metric::ALL.iter().map(|_| new_hist()).collect(),
+            current: Metric::ALL.iter().map(|_| new_interval_hist()).collect(),
             interval_start_ns: start_ns,
             run_start_ns: start_ns,
             intervals: Vec::with_capacity(4096),
