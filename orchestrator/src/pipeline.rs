@@ -231,6 +231,8 @@ impl Children {
             // SAFETY: kill(2) on our own child's pid.
             unsafe {
                 libc::kill(c.id() as i32, libc::SIGTERM);
+                // A stopped stage (SIGSTOP, a debugger) handles SIGTERM only once continued.
+                libc::kill(c.id() as i32, libc::SIGCONT);
             }
         }
         self.reap_until(Instant::now() + Duration::from_millis(500));
@@ -549,14 +551,26 @@ fn run(
     let mut last: Option<Last> = None;
     // After a (re)start the first tick may take longer (page faults, lazy connections).
     let mut fresh = true;
+    // After a restart: the orchestrator's extra publisher of the last command (see below).
+    let mut _resend: Option<transport::Outbox<CommandMsg>> = None;
     let mut k: u64 = 0;
     while k < n {
         // Hot swap: start the stand-by controller ahead of its tick, make sure it is connected at it.
         if let Some(s) = swap_tick {
             if !standby_started && k + swap_lead >= s {
+                // The command service admits two publishers: the active and the stand-by controller.
+                _resend = None;
                 let next = ControllerPlan { kind: cfg.swap.map_or(plan.kind, |w| w.to), slot: 1 };
                 spawner.controller(children, next, None, Some(s))?;
                 standby_started = true;
+                if period_ns.is_some() {
+                    // Real time: no tick until the stand-by has opened all its ports. It
+                    // subscribes to the estimates first; estimates queued while it still
+                    // opens the rest overflowed its buffer and failed the estimator (seen
+                    // at 1 kHz on a loaded machine). Lockstep reaches tick s - 1 (and
+                    // waits there) before the stand-by is even up.
+                    wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(4))?;
+                }
             }
             if k + 1 == s && plan.slot == 0 {
                 // Connected before tick s - 1 is sent, so that it sees the command of s - 1.
@@ -608,6 +622,18 @@ fn run(
                     standby_started = false;
                 }
                 wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
+                if let Some(l) = &last {
+                    // The restarted plant and estimator resume at tick k - 1 and need its
+                    // command to step to tick k, but it was published before they
+                    // subscribed (history 0): hand it to them again. The publisher stays
+                    // open until tick k is through, so the sample cannot vanish with it.
+                    _resend = None; // a previous restart's, if that one failed at once
+                    let o = ports.node.outbox::<CommandMsg>()?;
+                    o.send(l.cmd)?;
+                    _resend = Some(o);
+                    // Our own copy of it is not a new command.
+                    while let Ok(Some(_)) = ports.cmd.try_recv() {}
+                }
                 seq_m = SequenceCheck::starting_at(k);
                 seq_e = SequenceCheck::starting_at(k);
                 seq_c = SequenceCheck::starting_at(k);
@@ -621,6 +647,7 @@ fn run(
             Err(e) => return Err(e),
         };
         fresh = false;
+        _resend = None;
         rec.record(Metric::HopOrchestratorToPlant, meas.header.recv_ns.saturating_sub(sent.publish_ns));
         rec.record(Metric::ComputePlant, meas.header.compute_ns);
         rec.record(Metric::HopPlantToEstimator, est.header.recv_ns.saturating_sub(meas.header.publish_ns));

@@ -179,6 +179,9 @@ pub fn stage_children(parent: u32) -> Vec<StageProc> {
             let Some(args) = cmdline(pid) else { continue };
             let name = args.first().map(|a| a.rsplit('/').next().unwrap_or(a).to_string()).unwrap_or_default();
             let run_id = args.iter().position(|a| a == "--run-id").and_then(|i| args.get(i + 1)).cloned().unwrap_or_default();
+            if run_id.is_empty() {
+                continue; // forked, not yet exec'd (or not a stage)
+            }
             v.push(StageProc { pid, name, run_id });
         }
     }
@@ -222,8 +225,14 @@ pub struct Launched {
 impl Launched {
     /// Start `orchestrator <sub> --out <out> <args>` with extra environment variables.
     pub fn start(sub: &str, out: &Path, args: &[&str], envs: &[(&str, &str)]) -> Self {
+        Self::start_with_out(sub, out, out, args, envs)
+    }
+
+    /// Like [`Launched::start`] with `--out out_arg`, logging into `logs` (e.g. for an unwritable `--out`).
+    pub fn start_with_out(sub: &str, logs: &Path, out_arg: &Path, args: &[&str], envs: &[(&str, &str)]) -> Self {
+        let out = logs;
         let mut c = Command::new(bin("orchestrator"));
-        c.arg(sub).arg("--out").arg(out).args(args);
+        c.arg(sub).arg("--out").arg(out_arg).args(args);
         for (k, v) in envs {
             c.env(k, v);
         }
@@ -314,7 +323,7 @@ impl Launched {
         }
         for s in &self.seen {
             // Only if it is still the same process (the run id on its command line).
-            if cmdline(s.pid).is_some_and(|a| a.iter().any(|x| *x == s.run_id)) {
+            if cmdline(s.pid).is_some_and(|a| a.contains(&s.run_id)) {
                 pids.push(s.pid);
             }
         }
