@@ -37,6 +37,10 @@ use crate::wire::{self, monotonic_ns, Topic, WireMsg};
 /// Per-subscriber queue depth. Lockstep needs 1; the rest is slack for a consumer
 /// that is late by a few ticks. Never overwritten (safe overflow is off).
 pub const SUBSCRIBER_BUFFER: usize = 16;
+/// Queue depth of a watcher that is not part of the lockstep chain and may
+/// lag behind it (the stand-by controller of a hot swap, while it starts):
+/// 1024 ticks, about 25 ms of lockstep.
+pub const WATCHER_BUFFER: usize = 1024;
 /// Samples a subscriber may hold at once (`Inbox` copies out and releases at once).
 pub const SUBSCRIBER_BORROWED: usize = 2;
 /// Nodes that may open one service (3 stages + orchestrator + logger/tests + slack).
@@ -231,7 +235,18 @@ impl Node {
 
     /// Subscriber of `T::TOPIC` for this run, with a listener to block on.
     pub fn inbox<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, true)
+        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, true, SUBSCRIBER_BUFFER)
+    }
+
+    /// Subscriber with a listener and a [`WATCHER_BUFFER`]-deep queue, for a
+    /// process that is not in the lockstep chain and may lag behind it.
+    pub fn inbox_watcher<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, true, WATCHER_BUFFER)
+    }
+
+    /// [`Node::inbox_polled`] with a [`WATCHER_BUFFER`]-deep queue.
+    pub fn inbox_polled_watcher<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, false, WATCHER_BUFFER)
     }
 
     /// Subscriber of `T::TOPIC` without a listener, for samples that are
@@ -240,7 +255,7 @@ impl Node {
     /// Publishers then wake one listener fewer: a syscall saved per sample.
     /// [`Inbox::recv`] on it polls (yielding the core between polls).
     pub fn inbox_polled<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, false)
+        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, false, SUBSCRIBER_BUFFER)
     }
 
     /// Opens or creates the pub/sub service `name` with the pipeline QoS.
@@ -261,7 +276,7 @@ impl Node {
             .service_builder(&sn)
             .publish_subscribe::<P>()
             .history_size(0)
-            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_buffer_size(WATCHER_BUFFER)
             .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
             .enable_safe_overflow(false)
             .max_publishers(topic.max_publishers())
@@ -405,7 +420,7 @@ const BLOCK_SLICE: Duration = Duration::from_millis(100);
 const SPIN_CHECK_EVERY: u32 = 1 << 16;
 
 impl<T: WireMsg + ZeroCopySend> Inbox<T> {
-    fn open(node: &Node, name: &str, topic: Topic, with_listener: bool) -> Result<Self, TransportError> {
+    fn open(node: &Node, name: &str, topic: Topic, with_listener: bool, buffer: usize) -> Result<Self, TransportError> {
         let service = node.pubsub::<T>(name, topic)?;
         let event = node.event(name, topic)?;
         let port_err = |port: &'static str, reason: String| TransportError::Port {
@@ -415,7 +430,7 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
         };
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(SUBSCRIBER_BUFFER)
+            .buffer_size(buffer)
             .create()
             .map_err(|e| port_err("subscriber", e.to_string()))?;
         let listener = if with_listener {

@@ -21,13 +21,15 @@ fn run(st: &Stage) -> Result<(), StageError> {
     if let Some(s) = job.resume {
         ctl.restore(s);
     }
-    let est_in = st.node.inbox::<EstimateMsg>()?;
-    // A stand-by controller (hot swap) watches the active one's commands to take over its state.
+    // A stand-by controller (hot swap) watches the active one's commands to
+    // take over its state; it is not in the lockstep chain and may lag while
+    // it starts, so its queues are deep, and it subscribes to the estimates last.
     let standby_in = match job.takeover_tick {
-        Some(_) => Some(st.node.inbox_polled::<CommandMsg>()?),
+        Some(_) => Some(st.node.inbox_polled_watcher::<CommandMsg>()?),
         None => None,
     };
     let out = st.outbox::<CommandMsg>()?;
+    let est_in = if job.takeover_tick.is_some() { st.node.inbox_watcher::<EstimateMsg>()? } else { st.node.inbox::<EstimateMsg>()? };
     let mut active = job.takeover_tick.is_none();
     let mut last_seen: Option<CommandMsg> = None;
     loop {

@@ -18,7 +18,7 @@ use controller::reference::Trajectory;
 use controller::Controller;
 use estimator::Estimator;
 use plant::{Plant, PlantError};
-use quad_common::{mixing, Command, Estimate, Measurement, Reference, State};
+use quad_common::{mixing, tick_time, Command, Estimate, Measurement, Reference, State};
 
 use crate::config::FlightConfig;
 
@@ -38,12 +38,32 @@ pub struct Row {
     pub reference: Reference,
 }
 
+impl Row {
+    /// A row of zeros (to pre-fault a reserved record).
+    pub fn zeroed() -> Self {
+        Row {
+            tick: 0,
+            t_s: 0.0,
+            truth: State::zeros(),
+            meas: Measurement::default(),
+            est: Estimate::default(),
+            cmd: Command::default(),
+            omega: 0.0,
+            reference: Reference::default(),
+        }
+    }
+}
+
 /// A flight that stopped early.
 #[derive(Debug, Clone)]
 pub struct FlightError {
     pub tick: u64,
     pub t_s: f64,
     pub what: String,
+    /// The row of tick `tick` when it was complete (measured, estimated,
+    /// commanded) and only the step to the next tick failed: it is kept, as
+    /// the pipeline keeps it.
+    pub row: Option<Row>,
 }
 
 impl std::fmt::Display for FlightError {
@@ -54,11 +74,6 @@ impl std::fmt::Display for FlightError {
 
 impl std::error::Error for FlightError {}
 
-/// Time of tick `k` [s]. Computed, never accumulated, so every process agrees.
-#[inline]
-pub fn tick_time(k: u64, dt_s: f64) -> f64 {
-    k as f64 * dt_s
-}
 
 /// The three stages in one process.
 #[derive(Clone)]
@@ -113,7 +128,7 @@ impl Flight {
         self.estimator.propagate(cmd.u);
         let omega = mixing::residual_omega(cmd.u, &self.params);
         let row = Row { tick: k, t_s, truth, meas, est, cmd, omega, reference };
-        self.plant.advance(cmd.u).map_err(|e: PlantError| FlightError { tick: k, t_s, what: e.to_string() })?;
+        self.plant.advance(cmd.u).map_err(|e: PlantError| FlightError { tick: k + 1, t_s: tick_time(k + 1, self.dt_s), what: e.to_string(), row: Some(row) })?;
         self.tick += 1;
         Ok(row)
     }
@@ -128,7 +143,10 @@ pub fn run(cfg: &FlightConfig) -> (Vec<Row>, Option<FlightError>) {
     for _ in 0..n {
         match f.step() {
             Ok(r) => rows.push(r),
-            Err(e) => return (rows, Some(e)),
+            Err(mut e) => {
+                rows.extend(e.row.take());
+                return (rows, Some(e));
+            }
         }
     }
     (rows, None)

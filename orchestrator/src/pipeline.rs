@@ -144,6 +144,8 @@ pub struct Outcome {
     pub error: Option<PipelineError>,
     /// Wall time of the tick loop [s].
     pub loop_s: f64,
+    /// When the tick loop started (for `loop_s` when a run ends early).
+    loop_start: Option<Instant>,
     /// How each stage process ended.
     pub exits: Vec<(&'static str, Option<ExitStatus>)>,
     /// Restarts of the stage processes (`on_stage_failure = restart`).
@@ -384,6 +386,7 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
         latency: Recorder::new(wire::monotonic_ns()),
         error: None,
         loop_s: 0.0,
+        loop_start: None,
         exits: Vec::new(),
         restarts: Vec::new(),
         memory: Vec::new(),
@@ -393,6 +396,10 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
     quad_common::stage::set_affinity(&mask);
     if let Err(e) = result {
         out.error = Some(e);
+        match out.loop_start {
+            Some(t) if out.loop_s == 0.0 => out.loop_s = t.elapsed().as_secs_f64(),
+            _ => {}
+        }
     }
     // Orderly: the stages got STOP and exit by themselves; after a failure they get SIGTERM / SIGKILL.
     let grace = if out.error.is_none() { Duration::from_secs(2) } else { Duration::from_millis(200) };
@@ -533,7 +540,12 @@ fn run(
     }
 
     let n = cfg.ticks();
+    // The flight record is reserved and its pages touched before the first
+    // tick: recording never allocates or page-faults in the loop (no jitter
+    // from it), and resident memory stays flat through the run.
     out.rows = Vec::with_capacity(n as usize);
+    out.rows.resize(n as usize, Row::zeroed());
+    out.rows.clear();
     let tick_timeout = Duration::from_millis(p.tick_timeout_ms);
     let first_timeout = tick_timeout.max(Duration::from_secs(2));
     let period_ns = p.rate_hz.map(|r| (1e9 / r).round() as u64);
@@ -543,11 +555,15 @@ fn run(
             libc::prctl(libc::PR_SET_TIMERSLACK, 1);
         }
     }
-    let spin_ns = if matches!(wait, WaitStrategy::Block) { 0 } else { 50_000 };
+    // Real time: sleep until shortly before each deadline, then spin to it.
+    // The chain is idle then (the previous tick is done), so the spin costs
+    // no stage any time even when it shares the orchestrator's core.
+    let spin_ns = p.rt_spin_us * 1000;
     let (mut seq_m, mut seq_e, mut seq_c) = (SequenceCheck::starting_at(0), SequenceCheck::starting_at(0), SequenceCheck::starting_at(0));
     let mut start_ns = wire::monotonic_ns() + period_ns.unwrap_or(0);
     out.latency = Recorder::new(start_ns);
     let loop_start = Instant::now();
+    out.loop_start = Some(loop_start);
     let mut last: Option<Last> = None;
     // After a (re)start the first tick may take longer (page faults, lazy connections).
     let mut fresh = true;

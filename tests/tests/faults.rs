@@ -435,16 +435,14 @@ fn a_diverging_plant_says_when_and_keeps_the_rows_up_to_then() {
     assert!(rows > 0 && rows < 5000, "rows up to the divergence are kept: {rows}");
     assert_eq!(tick_in(&line), rows, "{line}");
     assert_incomplete_report(&out, rows);
-    // The same flight in one process diverges too, with the same rows. (Known
-    // difference: sim drops the row of the tick whose command could not be
-    // integrated, launch keeps it, since the plant only integrates that command
-    // when the next tick arrives; so launch has exactly one row more.)
+    // The same flight in one process diverges at the same tick and keeps the
+    // same rows: the row of the last tick is complete (measured, estimated,
+    // commanded); only the step to the next tick failed.
     let sim = out_dir("diverge-sim");
-    let (code, _) = run("sim", &sim, &["--scenario", "A", "--set", "plant.params.paper_literal_jr=true"]);
+    let (code, sim_err) = run("sim", &sim, &["--scenario", "A", "--set", "plant.params.paper_literal_jr=true"]);
     assert_eq!(code, Some(1));
-    let (a, b) = (std::fs::read_to_string(sim.join("trajectory.csv")).expect("sim csv"), std::fs::read_to_string(out.join("trajectory.csv")).expect("csv"));
-    assert!(b.starts_with(&a), "sim's rows are a prefix of launch's");
-    assert_eq!(b.lines().count(), a.lines().count() + 1, "launch keeps the last computed row, sim does not");
+    assert_eq!(tick_in(&error_line(&sim_err)), rows, "sim stops at the same tick: {sim_err}");
+    assert_same_trajectory(&sim, &out);
 }
 
 // ---------------------------------------------------------------------------
