@@ -19,10 +19,41 @@ fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
 }
 
-/// Build the workspace binaries once per test process, in the profile of the tests.
+/// The binaries the end-to-end tests run.
+pub const BINARIES: [&str; 5] = ["orchestrator", "plant", "estimator", "controller", "pd-controller"];
+
+/// Newest modification time of the workspace's sources (`*.rs`, `Cargo.toml`, `Cargo.lock`).
+fn newest_source(dir: &Path, newest: &mut std::time::SystemTime) {
+    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    for e in rd.flatten() {
+        let p = e.path();
+        let name = e.file_name().to_string_lossy().into_owned();
+        if p.is_dir() {
+            if name != "target" && !name.starts_with('.') {
+                newest_source(&p, newest);
+            }
+        } else if name.ends_with(".rs") || name == "Cargo.toml" || name == "Cargo.lock" {
+            if let Ok(t) = e.metadata().and_then(|m| m.modified()) {
+                *newest = (*newest).max(t);
+            }
+        }
+    }
+}
+
+/// Build the workspace binaries once per test process, in the profile of
+/// the tests — unless every one of them is newer than every source file, so
+/// that parallel tests do not each start cargo.
 pub fn ensure_built() {
     static BUILT: OnceLock<()> = OnceLock::new();
     BUILT.get_or_init(|| {
+        let mut newest = std::time::SystemTime::UNIX_EPOCH;
+        newest_source(&workspace_root(), &mut newest);
+        let fresh = BINARIES.iter().all(|b| {
+            std::fs::metadata(bin_dir().join(b)).and_then(|m| m.modified()).map(|t| t > newest).unwrap_or(false)
+        });
+        if fresh {
+            return;
+        }
         let profile = bin_dir().file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
         c.current_dir(workspace_root()).args(["build", "--workspace", "--bins", "--quiet"]);
