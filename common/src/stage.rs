@@ -252,6 +252,28 @@ where
     }
 }
 
+/// `(pid, command line)` of every process, other than this one, whose
+/// command line mentions `needle` (e.g. a run id: stages get it as `--run-id`).
+pub fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
+    let me = std::process::id();
+    let mut v = Vec::new();
+    if let Ok(rd) = std::fs::read_dir("/proc") {
+        for e in rd.flatten() {
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+            if pid == me {
+                continue;
+            }
+            if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
+                let cmd = String::from_utf8_lossy(&c).replace('\0', " ");
+                if cmd.contains(needle) {
+                    v.push((pid, cmd));
+                }
+            }
+        }
+    }
+    v
+}
+
 /// Nanoseconds elapsed since `start_ns` (a [`wire::monotonic_ns`] value).
 #[inline]
 pub fn since(start_ns: u64) -> u64 {

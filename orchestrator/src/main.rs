@@ -288,22 +288,8 @@ fn check_clean(run_id: &str) -> ExitCode {
     let Ok(id) = u64::from_str_radix(run_id, 16) else {
         return usage(&format!("`{run_id}` is not a run id (16 hex digits)"));
     };
-    let mut found = Vec::new();
-    let me = std::process::id();
-    if let Ok(rd) = std::fs::read_dir("/proc") {
-        for e in rd.flatten() {
-            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
-            if pid == me {
-                continue;
-            }
-            if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
-                let cmd = String::from_utf8_lossy(&c).replace('\0', " ");
-                if cmd.contains(run_id) {
-                    found.push(format!("process {pid}: {cmd}"));
-                }
-            }
-        }
-    }
+    let mut found: Vec<String> =
+        quad_common::stage::processes_mentioning(run_id).into_iter().map(|(pid, cmd)| format!("process {pid}: {cmd}")).collect();
     found.extend(quad_common::transport::leftovers(id));
     if found.is_empty() {
         println!("run {run_id}: no process and no shared-memory resource left");

@@ -123,26 +123,7 @@ pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-/// Processes whose command line mentions `needle` (e.g. a run id), other than this one.
-pub fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
-    let me = std::process::id();
-    let mut v = Vec::new();
-    if let Ok(rd) = std::fs::read_dir("/proc") {
-        for e in rd.flatten() {
-            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
-            if pid == me {
-                continue;
-            }
-            if let Ok(c) = std::fs::read(e.path().join("cmdline")) {
-                let cmd = String::from_utf8_lossy(&c).replace('\0', " ");
-                if cmd.contains(needle) {
-                    v.push((pid, cmd));
-                }
-            }
-        }
-    }
-    v
-}
+pub use quad_common::stage::processes_mentioning;
 
 /// What iceoryx2 still holds of a run (services, nodes, files in /dev/shm and /tmp/iceoryx2).
 pub fn leftovers(run_id_hex: &str) -> Vec<String> {
