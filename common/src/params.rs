@@ -180,8 +180,7 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let mut p = QuadParams::default();
-        p.mass_kg = -1.0;
+        let mut p = QuadParams { mass_kg: -1.0, ..Default::default() };
         let e = p.validate().unwrap_err();
         assert_eq!(e.field, "mass_kg");
         p.mass_kg = f64::NAN;

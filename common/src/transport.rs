@@ -51,8 +51,10 @@ type IoxNode = iceoryx2::node::Node<Ipc>;
 
 /// How [`Inbox::recv`] waits for the next sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Default)]
 pub enum WaitStrategy {
     /// Sleep on the event listener (a unix datagram socket): costs a wake-up.
+    #[default]
     Block,
     /// Busy-poll `Subscriber::receive`. Needs a core of its own.
     Spin,
@@ -67,11 +69,6 @@ impl WaitStrategy {
     }
 }
 
-impl Default for WaitStrategy {
-    fn default() -> Self {
-        WaitStrategy::Block
-    }
-}
 
 impl fmt::Display for WaitStrategy {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -509,7 +506,7 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
             };
             if spinning {
                 spins = spins.wrapping_add(1);
-                if spins % SPIN_CHECK_EVERY == 0 && self.terminated() {
+                if spins.is_multiple_of(SPIN_CHECK_EVERY) && self.terminated() {
                     return Err(TransportError::Terminated { service: self.name.clone() });
                 }
                 core::hint::spin_loop();
@@ -637,7 +634,7 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
             let file_name = f.rsplit('/').next().unwrap_or(&f);
             let hit = ids.iter().any(|id| {
                 file_name
-                    .split(|c: char| c == '_' || c == '.')
+                    .split(['_', '.'])
                     .any(|part| part == id)
                     || f.split('/').any(|part| part == id)
             });
@@ -769,7 +766,7 @@ mod tests {
             let node = Node::new(run, "test").unwrap();
             let _current = node.outbox::<TickMsg>().unwrap();
             let name = wire::service_name(run, Topic::Tick);
-            let err = node.pubsub::<OldTickMsg>(&name, Topic::Tick).err().expect("must be refused");
+            let err = node.pubsub::<OldTickMsg>(&name, Topic::Tick).expect_err("must be refused");
             let text = err.to_string();
             eprintln!("version mismatch error: {text}");
             assert!(text.contains("IncompatibleTypes"), "{text}");

@@ -153,7 +153,7 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
                 let outcome = pipeline::launch(cfg, cmds, &mut |_| true);
                 let err = outcome.error.as_ref().map(|e| e.to_string());
                 let h = outcome.latency.histogram(Metric::EndToEnd);
-                let p50 = (h.len() > 0).then(|| h.value_at_quantile(0.5));
+                let p50 = (!h.is_empty()).then(|| h.value_at_quantile(0.5));
                 report::write_flight(&dir, cfg, &outcome.rows, err.clone(), "launch")
                     .and_then(|m| report::write_latency(&dir, cfg, &outcome, started).map(|_| m))
                     .map(|m| (outcome.rows, m, err, p50))

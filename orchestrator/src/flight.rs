@@ -63,7 +63,7 @@ pub struct FlightError {
     /// The row of tick `tick` when it was complete (measured, estimated,
     /// commanded) and only the step to the next tick failed: it is kept, as
     /// the pipeline keeps it.
-    pub row: Option<Row>,
+    pub row: Option<Box<Row>>,
 }
 
 impl std::fmt::Display for FlightError {
@@ -128,7 +128,7 @@ impl Flight {
         self.estimator.propagate(cmd.u);
         let omega = mixing::residual_omega(cmd.u, &self.params);
         let row = Row { tick: k, t_s, truth, meas, est, cmd, omega, reference };
-        self.plant.advance(cmd.u).map_err(|e: PlantError| FlightError { tick: k + 1, t_s: tick_time(k + 1, self.dt_s), what: e.to_string(), row: Some(row) })?;
+        self.plant.advance(cmd.u).map_err(|e: PlantError| FlightError { tick: k + 1, t_s: tick_time(k + 1, self.dt_s), what: e.to_string(), row: Some(Box::new(row)) })?;
         self.tick += 1;
         Ok(row)
     }
@@ -144,7 +144,7 @@ pub fn run(cfg: &FlightConfig) -> (Vec<Row>, Option<FlightError>) {
         match f.step() {
             Ok(r) => rows.push(r),
             Err(mut e) => {
-                rows.extend(e.row.take());
+                rows.extend(e.row.take().map(|r| *r));
                 return (rows, Some(e));
             }
         }

@@ -144,7 +144,7 @@ impl Recorder {
         let duration_ns = now_ns.saturating_sub(self.interval_start_ns);
         for m in Metric::ALL {
             let h = &mut self.current[m.index()];
-            if h.len() > 0 {
+            if !h.is_empty() {
                 self.intervals.push(Interval {
                     start_ns: self.interval_start_ns - self.run_start_ns,
                     duration_ns,
@@ -170,7 +170,7 @@ impl Recorder {
     pub fn summaries(&self) -> Vec<(Metric, Summary)> {
         Metric::ALL
             .iter()
-            .filter(|m| self.total[m.index()].len() > 0)
+            .filter(|m| !self.total[m.index()].is_empty())
             .map(|m| (*m, Summary::of(&self.total[m.index()])))
             .collect()
     }

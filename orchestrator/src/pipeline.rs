@@ -449,7 +449,7 @@ impl Spawner<'_> {
     fn plant(&self, children: &mut Children, last: Option<&Last>) -> Result<(), PipelineError> {
         let c = self.cfg;
         let resume = last.map(|l| plant::job::snapshot_from_wire(&l.meas.truth, &l.meas.noise_pos, l.meas.header.tick, c.dt_s));
-        let job = Self::json(&PlantJob { seed: c.seed, dt_s: c.dt_s, plant: c.plant.clone(), resume })?;
+        let job = Self::json(&PlantJob { seed: c.seed, dt_s: c.dt_s, plant: c.plant, resume })?;
         children.spawn("plant", &self.cmds.plant, &[], &self.args(1), &job).map_err(PipelineError::Start)
     }
 
@@ -694,7 +694,7 @@ fn run(
         if k == 1000.min(n) {
             out.memory = children.pids().into_iter().map(|(process, pid)| Memory { process, rss_kb_start: rss_kb(pid), rss_kb_end: 0 }).collect();
         }
-        if k % 64 == 0 {
+        if k.is_multiple_of(64) {
             let stop = if !progress(k) {
                 Some(PipelineError::Aborted { tick: k })
             } else if ports.interrupted() {

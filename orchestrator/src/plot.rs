@@ -333,7 +333,7 @@ impl Path3 {
         let step = n.div_ceil(3000).max(1);
         let mut pts: Vec<(f64, f64, f64)> =
             (0..n).step_by(step).map(|i| (x[i], y[i], z[i])).filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite()).collect();
-        if n > 0 && (n - 1) % step != 0 {
+        if n > 0 && !(n - 1).is_multiple_of(step) {
             pts.push((x[n - 1], y[n - 1], z[n - 1]));
         }
         Path3 { name: name.into(), pts, color, dashed }
@@ -468,7 +468,7 @@ pub fn write_flight_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
     let mut panels = Vec::new();
     for (name, sym, d) in [("phi", "roll φ", "phi_d"), ("theta", "pitch θ", "theta_d")] {
         panels.push(Panel::new(
-            format!("{sym}"),
+            sym.to_string(),
             ts,
             format!("{sym} [deg]"),
             vec![
@@ -507,7 +507,7 @@ pub fn write_flight_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
     let mut panels = Vec::new();
     for (c, v, r) in [("x", x, xr), ("y", y, yr), ("z", z, zr)] {
         panels.push(Panel::new(
-            format!("{c}"),
+            c.to_string(),
             ts,
             format!("{c} [m]"),
             vec![Series::line(format!("{c} (true)"), time, v, PALETTE[0]), Series::reference(format!("{c} reference"), time, r)],
@@ -768,7 +768,7 @@ pub fn write_latency_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
         Backend::Svg(a) => draw_percentiles(a, title, &hists),
     })?);
     let tag = crate::latency::Metric::StartJitter.name();
-    let jit: Vec<&LoggedInterval> = intervals.iter().filter(|i| i.tag == tag && i.hist.len() > 0).collect();
+    let jit: Vec<&LoggedInterval> = intervals.iter().filter(|i| i.tag == tag && !i.hist.is_empty()).collect();
     if !jit.is_empty() {
         let t0 = intervals.iter().map(|i| i.start_s).fold(f64::INFINITY, f64::min);
         let t: Vec<f64> = jit.iter().map(|i| i.start_s - t0).collect();
