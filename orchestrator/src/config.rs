@@ -379,9 +379,8 @@ impl FlightConfig {
             }
         };
         plant.initial_state = x0;
-        let mut control = ControllerConfig::default();
         // A is the paper's attitude stabilisation (Fig 5): level attitude, no horizontal loop.
-        control.horizontal_loop = s != Scenario::A;
+        let control = ControllerConfig { horizontal_loop: s != Scenario::A, ..ControllerConfig::default() };
         FlightConfig {
             scenario: s,
             controller: ControllerKind::Nsmc,

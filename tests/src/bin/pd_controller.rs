@@ -52,9 +52,10 @@ fn run(st: &Stage) -> Result<(), StageError> {
             out.send(msg)?;
             return Ok(());
         }
-        for j in 0..3 {
+        for (j, i_axis) in inertia.iter().enumerate() {
+            // Angular acceleration [rad/s^2] to input: torque I alpha over the arm l.
             let alpha = -kp * e.angles[j] - kd * e.rates[j];
-            msg.u[j] = alpha * inertia[j] / l;
+            msg.u[j] = alpha * i_axis / l;
         }
         let az = -kpz * e.pos[2] - kdz * e.vel[2];
         let tilt = (e.angles[0].cos() * e.angles[1].cos()).max(0.3);
