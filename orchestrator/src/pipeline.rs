@@ -144,6 +144,9 @@ pub struct Outcome {
     pub error: Option<PipelineError>,
     /// Wall time of the tick loop [s].
     pub loop_s: f64,
+    /// CLOCK_MONOTONIC [ns] at which the run's failure was noticed
+    /// (comparable with other processes' clocks: tests measure detection with it).
+    pub error_noticed_ns: Option<u64>,
     /// When the tick loop started (for `loop_s` when a run ends early).
     loop_start: Option<Instant>,
     /// How each stage process ended.
@@ -387,6 +390,7 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
         error: None,
         loop_s: 0.0,
         loop_start: None,
+        error_noticed_ns: None,
         exits: Vec::new(),
         restarts: Vec::new(),
         memory: Vec::new(),
@@ -395,6 +399,7 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
     let result = run(cfg, cmds, run_id, &mut children, &mut out, progress);
     quad_common::stage::set_affinity(&mask);
     if let Err(e) = result {
+        out.error_noticed_ns = Some(wire::monotonic_ns());
         out.error = Some(e);
         match out.loop_start {
             Some(t) if out.loop_s == 0.0 => out.loop_s = t.elapsed().as_secs_f64(),
@@ -402,7 +407,7 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
         }
     }
     // Orderly: the stages got STOP and exit by themselves; after a failure they get SIGTERM / SIGKILL.
-    let grace = if out.error.is_none() { Duration::from_secs(2) } else { Duration::from_millis(200) };
+    let grace = if out.error.is_none() { Duration::from_secs(2) } else { Duration::from_millis(20) };
     children.stop(grace);
     out.exits = std::mem::take(&mut children.exits);
     // Killed stages leave their iceoryx2 resources behind; remove them.

@@ -55,6 +55,7 @@ pub fn write_latency(out: &Path, cfg: &FlightConfig, o: &Outcome, started: std::
         "rate_hz": p.rate_hz,
         "complete": complete,
         "error": o.error.as_ref().map(|e| e.to_string()),
+        "error_noticed_monotonic_ns": o.error_noticed_ns,
         "ticks_planned": cfg.ticks(),
         "ticks_completed": ticks,
         "loop_wall_s": o.loop_s,

@@ -84,10 +84,14 @@ fn stage_killed(stage: &str, extra: &[&str]) {
     let (mut l, run_id) = start_long(&format!("kill-{stage}"), extra);
     let victim = l.stage(stage);
     let t0 = Instant::now();
+    let killed_ns = quad_common::wire::monotonic_ns();
     assert!(signal(victim.pid, libc::SIGKILL));
     let st = l.wait_exit(Duration::from_secs(10)).expect("the orchestrator exits after a stage is killed");
     let took = t0.elapsed();
-    eprintln!("[faults] SIGKILL {stage} {extra:?}: orchestrator exited {st:?} after {:.1} ms", took.as_secs_f64() * 1e3);
+    let noticed_ns = read_json(&l.out.join("latency.json"))["error_noticed_monotonic_ns"].as_u64().expect("failure time in latency.json");
+    let noticed_ms = noticed_ns.saturating_sub(killed_ns) as f64 / 1e6;
+    eprintln!("[faults] SIGKILL {stage} {extra:?}: noticed after {noticed_ms:.1} ms, orchestrator exited {st:?} after {:.1} ms", took.as_secs_f64() * 1e3);
+    assert!(noticed_ms < 100.0, "the orchestrator noticed the dead {stage} after {noticed_ms:.1} ms (limit 100 ms)");
     assert_eq!(st.code(), Some(1), "non-zero (run-time failure) exit: {}", l.stderr());
     assert!(took < EXIT_WITHIN, "the orchestrator took {took:?} to exit after the {stage} was killed");
     let err = error_line(&l.stderr());
