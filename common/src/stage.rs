@@ -16,6 +16,14 @@
 //! `recv_ns` and `compute_ns`. A sample flagged STOP or ERROR is forwarded
 //! and ends the loop. The stage exits by itself when the orchestrator goes
 //! away (parent-death signal, and a check of the parent every 100 ms).
+//!
+//! A controller must also honour the hot-swap routing: it publishes only for
+//! estimates whose `Header::route` equals the `slot` of its job, and exits
+//! when the route moves away from it. Started as the stand-by (job
+//! `takeover_tick` set) it subscribes to the commands (to drain, and to take
+//! over the previous command) and then to the estimates, both with
+//! `Node::inbox_*watcher` queues, and stays silent until routed to.
+//! `tests/src/bin/pd_controller.rs` is a minimal complete example.
 
 use std::io::Read;
 use std::process::ExitCode;

@@ -40,12 +40,15 @@ pub struct FlightArgs {
     /// Override any config value: `--set plant.params.mass_kg=0.25` (repeatable, applied last).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
-    /// Hot swap: switch the control law at this time [s] (with --to).
-    #[arg(long, requires = "to")]
+    /// Hot swap: switch the control law at this time [s] (with --to or --to-cmd).
+    #[arg(long)]
     pub swap_controller_at: Option<f64>,
     /// Hot swap: the law to switch to: nsmc, smc or pid.
-    #[arg(long, requires = "swap_controller_at")]
+    #[arg(long, requires = "swap_controller_at", conflicts_with = "to_cmd")]
     pub to: Option<String>,
+    /// Hot swap (launch only): switch to this external controller program (with arguments).
+    #[arg(long, requires = "swap_controller_at")]
+    pub to_cmd: Option<String>,
 }
 
 fn parse_scenario(s: &str) -> Result<Scenario, String> {
@@ -77,8 +80,15 @@ impl FlightArgs {
         if self.no_noise {
             sets.push(("plant.noise.enabled".to_string(), "false".to_string()));
         }
-        if let (Some(at), Some(to)) = (self.swap_controller_at, &self.to) {
-            sets.push(("swap".to_string(), format!("{{ at_s = {}, to = {} }}", fmt_f64(at), q(to))));
+        if let Some(at) = self.swap_controller_at {
+            let target = match (&self.to, &self.to_cmd) {
+                (Some(to), _) => format!("to = {}", q(to)),
+                (None, Some(c)) => format!("to_cmd = {c:?}"),
+                (None, None) => {
+                    return Err(LoadError::Set { arg: "--swap-controller-at".into(), msg: "needs --to KIND or --to-cmd \"PATH ARGS\"".into() })
+                }
+            };
+            sets.push(("swap".to_string(), format!("{{ at_s = {}, {target} }}", fmt_f64(at))));
         }
         for s in &self.sets {
             sets.push(parse_set(s)?);

@@ -85,14 +85,20 @@ pub struct FlightConfig {
     pub swap: Option<SwapConfig>,
 }
 
-/// Switch the control law at a tick boundary (`--swap-controller-at S --to KIND`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Switch the control law at a tick boundary (`--swap-controller-at S
+/// --to KIND`, or `--to-cmd "PATH ARGS"` for an external controller).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SwapConfig {
     /// When [s]; rounded to the nearest tick.
     pub at_s: f64,
-    /// The law flown from then on (with the same estimator).
-    pub to: ControllerKind,
+    /// The built-in law flown from then on (with the same estimator).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to: Option<ControllerKind>,
+    /// Or: this program (and arguments, split at whitespace), which must
+    /// speak the stage protocol including the stand-by part (`launch` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to_cmd: Option<String>,
 }
 
 impl SwapConfig {
@@ -436,6 +442,12 @@ impl FlightConfig {
             }
             if self.pipeline.controller_cmd.is_some() {
                 return Err(ConfigError::new("swap", "cannot hot-swap away from an external controller (pipeline.controller_cmd)"));
+            }
+            match (&sw.to, &sw.to_cmd) {
+                (Some(_), None) => {}
+                (None, Some(c)) if c.split_whitespace().next().is_some() => {}
+                (None, Some(_)) => return Err(ConfigError::new("swap.to_cmd", "is empty")),
+                _ => return Err(ConfigError::new("swap", "give exactly one of `to` (a built-in law) and `to_cmd` (an external controller)")),
             }
         }
         Ok(())

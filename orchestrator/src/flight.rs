@@ -100,7 +100,8 @@ impl Flight {
             params,
             dt_s: cfg.dt_s,
             tick: 0,
-            swap: cfg.swap.map(|sw| (sw.tick(cfg.dt_s), Controller::new(sw.to, &cfg.control, &params, cfg.dt_s))),
+            // An external law (`to_cmd`) cannot fly in process; `sim` refuses such a config.
+            swap: cfg.swap.as_ref().and_then(|sw| sw.to.map(|to| (sw.tick(cfg.dt_s), Controller::new(to, &cfg.control, &params, cfg.dt_s)))),
         }
     }
 

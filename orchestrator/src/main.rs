@@ -132,6 +132,9 @@ fn sim(args: &FlightArgs, out: &Path) -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
+    if cfg.swap.as_ref().is_some_and(|s| s.to_cmd.is_some()) {
+        return usage("invalid config: `swap.to_cmd` only `launch` can swap to an external controller");
+    }
     if let Err(code) = prepare_out(out) {
         return code;
     }

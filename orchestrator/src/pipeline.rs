@@ -42,6 +42,8 @@ pub struct StageCommands {
     pub estimator: PathBuf,
     /// Program and arguments of the controller process.
     pub controller: (PathBuf, Vec<String>),
+    /// Hot swap to an external controller: its program and arguments.
+    pub swap_to: Option<(PathBuf, Vec<String>)>,
 }
 
 /// Find the stage binaries (and the external controller, if any). Refused
@@ -66,20 +68,25 @@ pub fn stage_commands(cfg: &FlightConfig) -> Result<StageCommands, String> {
             ))
         }
     };
-    let controller = match &cfg.pipeline.controller_cmd {
-        Some(c) => {
-            let mut parts = c.split_whitespace().map(String::from);
-            let prog = parts.next().ok_or("pipeline.controller_cmd is empty")?;
-            let p = PathBuf::from(&prog);
-            let p = if p.components().count() > 1 { p } else { which(&prog).unwrap_or(p) };
-            if !is_executable(&p) {
-                return Err(format!("--controller-cmd: `{}` not found or not executable", p.display()));
-            }
-            (p, parts.collect())
+    let external = |c: &str, what: &str| -> Result<(PathBuf, Vec<String>), String> {
+        let mut parts = c.split_whitespace().map(String::from);
+        let prog = parts.next().ok_or_else(|| format!("{what} is empty"))?;
+        let p = PathBuf::from(&prog);
+        let p = if p.components().count() > 1 { p } else { which(&prog).unwrap_or(p) };
+        if !is_executable(&p) {
+            return Err(format!("{what}: `{}` not found or not executable", p.display()));
         }
+        Ok((p, parts.collect()))
+    };
+    let controller = match &cfg.pipeline.controller_cmd {
+        Some(c) => external(c, "--controller-cmd")?,
         None => (find("controller")?, Vec::new()),
     };
-    Ok(StageCommands { plant: find("plant")?, estimator: find("estimator")?, controller })
+    let swap_to = match cfg.swap.as_ref().and_then(|s| s.to_cmd.as_deref()) {
+        Some(c) => Some(external(c, "--to-cmd")?),
+        None => None,
+    };
+    Ok(StageCommands { plant: find("plant")?, estimator: find("estimator")?, controller, swap_to })
 }
 
 fn is_executable(p: &Path) -> bool {
@@ -429,6 +436,8 @@ struct Last {
 struct ControllerPlan {
     kind: controller::ControllerKind,
     slot: u32,
+    /// Run the hot-swap target program (`StageCommands::swap_to`) instead of the controller.
+    external: bool,
 }
 
 /// Spawns stage processes with their jobs.
@@ -479,7 +488,11 @@ impl Spawner<'_> {
             takeover_tick,
         })?;
         let name = if takeover_tick.is_some() { "controller (stand-by)" } else { "controller" };
-        children.spawn(name, &self.cmds.controller.0, &self.cmds.controller.1, &self.args(3), &job).map_err(PipelineError::Start)
+        let (prog, extra) = match (&self.cmds.swap_to, plan.external) {
+            (Some((p, a)), true) => (p, a),
+            _ => (&self.cmds.controller.0, &self.cmds.controller.1),
+        };
+        children.spawn(name, prog, extra, &self.args(3), &job).map_err(PipelineError::Start)
     }
 }
 
@@ -529,8 +542,14 @@ fn run(
     ports.ticks.set_notify(!matches!(waits[1], WaitStrategy::Spin));
     let params = cfg.plant.params;
     let spawner = Spawner { cfg, cmds, run_id };
-    let mut plan = ControllerPlan { kind: cfg.controller, slot: 0 };
-    let swap_tick = cfg.swap.map(|s| s.tick(cfg.dt_s));
+    let mut plan = ControllerPlan { kind: cfg.controller, slot: 0, external: false };
+    let swap_tick = cfg.swap.as_ref().map(|s| s.tick(cfg.dt_s));
+    // After the swap: the built-in law switched to, or the external program.
+    let swapped = ControllerPlan {
+        kind: cfg.swap.as_ref().and_then(|w| w.to).unwrap_or(cfg.controller),
+        slot: 1,
+        external: cfg.swap.as_ref().is_some_and(|w| w.to_cmd.is_some()),
+    };
     // The stand-by controller starts this many ticks before it takes over (0.2 s).
     let swap_lead = ((0.2 / cfg.dt_s).round() as u64).max(1);
     let mut standby_started = false;
@@ -543,6 +562,7 @@ fn run(
     if let Some(c) = p.placement.cores[0] {
         quad_common::stage::pin_to_core(c).map_err(PipelineError::Start)?;
     }
+    eprintln!("orchestrator: run {run_id:016x}: stages connected, flying {} ticks", cfg.ticks());
 
     let n = cfg.ticks();
     // The flight record is reserved and its pages touched before the first
@@ -581,8 +601,7 @@ fn run(
             if !standby_started && k + swap_lead >= s {
                 // The command service admits two publishers: the active and the stand-by controller.
                 _resend = None;
-                let next = ControllerPlan { kind: cfg.swap.map_or(plan.kind, |w| w.to), slot: 1 };
-                spawner.controller(children, next, None, Some(s))?;
+                spawner.controller(children, swapped, None, Some(s))?;
                 standby_started = true;
                 if period_ns.is_some() {
                     // Real time: no tick until the stand-by has opened all its ports. It
@@ -598,7 +617,7 @@ fn run(
                 wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(4))?;
             }
             if k == s && plan.slot == 0 {
-                plan = ControllerPlan { kind: cfg.swap.map_or(plan.kind, |w| w.to), slot: 1 };
+                plan = swapped;
                 // From this tick the old controller sees another route and exits by itself.
                 children.retire("controller");
                 children.rename("controller (stand-by)", "controller");

@@ -289,6 +289,19 @@ impl Launched {
         }
     }
 
+    /// Wait until the orchestrator reports that the stages are connected and
+    /// the ticks flow (its `stages connected` line on stderr).
+    pub fn wait_flying(&mut self, limit: Duration) {
+        let start = Instant::now();
+        while !self.stderr().contains("stages connected") {
+            if let Some(st) = self.try_wait() {
+                panic!("orchestrator exited ({st:?}) before flying; stderr:\n{}", self.stderr());
+            }
+            assert!(start.elapsed() < limit, "not flying within {limit:?}; stderr:\n{}", self.stderr());
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
     /// The live stage named `name` (basename of its program).
     pub fn stage(&mut self, name: &str) -> StageProc {
         self.stages().into_iter().find(|p| p.name == name).unwrap_or_else(|| panic!("no live `{name}` stage"))

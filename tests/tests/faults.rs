@@ -70,6 +70,7 @@ fn start_long(tag: &str, extra: &[&str]) -> (Launched, String) {
     args.extend_from_slice(extra);
     let mut l = Launched::start("launch", &out, &args, &[]);
     l.wait_stages(3, Duration::from_secs(10));
+    l.wait_flying(Duration::from_secs(10));
     // Let the chain connect and fly some ticks (lockstep: thousands; real time: a few hundred).
     std::thread::sleep(Duration::from_millis(400));
     assert!(l.try_wait().is_none(), "the long flight ended early: {}", l.stderr());
@@ -209,6 +210,7 @@ fn restarted_after_kill(stage: &str) {
     launch_args.extend_from_slice(&["--on-stage-failure", "restart"]);
     let mut l = Launched::start("launch", &out, &launch_args, &[]);
     l.wait_stages(3, Duration::from_secs(10));
+    l.wait_flying(Duration::from_secs(10));
     std::thread::sleep(Duration::from_millis(200));
     let victim = l.stage(stage);
     assert!(l.try_wait().is_none(), "the flight ended before the kill: {}", l.stderr());
@@ -311,6 +313,34 @@ fn hot_swap_nsmc_to_smc_equals_sim() {
     hot_swap_equals_sim("smc", &[]);
 }
 
+#[test]
+fn hot_swap_to_an_external_controller_flies_on_without_a_missed_tick() {
+    let pd = bin("pd-controller");
+    let pd = pd.to_str().expect("utf8");
+    let out = out_dir("swap-ext");
+    let args = ["--scenario", "A", "--duration", "3", "--seed", "5"];
+    let mut a = args.to_vec();
+    a.extend_from_slice(&["--swap-controller-at", "1.5", "--to-cmd", pd]);
+    run_ok("launch", &out, &a);
+    assert_eq!(assert_continuous(&out.join("trajectory.csv")), 3000, "no missed tick across the swap");
+    let rep = read_json(&out.join("latency.json"));
+    for k in ["lost_samples", "duplicate_samples", "out_of_order_samples"] {
+        assert_eq!(rep[k].as_u64(), Some(0), "{k}: {rep}");
+    }
+    // Before the swap it is the built-in NSMC's flight, bit for bit; after it, another law's.
+    let sim = out_dir("swap-ext-sim");
+    run_ok("sim", &sim, &args);
+    let (x, y) = (std::fs::read_to_string(sim.join("trajectory.csv")).expect("sim"), std::fs::read_to_string(out.join("trajectory.csv")).expect("launch"));
+    let (xl, yl): (Vec<&str>, Vec<&str>) = (x.lines().collect(), y.lines().collect());
+    assert_eq!(xl[..=1500], yl[..=1500], "header and ticks 0..1500 equal the unswapped flight");
+    assert_ne!(xl[1501..], yl[1501..], "from tick 1500 the external law flies");
+    // `sim` cannot run an external law: refused up front.
+    let (code, err) = run("sim", &out_dir("swap-ext-refused"), &a);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("swap.to_cmd"), "{err}");
+    assert_gone(rep["run_id"].as_str().expect("run id"));
+}
+
 // ---------------------------------------------------------------------------
 // 6. Bad input, malformed samples, a diverging plant.
 
@@ -398,6 +428,7 @@ fn malformed(mode: &str, names: &[&str]) {
     let cmd = pd.to_str().expect("utf8").to_string();
     let mut l = Launched::start("launch", &out, &["--scenario", "A", "--controller-cmd", &cmd], &[("PD_MISBEHAVE", mode), ("PD_MISBEHAVE_AT", "50")]);
     l.wait_stages(3, Duration::from_secs(10));
+    l.wait_flying(Duration::from_secs(10));
     let run_id = l.run_id.clone().expect("run id");
     let st = l.wait_exit(LIMIT).expect("finishes");
     let err = error_line(&l.stderr());

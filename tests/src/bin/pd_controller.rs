@@ -38,13 +38,31 @@ fn run(st: &Stage) -> Result<(), StageError> {
     // PD gains: angular acceleration [rad/s^2] per rad and per rad/s; vertical per m and m/s.
     let (kp, kd) = (25.0, 10.0);
     let (kpz, kdz) = (4.0, 4.0);
-    let est_in = st.node.inbox::<EstimateMsg>()?;
+    // Hot swap (stage protocol): a stand-by (job `takeover_tick` set) watches
+    // the commands and estimates with deep queues, publishes nothing until the
+    // orchestrator routes a tick to its `slot`, and an active controller whose
+    // route moves away exits.
+    let slot = job.get("slot").and_then(|v| v.as_u64()).unwrap_or(0) as u32;
+    let standby = job.get("takeover_tick").is_some_and(|v| !v.is_null());
+    let watch = if standby { Some(st.node.inbox_polled_watcher::<CommandMsg>()?) } else { None };
     let out = st.outbox::<CommandMsg>()?;
+    let est_in = if standby { st.node.inbox_watcher::<EstimateMsg>()? } else { st.node.inbox::<EstimateMsg>()? };
+    let mut active = !standby;
     let misbehave = std::env::var("PD_MISBEHAVE").ok();
     let misbehave_at: u64 = std::env::var("PD_MISBEHAVE_AT").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
     loop {
         let e = st.recv(&est_in)?;
         let recv_ns = wire::monotonic_ns();
+        if let Some(w) = &watch {
+            while w.try_recv()?.is_some() {}
+        }
+        if e.header.route != slot {
+            if active || e.header.is_stop() || e.header.is_error() {
+                return Ok(());
+            }
+            continue;
+        }
+        active = true;
         let mut msg = CommandMsg { header: Header::answering(&e.header, who::CONTROLLER), ..Default::default() };
         msg.header.recv_ns = recv_ns;
         if e.header.is_stop() || e.header.is_error() {
