@@ -13,7 +13,7 @@ use std::path::Path;
 use std::time::{Duration, SystemTime};
 
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
-use hdrhistogram::serialization::V2DeflateSerializer;
+use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer, V2Serializer};
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
@@ -89,7 +89,10 @@ struct Interval {
     start_ns: u64,
     duration_ns: u64,
     metric: Metric,
-    hist: Histogram<u64>,
+    /// The interval's histogram in HdrHistogram's V2 encoding (run-length
+    /// encoded counts: a few hundred bytes instead of the ~37 kB of the
+    /// histogram), so that an hour-long run keeps its log in a few MB.
+    encoded: Vec<u8>,
 }
 
 /// Records the latencies of a run. `record` is allocation-free; closing an
@@ -145,12 +148,17 @@ impl Recorder {
         for m in Metric::ALL {
             let h = &mut self.current[m.index()];
             if !h.is_empty() {
-                self.intervals.push(Interval {
-                    start_ns: self.interval_start_ns - self.run_start_ns,
-                    duration_ns,
-                    metric: m,
-                    hist: h.clone(),
-                });
+                let mut encoded = Vec::new();
+                // Serialising into a Vec cannot fail for a valid histogram; if it
+                // did, the interval would be missing from the log, not the run.
+                if V2Serializer::new().serialize(h, &mut encoded).is_ok() {
+                    self.intervals.push(Interval {
+                        start_ns: self.interval_start_ns - self.run_start_ns,
+                        duration_ns,
+                        metric: m,
+                        encoded,
+                    });
+                }
                 h.reset();
             }
         }
@@ -185,9 +193,12 @@ impl Recorder {
             .with_base_time(start)
             .with_max_value_divisor(1.0)
             .begin_log_with(&mut f, &mut ser)?;
+        let mut de = Deserializer::new();
         for i in &self.intervals {
+            let hist: Histogram<u64> =
+                de.deserialize(&mut i.encoded.as_slice()).map_err(|e| io::Error::other(format!("interval histogram: {e:?}")))?;
             w.write_histogram(
-                &i.hist,
+                &hist,
                 Duration::from_nanos(i.start_ns),
                 Duration::from_nanos(i.duration_ns),
                 Tag::new(i.metric.name()),
