@@ -40,7 +40,12 @@ struct Ends {
     rx: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Stamp, ()>,
 }
 
-fn ends(node: &Node<Ipc>, base: &str, tx: &str, rx: &str) -> Result<Ends, Box<dyn std::error::Error>> {
+fn ends(
+    node: &Node<Ipc>,
+    base: &str,
+    tx: &str,
+    rx: &str,
+) -> Result<Ends, Box<dyn std::error::Error>> {
     let ps = |name: &str| {
         node.service_builder(&format!("{base}/{name}").as_str().try_into().unwrap())
             .publish_subscribe::<Stamp>()
@@ -99,7 +104,9 @@ impl Ends {
             if now < spin_until {
                 core::hint::spin_loop();
             } else {
-                let _ = self.listener.timed_wait(|_| {}, (deadline - now).min(Duration::from_millis(100)));
+                let _ = self
+                    .listener
+                    .timed_wait(|_| {}, (deadline - now).min(Duration::from_millis(100)));
             }
         }
     }
@@ -122,7 +129,14 @@ fn pong(base: &str, core: usize, strategy: WaitStrategy) -> Result<(), Box<dyn s
         if s.seq == STOP {
             return Ok(());
         }
-        e.send(Stamp { seq: s.seq, publish_ns: 0, hop_ns: t - s.publish_ns }, notify);
+        e.send(
+            Stamp {
+                seq: s.seq,
+                publish_ns: 0,
+                hop_ns: t - s.publish_ns,
+            },
+            notify,
+        );
     }
 }
 
@@ -132,20 +146,39 @@ fn pct(v: &mut [u64], p: f64) -> f64 {
     v[i] as f64 / 1000.0
 }
 
-fn ping(placement: &str, strategy: WaitStrategy, n: usize, max_s: f64) -> Result<(), Box<dyn std::error::Error>> {
+fn ping(
+    placement: &str,
+    strategy: WaitStrategy,
+    n: usize,
+    max_s: f64,
+) -> Result<(), Box<dyn std::error::Error>> {
     let (ping_core, pong_core) = if placement == "same" { (0, 0) } else { (0, 1) };
     pin(ping_core);
-    let base = format!("quadpipe/pingpong/{:x}-{:x}", std::process::id(), monotonic_ns());
+    let base = format!(
+        "quadpipe/pingpong/{:x}-{:x}",
+        std::process::id(),
+        monotonic_ns()
+    );
     let node = NodeBuilder::new().create::<Ipc>()?;
     let e = ends(&node, &base, "ping", "pong")?;
     let mut child = Command::new(std::env::current_exe()?)
-        .args(["--pong", &base, &pong_core.to_string(), &strategy.to_string()])
+        .args([
+            "--pong",
+            &base,
+            &pong_core.to_string(),
+            &strategy.to_string(),
+        ])
         .stdin(Stdio::null())
         .spawn()?;
     // Wait until both directions are connected.
     let t0 = Instant::now();
-    while e.tx.dynamic_config().number_of_subscribers() < 1 || e.rx.dynamic_config().number_of_publishers() < 1 {
-        assert!(t0.elapsed() < Duration::from_secs(10), "pong did not show up");
+    while e.tx.dynamic_config().number_of_subscribers() < 1
+        || e.rx.dynamic_config().number_of_publishers() < 1
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "pong did not show up"
+        );
         std::thread::sleep(Duration::from_millis(1));
     }
     let notify = strategy.needs_notify();
@@ -158,7 +191,14 @@ fn ping(placement: &str, strategy: WaitStrategy, n: usize, max_s: f64) -> Result
             break;
         }
         let sent = monotonic_ns();
-        e.send(Stamp { seq, publish_ns: 0, hop_ns: 0 }, notify);
+        e.send(
+            Stamp {
+                seq,
+                publish_ns: 0,
+                hop_ns: 0,
+            },
+            notify,
+        );
         let Some((s, t)) = e.recv(strategy, Instant::now() + Duration::from_secs(10)) else {
             return Err(format!("ping: lost pong {seq}").into());
         };
@@ -170,7 +210,14 @@ fn ping(placement: &str, strategy: WaitStrategy, n: usize, max_s: f64) -> Result
             done += 1;
         }
     }
-    e.send(Stamp { seq: STOP, publish_ns: 0, hop_ns: 0 }, true);
+    e.send(
+        Stamp {
+            seq: STOP,
+            publish_ns: 0,
+            hop_ns: 0,
+        },
+        true,
+    );
     child.wait()?;
     let wall = start.elapsed().as_secs_f64();
     println!(
@@ -189,7 +236,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some("--cleanup") {
         // After a SIGKILL: remove what dead nodes left behind.
-        println!("cleaned {} dead node(s)", quad_common::transport::cleanup_dead_nodes());
+        println!(
+            "cleaned {} dead node(s)",
+            quad_common::transport::cleanup_dead_nodes()
+        );
         return Ok(());
     }
     if args.get(1).map(String::as_str) == Some("--pong") {
@@ -210,9 +260,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             _ => return Err(format!("unknown argument {a}").into()),
         }
     }
-    let placements: Vec<&str> = if placement == "all" { vec!["same", "split"] } else { vec![placement.as_str()] };
+    let placements: Vec<&str> = if placement == "all" {
+        vec!["same", "split"]
+    } else {
+        vec![placement.as_str()]
+    };
     let strategies: Vec<WaitStrategy> = if strategy == "all" {
-        vec![WaitStrategy::Block, WaitStrategy::Spin, WaitStrategy::Hybrid { spin_ns: 50_000 }]
+        vec![
+            WaitStrategy::Block,
+            WaitStrategy::Spin,
+            WaitStrategy::Hybrid { spin_ns: 50_000 },
+        ]
     } else {
         vec![strategy.parse()?]
     };

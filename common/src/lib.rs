@@ -11,13 +11,13 @@
 
 pub mod mixing;
 pub mod params;
+#[cfg(feature = "ipc")]
+pub mod stage;
+#[cfg(feature = "ipc")]
+pub mod transport;
 pub mod types;
 pub mod validate;
 pub mod wire;
-#[cfg(feature = "ipc")]
-pub mod transport;
-#[cfg(feature = "ipc")]
-pub mod stage;
 
 pub use params::{Coeffs, QuadParams};
 pub use types::*;

@@ -10,7 +10,12 @@ pub fn mix(omega_sq: [f64; 4], p: &QuadParams) -> [f64; 4] {
     let t = p.thrust_factor_ns2;
     let d = p.drag_factor();
     let [o1, o2, o3, o4] = omega_sq;
-    [t * (o4 - o2), t * (o3 - o1), d * (o2 + o4 - o1 - o3), t * (o1 + o2 + o3 + o4)]
+    [
+        t * (o4 - o2),
+        t * (o3 - o1),
+        d * (o2 + o4 - o1 - o3),
+        t * (o1 + o2 + o3 + o4),
+    ]
 }
 
 /// Inverse of eq (2): squared rotor speeds `Oi^2` [rad^2/s^2] from `u`, each
@@ -46,10 +51,19 @@ mod tests {
     #[test]
     fn inverse_round_trips() {
         let p = QuadParams::default();
-        for sq in [[1.0e5, 2.0e5, 3.0e5, 4.0e5], [2.5e5; 4], [9.0e4, 1.1e5, 8.0e4, 1.2e5]] {
+        for sq in [
+            [1.0e5, 2.0e5, 3.0e5, 4.0e5],
+            [2.5e5; 4],
+            [9.0e4, 1.1e5, 8.0e4, 1.2e5],
+        ] {
             let back = omega_squared(mix(sq, &p), &p);
             for i in 0..4 {
-                assert!((back[i] - sq[i]).abs() < 1e-6 * sq[i], "{i}: {} vs {}", back[i], sq[i]);
+                assert!(
+                    (back[i] - sq[i]).abs() < 1e-6 * sq[i],
+                    "{i}: {} vs {}",
+                    back[i],
+                    sq[i]
+                );
             }
         }
     }

@@ -102,7 +102,11 @@ impl QuadParams {
             c8: self.arm_m / self.iz_kgm2,
             s_r: 1.0,
             // P2: the gyroscopic torque -w x (Jr Omega e_z) has opposite signs on roll and pitch.
-            s_p: if self.paper_literal_gyro_sign { 1.0 } else { -1.0 },
+            s_p: if self.paper_literal_gyro_sign {
+                1.0
+            } else {
+                -1.0
+            },
             m: self.mass_kg,
             g: self.gravity_mps2,
         }
@@ -180,7 +184,10 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let mut p = QuadParams { mass_kg: -1.0, ..Default::default() };
+        let mut p = QuadParams {
+            mass_kg: -1.0,
+            ..Default::default()
+        };
         let e = p.validate().unwrap_err();
         assert_eq!(e.field, "mass_kg");
         p.mass_kg = f64::NAN;

@@ -59,7 +59,10 @@ impl StageArgs {
             match a.as_str() {
                 "--run-id" => {
                     let v = val("--run-id")?;
-                    run_id = Some(u64::from_str_radix(v.trim_start_matches("0x"), 16).map_err(|e| format!("--run-id {v}: {e}"))?);
+                    run_id = Some(
+                        u64::from_str_radix(v.trim_start_matches("0x"), 16)
+                            .map_err(|e| format!("--run-id {v}: {e}"))?,
+                    );
                 }
                 "--wait" => wait = val("--wait")?.parse()?,
                 "--core" => {
@@ -70,12 +73,22 @@ impl StageArgs {
                 other => return Err(format!("unknown argument `{other}`")),
             }
         }
-        Ok(Self { run_id: run_id.ok_or("--run-id is required")?, wait, core, notify })
+        Ok(Self {
+            run_id: run_id.ok_or("--run-id is required")?,
+            wait,
+            core,
+            notify,
+        })
     }
 
     /// The arguments as the orchestrator passes them.
     pub fn to_args(&self) -> Vec<String> {
-        let mut v = vec!["--run-id".into(), format!("{:016x}", self.run_id), "--wait".into(), self.wait.to_string()];
+        let mut v = vec![
+            "--run-id".into(),
+            format!("{:016x}", self.run_id),
+            "--wait".into(),
+            self.wait.to_string(),
+        ];
         if let Some(c) = self.core {
             v.push("--core".into());
             v.push(c.to_string());
@@ -90,7 +103,9 @@ impl StageArgs {
 /// Read the job (JSON) from standard input.
 pub fn read_job<T: serde::de::DeserializeOwned>() -> Result<T, String> {
     let mut s = String::new();
-    std::io::stdin().read_to_string(&mut s).map_err(|e| format!("reading the job from stdin: {e}"))?;
+    std::io::stdin()
+        .read_to_string(&mut s)
+        .map_err(|e| format!("reading the job from stdin: {e}"))?;
     serde_json::from_str(&s).map_err(|e| format!("the job on stdin is not valid: {e}"))
 }
 
@@ -101,7 +116,9 @@ pub fn pin_to_core(core: usize) -> Result<(), String> {
     // SAFETY: sysconf has no preconditions.
     let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
     if online > 0 && core >= online as usize {
-        return Err(format!("core {core} does not exist (this machine has {online})"));
+        return Err(format!(
+            "core {core} does not exist (this machine has {online})"
+        ));
     }
     if core_affinity::set_for_current(core_affinity::CoreId { id: core }) {
         Ok(())
@@ -183,7 +200,9 @@ impl From<TransportError> for StageError {
 
 impl Stage {
     /// Open the output port of this stage, honouring `--no-notify`.
-    pub fn outbox<T: WireMsg + ZeroCopySend>(&self) -> Result<crate::transport::Outbox<T>, StageError> {
+    pub fn outbox<T: WireMsg + ZeroCopySend>(
+        &self,
+    ) -> Result<crate::transport::Outbox<T>, StageError> {
         let mut o = self.node.outbox::<T>()?;
         o.set_notify(self.args.notify);
         Ok(o)
@@ -212,7 +231,9 @@ impl Stage {
         loop {
             let deadline = Instant::now() + PARENT_CHECK;
             if let Some(v) = inbox.recv(self.args.wait, Some(deadline))? {
-                v.header().check(self.args.run_id).map_err(|e| StageError::Other(format!("{}: {e}", inbox.name())))?;
+                v.header()
+                    .check(self.args.run_id)
+                    .map_err(|e| StageError::Other(format!("{}: {e}", inbox.name())))?;
                 return Ok(v);
             }
             if self.orphaned() {
@@ -222,10 +243,16 @@ impl Stage {
     }
 
     /// Wait at most `timeout` for a sample of `inbox`.
-    pub fn recv_within<T: WireMsg + ZeroCopySend>(&self, inbox: &Inbox<T>, timeout: Duration) -> Result<Option<T>, StageError> {
+    pub fn recv_within<T: WireMsg + ZeroCopySend>(
+        &self,
+        inbox: &Inbox<T>,
+        timeout: Duration,
+    ) -> Result<Option<T>, StageError> {
         let v = inbox.recv(self.args.wait, Some(Instant::now() + timeout))?;
         if let Some(v) = &v {
-            v.header().check(self.args.run_id).map_err(|e| StageError::Other(format!("{}: {e}", inbox.name())))?;
+            v.header()
+                .check(self.args.run_id)
+                .map_err(|e| StageError::Other(format!("{}: {e}", inbox.name())))?;
         }
         Ok(v)
     }
@@ -267,7 +294,9 @@ pub fn processes_mentioning(needle: &str) -> Vec<(u32, String)> {
     let mut v = Vec::new();
     if let Ok(rd) = std::fs::read_dir("/proc") {
         for e in rd.flatten() {
-            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
             if pid == me {
                 continue;
             }
@@ -294,7 +323,12 @@ mod tests {
 
     #[test]
     fn args_round_trip() {
-        let a = StageArgs { run_id: 0xabc, wait: WaitStrategy::Hybrid { spin_ns: 20_000 }, core: Some(1), notify: false };
+        let a = StageArgs {
+            run_id: 0xabc,
+            wait: WaitStrategy::Hybrid { spin_ns: 20_000 },
+            core: Some(1),
+            notify: false,
+        };
         assert_eq!(StageArgs::parse(a.to_args()).expect("parse"), a);
         assert!(StageArgs::parse(vec!["--wait".into(), "block".into()]).is_err());
         assert!(StageArgs::parse(vec!["--bogus".into()]).is_err());

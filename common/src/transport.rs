@@ -50,8 +50,7 @@ type Ipc = ipc::Service;
 type IoxNode = iceoryx2::node::Node<Ipc>;
 
 /// How [`Inbox::recv`] waits for the next sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[derive(Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum WaitStrategy {
     /// Sleep on the event listener (a unix datagram socket): costs a wake-up.
     #[default]
@@ -68,7 +67,6 @@ impl WaitStrategy {
         !matches!(self, WaitStrategy::Spin)
     }
 }
-
 
 impl fmt::Display for WaitStrategy {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -114,12 +112,20 @@ pub enum TransportError {
         hint: &'static str,
     },
     /// A port (publisher, subscriber, notifier, listener) could not be created.
-    Port { service: String, port: &'static str, reason: String },
+    Port {
+        service: String,
+        port: &'static str,
+        reason: String,
+    },
     /// Loan / send / notify failed.
     Send { service: String, reason: String },
     /// Delivered to fewer subscribers than are attached: a subscriber buffer was
     /// full, the sample was dropped for it (no queued sample was overwritten).
-    Overflow { service: String, delivered: usize, subscribers: usize },
+    Overflow {
+        service: String,
+        delivered: usize,
+        subscribers: usize,
+    },
     /// Receive / wait failed.
     Receive { service: String, reason: String },
     /// SIGINT/SIGTERM arrived while waiting (iceoryx2 handles these signals;
@@ -203,13 +209,21 @@ impl Node {
     pub fn new(run_id: u64, stage_name: &str) -> Result<Self, TransportError> {
         quiet_iceoryx2_logs();
         let name = wire::node_name(run_id, stage_name);
-        let err = |reason: String| TransportError::Node { node: name.clone(), reason };
-        let node_name = NodeName::new(&name).map_err(|e| err(format!("invalid node name ({e:?})")))?;
+        let err = |reason: String| TransportError::Node {
+            node: name.clone(),
+            reason,
+        };
+        let node_name =
+            NodeName::new(&name).map_err(|e| err(format!("invalid node name ({e:?})")))?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .create::<Ipc>()
             .map_err(|e| err(e.to_string()))?;
-        Ok(Self { node: Rc::new(node), run_id, name })
+        Ok(Self {
+            node: Rc::new(node),
+            run_id,
+            name,
+        })
     }
 
     pub fn run_id(&self) -> u64 {
@@ -232,18 +246,38 @@ impl Node {
 
     /// Subscriber of `T::TOPIC` for this run, with a listener to block on.
     pub fn inbox<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, true, SUBSCRIBER_BUFFER)
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, T::TOPIC),
+            T::TOPIC,
+            true,
+            SUBSCRIBER_BUFFER,
+        )
     }
 
     /// Subscriber with a listener and a [`WATCHER_BUFFER`]-deep queue, for a
     /// process that is not in the lockstep chain and may lag behind it.
     pub fn inbox_watcher<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, true, WATCHER_BUFFER)
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, T::TOPIC),
+            T::TOPIC,
+            true,
+            WATCHER_BUFFER,
+        )
     }
 
     /// [`Node::inbox_polled`] with a [`WATCHER_BUFFER`]-deep queue.
-    pub fn inbox_polled_watcher<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, false, WATCHER_BUFFER)
+    pub fn inbox_polled_watcher<T: WireMsg + ZeroCopySend>(
+        &self,
+    ) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, T::TOPIC),
+            T::TOPIC,
+            false,
+            WATCHER_BUFFER,
+        )
     }
 
     /// Subscriber of `T::TOPIC` without a listener, for samples that are
@@ -252,7 +286,13 @@ impl Node {
     /// Publishers then wake one listener fewer: a syscall saved per sample.
     /// [`Inbox::recv`] on it polls (yielding the core between polls).
     pub fn inbox_polled<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC, false, SUBSCRIBER_BUFFER)
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, T::TOPIC),
+            T::TOPIC,
+            false,
+            SUBSCRIBER_BUFFER,
+        )
     }
 
     /// Opens or creates the pub/sub service `name` with the pipeline QoS.
@@ -370,14 +410,22 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
     /// `header.publish_ns` (CLOCK_MONOTONIC) last, publish, notify. Returns the
     /// number of subscribers it was delivered to and the `publish_ns` stamped.
     pub fn send(&self, value: T) -> Result<Sent, TransportError> {
-        let err = |reason: String| TransportError::Send { service: self.name.clone(), reason };
-        let sample = self.publisher.loan_uninit().map_err(|e| err(format!("loan: {e}")))?;
+        let err = |reason: String| TransportError::Send {
+            service: self.name.clone(),
+            reason,
+        };
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err(format!("loan: {e}")))?;
         let mut sample = sample.write_payload(value);
         let publish_ns = monotonic_ns();
         sample.payload_mut().header_mut().publish_ns = publish_ns;
         let delivered = sample.send().map_err(|e| err(format!("send: {e}")))?;
         if self.notify {
-            self.notifier.notify().map_err(|e| err(format!("notify: {e}")))?;
+            self.notifier
+                .notify()
+                .map_err(|e| err(format!("notify: {e}")))?;
         }
         let subscribers = self.subscribers();
         if delivered < subscribers {
@@ -387,7 +435,10 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
                 subscribers,
             });
         }
-        Ok(Sent { delivered, publish_ns })
+        Ok(Sent {
+            delivered,
+            publish_ns,
+        })
     }
 }
 
@@ -417,7 +468,13 @@ const BLOCK_SLICE: Duration = Duration::from_millis(100);
 const SPIN_CHECK_EVERY: u32 = 1 << 16;
 
 impl<T: WireMsg + ZeroCopySend> Inbox<T> {
-    fn open(node: &Node, name: &str, topic: Topic, with_listener: bool, buffer: usize) -> Result<Self, TransportError> {
+    fn open(
+        node: &Node,
+        name: &str,
+        topic: Topic,
+        with_listener: bool,
+        buffer: usize,
+    ) -> Result<Self, TransportError> {
         let service = node.pubsub::<T>(name, topic)?;
         let event = node.event(name, topic)?;
         let port_err = |port: &'static str, reason: String| TransportError::Port {
@@ -431,7 +488,12 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
             .create()
             .map_err(|e| port_err("subscriber", e.to_string()))?;
         let listener = if with_listener {
-            Some(event.listener_builder().create().map_err(|e| port_err("listener", e.to_string()))?)
+            Some(
+                event
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| port_err("listener", e.to_string()))?,
+            )
         } else {
             None
         };
@@ -461,7 +523,10 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
     }
 
     fn err(&self, reason: String) -> TransportError {
-        TransportError::Receive { service: self.name.clone(), reason }
+        TransportError::Receive {
+            service: self.name.clone(),
+            reason,
+        }
     }
 
     fn terminated(&self) -> bool {
@@ -507,7 +572,9 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
             if spinning {
                 spins = spins.wrapping_add(1);
                 if spins.is_multiple_of(SPIN_CHECK_EVERY) && self.terminated() {
-                    return Err(TransportError::Terminated { service: self.name.clone() });
+                    return Err(TransportError::Terminated {
+                        service: self.name.clone(),
+                    });
                 }
                 core::hint::spin_loop();
                 continue;
@@ -523,7 +590,9 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
                     Ok(_) => {}
                     Err(e) => {
                         if self.terminated() {
-                            return Err(TransportError::Terminated { service: self.name.clone() });
+                            return Err(TransportError::Terminated {
+                                service: self.name.clone(),
+                            });
                         }
                         return Err(self.err(format!("wait: {e}")));
                     }
@@ -537,7 +606,9 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
                 return Ok(Some(v));
             }
             if self.terminated() {
-                return Err(TransportError::Terminated { service: self.name.clone() });
+                return Err(TransportError::Terminated {
+                    service: self.name.clone(),
+                });
             }
         }
     }
@@ -564,7 +635,10 @@ pub fn cleanup_dead_nodes() -> usize {
         CallbackProgression::Continue
     });
     dead.into_iter()
-        .filter_map(|view| view.blocking_remove_stale_resources(Duration::from_millis(500)).ok())
+        .filter_map(|view| {
+            view.blocking_remove_stale_resources(Duration::from_millis(500))
+                .ok()
+        })
         .count()
 }
 
@@ -584,7 +658,11 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
         let s = &details.static_details;
         let name = s.name().as_str();
         if name.starts_with(wire::NAMESPACE) && name.contains(&run_hex) {
-            out.push(format!("service {name} ({:?}, hash {})", s.messaging_pattern(), s.service_hash()));
+            out.push(format!(
+                "service {name} ({:?}, hash {})",
+                s.messaging_pattern(),
+                s.service_hash()
+            ));
             ids.push(s.unique_service_id().value().to_string());
         }
         CallbackProgression::Continue
@@ -633,9 +711,7 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
         for f in files {
             let file_name = f.rsplit('/').next().unwrap_or(&f);
             let hit = ids.iter().any(|id| {
-                file_name
-                    .split(['_', '.'])
-                    .any(|part| part == id)
+                file_name.split(['_', '.']).any(|part| part == id)
                     || f.split('/').any(|part| part == id)
             });
             if hit {
@@ -670,7 +746,7 @@ pub fn unique_run_id() -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::wire::{Header, TickMsg, CommandMsg};
+    use crate::wire::{CommandMsg, Header, TickMsg};
     use std::sync::atomic::{AtomicU64, Ordering};
 
     fn run_id() -> u64 {
@@ -682,7 +758,10 @@ mod tests {
     fn wait_strategy_parses() {
         assert_eq!("block".parse::<WaitStrategy>(), Ok(WaitStrategy::Block));
         assert_eq!("spin".parse::<WaitStrategy>(), Ok(WaitStrategy::Spin));
-        assert_eq!("hybrid:20".parse::<WaitStrategy>(), Ok(WaitStrategy::Hybrid { spin_ns: 20_000 }));
+        assert_eq!(
+            "hybrid:20".parse::<WaitStrategy>(),
+            Ok(WaitStrategy::Hybrid { spin_ns: 20_000 })
+        );
         assert!("hybrid:x".parse::<WaitStrategy>().is_err());
         assert!("nap".parse::<WaitStrategy>().is_err());
     }
@@ -695,10 +774,19 @@ mod tests {
             let out = node.outbox::<TickMsg>().unwrap();
             let inbox = node.inbox::<TickMsg>().unwrap();
             assert!(!leftovers(run).is_empty(), "resources visible while alive");
-            for strategy in [WaitStrategy::Block, WaitStrategy::Spin, WaitStrategy::Hybrid { spin_ns: 1000 }] {
+            for strategy in [
+                WaitStrategy::Block,
+                WaitStrategy::Spin,
+                WaitStrategy::Hybrid { spin_ns: 1000 },
+            ] {
                 for tick in 0..20u64 {
                     let msg = TickMsg {
-                        header: Header::new(wire::stage::ORCHESTRATOR, run, tick, tick as f64 * 0.01),
+                        header: Header::new(
+                            wire::stage::ORCHESTRATOR,
+                            run,
+                            tick,
+                            tick as f64 * 0.01,
+                        ),
                         kind: wire::tick_kind::STEP,
                         reserved: 0,
                         arg: [1.0, 2.0, 3.0, 4.0],
@@ -716,7 +804,9 @@ mod tests {
             }
             // Deadline without sample.
             let t0 = Instant::now();
-            let none = inbox.recv(WaitStrategy::Block, Some(t0 + Duration::from_millis(20))).unwrap();
+            let none = inbox
+                .recv(WaitStrategy::Block, Some(t0 + Duration::from_millis(20)))
+                .unwrap();
             assert!(none.is_none());
             assert!(t0.elapsed() >= Duration::from_millis(20));
         }
@@ -738,7 +828,17 @@ mod tests {
             }
             msg.header.tick = 999;
             let e = out.send(msg).unwrap_err();
-            assert!(matches!(e, TransportError::Overflow { delivered: 0, subscribers: 1, .. }), "{e}");
+            assert!(
+                matches!(
+                    e,
+                    TransportError::Overflow {
+                        delivered: 0,
+                        subscribers: 1,
+                        ..
+                    }
+                ),
+                "{e}"
+            );
             // The queued samples are intact and in order; the overflowing one is absent.
             for tick in 0..SUBSCRIBER_BUFFER as u64 {
                 assert_eq!(inbox.try_recv().unwrap().unwrap().header.tick, tick);
@@ -766,7 +866,9 @@ mod tests {
             let node = Node::new(run, "test").unwrap();
             let _current = node.outbox::<TickMsg>().unwrap();
             let name = wire::service_name(run, Topic::Tick);
-            let err = node.pubsub::<OldTickMsg>(&name, Topic::Tick).expect_err("must be refused");
+            let err = node
+                .pubsub::<OldTickMsg>(&name, Topic::Tick)
+                .expect_err("must be refused");
             let text = err.to_string();
             eprintln!("version mismatch error: {text}");
             assert!(text.contains("IncompatibleTypes"), "{text}");

@@ -14,7 +14,10 @@ pub struct ConfigError {
 
 impl ConfigError {
     pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        Self { field: field.into(), reason: reason.into() }
+        Self {
+            field: field.into(),
+            reason: reason.into(),
+        }
     }
 
     /// Prefix the field path with `prefix.` (used when a nested section is validated).
@@ -39,7 +42,10 @@ pub fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() {
         Ok(())
     } else {
-        Err(ConfigError::new(field, format!("must be a finite number, got {v}")))
+        Err(ConfigError::new(
+            field,
+            format!("must be a finite number, got {v}"),
+        ))
     }
 }
 

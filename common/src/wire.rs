@@ -183,7 +183,11 @@ impl Header {
 /// Orchestrator -> stages: advance or stop.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("quadpipe.v1.TickMsg"))]
+#[cfg_attr(
+    feature = "ipc",
+    derive(ZeroCopySend),
+    type_name("quadpipe.v1.TickMsg")
+)]
 pub struct TickMsg {
     pub header: Header,
     /// See [`tick_kind`].
@@ -196,7 +200,11 @@ pub struct TickMsg {
 /// Plant -> estimator (and logger): sensor sample plus truth.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("quadpipe.v1.MeasurementMsg"))]
+#[cfg_attr(
+    feature = "ipc",
+    derive(ZeroCopySend),
+    type_name("quadpipe.v1.MeasurementMsg")
+)]
 pub struct MeasurementMsg {
     pub header: Header,
     /// Full plant state in `crate::State` order.
@@ -216,7 +224,11 @@ pub struct MeasurementMsg {
 /// Estimator -> controller.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("quadpipe.v1.EstimateMsg"))]
+#[cfg_attr(
+    feature = "ipc",
+    derive(ZeroCopySend),
+    type_name("quadpipe.v1.EstimateMsg")
+)]
 pub struct EstimateMsg {
     pub header: Header,
     pub angles: [f64; 3],
@@ -238,7 +250,11 @@ pub const CONTROLLER_STATE_LEN: usize = 11;
 /// Controller -> plant.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("quadpipe.v1.CommandMsg"))]
+#[cfg_attr(
+    feature = "ipc",
+    derive(ZeroCopySend),
+    type_name("quadpipe.v1.CommandMsg")
+)]
 pub struct CommandMsg {
     pub header: Header,
     pub u: [f64; 4],
@@ -254,7 +270,12 @@ pub struct CommandMsg {
 impl MeasurementMsg {
     /// The sensor part, as the estimator library takes it.
     pub fn measurement(&self) -> crate::Measurement {
-        crate::Measurement { angles: self.angles, gyro: self.gyro, pos: self.pos, vel: self.vel }
+        crate::Measurement {
+            angles: self.angles,
+            gyro: self.gyro,
+            pos: self.pos,
+            vel: self.vel,
+        }
     }
 
     /// Fill the payload from the truth and a measurement.
@@ -274,7 +295,9 @@ impl MeasurementMsg {
     /// All payload values finite.
     pub fn is_finite(&self) -> bool {
         crate::all_finite(&self.truth)
-            && [self.angles, self.gyro, self.pos, self.vel].iter().all(|v| crate::all_finite(v))
+            && [self.angles, self.gyro, self.pos, self.vel]
+                .iter()
+                .all(|v| crate::all_finite(v))
     }
 }
 
@@ -300,13 +323,26 @@ impl EstimateMsg {
     }
 
     pub fn is_finite(&self) -> bool {
-        [self.angles, self.rates, self.angle_dot, self.accel_corr, self.pos, self.vel].iter().all(|v| crate::all_finite(v))
+        [
+            self.angles,
+            self.rates,
+            self.angle_dot,
+            self.accel_corr,
+            self.pos,
+            self.vel,
+        ]
+        .iter()
+        .all(|v| crate::all_finite(v))
     }
 }
 
 impl CommandMsg {
     pub fn command(&self) -> crate::Command {
-        crate::Command { u: self.u, sliding: self.sliding, angle_ref: self.angle_ref }
+        crate::Command {
+            u: self.u,
+            sliding: self.sliding,
+            angle_ref: self.angle_ref,
+        }
     }
 
     pub fn set(&mut self, c: &crate::Command) {
@@ -316,7 +352,9 @@ impl CommandMsg {
     }
 
     pub fn is_finite(&self) -> bool {
-        crate::all_finite(&self.u) && crate::all_finite(&self.sliding) && crate::all_finite(&self.angle_ref)
+        crate::all_finite(&self.u)
+            && crate::all_finite(&self.sliding)
+            && crate::all_finite(&self.angle_ref)
     }
 }
 
@@ -330,7 +368,12 @@ pub enum Topic {
 }
 
 impl Topic {
-    pub const ALL: [Topic; 4] = [Topic::Tick, Topic::Measurement, Topic::Estimate, Topic::Command];
+    pub const ALL: [Topic; 4] = [
+        Topic::Tick,
+        Topic::Measurement,
+        Topic::Estimate,
+        Topic::Command,
+    ];
 
     pub fn as_str(self) -> &'static str {
         match self {
@@ -411,7 +454,10 @@ wire_msg!(CommandMsg, Topic::Command);
 /// meaningful across processes on one machine (same clock, same epoch).
 #[cfg(feature = "ipc")]
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: valid pointer to a timespec; CLOCK_MONOTONIC always exists on Linux.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -423,7 +469,10 @@ mod tests {
 
     #[test]
     fn names() {
-        assert_eq!(service_name(0xdead_beef, Topic::Tick), "quadpipe/v1/00000000deadbeef/tick");
+        assert_eq!(
+            service_name(0xdead_beef, Topic::Tick),
+            "quadpipe/v1/00000000deadbeef/tick"
+        );
         assert_eq!(
             event_service_name(1, Topic::Command),
             "quadpipe/v1/0000000000000001/command/wake"
@@ -436,8 +485,14 @@ mod tests {
         assert_eq!(core::mem::size_of::<Header>(), 72);
         assert_eq!(core::mem::size_of::<TickMsg>(), 72 + 8 + 32);
         assert_eq!(core::mem::size_of::<MeasurementMsg>(), 72 + 8 * 35);
-        assert_eq!(core::mem::size_of::<EstimateMsg>(), 72 + 8 * (18 + ESTIMATOR_STATE_LEN));
-        assert_eq!(core::mem::size_of::<CommandMsg>(), 72 + 8 * (13 + CONTROLLER_STATE_LEN));
+        assert_eq!(
+            core::mem::size_of::<EstimateMsg>(),
+            72 + 8 * (18 + ESTIMATOR_STATE_LEN)
+        );
+        assert_eq!(
+            core::mem::size_of::<CommandMsg>(),
+            72 + 8 * (13 + CONTROLLER_STATE_LEN)
+        );
     }
 
     #[cfg(feature = "ipc")]

@@ -9,7 +9,13 @@ use quad_common::{Estimate, QuadParams};
 fn bench(c: &mut Criterion) {
     let p = QuadParams::default();
     let tr = Trajectory::MinJerk {
-        waypoints: vec![[3.0, 3.0, 0.0], [5.0, 3.0, 1.25], [5.0, 5.0, 2.5], [7.0, 5.0, 3.75], [7.0, 7.0, 5.0]],
+        waypoints: vec![
+            [3.0, 3.0, 0.0],
+            [5.0, 3.0, 1.25],
+            [5.0, 5.0, 2.5],
+            [7.0, 5.0, 3.75],
+            [7.0, 7.0, 5.0],
+        ],
         start_s: 1.0,
         segment_s: 8.0,
     };
@@ -21,10 +27,16 @@ fn bench(c: &mut Criterion) {
         pos: [3.5, 3.2, 0.4],
         vel: [0.3, 0.1, 0.2],
     };
-    for (name, kind) in [("nsmc", ControllerKind::Nsmc), ("smc", ControllerKind::Smc), ("pid", ControllerKind::Pid)] {
+    for (name, kind) in [
+        ("nsmc", ControllerKind::Nsmc),
+        ("smc", ControllerKind::Smc),
+        ("pid", ControllerKind::Pid),
+    ] {
         let mut ctl = Controller::new(kind, &ControllerConfig::default(), &p, 1e-3);
         let r = tr.eval(5.0);
-        c.bench_function(&format!("controller_step_{name}"), |b| b.iter(|| ctl.step(black_box(&est), black_box(&r))));
+        c.bench_function(&format!("controller_step_{name}"), |b| {
+            b.iter(|| ctl.step(black_box(&est), black_box(&r)))
+        });
     }
     let mut t = 0.0;
     c.bench_function("trajectory_eval_min_jerk", |b| {

@@ -76,7 +76,10 @@ impl SmcConfig {
 fn validate_limits(tilt_limit_deg: f64, u4_max_factor: f64) -> Result<(), ConfigError> {
     positive("tilt_limit_deg", tilt_limit_deg)?;
     if tilt_limit_deg >= 90.0 {
-        return Err(ConfigError::new("tilt_limit_deg", format!("must be < 90, got {tilt_limit_deg}")));
+        return Err(ConfigError::new(
+            "tilt_limit_deg",
+            format!("must be < 90, got {tilt_limit_deg}"),
+        ));
     }
     positive("u4_max_factor", u4_max_factor)
 }
@@ -201,7 +204,10 @@ impl PidConfig {
                 non_negative(&format!("{name}[{i}]"), *x)?;
             }
         }
-        for (name, v) in [("vel_i_limit_mps2", &self.vel_i_limit_mps2), ("rate_i_limit_radps2", &self.rate_i_limit_radps2)] {
+        for (name, v) in [
+            ("vel_i_limit_mps2", &self.vel_i_limit_mps2),
+            ("rate_i_limit_radps2", &self.rate_i_limit_radps2),
+        ] {
             if let Some(v) = v {
                 for (i, x) in v.iter().enumerate() {
                     non_negative(&format!("{name}[{i}]"), *x)?;
@@ -228,7 +234,11 @@ pub struct ControllerConfig {
 
 impl Default for ControllerConfig {
     fn default() -> Self {
-        Self { nsmc: SmcConfig::default(), pid: PidConfig::default(), horizontal_loop: true }
+        Self {
+            nsmc: SmcConfig::default(),
+            pid: PidConfig::default(),
+            horizontal_loop: true,
+        }
     }
 }
 

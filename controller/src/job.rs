@@ -55,7 +55,11 @@ pub fn state_from_wire(w: &[f64; quad_common::wire::CONTROLLER_STATE_LEN]) -> Co
 /// (hot swap): the previous tick's command and its `Omega` (C4), which every
 /// law needs; its own integrators start at zero.
 pub fn handover(from: &ControllerState) -> ControllerState {
-    ControllerState { prev_u: from.prev_u, prev_omega: from.prev_omega, ..ControllerState::default() }
+    ControllerState {
+        prev_u: from.prev_u,
+        prev_omega: from.prev_omega,
+        ..ControllerState::default()
+    }
 }
 
 #[cfg(test)]
@@ -64,7 +68,12 @@ mod tests {
 
     #[test]
     fn state_round_trips() {
-        let s = ControllerState { prev_u: [1.0, 2.0, 3.0, 4.0], prev_omega: 5.0, vel_int: [6.0, 7.0, 8.0], rate_int: [9.0, 10.0, 11.0] };
+        let s = ControllerState {
+            prev_u: [1.0, 2.0, 3.0, 4.0],
+            prev_omega: 5.0,
+            vel_int: [6.0, 7.0, 8.0],
+            rate_int: [9.0, 10.0, 11.0],
+        };
         assert_eq!(state_from_wire(&state_to_wire(&s)), s);
         let h = handover(&s);
         assert_eq!(h.prev_u, s.prev_u);

@@ -49,17 +49,38 @@ impl ChannelGains {
     /// Attitude and altitude channels (DECISIONS 4: `lambda1..4 = 2`, `mu1..8 = 30`,
     /// chosen `beta = 0.5`, `q = 0.5`, `a = 4`, `k = 0.447`).
     pub const fn attitude_default() -> Self {
-        Self { lambda: 2.0, mu_a: 30.0, mu_b: 30.0, beta: 0.5, q: 0.5, a: 4.0 }
+        Self {
+            lambda: 2.0,
+            mu_a: 30.0,
+            mu_b: 30.0,
+            beta: 0.5,
+            q: 0.5,
+            a: 4.0,
+        }
     }
 
     /// x channel (`lambda_x = 0.3`, `mu9 = mu10 = 0.1`, chosen `beta = 0.2`, `q = 2`, `a = 1`).
     pub const fn x_default() -> Self {
-        Self { lambda: 0.3, mu_a: 0.1, mu_b: 0.1, beta: 0.2, q: 2.0, a: 1.0 }
+        Self {
+            lambda: 0.3,
+            mu_a: 0.1,
+            mu_b: 0.1,
+            beta: 0.2,
+            q: 2.0,
+            a: 1.0,
+        }
     }
 
     /// y channel (`lambda_y = 0.3`, `mu11 = 0.08`, `mu12 = 0.05`, chosen `beta = 0.2`, `q = 2`, `a = 1`).
     pub const fn y_default() -> Self {
-        Self { lambda: 0.3, mu_a: 0.08, mu_b: 0.05, beta: 0.2, q: 2.0, a: 1.0 }
+        Self {
+            lambda: 0.3,
+            mu_a: 0.08,
+            mu_b: 0.05,
+            beta: 0.2,
+            q: 2.0,
+            a: 1.0,
+        }
     }
 
     /// `theta_s = atan(1/lambda)` [rad] (section 3).

@@ -9,8 +9,8 @@
 //!
 //! [`Controller::step`] is pure and allocation-free; it never panics.
 
-pub mod job;
 pub mod config;
+pub mod job;
 pub mod law;
 pub mod reference;
 
@@ -66,7 +66,12 @@ impl Controller {
     /// Build a controller of `kind` for the control period `dt_s` [s]. The
     /// config is expected to be validated ([`ControllerConfig::validate`]); an
     /// invalid one does not make `step` panic.
-    pub fn new(kind: ControllerKind, cfg: &ControllerConfig, params: &QuadParams, dt_s: f64) -> Self {
+    pub fn new(
+        kind: ControllerKind,
+        cfg: &ControllerConfig,
+        params: &QuadParams,
+        dt_s: f64,
+    ) -> Self {
         let mut gains = cfg.nsmc.channels();
         let mut surface = cfg.nsmc.surface;
         if kind == ControllerKind::Smc {
@@ -196,7 +201,11 @@ impl Controller {
         let u1 = (acc[0] - c.c1 * x4 * x6 - c.s_r * c.c2 * x4 * omega - est.accel_corr[0]) / c.c6;
         let u2 = (acc[1] - c.c3 * x2 * x6 - c.s_p * c.c4 * x2 * omega - est.accel_corr[1]) / c.c7;
         let u3 = (acc[2] - c.c5 * x2 * x4 - est.accel_corr[2]) / c.c8;
-        Command { u: [u1, u2, u3, u4], sliding, angle_ref }
+        Command {
+            u: [u1, u2, u3, u4],
+            sliding,
+            angle_ref,
+        }
     }
 
     /// PX4-style cascade (DECISIONS 6): position P -> velocity PI (+ reference
@@ -237,7 +246,11 @@ impl Controller {
             alpha[j] = p.rate_p[j] * er + p.rate_i[j] * st.rate_int[j];
         }
         let c = &self.coeffs;
-        Command { u: [alpha[0] / c.c6, alpha[1] / c.c7, alpha[2] / c.c8, u4], sliding: [0.0; 6], angle_ref }
+        Command {
+            u: [alpha[0] / c.c6, alpha[1] / c.c7, alpha[2] / c.c8, u4],
+            sliding: [0.0; 6],
+            angle_ref,
+        }
     }
 }
 

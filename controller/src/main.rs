@@ -16,7 +16,9 @@ fn main() -> ExitCode {
 
 fn run(st: &Stage) -> Result<(), StageError> {
     let job: ControllerJob = stage::read_job().map_err(StageError::Other)?;
-    job.control.validate().map_err(|e| StageError::Other(e.within("control").to_string()))?;
+    job.control
+        .validate()
+        .map_err(|e| StageError::Other(e.within("control").to_string()))?;
     let mut ctl = Controller::new(job.kind, &job.control, &job.params, job.dt_s);
     if let Some(s) = job.resume {
         ctl.restore(s);
@@ -29,7 +31,11 @@ fn run(st: &Stage) -> Result<(), StageError> {
         None => None,
     };
     let out = st.outbox::<CommandMsg>()?;
-    let est_in = if job.takeover_tick.is_some() { st.node.inbox_watcher::<EstimateMsg>()? } else { st.node.inbox::<EstimateMsg>()? };
+    let est_in = if job.takeover_tick.is_some() {
+        st.node.inbox_watcher::<EstimateMsg>()?
+    } else {
+        st.node.inbox::<EstimateMsg>()?
+    };
     let mut active = job.takeover_tick.is_none();
     let mut last_seen: Option<CommandMsg> = None;
     loop {
@@ -42,7 +48,10 @@ fn run(st: &Stage) -> Result<(), StageError> {
                 last_seen = Some(c);
             }
         }
-        let mut msg = CommandMsg { header: Header::answering(&e.header, who::CONTROLLER), ..Default::default() };
+        let mut msg = CommandMsg {
+            header: Header::answering(&e.header, who::CONTROLLER),
+            ..Default::default()
+        };
         msg.header.recv_ns = recv_ns;
         if e.header.route != job.slot {
             if active {
@@ -57,7 +66,13 @@ fn run(st: &Stage) -> Result<(), StageError> {
         if e.header.is_stop() || e.header.is_error() {
             msg.header.forward_flags(&e.header);
             out.send(msg)?;
-            return if e.header.is_error() { Err(StageError::Other(format!("upstream error at tick {k}; stopping"))) } else { Ok(()) };
+            return if e.header.is_error() {
+                Err(StageError::Other(format!(
+                    "upstream error at tick {k}; stopping"
+                )))
+            } else {
+                Ok(())
+            };
         }
         if !active {
             // Take over: the previous tick's command of the controller being replaced.
@@ -66,16 +81,23 @@ fn run(st: &Stage) -> Result<(), StageError> {
                 _ => {
                     msg.header.set_error(who::CONTROLLER, error_code::INTERNAL);
                     let _ = out.send(msg);
-                    return Err(StageError::Other(format!("cannot take over at tick {k}: the command of tick {} was not seen", k.saturating_sub(1))));
+                    return Err(StageError::Other(format!(
+                        "cannot take over at tick {k}: the command of tick {} was not seen",
+                        k.saturating_sub(1)
+                    )));
                 }
             };
-            ctl.restore(controller::job::handover(&controller::job::state_from_wire(&prev.state)));
+            ctl.restore(controller::job::handover(
+                &controller::job::state_from_wire(&prev.state),
+            ));
             active = true;
         }
         if !e.is_finite() {
             msg.header.set_error(who::CONTROLLER, error_code::MALFORMED);
             let _ = out.send(msg);
-            return Err(StageError::Other(format!("estimate of tick {k} has non-finite values")));
+            return Err(StageError::Other(format!(
+                "estimate of tick {k} has non-finite values"
+            )));
         }
         let r = job.reference.eval(quad_common::tick_time(k, job.dt_s));
         let c = ctl.step(&e.estimate(), &r);

@@ -21,9 +21,17 @@ pub enum Trajectory {
     /// `segment_s` [s] each between consecutive waypoints [m], starting at
     /// `start_s` [s]; at rest at every waypoint; holds the first point before
     /// the start and the last point after the end.
-    MinJerk { waypoints: Vec<[f64; 3]>, start_s: f64, segment_s: f64 },
+    MinJerk {
+        waypoints: Vec<[f64; 3]>,
+        start_s: f64,
+        segment_s: f64,
+    },
     /// Holds `from` [m] before `at_s` [s] and `to` [m] from `at_s` on.
-    Step { from: [f64; 3], to: [f64; 3], at_s: f64 },
+    Step {
+        from: [f64; 3],
+        to: [f64; 3],
+        at_s: f64,
+    },
 }
 
 impl Default for Trajectory {
@@ -33,7 +41,11 @@ impl Default for Trajectory {
 }
 
 fn rest(pos: [f64; 3]) -> Reference {
-    Reference { pos, vel: [0.0; 3], acc: [0.0; 3] }
+    Reference {
+        pos,
+        vel: [0.0; 3],
+        acc: [0.0; 3],
+    }
 }
 
 fn finite3(field: &str, v: &[f64; 3]) -> Result<(), ConfigError> {
@@ -49,9 +61,16 @@ impl Trajectory {
     pub fn validate(&self) -> Result<(), ConfigError> {
         match self {
             Trajectory::Hold { pos } => finite3("pos", pos),
-            Trajectory::MinJerk { waypoints, start_s, segment_s } => {
+            Trajectory::MinJerk {
+                waypoints,
+                start_s,
+                segment_s,
+            } => {
                 if waypoints.is_empty() {
-                    return Err(ConfigError::new("waypoints", "must hold at least one waypoint"));
+                    return Err(ConfigError::new(
+                        "waypoints",
+                        "must hold at least one waypoint",
+                    ));
                 }
                 for (k, w) in waypoints.iter().enumerate() {
                     finite3(&format!("waypoints[{k}]"), w)?;
@@ -71,9 +90,11 @@ impl Trajectory {
     pub fn end_s(&self) -> f64 {
         match self {
             Trajectory::Hold { .. } => 0.0,
-            Trajectory::MinJerk { waypoints, start_s, segment_s } => {
-                start_s + segment_s * waypoints.len().saturating_sub(1) as f64
-            }
+            Trajectory::MinJerk {
+                waypoints,
+                start_s,
+                segment_s,
+            } => start_s + segment_s * waypoints.len().saturating_sub(1) as f64,
             Trajectory::Step { at_s, .. } => *at_s,
         }
     }
@@ -83,7 +104,11 @@ impl Trajectory {
         match self {
             Trajectory::Hold { pos } => rest(*pos),
             Trajectory::Step { from, to, at_s } => rest(if t_s < *at_s { *from } else { *to }),
-            Trajectory::MinJerk { waypoints, start_s, segment_s } => {
+            Trajectory::MinJerk {
+                waypoints,
+                start_s,
+                segment_s,
+            } => {
                 let (Some(first), Some(last)) = (waypoints.first(), waypoints.last()) else {
                     return Reference::default();
                 };
@@ -94,7 +119,11 @@ impl Trajectory {
                 #[allow(clippy::neg_cmp_op_on_partial_ord)]
                 let before_or_degenerate = !(tau > 0.0) || !(seg > 0.0) || n_seg == 0;
                 if before_or_degenerate {
-                    return rest(if tau >= 0.0 && n_seg == 0 { *last } else { *first });
+                    return rest(if tau >= 0.0 && n_seg == 0 {
+                        *last
+                    } else {
+                        *first
+                    });
                 }
                 let kf = (tau / seg).floor();
                 if kf >= n_seg as f64 {

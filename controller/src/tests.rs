@@ -7,7 +7,10 @@ const DT: f64 = 1e-3;
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         ((self.0 >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
     }
 }
@@ -23,8 +26,16 @@ fn law_realises_the_reaching_law() {
         ChannelGains::attitude_default(),
         ChannelGains::x_default(),
         ChannelGains::y_default(),
-        ChannelGains { q: 0.0, ..ChannelGains::attitude_default() },
-        ChannelGains { lambda: 0.7, q: 3.0, a: 1.5, ..ChannelGains::attitude_default() },
+        ChannelGains {
+            q: 0.0,
+            ..ChannelGains::attitude_default()
+        },
+        ChannelGains {
+            lambda: 0.7,
+            q: 3.0,
+            a: 1.5,
+            ..ChannelGains::attitude_default()
+        },
     ];
     for surface in [Surface::Eq11, Surface::PaperEq12] {
         for g in &gain_sets {
@@ -65,7 +76,10 @@ fn sighat_matches_the_surfaces() {
     assert!((s12 - (p + g.q * cs / 2.0 * (g.a * sigma / 2.0).tanh())).abs() < 1e-15);
     assert!((g.k() - 0.5 * 4.0 * cs / 4.0).abs() < 1e-15);
     assert!((g.k() - 0.447).abs() < 1e-3, "DECISIONS 4 quotes k = 0.447");
-    assert!((ChannelGains::x_default().k() - 0.144).abs() < 1e-3, "DECISIONS 4 quotes k = 0.144");
+    assert!(
+        (ChannelGains::x_default().k() - 0.144).abs() < 1e-3,
+        "DECISIONS 4 quotes k = 0.144"
+    );
 }
 
 #[test]
@@ -80,11 +94,17 @@ fn eq20_inverts_eq4() {
         let ux = phi.cos() * theta.sin() * psi.cos() + phi.sin() * psi.sin();
         let uy = phi.cos() * theta.sin() * psi.sin() - phi.sin() * psi.cos();
         let [pd, td] = desired_angles(ux, uy, psi, sin30);
-        assert!((pd - phi).abs() < 1e-12 && (td - theta).abs() < 1e-12, "{phi} {theta} {psi}: {pd} {td}");
+        assert!(
+            (pd - phi).abs() < 1e-12 && (td - theta).abs() < 1e-12,
+            "{phi} {theta} {psi}: {pd} {td}"
+        );
     }
     // Clipping: both commands stay within +-30 deg.
     let [pd, td] = desired_angles(5.0, -5.0, 0.3, sin30);
-    assert!((pd.abs() - 30f64.to_radians()).abs() < 1e-12 && (td.abs() - 30f64.to_radians()).abs() < 1e-12);
+    assert!(
+        (pd.abs() - 30f64.to_radians()).abs() < 1e-12
+            && (td.abs() - 30f64.to_radians()).abs() < 1e-12
+    );
 }
 
 fn estimates(n: usize) -> Vec<(Estimate, Reference)> {
@@ -113,12 +133,20 @@ fn estimates(n: usize) -> Vec<(Estimate, Reference)> {
 fn nsmc_with_q0_equals_smc_exactly() {
     let p = QuadParams::default();
     let mut cfg = ControllerConfig::default();
-    for g in [&mut cfg.nsmc.phi, &mut cfg.nsmc.theta, &mut cfg.nsmc.psi, &mut cfg.nsmc.z, &mut cfg.nsmc.x, &mut cfg.nsmc.y] {
+    for g in [
+        &mut cfg.nsmc.phi,
+        &mut cfg.nsmc.theta,
+        &mut cfg.nsmc.psi,
+        &mut cfg.nsmc.z,
+        &mut cfg.nsmc.x,
+        &mut cfg.nsmc.y,
+    ] {
         g.q = 0.0;
     }
     let mut nsmc = Controller::new(ControllerKind::Nsmc, &cfg, &p, DT);
     let mut smc = Controller::new(ControllerKind::Smc, &ControllerConfig::default(), &p, DT);
-    let mut nsmc_default = Controller::new(ControllerKind::Nsmc, &ControllerConfig::default(), &p, DT);
+    let mut nsmc_default =
+        Controller::new(ControllerKind::Nsmc, &ControllerConfig::default(), &p, DT);
     let mut differs = false;
     for (e, r) in estimates(500) {
         let a = nsmc.step(&e, &r);
@@ -137,7 +165,11 @@ fn unstable_surface_is_rejected_naming_the_channel() {
     cfg.nsmc.theta.a = 10.0; // k = 0.5 * 10 * cos(atan(0.5)) / 4 = 1.118
     let e = cfg.validate().unwrap_err();
     assert_eq!(e.field, "nsmc.theta.q");
-    assert!(e.reason.contains("= 1.1180") && e.reason.contains("S2"), "{}", e.reason);
+    assert!(
+        e.reason.contains("= 1.1180") && e.reason.contains("S2"),
+        "{}",
+        e.reason
+    );
     // Exactly k = 1 is rejected too.
     let mut cfg = ControllerConfig::default();
     let cs = (1.0f64 / 0.3).atan().cos();
@@ -192,7 +224,10 @@ fn eq11_converges_and_paper_eq12_diverges_on_a_double_integrator() {
     // Beyond |e| > q lambda / 2 = 0.5 rad the printed surface diverges.
     for e0 in [0.6, -0.6] {
         let e = double_integrator(&g, Surface::PaperEq12, e0, 10.0);
-        assert!(!(e.abs() < 5.0), "paper eq12 from {e0} should diverge, ended at {e}");
+        assert!(
+            !(e.abs() < 5.0),
+            "paper eq12 from {e0} should diverge, ended at {e}"
+        );
     }
     // With q = 0 the printed surface slides on e' = e/lambda: unstable from any error.
     let g0 = ChannelGains { q: 0.0, ..g };
@@ -205,8 +240,18 @@ fn eq11_converges_and_paper_eq12_diverges_on_a_double_integrator() {
 
 #[test]
 fn min_jerk_passes_through_waypoints_at_rest() {
-    let wps = vec![[3.0, 3.0, 0.0], [5.0, 3.0, 1.25], [5.0, 5.0, 2.5], [7.0, 5.0, 3.75], [7.0, 7.0, 5.0]];
-    let tr = Trajectory::MinJerk { waypoints: wps.clone(), start_s: 1.0, segment_s: 8.0 };
+    let wps = vec![
+        [3.0, 3.0, 0.0],
+        [5.0, 3.0, 1.25],
+        [5.0, 5.0, 2.5],
+        [7.0, 5.0, 3.75],
+        [7.0, 7.0, 5.0],
+    ];
+    let tr = Trajectory::MinJerk {
+        waypoints: wps.clone(),
+        start_s: 1.0,
+        segment_s: 8.0,
+    };
     tr.validate().unwrap();
     assert_eq!(tr.end_s(), 33.0);
     for (k, w) in wps.iter().enumerate() {
@@ -214,8 +259,15 @@ fn min_jerk_passes_through_waypoints_at_rest() {
         for dt in [-1e-9, 0.0, 1e-9] {
             let r = tr.eval(t + dt);
             for i in 0..3 {
-                assert!((r.pos[i] - w[i]).abs() < 1e-8, "t={t}: {:?} vs {w:?}", r.pos);
-                assert!(r.vel[i].abs() < 1e-8 && r.acc[i].abs() < 1e-6, "t={t}: {r:?}");
+                assert!(
+                    (r.pos[i] - w[i]).abs() < 1e-8,
+                    "t={t}: {:?} vs {w:?}",
+                    r.pos
+                );
+                assert!(
+                    r.vel[i].abs() < 1e-8 && r.acc[i].abs() < 1e-6,
+                    "t={t}: {r:?}"
+                );
             }
         }
     }
@@ -234,16 +286,31 @@ fn min_jerk_passes_through_waypoints_at_rest() {
             assert!(((c.vel[i] - a.vel[i]) / (2.0 * h) - b.acc[i]).abs() < 1e-6);
         }
     }
-    let single = Trajectory::MinJerk { waypoints: vec![[1.0, 2.0, 3.0]], start_s: 0.0, segment_s: 1.0 };
+    let single = Trajectory::MinJerk {
+        waypoints: vec![[1.0, 2.0, 3.0]],
+        start_s: 0.0,
+        segment_s: 1.0,
+    };
     assert_eq!(single.eval(5.0).pos, [1.0, 2.0, 3.0]);
 }
 
 #[test]
 fn step_and_hold_references() {
-    let s = Trajectory::Step { from: [3.0, 3.0, 0.0], to: [7.0, 7.0, 5.0], at_s: 0.0 };
+    let s = Trajectory::Step {
+        from: [3.0, 3.0, 0.0],
+        to: [7.0, 7.0, 5.0],
+        at_s: 0.0,
+    };
     assert_eq!(s.eval(-0.1).pos, [3.0, 3.0, 0.0]);
     assert_eq!(s.eval(0.0).pos, [7.0, 7.0, 5.0]);
-    assert_eq!(Trajectory::Hold { pos: [1.0, 2.0, 3.0] }.eval(9.0).vel, [0.0; 3]);
+    assert_eq!(
+        Trajectory::Hold {
+            pos: [1.0, 2.0, 3.0]
+        }
+        .eval(9.0)
+        .vel,
+        [0.0; 3]
+    );
 }
 
 #[test]
@@ -256,28 +323,64 @@ fn trajectory_validation_and_serde() {
     let back: Trajectory = toml::from_str(&toml::to_string(&tr).unwrap()).unwrap();
     assert_eq!(back, tr);
     let h: Trajectory = toml::from_str("kind = \"hold\"\npos = [1.0, 2.0, 3.0]\n").unwrap();
-    assert_eq!(h, Trajectory::Hold { pos: [1.0, 2.0, 3.0] });
-    let s: Trajectory = toml::from_str("kind = \"step\"\nfrom = [0.0, 0.0, 0.0]\nto = [1.0, 0.0, 0.0]\nat_s = 2.0\n").unwrap();
+    assert_eq!(
+        h,
+        Trajectory::Hold {
+            pos: [1.0, 2.0, 3.0]
+        }
+    );
+    let s: Trajectory = toml::from_str(
+        "kind = \"step\"\nfrom = [0.0, 0.0, 0.0]\nto = [1.0, 0.0, 0.0]\nat_s = 2.0\n",
+    )
+    .unwrap();
     assert!(matches!(s, Trajectory::Step { at_s, .. } if at_s == 2.0));
-    assert!(toml::from_str::<Trajectory>("kind = \"hold\"\npos = [1.0, 2.0, 3.0]\nextra = 1\n").is_err());
+    assert!(
+        toml::from_str::<Trajectory>("kind = \"hold\"\npos = [1.0, 2.0, 3.0]\nextra = 1\n")
+            .is_err()
+    );
 
-    let bad = Trajectory::MinJerk { waypoints: vec![], start_s: 0.0, segment_s: 1.0 };
+    let bad = Trajectory::MinJerk {
+        waypoints: vec![],
+        start_s: 0.0,
+        segment_s: 1.0,
+    };
     assert_eq!(bad.validate().unwrap_err().field, "waypoints");
     assert_eq!(bad.eval(1.0), Reference::default());
-    let bad = Trajectory::MinJerk { waypoints: vec![[0.0; 3]], start_s: 0.0, segment_s: 0.0 };
+    let bad = Trajectory::MinJerk {
+        waypoints: vec![[0.0; 3]],
+        start_s: 0.0,
+        segment_s: 0.0,
+    };
     assert_eq!(bad.validate().unwrap_err().field, "segment_s");
-    let bad = Trajectory::MinJerk { waypoints: vec![[0.0; 3], [0.0, f64::INFINITY, 0.0]], start_s: 0.0, segment_s: 1.0 };
+    let bad = Trajectory::MinJerk {
+        waypoints: vec![[0.0; 3], [0.0, f64::INFINITY, 0.0]],
+        start_s: 0.0,
+        segment_s: 1.0,
+    };
     assert_eq!(bad.validate().unwrap_err().field, "waypoints[1][1]");
-    let bad = Trajectory::Step { from: [0.0; 3], to: [0.0; 3], at_s: f64::NAN };
+    let bad = Trajectory::Step {
+        from: [0.0; 3],
+        to: [0.0; 3],
+        at_s: f64::NAN,
+    };
     assert_eq!(bad.validate().unwrap_err().field, "at_s");
 }
 
 #[test]
 fn controller_config_serde() {
-    let cfg: ControllerConfig = toml::from_str("[nsmc]\nsurface = \"paper_eq12\"\n[nsmc.x]\nq = 1.0\n[pid]\nrate_p = [1.0, 2.0, 3.0]\n").unwrap();
+    let cfg: ControllerConfig = toml::from_str(
+        "[nsmc]\nsurface = \"paper_eq12\"\n[nsmc.x]\nq = 1.0\n[pid]\nrate_p = [1.0, 2.0, 3.0]\n",
+    )
+    .unwrap();
     assert_eq!(cfg.nsmc.surface, Surface::PaperEq12);
     // Partial channel tables keep that channel's own defaults.
-    assert_eq!(cfg.nsmc.x, ChannelGains { q: 1.0, ..ChannelGains::x_default() });
+    assert_eq!(
+        cfg.nsmc.x,
+        ChannelGains {
+            q: 1.0,
+            ..ChannelGains::x_default()
+        }
+    );
     assert_eq!(cfg.nsmc.y, ChannelGains::y_default());
     assert_eq!(cfg.pid.rate_p, [1.0, 2.0, 3.0]);
     assert_eq!(cfg.pid.vel_p, PidConfig::default().vel_p);
@@ -285,18 +388,39 @@ fn controller_config_serde() {
     assert_eq!(empty, ControllerConfig::default());
     let back: ControllerConfig = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
     assert_eq!(back, cfg);
-    for bad in ["[nsmc.x]\nqq = 1.0\n", "[nsmc]\nfoo = 1\n", "[pid]\nfoo = 1\n", "bar = 2\n", "[nsmc]\nsurface = \"eq12\"\n"] {
+    for bad in [
+        "[nsmc.x]\nqq = 1.0\n",
+        "[nsmc]\nfoo = 1\n",
+        "[pid]\nfoo = 1\n",
+        "bar = 2\n",
+        "[nsmc]\nsurface = \"eq12\"\n",
+    ] {
         assert!(toml::from_str::<ControllerConfig>(bad).is_err(), "{bad}");
     }
     let g: ChannelGains = toml::from_str("q = 0.1\n").unwrap();
-    assert_eq!(g, ChannelGains { q: 0.1, ..ChannelGains::default() });
+    assert_eq!(
+        g,
+        ChannelGains {
+            q: 0.1,
+            ..ChannelGains::default()
+        }
+    );
 
     #[derive(serde::Deserialize)]
     struct K {
         kind: ControllerKind,
     }
-    for (s, k) in [("nsmc", ControllerKind::Nsmc), ("smc", ControllerKind::Smc), ("pid", ControllerKind::Pid)] {
-        assert_eq!(toml::from_str::<K>(&format!("kind = \"{s}\"")).unwrap().kind, k);
+    for (s, k) in [
+        ("nsmc", ControllerKind::Nsmc),
+        ("smc", ControllerKind::Smc),
+        ("pid", ControllerKind::Pid),
+    ] {
+        assert_eq!(
+            toml::from_str::<K>(&format!("kind = \"{s}\""))
+                .unwrap()
+                .kind,
+            k
+        );
     }
 }
 
@@ -304,7 +428,11 @@ fn controller_config_serde() {
 fn snapshot_restore_resumes_bit_for_bit() {
     let p = QuadParams::default();
     let seq = estimates(400);
-    for kind in [ControllerKind::Nsmc, ControllerKind::Smc, ControllerKind::Pid] {
+    for kind in [
+        ControllerKind::Nsmc,
+        ControllerKind::Smc,
+        ControllerKind::Pid,
+    ] {
         let cfg = ControllerConfig::default();
         let mut a = Controller::new(kind, &cfg, &p, DT);
         for (e, r) in &seq[..200] {
@@ -323,7 +451,13 @@ fn attitude_law_uses_the_previous_omega_and_observer_terms() {
     let p = QuadParams::default();
     let c = p.coeffs();
     let mut ctl = Controller::new(ControllerKind::Nsmc, &ControllerConfig::default(), &p, DT);
-    let e = Estimate { angles: [0.1, -0.1, 0.05], rates: [0.3, -0.2, 0.1], angle_dot: [0.31, -0.21, 0.12], accel_corr: [0.5, -0.4, 0.3], ..Estimate::default() };
+    let e = Estimate {
+        angles: [0.1, -0.1, 0.05],
+        rates: [0.3, -0.2, 0.1],
+        angle_dot: [0.31, -0.21, 0.12],
+        accel_corr: [0.5, -0.4, 0.3],
+        ..Estimate::default()
+    };
     let r = Reference::default();
     let first = ctl.step(&e, &r);
     assert_eq!(ctl.snapshot().prev_u, first.u);
@@ -332,11 +466,22 @@ fn attitude_law_uses_the_previous_omega_and_observer_terms() {
     let second = ctl.step(&e, &r);
     // Recompute u1 by hand with Omega of the first command.
     let g = ChannelGains::attitude_default();
-    let (a0, _) = sliding_law(&g, Surface::Eq11, e.angles[0] - second.angle_ref[0], e.rates[0], e.angle_dot[0]);
-    let u1 = (a0 - c.c1 * e.rates[1] * e.rates[2] - c.s_r * c.c2 * e.rates[1] * omega - e.accel_corr[0]) / c.c6;
+    let (a0, _) = sliding_law(
+        &g,
+        Surface::Eq11,
+        e.angles[0] - second.angle_ref[0],
+        e.rates[0],
+        e.angle_dot[0],
+    );
+    let u1 =
+        (a0 - c.c1 * e.rates[1] * e.rates[2] - c.s_r * c.c2 * e.rates[1] * omega - e.accel_corr[0])
+            / c.c6;
     assert_eq!(second.u[0], u1);
     let (a2, _) = sliding_law(&g, Surface::Eq11, e.angles[2], e.rates[2], e.angle_dot[2]);
-    assert_eq!(second.u[2], (a2 - c.c5 * e.rates[0] * e.rates[1] - e.accel_corr[2]) / c.c8);
+    assert_eq!(
+        second.u[2],
+        (a2 - c.c5 * e.rates[0] * e.rates[1] - e.accel_corr[2]) / c.c8
+    );
     // Applying u in the model gives the commanded angular acceleration plus accel_corr cancelled.
     let acc = c.angular_accel(e.rates, second.u, omega);
     assert!((acc[0] + e.accel_corr[0] - a0).abs() < 1e-12);
@@ -348,13 +493,19 @@ fn thrust_is_clipped_and_tilt_limited() {
     let mg = p.mass_kg * p.gravity_mps2;
     for kind in [ControllerKind::Nsmc, ControllerKind::Pid] {
         let mut ctl = Controller::new(kind, &ControllerConfig::default(), &p, DT);
-        let far_below = Reference { pos: [1.0e4, -1.0e4, 100.0], ..Reference::default() };
+        let far_below = Reference {
+            pos: [1.0e4, -1.0e4, 100.0],
+            ..Reference::default()
+        };
         let cmd = ctl.step(&Estimate::default(), &far_below);
         assert!((cmd.u[3] - 3.0 * mg).abs() < 1e-12, "{kind:?}: {:?}", cmd.u);
         assert!((cmd.angle_ref[0].abs() - 30f64.to_radians()).abs() < 1e-9);
         assert!((cmd.angle_ref[1].abs() - 30f64.to_radians()).abs() < 1e-9);
         let mut ctl = Controller::new(kind, &ControllerConfig::default(), &p, DT);
-        let far_above = Reference { pos: [0.0, 0.0, -100.0], ..Reference::default() };
+        let far_above = Reference {
+            pos: [0.0, 0.0, -100.0],
+            ..Reference::default()
+        };
         let cmd = ctl.step(&Estimate::default(), &far_above);
         assert_eq!(cmd.u[3], 0.0);
         assert_eq!(&cmd.angle_ref[..2], &[0.0, 0.0]);
@@ -372,11 +523,24 @@ fn non_finite_input_does_not_panic() {
     let mut bad_cfg = ControllerConfig::default();
     bad_cfg.nsmc.tilt_limit_deg = -10.0;
     bad_cfg.pid.tilt_limit_deg = f64::NAN;
-    for kind in [ControllerKind::Nsmc, ControllerKind::Smc, ControllerKind::Pid] {
+    for kind in [
+        ControllerKind::Nsmc,
+        ControllerKind::Smc,
+        ControllerKind::Pid,
+    ] {
         for cfg in [ControllerConfig::default(), bad_cfg] {
             let mut ctl = Controller::new(kind, &cfg, &p, DT);
-            let e = Estimate { angles: [f64::NAN, f64::INFINITY, 0.0], ..Estimate::default() };
-            ctl.step(&e, &Reference { pos: [f64::NAN; 3], ..Reference::default() });
+            let e = Estimate {
+                angles: [f64::NAN, f64::INFINITY, 0.0],
+                ..Estimate::default()
+            };
+            ctl.step(
+                &e,
+                &Reference {
+                    pos: [f64::NAN; 3],
+                    ..Reference::default()
+                },
+            );
             ctl.step(&Estimate::default(), &Reference::default());
         }
     }
@@ -404,8 +568,14 @@ fn fly(kind: ControllerKind, x0: [f64; 12], tr: &Trajectory, seconds: f64) -> [f
         let (phi, theta, psi) = (x[0], x[2], x[4]);
         let ux = phi.cos() * theta.sin() * psi.cos() + phi.sin() * psi.sin();
         let uy = phi.cos() * theta.sin() * psi.sin() - phi.sin() * psi.cos();
-        let lin = [-c.g + phi.cos() * theta.cos() * u[3] / c.m, ux * u[3] / c.m, uy * u[3] / c.m];
-        let d = [x[1], ang[0], x[3], ang[1], x[5], ang[2], x[7], lin[0], x[9], lin[1], x[11], lin[2]];
+        let lin = [
+            -c.g + phi.cos() * theta.cos() * u[3] / c.m,
+            ux * u[3] / c.m,
+            uy * u[3] / c.m,
+        ];
+        let d = [
+            x[1], ang[0], x[3], ang[1], x[5], ang[2], x[7], lin[0], x[9], lin[1], x[11], lin[2],
+        ];
         for i in 0..12 {
             x[i] += DT * d[i];
         }
@@ -420,7 +590,11 @@ fn closed_loop_recovers_from_17_degree_tilt() {
     x0[0] = tilt;
     x0[2] = tilt;
     let hold = Trajectory::Hold { pos: [0.0; 3] };
-    for kind in [ControllerKind::Nsmc, ControllerKind::Smc, ControllerKind::Pid] {
+    for kind in [
+        ControllerKind::Nsmc,
+        ControllerKind::Smc,
+        ControllerKind::Pid,
+    ] {
         let x = fly(kind, x0, &hold, 5.0);
         for i in [0, 1, 2, 3, 4, 5] {
             assert!(x[i].abs() < 2e-2, "{kind:?}: state {i} = {} ({x:?})", x[i]);
@@ -431,9 +605,16 @@ fn closed_loop_recovers_from_17_degree_tilt() {
 
 #[test]
 fn closed_loop_tracks_a_position_step() {
-    let step = Trajectory::Step { from: [0.0; 3], to: [1.0, -1.0, 1.0], at_s: 0.0 };
+    let step = Trajectory::Step {
+        from: [0.0; 3],
+        to: [1.0, -1.0, 1.0],
+        at_s: 0.0,
+    };
     for kind in [ControllerKind::Nsmc, ControllerKind::Pid] {
         let x = fly(kind, [0.0; 12], &step, 40.0);
-        assert!((x[8] - 1.0).abs() < 0.05 && (x[10] + 1.0).abs() < 0.05 && (x[6] - 1.0).abs() < 0.02, "{kind:?}: {x:?}");
+        assert!(
+            (x[8] - 1.0).abs() < 0.05 && (x[10] + 1.0).abs() < 0.05 && (x[6] - 1.0).abs() < 0.02,
+            "{kind:?}: {x:?}"
+        );
     }
 }

@@ -16,7 +16,10 @@ fn bench(c: &mut Criterion) {
             b.iter(|| {
                 k += 1;
                 let t = k as f64 * 1e-3;
-                let m = Measurement { angles: [0.3 * (2.0 * t).sin(), 0.1, -0.05], ..Measurement::default() };
+                let m = Measurement {
+                    angles: [0.3 * (2.0 * t).sin(), 0.1, -0.05],
+                    ..Measurement::default()
+                };
                 let e = est.correct(black_box(&m));
                 est.propagate(black_box(u));
                 black_box(e)

@@ -57,7 +57,13 @@ pub struct SmoConfig {
 
 impl Default for SmoConfig {
     fn default() -> Self {
-        Self { l: 50.0, delta_rad: 1e-3, k1: None, k2: None, k3: None }
+        Self {
+            l: 50.0,
+            delta_rad: 1e-3,
+            k1: None,
+            k2: None,
+            k3: None,
+        }
     }
 }
 
@@ -195,7 +201,11 @@ impl Estimator {
     /// Position and velocity are copied from the measurement (eq 8).
     pub fn correct(&mut self, m: &Measurement) -> Estimate {
         let st = &mut self.state;
-        let mut est = Estimate { pos: m.pos, vel: m.vel, ..Estimate::default() };
+        let mut est = Estimate {
+            pos: m.pos,
+            vel: m.vel,
+            ..Estimate::default()
+        };
         match self.kind {
             EstimatorKind::Smo => {
                 if !st.initialized {
@@ -205,7 +215,8 @@ impl Estimator {
                     st.initialized = true;
                 }
                 for j in 0..3 {
-                    let (za, zb, zc) = smo_corrections(m.angles[j] - st.angles[j], self.k, self.delta_rad);
+                    let (za, zb, zc) =
+                        smo_corrections(m.angles[j] - st.angles[j], self.k, self.delta_rad);
                     st.z_a[j] = za;
                     st.z_b[j] = zb;
                     st.z_c[j] = zc;

@@ -11,7 +11,9 @@ use estimator::job::EstimatorJob;
 use estimator::Estimator;
 use quad_common::stage::{self, Stage, StageError};
 use quad_common::transport::Outbox;
-use quad_common::wire::{self, error_code, stage as who, CommandMsg, EstimateMsg, Header, MeasurementMsg};
+use quad_common::wire::{
+    self, error_code, stage as who, CommandMsg, EstimateMsg, Header, MeasurementMsg,
+};
 
 /// How long the previous tick's command may lag behind the next measurement.
 const COMMAND_WAIT: Duration = Duration::from_secs(2);
@@ -22,7 +24,9 @@ fn main() -> ExitCode {
 
 fn run(st: &Stage) -> Result<(), StageError> {
     let job: EstimatorJob = stage::read_job().map_err(StageError::Other)?;
-    job.estimator.validate().map_err(|e| StageError::Other(e.within("estimator").to_string()))?;
+    job.estimator
+        .validate()
+        .map_err(|e| StageError::Other(e.within("estimator").to_string()))?;
     let mut est = Estimator::new(job.kind, &job.estimator, &job.params, job.dt_s);
     // Whether the state holds a correction that still has to be propagated.
     let mut pending = false;
@@ -37,15 +41,28 @@ fn run(st: &Stage) -> Result<(), StageError> {
         let m = st.recv(&meas_in)?;
         let recv_ns = wire::monotonic_ns();
         let k = m.header.tick;
-        let mut msg = EstimateMsg { header: Header::answering(&m.header, who::ESTIMATOR), ..Default::default() };
+        let mut msg = EstimateMsg {
+            header: Header::answering(&m.header, who::ESTIMATOR),
+            ..Default::default()
+        };
         msg.header.recv_ns = recv_ns;
         if m.header.is_stop() || m.header.is_error() {
             msg.header.forward_flags(&m.header);
             out.send(msg)?;
-            return if m.header.is_error() { Err(StageError::Other(format!("upstream error at tick {k}; stopping"))) } else { Ok(()) };
+            return if m.header.is_error() {
+                Err(StageError::Other(format!(
+                    "upstream error at tick {k}; stopping"
+                )))
+            } else {
+                Ok(())
+            };
         }
         if !m.is_finite() {
-            return fail(&out, msg, format!("measurement of tick {k} has non-finite values"));
+            return fail(
+                &out,
+                msg,
+                format!("measurement of tick {k} has non-finite values"),
+            );
         }
         if pending {
             // The command of tick k - 1 was published before tick k started.
@@ -54,12 +71,31 @@ fn run(st: &Stage) -> Result<(), StageError> {
                 match st.recv_within(&cmd_in, COMMAND_WAIT)? {
                     Some(c) if c.header.tick < want => continue,
                     Some(c) if c.header.tick == want => break c,
-                    Some(c) => return fail(&out, msg, format!("expected the command of tick {want}, got tick {}", c.header.tick)),
-                    None => return fail(&out, msg, format!("no command for tick {want} within {COMMAND_WAIT:?}")),
+                    Some(c) => {
+                        return fail(
+                            &out,
+                            msg,
+                            format!(
+                                "expected the command of tick {want}, got tick {}",
+                                c.header.tick
+                            ),
+                        )
+                    }
+                    None => {
+                        return fail(
+                            &out,
+                            msg,
+                            format!("no command for tick {want} within {COMMAND_WAIT:?}"),
+                        )
+                    }
                 }
             };
             if !quad_common::all_finite(&cmd.u) {
-                return fail(&out, msg, format!("command of tick {want} has non-finite inputs"));
+                return fail(
+                    &out,
+                    msg,
+                    format!("command of tick {want} has non-finite inputs"),
+                );
             }
             est.propagate(cmd.u);
         }

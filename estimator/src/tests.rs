@@ -52,13 +52,21 @@ impl Truth {
 #[test]
 fn smo_rates_converge_on_rigid_body_motion() {
     let p = QuadParams::default();
-    let mut truth = Truth { c: p.coeffs(), p, angles: [0.1, -0.05, 0.2], rates: [0.5, -0.3, 0.2] };
+    let mut truth = Truth {
+        c: p.coeffs(),
+        p,
+        angles: [0.1, -0.05, 0.2],
+        rates: [0.5, -0.3, 0.2],
+    };
     let mut est = Estimator::new(EstimatorKind::Smo, &EstimatorConfig::default(), &p, DT);
     let mut max_err_late = 0.0f64;
     let mut max_angle_err_late = 0.0f64;
     for k in 0..3000 {
         let t = k as f64 * DT;
-        let m = Measurement { angles: truth.angles, ..Measurement::default() };
+        let m = Measurement {
+            angles: truth.angles,
+            ..Measurement::default()
+        };
         let e = est.correct(&m);
         if t >= 1.0 {
             for j in 0..3 {
@@ -76,7 +84,10 @@ fn smo_rates_converge_on_rigid_body_motion() {
     // into a small limit cycle (about 0.27 delta in angle, ~0.02 rad/s in rate
     // at the defaults) instead of converging exactly.
     assert!(max_err_late < 3e-2, "rate error after 1 s: {max_err_late}");
-    assert!(max_angle_err_late < 1e-3, "angle error after 1 s: {max_angle_err_late}");
+    assert!(
+        max_angle_err_late < 1e-3,
+        "angle error after 1 s: {max_angle_err_late}"
+    );
 }
 
 #[test]
@@ -90,7 +101,10 @@ fn smo_tracks_unmodelled_sinusoid() {
     let mut max_err = 0.0f64;
     for k in 0..4000 {
         let t = k as f64 * DT;
-        let e = est.correct(&Measurement { angles: ang(t), ..Measurement::default() });
+        let e = est.correct(&Measurement {
+            angles: ang(t),
+            ..Measurement::default()
+        });
         if t >= 1.0 {
             let r = rate(t);
             for j in 0..3 {
@@ -118,7 +132,11 @@ fn fd_rates_match_derivative() {
         } else {
             // Backward difference = derivative at the mid-point to O(dt^2).
             let tm = t - 0.5 * DT;
-            assert!((e.rates[0] - 0.6 * (2.0 * tm).cos()).abs() < 1e-6, "{k}: {}", e.rates[0]);
+            assert!(
+                (e.rates[0] - 0.6 * (2.0 * tm).cos()).abs() < 1e-6,
+                "{k}: {}",
+                e.rates[0]
+            );
             assert!((e.rates[1] - 0.1).abs() < 1e-9);
             assert_eq!(e.rates[2], 0.0);
         }
@@ -132,7 +150,12 @@ fn fd_rates_match_derivative() {
 fn gyro_passes_through() {
     let p = QuadParams::default();
     let mut est = Estimator::new(EstimatorKind::Gyro, &EstimatorConfig::default(), &p, DT);
-    let m = Measurement { angles: [0.1, 0.2, 0.3], gyro: [1.0, -2.0, 3.0], pos: [4.0, 5.0, 6.0], vel: [7.0, 8.0, 9.0] };
+    let m = Measurement {
+        angles: [0.1, 0.2, 0.3],
+        gyro: [1.0, -2.0, 3.0],
+        pos: [4.0, 5.0, 6.0],
+        vel: [7.0, 8.0, 9.0],
+    };
     let e = est.correct(&m);
     assert_eq!(e.angles, m.angles);
     assert_eq!(e.rates, m.gyro);
@@ -146,11 +169,20 @@ fn gyro_passes_through() {
 fn o1_correction_moves_estimate_toward_measurement() {
     let p = QuadParams::default();
     let mut est = Estimator::new(EstimatorKind::Smo, &EstimatorConfig::default(), &p, DT);
-    let first = est.correct(&Measurement { pos: [1.0, 2.0, 3.0], ..Measurement::default() });
-    assert_eq!(first.angles, [0.0; 3], "initialised to the first measurement");
+    let first = est.correct(&Measurement {
+        pos: [1.0, 2.0, 3.0],
+        ..Measurement::default()
+    });
+    assert_eq!(
+        first.angles, [0.0; 3],
+        "initialised to the first measurement"
+    );
     assert_eq!(first.pos, [1.0, 2.0, 3.0]);
     est.propagate(hover_u(&p));
-    let m = Measurement { angles: [0.01, -0.01, 0.0], ..Measurement::default() };
+    let m = Measurement {
+        angles: [0.01, -0.01, 0.0],
+        ..Measurement::default()
+    };
     let e = est.correct(&m);
     assert!(e.angle_dot[0] > 0.0 && e.angle_dot[1] < 0.0 && e.angle_dot[2] == 0.0);
     assert!(e.accel_corr[0] > 0.0 && e.accel_corr[1] < 0.0);
@@ -160,7 +192,10 @@ fn o1_correction_moves_estimate_toward_measurement() {
         let before = (m.angles[j] - e.angles[j]).abs();
         let after = (m.angles[j] - s.angles[j]).abs();
         assert!(after < before, "axis {j}: |E| {before} -> {after}");
-        assert!(s.rates[j].signum() == m.angles[j].signum(), "rate moves toward the measurement");
+        assert!(
+            s.rates[j].signum() == m.angles[j].signum(),
+            "rate moves toward the measurement"
+        );
         assert!(s.w[j].signum() == m.angles[j].signum());
     }
 }
@@ -171,7 +206,10 @@ fn smo_settles_to_a_constant_measurement() {
     let mut est = Estimator::new(EstimatorKind::Smo, &EstimatorConfig::default(), &p, DT);
     est.correct(&Measurement::default());
     est.propagate(hover_u(&p));
-    let m = Measurement { angles: [0.3, -0.2, 0.1], ..Measurement::default() };
+    let m = Measurement {
+        angles: [0.3, -0.2, 0.1],
+        ..Measurement::default()
+    };
     let mut e = Estimate::default();
     for _ in 0..5000 {
         e = est.correct(&m);
@@ -191,7 +229,11 @@ fn snapshot_restore_resumes_bit_for_bit() {
         let mut a = Estimator::new(kind, &EstimatorConfig::default(), &p, DT);
         let meas = |k: usize| {
             let t = k as f64 * DT;
-            Measurement { angles: [0.3 * (2.0 * t).sin(), 0.1 * t.cos(), 0.05 * t], gyro: [t, -t, 0.5 * t], ..Measurement::default() }
+            Measurement {
+                angles: [0.3 * (2.0 * t).sin(), 0.1 * t.cos(), 0.05 * t],
+                gyro: [t, -t, 0.5 * t],
+                ..Measurement::default()
+            }
         };
         let u = |k: usize| [1e-3 * (k as f64 * 0.01).sin(), 0.0, 1e-4, 2.3];
         for k in 0..500 {
@@ -218,7 +260,10 @@ fn levant_gains_and_overrides() {
     assert!((k1 - 2.0 * 50f64.powf(1.0 / 3.0)).abs() < 1e-12);
     assert!((k2 - 2.12 * 50f64.powf(2.0 / 3.0)).abs() < 1e-12);
     assert!((k3 - 55.0).abs() < 1e-12);
-    let c = SmoConfig { k2: Some(7.0), ..SmoConfig::default() };
+    let c = SmoConfig {
+        k2: Some(7.0),
+        ..SmoConfig::default()
+    };
     assert_eq!(c.gains()[1], 7.0);
     assert_eq!(c.gains()[0], k1);
 }
@@ -228,7 +273,10 @@ fn config_serde_and_validation() {
     let cfg: EstimatorConfig = toml::from_str("[smo]\nl = 80.0\n").unwrap();
     assert_eq!(cfg.smo.l, 80.0);
     assert_eq!(cfg.smo.delta_rad, 1e-3);
-    assert!(toml::from_str::<EstimatorConfig>("[smo]\nL = 80.0\n").is_err(), "unknown field refused");
+    assert!(
+        toml::from_str::<EstimatorConfig>("[smo]\nL = 80.0\n").is_err(),
+        "unknown field refused"
+    );
     let empty: EstimatorConfig = toml::from_str("").unwrap();
     assert_eq!(empty, EstimatorConfig::default());
     let back: EstimatorConfig = toml::from_str(&toml::to_string(&cfg).unwrap()).unwrap();
@@ -238,9 +286,18 @@ fn config_serde_and_validation() {
     struct K {
         kind: EstimatorKind,
     }
-    assert_eq!(toml::from_str::<K>("kind = \"smo\"").unwrap().kind, EstimatorKind::Smo);
-    assert_eq!(toml::from_str::<K>("kind = \"fd\"").unwrap().kind, EstimatorKind::Fd);
-    assert_eq!(toml::from_str::<K>("kind = \"gyro\"").unwrap().kind, EstimatorKind::Gyro);
+    assert_eq!(
+        toml::from_str::<K>("kind = \"smo\"").unwrap().kind,
+        EstimatorKind::Smo
+    );
+    assert_eq!(
+        toml::from_str::<K>("kind = \"fd\"").unwrap().kind,
+        EstimatorKind::Fd
+    );
+    assert_eq!(
+        toml::from_str::<K>("kind = \"gyro\"").unwrap().kind,
+        EstimatorKind::Gyro
+    );
 
     assert!(EstimatorConfig::default().validate().is_ok());
     let mut bad = EstimatorConfig::default();
@@ -255,24 +312,39 @@ fn config_serde_and_validation() {
 fn step_path_survives_non_finite_input() {
     let p = QuadParams::default();
     let mut est = Estimator::new(EstimatorKind::Smo, &EstimatorConfig::default(), &p, DT);
-    est.correct(&Measurement { angles: [f64::NAN, f64::INFINITY, 0.0], ..Measurement::default() });
+    est.correct(&Measurement {
+        angles: [f64::NAN, f64::INFINITY, 0.0],
+        ..Measurement::default()
+    });
     est.propagate([f64::NAN; 4]);
     let _ = est.correct(&Measurement::default());
 }
-
 
 #[test]
 fn smaller_boundary_layer_shrinks_residual_rate_error() {
     // Documents the limit cycle: its size scales with delta_rad.
     let p = QuadParams::default();
     let run = |delta: f64| {
-        let cfg = EstimatorConfig { smo: SmoConfig { delta_rad: delta, ..SmoConfig::default() } };
-        let mut truth = Truth { c: p.coeffs(), p, angles: [0.1, -0.05, 0.2], rates: [0.5, -0.3, 0.2] };
+        let cfg = EstimatorConfig {
+            smo: SmoConfig {
+                delta_rad: delta,
+                ..SmoConfig::default()
+            },
+        };
+        let mut truth = Truth {
+            c: p.coeffs(),
+            p,
+            angles: [0.1, -0.05, 0.2],
+            rates: [0.5, -0.3, 0.2],
+        };
         let mut est = Estimator::new(EstimatorKind::Smo, &cfg, &p, DT);
         let mut mx = 0.0f64;
         for k in 0..3000 {
             let t = k as f64 * DT;
-            let e = est.correct(&Measurement { angles: truth.angles, ..Measurement::default() });
+            let e = est.correct(&Measurement {
+                angles: truth.angles,
+                ..Measurement::default()
+            });
             if t >= 1.0 {
                 for j in 0..3 {
                     mx = mx.max((e.rates[j] - truth.rates[j]).abs());

@@ -22,7 +22,12 @@ fn flight(integrator: &str, controller: &str) -> Flight {
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("tick");
-    for (integ, ctl) in [("rk4", "nsmc"), ("dopri5", "nsmc"), ("rk4", "smc"), ("rk4", "pid")] {
+    for (integ, ctl) in [
+        ("rk4", "nsmc"),
+        ("dopri5", "nsmc"),
+        ("rk4", "smc"),
+        ("rk4", "pid"),
+    ] {
         let base = flight(integ, ctl);
         g.bench_function(format!("{ctl}_{integ}"), |b| {
             // restart from the initial state periodically so the flight stays on the scenario

@@ -69,7 +69,13 @@ fn cpu_seconds() -> f64 {
 }
 
 /// Run the bench.
-pub fn run(base: &FlightConfig, matrix: &[(Placement, Wait)], ticks: u64, budget: Duration, out: &Path) -> Result<Vec<BenchRow>, String> {
+pub fn run(
+    base: &FlightConfig,
+    matrix: &[(Placement, Wait)],
+    ticks: u64,
+    budget: Duration,
+    out: &Path,
+) -> Result<Vec<BenchRow>, String> {
     let cmds = pipeline::stage_commands(base)?;
     let me = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
     let mut rows = Vec::new();
@@ -102,7 +108,15 @@ pub fn run(base: &FlightConfig, matrix: &[(Placement, Wait)], ticks: u64, budget
         hops.sort_by(f64::total_cmp);
         let hop = 0.5 * (hops[1] + hops[2]);
         let e2e = Summary::of(o.latency.histogram(Metric::EndToEnd));
-        let raw = raw_hop(&me, placement.cores[0], placement.cores[1], wait.0[0], wait.0[1], ticks.min(20_000), budget)?;
+        let raw = raw_hop(
+            &me,
+            placement.cores[0],
+            placement.cores[1],
+            wait.0[0],
+            wait.0[1],
+            ticks.min(20_000),
+            budget,
+        )?;
         let n = o.rows.len() as u64;
         rows.push(BenchRow {
             placement: placement.to_string(),
@@ -122,8 +136,16 @@ pub fn run(base: &FlightConfig, matrix: &[(Placement, Wait)], ticks: u64, budget
     }
     progress.finish();
     let md = table(&rows);
-    std::fs::write(out.join("bench.md"), format!("{}\n\n{md}", crate::latency::cpu_description())).map_err(|e| e.to_string())?;
-    std::fs::write(out.join("bench.json"), serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?).map_err(|e| e.to_string())?;
+    std::fs::write(
+        out.join("bench.md"),
+        format!("{}\n\n{md}", crate::latency::cpu_description()),
+    )
+    .map_err(|e| e.to_string())?;
+    std::fs::write(
+        out.join("bench.json"),
+        serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| e.to_string())?;
     Ok(rows)
 }
 
@@ -167,7 +189,12 @@ fn raw_hop(
     let mut out = node.outbox::<TickMsg>().map_err(|e| e.to_string())?;
     out.set_notify(!matches!(pong_wait, WaitStrategy::Spin));
     let inbox = node.inbox::<CommandMsg>().map_err(|e| e.to_string())?;
-    let args = StageArgs { run_id, wait: pong_wait, core: pong_core, notify: !matches!(ping_wait, WaitStrategy::Spin) };
+    let args = StageArgs {
+        run_id,
+        wait: pong_wait,
+        core: pong_core,
+        notify: !matches!(ping_wait, WaitStrategy::Spin),
+    };
     let mut child = Command::new(me)
         .arg("pong")
         .args(args.to_args())
@@ -187,11 +214,20 @@ fn raw_hop(
         if let Some(c) = ping_core {
             quad_common::stage::pin_to_core(c)?;
         }
-        let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| e.to_string())?;
+        let mut h =
+            Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| e.to_string())?;
         let started = Instant::now();
         for k in 0..n {
-            let sent = out.send(TickMsg { header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0), ..Default::default() }).map_err(|e| e.to_string())?;
-            let r = inbox.recv(ping_wait, Some(Instant::now() + Duration::from_secs(2))).map_err(|e| e.to_string())?.ok_or("pong did not answer")?;
+            let sent = out
+                .send(TickMsg {
+                    header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0),
+                    ..Default::default()
+                })
+                .map_err(|e| e.to_string())?;
+            let r = inbox
+                .recv(ping_wait, Some(Instant::now() + Duration::from_secs(2)))
+                .map_err(|e| e.to_string())?
+                .ok_or("pong did not answer")?;
             let now = wire::monotonic_ns();
             h.saturating_record(r.header.recv_ns.saturating_sub(sent.publish_ns).max(1));
             h.saturating_record(now.saturating_sub(r.header.publish_ns).max(1));
@@ -201,7 +237,10 @@ fn raw_hop(
         }
         let mut stop = Header::new(who::ORCHESTRATOR, run_id, n, 0.0);
         stop.flags = wire::flags::STOP;
-        let _ = out.send(TickMsg { header: stop, ..Default::default() });
+        let _ = out.send(TickMsg {
+            header: stop,
+            ..Default::default()
+        });
         Ok(h.value_at_quantile(0.5) as f64 / 1000.0)
     })();
     let until = Instant::now() + Duration::from_secs(2);
@@ -227,7 +266,10 @@ pub fn pong(args: &[String]) -> Result<(), String> {
     let mut out = node.outbox::<CommandMsg>().map_err(|e| e.to_string())?;
     out.set_notify(a.notify);
     loop {
-        let t = match inbox.recv(a.wait, Some(Instant::now() + Duration::from_secs(5))).map_err(|e| e.to_string())? {
+        let t = match inbox
+            .recv(a.wait, Some(Instant::now() + Duration::from_secs(5)))
+            .map_err(|e| e.to_string())?
+        {
             Some(t) => t,
             None => return Err("ping went silent".into()),
         };
@@ -237,6 +279,10 @@ pub fn pong(args: &[String]) -> Result<(), String> {
         }
         let mut h = Header::new(who::CONTROLLER, a.run_id, t.header.tick, 0.0);
         h.recv_ns = recv_ns;
-        out.send(CommandMsg { header: h, ..Default::default() }).map_err(|e| e.to_string())?;
+        out.send(CommandMsg {
+            header: h,
+            ..Default::default()
+        })
+        .map_err(|e| e.to_string())?;
     }
 }

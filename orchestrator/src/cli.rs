@@ -85,15 +85,25 @@ impl FlightArgs {
                 (Some(to), _) => format!("to = {}", q(to)),
                 (None, Some(c)) => format!("to_cmd = {c:?}"),
                 (None, None) => {
-                    return Err(LoadError::Set { arg: "--swap-controller-at".into(), msg: "needs --to KIND or --to-cmd \"PATH ARGS\"".into() })
+                    return Err(LoadError::Set {
+                        arg: "--swap-controller-at".into(),
+                        msg: "needs --to KIND or --to-cmd \"PATH ARGS\"".into(),
+                    })
                 }
             };
-            sets.push(("swap".to_string(), format!("{{ at_s = {}, {target} }}", fmt_f64(at))));
+            sets.push((
+                "swap".to_string(),
+                format!("{{ at_s = {}, {target} }}", fmt_f64(at)),
+            ));
         }
         for s in &self.sets {
             sets.push(parse_set(s)?);
         }
-        Ok(Overrides { scenario: self.scenario, config_file: self.config.clone(), sets })
+        Ok(Overrides {
+            scenario: self.scenario,
+            config_file: self.config.clone(),
+            sets,
+        })
     }
 }
 
@@ -102,7 +112,11 @@ pub fn fmt_f64(v: f64) -> String {
     if v.is_nan() {
         "nan".into()
     } else if v.is_infinite() {
-        if v > 0.0 { "inf".into() } else { "-inf".into() }
+        if v > 0.0 {
+            "inf".into()
+        } else {
+            "-inf".into()
+        }
     } else {
         format!("{v:?}")
     }

@@ -45,7 +45,12 @@ pub struct CompareArgs {
 }
 
 /// The controller / observer pairs compared, in table order.
-pub const RUNS: [(&str, &str); 4] = [("nsmc", "smo"), ("smc", "fd"), ("smc", "gyro"), ("pid", "gyro")];
+pub const RUNS: [(&str, &str); 4] = [
+    ("nsmc", "smo"),
+    ("smc", "fd"),
+    ("smc", "gyro"),
+    ("pid", "gyro"),
+];
 
 /// One flown run.
 pub struct RunResult {
@@ -80,11 +85,18 @@ pub fn scenarios(s: &str) -> Result<Vec<Scenario>, String> {
     if s.eq_ignore_ascii_case("all") {
         return Ok(Scenario::ALL.to_vec());
     }
-    s.parse::<Scenario>().map(|s| vec![s]).map_err(|e| format!("--scenario: {e}, or all"))
+    s.parse::<Scenario>()
+        .map(|s| vec![s])
+        .map_err(|e| format!("--scenario: {e}, or all"))
 }
 
 /// The config of one run.
-pub fn run_config(a: &CompareArgs, s: Scenario, controller: &str, observer: &str) -> Result<FlightConfig, String> {
+pub fn run_config(
+    a: &CompareArgs,
+    s: Scenario,
+    controller: &str,
+    observer: &str,
+) -> Result<FlightConfig, String> {
     let mut sets = Vec::new();
     if let Some(seed) = a.seed {
         sets.push(("seed".to_string(), seed.to_string()));
@@ -97,7 +109,12 @@ pub fn run_config(a: &CompareArgs, s: Scenario, controller: &str, observer: &str
     }
     sets.push(("controller".into(), format!("\"{controller}\"")));
     sets.push(("observer".into(), format!("\"{observer}\"")));
-    config::load(&Overrides { scenario: Some(s), config_file: None, sets }).map_err(|e| e.to_string())
+    config::load(&Overrides {
+        scenario: Some(s),
+        config_file: None,
+        sets,
+    })
+    .map_err(|e| e.to_string())
 }
 
 /// `orchestrator compare ...`.
@@ -118,7 +135,8 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
     }
     let cmds = if a.pipeline {
         let cfg = &plan[0].3;
-        match pipeline::stage_commands(cfg).and_then(|c| pipeline::check_placement(cfg).map(|_| c)) {
+        match pipeline::stage_commands(cfg).and_then(|c| pipeline::check_placement(cfg).map(|_| c))
+        {
             Ok(c) => Some(c),
             Err(e) => return usage(&e),
         }
@@ -126,7 +144,10 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
         None
     };
     if let Err(e) = std::fs::create_dir_all(&a.out) {
-        return usage(&format!("--out {}: cannot create folder: {e}", a.out.display()));
+        return usage(&format!(
+            "--out {}: cannot create folder: {e}",
+            a.out.display()
+        ));
     }
     if let Err(e) = plot::ensure_font() {
         return usage(&e);
@@ -146,7 +167,8 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
             None => {
                 let (rows, err) = flight::run(cfg);
                 let err = err.map(|e| e.to_string());
-                report::write_flight(&dir, cfg, &rows, err.clone(), "sim").map(|m| (rows, m, err, None))
+                report::write_flight(&dir, cfg, &rows, err.clone(), "sim")
+                    .map(|m| (rows, m, err, None))
             }
             Some(cmds) => {
                 let started = std::time::SystemTime::now();
@@ -167,7 +189,17 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
                 return ExitCode::from(1);
             }
         };
-        results.push(RunResult { scenario: *s, controller: c, observer: o, seed: cfg.seed, dir, rows, metrics, error, e2e_p50_ns });
+        results.push(RunResult {
+            scenario: *s,
+            controller: c,
+            observer: o,
+            seed: cfg.seed,
+            dir,
+            rows,
+            metrics,
+            error,
+            e2e_p50_ns,
+        });
         progress.set(i as u64 + 1);
     }
     progress.finish();
@@ -241,7 +273,11 @@ pub fn table(results: &[RunResult], pipeline: bool) -> String {
             m.chattering_per_s[0] + m.chattering_per_s[1],
         ));
         if pipeline {
-            s.push_str(&format!(" {} |", r.e2e_p50_ns.map_or("-".into(), |v| format!("{:.2}", v as f64 / 1000.0))));
+            s.push_str(&format!(
+                " {} |",
+                r.e2e_p50_ns
+                    .map_or("-".into(), |v| format!("{:.2}", v as f64 / 1000.0))
+            ));
         }
         let status = match &r.error {
             None => "ok".to_string(),
@@ -261,10 +297,18 @@ fn colv(rows: &[Row], f: impl Fn(&Row) -> f64) -> Vec<f64> {
 /// pitch); B, C: `xy`, `position` (x, y, z); all: `u1`.
 pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec<PathBuf>, String> {
     let mut files = Vec::new();
-    let Some(first) = runs.iter().find(|r| !r.rows.is_empty()) else { return Ok(files) };
+    let Some(first) = runs.iter().find(|r| !r.rows.is_empty()) else {
+        return Ok(files);
+    };
     let t_ref = colv(&first.rows, |r| r.t_s);
     let ts = "time t [s]";
-    let title = |what: &str| format!("Scenario {}: {what}, every controller, seed {}", s.name(), first.seed);
+    let title = |what: &str| {
+        format!(
+            "Scenario {}: {what}, every controller, seed {}",
+            s.name(),
+            first.seed
+        )
+    };
     let color = |i: usize| PALETTE[i % PALETTE.len()];
     if s == Scenario::A {
         let mut panels = Vec::new();
@@ -272,13 +316,34 @@ pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec
             let mut series: Vec<Series> = runs
                 .iter()
                 .enumerate()
-                .map(|(i, r)| Series::line(r.legend(), &colv(&r.rows, |w| w.t_s), &colv(&r.rows, |w| w.truth[k].to_degrees()), color(i)))
+                .map(|(i, r)| {
+                    Series::line(
+                        r.legend(),
+                        &colv(&r.rows, |w| w.t_s),
+                        &colv(&r.rows, |w| w.truth[k].to_degrees()),
+                        color(i),
+                    )
+                })
                 .collect();
             let a = if k == idx::PHI { 0 } else { 1 };
-            series.push(Series::reference("desired", &t_ref, &colv(&first.rows, |w| w.cmd.angle_ref[a].to_degrees())));
-            panels.push(Panel::new(format!("{name} {sym}"), ts, format!("{name} {sym} [deg]"), series));
+            series.push(Series::reference(
+                "desired",
+                &t_ref,
+                &colv(&first.rows, |w| w.cmd.angle_ref[a].to_degrees()),
+            ));
+            panels.push(Panel::new(
+                format!("{name} {sym}"),
+                ts,
+                format!("{name} {sym} [deg]"),
+                series,
+            ));
         }
-        files.extend(plot::write_figure(dir, "attitude", &title("roll and pitch (Fig 5)"), &panels)?);
+        files.extend(plot::write_figure(
+            dir,
+            "attitude",
+            &title("roll and pitch (Fig 5)"),
+            &panels,
+        )?);
     } else {
         let mut series = vec![Series::reference(
             "reference",
@@ -287,34 +352,72 @@ pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec
         )];
         series[0].color = REF_COLOR;
         for (i, r) in runs.iter().enumerate() {
-            series.push(Series::line(r.legend(), &colv(&r.rows, |w| w.truth[idx::X]), &colv(&r.rows, |w| w.truth[idx::Y]), color(i)));
+            series.push(Series::line(
+                r.legend(),
+                &colv(&r.rows, |w| w.truth[idx::X]),
+                &colv(&r.rows, |w| w.truth[idx::Y]),
+                color(i),
+            ));
         }
-        let p = Panel::new("x-y path", "x [m]", "y [m]", series).legend(SeriesLabelPosition::LowerRight).x_margin(0.05);
+        let p = Panel::new("x-y path", "x [m]", "y [m]", series)
+            .legend(SeriesLabelPosition::LowerRight)
+            .x_margin(0.05);
         files.extend(plot::write_xy(dir, "xy", &title("x-y path (Fig 7)"), &p)?);
         let mut panels = Vec::new();
         for (c, k, a) in [("x", idx::X, 0), ("y", idx::Y, 1), ("z", idx::Z, 2)] {
             let mut series: Vec<Series> = runs
                 .iter()
                 .enumerate()
-                .map(|(i, r)| Series::line(r.legend(), &colv(&r.rows, |w| w.t_s), &colv(&r.rows, |w| w.truth[k]), color(i)))
+                .map(|(i, r)| {
+                    Series::line(
+                        r.legend(),
+                        &colv(&r.rows, |w| w.t_s),
+                        &colv(&r.rows, |w| w.truth[k]),
+                        color(i),
+                    )
+                })
                 .collect();
-            series.push(Series::reference("reference", &t_ref, &colv(&first.rows, |w| w.reference.pos[a])));
-            panels.push(Panel::new(c, ts, format!("{c} [m]"), series).legend(SeriesLabelPosition::LowerRight));
+            series.push(Series::reference(
+                "reference",
+                &t_ref,
+                &colv(&first.rows, |w| w.reference.pos[a]),
+            ));
+            panels.push(
+                Panel::new(c, ts, format!("{c} [m]"), series)
+                    .legend(SeriesLabelPosition::LowerRight),
+            );
         }
-        files.extend(plot::write_figure(dir, "position", &title("position (Fig 8)"), &panels)?);
+        files.extend(plot::write_figure(
+            dir,
+            "position",
+            &title("position (Fig 8)"),
+            &panels,
+        )?);
     }
     // u1: the chattering ones drawn first so the smooth ones stay visible on top.
     let mut order: Vec<usize> = (0..runs.len()).collect();
-    order.sort_by(|&i, &j| runs[j].metrics.chattering_per_s[0].total_cmp(&runs[i].metrics.chattering_per_s[0]));
+    order.sort_by(|&i, &j| {
+        runs[j].metrics.chattering_per_s[0].total_cmp(&runs[i].metrics.chattering_per_s[0])
+    });
     let series: Vec<Series> = order
         .iter()
         .map(|&i| {
             let r = runs[i];
-            Series::line(r.legend(), &colv(&r.rows, |w| w.t_s), &colv(&r.rows, |w| w.cmd.u[0]), color(i))
+            Series::line(
+                r.legend(),
+                &colv(&r.rows, |w| w.t_s),
+                &colv(&r.rows, |w| w.cmd.u[0]),
+                color(i),
+            )
         })
         .collect();
     let p = Panel::new("u1 (roll thrust)", ts, "u1 [N]", series);
-    files.extend(plot::write_figure(dir, "u1", &title("control input u1"), std::slice::from_ref(&p))?);
+    files.extend(plot::write_figure(
+        dir,
+        "u1",
+        &title("control input u1"),
+        std::slice::from_ref(&p),
+    )?);
     Ok(files)
 }
 

@@ -138,7 +138,10 @@ impl Placement {
 
     /// The preset name, if this is one.
     pub fn preset_name(&self) -> Option<&'static str> {
-        Self::PRESETS.iter().find(|(_, c)| *c == self.cores).map(|(n, _)| *n)
+        Self::PRESETS
+            .iter()
+            .find(|(_, c)| *c == self.cores)
+            .map(|(n, _)| *n)
     }
 
     /// Highest core used.
@@ -149,7 +152,9 @@ impl Placement {
 
 impl Default for Placement {
     fn default() -> Self {
-        Placement { cores: Self::PRESETS[0].1 }
+        Placement {
+            cores: Self::PRESETS[0].1,
+        }
     }
 }
 
@@ -171,7 +176,11 @@ impl fmt::Display for Placement {
         if let Some(n) = self.preset_name() {
             return write!(f, "{n}");
         }
-        let parts: Vec<String> = self.cores.iter().map(|c| c.map_or("-".to_string(), |c| c.to_string())).collect();
+        let parts: Vec<String> = self
+            .cores
+            .iter()
+            .map(|c| c.map_or("-".to_string(), |c| c.to_string()))
+            .collect();
         write!(f, "{}", parts.join(","))
     }
 }
@@ -194,7 +203,10 @@ impl std::str::FromStr for Placement {
         for (i, p) in parts.iter().enumerate() {
             cores[i] = match *p {
                 "-" => None,
-                v => Some(v.parse::<usize>().map_err(|_| format!("`{v}` is not a core number"))?),
+                v => Some(
+                    v.parse::<usize>()
+                        .map_err(|_| format!("`{v}` is not a core number"))?,
+                ),
             };
         }
         Ok(Placement { cores })
@@ -234,7 +246,9 @@ impl std::str::FromStr for Wait {
                 }
                 Ok(Wait(w))
             }
-            _ => Err(format!("`{s}`: give one wait strategy, or four (orchestrator,plant,estimator,controller)")),
+            _ => Err(format!(
+                "`{s}`: give one wait strategy, or four (orchestrator,plant,estimator,controller)"
+            )),
         }
     }
 }
@@ -358,7 +372,12 @@ impl FlightConfig {
             Scenario::A => {
                 x0[idx::PHI] = 17.0 * deg;
                 x0[idx::THETA] = 17.0 * deg;
-                (Trajectory::Hold { pos: [0.0, 0.0, 0.0] }, 5.0)
+                (
+                    Trajectory::Hold {
+                        pos: [0.0, 0.0, 0.0],
+                    },
+                    5.0,
+                )
             }
             Scenario::B => {
                 x0[idx::X] = 3.0;
@@ -381,12 +400,22 @@ impl FlightConfig {
             Scenario::C => {
                 x0[idx::X] = 3.0;
                 x0[idx::Y] = 3.0;
-                (Trajectory::Step { from: [3.0, 3.0, 0.0], to: [7.0, 7.0, 5.0], at_s: 0.0 }, 30.0)
+                (
+                    Trajectory::Step {
+                        from: [3.0, 3.0, 0.0],
+                        to: [7.0, 7.0, 5.0],
+                        at_s: 0.0,
+                    },
+                    30.0,
+                )
             }
         };
         plant.initial_state = x0;
         // A is the paper's attitude stabilisation (Fig 5): level attitude, no horizontal loop.
-        let control = ControllerConfig { horizontal_loop: s != Scenario::A, ..ControllerConfig::default() };
+        let control = ControllerConfig {
+            horizontal_loop: s != Scenario::A,
+            ..ControllerConfig::default()
+        };
         FlightConfig {
             scenario: s,
             controller: ControllerKind::Nsmc,
@@ -405,7 +434,8 @@ impl FlightConfig {
 
     /// The estimator actually used.
     pub fn observer_kind(&self) -> EstimatorKind {
-        self.observer.unwrap_or_else(|| default_observer(self.controller))
+        self.observer
+            .unwrap_or_else(|| default_observer(self.controller))
     }
 
     /// Number of control ticks in the flight.
@@ -417,31 +447,56 @@ impl FlightConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         quad_common::validate::positive("dt_s", self.dt_s)?;
         if self.dt_s > 0.1 {
-            return Err(ConfigError::new("dt_s", format!("must be at most 0.1 s, got {}", self.dt_s)));
+            return Err(ConfigError::new(
+                "dt_s",
+                format!("must be at most 0.1 s, got {}", self.dt_s),
+            ));
         }
         quad_common::validate::positive("duration_s", self.duration_s)?;
         let ticks = self.duration_s / self.dt_s;
         if ticks > 1.0e9 {
-            return Err(ConfigError::new("duration_s", format!("gives {ticks:.0} ticks; at most 1e9")));
+            return Err(ConfigError::new(
+                "duration_s",
+                format!("gives {ticks:.0} ticks; at most 1e9"),
+            ));
         }
         if ticks < 1.0 {
-            return Err(ConfigError::new("duration_s", "is shorter than one tick (dt_s)"));
+            return Err(ConfigError::new(
+                "duration_s",
+                "is shorter than one tick (dt_s)",
+            ));
         }
         self.plant.validate().map_err(|e| e.within("plant"))?;
-        self.estimator.validate().map_err(|e| e.within("estimator"))?;
+        self.estimator
+            .validate()
+            .map_err(|e| e.within("estimator"))?;
         self.control.validate().map_err(|e| e.within("control"))?;
-        self.reference.validate().map_err(|e| e.within("reference"))?;
+        self.reference
+            .validate()
+            .map_err(|e| e.within("reference"))?;
         self.pipeline.validate().map_err(|e| e.within("pipeline"))?;
         if let Some(sw) = &self.swap {
             quad_common::validate::positive("swap.at_s", sw.at_s)?;
             if sw.tick(self.dt_s) < 1 {
-                return Err(ConfigError::new("swap.at_s", "must be at least one tick (dt_s) into the flight"));
+                return Err(ConfigError::new(
+                    "swap.at_s",
+                    "must be at least one tick (dt_s) into the flight",
+                ));
             }
             if sw.at_s >= self.duration_s {
-                return Err(ConfigError::new("swap.at_s", format!("{} s is not within the flight (duration_s = {})", sw.at_s, self.duration_s)));
+                return Err(ConfigError::new(
+                    "swap.at_s",
+                    format!(
+                        "{} s is not within the flight (duration_s = {})",
+                        sw.at_s, self.duration_s
+                    ),
+                ));
             }
             if self.pipeline.controller_cmd.is_some() {
-                return Err(ConfigError::new("swap", "cannot hot-swap away from an external controller (pipeline.controller_cmd)"));
+                return Err(ConfigError::new(
+                    "swap",
+                    "cannot hot-swap away from an external controller (pipeline.controller_cmd)",
+                ));
             }
             match (&sw.to, &sw.to_cmd) {
                 (Some(_), None) => {}
@@ -477,9 +532,16 @@ pub enum LoadError {
 impl fmt::Display for LoadError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            LoadError::Io { path, err } => write!(f, "cannot read config file {}: {err}", path.display()),
+            LoadError::Io { path, err } => {
+                write!(f, "cannot read config file {}: {err}", path.display())
+            }
             LoadError::Parse { path, msg } => {
-                write!(f, "config file {} is not valid TOML: {}", path.display(), one_line(msg))
+                write!(
+                    f,
+                    "config file {} is not valid TOML: {}",
+                    path.display(),
+                    one_line(msg)
+                )
             }
             LoadError::Set { arg, msg } => write!(f, "bad --set `{arg}`: {msg}"),
             LoadError::Field(e) => write!(f, "{e}"),
@@ -503,7 +565,10 @@ fn one_line(s: &str) -> String {
 pub fn parse_set(arg: &str) -> Result<(String, String), LoadError> {
     match arg.split_once('=') {
         Some((k, v)) if !k.trim().is_empty() => Ok((k.trim().to_string(), v.trim().to_string())),
-        _ => Err(LoadError::Set { arg: arg.to_string(), msg: "expected KEY=VALUE".into() }),
+        _ => Err(LoadError::Set {
+            arg: arg.to_string(),
+            msg: "expected KEY=VALUE".into(),
+        }),
     }
 }
 
@@ -525,8 +590,13 @@ pub fn load(o: &Overrides) -> Result<FlightConfig, LoadError> {
     }
     if scenario.is_none() {
         if let Some(v) = file_table.as_ref().and_then(|t| t.get("scenario")) {
-            let s = v.as_str().ok_or_else(|| ConfigError::new("scenario", "must be a string: A, B or C"))?;
-            scenario = Some(s.parse().map_err(|m: String| ConfigError::new("scenario", m))?);
+            let s = v
+                .as_str()
+                .ok_or_else(|| ConfigError::new("scenario", "must be a string: A, B or C"))?;
+            scenario = Some(
+                s.parse()
+                    .map_err(|m: String| ConfigError::new("scenario", m))?,
+            );
         }
     }
     let scenario = scenario.unwrap_or(Scenario::B);
@@ -534,16 +604,25 @@ pub fn load(o: &Overrides) -> Result<FlightConfig, LoadError> {
     let mut merged = match toml::Value::try_from(&base) {
         Ok(toml::Value::Table(t)) => t,
         Ok(_) | Err(_) => {
-            return Err(LoadError::Field(ConfigError::new("<defaults>", "could not be represented as TOML")))
+            return Err(LoadError::Field(ConfigError::new(
+                "<defaults>",
+                "could not be represented as TOML",
+            )))
         }
     };
     if let Some(t) = file_table {
         merge(&mut merged, t);
     }
     for (k, v) in &o.sets {
-        set_path(&mut merged, k, parse_value(v)).map_err(|msg| LoadError::Set { arg: format!("{k}={v}"), msg })?;
+        set_path(&mut merged, k, parse_value(v)).map_err(|msg| LoadError::Set {
+            arg: format!("{k}={v}"),
+            msg,
+        })?;
     }
-    merged.insert("scenario".into(), toml::Value::String(scenario.name().into()));
+    merged.insert(
+        "scenario".into(),
+        toml::Value::String(scenario.name().into()),
+    );
     let cfg: FlightConfig = from_table(merged)?;
     cfg.validate()?;
     Ok(cfg)
@@ -555,20 +634,35 @@ fn from_table(t: toml::Table) -> Result<FlightConfig, LoadError> {
     serde_path_to_error::deserialize::<_, FlightConfig>(v).map_err(|e| {
         let path = e.path().to_string();
         let inner = one_line(&e.into_inner().to_string());
-        LoadError::Field(ConfigError::new(if path == "." { "<root>".to_string() } else { path }, inner))
+        LoadError::Field(ConfigError::new(
+            if path == "." {
+                "<root>".to_string()
+            } else {
+                path
+            },
+            inner,
+        ))
     })
 }
 
 fn read_table(p: &Path) -> Result<toml::Table, LoadError> {
-    let text = std::fs::read_to_string(p).map_err(|err| LoadError::Io { path: p.to_path_buf(), err })?;
-    text.parse::<toml::Table>().map_err(|e| LoadError::Parse { path: p.to_path_buf(), msg: e.to_string() })
+    let text = std::fs::read_to_string(p).map_err(|err| LoadError::Io {
+        path: p.to_path_buf(),
+        err,
+    })?;
+    text.parse::<toml::Table>().map_err(|e| LoadError::Parse {
+        path: p.to_path_buf(),
+        msg: e.to_string(),
+    })
 }
 
 /// A `--set` value: a TOML literal if it parses as one (`1`, `2.5`, `true`,
 /// `[1, 2]`, `"s"`), else a bare string (`nsmc`).
 fn parse_value(v: &str) -> toml::Value {
     match format!("v = {v}").parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or_else(|| toml::Value::String(v.to_string())),
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or_else(|| toml::Value::String(v.to_string())),
         Err(_) => toml::Value::String(v.to_string()),
     }
 }
@@ -591,7 +685,9 @@ fn set_path(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), String
     }
     let mut cur = t;
     for (i, p) in parts[..parts.len() - 1].iter().enumerate() {
-        let entry = cur.entry(p.to_string()).or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let entry = cur
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         cur = match entry {
             toml::Value::Table(t) => t,
             _ => return Err(format!("`{}` is not a table", parts[..=i].join("."))),
@@ -621,15 +717,25 @@ mod tests {
     #[test]
     fn defaults_validate_for_every_scenario() {
         for s in Scenario::ALL {
-            FlightConfig::for_scenario(s).validate().expect("defaults are valid");
-            let o = Overrides { scenario: Some(s), ..Default::default() };
+            FlightConfig::for_scenario(s)
+                .validate()
+                .expect("defaults are valid");
+            let o = Overrides {
+                scenario: Some(s),
+                ..Default::default()
+            };
             assert_eq!(load(&o).expect("load").scenario, s);
         }
     }
 
     #[test]
     fn set_overrides_a_nested_value() {
-        let c = load(&sets(&["plant.params.mass_kg=0.5", "seed=7", "controller=pid"])).expect("load");
+        let c = load(&sets(&[
+            "plant.params.mass_kg=0.5",
+            "seed=7",
+            "controller=pid",
+        ]))
+        .expect("load");
         assert_eq!(c.plant.params.mass_kg, 0.5);
         assert_eq!(c.seed, 7);
         assert_eq!(c.controller, ControllerKind::Pid);
@@ -654,6 +760,9 @@ mod tests {
 
     #[test]
     fn scenario_from_set() {
-        assert_eq!(load(&sets(&["scenario=A"])).expect("load").scenario, Scenario::A);
+        assert_eq!(
+            load(&sets(&["scenario=A"])).expect("load").scenario,
+            Scenario::A
+        );
     }
 }

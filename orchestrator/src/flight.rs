@@ -68,12 +68,15 @@ pub struct FlightError {
 
 impl std::fmt::Display for FlightError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "flight stopped at tick {} (t = {:.3} s): {}", self.tick, self.t_s, self.what)
+        write!(
+            f,
+            "flight stopped at tick {} (t = {:.3} s): {}",
+            self.tick, self.t_s, self.what
+        )
     }
 }
 
 impl std::error::Error for FlightError {}
-
 
 /// The three stages in one process.
 #[derive(Clone)]
@@ -101,7 +104,14 @@ impl Flight {
             dt_s: cfg.dt_s,
             tick: 0,
             // An external law (`to_cmd`) cannot fly in process; `sim` refuses such a config.
-            swap: cfg.swap.as_ref().and_then(|sw| sw.to.map(|to| (sw.tick(cfg.dt_s), Controller::new(to, &cfg.control, &params, cfg.dt_s)))),
+            swap: cfg.swap.as_ref().and_then(|sw| {
+                sw.to.map(|to| {
+                    (
+                        sw.tick(cfg.dt_s),
+                        Controller::new(to, &cfg.control, &params, cfg.dt_s),
+                    )
+                })
+            }),
         }
     }
 
@@ -128,8 +138,24 @@ impl Flight {
         let cmd = self.controller.step(&est, &reference);
         self.estimator.propagate(cmd.u);
         let omega = mixing::residual_omega(cmd.u, &self.params);
-        let row = Row { tick: k, t_s, truth, meas, est, cmd, omega, reference };
-        self.plant.advance(cmd.u).map_err(|e: PlantError| FlightError { tick: k + 1, t_s: tick_time(k + 1, self.dt_s), what: e.to_string(), row: Some(Box::new(row)) })?;
+        let row = Row {
+            tick: k,
+            t_s,
+            truth,
+            meas,
+            est,
+            cmd,
+            omega,
+            reference,
+        };
+        self.plant
+            .advance(cmd.u)
+            .map_err(|e: PlantError| FlightError {
+                tick: k + 1,
+                t_s: tick_time(k + 1, self.dt_s),
+                what: e.to_string(),
+                row: Some(Box::new(row)),
+            })?;
         self.tick += 1;
         Ok(row)
     }

@@ -195,8 +195,9 @@ impl Recorder {
             .begin_log_with(&mut f, &mut ser)?;
         let mut de = Deserializer::new();
         for i in &self.intervals {
-            let hist: Histogram<u64> =
-                de.deserialize(&mut i.encoded.as_slice()).map_err(|e| io::Error::other(format!("interval histogram: {e:?}")))?;
+            let hist: Histogram<u64> = de
+                .deserialize(&mut i.encoded.as_slice())
+                .map_err(|e| io::Error::other(format!("interval histogram: {e:?}")))?;
             w.write_histogram(
                 &hist,
                 Duration::from_nanos(i.start_ns),
@@ -262,7 +263,10 @@ pub enum Seen {
 
 impl SequenceCheck {
     pub fn starting_at(tick: u64) -> Self {
-        SequenceCheck { next: tick, started: true }
+        SequenceCheck {
+            next: tick,
+            started: true,
+        }
     }
 
     pub fn observe(&mut self, tick: u64) -> Seen {
@@ -302,7 +306,12 @@ impl Recorder {
 pub fn cpu_description() -> String {
     let model = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|m| m.trim().to_string()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
         .unwrap_or_else(|| "unknown CPU".into());
     // Online CPUs of the machine (not the affinity mask of this pinned process).
     // SAFETY: sysconf has no preconditions.
@@ -317,7 +326,9 @@ pub fn us(ns: f64) -> String {
 
 /// The markdown table of the latency report.
 pub fn markdown_table(summaries: &[(Metric, Summary)]) -> String {
-    let mut s = String::from("| histogram | count | min | p50 | p90 | p99 | p99.9 | max | mean | stdev |\n");
+    let mut s = String::from(
+        "| histogram | count | min | p50 | p90 | p99 | p99.9 | max | mean | stdev |\n",
+    );
     s.push_str("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
     for (m, x) in summaries {
         s.push_str(&format!(
@@ -366,7 +377,11 @@ mod tests {
         assert_eq!(s.len(), 1);
         let e = s[0].1;
         assert_eq!(e.count, 1000);
-        assert!((e.p50_ns as f64 - 500_000.0).abs() < 1000.0, "p50 {}", e.p50_ns);
+        assert!(
+            (e.p50_ns as f64 - 500_000.0).abs() < 1000.0,
+            "p50 {}",
+            e.p50_ns
+        );
         let dir = std::env::temp_dir().join(format!("hlog-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let p = dir.join("l.hlog");
@@ -374,7 +389,9 @@ mod tests {
         let text = std::fs::read(&p).expect("read");
         let n = hdrhistogram::serialization::interval_log::IntervalLogIterator::new(&text)
             .filter_map(|e| match e {
-                Ok(hdrhistogram::serialization::interval_log::LogEntry::Interval(i)) => Some(i.tag().map(|t| t.as_str().to_string())),
+                Ok(hdrhistogram::serialization::interval_log::LogEntry::Interval(i)) => {
+                    Some(i.tag().map(|t| t.as_str().to_string()))
+                }
                 _ => None,
             })
             .count();

@@ -6,12 +6,16 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use orchestrator::cli::FlightArgs;
-use orchestrator::config::{self, FlightConfig};
 use orchestrator::cli::PipelineArgs;
+use orchestrator::config::{self, FlightConfig};
 use orchestrator::{flight, metrics, pipeline, report};
 
 #[derive(Parser)]
-#[command(name = "orchestrator", version, about = "Run, measure and compare quadrotor flight controllers")]
+#[command(
+    name = "orchestrator",
+    version,
+    about = "Run, measure and compare quadrotor flight controllers"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -81,8 +85,18 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Sim { flight, out } => sim(&flight, &out),
-        Cmd::Launch { flight, pipeline, out } => launch(&flight, &pipeline, &out),
-        Cmd::Bench { flight, ticks, budget, only, out } => bench(&flight, ticks, budget, &only, &out),
+        Cmd::Launch {
+            flight,
+            pipeline,
+            out,
+        } => launch(&flight, &pipeline, &out),
+        Cmd::Bench {
+            flight,
+            ticks,
+            budget,
+            only,
+            out,
+        } => bench(&flight, ticks, budget, &only, &out),
         Cmd::Pong { args } => match orchestrator::bench::pong(&args) {
             Ok(()) => ExitCode::SUCCESS,
             Err(e) => {
@@ -101,7 +115,10 @@ fn load_config(args: &FlightArgs) -> Result<FlightConfig, ExitCode> {
     load_config_with(args, None)
 }
 
-fn load_config_with(args: &FlightArgs, pipe: Option<&PipelineArgs>) -> Result<FlightConfig, ExitCode> {
+fn load_config_with(
+    args: &FlightArgs,
+    pipe: Option<&PipelineArgs>,
+) -> Result<FlightConfig, ExitCode> {
     let mut o = args.overrides().map_err(|e| usage(&e.to_string()))?;
     if let Some(p) = pipe {
         // Pipeline options come before the --set list so that --set still wins.
@@ -119,10 +136,19 @@ fn usage(msg: &str) -> ExitCode {
 
 /// Make sure the output folder exists and is writable before anything runs.
 fn prepare_out(out: &Path) -> Result<(), ExitCode> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| usage(&format!("--out {}: cannot create folder: {e}", out.display())))?;
+    std::fs::create_dir_all(out).map_err(|e| {
+        usage(&format!(
+            "--out {}: cannot create folder: {e}",
+            out.display()
+        ))
+    })?;
     let probe = out.join(".write-test");
-    std::fs::write(&probe, b"").map_err(|e| usage(&format!("--out {}: folder is not writable: {e}", out.display())))?;
+    std::fs::write(&probe, b"").map_err(|e| {
+        usage(&format!(
+            "--out {}: folder is not writable: {e}",
+            out.display()
+        ))
+    })?;
     let _ = std::fs::remove_file(probe);
     Ok(())
 }
@@ -133,7 +159,9 @@ fn sim(args: &FlightArgs, out: &Path) -> ExitCode {
         Err(code) => return code,
     };
     if cfg.swap.as_ref().is_some_and(|s| s.to_cmd.is_some()) {
-        return usage("invalid config: `swap.to_cmd` only `launch` can swap to an external controller");
+        return usage(
+            "invalid config: `swap.to_cmd` only `launch` can swap to an external controller",
+        );
     }
     if let Err(code) = prepare_out(out) {
         return code;
@@ -153,7 +181,11 @@ fn sim(args: &FlightArgs, out: &Path) -> ExitCode {
                 elapsed.as_secs_f64()
             );
             println!("{}", metrics::table(&m));
-            println!("wrote {}/trajectory.csv and {}/metrics.json", out.display(), out.display());
+            println!(
+                "wrote {}/trajectory.csv and {}/metrics.json",
+                out.display(),
+                out.display()
+            );
             plots(out, false);
         }
         Err(e) => {
@@ -173,7 +205,9 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
         Ok(c) => c,
         Err(code) => return code,
     };
-    let cmds = match pipeline::stage_commands(&cfg).and_then(|c| pipeline::check_placement(&cfg).map(|_| c)) {
+    let cmds = match pipeline::stage_commands(&cfg)
+        .and_then(|c| pipeline::check_placement(&cfg).map(|_| c))
+    {
         Ok(c) => c,
         Err(e) => return usage(&e),
     };
@@ -198,7 +232,10 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
     let md = match report::write_latency(out, &cfg, &outcome, started) {
         Ok(md) => md,
         Err(e) => {
-            eprintln!("error: writing the latency report to {}: {e}", out.display());
+            eprintln!(
+                "error: writing the latency report to {}: {e}",
+                out.display()
+            );
             return ExitCode::from(EXIT_FAILED);
         }
     };
@@ -213,7 +250,10 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
     );
     println!("{}", metrics::table(&m));
     println!("{md}");
-    println!("wrote trajectory.csv, metrics.json, latency.json, latency.md, latency.hlog to {}", out.display());
+    println!(
+        "wrote trajectory.csv, metrics.json, latency.json, latency.md, latency.hlog to {}",
+        out.display()
+    );
     plots(out, true);
     if let Some(e) = err {
         eprintln!("error: {e}");
@@ -254,11 +294,21 @@ fn bench(args: &FlightArgs, ticks: u64, budget: f64, only: &[String], out: &Path
     if let Err(code) = prepare_out(out) {
         return code;
     }
-    match orchestrator::bench::run(&cfg, &matrix, ticks, std::time::Duration::from_secs_f64(budget), out) {
+    match orchestrator::bench::run(
+        &cfg,
+        &matrix,
+        ticks,
+        std::time::Duration::from_secs_f64(budget),
+        out,
+    ) {
         Ok(rows) => {
             println!("{}\n", orchestrator::latency::cpu_description());
             println!("{}", orchestrator::bench::table(&rows));
-            println!("wrote {}/bench.md and {}/bench.json", out.display(), out.display());
+            println!(
+                "wrote {}/bench.md and {}/bench.json",
+                out.display(),
+                out.display()
+            );
             ExitCode::SUCCESS
         }
         Err(e) => {
@@ -291,8 +341,10 @@ fn check_clean(run_id: &str) -> ExitCode {
     let Ok(id) = u64::from_str_radix(run_id, 16) else {
         return usage(&format!("`{run_id}` is not a run id (16 hex digits)"));
     };
-    let mut found: Vec<String> =
-        quad_common::stage::processes_mentioning(run_id).into_iter().map(|(pid, cmd)| format!("process {pid}: {cmd}")).collect();
+    let mut found: Vec<String> = quad_common::stage::processes_mentioning(run_id)
+        .into_iter()
+        .map(|(pid, cmd)| format!("process {pid}: {cmd}"))
+        .collect();
     found.extend(quad_common::transport::leftovers(id));
     if found.is_empty() {
         println!("run {run_id}: no process and no shared-memory resource left");

@@ -77,15 +77,29 @@ pub const MIN_SCALE: f64 = 0.01;
 fn channel_metrics(rows: &[Row], c: usize, dt_s: f64) -> ChannelMetrics {
     let n = rows.len();
     if n == 0 {
-        return ChannelMetrics { settling_time_s: None, overshoot_pct: None, rms_error: f64::NAN, final_error: f64::NAN, max_error: f64::NAN };
+        return ChannelMetrics {
+            settling_time_s: None,
+            overshoot_pct: None,
+            rms_error: f64::NAN,
+            final_error: f64::NAN,
+            max_error: f64::NAN,
+        };
     }
-    let e: Vec<f64> = rows.iter().map(|r| {
-        let (y, yr) = channel(r, c);
-        y - yr
-    }).collect();
+    let e: Vec<f64> = rows
+        .iter()
+        .map(|r| {
+            let (y, yr) = channel(r, c);
+            y - yr
+        })
+        .collect();
     let (y0, r0) = channel(&rows[0], c);
     let (_, r_end) = channel(&rows[n - 1], c);
-    let (rmin, rmax) = rows.iter().map(|r| channel(r, c).1).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (rmin, rmax) = rows
+        .iter()
+        .map(|r| channel(r, c).1)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
     let scale = (y0 - r0).abs().max(rmax - rmin);
     let settling_time_s = if scale < MIN_SCALE {
         None
@@ -102,14 +116,23 @@ fn channel_metrics(rows: &[Row], c: usize, dt_s: f64) -> ChannelMetrics {
         None
     } else {
         let dir = step.signum();
-        let worst = rows.iter().map(|r| (channel(r, c).0 - r_end) * dir).fold(0.0f64, f64::max);
+        let worst = rows
+            .iter()
+            .map(|r| (channel(r, c).0 - r_end) * dir)
+            .fold(0.0f64, f64::max);
         Some(100.0 * worst / step.abs())
     };
     let rms_error = (e.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
     let tail = ((1.0 / dt_s).round() as usize).min((n / 10).max(1)).max(1);
     let final_error = e[n - tail..].iter().map(|v| v.abs()).sum::<f64>() / tail as f64;
     let max_error = e.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-    ChannelMetrics { settling_time_s, overshoot_pct, rms_error, final_error, max_error }
+    ChannelMetrics {
+        settling_time_s,
+        overshoot_pct,
+        rms_error,
+        final_error,
+        max_error,
+    }
 }
 
 /// Compute the metrics of a flight sampled every `dt_s`.
@@ -145,10 +168,16 @@ fn opt(v: Option<f64>, prec: usize) -> String {
 /// The metrics as a markdown table a person reads.
 pub fn table(m: &Metrics) -> String {
     let mut s = String::new();
-    s.push_str("| channel | settling 2% [s] | overshoot [%] | RMS error | final error | max error |\n");
+    s.push_str(
+        "| channel | settling 2% [s] | overshoot [%] | RMS error | final error | max error |\n",
+    );
     s.push_str("|---|---:|---:|---:|---:|---:|\n");
     for (name, c) in m.channels() {
-        let unit = if matches!(name, "phi" | "theta" | "psi") { "rad" } else { "m" };
+        let unit = if matches!(name, "phi" | "theta" | "psi") {
+            "rad"
+        } else {
+            "m"
+        };
         s.push_str(&format!(
             "| {name} | {} | {} | {:.3e} {unit} | {:.3e} {unit} | {:.3e} {unit} |\n",
             opt(c.settling_time_s, 3),
@@ -160,6 +189,9 @@ pub fn table(m: &Metrics) -> String {
     }
     s.push_str("\n| input | u1 | u2 | u3 | u4 |\n|---|---:|---:|---:|---:|\n");
     let t = m.chattering_per_s;
-    s.push_str(&format!("| chattering (total variation) [N/s] | {:.3} | {:.3} | {:.3} | {:.3} |\n", t[0], t[1], t[2], t[3]));
+    s.push_str(&format!(
+        "| chattering (total variation) [N/s] | {:.3} | {:.3} | {:.3} | {:.3} |\n",
+        t[0], t[1], t[2], t[3]
+    ));
     s
 }

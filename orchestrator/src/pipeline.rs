@@ -25,7 +25,10 @@ use estimator::job::EstimatorJob;
 use plant::job::PlantJob;
 use quad_common::stage::StageArgs;
 use quad_common::transport::{self, Inbox, Node, TransportError, WaitStrategy};
-use quad_common::wire::{self, error_code, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header, MeasurementMsg, TickMsg};
+use quad_common::wire::{
+    self, error_code, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header,
+    MeasurementMsg, TickMsg,
+};
 use quad_common::{mixing, tick_time};
 
 use crate::config::FlightConfig;
@@ -72,9 +75,16 @@ pub fn stage_commands(cfg: &FlightConfig) -> Result<StageCommands, String> {
         let mut parts = c.split_whitespace().map(String::from);
         let prog = parts.next().ok_or_else(|| format!("{what} is empty"))?;
         let p = PathBuf::from(&prog);
-        let p = if p.components().count() > 1 { p } else { which(&prog).unwrap_or(p) };
+        let p = if p.components().count() > 1 {
+            p
+        } else {
+            which(&prog).unwrap_or(p)
+        };
         if !is_executable(&p) {
-            return Err(format!("{what}: `{}` not found or not executable", p.display()));
+            return Err(format!(
+                "{what}: `{}` not found or not executable",
+                p.display()
+            ));
         }
         Ok((p, parts.collect()))
     };
@@ -86,16 +96,27 @@ pub fn stage_commands(cfg: &FlightConfig) -> Result<StageCommands, String> {
         Some(c) => Some(external(c, "--to-cmd")?),
         None => None,
     };
-    Ok(StageCommands { plant: find("plant")?, estimator: find("estimator")?, controller, swap_to })
+    Ok(StageCommands {
+        plant: find("plant")?,
+        estimator: find("estimator")?,
+        controller,
+        swap_to,
+    })
 }
 
 fn is_executable(p: &Path) -> bool {
     use std::os::unix::fs::PermissionsExt;
-    std::fs::metadata(p).map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0).unwrap_or(false)
+    std::fs::metadata(p)
+        .map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+        .unwrap_or(false)
 }
 
 fn which(prog: &str) -> Option<PathBuf> {
-    std::env::var_os("PATH").and_then(|paths| std::env::split_paths(&paths).map(|d| d.join(prog)).find(|p| is_executable(p)))
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|d| d.join(prog))
+            .find(|p| is_executable(p))
+    })
 }
 
 /// Refuse a placement that names a core this machine does not have.
@@ -116,7 +137,11 @@ pub enum PipelineError {
     /// The pipeline could not be set up (ports, processes, connection).
     Start(String),
     /// A stage failed or missed its deadline at `tick`.
-    Stage { stage: &'static str, tick: u64, what: String },
+    Stage {
+        stage: &'static str,
+        tick: u64,
+        what: String,
+    },
     /// SIGINT or SIGTERM: stopped on request.
     Interrupted { tick: u64 },
     /// Stopped by the caller (e.g. a bench's time budget).
@@ -129,8 +154,12 @@ impl std::fmt::Display for PipelineError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             PipelineError::Start(s) => write!(f, "pipeline did not start: {s}"),
-            PipelineError::Stage { stage, tick, what } => write!(f, "stage {stage} failed at tick {tick}: {what}"),
-            PipelineError::Interrupted { tick } => write!(f, "interrupted by signal at tick {tick}"),
+            PipelineError::Stage { stage, tick, what } => {
+                write!(f, "stage {stage} failed at tick {tick}: {what}")
+            }
+            PipelineError::Interrupted { tick } => {
+                write!(f, "interrupted by signal at tick {tick}")
+            }
             PipelineError::Aborted { tick } => write!(f, "stopped by the caller at tick {tick}"),
             PipelineError::Transport(s) => write!(f, "orchestrator transport: {s}"),
         }
@@ -176,7 +205,12 @@ pub struct Memory {
 fn rss_kb(pid: u32) -> u64 {
     std::fs::read_to_string(format!("/proc/{pid}/status"))
         .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("VmRSS:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|v| v.parse().ok()))
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|v| v.parse().ok())
+        })
         .unwrap_or(0)
 }
 
@@ -190,11 +224,27 @@ struct Children {
 }
 
 impl Children {
-    fn spawn(&mut self, name: &'static str, prog: &Path, extra: &[String], args: &StageArgs, job: &str) -> Result<(), String> {
+    fn spawn(
+        &mut self,
+        name: &'static str,
+        prog: &Path,
+        extra: &[String],
+        args: &StageArgs,
+        job: &str,
+    ) -> Result<(), String> {
         let mut c = Command::new(prog);
-        c.args(extra).args(args.to_args()).stdin(Stdio::piped()).stdout(Stdio::null()).stderr(Stdio::inherit());
-        let mut child = c.spawn().map_err(|e| format!("cannot start {name} ({}): {e}", prog.display()))?;
-        let mut stdin = child.stdin.take().ok_or_else(|| format!("{name}: no stdin"))?;
+        c.args(extra)
+            .args(args.to_args())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::inherit());
+        let mut child = c
+            .spawn()
+            .map_err(|e| format!("cannot start {name} ({}): {e}", prog.display()))?;
+        let mut stdin = child
+            .stdin
+            .take()
+            .ok_or_else(|| format!("{name}: no stdin"))?;
         let r = stdin.write_all(job.as_bytes());
         drop(stdin);
         self.procs.push((name, child));
@@ -310,7 +360,13 @@ struct Ports {
 impl Ports {
     fn open(run_id: u64) -> Result<Self, TransportError> {
         let node = Node::new(run_id, "orchestrator")?;
-        Ok(Ports { ticks: node.outbox()?, meas: node.inbox_polled()?, est: node.inbox_polled()?, cmd: node.inbox()?, node })
+        Ok(Ports {
+            ticks: node.outbox()?,
+            meas: node.inbox_polled()?,
+            est: node.inbox_polled()?,
+            cmd: node.inbox()?,
+            node,
+        })
     }
 
     /// Which part of the chain is not connected yet (`None`: all are).
@@ -325,7 +381,11 @@ impl Ports {
         }
         let controllers = cmd_subs - 2;
         if self.est.subscribers() < controllers + 1 || self.cmd.publishers() < controllers {
-            return Some(if controllers > 1 { "the stand-by controller" } else { "controller" });
+            return Some(if controllers > 1 {
+                "the stand-by controller"
+            } else {
+                "controller"
+            });
         }
         if self.cmd.subscribers() < cmd_subs {
             return Some("plant or estimator (command subscription)");
@@ -343,10 +403,18 @@ impl Ports {
 fn sleep_until(deadline_ns: u64, spin_ns: u64) {
     let wake = deadline_ns.saturating_sub(spin_ns);
     if wire::monotonic_ns() < wake {
-        let ts = libc::timespec { tv_sec: (wake / 1_000_000_000) as libc::time_t, tv_nsec: (wake % 1_000_000_000) as libc::c_long };
+        let ts = libc::timespec {
+            tv_sec: (wake / 1_000_000_000) as libc::time_t,
+            tv_nsec: (wake % 1_000_000_000) as libc::c_long,
+        };
         // SAFETY: valid timespec; absolute sleep on CLOCK_MONOTONIC; EINTR just ends the sleep early.
         unsafe {
-            libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut());
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            );
         }
     }
     while wire::monotonic_ns() < deadline_ns {
@@ -385,11 +453,19 @@ fn take<T: wire::WireMsg + iceoryx2::prelude::ZeroCopySend>(
 /// Run the flight as a pipeline. Never leaves a stage process behind.
 /// `progress(ticks_done)` is called every 64 ticks; returning `false` stops
 /// the run early (it then ends with [`PipelineError::Aborted`]).
-pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut(u64) -> bool) -> Outcome {
+pub fn launch(
+    cfg: &FlightConfig,
+    cmds: &StageCommands,
+    progress: &mut dyn FnMut(u64) -> bool,
+) -> Outcome {
     let run_id = transport::unique_run_id();
     // Resources of crashed earlier runs must not block this one.
     transport::cleanup_dead_nodes();
-    let mut children = Children { procs: Vec::new(), exits: Vec::new(), retiring: Vec::new() };
+    let mut children = Children {
+        procs: Vec::new(),
+        exits: Vec::new(),
+        retiring: Vec::new(),
+    };
     let mut out = Outcome {
         run_id,
         rows: Vec::new(),
@@ -414,7 +490,11 @@ pub fn launch(cfg: &FlightConfig, cmds: &StageCommands, progress: &mut dyn FnMut
         }
     }
     // Orderly: the stages got STOP and exit by themselves; after a failure they get SIGTERM / SIGKILL.
-    let grace = if out.error.is_none() { Duration::from_secs(2) } else { Duration::from_millis(20) };
+    let grace = if out.error.is_none() {
+        Duration::from_secs(2)
+    } else {
+        Duration::from_millis(20)
+    };
     children.stop(grace);
     out.exits = std::mem::take(&mut children.exits);
     // Killed stages leave their iceoryx2 resources behind; remove them.
@@ -453,28 +533,62 @@ impl Spawner<'_> {
         let waits = p.wait.0;
         // Stage i's output is received by stage i + 1 (the controller's by the
         // orchestrator): it must notify unless that receiver spins.
-        StageArgs { run_id: self.run_id, wait: waits[i], core: p.placement.cores[i], notify: !matches!(waits[(i + 1) % 4], WaitStrategy::Spin) }
+        StageArgs {
+            run_id: self.run_id,
+            wait: waits[i],
+            core: p.placement.cores[i],
+            notify: !matches!(waits[(i + 1) % 4], WaitStrategy::Spin),
+        }
     }
 
     fn json<T: serde::Serialize>(v: &T) -> Result<String, PipelineError> {
-        serde_json::to_string(v).map_err(|e| PipelineError::Start(format!("cannot encode a job: {e}")))
+        serde_json::to_string(v)
+            .map_err(|e| PipelineError::Start(format!("cannot encode a job: {e}")))
     }
 
     fn plant(&self, children: &mut Children, last: Option<&Last>) -> Result<(), PipelineError> {
         let c = self.cfg;
-        let resume = last.map(|l| plant::job::snapshot_from_wire(&l.meas.truth, &l.meas.noise_pos, l.meas.header.tick, c.dt_s));
-        let job = Self::json(&PlantJob { seed: c.seed, dt_s: c.dt_s, plant: c.plant, resume })?;
-        children.spawn("plant", &self.cmds.plant, &[], &self.args(1), &job).map_err(PipelineError::Start)
+        let resume = last.map(|l| {
+            plant::job::snapshot_from_wire(
+                &l.meas.truth,
+                &l.meas.noise_pos,
+                l.meas.header.tick,
+                c.dt_s,
+            )
+        });
+        let job = Self::json(&PlantJob {
+            seed: c.seed,
+            dt_s: c.dt_s,
+            plant: c.plant,
+            resume,
+        })?;
+        children
+            .spawn("plant", &self.cmds.plant, &[], &self.args(1), &job)
+            .map_err(PipelineError::Start)
     }
 
     fn estimator(&self, children: &mut Children, last: Option<&Last>) -> Result<(), PipelineError> {
         let c = self.cfg;
         let resume = last.map(|l| estimator::job::state_from_wire(&l.est.state));
-        let job = Self::json(&EstimatorJob { kind: c.observer_kind(), dt_s: c.dt_s, params: c.plant.params, estimator: c.estimator, resume })?;
-        children.spawn("estimator", &self.cmds.estimator, &[], &self.args(2), &job).map_err(PipelineError::Start)
+        let job = Self::json(&EstimatorJob {
+            kind: c.observer_kind(),
+            dt_s: c.dt_s,
+            params: c.plant.params,
+            estimator: c.estimator,
+            resume,
+        })?;
+        children
+            .spawn("estimator", &self.cmds.estimator, &[], &self.args(2), &job)
+            .map_err(PipelineError::Start)
     }
 
-    fn controller(&self, children: &mut Children, plan: ControllerPlan, last: Option<&Last>, takeover_tick: Option<u64>) -> Result<(), PipelineError> {
+    fn controller(
+        &self,
+        children: &mut Children,
+        plan: ControllerPlan,
+        last: Option<&Last>,
+        takeover_tick: Option<u64>,
+    ) -> Result<(), PipelineError> {
         let c = self.cfg;
         let resume = last.map(|l| controller::job::state_from_wire(&l.cmd.state));
         let job = Self::json(&ControllerJob {
@@ -487,24 +601,41 @@ impl Spawner<'_> {
             slot: plan.slot,
             takeover_tick,
         })?;
-        let name = if takeover_tick.is_some() { "controller (stand-by)" } else { "controller" };
+        let name = if takeover_tick.is_some() {
+            "controller (stand-by)"
+        } else {
+            "controller"
+        };
         let (prog, extra) = match (&self.cmds.swap_to, plan.external) {
             (Some((p, a)), true) => (p, a),
             _ => (&self.cmds.controller.0, &self.cmds.controller.1),
         };
-        children.spawn(name, prog, extra, &self.args(3), &job).map_err(PipelineError::Start)
+        children
+            .spawn(name, prog, extra, &self.args(3), &job)
+            .map_err(PipelineError::Start)
     }
 }
 
 /// Wait until `missing()` reports every port connected.
-fn wait_connected(ports: &Ports, children: &mut Children, timeout: Duration, missing: &dyn Fn(&Ports) -> Option<&'static str>) -> Result<(), PipelineError> {
+fn wait_connected(
+    ports: &Ports,
+    children: &mut Children,
+    timeout: Duration,
+    missing: &dyn Fn(&Ports) -> Option<&'static str>,
+) -> Result<(), PipelineError> {
     let until = Instant::now() + timeout;
     while let Some(m) = missing(ports) {
         if let Some((name, st)) = children.exited() {
-            return Err(PipelineError::Start(format!("{name} {} during start-up", describe(&st))));
+            return Err(PipelineError::Start(format!(
+                "{name} {} during start-up",
+                describe(&st)
+            )));
         }
         if Instant::now() >= until {
-            return Err(PipelineError::Start(format!("{m} did not connect within {} ms", timeout.as_millis())));
+            return Err(PipelineError::Start(format!(
+                "{m} did not connect within {} ms",
+                timeout.as_millis()
+            )));
         }
         if ports.interrupted() {
             return Err(PipelineError::Interrupted { tick: 0 });
@@ -539,14 +670,24 @@ fn run(
     let waits = p.wait.0;
     let wait = waits[0];
     let mut ports = Ports::open(run_id).map_err(|e| PipelineError::Start(e.to_string()))?;
-    ports.ticks.set_notify(!matches!(waits[1], WaitStrategy::Spin));
+    ports
+        .ticks
+        .set_notify(!matches!(waits[1], WaitStrategy::Spin));
     let params = cfg.plant.params;
     let spawner = Spawner { cfg, cmds, run_id };
-    let mut plan = ControllerPlan { kind: cfg.controller, slot: 0, external: false };
+    let mut plan = ControllerPlan {
+        kind: cfg.controller,
+        slot: 0,
+        external: false,
+    };
     let swap_tick = cfg.swap.as_ref().map(|s| s.tick(cfg.dt_s));
     // After the swap: the built-in law switched to, or the external program.
     let swapped = ControllerPlan {
-        kind: cfg.swap.as_ref().and_then(|w| w.to).unwrap_or(cfg.controller),
+        kind: cfg
+            .swap
+            .as_ref()
+            .and_then(|w| w.to)
+            .unwrap_or(cfg.controller),
         slot: 1,
         external: cfg.swap.as_ref().is_some_and(|w| w.to_cmd.is_some()),
     };
@@ -562,7 +703,10 @@ fn run(
     if let Some(c) = p.placement.cores[0] {
         quad_common::stage::pin_to_core(c).map_err(PipelineError::Start)?;
     }
-    eprintln!("orchestrator: run {run_id:016x}: stages connected, flying {} ticks", cfg.ticks());
+    eprintln!(
+        "orchestrator: run {run_id:016x}: stages connected, flying {} ticks",
+        cfg.ticks()
+    );
 
     let n = cfg.ticks();
     // The flight record is reserved and its pages touched before the first
@@ -584,7 +728,11 @@ fn run(
     // The chain is idle then (the previous tick is done), so the spin costs
     // no stage any time even when it shares the orchestrator's core.
     let spin_ns = p.rt_spin_us * 1000;
-    let (mut seq_m, mut seq_e, mut seq_c) = (SequenceCheck::starting_at(0), SequenceCheck::starting_at(0), SequenceCheck::starting_at(0));
+    let (mut seq_m, mut seq_e, mut seq_c) = (
+        SequenceCheck::starting_at(0),
+        SequenceCheck::starting_at(0),
+        SequenceCheck::starting_at(0),
+    );
     let mut start_ns = wire::monotonic_ns() + period_ns.unwrap_or(0);
     out.latency = Recorder::new(start_ns);
     let loop_start = Instant::now();
@@ -629,26 +777,41 @@ fn run(
             sleep_until(d, spin_ns);
         }
         let t_s = tick_time(k, cfg.dt_s);
-        let mut tick = TickMsg { header: Header::new(who::ORCHESTRATOR, run_id, k, t_s), kind: tick_kind::STEP, ..Default::default() };
+        let mut tick = TickMsg {
+            header: Header::new(who::ORCHESTRATOR, run_id, k, t_s),
+            kind: tick_kind::STEP,
+            ..Default::default()
+        };
         tick.header.route = plan.slot;
         let sent = ports.ticks.send(tick)?;
         if let Some(d) = deadline_ns {
             rec.record(Metric::StartJitter, sent.publish_ns.saturating_sub(d));
         }
         let timeout = if fresh { first_timeout } else { tick_timeout };
-        let step = await_tick(&ports, children, wait, k, timeout, &mut seq_c, &mut seq_m, &mut seq_e, rec);
+        let step = await_tick(
+            &ports, children, wait, k, timeout, &mut seq_c, &mut seq_m, &mut seq_e, rec,
+        );
         let (meas, est, cmd, recv_ns) = match step {
             Ok(v) => v,
-            Err(e) if p.on_stage_failure == crate::config::FailurePolicy::Restart && restartable(&e) => {
+            Err(e)
+                if p.on_stage_failure == crate::config::FailurePolicy::Restart
+                    && restartable(&e) =>
+            {
                 if out.restarts.len() as u32 >= p.max_restarts {
                     return Err(PipelineError::Stage {
                         stage: "pipeline",
                         tick: k,
-                        what: format!("gave up after {} restarts; last failure: {e}", out.restarts.len()),
+                        what: format!(
+                            "gave up after {} restarts; last failure: {e}",
+                            out.restarts.len()
+                        ),
                     });
                 }
                 eprintln!("orchestrator: {e}; restarting the stages from tick {k}");
-                out.restarts.push(Restart { tick: k, reason: e.to_string() });
+                out.restarts.push(Restart {
+                    tick: k,
+                    reason: e.to_string(),
+                });
                 children.stop(Duration::ZERO);
                 transport::cleanup_dead_nodes();
                 // Anything the old chain left in our queues is stale.
@@ -688,13 +851,25 @@ fn run(
         };
         fresh = false;
         _resend = None;
-        rec.record(Metric::HopOrchestratorToPlant, meas.header.recv_ns.saturating_sub(sent.publish_ns));
+        rec.record(
+            Metric::HopOrchestratorToPlant,
+            meas.header.recv_ns.saturating_sub(sent.publish_ns),
+        );
         rec.record(Metric::ComputePlant, meas.header.compute_ns);
-        rec.record(Metric::HopPlantToEstimator, est.header.recv_ns.saturating_sub(meas.header.publish_ns));
+        rec.record(
+            Metric::HopPlantToEstimator,
+            est.header.recv_ns.saturating_sub(meas.header.publish_ns),
+        );
         rec.record(Metric::ComputeEstimator, est.header.compute_ns);
-        rec.record(Metric::HopEstimatorToController, cmd.header.recv_ns.saturating_sub(est.header.publish_ns));
+        rec.record(
+            Metric::HopEstimatorToController,
+            cmd.header.recv_ns.saturating_sub(est.header.publish_ns),
+        );
         rec.record(Metric::ComputeController, cmd.header.compute_ns);
-        rec.record(Metric::HopControllerToOrchestrator, recv_ns.saturating_sub(cmd.header.publish_ns));
+        rec.record(
+            Metric::HopControllerToOrchestrator,
+            recv_ns.saturating_sub(cmd.header.publish_ns),
+        );
         rec.record(Metric::EndToEnd, recv_ns.saturating_sub(sent.publish_ns));
         if let (Some(d), Some(per)) = (deadline_ns, period_ns) {
             if recv_ns > d + per {
@@ -716,7 +891,15 @@ fn run(
         rec.tick(recv_ns);
         k += 1;
         if k == 1000.min(n) {
-            out.memory = children.pids().into_iter().map(|(process, pid)| Memory { process, rss_kb_start: rss_kb(pid), rss_kb_end: 0 }).collect();
+            out.memory = children
+                .pids()
+                .into_iter()
+                .map(|(process, pid)| Memory {
+                    process,
+                    rss_kb_start: rss_kb(pid),
+                    rss_kb_end: 0,
+                })
+                .collect();
         }
         if k.is_multiple_of(64) {
             let stop = if !progress(k) {
@@ -775,13 +958,19 @@ fn await_tick(
             }
             Ok(None) => {
                 if let Some((name, st)) = children.exited() {
-                    return Err(PipelineError::Stage { stage: name, tick: k, what: format!("the process {}", describe(&st)) });
+                    return Err(PipelineError::Stage {
+                        stage: name,
+                        tick: k,
+                        what: format!("the process {}", describe(&st)),
+                    });
                 }
                 if Instant::now() >= limit {
                     return Err(diagnose_timeout(ports, children, k, timeout));
                 }
             }
-            Err(TransportError::Terminated { .. }) => return Err(PipelineError::Interrupted { tick: k }),
+            Err(TransportError::Terminated { .. }) => {
+                return Err(PipelineError::Interrupted { tick: k })
+            }
             Err(e) => return Err(e.into()),
         }
     };
@@ -793,43 +982,80 @@ fn await_tick(
         return Err(chain_error(&cmd.header, meas.as_ref(), k));
     }
     let (Some(meas), Some(est)) = (meas, est) else {
-        return Err(PipelineError::Stage { stage: "orchestrator", tick: k, what: "command arrived without its measurement or estimate".into() });
+        return Err(PipelineError::Stage {
+            stage: "orchestrator",
+            tick: k,
+            what: "command arrived without its measurement or estimate".into(),
+        });
     };
     let run_id = ports.node.run_id();
     for h in [&meas.header, &est.header, &cmd.header] {
         if let Err(e) = h.check(run_id) {
-            return Err(PipelineError::Stage { stage: who::name(h.stage), tick: k, what: format!("malformed sample: {e}") });
+            return Err(PipelineError::Stage {
+                stage: who::name(h.stage),
+                tick: k,
+                what: format!("malformed sample: {e}"),
+            });
         }
     }
     if !cmd.is_finite() {
-        return Err(PipelineError::Stage { stage: "controller", tick: k, what: "malformed sample: non-finite command".into() });
+        return Err(PipelineError::Stage {
+            stage: "controller",
+            tick: k,
+            what: "malformed sample: non-finite command".into(),
+        });
     }
     Ok((meas, est, cmd, recv_ns))
 }
 
 /// Send STOP down the chain and wait until it comes back as a command.
-fn stop_chain(ports: &Ports, run_id: u64, k: u64, dt_s: f64, route: u32) -> Result<(), PipelineError> {
+fn stop_chain(
+    ports: &Ports,
+    run_id: u64,
+    k: u64,
+    dt_s: f64,
+    route: u32,
+) -> Result<(), PipelineError> {
     let mut h = Header::new(who::ORCHESTRATOR, run_id, k, tick_time(k, dt_s));
     h.flags = flags::STOP;
     h.route = route;
-    ports.ticks.send(TickMsg { header: h, kind: tick_kind::STOP, ..Default::default() })?;
+    ports.ticks.send(TickMsg {
+        header: h,
+        kind: tick_kind::STOP,
+        ..Default::default()
+    })?;
     let until = Instant::now() + Duration::from_secs(2);
     loop {
         match ports.cmd.recv(WaitStrategy::Block, Some(until))? {
             Some(c) if c.header.is_stop() => return Ok(()),
             Some(_) => continue,
-            None => return Err(PipelineError::Stage { stage: "pipeline", tick: k, what: "STOP did not come back within 2 s".into() }),
+            None => {
+                return Err(PipelineError::Stage {
+                    stage: "pipeline",
+                    tick: k,
+                    what: "STOP did not come back within 2 s".into(),
+                })
+            }
         }
     }
 }
 
 /// Which stage is to blame when tick `k`'s command did not arrive in time.
-fn diagnose_timeout(ports: &Ports, children: &mut Children, k: u64, waited: Duration) -> PipelineError {
+fn diagnose_timeout(
+    ports: &Ports,
+    children: &mut Children,
+    k: u64,
+    waited: Duration,
+) -> PipelineError {
     // A killed process needs a moment to be reaped.
     let until = Instant::now() + Duration::from_millis(20);
     loop {
         if let Some((name, st)) = children.exited() {
-            return PipelineError::Stage { stage: name, tick: k, what: format!("the process {}", describe(&st)) };
+            return PipelineError::Stage {
+                stage: name,
+                tick: k,
+                what: format!("the process {}", describe(&st)),
+            };
         }
         if Instant::now() >= until {
             break;
@@ -853,13 +1079,24 @@ fn diagnose_timeout(ports: &Ports, children: &mut Children, k: u64, waited: Dura
     } else {
         "controller"
     };
-    PipelineError::Stage { stage, tick: k, what: format!("no output for tick {k} within {} ms (hung?)", waited.as_millis()) }
+    PipelineError::Stage {
+        stage,
+        tick: k,
+        what: format!(
+            "no output for tick {k} within {} ms (hung?)",
+            waited.as_millis()
+        ),
+    }
 }
 
 /// Turn a command flagged ERROR (or an early STOP) into an error naming its origin.
 fn chain_error(h: &Header, meas: Option<&MeasurementMsg>, k: u64) -> PipelineError {
     if h.is_stop() {
-        return PipelineError::Stage { stage: "pipeline", tick: k, what: "unexpected STOP".into() };
+        return PipelineError::Stage {
+            stage: "pipeline",
+            tick: k,
+            what: "unexpected STOP".into(),
+        };
     }
     let stage = who::name(h.origin);
     let what = match h.error_code() {
@@ -875,6 +1112,9 @@ fn chain_error(h: &Header, meas: Option<&MeasurementMsg>, k: u64) -> PipelineErr
         error_code::MALFORMED => "refused a malformed sample; see its message above".into(),
         _ => "failed; see its message above".into(),
     };
-    PipelineError::Stage { stage, tick: k, what }
+    PipelineError::Stage {
+        stage,
+        tick: k,
+        what,
+    }
 }
-

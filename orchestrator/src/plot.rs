@@ -34,7 +34,10 @@ pub struct PlotArgs {
 pub fn cli(a: &PlotArgs) -> ExitCode {
     let traj = a.dir.join("trajectory.csv");
     if !traj.is_file() {
-        eprintln!("error: {} has no trajectory.csv (not a folder written by sim or launch)", a.dir.display());
+        eprintln!(
+            "error: {} has no trajectory.csv (not a folder written by sim or launch)",
+            a.dir.display()
+        );
         return ExitCode::from(2);
     }
     let mut files = match write_flight_plots(&a.dir) {
@@ -129,10 +132,20 @@ pub(crate) struct Series {
 
 impl Series {
     pub fn line(name: impl Into<String>, x: &[f64], y: &[f64], color: RGBColor) -> Self {
-        Series { name: name.into(), pts: decimate(x, y, 3000), color, dashed: false }
+        Series {
+            name: name.into(),
+            pts: decimate(x, y, 3000),
+            color,
+            dashed: false,
+        }
     }
     pub fn reference(name: impl Into<String>, x: &[f64], y: &[f64]) -> Self {
-        Series { name: name.into(), pts: decimate(x, y, 3000), color: REF_COLOR, dashed: true }
+        Series {
+            name: name.into(),
+            pts: decimate(x, y, 3000),
+            color: REF_COLOR,
+            dashed: true,
+        }
     }
 }
 
@@ -150,7 +163,12 @@ pub(crate) struct Panel {
 }
 
 impl Panel {
-    pub fn new(title: impl Into<String>, x_desc: impl Into<String>, y_desc: impl Into<String>, series: Vec<Series>) -> Self {
+    pub fn new(
+        title: impl Into<String>,
+        x_desc: impl Into<String>,
+        y_desc: impl Into<String>,
+        series: Vec<Series>,
+    ) -> Self {
         Panel {
             title: title.into(),
             x_desc: x_desc.into(),
@@ -174,7 +192,9 @@ impl Panel {
 /// and maximum in order so chattering stays visible. Non-finite points are dropped.
 pub(crate) fn decimate(x: &[f64], y: &[f64], max: usize) -> Vec<(f64, f64)> {
     let n = x.len().min(y.len());
-    let pts = (0..n).map(|i| (x[i], y[i])).filter(|(a, b)| a.is_finite() && b.is_finite());
+    let pts = (0..n)
+        .map(|i| (x[i], y[i]))
+        .filter(|(a, b)| a.is_finite() && b.is_finite());
     if n <= max {
         return pts.collect();
     }
@@ -202,7 +222,11 @@ pub(crate) fn decimate(x: &[f64], y: &[f64], max: usize) -> Vec<(f64, f64)> {
 
 /// Range of values with a margin; never empty.
 fn span(vals: impl Iterator<Item = f64>, margin: f64) -> (f64, f64) {
-    let (lo, hi) = vals.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) = vals
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
     if !lo.is_finite() {
         return (0.0, 1.0);
     }
@@ -220,8 +244,14 @@ fn err<E: std::fmt::Display>(what: &str) -> impl Fn(E) -> String + '_ {
 
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
     let e = err(&p.title);
-    let (x0, x1) = span(p.series.iter().flat_map(|s| s.pts.iter().map(|q| q.0)), p.x_margin);
-    let (y0, y1) = span(p.series.iter().flat_map(|s| s.pts.iter().map(|q| q.1)), 0.05);
+    let (x0, x1) = span(
+        p.series.iter().flat_map(|s| s.pts.iter().map(|q| q.0)),
+        p.x_margin,
+    );
+    let (y0, y1) = span(
+        p.series.iter().flat_map(|s| s.pts.iter().map(|q| q.1)),
+        0.05,
+    );
     let mut chart = ChartBuilder::on(area)
         .caption(&p.title, ("sans-serif", 20))
         .margin(10)
@@ -243,12 +273,18 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
         let c = s.color;
         let dashed = s.dashed;
         if s.pts.len() < 100 {
-            chart.draw_series(s.pts.iter().map(|q| Circle::new(*q, 3, c.filled()))).map_err(&e)?;
+            chart
+                .draw_series(s.pts.iter().map(|q| Circle::new(*q, 3, c.filled())))
+                .map_err(&e)?;
         }
         let anno = if s.dashed {
-            chart.draw_series(DashedLineSeries::new(s.pts.iter().copied(), 8, 5, style)).map_err(&e)?
+            chart
+                .draw_series(DashedLineSeries::new(s.pts.iter().copied(), 8, 5, style))
+                .map_err(&e)?
         } else {
-            chart.draw_series(LineSeries::new(s.pts.iter().copied(), style)).map_err(&e)?
+            chart
+                .draw_series(LineSeries::new(s.pts.iter().copied(), style))
+                .map_err(&e)?
         };
         anno.label(s.name.as_str()).legend(move |(x, y)| {
             if dashed {
@@ -269,7 +305,11 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
     Ok(())
 }
 
-fn draw_panels<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, panels: &[Panel]) -> Result<(), String> {
+fn draw_panels<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    panels: &[Panel],
+) -> Result<(), String> {
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
     let root = root.titled(title, ("sans-serif", 24)).map_err(&e)?;
@@ -282,12 +322,21 @@ fn draw_panels<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, pa
 }
 
 /// Draw a figure to `dir/<stem>.png` and `dir/<stem>.svg` with `draw`.
-fn write_both(dir: &Path, stem: &str, size: (u32, u32), draw: &dyn Fn(Backend<'_>) -> Result<(), String>) -> Result<Vec<PathBuf>, String> {
+fn write_both(
+    dir: &Path,
+    stem: &str,
+    size: (u32, u32),
+    draw: &dyn Fn(Backend<'_>) -> Result<(), String>,
+) -> Result<Vec<PathBuf>, String> {
     ensure_font()?;
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
-    draw(Backend::Png(BitMapBackend::new(&png, size).into_drawing_area()))?;
-    draw(Backend::Svg(SVGBackend::new(&svg, size).into_drawing_area()))?;
+    draw(Backend::Png(
+        BitMapBackend::new(&png, size).into_drawing_area(),
+    ))?;
+    draw(Backend::Svg(
+        SVGBackend::new(&svg, size).into_drawing_area(),
+    ))?;
     Ok(vec![png, svg])
 }
 
@@ -298,7 +347,12 @@ pub(crate) enum Backend<'a> {
 }
 
 /// Write a figure of panels stacked vertically (PNG and SVG).
-pub(crate) fn write_figure(dir: &Path, stem: &str, title: &str, panels: &[Panel]) -> Result<Vec<PathBuf>, String> {
+pub(crate) fn write_figure(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    panels: &[Panel],
+) -> Result<Vec<PathBuf>, String> {
     let h = (320 * panels.len() as u32 + 40).max(480);
     write_both(dir, stem, (1100, h), &|b| match b {
         Backend::Png(a) => draw_panels(a, title, panels),
@@ -307,7 +361,12 @@ pub(crate) fn write_figure(dir: &Path, stem: &str, title: &str, panels: &[Panel]
 }
 
 /// Write a square x-y figure (PNG and SVG).
-pub(crate) fn write_xy(dir: &Path, stem: &str, title: &str, panel: &Panel) -> Result<Vec<PathBuf>, String> {
+pub(crate) fn write_xy(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    panel: &Panel,
+) -> Result<Vec<PathBuf>, String> {
     let panels = std::slice::from_ref(panel);
     write_both(dir, stem, (850, 800), &|b| match b {
         Backend::Png(a) => draw_panels(a, title, panels),
@@ -328,19 +387,38 @@ pub(crate) struct Path3 {
 }
 
 impl Path3 {
-    pub fn from_cols(name: impl Into<String>, x: &[f64], y: &[f64], z: &[f64], color: RGBColor, dashed: bool) -> Self {
+    pub fn from_cols(
+        name: impl Into<String>,
+        x: &[f64],
+        y: &[f64],
+        z: &[f64],
+        color: RGBColor,
+        dashed: bool,
+    ) -> Self {
         let n = x.len().min(y.len()).min(z.len());
         let step = n.div_ceil(3000).max(1);
-        let mut pts: Vec<(f64, f64, f64)> =
-            (0..n).step_by(step).map(|i| (x[i], y[i], z[i])).filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite()).collect();
+        let mut pts: Vec<(f64, f64, f64)> = (0..n)
+            .step_by(step)
+            .map(|i| (x[i], y[i], z[i]))
+            .filter(|p| p.0.is_finite() && p.1.is_finite() && p.2.is_finite())
+            .collect();
         if n > 0 && !(n - 1).is_multiple_of(step) {
             pts.push((x[n - 1], y[n - 1], z[n - 1]));
         }
-        Path3 { name: name.into(), pts, color, dashed }
+        Path3 {
+            name: name.into(),
+            pts,
+            color,
+            dashed,
+        }
     }
 }
 
-fn draw_3d<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, paths: &[Path3]) -> Result<(), String> {
+fn draw_3d<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    paths: &[Path3],
+) -> Result<(), String> {
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
     let (x0, x1) = span(paths.iter().flat_map(|p| p.pts.iter().map(|q| q.0)), 0.05);
@@ -382,12 +460,18 @@ fn draw_3d<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, paths:
             let mut last = None;
             for (i, chunk) in v.chunks(12).enumerate() {
                 if i % 2 == 0 {
-                    last = Some(chart.draw_series(LineSeries::new(chunk.iter().copied(), style)).map_err(&e)?);
+                    last = Some(
+                        chart
+                            .draw_series(LineSeries::new(chunk.iter().copied(), style))
+                            .map_err(&e)?,
+                    );
                 }
             }
             match last {
                 Some(a) => a,
-                None => chart.draw_series(LineSeries::new(v.iter().copied(), style)).map_err(&e)?,
+                None => chart
+                    .draw_series(LineSeries::new(v.iter().copied(), style))
+                    .map_err(&e)?,
             }
         } else {
             chart.draw_series(LineSeries::new(pts, style)).map_err(&e)?
@@ -413,7 +497,12 @@ fn draw_3d<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, paths:
 }
 
 /// Write a 3-D path figure (PNG and SVG).
-pub(crate) fn write_3d(dir: &Path, stem: &str, title: &str, paths: &[Path3]) -> Result<Vec<PathBuf>, String> {
+pub(crate) fn write_3d(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    paths: &[Path3],
+) -> Result<Vec<PathBuf>, String> {
     write_both(dir, stem, (1000, 850), &|b| match b {
         Backend::Png(a) => draw_3d(a, title, paths),
         Backend::Svg(a) => draw_3d(a, title, paths),
@@ -424,7 +513,8 @@ pub(crate) fn write_3d(dir: &Path, stem: &str, title: &str, paths: &[Path3]) -> 
 // Flight plots
 
 fn col<'a>(t: &'a Table, name: &str) -> Result<&'a [f64], String> {
-    t.col(name).ok_or_else(|| format!("trajectory.csv has no column `{name}`"))
+    t.col(name)
+        .ok_or_else(|| format!("trajectory.csv has no column `{name}`"))
 }
 
 fn deg(v: &[f64]) -> Vec<f64> {
@@ -447,10 +537,20 @@ pub fn read_dir_trajectory(dir: &Path) -> Result<Table, String> {
 
 /// Short run label from `dir/metrics.json` (`scenario A, nsmc + smo`), if present.
 fn run_label(dir: &Path) -> String {
-    let Ok(text) = std::fs::read_to_string(dir.join("metrics.json")) else { return String::new() };
-    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else { return String::new() };
+    let Ok(text) = std::fs::read_to_string(dir.join("metrics.json")) else {
+        return String::new();
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return String::new();
+    };
     let s = |k: &str| v[k].as_str().unwrap_or("?").to_string();
-    format!(" — scenario {}, {} + {}, seed {}", s("scenario"), s("controller"), s("observer"), v["seed"])
+    format!(
+        " — scenario {}, {} + {}, seed {}",
+        s("scenario"),
+        s("controller"),
+        s("observer"),
+        v["seed"]
+    )
 }
 
 /// Draw the flight figures of `dir/trajectory.csv` into `dir`:
@@ -472,52 +572,111 @@ pub fn write_flight_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
             ts,
             format!("{sym} [deg]"),
             vec![
-                Series::line(format!("{sym} (true)"), time, &deg(col(&t, name)?), PALETTE[0]),
-                Series::line(format!("{sym} estimate"), time, &deg(col(&t, &format!("{name}_hat"))?), PALETTE[3]),
+                Series::line(
+                    format!("{sym} (true)"),
+                    time,
+                    &deg(col(&t, name)?),
+                    PALETTE[0],
+                ),
+                Series::line(
+                    format!("{sym} estimate"),
+                    time,
+                    &deg(col(&t, &format!("{name}_hat"))?),
+                    PALETTE[3],
+                ),
                 Series::reference(format!("{sym} desired"), time, &deg(col(&t, d)?)),
             ],
         ));
     }
-    files.extend(write_figure(dir, "fig5_attitude", &format!("Attitude (Fig 5){label}"), &panels)?);
+    files.extend(write_figure(
+        dir,
+        "fig5_attitude",
+        &format!("Attitude (Fig 5){label}"),
+        &panels,
+    )?);
 
     // Fig 6: 3-D path with the reference.
     let (x, y, z) = (col(&t, "x")?, col(&t, "y")?, col(&t, "z")?);
     let (xr, yr, zr) = (col(&t, "x_ref")?, col(&t, "y_ref")?, col(&t, "z_ref")?);
-    let zmin = z.iter().chain(zr).copied().filter(|v| v.is_finite()).fold(f64::INFINITY, f64::min);
+    let zmin = z
+        .iter()
+        .chain(zr)
+        .copied()
+        .filter(|v| v.is_finite())
+        .fold(f64::INFINITY, f64::min);
     let floor = vec![zmin; z.len()];
     let paths = [
-        Path3::from_cols("flown, projected on the floor", x, y, &floor, RGBColor(190, 190, 190), false),
+        Path3::from_cols(
+            "flown, projected on the floor",
+            x,
+            y,
+            &floor,
+            RGBColor(190, 190, 190),
+            false,
+        ),
         Path3::from_cols("reference", xr, yr, zr, REF_COLOR, true),
         Path3::from_cols("flown", x, y, z, PALETTE[0], false),
     ];
-    files.extend(write_3d(dir, "fig6_path3d", &format!("3-D path (Fig 6){label}"), &paths)?);
+    files.extend(write_3d(
+        dir,
+        "fig6_path3d",
+        &format!("3-D path (Fig 6){label}"),
+        &paths,
+    )?);
 
     // Fig 7: x-y path with the reference.
     let p = Panel::new(
         "x-y path",
         "x [m]",
         "y [m]",
-        vec![Series::reference("reference", xr, yr), Series::line("flown", x, y, PALETTE[0])],
+        vec![
+            Series::reference("reference", xr, yr),
+            Series::line("flown", x, y, PALETTE[0]),
+        ],
     )
     .legend(SeriesLabelPosition::LowerRight)
     .x_margin(0.05);
-    files.extend(write_xy(dir, "fig7_xy", &format!("x-y path (Fig 7){label}"), &p)?);
+    files.extend(write_xy(
+        dir,
+        "fig7_xy",
+        &format!("x-y path (Fig 7){label}"),
+        &p,
+    )?);
 
     // Fig 8: x, y, z against time with the reference.
     let mut panels = Vec::new();
     for (c, v, r) in [("x", x, xr), ("y", y, yr), ("z", z, zr)] {
-        panels.push(Panel::new(
-            c.to_string(),
-            ts,
-            format!("{c} [m]"),
-            vec![Series::line(format!("{c} (true)"), time, v, PALETTE[0]), Series::reference(format!("{c} reference"), time, r)],
-        ).legend(SeriesLabelPosition::LowerRight));
+        panels.push(
+            Panel::new(
+                c.to_string(),
+                ts,
+                format!("{c} [m]"),
+                vec![
+                    Series::line(format!("{c} (true)"), time, v, PALETTE[0]),
+                    Series::reference(format!("{c} reference"), time, r),
+                ],
+            )
+            .legend(SeriesLabelPosition::LowerRight),
+        );
     }
-    files.extend(write_figure(dir, "fig8_position", &format!("Position (Fig 8){label}"), &panels)?);
+    files.extend(write_figure(
+        dir,
+        "fig8_position",
+        &format!("Position (Fig 8){label}"),
+        &panels,
+    )?);
 
     // Control inputs.
     let mut panels = Vec::new();
-    for (i, (u, what)) in [("u1", "roll thrust"), ("u2", "pitch thrust"), ("u3", "yaw input"), ("u4", "total thrust")].iter().enumerate() {
+    for (i, (u, what)) in [
+        ("u1", "roll thrust"),
+        ("u2", "pitch thrust"),
+        ("u3", "yaw input"),
+        ("u4", "total thrust"),
+    ]
+    .iter()
+    .enumerate()
+    {
         panels.push(Panel::new(
             format!("{u}: {what}"),
             ts,
@@ -525,12 +684,24 @@ pub fn write_flight_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
             vec![Series::line(*u, time, col(&t, u)?, PALETTE[i])],
         ));
     }
-    files.extend(write_figure(dir, "controls", &format!("Control inputs{label}"), &panels)?);
+    files.extend(write_figure(
+        dir,
+        "controls",
+        &format!("Control inputs{label}"),
+        &panels,
+    )?);
 
     // Observer estimation error.
     let mut ang = Vec::new();
     let mut rate = Vec::new();
-    for (i, (a, r, sym)) in [("phi", "phidot", "φ"), ("theta", "thetadot", "θ"), ("psi", "psidot", "ψ")].iter().enumerate() {
+    for (i, (a, r, sym)) in [
+        ("phi", "phidot", "φ"),
+        ("theta", "thetadot", "θ"),
+        ("psi", "psidot", "ψ"),
+    ]
+    .iter()
+    .enumerate()
+    {
         ang.push(Series::line(
             format!("{sym} estimate − true"),
             time,
@@ -548,7 +719,12 @@ pub fn write_flight_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
         Panel::new("angle estimation error", ts, "estimate − true [deg]", ang),
         Panel::new("rate estimation error", ts, "estimate − true [deg/s]", rate),
     ];
-    files.extend(write_figure(dir, "observer_error", &format!("Observer estimation error{label}"), &panels)?);
+    files.extend(write_figure(
+        dir,
+        "observer_error",
+        &format!("Observer estimation error{label}"),
+        &panels,
+    )?);
     Ok(files)
 }
 
@@ -601,11 +777,16 @@ pub fn read_hlog(path: &Path) -> Result<Vec<LoggedInterval>, String> {
     for entry in IntervalLogIterator::new(&bytes) {
         match entry {
             Ok(LogEntry::Interval(i)) => {
-                let raw = base64_decode(i.encoded_histogram()).map_err(|e| format!("{}: {e}", path.display()))?;
-                let hist: Histogram<u64> =
-                    de.deserialize(&mut &raw[..]).map_err(|e| format!("{}: bad histogram: {e:?}", path.display()))?;
+                let raw = base64_decode(i.encoded_histogram())
+                    .map_err(|e| format!("{}: {e}", path.display()))?;
+                let hist: Histogram<u64> = de
+                    .deserialize(&mut &raw[..])
+                    .map_err(|e| format!("{}: bad histogram: {e:?}", path.display()))?;
                 out.push(LoggedInterval {
-                    tag: i.tag().map(|t| t.as_str().to_string()).unwrap_or_else(|| "untagged".into()),
+                    tag: i
+                        .tag()
+                        .map(|t| t.as_str().to_string())
+                        .unwrap_or_else(|| "untagged".into()),
                     start_s: i.start_timestamp().as_secs_f64(),
                     hist,
                 });
@@ -632,7 +813,12 @@ pub fn totals(intervals: &[LoggedInterval]) -> Vec<(String, Histogram<u64>)> {
             }
         }
     }
-    let order = |t: &str| crate::latency::Metric::ALL.iter().position(|m| m.name() == t).unwrap_or(usize::MAX);
+    let order = |t: &str| {
+        crate::latency::Metric::ALL
+            .iter()
+            .position(|m| m.name() == t)
+            .unwrap_or(usize::MAX)
+    };
     let mut v: Vec<(String, Histogram<u64>)> = m.into_iter().collect();
     v.sort_by_key(|(t, _)| (order(t), t.clone()));
     v
@@ -668,17 +854,28 @@ impl Ranged for PercentileAxis {
         if hint.max_num_points() == 0 {
             return Vec::new();
         }
-        std::iter::once(2f64.log10()).chain((1..=self.max as usize).map(|d| d as f64)).collect()
+        std::iter::once(2f64.log10())
+            .chain((1..=self.max as usize).map(|d| d as f64))
+            .collect()
     }
     fn range(&self) -> std::ops::Range<f64> {
         0.0..self.max
     }
 }
 
-fn draw_percentiles<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &str, hists: &[(String, Histogram<u64>)]) -> Result<(), String> {
+fn draw_percentiles<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    hists: &[(String, Histogram<u64>)],
+) -> Result<(), String> {
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
-    let max_count = hists.iter().map(|(_, h)| h.len()).max().unwrap_or(1).max(10);
+    let max_count = hists
+        .iter()
+        .map(|(_, h)| h.len())
+        .max()
+        .unwrap_or(1)
+        .max(10);
     let x_max = (max_count as f64).log10().ceil().clamp(2.0, 6.0);
     let mut lines: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for (tag, h) in hists {
@@ -687,18 +884,31 @@ fn draw_percentiles<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &st
             let q = v.quantile_iterated_to();
             let x = pct_x(q);
             if q < 1.0 && x <= x_max {
-                pts.push((x, h.highest_equivalent(v.value_iterated_to()) as f64 / 1000.0));
+                pts.push((
+                    x,
+                    h.highest_equivalent(v.value_iterated_to()) as f64 / 1000.0,
+                ));
             }
         }
-        pts.push((x_max.min(pct_x(1.0 - 1.0 / h.len().max(1) as f64).max(pts.last().map_or(0.0, |p| p.0))), h.max() as f64 / 1000.0));
+        pts.push((
+            x_max
+                .min(pct_x(1.0 - 1.0 / h.len().max(1) as f64).max(pts.last().map_or(0.0, |p| p.0))),
+            h.max() as f64 / 1000.0,
+        ));
         lines.push((tag.clone(), pts));
     }
     let (lo, hi) = lines
         .iter()
         .flat_map(|(_, p)| p.iter().map(|q| q.1))
         .filter(|v| *v > 0.0)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-    let (lo, hi) = if lo.is_finite() { (lo * 0.8, hi * 1.25) } else { (0.01, 1.0) };
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+    let (lo, hi) = if lo.is_finite() {
+        (lo * 0.8, hi * 1.25)
+    } else {
+        (0.01, 1.0)
+    };
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(15)
@@ -729,7 +939,11 @@ fn draw_percentiles<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, title: &st
         .map_err(&e)?;
     for (i, (tag, pts)) in lines.iter().enumerate() {
         let c = PALETTE[i % PALETTE.len()];
-        let style = if i >= PALETTE.len() { c.stroke_width(1) } else { c.stroke_width(2) };
+        let style = if i >= PALETTE.len() {
+            c.stroke_width(1)
+        } else {
+            c.stroke_width(2)
+        };
         chart
             .draw_series(LineSeries::new(pts.iter().copied(), style))
             .map_err(&e)?
@@ -763,27 +977,70 @@ pub fn write_latency_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
     }
     let mut files = Vec::new();
     let title = "Latency percentile distribution";
-    files.extend(write_both(dir, "latency_percentiles", (1100, 750), &|b| match b {
-        Backend::Png(a) => draw_percentiles(a, title, &hists),
-        Backend::Svg(a) => draw_percentiles(a, title, &hists),
-    })?);
+    files.extend(write_both(
+        dir,
+        "latency_percentiles",
+        (1100, 750),
+        &|b| match b {
+            Backend::Png(a) => draw_percentiles(a, title, &hists),
+            Backend::Svg(a) => draw_percentiles(a, title, &hists),
+        },
+    )?);
     let tag = crate::latency::Metric::StartJitter.name();
-    let jit: Vec<&LoggedInterval> = intervals.iter().filter(|i| i.tag == tag && !i.hist.is_empty()).collect();
+    let jit: Vec<&LoggedInterval> = intervals
+        .iter()
+        .filter(|i| i.tag == tag && !i.hist.is_empty())
+        .collect();
     if !jit.is_empty() {
-        let t0 = intervals.iter().map(|i| i.start_s).fold(f64::INFINITY, f64::min);
+        let t0 = intervals
+            .iter()
+            .map(|i| i.start_s)
+            .fold(f64::INFINITY, f64::min);
         let t: Vec<f64> = jit.iter().map(|i| i.start_s - t0).collect();
-        let q = |f: &dyn Fn(&Histogram<u64>) -> u64| jit.iter().map(|i| f(&i.hist) as f64 / 1000.0).collect::<Vec<f64>>();
+        let q = |f: &dyn Fn(&Histogram<u64>) -> u64| {
+            jit.iter()
+                .map(|i| f(&i.hist) as f64 / 1000.0)
+                .collect::<Vec<f64>>()
+        };
         let panel = Panel::new(
             "tick start jitter per 1 s interval",
             "run time [s] (interval start)",
             "start jitter [µs]",
             vec![
-                Series { name: "p50".into(), pts: t.iter().copied().zip(q(&|h| h.value_at_quantile(0.5))).collect(), color: PALETTE[0], dashed: false },
-                Series { name: "p99".into(), pts: t.iter().copied().zip(q(&|h| h.value_at_quantile(0.99))).collect(), color: PALETTE[3], dashed: false },
-                Series { name: "max".into(), pts: t.iter().copied().zip(q(&|h| h.max())).collect(), color: PALETTE[1], dashed: false },
+                Series {
+                    name: "p50".into(),
+                    pts: t
+                        .iter()
+                        .copied()
+                        .zip(q(&|h| h.value_at_quantile(0.5)))
+                        .collect(),
+                    color: PALETTE[0],
+                    dashed: false,
+                },
+                Series {
+                    name: "p99".into(),
+                    pts: t
+                        .iter()
+                        .copied()
+                        .zip(q(&|h| h.value_at_quantile(0.99)))
+                        .collect(),
+                    color: PALETTE[3],
+                    dashed: false,
+                },
+                Series {
+                    name: "max".into(),
+                    pts: t.iter().copied().zip(q(&|h| h.max())).collect(),
+                    color: PALETTE[1],
+                    dashed: false,
+                },
             ],
         );
-        files.extend(write_figure(dir, "jitter_over_time", "Tick start jitter over time", std::slice::from_ref(&panel))?);
+        files.extend(write_figure(
+            dir,
+            "jitter_over_time",
+            "Tick start jitter over time",
+            std::slice::from_ref(&panel),
+        )?);
     }
     Ok(files)
 }
@@ -794,7 +1051,8 @@ pub fn png_size(path: &Path) -> Result<(u32, u32), String> {
     if bytes.len() < 8 || &bytes[..8] != b"\x89PNG\r\n\x1a\n" {
         return Err(format!("{} is not a PNG file", path.display()));
     }
-    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png).map_err(|e| format!("decoding {}: {e}", path.display()))?;
+    let img = image::load_from_memory_with_format(&bytes, image::ImageFormat::Png)
+        .map_err(|e| format!("decoding {}: {e}", path.display()))?;
     Ok((img.width(), img.height()))
 }
 
@@ -804,7 +1062,10 @@ mod tests {
 
     #[test]
     fn base64_round_trip_of_known_text() {
-        assert_eq!(base64_decode("aGVsbG8gd29ybGQ=").expect("decode"), b"hello world");
+        assert_eq!(
+            base64_decode("aGVsbG8gd29ybGQ=").expect("decode"),
+            b"hello world"
+        );
         assert_eq!(base64_decode("YQ==").expect("decode"), b"a");
     }
 
@@ -820,7 +1081,9 @@ mod tests {
     #[test]
     fn decimate_keeps_extremes() {
         let x: Vec<f64> = (0..10_000).map(|i| i as f64).collect();
-        let y: Vec<f64> = (0..10_000).map(|i| if i == 5003 { 100.0 } else { (i % 2) as f64 }).collect();
+        let y: Vec<f64> = (0..10_000)
+            .map(|i| if i == 5003 { 100.0 } else { (i % 2) as f64 })
+            .collect();
         let d = decimate(&x, &y, 1000);
         assert!(d.len() <= 1100);
         assert!(d.iter().any(|p| p.1 == 100.0));

@@ -15,7 +15,9 @@ impl Progress {
     pub fn new(total: u64, label: &str) -> Progress {
         let bar = if std::io::stderr().is_terminal() {
             let b = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
-            if let Ok(style) = ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})") {
+            if let Ok(style) =
+                ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})")
+            {
                 b.set_style(style.progress_chars("=> "));
             }
             b.set_message(label.to_string());

@@ -13,7 +13,14 @@ use crate::flight::Row;
 pub fn header() -> Vec<String> {
     let mut h = vec!["tick".to_string(), "t".to_string()];
     h.extend(quad_common::STATE_NAMES.iter().map(|s| s.to_string()));
-    for s in ["phi_hat", "theta_hat", "psi_hat", "phidot_hat", "thetadot_hat", "psidot_hat"] {
+    for s in [
+        "phi_hat",
+        "theta_hat",
+        "psi_hat",
+        "phidot_hat",
+        "thetadot_hat",
+        "psidot_hat",
+    ] {
         h.push(s.into());
     }
     for s in ["phi_meas", "theta_meas", "psi_meas"] {
@@ -88,7 +95,10 @@ pub struct Table {
 
 impl Table {
     pub fn col(&self, name: &str) -> Option<&[f64]> {
-        self.header.iter().position(|h| h == name).map(|i| self.cols[i].as_slice())
+        self.header
+            .iter()
+            .position(|h| h == name)
+            .map(|i| self.cols[i].as_slice())
     }
     pub fn len(&self) -> usize {
         self.cols.first().map_or(0, |c| c.len())
@@ -102,16 +112,27 @@ impl Table {
 pub fn read_trajectory(path: &Path) -> io::Result<Table> {
     let text = std::fs::read_to_string(path)?;
     let mut lines = text.lines();
-    let header: Vec<String> =
-        lines.next().ok_or_else(|| io::Error::other("empty file"))?.split(',').map(String::from).collect();
+    let header: Vec<String> = lines
+        .next()
+        .ok_or_else(|| io::Error::other("empty file"))?
+        .split(',')
+        .map(String::from)
+        .collect();
     let mut cols = vec![Vec::new(); header.len()];
     for (n, l) in lines.enumerate() {
         let fields: Vec<&str> = l.split(',').collect();
         if fields.len() != header.len() {
-            return Err(io::Error::other(format!("row {} has {} fields, expected {}", n + 1, fields.len(), header.len())));
+            return Err(io::Error::other(format!(
+                "row {} has {} fields, expected {}",
+                n + 1,
+                fields.len(),
+                header.len()
+            )));
         }
         for (i, f) in fields.iter().enumerate() {
-            let v: f64 = f.parse().map_err(|_| io::Error::other(format!("row {}: bad number `{f}`", n + 1)))?;
+            let v: f64 = f
+                .parse()
+                .map_err(|_| io::Error::other(format!("row {}: bad number `{f}`", n + 1)))?;
             cols[i].push(v);
         }
     }

@@ -14,7 +14,13 @@ use crate::pipeline::{Outcome, PROCESSES};
 use crate::record;
 
 /// Write `trajectory.csv` and `metrics.json`; return the metrics.
-pub fn write_flight(out: &Path, cfg: &FlightConfig, rows: &[Row], error: Option<String>, mode: &str) -> std::io::Result<Metrics> {
+pub fn write_flight(
+    out: &Path,
+    cfg: &FlightConfig,
+    rows: &[Row],
+    error: Option<String>,
+    mode: &str,
+) -> std::io::Result<Metrics> {
     record::write_trajectory(&out.join("trajectory.csv"), rows)?;
     let m = metrics::compute(rows, cfg.dt_s);
     let doc = json!({
@@ -37,16 +43,31 @@ pub fn write_flight(out: &Path, cfg: &FlightConfig, rows: &[Row], error: Option<
 }
 
 /// Write the latency report of a pipeline run; returns the markdown.
-pub fn write_latency(out: &Path, cfg: &FlightConfig, o: &Outcome, started: std::time::SystemTime) -> std::io::Result<String> {
+pub fn write_latency(
+    out: &Path,
+    cfg: &FlightConfig,
+    o: &Outcome,
+    started: std::time::SystemTime,
+) -> std::io::Result<String> {
     let p = &cfg.pipeline;
     let summaries = o.latency.summaries();
     let mut hist = serde_json::Map::new();
     for (m, s) in &summaries {
-        hist.insert(m.name().to_string(), serde_json::to_value(s).map_err(std::io::Error::other)?);
+        hist.insert(
+            m.name().to_string(),
+            serde_json::to_value(s).map_err(std::io::Error::other)?,
+        );
     }
-    let placement: serde_json::Map<String, serde_json::Value> =
-        PROCESSES.iter().zip(p.placement.cores.iter()).map(|(n, c)| (n.to_string(), json!(c))).collect();
-    let mode = if p.rate_hz.is_some() { "realtime" } else { "lockstep" };
+    let placement: serde_json::Map<String, serde_json::Value> = PROCESSES
+        .iter()
+        .zip(p.placement.cores.iter())
+        .map(|(n, c)| (n.to_string(), json!(c)))
+        .collect();
+    let mode = if p.rate_hz.is_some() {
+        "realtime"
+    } else {
+        "lockstep"
+    };
     let ticks = o.rows.len() as u64;
     let complete = o.error.is_none();
     let doc = json!({
@@ -75,7 +96,10 @@ pub fn write_latency(out: &Path, cfg: &FlightConfig, o: &Outcome, started: std::
         "memory": o.memory,
         "swap": cfg.swap,
     });
-    std::fs::write(out.join("latency.json"), serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?)?;
+    std::fs::write(
+        out.join("latency.json"),
+        serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?,
+    )?;
     let mut md = String::new();
     md.push_str(&format!(
         "## Latency report ({mode}{}){}\n\n",
@@ -106,9 +130,14 @@ pub fn write_latency(out: &Path, cfg: &FlightConfig, o: &Outcome, started: std::
         }
     }
     if !o.memory.is_empty() {
-        md.push_str("\n| process | RSS after 1000 ticks [kB] | RSS at the end [kB] |\n|---|---:|---:|\n");
+        md.push_str(
+            "\n| process | RSS after 1000 ticks [kB] | RSS at the end [kB] |\n|---|---:|---:|\n",
+        );
         for m in &o.memory {
-            md.push_str(&format!("| {} | {} | {} |\n", m.process, m.rss_kb_start, m.rss_kb_end));
+            md.push_str(&format!(
+                "| {} | {} | {} |\n",
+                m.process, m.rss_kb_start, m.rss_kb_end
+            ));
         }
     }
     std::fs::write(out.join("latency.md"), &md)?;

@@ -30,7 +30,11 @@ fn settle(m: &Metrics) -> f64 {
 #[test]
 fn scenario_a_nsmc_settles_sooner_than_smc() {
     for noise in [true, false] {
-        let extra: &[&str] = if noise { &[] } else { &["plant.noise.enabled=false"] };
+        let extra: &[&str] = if noise {
+            &[]
+        } else {
+            &["plant.noise.enabled=false"]
+        };
         let mut n = vec!["controller=nsmc"];
         n.extend_from_slice(extra);
         let mut s = vec!["controller=smc"];
@@ -41,7 +45,10 @@ fn scenario_a_nsmc_settles_sooner_than_smc() {
         let (tn, ts) = (settle(&mn), settle(&ms));
         println!("noise {noise}: nsmc+smo settles in {tn:.3} s, smc+fd in {ts:.3} s");
         assert!(tn.is_finite(), "NSMC+SMO settles (noise {noise})");
-        assert!(tn < 0.8 * ts, "NSMC+SMO ({tn:.3} s) clearly sooner than SMC ({ts:.3} s), noise {noise}");
+        assert!(
+            tn < 0.8 * ts,
+            "NSMC+SMO ({tn:.3} s) clearly sooner than SMC ({ts:.3} s), noise {noise}"
+        );
     }
 }
 
@@ -52,11 +59,29 @@ fn scenario_b_nsmc_tracks_better_and_chatters_less() {
     let (_, en, mn) = fly(&cfg(Scenario::B, &["controller=nsmc"]));
     let (_, es, ms) = fly(&cfg(Scenario::B, &["controller=smc", "observer=fd"]));
     assert!(en.is_none() && es.is_none(), "both flights complete");
-    let rms = |m: &Metrics| (m.x.rms_error.powi(2) + m.y.rms_error.powi(2) + m.z.rms_error.powi(2)).sqrt();
+    let rms = |m: &Metrics| {
+        (m.x.rms_error.powi(2) + m.y.rms_error.powi(2) + m.z.rms_error.powi(2)).sqrt()
+    };
     let tv = |m: &Metrics| m.chattering_per_s[0] + m.chattering_per_s[1];
-    println!("rms nsmc {:.4} m smc {:.4} m; tv(u1+u2) nsmc {:.3} smc {:.3}", rms(&mn), rms(&ms), tv(&mn), tv(&ms));
-    assert!(rms(&mn) < rms(&ms), "NSMC+SMO RMS {:.4} m < SMC+FD {:.4} m", rms(&mn), rms(&ms));
-    assert!(tv(&mn) < 0.2 * tv(&ms), "NSMC+SMO chatters far less: {:.3} vs {:.3} N/s", tv(&mn), tv(&ms));
+    println!(
+        "rms nsmc {:.4} m smc {:.4} m; tv(u1+u2) nsmc {:.3} smc {:.3}",
+        rms(&mn),
+        rms(&ms),
+        tv(&mn),
+        tv(&ms)
+    );
+    assert!(
+        rms(&mn) < rms(&ms),
+        "NSMC+SMO RMS {:.4} m < SMC+FD {:.4} m",
+        rms(&mn),
+        rms(&ms)
+    );
+    assert!(
+        tv(&mn) < 0.2 * tv(&ms),
+        "NSMC+SMO chatters far less: {:.3} vs {:.3} N/s",
+        tv(&mn),
+        tv(&ms)
+    );
 }
 
 /// DECISIONS S1: the printed eq (12) surface is only locally stable. From
@@ -64,20 +89,56 @@ fn scenario_b_nsmc_tracks_better_and_chatters_less() {
 /// the eq (11) surface has; from 35 deg it diverges.
 #[test]
 fn paper_literal_surface_fails() {
-    let (_, _, lit) = fly(&cfg(Scenario::A, &["control.nsmc.surface=paper_eq12", "plant.noise.enabled=false"]));
+    let (_, _, lit) = fly(&cfg(
+        Scenario::A,
+        &[
+            "control.nsmc.surface=paper_eq12",
+            "plant.noise.enabled=false",
+        ],
+    ));
     let (_, _, good) = fly(&cfg(Scenario::A, &["plant.noise.enabled=false"]));
-    println!("from 17 deg: eq12 settles {:?}, eq11 {:?}", lit.phi.settling_time_s, good.phi.settling_time_s);
-    assert!(lit.phi.settling_time_s.is_none(), "eq (12) does not settle within 5 s");
-    assert!(good.phi.settling_time_s.is_some_and(|t| t < 2.5), "the eq (11) surface settles");
+    println!(
+        "from 17 deg: eq12 settles {:?}, eq11 {:?}",
+        lit.phi.settling_time_s, good.phi.settling_time_s
+    );
+    assert!(
+        lit.phi.settling_time_s.is_none(),
+        "eq (12) does not settle within 5 s"
+    );
+    assert!(
+        good.phi.settling_time_s.is_some_and(|t| t < 2.5),
+        "the eq (11) surface settles"
+    );
 
     let deg35 = 35f64.to_radians();
-    let x0 = format!("plant.initial_state=[{deg35:?},0.0,{deg35:?},0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0]");
-    let (rows, err, _) = fly(&cfg(Scenario::A, &["control.nsmc.surface=paper_eq12", "plant.noise.enabled=false", &x0]));
-    let last = rows.last().map(|r| r.truth[0].abs()).unwrap_or(f64::INFINITY);
-    println!("eq12 from 35 deg: |phi| after 5 s = {:.1} deg", last.to_degrees());
-    assert!(err.is_some() || last > 1.0, "eq (12) from 35 deg diverges (err {err:?}, last |phi| {last})");
+    let x0 = format!(
+        "plant.initial_state=[{deg35:?},0.0,{deg35:?},0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0]"
+    );
+    let (rows, err, _) = fly(&cfg(
+        Scenario::A,
+        &[
+            "control.nsmc.surface=paper_eq12",
+            "plant.noise.enabled=false",
+            &x0,
+        ],
+    ));
+    let last = rows
+        .last()
+        .map(|r| r.truth[0].abs())
+        .unwrap_or(f64::INFINITY);
+    println!(
+        "eq12 from 35 deg: |phi| after 5 s = {:.1} deg",
+        last.to_degrees()
+    );
+    assert!(
+        err.is_some() || last > 1.0,
+        "eq (12) from 35 deg diverges (err {err:?}, last |phi| {last})"
+    );
     let (rows, err, _) = fly(&cfg(Scenario::A, &["plant.noise.enabled=false", &x0]));
-    assert!(err.is_none() && rows.last().is_some_and(|r| r.truth[0].abs() < 0.01), "eq (11) levels out from 35 deg");
+    assert!(
+        err.is_none() && rows.last().is_some_and(|r| r.truth[0].abs() < 0.01),
+        "eq (11) levels out from 35 deg"
+    );
 }
 
 /// DECISIONS P3: with the literal `Jr = 1.4193` every controller diverges
@@ -86,14 +147,34 @@ fn paper_literal_surface_fails() {
 fn paper_literal_rotor_inertia_diverges() {
     for c in ["nsmc", "smc", "pid"] {
         let ctl = format!("controller={c}");
-        let (rows, err, _) = fly(&cfg(Scenario::A, &[&ctl, "plant.params.paper_literal_jr=true"]));
-        let blew_up = err.is_some() || rows.iter().any(|r| r.truth[1].abs() > 100.0 || r.truth[3].abs() > 100.0);
-        let (_, _, lm) = fly(&cfg(Scenario::A, &[&ctl, "plant.params.paper_literal_jr=true"]));
-        println!("{c} literal Jr: stopped {:?} after {} ticks, final phi error {:.3}", err.as_ref().map(|e| e.to_string()), rows.len(), lm.phi.final_error);
-        assert!(blew_up || lm.phi.final_error > 0.1, "{c} with literal Jr should fail (diverge, or not level out)");
+        let (rows, err, _) = fly(&cfg(
+            Scenario::A,
+            &[&ctl, "plant.params.paper_literal_jr=true"],
+        ));
+        let blew_up = err.is_some()
+            || rows
+                .iter()
+                .any(|r| r.truth[1].abs() > 100.0 || r.truth[3].abs() > 100.0);
+        let (_, _, lm) = fly(&cfg(
+            Scenario::A,
+            &[&ctl, "plant.params.paper_literal_jr=true"],
+        ));
+        println!(
+            "{c} literal Jr: stopped {:?} after {} ticks, final phi error {:.3}",
+            err.as_ref().map(|e| e.to_string()),
+            rows.len(),
+            lm.phi.final_error
+        );
+        assert!(
+            blew_up || lm.phi.final_error > 0.1,
+            "{c} with literal Jr should fail (diverge, or not level out)"
+        );
         let (_, err, m) = fly(&cfg(Scenario::A, &[&ctl]));
         assert!(err.is_none(), "{c} flies with the corrected Jr: {err:?}");
-        assert!(m.phi.final_error < 0.05, "{c} levels out with the corrected Jr");
+        assert!(
+            m.phi.final_error < 0.05,
+            "{c} levels out with the corrected Jr"
+        );
     }
 }
 

@@ -8,7 +8,10 @@ fn flight_plots_of_a_short_scenario_a_run_are_valid_pngs() {
     let o = Overrides {
         scenario: Some(Scenario::A),
         config_file: None,
-        sets: ["duration_s=1.0"].iter().map(|s| parse_set(s).expect("set")).collect(),
+        sets: ["duration_s=1.0"]
+            .iter()
+            .map(|s| parse_set(s).expect("set"))
+            .collect(),
     };
     let cfg = config::load(&o).expect("valid test config");
     let (rows, err) = flight::run(&cfg);
@@ -19,23 +22,48 @@ fn flight_plots_of_a_short_scenario_a_run_are_valid_pngs() {
     report::write_flight(&dir, &cfg, &rows, None, "sim").expect("write flight");
 
     let files = plot::write_flight_plots(&dir).expect("flight plots");
-    let pngs: Vec<_> = files.iter().filter(|f| f.extension().is_some_and(|e| e == "png")).collect();
-    for stem in ["fig5_attitude", "fig6_path3d", "fig7_xy", "fig8_position", "controls", "observer_error"] {
-        assert!(pngs.iter().any(|p| p.file_stem().is_some_and(|s| s == stem)), "{stem}.png written: {files:?}");
+    let pngs: Vec<_> = files
+        .iter()
+        .filter(|f| f.extension().is_some_and(|e| e == "png"))
+        .collect();
+    for stem in [
+        "fig5_attitude",
+        "fig6_path3d",
+        "fig7_xy",
+        "fig8_position",
+        "controls",
+        "observer_error",
+    ] {
+        assert!(
+            pngs.iter()
+                .any(|p| p.file_stem().is_some_and(|s| s == stem)),
+            "{stem}.png written: {files:?}"
+        );
     }
     for f in &files {
         let bytes = std::fs::read(f).expect("read plot");
         assert!(!bytes.is_empty(), "{} is empty", f.display());
         if f.extension().is_some_and(|e| e == "png") {
-            assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} has the PNG signature", f.display());
+            assert_eq!(
+                &bytes[..8],
+                b"\x89PNG\r\n\x1a\n",
+                "{} has the PNG signature",
+                f.display()
+            );
             let (w, h) = plot::png_size(f).expect("decodes");
             assert!(w > 0 && h > 0, "{} is {w}x{h}", f.display());
         } else {
             let text = String::from_utf8(bytes).expect("svg is text");
-            assert!(text.contains("<svg") && text.contains("</svg>"), "{} is an SVG document", f.display());
+            assert!(
+                text.contains("<svg") && text.contains("</svg>"),
+                "{} is an SVG document",
+                f.display()
+            );
         }
     }
     // No latency log in a sim folder: no latency plots, no error.
-    assert!(plot::write_latency_plots(&dir).expect("no log is fine").is_empty());
+    assert!(plot::write_latency_plots(&dir)
+        .expect("no log is fine")
+        .is_empty());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -35,8 +35,18 @@ pub fn noise_from_wire(w: &[u64; 4]) -> crate::NoiseSnapshot {
 
 /// The snapshot a restarted plant resumes from, rebuilt from the
 /// measurement of the last completed tick `tick` (`truth` is `x_tick`).
-pub fn snapshot_from_wire(truth: &[f64; 12], noise_pos: &[u64; 4], tick: u64, dt_s: f64) -> PlantSnapshot {
-    PlantSnapshot { state: *truth, time_s: quad_common::tick_time(tick, dt_s), ticks: tick, noise: noise_from_wire(noise_pos) }
+pub fn snapshot_from_wire(
+    truth: &[f64; 12],
+    noise_pos: &[u64; 4],
+    tick: u64,
+    dt_s: f64,
+) -> PlantSnapshot {
+    PlantSnapshot {
+        state: *truth,
+        time_s: quad_common::tick_time(tick, dt_s),
+        ticks: tick,
+        noise: noise_from_wire(noise_pos),
+    }
 }
 
 #[cfg(test)]
@@ -45,7 +55,10 @@ mod tests {
 
     #[test]
     fn noise_positions_round_trip() {
-        let n = crate::NoiseSnapshot { disturbance_word_pos: (7u128 << 64) | 5, measurement_word_pos: u128::MAX - 3 };
+        let n = crate::NoiseSnapshot {
+            disturbance_word_pos: (7u128 << 64) | 5,
+            measurement_word_pos: u128::MAX - 3,
+        };
         assert_eq!(noise_from_wire(&noise_to_wire(&n)), n);
     }
 }

@@ -12,9 +12,9 @@
 //! Tick ordering used by the simulator: `meas_k = plant.measure()`, the
 //! estimator and controller compute `u_k`, then `plant.advance(u_k)`.
 
-pub mod job;
 pub mod dynamics;
 pub mod integrate;
+pub mod job;
 pub mod noise;
 
 use std::fmt;

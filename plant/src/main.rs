@@ -9,9 +9,11 @@ use std::time::Duration;
 use plant::job::PlantJob;
 use plant::Plant;
 use quad_common::stage::{self, Stage, StageError};
-use quad_common::wire::{self, error_code, flags, stage as who, CommandMsg, Header, MeasurementMsg, TickMsg};
 #[allow(unused_imports)]
 use quad_common::tick_time;
+use quad_common::wire::{
+    self, error_code, flags, stage as who, CommandMsg, Header, MeasurementMsg, TickMsg,
+};
 
 /// How long the command of the previous tick may lag behind the next tick
 /// (it is normally queued before the tick is even sent).
@@ -23,7 +25,9 @@ fn main() -> ExitCode {
 
 fn run(st: &Stage) -> Result<(), StageError> {
     let job: PlantJob = stage::read_job().map_err(StageError::Other)?;
-    job.plant.validate().map_err(|e| StageError::Other(e.within("plant").to_string()))?;
+    job.plant
+        .validate()
+        .map_err(|e| StageError::Other(e.within("plant").to_string()))?;
     let mut plant = Plant::new(&job.plant, job.seed, job.dt_s);
     if let Some(s) = &job.resume {
         plant.restore(s);
@@ -35,7 +39,10 @@ fn run(st: &Stage) -> Result<(), StageError> {
         let tick = st.recv(&ticks)?;
         let recv_ns = wire::monotonic_ns();
         let k = tick.header.tick;
-        let mut msg = MeasurementMsg { header: Header::answering(&tick.header, who::PLANT), ..Default::default() };
+        let mut msg = MeasurementMsg {
+            header: Header::answering(&tick.header, who::PLANT),
+            ..Default::default()
+        };
         msg.header.recv_ns = recv_ns;
         if tick.header.is_stop() || tick.kind == wire::tick_kind::STOP {
             msg.header.flags = flags::STOP;
@@ -47,20 +54,42 @@ fn run(st: &Stage) -> Result<(), StageError> {
             let want = plant.ticks();
             let cmd = match st.recv_within(&commands, COMMAND_WAIT)? {
                 Some(c) => c,
-                None => return fail(&out, msg, error_code::INTERNAL, format!("no command for tick {want} within {COMMAND_WAIT:?}")),
+                None => {
+                    return fail(
+                        &out,
+                        msg,
+                        error_code::INTERNAL,
+                        format!("no command for tick {want} within {COMMAND_WAIT:?}"),
+                    )
+                }
             };
             if cmd.header.tick < want {
                 continue; // a command of an earlier tick (e.g. of a controller being swapped out)
             }
             if cmd.header.tick > want {
-                return fail(&out, msg, error_code::INTERNAL, format!("expected the command of tick {want}, got tick {}", cmd.header.tick));
+                return fail(
+                    &out,
+                    msg,
+                    error_code::INTERNAL,
+                    format!(
+                        "expected the command of tick {want}, got tick {}",
+                        cmd.header.tick
+                    ),
+                );
             }
             if cmd.header.is_error() {
                 // The controller failed: the orchestrator sees that on the command itself.
-                return Err(StageError::Other(format!("controller reported an error at tick {want}; stopping")));
+                return Err(StageError::Other(format!(
+                    "controller reported an error at tick {want}; stopping"
+                )));
             }
             if !quad_common::all_finite(&cmd.u) {
-                return fail(&out, msg, error_code::MALFORMED, format!("command of tick {want} has non-finite inputs {:?}", cmd.u));
+                return fail(
+                    &out,
+                    msg,
+                    error_code::MALFORMED,
+                    format!("command of tick {want} has non-finite inputs {:?}", cmd.u),
+                );
             }
             if let Err(e) = plant.advance(cmd.u) {
                 msg.set(&plant.state(), &Default::default());
@@ -68,7 +97,12 @@ fn run(st: &Stage) -> Result<(), StageError> {
             }
         }
         if plant.ticks() != k {
-            return fail(&out, msg, error_code::INTERNAL, format!("tick {k} is behind the plant (at tick {})", plant.ticks()));
+            return fail(
+                &out,
+                msg,
+                error_code::INTERNAL,
+                format!("tick {k} is behind the plant (at tick {})", plant.ticks()),
+            );
         }
         let truth = plant.state();
         let m = plant.measure();
@@ -80,7 +114,12 @@ fn run(st: &Stage) -> Result<(), StageError> {
 }
 
 /// Publish `msg` flagged with an error of `code`, then end the stage with `what`.
-fn fail(out: &quad_common::transport::Outbox<MeasurementMsg>, mut msg: MeasurementMsg, code: u32, what: String) -> Result<(), StageError> {
+fn fail(
+    out: &quad_common::transport::Outbox<MeasurementMsg>,
+    mut msg: MeasurementMsg,
+    code: u32,
+    what: String,
+) -> Result<(), StageError> {
     msg.header.set_error(who::PLANT, code);
     let _ = out.send(msg);
     Err(StageError::Other(what))

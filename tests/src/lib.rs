@@ -16,15 +16,26 @@ pub fn bin_dir() -> PathBuf {
 }
 
 fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf()
 }
 
 /// The binaries the end-to-end tests run.
-pub const BINARIES: [&str; 5] = ["orchestrator", "plant", "estimator", "controller", "pd-controller"];
+pub const BINARIES: [&str; 5] = [
+    "orchestrator",
+    "plant",
+    "estimator",
+    "controller",
+    "pd-controller",
+];
 
 /// Newest modification time of the workspace's sources (`*.rs`, `Cargo.toml`, `Cargo.lock`).
 fn newest_source(dir: &Path, newest: &mut std::time::SystemTime) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return;
+    };
     for e in rd.flatten() {
         let p = e.path();
         let name = e.file_name().to_string_lossy().into_owned();
@@ -49,14 +60,21 @@ pub fn ensure_built() {
         let mut newest = std::time::SystemTime::UNIX_EPOCH;
         newest_source(&workspace_root(), &mut newest);
         let fresh = BINARIES.iter().all(|b| {
-            std::fs::metadata(bin_dir().join(b)).and_then(|m| m.modified()).map(|t| t > newest).unwrap_or(false)
+            std::fs::metadata(bin_dir().join(b))
+                .and_then(|m| m.modified())
+                .map(|t| t > newest)
+                .unwrap_or(false)
         });
         if fresh {
             return;
         }
-        let profile = bin_dir().file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let profile = bin_dir()
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let mut c = Command::new(std::env::var("CARGO").unwrap_or_else(|_| "cargo".into()));
-        c.current_dir(workspace_root()).args(["build", "--workspace", "--bins", "--quiet"]);
+        c.current_dir(workspace_root())
+            .args(["build", "--workspace", "--bins", "--quiet"]);
         if profile == "release" {
             c.arg("--release");
         }
@@ -77,8 +95,13 @@ pub fn bin(name: &str) -> PathBuf {
 pub fn out_dir(tag: &str) -> PathBuf {
     static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
     let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-    let p = bin_dir().join("e2e-out").join(format!("{tag}-{}-{n}-{nanos}", std::process::id()));
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
+    let p = bin_dir()
+        .join("e2e-out")
+        .join(format!("{tag}-{}-{n}-{nanos}", std::process::id()));
     std::fs::create_dir_all(&p).expect("create test output folder");
     p
 }
@@ -167,7 +190,12 @@ pub fn alive(pid: u32) -> bool {
 
 fn cmdline(pid: u32) -> Option<Vec<String>> {
     let c = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
-    Some(c.split(|b| *b == 0).filter(|p| !p.is_empty()).map(|p| String::from_utf8_lossy(p).into_owned()).collect())
+    Some(
+        c.split(|b| *b == 0)
+            .filter(|p| !p.is_empty())
+            .map(|p| String::from_utf8_lossy(p).into_owned())
+            .collect(),
+    )
 }
 
 /// A stage process: pid, program name (basename of argv[0]) and run id (from `--run-id`).
@@ -183,14 +211,26 @@ pub fn stage_children(parent: u32) -> Vec<StageProc> {
     let mut v = Vec::new();
     if let Ok(rd) = std::fs::read_dir("/proc") {
         for e in rd.flatten() {
-            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
-            let Some((state, ppid)) = proc_stat(pid) else { continue };
+            let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+                continue;
+            };
+            let Some((state, ppid)) = proc_stat(pid) else {
+                continue;
+            };
             if ppid != parent || state == 'Z' {
                 continue;
             }
             let Some(args) = cmdline(pid) else { continue };
-            let name = args.first().map(|a| a.rsplit('/').next().unwrap_or(a).to_string()).unwrap_or_default();
-            let run_id = args.iter().position(|a| a == "--run-id").and_then(|i| args.get(i + 1)).cloned().unwrap_or_default();
+            let name = args
+                .first()
+                .map(|a| a.rsplit('/').next().unwrap_or(a).to_string())
+                .unwrap_or_default();
+            let run_id = args
+                .iter()
+                .position(|a| a == "--run-id")
+                .and_then(|i| args.get(i + 1))
+                .cloned()
+                .unwrap_or_default();
             if run_id.is_empty() {
                 continue; // forked, not yet exec'd (or not a stage)
             }
@@ -203,7 +243,10 @@ pub fn stage_children(parent: u32) -> Vec<StageProc> {
 
 /// Live processes (not zombies) whose command line carries `run_id` (the run's stages).
 pub fn run_processes(run_id: &str) -> Vec<(u32, String)> {
-    processes_mentioning(run_id).into_iter().filter(|(pid, _)| alive(*pid)).collect()
+    processes_mentioning(run_id)
+        .into_iter()
+        .filter(|(pid, _)| alive(*pid))
+        .collect()
 }
 
 /// Poll `cond` every millisecond until it holds or `limit` passes; returns the time it took, if it held.
@@ -241,7 +284,13 @@ impl Launched {
     }
 
     /// Like [`Launched::start`] with `--out out_arg`, logging into `logs` (e.g. for an unwritable `--out`).
-    pub fn start_with_out(sub: &str, logs: &Path, out_arg: &Path, args: &[&str], envs: &[(&str, &str)]) -> Self {
+    pub fn start_with_out(
+        sub: &str,
+        logs: &Path,
+        out_arg: &Path,
+        args: &[&str],
+        envs: &[(&str, &str)],
+    ) -> Self {
         let out = logs;
         let mut c = Command::new(bin("orchestrator"));
         c.arg(sub).arg("--out").arg(out_arg).args(args);
@@ -252,7 +301,13 @@ impl Launched {
         let se = std::fs::File::create(out.join("orchestrator.stderr")).expect("stderr file");
         c.stdin(Stdio::null()).stdout(so).stderr(se);
         let child = c.spawn().expect("spawn orchestrator");
-        Launched { child, out: out.to_path_buf(), run_id: None, seen: Vec::new(), status: None }
+        Launched {
+            child,
+            out: out.to_path_buf(),
+            run_id: None,
+            seen: Vec::new(),
+            status: None,
+        }
     }
 
     pub fn pid(&self) -> u32 {
@@ -282,9 +337,15 @@ impl Launched {
                 return v;
             }
             if let Some(st) = self.try_wait() {
-                panic!("orchestrator exited ({st:?}) before {n} stages ran; stderr:\n{}", self.stderr());
+                panic!(
+                    "orchestrator exited ({st:?}) before {n} stages ran; stderr:\n{}",
+                    self.stderr()
+                );
             }
-            assert!(start.elapsed() < limit, "{n} stages did not start within {limit:?} (saw {v:?})");
+            assert!(
+                start.elapsed() < limit,
+                "{n} stages did not start within {limit:?} (saw {v:?})"
+            );
             std::thread::sleep(Duration::from_millis(2));
         }
     }
@@ -295,16 +356,26 @@ impl Launched {
         let start = Instant::now();
         while !self.stderr().contains("stages connected") {
             if let Some(st) = self.try_wait() {
-                panic!("orchestrator exited ({st:?}) before flying; stderr:\n{}", self.stderr());
+                panic!(
+                    "orchestrator exited ({st:?}) before flying; stderr:\n{}",
+                    self.stderr()
+                );
             }
-            assert!(start.elapsed() < limit, "not flying within {limit:?}; stderr:\n{}", self.stderr());
+            assert!(
+                start.elapsed() < limit,
+                "not flying within {limit:?}; stderr:\n{}",
+                self.stderr()
+            );
             std::thread::sleep(Duration::from_millis(2));
         }
     }
 
     /// The live stage named `name` (basename of its program).
     pub fn stage(&mut self, name: &str) -> StageProc {
-        self.stages().into_iter().find(|p| p.name == name).unwrap_or_else(|| panic!("no live `{name}` stage"))
+        self.stages()
+            .into_iter()
+            .find(|p| p.name == name)
+            .unwrap_or_else(|| panic!("no live `{name}` stage"))
     }
 
     pub fn try_wait(&mut self) -> Option<std::process::ExitStatus> {
@@ -342,7 +413,10 @@ impl Launched {
             let _ = self.child.kill();
             let _ = self.child.wait();
         }
-        let mut pids: Vec<u32> = stage_children(self.pid()).into_iter().map(|p| p.pid).collect();
+        let mut pids: Vec<u32> = stage_children(self.pid())
+            .into_iter()
+            .map(|p| p.pid)
+            .collect();
         if let Some(id) = &self.run_id {
             pids.extend(run_processes(id).into_iter().map(|(p, _)| p));
         }
@@ -374,15 +448,33 @@ pub fn trajectory_ticks(p: &Path) -> Vec<u64> {
     assert!(text.ends_with('\n'), "{}: last row is cut off", p.display());
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().expect("header").split(',').collect();
-    let ti = header.iter().position(|h| *h == "tick").expect("tick column");
+    let ti = header
+        .iter()
+        .position(|h| *h == "tick")
+        .expect("tick column");
     let mut ticks = Vec::new();
     for (i, l) in lines.enumerate() {
         let f: Vec<&str> = l.split(',').collect();
-        assert_eq!(f.len(), header.len(), "{}: row {i} has {} fields, header {}", p.display(), f.len(), header.len());
+        assert_eq!(
+            f.len(),
+            header.len(),
+            "{}: row {i} has {} fields, header {}",
+            p.display(),
+            f.len(),
+            header.len()
+        );
         for v in &f {
-            assert!(v.parse::<f64>().is_ok(), "{}: row {i}: `{v}` is not a number", p.display());
+            assert!(
+                v.parse::<f64>().is_ok(),
+                "{}: row {i}: `{v}` is not a number",
+                p.display()
+            );
         }
-        ticks.push(f[ti].parse().unwrap_or_else(|_| panic!("row {i}: tick `{}`", f[ti])));
+        ticks.push(
+            f[ti]
+                .parse()
+                .unwrap_or_else(|_| panic!("row {i}: tick `{}`", f[ti])),
+        );
     }
     ticks
 }
@@ -391,7 +483,12 @@ pub fn trajectory_ticks(p: &Path) -> Vec<u64> {
 pub fn assert_continuous(p: &Path) -> u64 {
     let t = trajectory_ticks(p);
     for (i, k) in t.iter().enumerate() {
-        assert_eq!(*k, i as u64, "{}: row {i} has tick {k} (gap or repeat)", p.display());
+        assert_eq!(
+            *k,
+            i as u64,
+            "{}: row {i} has tick {k} (gap or repeat)",
+            p.display()
+        );
     }
     t.len() as u64
 }
@@ -418,10 +515,21 @@ pub fn assert_same_trajectory(a: &Path, b: &Path) {
                 .take(6)
                 .map(|(j, (u, v))| format!("{}: {u} vs {v}", header.get(j).unwrap_or(&"?")))
                 .collect();
-            panic!("trajectories differ first at line {i} (row tick {}): {diffs:?}\n  {}\n  {}", fp[0], a.display(), b.display());
+            panic!(
+                "trajectories differ first at line {i} (row tick {}): {diffs:?}\n  {}\n  {}",
+                fp[0],
+                a.display(),
+                b.display()
+            );
         }
     }
-    panic!("trajectories differ in length: {} vs {} lines ({} vs {})", lx.len(), ly.len(), a.display(), b.display());
+    panic!(
+        "trajectories differ in length: {} vs {} lines ({} vs {})",
+        lx.len(),
+        ly.len(),
+        a.display(),
+        b.display()
+    );
 }
 
 /// A folder of fake `plant` / `estimator` / `controller` executables that
@@ -434,7 +542,11 @@ pub fn fake_stage_dir(tag: &str, leave_out: Option<&str>) -> PathBuf {
             continue;
         }
         let p = d.join(n);
-        std::fs::write(&p, format!("#!/bin/sh\ntouch '{}/marker-{n}'\nexit 0\n", d.display())).expect("write fake stage");
+        std::fs::write(
+            &p,
+            format!("#!/bin/sh\ntouch '{}/marker-{n}'\nexit 0\n", d.display()),
+        )
+        .expect("write fake stage");
         std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).expect("chmod");
     }
     d
@@ -443,7 +555,12 @@ pub fn fake_stage_dir(tag: &str, leave_out: Option<&str>) -> PathBuf {
 /// The marker files of a [`fake_stage_dir`] (stages that were started).
 pub fn markers(d: &Path) -> Vec<String> {
     let mut v: Vec<String> = std::fs::read_dir(d)
-        .map(|rd| rd.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.starts_with("marker-")).collect())
+        .map(|rd| {
+            rd.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with("marker-"))
+                .collect()
+        })
         .unwrap_or_default();
     v.sort();
     v

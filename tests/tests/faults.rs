@@ -11,8 +11,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use e2e_tests::{
-    alive, assert_continuous, assert_same_trajectory, bin, fake_stage_dir, leftovers, markers, out_dir, read_json, run_processes, signal,
-    wait_for, Launched,
+    alive, assert_continuous, assert_same_trajectory, bin, fake_stage_dir, leftovers, markers,
+    out_dir, read_json, run_processes, signal, wait_for, Launched,
 };
 
 /// Upper bound for any single run of these tests (they normally take well under a second or two).
@@ -29,7 +29,9 @@ fn s(p: &Path) -> &str {
 /// Run `orchestrator <sub>` to completion; returns (exit code, stderr).
 fn run(sub: &str, out: &Path, args: &[&str]) -> (Option<i32>, String) {
     let mut l = Launched::start(sub, out, args, &[]);
-    let st = l.wait_exit(LIMIT).unwrap_or_else(|| panic!("{sub} {args:?} did not finish within {LIMIT:?}"));
+    let st = l
+        .wait_exit(LIMIT)
+        .unwrap_or_else(|| panic!("{sub} {args:?} did not finish within {LIMIT:?}"));
     (st.code(), l.stderr())
 }
 
@@ -40,26 +42,50 @@ fn run_ok(sub: &str, out: &Path, args: &[&str]) {
 
 /// The line of stderr that carries the orchestrator's final error.
 fn error_line(stderr: &str) -> String {
-    stderr.lines().rev().find(|l| l.starts_with("error: ")).unwrap_or_else(|| panic!("no `error:` line in stderr:\n{stderr}")).to_string()
+    stderr
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("error: "))
+        .unwrap_or_else(|| panic!("no `error:` line in stderr:\n{stderr}"))
+        .to_string()
 }
 
 /// The number after `at tick ` in `line`.
 fn tick_in(line: &str) -> u64 {
-    let i = line.find("at tick ").unwrap_or_else(|| panic!("no `at tick` in `{line}`")) + "at tick ".len();
-    line[i..].chars().take_while(char::is_ascii_digit).collect::<String>().parse().unwrap_or_else(|_| panic!("no tick number in `{line}`"))
+    let i = line
+        .find("at tick ")
+        .unwrap_or_else(|| panic!("no `at tick` in `{line}`"))
+        + "at tick ".len();
+    line[i..]
+        .chars()
+        .take_while(char::is_ascii_digit)
+        .collect::<String>()
+        .parse()
+        .unwrap_or_else(|_| panic!("no tick number in `{line}`"))
 }
 
 /// After the run of `run_id` ended: no process of it and nothing of it in iceoryx2, within ~1 s.
 fn assert_gone(run_id: &str) {
-    let clean = wait_for(Duration::from_millis(1000), || run_processes(run_id).is_empty() && leftovers(run_id).is_empty());
-    assert!(clean.is_some(), "run {run_id} left processes {:?} / resources {:?}", run_processes(run_id), leftovers(run_id));
+    let clean = wait_for(Duration::from_millis(1000), || {
+        run_processes(run_id).is_empty() && leftovers(run_id).is_empty()
+    });
+    assert!(
+        clean.is_some(),
+        "run {run_id} left processes {:?} / resources {:?}",
+        run_processes(run_id),
+        leftovers(run_id)
+    );
 }
 
 /// latency.json of an interrupted run: incomplete, counting exactly the rows written.
 fn assert_incomplete_report(out: &Path, rows: u64) -> serde_json::Value {
     let l = read_json(&out.join("latency.json"));
     assert_eq!(l["complete"], false, "{l}");
-    assert_eq!(l["ticks_completed"].as_u64(), Some(rows), "latency.json counts the rows of trajectory.csv");
+    assert_eq!(
+        l["ticks_completed"].as_u64(),
+        Some(rows),
+        "latency.json counts the rows of trajectory.csv"
+    );
     l
 }
 
@@ -73,8 +99,15 @@ fn start_long(tag: &str, extra: &[&str]) -> (Launched, String) {
     l.wait_flying(Duration::from_secs(10));
     // Let the chain connect and fly some ticks (lockstep: thousands; real time: a few hundred).
     std::thread::sleep(Duration::from_millis(400));
-    assert!(l.try_wait().is_none(), "the long flight ended early: {}", l.stderr());
-    let run_id = l.run_id.clone().expect("run id from the stages' command lines");
+    assert!(
+        l.try_wait().is_none(),
+        "the long flight ended early: {}",
+        l.stderr()
+    );
+    let run_id = l
+        .run_id
+        .clone()
+        .expect("run id from the stages' command lines");
     (l, run_id)
 }
 
@@ -87,19 +120,41 @@ fn stage_killed(stage: &str, extra: &[&str]) {
     let t0 = Instant::now();
     let killed_ns = quad_common::wire::monotonic_ns();
     assert!(signal(victim.pid, libc::SIGKILL));
-    let st = l.wait_exit(Duration::from_secs(10)).expect("the orchestrator exits after a stage is killed");
+    let st = l
+        .wait_exit(Duration::from_secs(10))
+        .expect("the orchestrator exits after a stage is killed");
     let took = t0.elapsed();
-    let noticed_ns = read_json(&l.out.join("latency.json"))["error_noticed_monotonic_ns"].as_u64().expect("failure time in latency.json");
+    let noticed_ns = read_json(&l.out.join("latency.json"))["error_noticed_monotonic_ns"]
+        .as_u64()
+        .expect("failure time in latency.json");
     let noticed_ms = noticed_ns.saturating_sub(killed_ns) as f64 / 1e6;
     eprintln!("[faults] SIGKILL {stage} {extra:?}: noticed after {noticed_ms:.1} ms, orchestrator exited {st:?} after {:.1} ms", took.as_secs_f64() * 1e3);
-    assert!(noticed_ms < 100.0, "the orchestrator noticed the dead {stage} after {noticed_ms:.1} ms (limit 100 ms)");
-    assert_eq!(st.code(), Some(1), "non-zero (run-time failure) exit: {}", l.stderr());
-    assert!(took < EXIT_WITHIN, "the orchestrator took {took:?} to exit after the {stage} was killed");
+    assert!(
+        noticed_ms < 100.0,
+        "the orchestrator noticed the dead {stage} after {noticed_ms:.1} ms (limit 100 ms)"
+    );
+    assert_eq!(
+        st.code(),
+        Some(1),
+        "non-zero (run-time failure) exit: {}",
+        l.stderr()
+    );
+    assert!(
+        took < EXIT_WITHIN,
+        "the orchestrator took {took:?} to exit after the {stage} was killed"
+    );
     let err = error_line(&l.stderr());
-    assert!(err.contains(&format!("stage {stage}")) && err.contains("SIGKILL"), "error names the stage and the kill: {err}");
+    assert!(
+        err.contains(&format!("stage {stage}")) && err.contains("SIGKILL"),
+        "error names the stage and the kill: {err}"
+    );
     let rows = assert_continuous(&l.out.join("trajectory.csv"));
     assert!(rows > 0, "some ticks were flown before the kill");
-    assert_eq!(tick_in(&err), rows, "the failing tick is the first one not written: {err}");
+    assert_eq!(
+        tick_in(&err),
+        rows,
+        "the failing tick is the first one not written: {err}"
+    );
     assert_incomplete_report(&l.out, rows);
     assert_gone(&run_id);
     // The machine is usable right away: a short run right after works (also item 7).
@@ -138,12 +193,26 @@ fn stages_exit_by_themselves_when_the_orchestrator_is_killed() {
     assert_eq!(stages.len(), 3, "{stages:?}");
     let t0 = Instant::now();
     assert!(signal(l.pid(), libc::SIGKILL));
-    let _ = l.wait_exit(Duration::from_secs(5)).expect("killed orchestrator reaped");
-    let ok = wait_for(Duration::from_secs(5), || stages.iter().all(|p| !alive(p.pid)));
+    let _ = l
+        .wait_exit(Duration::from_secs(5))
+        .expect("killed orchestrator reaped");
+    let ok = wait_for(Duration::from_secs(5), || {
+        stages.iter().all(|p| !alive(p.pid))
+    });
     let took = t0.elapsed();
-    let last = stages.iter().filter(|p| alive(p.pid)).map(|p| p.name.clone()).collect::<Vec<_>>();
-    assert!(ok.is_some(), "orphaned stages still run 5 s after the orchestrator was killed: {last:?}");
-    eprintln!("[faults] SIGKILL orchestrator: last stage exited after {:.1} ms", took.as_secs_f64() * 1e3);
+    let last = stages
+        .iter()
+        .filter(|p| alive(p.pid))
+        .map(|p| p.name.clone())
+        .collect::<Vec<_>>();
+    assert!(
+        ok.is_some(),
+        "orphaned stages still run 5 s after the orchestrator was killed: {last:?}"
+    );
+    eprintln!(
+        "[faults] SIGKILL orchestrator: last stage exited after {:.1} ms",
+        took.as_secs_f64() * 1e3
+    );
     assert!(took < EXIT_WITHIN, "orphaned stages took {took:?} to exit");
     // The last stage to go removes what the dead orchestrator left.
     assert_gone(&run_id);
@@ -153,10 +222,24 @@ fn interrupted_by(sig: i32) {
     let (mut l, run_id) = start_long(&format!("sig{sig}"), &[]);
     let t0 = Instant::now();
     assert!(signal(l.pid(), sig));
-    let st = l.wait_exit(Duration::from_secs(5)).expect("the orchestrator stops after a signal");
-    eprintln!("[faults] signal {sig} to the orchestrator: exited {st:?} after {:.1} ms", t0.elapsed().as_secs_f64() * 1e3);
-    assert!(t0.elapsed() < Duration::from_secs(2), "graceful stop took {:?}", t0.elapsed());
-    assert_eq!(st.code(), Some(1), "non-zero exit (and not killed by the signal): {st:?} {}", l.stderr());
+    let st = l
+        .wait_exit(Duration::from_secs(5))
+        .expect("the orchestrator stops after a signal");
+    eprintln!(
+        "[faults] signal {sig} to the orchestrator: exited {st:?} after {:.1} ms",
+        t0.elapsed().as_secs_f64() * 1e3
+    );
+    assert!(
+        t0.elapsed() < Duration::from_secs(2),
+        "graceful stop took {:?}",
+        t0.elapsed()
+    );
+    assert_eq!(
+        st.code(),
+        Some(1),
+        "non-zero exit (and not killed by the signal): {st:?} {}",
+        l.stderr()
+    );
     let err = error_line(&l.stderr());
     assert!(err.contains("interrupted"), "{err}");
     let rows = assert_continuous(&l.out.join("trajectory.csv"));
@@ -189,14 +272,26 @@ fn a_stopped_estimator_misses_the_tick_deadline() {
     signal(victim.pid, libc::SIGCONT);
     let st = st.expect("the orchestrator gives up on a hung stage");
     let took = t0.elapsed();
-    eprintln!("[faults] SIGSTOP estimator: orchestrator exited {st:?} after {:.1} ms", took.as_secs_f64() * 1e3);
+    eprintln!(
+        "[faults] SIGSTOP estimator: orchestrator exited {st:?} after {:.1} ms",
+        took.as_secs_f64() * 1e3
+    );
     assert_eq!(st.code(), Some(1), "{}", l.stderr());
-    assert!(took < Duration::from_millis(1100), "deadline 100 ms, exit took {took:?}");
+    assert!(
+        took < Duration::from_millis(1100),
+        "deadline 100 ms, exit took {took:?}"
+    );
     let err = error_line(&l.stderr());
-    assert!(err.contains("stage estimator") && err.contains("100 ms"), "error names the hung estimator and the deadline: {err}");
+    assert!(
+        err.contains("stage estimator") && err.contains("100 ms"),
+        "error names the hung estimator and the deadline: {err}"
+    );
     let rows = assert_continuous(&l.out.join("trajectory.csv"));
     assert_eq!(tick_in(&err), rows);
-    assert!(wait_for(Duration::from_secs(1), || !alive(victim.pid)).is_some(), "the stopped estimator is still there");
+    assert!(
+        wait_for(Duration::from_secs(1), || !alive(victim.pid)).is_some(),
+        "the stopped estimator is still there"
+    );
     assert_gone(&run_id);
 }
 
@@ -213,10 +308,19 @@ fn restarted_after_kill(stage: &str) {
     l.wait_flying(Duration::from_secs(10));
     std::thread::sleep(Duration::from_millis(200));
     let victim = l.stage(stage);
-    assert!(l.try_wait().is_none(), "the flight ended before the kill: {}", l.stderr());
+    assert!(
+        l.try_wait().is_none(),
+        "the flight ended before the kill: {}",
+        l.stderr()
+    );
     assert!(signal(victim.pid, libc::SIGKILL));
     let st = l.wait_exit(LIMIT).expect("restarted run finishes");
-    assert_eq!(st.code(), Some(0), "the run survives a killed {stage}: {}", l.stderr());
+    assert_eq!(
+        st.code(),
+        Some(0),
+        "the run survives a killed {stage}: {}",
+        l.stderr()
+    );
     let rows = assert_continuous(&out.join("trajectory.csv"));
     assert_eq!(rows, 60_000, "every tick exactly once");
     let rep = read_json(&out.join("latency.json"));
@@ -249,8 +353,24 @@ fn restart_policy_survives_a_killed_plant_exactly() {
 // ---------------------------------------------------------------------------
 // 5. Hot swap.
 
-fn hot_swap_equals_sim(to: &str, extra: &[&str]) -> (Launched, Vec<(e2e_tests::StageProc, Instant, Instant)>, Instant) {
-    let args = ["--scenario", "B", "--duration", "4", "--swap-controller-at", "2", "--to", to];
+fn hot_swap_equals_sim(
+    to: &str,
+    extra: &[&str],
+) -> (
+    Launched,
+    Vec<(e2e_tests::StageProc, Instant, Instant)>,
+    Instant,
+) {
+    let args = [
+        "--scenario",
+        "B",
+        "--duration",
+        "4",
+        "--swap-controller-at",
+        "2",
+        "--to",
+        to,
+    ];
     let out = out_dir(&format!("swap-{to}"));
     let mut launch_args = args.to_vec();
     launch_args.extend_from_slice(extra);
@@ -272,7 +392,12 @@ fn hot_swap_equals_sim(to: &str, extra: &[&str]) -> (Launched, Vec<(e2e_tests::S
         assert!(start.elapsed() < LIMIT, "swap run did not finish");
         std::thread::sleep(Duration::from_millis(2));
     };
-    assert_eq!(l.try_wait().and_then(|s| s.code()), Some(0), "{}", l.stderr());
+    assert_eq!(
+        l.try_wait().and_then(|s| s.code()),
+        Some(0),
+        "{}",
+        l.stderr()
+    );
     assert_eq!(assert_continuous(&out.join("trajectory.csv")), 4000);
     let rep = read_json(&out.join("latency.json"));
     assert_eq!(rep["complete"], true);
@@ -294,17 +419,41 @@ fn hot_swap_to_pid_equals_sim_and_retires_the_old_controller() {
     // In real time (4 s) the processes can be watched: the old controller goes at the swap.
     let (_l, seen, end) = hot_swap_equals_sim("pid", &["--rate", "1000"]);
     let names: Vec<&str> = seen.iter().map(|(p, _, _)| p.name.as_str()).collect();
-    assert_eq!(names.iter().filter(|n| **n == "plant").count(), 1, "one plant for the whole run: {names:?}");
-    assert_eq!(names.iter().filter(|n| **n == "estimator").count(), 1, "one estimator: {names:?}");
-    let ctls: Vec<_> = seen.iter().filter(|(p, _, _)| p.name == "controller").collect();
-    assert_eq!(ctls.len(), 2, "the old and the new controller process: {seen:?}");
+    assert_eq!(
+        names.iter().filter(|n| **n == "plant").count(),
+        1,
+        "one plant for the whole run: {names:?}"
+    );
+    assert_eq!(
+        names.iter().filter(|n| **n == "estimator").count(),
+        1,
+        "one estimator: {names:?}"
+    );
+    let ctls: Vec<_> = seen
+        .iter()
+        .filter(|(p, _, _)| p.name == "controller")
+        .collect();
+    assert_eq!(
+        ctls.len(),
+        2,
+        "the old and the new controller process: {seen:?}"
+    );
     let (old, new) = (ctls[0], ctls[1]);
     assert!(new.1 > old.1, "the stand-by controller starts later");
     // The old one is gone about 2 s before the end of the flight; the new one flies to the end.
     let old_gone_before_end = end.duration_since(old.2);
-    eprintln!("[faults] hot swap: old controller last seen {:.0} ms before the end", old_gone_before_end.as_secs_f64() * 1e3);
-    assert!(old_gone_before_end > Duration::from_millis(1500), "old controller lived until {old_gone_before_end:?} before the end");
-    assert!(end.duration_since(new.2) < Duration::from_millis(500), "the new controller flies to the end");
+    eprintln!(
+        "[faults] hot swap: old controller last seen {:.0} ms before the end",
+        old_gone_before_end.as_secs_f64() * 1e3
+    );
+    assert!(
+        old_gone_before_end > Duration::from_millis(1500),
+        "old controller lived until {old_gone_before_end:?} before the end"
+    );
+    assert!(
+        end.duration_since(new.2) < Duration::from_millis(500),
+        "the new controller flies to the end"
+    );
     assert!(!alive(old.0.pid) && !alive(new.0.pid));
 }
 
@@ -322,7 +471,11 @@ fn hot_swap_to_an_external_controller_flies_on_without_a_missed_tick() {
     let mut a = args.to_vec();
     a.extend_from_slice(&["--swap-controller-at", "1.5", "--to-cmd", pd]);
     run_ok("launch", &out, &a);
-    assert_eq!(assert_continuous(&out.join("trajectory.csv")), 3000, "no missed tick across the swap");
+    assert_eq!(
+        assert_continuous(&out.join("trajectory.csv")),
+        3000,
+        "no missed tick across the swap"
+    );
     let rep = read_json(&out.join("latency.json"));
     for k in ["lost_samples", "duplicate_samples", "out_of_order_samples"] {
         assert_eq!(rep[k].as_u64(), Some(0), "{k}: {rep}");
@@ -330,10 +483,21 @@ fn hot_swap_to_an_external_controller_flies_on_without_a_missed_tick() {
     // Before the swap it is the built-in NSMC's flight, bit for bit; after it, another law's.
     let sim = out_dir("swap-ext-sim");
     run_ok("sim", &sim, &args);
-    let (x, y) = (std::fs::read_to_string(sim.join("trajectory.csv")).expect("sim"), std::fs::read_to_string(out.join("trajectory.csv")).expect("launch"));
+    let (x, y) = (
+        std::fs::read_to_string(sim.join("trajectory.csv")).expect("sim"),
+        std::fs::read_to_string(out.join("trajectory.csv")).expect("launch"),
+    );
     let (xl, yl): (Vec<&str>, Vec<&str>) = (x.lines().collect(), y.lines().collect());
-    assert_eq!(xl[..=1500], yl[..=1500], "header and ticks 0..1500 equal the unswapped flight");
-    assert_ne!(xl[1501..], yl[1501..], "from tick 1500 the external law flies");
+    assert_eq!(
+        xl[..=1500],
+        yl[..=1500],
+        "header and ticks 0..1500 equal the unswapped flight"
+    );
+    assert_ne!(
+        xl[1501..],
+        yl[1501..],
+        "from tick 1500 the external law flies"
+    );
     // `sim` cannot run an external law: refused up front.
     let (code, err) = run("sim", &out_dir("swap-ext-refused"), &a);
     assert_eq!(code, Some(2), "{err}");
@@ -357,9 +521,16 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
 
     // Positive control: with a valid config the fake stages are started and leave their markers.
     let ctl = out_dir("bad-control");
-    let (code, err) = run("launch", &ctl, &["--scenario", "A", "--duration", "0.1", "--stage-dir", f]);
+    let (code, err) = run(
+        "launch",
+        &ctl,
+        &["--scenario", "A", "--duration", "0.1", "--stage-dir", f],
+    );
     assert_ne!(code, Some(0), "fake stages cannot fly: {err}");
-    assert!(wait_for(Duration::from_secs(2), || !markers(&fake).is_empty()).is_some(), "the markers prove a stage start");
+    assert!(
+        wait_for(Duration::from_secs(2), || !markers(&fake).is_empty()).is_some(),
+        "the markers prove a stage start"
+    );
     for m in markers(&fake) {
         std::fs::remove_file(fake.join(m)).expect("remove marker");
     }
@@ -367,22 +538,58 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
     let cases: &[(&str, &[&str], &[&str])] = &[
         ("unknown key", &["--set", "plant.bogus=1"], &["bogus"]),
         ("wrong type", &["--set", "seed=\"x\""], &["seed"]),
-        ("zero mass", &["--set", "plant.params.mass_kg=0"], &["mass_kg"]),
-        ("negative mass", &["--set", "plant.params.mass_kg=-0.5"], &["mass_kg"]),
+        (
+            "zero mass",
+            &["--set", "plant.params.mass_kg=0"],
+            &["mass_kg"],
+        ),
+        (
+            "negative mass",
+            &["--set", "plant.params.mass_kg=-0.5"],
+            &["mass_kg"],
+        ),
         ("zero dt", &["--dt", "0"], &["dt_s"]),
         ("negative dt", &["--dt", "-0.001"], &["dt_s"]),
         ("NaN", &["--set", "plant.params.ix_kgm2=nan"], &["ix_kgm2"]),
-        ("k >= 1", &["--set", "control.nsmc.phi.q=2.0"], &["phi", "q"]),
-        ("unknown controller", &["--controller", "lqr"], &["controller", "lqr"]),
+        (
+            "k >= 1",
+            &["--set", "control.nsmc.phi.q=2.0"],
+            &["phi", "q"],
+        ),
+        (
+            "unknown controller",
+            &["--controller", "lqr"],
+            &["controller", "lqr"],
+        ),
         ("unreachable rate", &["--rate", "1000000"], &["rate_hz"]),
-        ("zero tick timeout", &["--tick-timeout-ms", "0"], &["tick_timeout_ms"]),
-        ("unknown failure policy", &["--on-stage-failure", "retry"], &["on_stage_failure"]),
-        ("missing controller cmd", &["--controller-cmd", "/nonexistent/ctl"], &["controller-cmd", "/nonexistent/ctl"]),
-        ("swap to unknown law", &["--swap-controller-at", "1", "--to", "lqr"], &["lqr"]),
+        (
+            "zero tick timeout",
+            &["--tick-timeout-ms", "0"],
+            &["tick_timeout_ms"],
+        ),
+        (
+            "unknown failure policy",
+            &["--on-stage-failure", "retry"],
+            &["on_stage_failure"],
+        ),
+        (
+            "missing controller cmd",
+            &["--controller-cmd", "/nonexistent/ctl"],
+            &["controller-cmd", "/nonexistent/ctl"],
+        ),
+        (
+            "swap to unknown law",
+            &["--swap-controller-at", "1", "--to", "lqr"],
+            &["lqr"],
+        ),
     ];
     let mut failures = Vec::new();
     let mut check = |what: &str, args: Vec<&str>, names: &[&str], out: &Path, stage_dir: &Path| {
-        let out_arg = if what.contains("unwritable") { unwritable.as_path() } else { out };
+        let out_arg = if what.contains("unwritable") {
+            unwritable.as_path()
+        } else {
+            out
+        };
         let mut l = Launched::start_with_out("launch", out, out_arg, &args, &[]);
         let code = l.wait_exit(LIMIT).expect("refusal is immediate").code();
         let err = l.stderr();
@@ -399,7 +606,10 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
             }
         }
         if !markers(stage_dir).is_empty() {
-            failures.push(format!("{what}: a stage was started: {:?}", markers(stage_dir)));
+            failures.push(format!(
+                "{what}: a stage was started: {:?}",
+                markers(stage_dir)
+            ));
         }
         if out.join("trajectory.csv").exists() {
             failures.push(format!("{what}: something was flown"));
@@ -413,20 +623,47 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
         check(what, args, names, &out, &fake);
     }
     let out = out_dir("bad");
-    check("empty stage dir", vec!["--scenario", "A", "--stage-dir", e], &["not found", "--stage-dir"], &out, &empty);
+    check(
+        "empty stage dir",
+        vec!["--scenario", "A", "--stage-dir", e],
+        &["not found", "--stage-dir"],
+        &out,
+        &empty,
+    );
     let out = out_dir("bad");
-    check("missing estimator binary", vec!["--scenario", "A", "--stage-dir", ne], &["estimator"], &out, &no_estimator);
+    check(
+        "missing estimator binary",
+        vec!["--scenario", "A", "--stage-dir", ne],
+        &["estimator"],
+        &out,
+        &no_estimator,
+    );
     let out = out_dir("bad");
     let args = vec!["--scenario", "A", "--stage-dir", f];
-    check("unwritable output folder", args, &["--out", uw], &out, &fake);
-    assert!(failures.is_empty(), "refusals not as required:\n{}", failures.join("\n"));
+    check(
+        "unwritable output folder",
+        args,
+        &["--out", uw],
+        &out,
+        &fake,
+    );
+    assert!(
+        failures.is_empty(),
+        "refusals not as required:\n{}",
+        failures.join("\n")
+    );
 }
 
 fn malformed(mode: &str, names: &[&str]) {
     let out = out_dir(&format!("malformed-{mode}"));
     let pd = bin("pd-controller");
     let cmd = pd.to_str().expect("utf8").to_string();
-    let mut l = Launched::start("launch", &out, &["--scenario", "A", "--controller-cmd", &cmd], &[("PD_MISBEHAVE", mode), ("PD_MISBEHAVE_AT", "50")]);
+    let mut l = Launched::start(
+        "launch",
+        &out,
+        &["--scenario", "A", "--controller-cmd", &cmd],
+        &[("PD_MISBEHAVE", mode), ("PD_MISBEHAVE_AT", "50")],
+    );
     l.wait_stages(3, Duration::from_secs(10));
     l.wait_flying(Duration::from_secs(10));
     let run_id = l.run_id.clone().expect("run id");
@@ -434,12 +671,19 @@ fn malformed(mode: &str, names: &[&str]) {
     let err = error_line(&l.stderr());
     eprintln!("[faults] PD_MISBEHAVE={mode}: {err}");
     assert_eq!(st.code(), Some(1), "{}", l.stderr());
-    assert!(err.contains("malformed") && err.contains("controller"), "says malformed and names the controller: {err}");
+    assert!(
+        err.contains("malformed") && err.contains("controller"),
+        "says malformed and names the controller: {err}"
+    );
     for n in names {
         assert!(err.contains(n), "`{n}` in {err}");
     }
     assert_eq!(tick_in(&err), 50, "{err}");
-    assert_eq!(assert_continuous(&out.join("trajectory.csv")), 50, "the ticks before the bad sample are kept");
+    assert_eq!(
+        assert_continuous(&out.join("trajectory.csv")),
+        50,
+        "the ticks before the bad sample are kept"
+    );
     assert_gone(&run_id);
 }
 
@@ -461,22 +705,50 @@ fn a_command_of_another_protocol_is_refused_as_malformed() {
 #[test]
 fn a_diverging_plant_says_when_and_keeps_the_rows_up_to_then() {
     let out = out_dir("diverge");
-    let (code, err) = run("launch", &out, &["--scenario", "A", "--set", "plant.params.paper_literal_jr=true"]);
+    let (code, err) = run(
+        "launch",
+        &out,
+        &[
+            "--scenario",
+            "A",
+            "--set",
+            "plant.params.paper_literal_jr=true",
+        ],
+    );
     let line = error_line(&err);
     eprintln!("[faults] diverging plant: {line}");
     assert_eq!(code, Some(1), "{err}");
-    assert!(line.contains("diverged") && line.contains("t = ") && line.contains("tick "), "says when it diverged: {line}");
+    assert!(
+        line.contains("diverged") && line.contains("t = ") && line.contains("tick "),
+        "says when it diverged: {line}"
+    );
     let rows = assert_continuous(&out.join("trajectory.csv"));
-    assert!(rows > 0 && rows < 5000, "rows up to the divergence are kept: {rows}");
+    assert!(
+        rows > 0 && rows < 5000,
+        "rows up to the divergence are kept: {rows}"
+    );
     assert_eq!(tick_in(&line), rows, "{line}");
     assert_incomplete_report(&out, rows);
     // The same flight in one process diverges at the same tick and keeps the
     // same rows: the row of the last tick is complete (measured, estimated,
     // commanded); only the step to the next tick failed.
     let sim = out_dir("diverge-sim");
-    let (code, sim_err) = run("sim", &sim, &["--scenario", "A", "--set", "plant.params.paper_literal_jr=true"]);
+    let (code, sim_err) = run(
+        "sim",
+        &sim,
+        &[
+            "--scenario",
+            "A",
+            "--set",
+            "plant.params.paper_literal_jr=true",
+        ],
+    );
     assert_eq!(code, Some(1));
-    assert_eq!(tick_in(&error_line(&sim_err)), rows, "sim stops at the same tick: {sim_err}");
+    assert_eq!(
+        tick_in(&error_line(&sim_err)),
+        rows,
+        "sim stops at the same tick: {sim_err}"
+    );
     assert_same_trajectory(&sim, &out);
 }
 
@@ -486,22 +758,50 @@ fn a_diverging_plant_says_when_and_keeps_the_rows_up_to_then() {
 #[test]
 fn two_runs_at_once_each_equal_their_own_sim() {
     let seeds = ["101", "202"];
-    let outs: Vec<_> = seeds.iter().map(|sd| out_dir(&format!("pair-{sd}"))).collect();
-    let mut runs: Vec<Launched> =
-        seeds.iter().zip(&outs).map(|(sd, o)| Launched::start("launch", o, &["--scenario", "B", "--duration", "5", "--seed", sd], &[])).collect();
+    let outs: Vec<_> = seeds
+        .iter()
+        .map(|sd| out_dir(&format!("pair-{sd}")))
+        .collect();
+    let mut runs: Vec<Launched> = seeds
+        .iter()
+        .zip(&outs)
+        .map(|(sd, o)| {
+            Launched::start(
+                "launch",
+                o,
+                &["--scenario", "B", "--duration", "5", "--seed", sd],
+                &[],
+            )
+        })
+        .collect();
     for (r, sd) in runs.iter_mut().zip(seeds) {
         let st = r.wait_exit(LIMIT).expect("finishes");
         assert_eq!(st.code(), Some(0), "seed {sd}: {}", r.stderr());
     }
-    let ids: Vec<String> = outs.iter().map(|o| read_json(&o.join("latency.json"))["run_id"].as_str().expect("id").to_string()).collect();
+    let ids: Vec<String> = outs
+        .iter()
+        .map(|o| {
+            read_json(&o.join("latency.json"))["run_id"]
+                .as_str()
+                .expect("id")
+                .to_string()
+        })
+        .collect();
     assert_ne!(ids[0], ids[1], "distinct run ids");
     for (sd, o) in seeds.iter().zip(&outs) {
         let sim = out_dir(&format!("pair-{sd}-sim"));
-        run_ok("sim", &sim, &["--scenario", "B", "--duration", "5", "--seed", sd]);
+        run_ok(
+            "sim",
+            &sim,
+            &["--scenario", "B", "--duration", "5", "--seed", sd],
+        );
         assert_same_trajectory(&sim, o);
         assert_eq!(assert_continuous(&o.join("trajectory.csv")), 5000);
     }
-    assert!(std::fs::read(outs[0].join("trajectory.csv")).ok() != std::fs::read(outs[1].join("trajectory.csv")).ok());
+    assert!(
+        std::fs::read(outs[0].join("trajectory.csv")).ok()
+            != std::fs::read(outs[1].join("trajectory.csv")).ok()
+    );
     for id in &ids {
         assert_gone(id);
     }

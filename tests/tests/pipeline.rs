@@ -24,17 +24,41 @@ fn assert_clean_run(out: &Path, ticks: u64) -> serde_json::Value {
     for k in ["lost_samples", "duplicate_samples", "out_of_order_samples"] {
         assert_eq!(l[k].as_u64(), Some(0), "{k} must be 0: {l}");
     }
-    for h in ["hop.orchestrator_to_plant", "compute.plant", "hop.plant_to_estimator", "hop.estimator_to_controller", "hop.controller_to_orchestrator", "tick.end_to_end"] {
-        assert_eq!(l["histograms"][h]["count"].as_u64(), Some(ticks), "{h} counts every tick");
-        assert!(l["histograms"][h]["p50_ns"].as_u64().is_some_and(|v| v > 0), "{h} has a median");
+    for h in [
+        "hop.orchestrator_to_plant",
+        "compute.plant",
+        "hop.plant_to_estimator",
+        "hop.estimator_to_controller",
+        "hop.controller_to_orchestrator",
+        "tick.end_to_end",
+    ] {
+        assert_eq!(
+            l["histograms"][h]["count"].as_u64(),
+            Some(ticks),
+            "{h} counts every tick"
+        );
+        assert!(
+            l["histograms"][h]["p50_ns"].as_u64().is_some_and(|v| v > 0),
+            "{h} has a median"
+        );
     }
     let run_id = l["run_id"].as_str().expect("run id").to_string();
     let procs = processes_mentioning(&run_id);
     assert!(procs.is_empty(), "stage processes left: {procs:?}");
     let left = leftovers(&run_id);
     assert!(left.is_empty(), "iceoryx2 resources left behind: {left:?}");
-    for f in ["latency.md", "latency.hlog", "metrics.json", "trajectory.csv"] {
-        assert!(std::fs::metadata(out.join(f)).map(|m| m.len() > 0).unwrap_or(false), "{f} written");
+    for f in [
+        "latency.md",
+        "latency.hlog",
+        "metrics.json",
+        "trajectory.csv",
+    ] {
+        assert!(
+            std::fs::metadata(out.join(f))
+                .map(|m| m.len() > 0)
+                .unwrap_or(false),
+            "{f} written"
+        );
     }
     l
 }
@@ -44,16 +68,40 @@ fn same_bytes(a: &Path, b: &Path) {
     let y = std::fs::read(b.join("trajectory.csv")).expect("csv b");
     assert!(!x.is_empty());
     if x != y {
-        let first = x.split(|c| *c == b'\n').zip(y.split(|c| *c == b'\n')).position(|(p, q)| p != q);
-        panic!("trajectories differ (first differing line {first:?}): {} vs {}", a.display(), b.display());
+        let first = x
+            .split(|c| *c == b'\n')
+            .zip(y.split(|c| *c == b'\n'))
+            .position(|(p, q)| p != q);
+        panic!(
+            "trajectories differ (first differing line {first:?}): {} vs {}",
+            a.display(),
+            b.display()
+        );
     }
 }
 
 #[test]
 fn launch_equals_sim_bit_for_bit_for_every_controller() {
-    for (ctl, scenario, dur) in [("nsmc", "A", "2"), ("smc", "A", "2"), ("pid", "A", "2"), ("nsmc", "B", "3")] {
-        let (s, l) = (out_dir(&format!("eq-sim-{ctl}")), out_dir(&format!("eq-launch-{ctl}")));
-        let args = ["--scenario", scenario, "--controller", ctl, "--seed", "42", "--duration", dur];
+    for (ctl, scenario, dur) in [
+        ("nsmc", "A", "2"),
+        ("smc", "A", "2"),
+        ("pid", "A", "2"),
+        ("nsmc", "B", "3"),
+    ] {
+        let (s, l) = (
+            out_dir(&format!("eq-sim-{ctl}")),
+            out_dir(&format!("eq-launch-{ctl}")),
+        );
+        let args = [
+            "--scenario",
+            scenario,
+            "--controller",
+            ctl,
+            "--seed",
+            "42",
+            "--duration",
+            dur,
+        ];
         run("sim", &s, &args);
         run("launch", &l, &args);
         same_bytes(&s, &l);
@@ -64,7 +112,20 @@ fn launch_equals_sim_bit_for_bit_for_every_controller() {
 
 #[test]
 fn launch_with_other_observers_and_integrator_equals_sim() {
-    let args = ["--scenario", "C", "--controller", "smc", "--observer", "gyro", "--integrator", "rk4", "--duration", "1.5", "--seed", "3"];
+    let args = [
+        "--scenario",
+        "C",
+        "--controller",
+        "smc",
+        "--observer",
+        "gyro",
+        "--integrator",
+        "rk4",
+        "--duration",
+        "1.5",
+        "--seed",
+        "3",
+    ];
     let (s, l) = (out_dir("eq2-sim"), out_dir("eq2-launch"));
     run("sim", &s, &args);
     run("launch", &l, &args);
@@ -74,14 +135,24 @@ fn launch_with_other_observers_and_integrator_equals_sim() {
 #[test]
 fn real_time_run_keeps_the_rate_and_reports_jitter() {
     let l = out_dir("rt");
-    run("launch", &l, &["--scenario", "A", "--duration", "1", "--rate", "1000"]);
+    run(
+        "launch",
+        &l,
+        &["--scenario", "A", "--duration", "1", "--rate", "1000"],
+    );
     let rep = assert_clean_run(&l, 1000);
     assert_eq!(rep["mode"], "realtime");
     let j = &rep["histograms"]["tick.start_jitter"];
     assert_eq!(j["count"].as_u64(), Some(1000), "jitter recorded per tick");
     let wall = rep["loop_wall_s"].as_f64().expect("wall");
-    assert!(wall > 0.95, "1000 ticks at 1 kHz take about 1 s, not {wall} s");
-    assert!(rep["deadline_misses"].as_u64().is_some(), "deadline misses counted");
+    assert!(
+        wall > 0.95,
+        "1000 ticks at 1 kHz take about 1 s, not {wall} s"
+    );
+    assert!(
+        rep["deadline_misses"].as_u64().is_some(),
+        "deadline misses counted"
+    );
     // The same flight as lockstep and as sim: the clock does not change the result.
     let s = out_dir("rt-sim");
     run("sim", &s, &["--scenario", "A", "--duration", "1"]);
@@ -97,12 +168,20 @@ fn an_external_controller_binary_can_be_swapped_in() {
     assert_clean_run(&l, 5000);
     let m = read_json(&l.join("metrics.json"));
     let phi = m["metrics"]["phi"]["final_error"].as_f64().expect("phi");
-    let theta = m["metrics"]["theta"]["final_error"].as_f64().expect("theta");
-    assert!(phi < 0.02 && theta < 0.02, "the PD controller levels the vehicle from 17 deg: {phi} {theta}");
+    let theta = m["metrics"]["theta"]["final_error"]
+        .as_f64()
+        .expect("theta");
+    assert!(
+        phi < 0.02 && theta < 0.02,
+        "the PD controller levels the vehicle from 17 deg: {phi} {theta}"
+    );
     // It is really another law: the trajectory differs from the built-in NSMC's.
     let s = out_dir("ext-sim");
     run("sim", &s, &["--scenario", "A"]);
-    assert_ne!(std::fs::read(s.join("trajectory.csv")).ok(), std::fs::read(l.join("trajectory.csv")).ok());
+    assert_ne!(
+        std::fs::read(s.join("trajectory.csv")).ok(),
+        std::fs::read(l.join("trajectory.csv")).ok()
+    );
 }
 
 #[test]
@@ -113,5 +192,8 @@ fn latency_markdown_is_a_readable_table() {
     assert!(md.contains("| tick.end_to_end |"), "{md}");
     assert!(md.contains("placement"), "{md}");
     let hlog = std::fs::read_to_string(l.join("latency.hlog")).expect("hlog");
-    assert!(hlog.contains("Tag=tick.end_to_end"), "interval log carries tagged intervals");
+    assert!(
+        hlog.contains("Tag=tick.end_to_end"),
+        "interval log carries tagged intervals"
+    );
 }

@@ -20,14 +20,46 @@ fn sim_writes_trajectory_and_metrics_with_the_documented_columns() {
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
     let header: Vec<&str> = csv.lines().next().expect("header").split(',').collect();
     for col in [
-        "t", "phi", "phidot", "theta", "thetadot", "psi", "psidot", "z", "zdot", "x", "xdot", "y", "ydot", "phi_hat",
-        "phidot_hat", "u1", "u2", "u3", "u4", "Omega", "x_ref", "y_ref", "z_ref", "s_phi", "s_x",
+        "t",
+        "phi",
+        "phidot",
+        "theta",
+        "thetadot",
+        "psi",
+        "psidot",
+        "z",
+        "zdot",
+        "x",
+        "xdot",
+        "y",
+        "ydot",
+        "phi_hat",
+        "phidot_hat",
+        "u1",
+        "u2",
+        "u3",
+        "u4",
+        "Omega",
+        "x_ref",
+        "y_ref",
+        "z_ref",
+        "s_phi",
+        "s_x",
     ] {
-        assert!(header.contains(&col), "column {col} missing from {header:?}");
+        assert!(
+            header.contains(&col),
+            "column {col} missing from {header:?}"
+        );
     }
-    assert_eq!(csv.lines().count(), 1 + 5000, "5 s at 1 ms: header + 5000 rows");
-    let m: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json")).expect("json");
+    assert_eq!(
+        csv.lines().count(),
+        1 + 5000,
+        "5 s at 1 ms: header + 5000 rows"
+    );
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("metrics.json")).expect("metrics.json"),
+    )
+    .expect("json");
     assert_eq!(m["completed"], true);
     assert!(m["metrics"]["phi"]["rms_error"].as_f64().expect("rms") > 0.0);
     assert!(stdout(&o).contains("settling"), "prints the metrics table");
@@ -41,8 +73,14 @@ fn same_seed_gives_byte_identical_trajectory_other_seed_does_not() {
         assert!(o.status.success(), "sim failed: {}", stderr(&o));
     }
     let read = |d: &std::path::Path| std::fs::read(d.join("trajectory.csv")).expect("read csv");
-    assert!(read(&a) == read(&b), "same config and seed must give identical bytes");
-    assert!(read(&a) != read(&c), "another seed must give another trajectory");
+    assert!(
+        read(&a) == read(&b),
+        "same config and seed must give identical bytes"
+    );
+    assert!(
+        read(&a) != read(&c),
+        "another seed must give another trajectory"
+    );
 }
 
 #[test]
@@ -50,7 +88,10 @@ fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
     let cases: &[(&[&str], &str)] = &[
         (&["--set", "plant.params.mass_kg=0"], "plant.params.mass_kg"),
         (&["--dt", "-0.001"], "dt_s"),
-        (&["--set", "plant.params.ix_kgm2=nan"], "plant.params.ix_kgm2"),
+        (
+            &["--set", "plant.params.ix_kgm2=nan"],
+            "plant.params.ix_kgm2",
+        ),
         (&["--set", "control.nsmc.phi.q=2.0"], "phi"),
         (&["--set", "plant.bogus=1"], "bogus"),
         (&["--controller", "lqr"], "controller"),
@@ -60,10 +101,25 @@ fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
         let out = out_dir("bad");
         let o = sim(&out, args);
         let err = stderr(&o);
-        assert_eq!(o.status.code(), Some(2), "{args:?}: exit code 2, got {:?}: {err}", o.status.code());
-        assert!(err.contains(field), "{args:?}: message `{err}` should name `{field}`");
-        assert_eq!(err.trim().lines().count(), 1, "{args:?}: one-line error, got `{err}`");
-        assert!(!out.join("trajectory.csv").exists(), "{args:?}: nothing flown");
+        assert_eq!(
+            o.status.code(),
+            Some(2),
+            "{args:?}: exit code 2, got {:?}: {err}",
+            o.status.code()
+        );
+        assert!(
+            err.contains(field),
+            "{args:?}: message `{err}` should name `{field}`"
+        );
+        assert_eq!(
+            err.trim().lines().count(),
+            1,
+            "{args:?}: one-line error, got `{err}`"
+        );
+        assert!(
+            !out.join("trajectory.csv").exists(),
+            "{args:?}: nothing flown"
+        );
     }
 }
 
@@ -71,7 +127,11 @@ fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
 fn a_toml_file_is_read_and_unknown_keys_in_it_refused() {
     let out = out_dir("toml");
     let good = out.join("good.toml");
-    std::fs::write(&good, "scenario = \"A\"\nduration_s = 0.5\n[plant.params]\nmass_kg = 0.25\n").expect("write");
+    std::fs::write(
+        &good,
+        "scenario = \"A\"\nduration_s = 0.5\n[plant.params]\nmass_kg = 0.25\n",
+    )
+    .expect("write");
     let o = sim(&out, &["--config", good.to_str().expect("utf8")]);
     assert!(o.status.success(), "{}", stderr(&o));
     let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("csv");

@@ -9,8 +9,13 @@ use std::time::Duration;
 use e2e_tests::{orchestrator, out_dir, read_json, stderr};
 
 fn same_file(a: &Path, b: &Path) -> bool {
-    let (Ok(fa), Ok(fb)) = (std::fs::File::open(a), std::fs::File::open(b)) else { return false };
-    let (mut ra, mut rb) = (std::io::BufReader::with_capacity(1 << 20, fa), std::io::BufReader::with_capacity(1 << 20, fb));
+    let (Ok(fa), Ok(fb)) = (std::fs::File::open(a), std::fs::File::open(b)) else {
+        return false;
+    };
+    let (mut ra, mut rb) = (
+        std::io::BufReader::with_capacity(1 << 20, fa),
+        std::io::BufReader::with_capacity(1 << 20, fb),
+    );
     let (mut ba, mut bb) = (vec![0u8; 1 << 20], vec![0u8; 1 << 20]);
     loop {
         let (na, nb) = (ra.read(&mut ba).unwrap_or(0), rb.read(&mut bb).unwrap_or(0));
@@ -51,16 +56,30 @@ fn soak_one_million_lockstep_ticks() {
     for k in ["lost_samples", "duplicate_samples", "out_of_order_samples"] {
         assert_eq!(rep[k].as_u64(), Some(0), "{k}");
     }
-    println!("soak: {:.0} ticks/s, end-to-end p50 {} ns", rep["ticks_per_s"].as_f64().unwrap_or(0.0), rep["histograms"]["tick.end_to_end"]["p50_ns"]);
+    println!(
+        "soak: {:.0} ticks/s, end-to-end p50 {} ns",
+        rep["ticks_per_s"].as_f64().unwrap_or(0.0),
+        rep["histograms"]["tick.end_to_end"]["p50_ns"]
+    );
     let mem = rep["memory"].as_array().expect("memory figures");
     assert_eq!(mem.len(), 4, "orchestrator and three stages: {mem:?}");
     for m in mem {
-        let (p, a, b) = (m["process"].as_str().unwrap_or("?"), m["rss_kb_start"].as_u64().unwrap_or(0), m["rss_kb_end"].as_u64().unwrap_or(u64::MAX));
+        let (p, a, b) = (
+            m["process"].as_str().unwrap_or("?"),
+            m["rss_kb_start"].as_u64().unwrap_or(0),
+            m["rss_kb_end"].as_u64().unwrap_or(u64::MAX),
+        );
         println!("soak: {p}: RSS {a} kB after 1000 ticks, {b} kB after 1 000 000");
         assert!(a > 0, "{p}: RSS measured");
-        assert!(b <= a + (a / 50).max(1024), "{p}: resident memory grew from {a} kB to {b} kB");
+        assert!(
+            b <= a + (a / 50).max(1024),
+            "{p}: resident memory grew from {a} kB to {b} kB"
+        );
     }
-    assert!(same_file(&l.join("trajectory.csv"), &s.join("trajectory.csv")), "launch equals sim over a million ticks");
+    assert!(
+        same_file(&l.join("trajectory.csv"), &s.join("trajectory.csv")),
+        "launch equals sim over a million ticks"
+    );
     // The two trajectories are about 0.8 GB each.
     let _ = std::fs::remove_dir_all(&l);
     let _ = std::fs::remove_dir_all(&s);

@@ -24,9 +24,12 @@ fn main() -> ExitCode {
 fn num(v: &serde_json::Value, path: &[&str]) -> Result<f64, StageError> {
     let mut cur = v;
     for p in path {
-        cur = cur.get(p).ok_or_else(|| StageError::Other(format!("job has no `{}`", path.join("."))))?;
+        cur = cur
+            .get(p)
+            .ok_or_else(|| StageError::Other(format!("job has no `{}`", path.join("."))))?;
     }
-    cur.as_f64().ok_or_else(|| StageError::Other(format!("job `{}` is not a number", path.join("."))))
+    cur.as_f64()
+        .ok_or_else(|| StageError::Other(format!("job `{}` is not a number", path.join("."))))
 }
 
 fn run(st: &Stage) -> Result<(), StageError> {
@@ -34,7 +37,11 @@ fn run(st: &Stage) -> Result<(), StageError> {
     let m = num(&job, &["params", "mass_kg"])?;
     let g = num(&job, &["params", "gravity_mps2"])?;
     let l = num(&job, &["params", "arm_m"])?;
-    let inertia = [num(&job, &["params", "ix_kgm2"])?, num(&job, &["params", "iy_kgm2"])?, num(&job, &["params", "iz_kgm2"])?];
+    let inertia = [
+        num(&job, &["params", "ix_kgm2"])?,
+        num(&job, &["params", "iy_kgm2"])?,
+        num(&job, &["params", "iz_kgm2"])?,
+    ];
     // PD gains: angular acceleration [rad/s^2] per rad and per rad/s; vertical per m and m/s.
     let (kp, kd) = (25.0, 10.0);
     let (kpz, kdz) = (4.0, 4.0);
@@ -44,12 +51,23 @@ fn run(st: &Stage) -> Result<(), StageError> {
     // route moves away exits.
     let slot = job.get("slot").and_then(|v| v.as_u64()).unwrap_or(0) as u32;
     let standby = job.get("takeover_tick").is_some_and(|v| !v.is_null());
-    let watch = if standby { Some(st.node.inbox_polled_watcher::<CommandMsg>()?) } else { None };
+    let watch = if standby {
+        Some(st.node.inbox_polled_watcher::<CommandMsg>()?)
+    } else {
+        None
+    };
     let out = st.outbox::<CommandMsg>()?;
-    let est_in = if standby { st.node.inbox_watcher::<EstimateMsg>()? } else { st.node.inbox::<EstimateMsg>()? };
+    let est_in = if standby {
+        st.node.inbox_watcher::<EstimateMsg>()?
+    } else {
+        st.node.inbox::<EstimateMsg>()?
+    };
     let mut active = !standby;
     let misbehave = std::env::var("PD_MISBEHAVE").ok();
-    let misbehave_at: u64 = std::env::var("PD_MISBEHAVE_AT").ok().and_then(|v| v.parse().ok()).unwrap_or(10);
+    let misbehave_at: u64 = std::env::var("PD_MISBEHAVE_AT")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10);
     loop {
         let e = st.recv(&est_in)?;
         let recv_ns = wire::monotonic_ns();
@@ -63,7 +81,10 @@ fn run(st: &Stage) -> Result<(), StageError> {
             continue;
         }
         active = true;
-        let mut msg = CommandMsg { header: Header::answering(&e.header, who::CONTROLLER), ..Default::default() };
+        let mut msg = CommandMsg {
+            header: Header::answering(&e.header, who::CONTROLLER),
+            ..Default::default()
+        };
         msg.header.recv_ns = recv_ns;
         if e.header.is_stop() || e.header.is_error() {
             msg.header.forward_flags(&e.header);
@@ -85,7 +106,9 @@ fn run(st: &Stage) -> Result<(), StageError> {
                 Some("nan") => msg.u[0] = f64::NAN,
                 Some("wrong_run") => msg.header.run_id ^= 0x5a5a,
                 Some("wrong_protocol") => msg.header.protocol = wire::PROTOCOL_VERSION + 98,
-                Some(other) => return Err(StageError::Other(format!("unknown PD_MISBEHAVE `{other}`"))),
+                Some(other) => {
+                    return Err(StageError::Other(format!("unknown PD_MISBEHAVE `{other}`")))
+                }
             }
         }
         out.send(msg)?;
