@@ -278,6 +278,7 @@ where
         // node left, so that nothing of the run outlives the last stage.
         crate::transport::cleanup_dead_nodes();
     }
+    crate::transport::release_idle_domain();
     match r {
         Ok(()) | Err(StageError::Terminated) => ExitCode::SUCCESS,
         Err(e) => {

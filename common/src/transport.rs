@@ -634,12 +634,80 @@ pub fn cleanup_dead_nodes() -> usize {
         }
         CallbackProgression::Continue
     });
-    dead.into_iter()
-        .filter_map(|view| {
-            view.blocking_remove_stale_resources(Duration::from_millis(500))
-                .ok()
-        })
-        .count()
+    let mut cleaned = 0;
+    for view in dead {
+        let id = view.id().value();
+        let without_details = view.details().is_none();
+        match view.blocking_remove_stale_resources(Duration::from_millis(500)) {
+            Ok(_) => cleaned += 1,
+            Err(_) if without_details => cleaned += usize::from(remove_abandoned_node(id)),
+            Err(_) => {}
+        }
+    }
+    cleaned
+}
+
+/// How old a half-removed node must be before it counts as abandoned.
+const ABANDONED_AFTER: Duration = Duration::from_secs(60);
+
+/// Removes what is left of a dead node whose details file is already gone
+/// (seen after several processes cleaned the same dead node at once and one
+/// gave up half-way): iceoryx2's own removal fails on it, and it would stay
+/// for ever. Only once it is older than [`ABANDONED_AFTER`], so that a node
+/// another process is removing right now is left alone.
+fn remove_abandoned_node(id: u128) -> bool {
+    let config = Config::global_config();
+    let node_dir = std::path::PathBuf::from(config.global.node_dir().to_string());
+    let dir = node_dir.join(id.to_string());
+    let old = std::fs::metadata(&dir)
+        .and_then(|m| m.modified())
+        .ok()
+        .and_then(|t| t.elapsed().ok())
+        .is_some_and(|age| age > ABANDONED_AFTER);
+    if !old {
+        return false;
+    }
+    let prefix = config.global.prefix.to_string();
+    let _ = std::fs::remove_dir_all(&dir);
+    for suffix in [
+        "node_monitor",
+        "node_monitor_context",
+        "node_monitor_owner_lock",
+    ] {
+        let _ = std::fs::remove_file(node_dir.join(format!("{prefix}{id}.{suffix}")));
+    }
+    true
+}
+
+/// Removes iceoryx2's global management segment (`/dev/shm/iox2_*.global_mgmt`,
+/// 16 bytes: a counter for unique node ids) when no iceoryx2 node and no
+/// service exists on the machine any more, so that a finished run leaves
+/// nothing in `/dev/shm`. iceoryx2 recreates it with the next node. Returns
+/// whether it was removed. Called by the last process of a run (the
+/// orchestrator, or an orphaned stage).
+///
+/// The check and the removal are not atomic: a node created by another
+/// process in between keeps its open segment, and the next node creates a
+/// new one whose counter restarts; node ids also carry the process id and
+/// a timestamp, so they stay unique.
+pub fn release_idle_domain() -> bool {
+    quiet_iceoryx2_logs();
+    let config = Config::global_config();
+    let mut busy = false;
+    let _ = iceoryx2::node::Node::<Ipc>::list(config, |_| {
+        busy = true;
+        CallbackProgression::Stop
+    });
+    let _ = <Ipc as iceoryx2::service::Service>::list(config, |_| {
+        busy = true;
+        CallbackProgression::Stop
+    });
+    if busy {
+        return false;
+    }
+    // SAFETY: no node exists in this domain, so no process uses the segment
+    // (see the race note above).
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<Ipc>(config) }.unwrap_or(false)
 }
 
 /// What iceoryx2 still has of run `run_id`: services (static configs in
@@ -812,6 +880,8 @@ mod tests {
         }
         let left = leftovers(run);
         assert!(left.is_empty(), "leftovers after drop: {left:#?}");
+        // Tests run one at a time: the domain is idle now, leave /dev/shm empty.
+        release_idle_domain();
     }
 
     #[test]
@@ -846,6 +916,7 @@ mod tests {
             assert!(inbox.try_recv().unwrap().is_none());
         }
         assert!(leftovers(run).is_empty());
+        release_idle_domain();
     }
 
     /// Same layout as `TickMsg`, but the type identity of another protocol version.
@@ -876,5 +947,6 @@ mod tests {
             assert!(text.contains(&name), "{text}");
         }
         assert!(leftovers(run).is_empty());
+        release_idle_domain();
     }
 }

@@ -135,6 +135,7 @@ pub fn run(
         progress.set(i as u64 + 1);
     }
     progress.finish();
+    transport::release_idle_domain();
     let md = table(&rows);
     std::fs::write(
         out.join("bench.md"),

@@ -497,8 +497,10 @@ pub fn launch(
     };
     children.stop(grace);
     out.exits = std::mem::take(&mut children.exits);
-    // Killed stages leave their iceoryx2 resources behind; remove them.
+    // Killed stages leave their iceoryx2 resources behind; remove them, and
+    // iceoryx2's global segment once nothing uses the machine's domain.
     transport::cleanup_dead_nodes();
+    transport::release_idle_domain();
     out
 }
 
