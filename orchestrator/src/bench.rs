@@ -76,7 +76,7 @@ pub fn run(
     budget: Duration,
     out: &Path,
 ) -> Result<Vec<BenchRow>, String> {
-    let cmds = pipeline::stage_commands(base)?;
+    let cmds = pipeline::stage_commands(base).map_err(|e| e.to_string())?;
     let me = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
     let mut rows = Vec::new();
     let progress = crate::progress_bar(matrix.len() as u64, "bench");

@@ -121,7 +121,7 @@ pub fn run_config(
 pub fn cli(a: &CompareArgs) -> ExitCode {
     let scen = match scenarios(&a.scenario) {
         Ok(s) => s,
-        Err(e) => return usage(&e),
+        Err(e) => return usage(&e.to_string()),
     };
     // Build and check every config before anything flies.
     let mut plan = Vec::new();
@@ -129,7 +129,7 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
         for (c, o) in RUNS {
             match run_config(a, s, c, o) {
                 Ok(cfg) => plan.push((s, c, o, cfg)),
-                Err(e) => return usage(&e),
+                Err(e) => return usage(&e.to_string()),
             }
         }
     }
@@ -138,7 +138,7 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
         match pipeline::stage_commands(cfg).and_then(|c| pipeline::check_placement(cfg).map(|_| c))
         {
             Ok(c) => Some(c),
-            Err(e) => return usage(&e),
+            Err(e) => return usage(&e.to_string()),
         }
     } else {
         None
@@ -177,7 +177,10 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
                 let h = outcome.latency.histogram(Metric::EndToEnd);
                 let p50 = (!h.is_empty()).then(|| h.value_at_quantile(0.5));
                 report::write_flight(&dir, cfg, &outcome.rows, err.clone(), "launch")
-                    .and_then(|m| report::write_latency(&dir, cfg, &outcome, started).map(|_| m))
+                    .and_then(|m| {
+                        crate::latency::report::write_latency(&dir, cfg, &outcome, started)
+                            .map(|_| m)
+                    })
                     .map(|m| (outcome.rows, m, err, p50))
             }
         };

@@ -209,7 +209,7 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
         .and_then(|c| pipeline::check_placement(&cfg).map(|_| c))
     {
         Ok(c) => c,
-        Err(e) => return usage(&e),
+        Err(e) => return usage(&e.to_string()),
     };
     if let Err(code) = prepare_out(out) {
         return code;
@@ -229,7 +229,7 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
             return ExitCode::from(EXIT_FAILED);
         }
     };
-    let md = match report::write_latency(out, &cfg, &outcome, started) {
+    let md = match orchestrator::latency::report::write_latency(out, &cfg, &outcome, started) {
         Ok(md) => md,
         Err(e) => {
             eprintln!(
@@ -288,7 +288,7 @@ fn bench(args: &FlightArgs, ticks: u64, budget: f64, only: &[String], out: &Path
     for (p, _) in &matrix {
         probe.pipeline.placement = *p;
         if let Err(e) = pipeline::check_placement(&probe) {
-            return usage(&e);
+            return usage(&e.to_string());
         }
     }
     if let Err(code) = prepare_out(out) {

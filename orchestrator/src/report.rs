@@ -8,9 +8,7 @@ use serde_json::json;
 
 use crate::config::FlightConfig;
 use crate::flight::Row;
-use crate::latency;
 use crate::metrics::{self, Metrics};
-use crate::pipeline::{Outcome, PROCESSES};
 use crate::record;
 
 /// Write `trajectory.csv` and `metrics.json`; return the metrics.
@@ -40,107 +38,4 @@ pub fn write_flight(
     let text = serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?;
     std::fs::write(out.join("metrics.json"), text)?;
     Ok(m)
-}
-
-/// Write the latency report of a pipeline run; returns the markdown.
-pub fn write_latency(
-    out: &Path,
-    cfg: &FlightConfig,
-    o: &Outcome,
-    started: std::time::SystemTime,
-) -> std::io::Result<String> {
-    let p = &cfg.pipeline;
-    let summaries = o.latency.summaries();
-    let mut hist = serde_json::Map::new();
-    for (m, s) in &summaries {
-        hist.insert(
-            m.name().to_string(),
-            serde_json::to_value(s).map_err(std::io::Error::other)?,
-        );
-    }
-    let placement: serde_json::Map<String, serde_json::Value> = PROCESSES
-        .iter()
-        .zip(p.placement.cores.iter())
-        .map(|(n, c)| (n.to_string(), json!(c)))
-        .collect();
-    let mode = if p.rate_hz.is_some() {
-        "realtime"
-    } else {
-        "lockstep"
-    };
-    let ticks = o.rows.len() as u64;
-    let complete = o.error.is_none();
-    let doc = json!({
-        "run_id": format!("{:016x}", o.run_id),
-        "mode": mode,
-        "rate_hz": p.rate_hz,
-        "complete": complete,
-        "error": o.error.as_ref().map(|e| e.to_string()),
-        "error_noticed_monotonic_ns": o.error_noticed_ns,
-        "ticks_planned": cfg.ticks(),
-        "ticks_completed": ticks,
-        "loop_wall_s": o.loop_s,
-        "ticks_per_s": if o.loop_s > 0.0 { ticks as f64 / o.loop_s } else { 0.0 },
-        "lost_samples": o.latency.lost_samples,
-        "duplicate_samples": o.latency.duplicate_samples,
-        "out_of_order_samples": o.latency.out_of_order_samples,
-        "deadline_misses": o.latency.deadline_misses,
-        "placement": placement,
-        "placement_name": p.placement.to_string(),
-        "wait_strategy": p.wait.to_string(),
-        "cpu": latency::cpu_description(),
-        "controller": cfg.controller,
-        "observer": cfg.observer_kind(),
-        "histograms": hist,
-        "restarts": o.restarts,
-        "memory": o.memory,
-        "swap": cfg.swap,
-    });
-    std::fs::write(
-        out.join("latency.json"),
-        serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?,
-    )?;
-    let mut md = String::new();
-    md.push_str(&format!(
-        "## Latency report ({mode}{}){}\n\n",
-        p.rate_hz.map(|r| format!(" at {r} Hz")).unwrap_or_default(),
-        if complete { "" } else { " — INCOMPLETE" }
-    ));
-    if let Some(e) = &o.error {
-        md.push_str(&format!("Run stopped early: {e}\n\n"));
-    }
-    md.push_str(&format!(
-        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- ticks: {ticks} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n\nAll times in microseconds.\n\n",
-        latency::cpu_description(),
-        p.placement,
-        p.wait,
-        cfg.ticks(),
-        o.loop_s,
-        if o.loop_s > 0.0 { ticks as f64 / o.loop_s } else { 0.0 },
-        o.latency.lost_samples,
-        o.latency.duplicate_samples,
-        o.latency.out_of_order_samples,
-        o.latency.deadline_misses,
-    ));
-    md.push_str(&latency::markdown_table(&summaries));
-    if !o.restarts.is_empty() {
-        md.push_str("\nRestarts:\n");
-        for r in &o.restarts {
-            md.push_str(&format!("- at tick {}: {}\n", r.tick, r.reason));
-        }
-    }
-    if !o.memory.is_empty() {
-        md.push_str(
-            "\n| process | RSS after 1000 ticks [kB] | RSS at the end [kB] |\n|---|---:|---:|\n",
-        );
-        for m in &o.memory {
-            md.push_str(&format!(
-                "| {} | {} | {} |\n",
-                m.process, m.rss_kb_start, m.rss_kb_end
-            ));
-        }
-    }
-    std::fs::write(out.join("latency.md"), &md)?;
-    o.latency.write_hlog(&out.join("latency.hlog"), started)?;
-    Ok(md)
 }

@@ -1,0 +1,168 @@
+//! The histograms of a run and its interval log, kept in memory V2-encoded.
+
+use hdrhistogram::serialization::{Serializer, V2Serializer};
+use hdrhistogram::Histogram;
+use serde::Serialize;
+
+use super::sequence::Seen;
+use super::Metric;
+
+/// Largest value recorded [ns]; larger ones are clamped (60 s).
+const MAX_NS: u64 = 60_000_000_000;
+/// Interval of the interval log [ns]. The total histograms have 3
+/// significant digits, the per-interval ones 2.
+const INTERVAL_NS: u64 = 1_000_000_000;
+
+fn new_hist() -> Histogram<u64> {
+    // 3 significant digits from 1 ns to 60 s: fixed size, recording never allocates.
+    Histogram::new_with_bounds(1, MAX_NS, 3).expect("static histogram bounds are valid")
+}
+
+/// Histograms of one interval of the interval log: 2 significant digits
+/// (1 % resolution), about 16 kB each instead of 300 kB, so that a long run's
+/// log stays small in memory (9 of them close every second).
+fn new_interval_hist() -> Histogram<u64> {
+    Histogram::new_with_bounds(1, MAX_NS, 2).expect("static histogram bounds are valid")
+}
+
+/// One closed interval of the interval log.
+pub(super) struct Interval {
+    pub(super) start_ns: u64,
+    pub(super) duration_ns: u64,
+    pub(super) metric: Metric,
+    /// The interval's histogram in HdrHistogram's V2 encoding (run-length
+    /// encoded counts: a few hundred bytes instead of the ~37 kB of the
+    /// histogram), so that an hour-long run keeps its log in a few MB.
+    pub(super) encoded: Vec<u8>,
+}
+
+/// Records the latencies of a run. `record` is allocation-free; closing an
+/// interval (once a second) copies the interval histograms.
+pub struct Recorder {
+    total: Vec<Histogram<u64>>,
+    current: Vec<Histogram<u64>>,
+    interval_start_ns: u64,
+    run_start_ns: u64,
+    pub(super) intervals: Vec<Interval>,
+    /// Samples missing from the tick sequence, per stream.
+    pub lost_samples: u64,
+    /// Samples whose tick was seen before.
+    pub duplicate_samples: u64,
+    /// Samples older than the newest one seen (not counted as duplicates).
+    pub out_of_order_samples: u64,
+    /// Real time: ticks whose chain was not done within the period.
+    pub deadline_misses: u64,
+}
+
+impl Recorder {
+    pub fn new(start_ns: u64) -> Self {
+        Recorder {
+            total: Metric::ALL.iter().map(|_| new_hist()).collect(),
+            current: Metric::ALL.iter().map(|_| new_interval_hist()).collect(),
+            interval_start_ns: start_ns,
+            run_start_ns: start_ns,
+            intervals: Vec::with_capacity(4096),
+            lost_samples: 0,
+            duplicate_samples: 0,
+            out_of_order_samples: 0,
+            deadline_misses: 0,
+        }
+    }
+
+    /// Record `ns` for `m` (clamped to the histogram range).
+    #[inline]
+    pub fn record(&mut self, m: Metric, ns: u64) {
+        let v = ns.clamp(1, MAX_NS);
+        self.total[m.index()].saturating_record(v);
+        self.current[m.index()].saturating_record(v);
+    }
+
+    /// Close the current interval if a second has passed.
+    pub fn tick(&mut self, now_ns: u64) {
+        if now_ns.saturating_sub(self.interval_start_ns) >= INTERVAL_NS {
+            self.close_interval(now_ns);
+        }
+    }
+
+    fn close_interval(&mut self, now_ns: u64) {
+        let duration_ns = now_ns.saturating_sub(self.interval_start_ns);
+        for m in Metric::ALL {
+            let h = &mut self.current[m.index()];
+            if !h.is_empty() {
+                let mut encoded = Vec::new();
+                // Serialising into a Vec cannot fail for a valid histogram; if it
+                // did, the interval would be missing from the log, not the run.
+                if V2Serializer::new().serialize(h, &mut encoded).is_ok() {
+                    self.intervals.push(Interval {
+                        start_ns: self.interval_start_ns - self.run_start_ns,
+                        duration_ns,
+                        metric: m,
+                        encoded,
+                    });
+                }
+                h.reset();
+            }
+        }
+        self.interval_start_ns = now_ns;
+    }
+
+    /// Close the last interval.
+    pub fn finish(&mut self, now_ns: u64) {
+        self.close_interval(now_ns);
+    }
+
+    pub fn histogram(&self, m: Metric) -> &Histogram<u64> {
+        &self.total[m.index()]
+    }
+
+    /// Summaries of every non-empty histogram, in chain order.
+    pub fn summaries(&self) -> Vec<(Metric, Summary)> {
+        Metric::ALL
+            .iter()
+            .filter(|m| !self.total[m.index()].is_empty())
+            .map(|m| (*m, Summary::of(&self.total[m.index()])))
+            .collect()
+    }
+}
+
+/// The figures of one histogram [ns].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Summary {
+    pub count: u64,
+    pub min_ns: u64,
+    pub p50_ns: u64,
+    pub p90_ns: u64,
+    pub p99_ns: u64,
+    pub p999_ns: u64,
+    pub max_ns: u64,
+    pub mean_ns: f64,
+    pub stdev_ns: f64,
+}
+
+impl Summary {
+    pub fn of(h: &Histogram<u64>) -> Self {
+        Summary {
+            count: h.len(),
+            min_ns: h.min(),
+            p50_ns: h.value_at_quantile(0.5),
+            p90_ns: h.value_at_quantile(0.9),
+            p99_ns: h.value_at_quantile(0.99),
+            p999_ns: h.value_at_quantile(0.999),
+            max_ns: h.max(),
+            mean_ns: h.mean(),
+            stdev_ns: h.stdev(),
+        }
+    }
+}
+
+impl Recorder {
+    /// Count what `seen` says into the loss / duplicate / reorder counters.
+    pub fn count(&mut self, seen: Seen) {
+        match seen {
+            Seen::InOrder => {}
+            Seen::Gap(n) => self.lost_samples += n,
+            Seen::Duplicate => self.duplicate_samples += 1,
+            Seen::OutOfOrder => self.out_of_order_samples += 1,
+        }
+    }
+}

@@ -1,0 +1,192 @@
+//! Why a pipeline refused to start, or ended early. Decisions (restart or
+//! stop, the exit code) match these variants; nothing parses their text.
+
+use std::path::PathBuf;
+
+use quad_common::transport::TransportError;
+
+/// Refused before any process starts (bad options, missing binaries): the
+/// binary maps these to exit code 2, like bad config.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error("cannot locate the orchestrator executable: {0}")]
+    OwnExe(#[source] std::io::Error),
+    #[error("the orchestrator executable has no folder")]
+    NoExeFolder,
+    #[error("stage binary `{}` not found or not executable (build it with `cargo build --release --workspace`, or set --stage-dir)", path.display())]
+    StageBinary { path: PathBuf },
+    #[error("{option} is empty")]
+    EmptyCommand { option: &'static str },
+    #[error("{option}: `{}` not found or not executable", path.display())]
+    External { option: &'static str, path: PathBuf },
+    #[error("invalid config: `pipeline.placement` uses core {core}, but this machine has {cores} cores (0..{})", cores.saturating_sub(1))]
+    NoSuchCore { core: usize, cores: usize },
+}
+
+/// The pipeline could not be set up (ports, processes, connection).
+#[derive(Debug, thiserror::Error)]
+pub enum StartError {
+    #[error("{0}")]
+    Ports(#[source] TransportError),
+    #[error("cannot encode a job: {0}")]
+    Encode(#[source] serde_json::Error),
+    #[error("cannot start {stage} ({}): {source}", prog.display())]
+    Spawn {
+        stage: &'static str,
+        prog: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{stage}: no stdin")]
+    NoStdin { stage: &'static str },
+    #[error("cannot hand {stage} its job: {source}")]
+    Job {
+        stage: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{stage} {status} during start-up")]
+    ExitedAtStart { stage: &'static str, status: String },
+    #[error("{stage} did not connect within {ms} ms")]
+    NotConnected { stage: &'static str, ms: u128 },
+    #[error("{0}")]
+    Pin(String),
+}
+
+/// Why a pipeline run ended early. The messages name the stage and the tick.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    #[error("pipeline did not start: {0}")]
+    Start(#[from] StartError),
+    /// A stage process exited or was killed (a restart can cure this).
+    #[error("stage {stage} failed at tick {tick}: the process {status}")]
+    Died {
+        stage: &'static str,
+        tick: u64,
+        status: String,
+    },
+    /// Every stage is alive but one's output for `tick` did not come (a restart can cure this).
+    #[error("stage {stage} failed at tick {tick}: no output for tick {tick} within {waited_ms} ms (hung?)")]
+    Hung {
+        stage: &'static str,
+        tick: u64,
+        waited_ms: u128,
+    },
+    /// The plant's state left the bounds (deterministic: a restart would repeat it).
+    #[error("stage {stage} failed at tick {tick}: {}", diverged_text(*ended))]
+    Diverged {
+        stage: &'static str,
+        tick: u64,
+        /// Simulated time [s] and tick of the measurement that carried the error.
+        ended: Option<(f64, u64)>,
+    },
+    /// A sample failed the checks (run id, protocol, non-finite values), at
+    /// the orchestrator (`refused_by_stage` false) or at a stage.
+    #[error("stage {stage} failed at tick {tick}: {}", malformed_text(*refused_by_stage, what))]
+    Malformed {
+        stage: &'static str,
+        tick: u64,
+        refused_by_stage: bool,
+        what: String,
+    },
+    /// A stage reported another failure on its output; its own message says what.
+    #[error("stage {stage} failed at tick {tick}: failed; see its message above")]
+    StageFailed { stage: &'static str, tick: u64 },
+    /// The orchestrator's own consistency checks.
+    #[error("stage orchestrator failed at tick {tick}: command arrived without its measurement or estimate")]
+    Incomplete { tick: u64 },
+    #[error("stage pipeline failed at tick {tick}: unexpected STOP")]
+    UnexpectedStop { tick: u64 },
+    #[error("stage pipeline failed at tick {tick}: STOP did not come back within 2 s")]
+    StopTimeout { tick: u64 },
+    #[error("stage pipeline failed at tick {tick}: gave up after {restarts} restarts; last failure: {last}")]
+    GaveUp {
+        tick: u64,
+        restarts: usize,
+        last: Box<PipelineError>,
+    },
+    /// SIGINT or SIGTERM: stopped on request.
+    #[error("interrupted by signal at tick {tick}")]
+    Interrupted { tick: u64 },
+    /// Stopped by the caller (e.g. a bench's time budget).
+    #[error("stopped by the caller at tick {tick}")]
+    Aborted { tick: u64 },
+    /// The orchestrator's own transport failed.
+    #[error("orchestrator transport: {0}")]
+    Transport(#[from] TransportError),
+}
+
+fn diverged_text(ended: Option<(f64, u64)>) -> String {
+    match ended {
+        Some((t, k)) => format!(
+            "the plant diverged in the tick ending at t = {t:.4} s (tick {k}); see its message above"
+        ),
+        None => "the plant diverged".into(),
+    }
+}
+
+fn malformed_text(refused_by_stage: bool, what: &str) -> String {
+    if refused_by_stage {
+        "refused a malformed sample; see its message above".into()
+    } else {
+        format!("malformed sample: {what}")
+    }
+}
+
+impl PipelineError {
+    /// A failure a restart can cure: the process died or hung (not a
+    /// deterministic error such as a diverging plant, which would recur).
+    pub fn restartable(&self) -> bool {
+        matches!(
+            self,
+            PipelineError::Died { .. } | PipelineError::Hung { .. }
+        )
+    }
+
+    /// The stage the failure is attributed to, if any.
+    pub fn stage(&self) -> Option<&'static str> {
+        match self {
+            PipelineError::Died { stage, .. }
+            | PipelineError::Hung { stage, .. }
+            | PipelineError::Diverged { stage, .. }
+            | PipelineError::Malformed { stage, .. }
+            | PipelineError::StageFailed { stage, .. } => Some(stage),
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_dead_or_hung_stages_are_restartable() {
+        let died = PipelineError::Died {
+            stage: "plant",
+            tick: 3,
+            status: "was killed (SIGKILL)".into(),
+        };
+        let hung = PipelineError::Hung {
+            stage: "estimator",
+            tick: 3,
+            waited_ms: 500,
+        };
+        let diverged = PipelineError::Diverged {
+            stage: "plant",
+            tick: 3,
+            ended: None,
+        };
+        assert!(died.restartable() && hung.restartable());
+        assert!(!diverged.restartable());
+        assert!(!PipelineError::Interrupted { tick: 3 }.restartable());
+        assert_eq!(
+            died.to_string(),
+            "stage plant failed at tick 3: the process was killed (SIGKILL)"
+        );
+        assert_eq!(
+            hung.to_string(),
+            "stage estimator failed at tick 3: no output for tick 3 within 500 ms (hung?)"
+        );
+    }
+}

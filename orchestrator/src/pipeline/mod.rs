@@ -1,0 +1,133 @@
+//! `orchestrator launch`: the flight as a multi-process pipeline.
+//!
+//! The orchestrator creates its ports, spawns the three stage processes
+//! (handing each its validated job on stdin), waits until every port of the
+//! chain is connected, pins itself, and ticks:
+//!
+//! ```text
+//!   orchestrator --tick k--> plant --measurement k--> estimator --estimate k--> controller
+//!        ^                    ^                          ^                          |
+//!        +--------------------+------- command k --------+--------------------------+
+//! ```
+//!
+//! The plant integrates command `k` when tick `k + 1` arrives; the
+//! estimator propagates with it before correcting with measurement `k + 1`.
+//! The orchestrator records every tick's truth, estimate and command (the
+//! same rows as `sim`) and the hop and compute latencies.
+//!
+//! * [`spawner`]: finding the stage programs and spawning each with its job;
+//! * [`children`]: the stage processes, always reaped;
+//! * [`ports`]: the orchestrator's own ports;
+//! * [`tick`]: the tick loop (lockstep, or paced by [`clock`] in real time);
+//! * [`swap`] and [`restart`]: hot swap and the restart policy, between two ticks;
+//! * [`diagnose`]: naming the stage to blame; [`error`]: why a run ended.
+
+mod children;
+mod clock;
+mod diagnose;
+pub mod error;
+mod ports;
+mod restart;
+mod spawner;
+mod swap;
+mod tick;
+
+use std::process::ExitStatus;
+use std::time::{Duration, Instant};
+
+use quad_common::transport;
+use quad_common::wire;
+
+pub use children::Memory;
+pub use error::{PipelineError, SetupError, StartError};
+pub use spawner::{check_placement, stage_commands, StageCommands};
+
+use crate::config::FlightConfig;
+use crate::flight::Row;
+use crate::latency::Recorder;
+use children::Children;
+use spawner::Spawner;
+use tick::TickLoop;
+
+/// The processes of a pipeline, in the order of [`crate::config::Placement`].
+pub const PROCESSES: [&str; 4] = ["orchestrator", "plant", "estimator", "controller"];
+
+/// Everything a pipeline run produced.
+pub struct Outcome {
+    pub run_id: u64,
+    pub rows: Vec<Row>,
+    pub latency: Recorder,
+    pub error: Option<PipelineError>,
+    /// Wall time of the tick loop [s].
+    pub loop_s: f64,
+    /// CLOCK_MONOTONIC [ns] at which the run's failure was noticed
+    /// (comparable with other processes' clocks: tests measure detection with it).
+    pub error_noticed_ns: Option<u64>,
+    /// When the tick loop started (for `loop_s` when a run ends early).
+    pub(crate) loop_start: Option<Instant>,
+    /// How each stage process ended.
+    pub exits: Vec<(&'static str, Option<ExitStatus>)>,
+    /// Restarts of the stage processes (`on_stage_failure = restart`).
+    pub restarts: Vec<Restart>,
+    /// Resident memory [kB] of each process after the first 1000 ticks and at the end.
+    pub memory: Vec<Memory>,
+}
+
+/// One restart, for the latency report.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Restart {
+    pub tick: u64,
+    pub reason: String,
+}
+
+/// Run the flight as a pipeline. Never leaves a stage process behind.
+/// `progress(ticks_done)` is called every 64 ticks; returning `false` stops
+/// the run early (it then ends with [`PipelineError::Aborted`]).
+pub fn launch(
+    cfg: &FlightConfig,
+    cmds: &StageCommands,
+    progress: &mut dyn FnMut(u64) -> bool,
+) -> Outcome {
+    let run_id = transport::unique_run_id();
+    // Resources of crashed earlier runs must not block this one.
+    transport::cleanup_dead_nodes();
+    let mut children = Children::new();
+    let mut out = Outcome {
+        run_id,
+        rows: Vec::new(),
+        latency: Recorder::new(wire::monotonic_ns()),
+        error: None,
+        loop_s: 0.0,
+        loop_start: None,
+        error_noticed_ns: None,
+        exits: Vec::new(),
+        restarts: Vec::new(),
+        memory: Vec::new(),
+    };
+    let mask = quad_common::stage::affinity();
+    let spawner = Spawner { cfg, cmds, run_id };
+    let result = TickLoop::start(cfg, spawner, &mut children, &mut out)
+        .and_then(|mut flight| flight.fly(progress));
+    quad_common::stage::set_affinity(&mask);
+    if let Err(e) = result {
+        out.error_noticed_ns = Some(wire::monotonic_ns());
+        out.error = Some(e);
+        match out.loop_start {
+            Some(t) if out.loop_s == 0.0 => out.loop_s = t.elapsed().as_secs_f64(),
+            _ => {}
+        }
+    }
+    // Orderly: the stages got STOP and exit by themselves; after a failure they get SIGTERM / SIGKILL.
+    let grace = if out.error.is_none() {
+        Duration::from_secs(2)
+    } else {
+        Duration::from_millis(20)
+    };
+    children.stop(grace);
+    out.exits = children.take_exits();
+    // Killed stages leave their iceoryx2 resources behind; remove them, and
+    // iceoryx2's global segment once nothing uses the machine's domain.
+    transport::cleanup_dead_nodes();
+    transport::release_idle_domain();
+    out
+}
