@@ -565,3 +565,5 @@ pub fn markers(d: &Path) -> Vec<String> {
     v.sort();
     v
 }
+
+pub mod serial;
