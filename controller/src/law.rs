@@ -124,9 +124,12 @@ pub enum Surface {
     /// Eq (11) (DECISIONS S1): `sighat = sigma - h(p)`. Default.
     #[default]
     Eq11,
-    /// Paper-literal eq (12) (DECISIONS S1): `sighat = p + h(sigma)`. With
-    /// `q = 0` it slides on `e' = e/lambda` (unstable); with `q > 0` it is
-    /// only locally stable. Exists to demonstrate the failure.
+    /// Paper-literal eq (12) as printed (DECISIONS S1):
+    /// `sighat = p + q [gamma(a sin(theta_s) sigma) - 1/2]`, `gamma` the
+    /// logistic function, i.e. `sighat = p + (q/2) tanh(a sin(theta_s) sigma/2)`:
+    /// amplitude `q/2`, slope `a sin(theta_s)` on `sigma`. With `q = 0` it
+    /// slides on `e' = e/lambda` (unstable); with `q > 0` it is only locally
+    /// stable (diverges beyond `|e| > q lambda/2`). Exists to demonstrate the failure.
     PaperEq12,
 }
 
@@ -143,20 +146,23 @@ pub enum Surface {
 ///   `h(p) = (q cos theta_s/2) tanh(a p/2)`, `h' = (q cos theta_s a/4)(1 - tanh^2(a p/2))`,
 ///   `sighat = sigma - h(p)`,
 ///   `e2'_cmd = [R - (lambda + h'/lambda) v1]/(1 - h')` (`h' <= k < 1`, S2).
-/// * [`Surface::PaperEq12`]: `sighat = p + h(sigma)`,
+/// * [`Surface::PaperEq12`] (eq 12 as printed): `h(sigma) = (q/2) tanh(a sin(theta_s) sigma/2)`
+///   (`= q [gamma(a sin(theta_s) sigma) - 1/2]`), `h' = (q a sin(theta_s)/4)(1 - tanh^2(..))`,
+///   `sighat = p + h(sigma)`,
 ///   `sighat' = e2'(1 + h'(sigma)) + e1'(lambda h'(sigma) - 1/lambda)`, so
-///   `e2'_cmd = [R - (lambda h' - 1/lambda) v1]/(1 + h')`.
+///   `e2'_cmd = [R - (lambda h' - 1/lambda) v1]/(1 + h')` (`h' >= 0`).
 #[inline]
 pub fn sliding_law(g: &ChannelGains, surface: Surface, e1: f64, e2: f64, v1: f64) -> (f64, f64) {
     let lambda = g.lambda;
-    let cs = g.theta_s().cos();
-    let half_height = 0.5 * g.q * cs; // h = half_height tanh(a s/2)
-    let slope = 0.25 * g.q * cs * g.a; // h' = slope (1 - tanh^2)
+    let (ss, cs) = g.theta_s().sin_cos();
     let sigma = e2 + lambda * e1;
     let p = e2 - e1 / lambda;
     let reach = |s: f64| -g.mu_a * sat(s / g.beta) - g.mu_b * s;
     match surface {
         Surface::Eq11 => {
+            // Eq (11): h(p) = (q cos theta_s/2) tanh(a p/2).
+            let half_height = 0.5 * g.q * cs;
+            let slope = 0.25 * g.q * cs * g.a; // h' = slope (1 - tanh^2)
             let t = (0.5 * g.a * p).tanh();
             let hp = slope * (1.0 - t * t);
             let sighat = sigma - half_height * t;
@@ -164,7 +170,12 @@ pub fn sliding_law(g: &ChannelGains, surface: Surface, e1: f64, e2: f64, v1: f64
             (cmd, sighat)
         }
         Surface::PaperEq12 => {
-            let t = (0.5 * g.a * sigma).tanh();
+            // Eq (12) as printed: h(sigma) = q [gamma(a sin(theta_s) sigma) - 1/2]
+            // = (q/2) tanh(a sin(theta_s) sigma/2).
+            let a12 = g.a * ss;
+            let half_height = 0.5 * g.q;
+            let slope = 0.25 * g.q * a12; // h' = slope (1 - tanh^2)
+            let t = (0.5 * a12 * sigma).tanh();
             let hp = slope * (1.0 - t * t);
             let sighat = p + half_height * t;
             let cmd = (reach(sighat) - (lambda * hp - 1.0 / lambda) * v1) / (1.0 + hp);

@@ -73,7 +73,10 @@ fn sighat_matches_the_surfaces() {
     let (_, s11) = sliding_law(&g, Surface::Eq11, e1, e2, e2);
     assert!((s11 - (sigma - g.q * cs / 2.0 * (g.a * p / 2.0).tanh())).abs() < 1e-15);
     let (_, s12) = sliding_law(&g, Surface::PaperEq12, e1, e2, e2);
-    assert!((s12 - (p + g.q * cs / 2.0 * (g.a * sigma / 2.0).tanh())).abs() < 1e-15);
+    // Eq (12) as printed: p + q [gamma(a sin(theta_s) sigma) - 1/2], gamma logistic.
+    let ss = (1.0f64 / g.lambda).atan().sin();
+    let gamma = |s: f64| 1.0 / (1.0 + (-s).exp());
+    assert!((s12 - (p + g.q * (gamma(g.a * ss * sigma) - 0.5))).abs() < 1e-15);
     assert!((g.k() - 0.5 * 4.0 * cs / 4.0).abs() < 1e-15);
     assert!((g.k() - 0.447).abs() < 1e-3, "DECISIONS 4 quotes k = 0.447");
     assert!(

@@ -84,12 +84,13 @@ fn scenario_b_nsmc_tracks_better_and_chatters_less() {
     );
 }
 
-/// DECISIONS S1: the printed eq (12) surface is only locally stable. From
-/// 17 deg it has not reached the 2 % band by the end of scenario A, where
-/// the eq (11) surface has; from 35 deg it diverges.
+/// DECISIONS S1: the printed eq (12) surface,
+/// `sighat = p + q [gamma(a sin(theta_s) sigma) - 1/2]`, is only locally
+/// stable. From 17 deg it drifts away from level, to about 27 deg by the end
+/// of scenario A, where the eq (11) surface settles; from 35 deg it diverges.
 #[test]
 fn paper_literal_surface_fails() {
-    let (_, _, lit) = fly(&cfg(
+    let (rows, _, _) = fly(&cfg(
         Scenario::A,
         &[
             "control.nsmc.surface=paper_eq12",
@@ -97,14 +98,23 @@ fn paper_literal_surface_fails() {
         ],
     ));
     let (_, _, good) = fly(&cfg(Scenario::A, &["plant.noise.enabled=false"]));
+    let final_deg = |rows: &[flight::Row], i: usize| {
+        rows.last()
+            .map_or(f64::NAN, |r| r.truth[i].to_degrees().abs())
+    };
+    let (phi_deg, theta_deg) = (final_deg(&rows, 0), final_deg(&rows, 2));
     println!(
-        "from 17 deg: eq12 settles {:?}, eq11 {:?}",
-        lit.phi.settling_time_s, good.phi.settling_time_s
+        "from 17 deg: eq12 ends at phi {phi_deg:.2} deg, theta {theta_deg:.2} deg after {} ticks; eq11 settles {:?}",
+        rows.len(),
+        good.phi.settling_time_s
     );
-    assert!(
-        lit.phi.settling_time_s.is_none(),
-        "eq (12) does not settle within 5 s"
-    );
+    assert_eq!(rows.len(), 5000, "the eq (12) flight completes scenario A");
+    for (name, d) in [("phi", phi_deg), ("theta", theta_deg)] {
+        assert!(
+            (25.0..29.0).contains(&d),
+            "eq (12) from 17 deg drifts to about 27 deg (DECISIONS S1): {name} ends at {d:.2} deg"
+        );
+    }
     assert!(
         good.phi.settling_time_s.is_some_and(|t| t < 2.5),
         "the eq (11) surface settles"
