@@ -5,12 +5,14 @@
 //! * [`mixing`]: rotor mixing of eq (2) and its inverse.
 //! * [`types`]: the in-process values passed between stages (measurement,
 //!   estimate, command, reference). Plain `Copy` data, no allocation.
+//! * [`scenario`]: the scenario catalog of DECISIONS.md section 5 as plain data.
 //! * [`validate`]: the one error type for config validation, naming the field.
 //! * [`wire`]: the `#[repr(C)]` shared-memory samples, service names and the
 //!   protocol version (the only place where these live).
 
 pub mod mixing;
 pub mod params;
+pub mod scenario;
 #[cfg(feature = "ipc")]
 pub mod stage;
 #[cfg(feature = "ipc")]

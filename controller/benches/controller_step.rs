@@ -1,23 +1,21 @@
-//! Cost of one `Controller::step` (NSMC, SMC, PID) and of `Trajectory::eval`.
+//! Cost of one `Controller::step` (NSMC, SMC, PID) and of `Trajectory::eval`,
+//! on scenario B of the shared catalog (`quad_common::scenario`).
 
 use std::hint::black_box;
 
 use controller::{Controller, ControllerConfig, ControllerKind, Trajectory};
 use criterion::{criterion_group, criterion_main, Criterion};
+use quad_common::scenario::Scenario;
 use quad_common::{Estimate, QuadParams};
 
 fn bench(c: &mut Criterion) {
     let p = QuadParams::default();
-    let tr = Trajectory::MinJerk {
-        waypoints: vec![
-            [3.0, 3.0, 0.0],
-            [5.0, 3.0, 1.25],
-            [5.0, 5.0, 2.5],
-            [7.0, 5.0, 3.75],
-            [7.0, 7.0, 5.0],
-        ],
-        start_s: 1.0,
-        segment_s: 8.0,
+    // Scenario B's tour (DECISIONS section 5), from the shared catalog.
+    let spec = Scenario::B.spec();
+    let tr = Trajectory::from(spec.reference);
+    let cfg = ControllerConfig {
+        horizontal_loop: spec.horizontal_loop,
+        ..ControllerConfig::default()
     };
     let est = Estimate {
         angles: [0.05, -0.03, 0.01],
@@ -32,7 +30,7 @@ fn bench(c: &mut Criterion) {
         ("smc", ControllerKind::Smc),
         ("pid", ControllerKind::Pid),
     ] {
-        let mut ctl = Controller::new(kind, &ControllerConfig::default(), &p, 1e-3);
+        let mut ctl = Controller::new(kind, &cfg, &p, 1e-3);
         let r = tr.eval(5.0);
         c.bench_function(&format!("controller_step_{name}"), |b| {
             b.iter(|| ctl.step(black_box(&est), black_box(&r)))

@@ -3,6 +3,7 @@
 //! allocation-free.
 
 use quad_common::validate::{finite, positive};
+use quad_common::scenario::ReferenceSpec;
 use quad_common::{ConfigError, Reference};
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +54,29 @@ fn finite3(field: &str, v: &[f64; 3]) -> Result<(), ConfigError> {
         finite(&format!("{field}[{i}]"), *x)?;
     }
     Ok(())
+}
+
+impl From<ReferenceSpec> for Trajectory {
+    /// The reference of a catalog scenario (DECISIONS section 5).
+    fn from(r: ReferenceSpec) -> Self {
+        match r {
+            ReferenceSpec::Hold { pos_m } => Trajectory::Hold { pos: pos_m },
+            ReferenceSpec::MinJerk {
+                waypoints_m,
+                start_s,
+                segment_s,
+            } => Trajectory::MinJerk {
+                waypoints: waypoints_m.to_vec(),
+                start_s,
+                segment_s,
+            },
+            ReferenceSpec::Step { from_m, to_m, at_s } => Trajectory::Step {
+                from: from_m,
+                to: to_m,
+                at_s,
+            },
+        }
+    }
 }
 
 impl Trajectory {

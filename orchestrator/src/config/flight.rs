@@ -1,0 +1,197 @@
+//! The flight: [`FlightConfig`] (everything `sim` and `launch` fly, built
+//! from a catalog scenario), the hot swap and the checks across fields.
+
+use controller::reference::Trajectory;
+use controller::{ControllerConfig, ControllerKind};
+use estimator::{EstimatorConfig, EstimatorKind};
+use plant::PlantConfig;
+use quad_common::scenario::Scenario;
+use quad_common::ConfigError;
+use serde::{Deserialize, Serialize};
+
+use super::PipelineConfig;
+
+/// Everything a flight needs, validated. The pipeline's own options live in
+/// [`PipelineConfig`], which `sim` ignores.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FlightConfig {
+    /// Which built-in scenario the defaults came from.
+    pub scenario: Scenario,
+    /// The control law.
+    pub controller: ControllerKind,
+    /// The estimator; `None` picks the default for the controller
+    /// (smo for nsmc, fd for smc, gyro for pid).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub observer: Option<EstimatorKind>,
+    /// Seed of the disturbance and measurement-noise generators.
+    pub seed: u64,
+    /// Flight duration [s].
+    pub duration_s: f64,
+    /// Control period [s] (DECISIONS section 1: 1 ms).
+    pub dt_s: f64,
+    /// Plant: physical parameters, integrator, noise, initial state.
+    pub plant: PlantConfig,
+    /// Observer gains.
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+    /// Controller gains (NSMC/SMC and PID).
+    #[serde(default)]
+    pub control: ControllerConfig,
+    /// Position reference.
+    pub reference: Trajectory,
+    /// Options of the multi-process pipeline (`launch`); `sim` ignores them.
+    #[serde(default)]
+    pub pipeline: PipelineConfig,
+    /// Hot swap: switch to another control law during the flight.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swap: Option<SwapConfig>,
+}
+
+/// Switch the control law at a tick boundary (`--swap-controller-at S
+/// --to KIND`, or `--to-cmd "PATH ARGS"` for an external controller).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SwapConfig {
+    /// When [s]; rounded to the nearest tick.
+    pub at_s: f64,
+    /// The built-in law flown from then on (with the same estimator).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to: Option<ControllerKind>,
+    /// Or: this program (and arguments, split at whitespace), which must
+    /// speak the stage protocol including the stand-by part (`launch` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub to_cmd: Option<String>,
+}
+
+impl SwapConfig {
+    /// The first tick flown by the new law.
+    pub fn tick(&self, dt_s: f64) -> u64 {
+        (self.at_s / dt_s).round() as u64
+    }
+
+    /// The swap lies within a flight of `duration_s` [s] at `dt_s` [s] per
+    /// tick and names exactly one target; field names are `swap.*`.
+    pub fn validate(&self, dt_s: f64, duration_s: f64) -> Result<(), ConfigError> {
+        quad_common::validate::positive("swap.at_s", self.at_s)?;
+        if self.tick(dt_s) < 1 {
+            return Err(ConfigError::new(
+                "swap.at_s",
+                "must be at least one tick (dt_s) into the flight",
+            ));
+        }
+        if self.at_s >= duration_s {
+            return Err(ConfigError::new(
+                "swap.at_s",
+                format!(
+                    "{} s is not within the flight (duration_s = {duration_s})",
+                    self.at_s
+                ),
+            ));
+        }
+        match (&self.to, &self.to_cmd) {
+            (Some(_), None) => Ok(()),
+            (None, Some(c)) if c.split_whitespace().next().is_some() => Ok(()),
+            (None, Some(_)) => Err(ConfigError::new("swap.to_cmd", "is empty")),
+            _ => Err(ConfigError::new(
+                "swap",
+                "give exactly one of `to` (a built-in law) and `to_cmd` (an external controller)",
+            )),
+        }
+    }
+}
+
+/// The default estimator for a controller (issue: smo for nsmc, fd for smc, gyro for pid).
+pub fn default_observer(c: ControllerKind) -> EstimatorKind {
+    match c {
+        ControllerKind::Nsmc => EstimatorKind::Smo,
+        ControllerKind::Smc => EstimatorKind::Fd,
+        ControllerKind::Pid => EstimatorKind::Gyro,
+    }
+}
+
+impl FlightConfig {
+    /// The defaults of DECISIONS.md for a scenario: its catalog data
+    /// (`quad_common::scenario`, DECISIONS section 5) over the default
+    /// model, gains and pipeline options.
+    pub fn for_scenario(s: Scenario) -> Self {
+        let spec = s.spec();
+        let plant = PlantConfig {
+            initial_state: spec.initial_state,
+            ..PlantConfig::default()
+        };
+        let control = ControllerConfig {
+            horizontal_loop: spec.horizontal_loop,
+            ..ControllerConfig::default()
+        };
+        FlightConfig {
+            scenario: s,
+            controller: ControllerKind::Nsmc,
+            observer: None,
+            seed: 1,
+            duration_s: spec.duration_s,
+            dt_s: 1e-3,
+            plant,
+            estimator: EstimatorConfig::default(),
+            control,
+            reference: Trajectory::from(spec.reference),
+            pipeline: PipelineConfig::default(),
+            swap: None,
+        }
+    }
+
+    /// The estimator actually used.
+    pub fn observer_kind(&self) -> EstimatorKind {
+        self.observer
+            .unwrap_or_else(|| default_observer(self.controller))
+    }
+
+    /// Number of control ticks in the flight.
+    pub fn ticks(&self) -> u64 {
+        (self.duration_s / self.dt_s).round() as u64
+    }
+
+    /// Refuse values that cannot fly, naming the field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        quad_common::validate::positive("dt_s", self.dt_s)?;
+        if self.dt_s > 0.1 {
+            return Err(ConfigError::new(
+                "dt_s",
+                format!("must be at most 0.1 s, got {}", self.dt_s),
+            ));
+        }
+        quad_common::validate::positive("duration_s", self.duration_s)?;
+        let ticks = self.duration_s / self.dt_s;
+        if ticks > 1.0e9 {
+            return Err(ConfigError::new(
+                "duration_s",
+                format!("gives {ticks:.0} ticks; at most 1e9"),
+            ));
+        }
+        if ticks < 1.0 {
+            return Err(ConfigError::new(
+                "duration_s",
+                "is shorter than one tick (dt_s)",
+            ));
+        }
+        self.plant.validate().map_err(|e| e.within("plant"))?;
+        self.estimator
+            .validate()
+            .map_err(|e| e.within("estimator"))?;
+        self.control.validate().map_err(|e| e.within("control"))?;
+        self.reference
+            .validate()
+            .map_err(|e| e.within("reference"))?;
+        self.pipeline.validate().map_err(|e| e.within("pipeline"))?;
+        if let Some(sw) = &self.swap {
+            sw.validate(self.dt_s, self.duration_s)?;
+            if self.pipeline.controller_cmd.is_some() {
+                return Err(ConfigError::new(
+                    "swap",
+                    "cannot hot-swap away from an external controller (pipeline.controller_cmd)",
+                ));
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,25 @@
+//! Flight configuration, split by concern:
+//!
+//! * [`flight`]: [`FlightConfig`] (built from a catalog scenario of
+//!   DECISIONS.md section 5, `quad_common::scenario`), [`SwapConfig`] and the
+//!   checks across fields;
+//! * [`pipeline`]: the options of `launch` ([`PipelineConfig`], [`Placement`],
+//!   [`Wait`], [`FailurePolicy`]);
+//! * [`load`]: scenario defaults, a TOML file, the named command-line options
+//!   ([`Named`]) and `--set key=value` overrides ([`Overrides`]), merged in that
+//!   order, deserialised once into typed values and validated;
+//! * [`error`]: [`LoadError`]. Every refusal names the field by its dotted
+//!   path; the binary turns it into exit code 2.
+//!
+//! Every type is re-exported here: `crate::config::X` is the path to use.
+
+pub mod error;
+pub mod flight;
+pub mod load;
+pub mod pipeline;
+
+pub use error::LoadError;
+pub use flight::{default_observer, FlightConfig, SwapConfig};
+pub use load::{load, load_with, parse_set, Named, Overrides};
+pub use pipeline::{FailurePolicy, PipelineConfig, Placement, Wait, MAX_RATE_HZ};
+pub use quad_common::scenario::Scenario;
