@@ -2,8 +2,8 @@
 //! through waypoints, and a set-point step. [`Trajectory::eval`] is pure and
 //! allocation-free.
 
-use quad_common::validate::{finite, positive};
 use quad_common::scenario::ReferenceSpec;
+use quad_common::validate::{finite, positive};
 use quad_common::{ConfigError, Reference};
 use serde::{Deserialize, Serialize};
 

@@ -1,24 +1,196 @@
-//! Command-line options shared by the subcommands, turned into config
-//! [`Overrides`](crate::config::Overrides).
+//! The command line: every subcommand and its flight and pipeline options.
+//!
+//! Two steps, as in ripgrep: clap checks what the user typed into typed
+//! values (value enums for the laws, estimators, integrators and failure
+//! policies; `FromStr` parsers for scenario, placement and wait strategy),
+//! then [`load_config`] turns them into config layers, the named options as
+//! typed values ([`Named`], serialised with serde) and `--set` as
+//! `KEY=VALUE` text, and loads the one validated [`FlightConfig`].
 
 use std::path::PathBuf;
 
-use clap::Args;
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use controller::ControllerKind;
+use estimator::EstimatorKind;
+use plant::IntegratorKind;
 
-use crate::config::{parse_set, LoadError, Overrides, Scenario};
+use crate::config::{
+    self, parse_set, FailurePolicy, FlightConfig, LoadError, Named, Overrides, Placement, Scenario,
+    SwapConfig, Wait,
+};
+
+/// `orchestrator`: fly the quadrotor in process (`sim`) or as a multi-process pipeline (`launch`).
+#[derive(Debug, Parser)]
+#[command(
+    name = "orchestrator",
+    version,
+    about = "Run, measure and compare quadrotor flight controllers"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub cmd: Cmd,
+}
+
+/// The subcommands; their doc comments are the help text.
+#[derive(Debug, Subcommand)]
+pub enum Cmd {
+    /// Fly in one process with the stage libraries (deterministic reference run).
+    Sim {
+        #[command(flatten)]
+        flight: FlightArgs,
+        /// Output folder for trajectory.csv and metrics.json.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Fly as a multi-process pipeline (plant, estimator, controller over iceoryx2) and measure it.
+    Launch {
+        #[command(flatten)]
+        flight: FlightArgs,
+        #[command(flatten)]
+        pipeline: PipelineArgs,
+        /// Output folder for trajectory.csv, metrics.json and the latency report.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Measure the lockstep pipeline for several placements and wait strategies, next to a raw ping-pong.
+    Bench {
+        #[command(flatten)]
+        flight: FlightArgs,
+        /// Lockstep ticks per configuration.
+        #[arg(long, default_value_t = 20_000)]
+        ticks: u64,
+        /// Time budget per configuration [s] (pathological ones stop early).
+        #[arg(long, default_value_t = 5.0)]
+        budget: f64,
+        /// Only these configurations: `PLACEMENT/WAIT`, e.g. `one-core/block` (repeatable).
+        #[arg(long = "only")]
+        only: Vec<String>,
+        /// Folder for bench.md and bench.json.
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// The far side of the bench's raw ping-pong (internal).
+    #[command(hide = true)]
+    Pong {
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+    /// Check that nothing of a finished run is left: no process mentioning
+    /// its run id, no iceoryx2 service, node or file (exit 1 if something is).
+    CheckClean {
+        /// Run id (16 hex digits) as written in latency.json.
+        run_id: String,
+    },
+    /// Draw the plots of a results folder written by sim or launch.
+    Plot(crate::plot::PlotArgs),
+    /// Fly every controller on one scenario (or all) with the same noise and compare them.
+    Compare(crate::compare::CompareArgs),
+}
+
+/// `--controller`, `--to`: the built-in control laws.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ControllerArg {
+    /// Nonlinear-surface sliding mode control with the observer (the paper's law).
+    Nsmc,
+    /// Conventional sliding mode control (linear surface, eq 9).
+    Smc,
+    /// PX4-style PID cascade (DECISIONS 6).
+    Pid,
+}
+
+impl From<ControllerArg> for ControllerKind {
+    fn from(c: ControllerArg) -> Self {
+        match c {
+            ControllerArg::Nsmc => ControllerKind::Nsmc,
+            ControllerArg::Smc => ControllerKind::Smc,
+            ControllerArg::Pid => ControllerKind::Pid,
+        }
+    }
+}
+
+impl From<ControllerKind> for ControllerArg {
+    /// Exhaustive on purpose: a new law fails to compile here until it has a value.
+    fn from(c: ControllerKind) -> Self {
+        match c {
+            ControllerKind::Nsmc => ControllerArg::Nsmc,
+            ControllerKind::Smc => ControllerArg::Smc,
+            ControllerKind::Pid => ControllerArg::Pid,
+        }
+    }
+}
+
+/// `--observer`: the estimators.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ObserverArg {
+    /// Super-twisting sliding mode observer, eq (6)-(8).
+    Smo,
+    /// Finite differences of the measured angles.
+    Fd,
+    /// Gyro rates passed through.
+    Gyro,
+}
+
+impl From<ObserverArg> for EstimatorKind {
+    fn from(o: ObserverArg) -> Self {
+        match o {
+            ObserverArg::Smo => EstimatorKind::Smo,
+            ObserverArg::Fd => EstimatorKind::Fd,
+            ObserverArg::Gyro => EstimatorKind::Gyro,
+        }
+    }
+}
+
+impl From<EstimatorKind> for ObserverArg {
+    /// Exhaustive on purpose: a new estimator fails to compile here until it has a value.
+    fn from(o: EstimatorKind) -> Self {
+        match o {
+            EstimatorKind::Smo => ObserverArg::Smo,
+            EstimatorKind::Fd => ObserverArg::Fd,
+            EstimatorKind::Gyro => ObserverArg::Gyro,
+        }
+    }
+}
+
+/// `--integrator`: how the plant advances over a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum IntegratorArg {
+    /// One classical fourth-order Runge-Kutta step per tick.
+    Rk4,
+    /// Adaptive Dormand-Prince 5(4) over the tick (the default, the paper's ODE45).
+    Dopri5,
+}
+
+impl From<IntegratorArg> for IntegratorKind {
+    fn from(i: IntegratorArg) -> Self {
+        match i {
+            IntegratorArg::Rk4 => IntegratorKind::Rk4,
+            IntegratorArg::Dopri5 => IntegratorKind::Dopri5,
+        }
+    }
+}
+
+impl From<IntegratorKind> for IntegratorArg {
+    /// Exhaustive on purpose: a new integrator fails to compile here until it has a value.
+    fn from(i: IntegratorKind) -> Self {
+        match i {
+            IntegratorKind::Rk4 => IntegratorArg::Rk4,
+            IntegratorKind::Dopri5 => IntegratorArg::Dopri5,
+        }
+    }
+}
 
 /// The flight options of `sim` (and of every subcommand that flies).
 #[derive(Debug, Clone, Args)]
 pub struct FlightArgs {
-    /// Built-in scenario supplying the defaults (DECISIONS.md section 5).
-    #[arg(long, value_parser = parse_scenario)]
+    /// Built-in scenario supplying the defaults (DECISIONS.md section 5): A, B or C.
+    #[arg(long)]
     pub scenario: Option<Scenario>,
-    /// Control law: nsmc, smc or pid.
-    #[arg(long)]
-    pub controller: Option<String>,
-    /// Estimator: smo, fd or gyro (default: smo for nsmc, fd for smc, gyro for pid).
-    #[arg(long)]
-    pub observer: Option<String>,
+    /// Control law.
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
+    /// Estimator (default: smo for nsmc, fd for smc, gyro for pid).
+    #[arg(long, value_enum)]
+    pub observer: Option<ObserverArg>,
     /// Seed of the disturbance and noise generators.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -28,9 +200,9 @@ pub struct FlightArgs {
     /// Control period [s].
     #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
-    /// Integrator: rk4 or dopri5.
-    #[arg(long)]
-    pub integrator: Option<String>,
+    /// Integrator of the plant.
+    #[arg(long, value_enum)]
+    pub integrator: Option<IntegratorArg>,
     /// Turn off the disturbance and the measurement noise.
     #[arg(long)]
     pub no_noise: bool,
@@ -41,73 +213,70 @@ pub struct FlightArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
     /// Hot swap: switch the control law at this time [s] (with --to or --to-cmd).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub swap_controller_at: Option<f64>,
-    /// Hot swap: the law to switch to: nsmc, smc or pid.
-    #[arg(long, requires = "swap_controller_at", conflicts_with = "to_cmd")]
-    pub to: Option<String>,
+    /// Hot swap: the law to switch to.
+    #[arg(
+        long,
+        value_enum,
+        requires = "swap_controller_at",
+        conflicts_with = "to_cmd"
+    )]
+    pub to: Option<ControllerArg>,
     /// Hot swap (launch only): switch to this external controller program (with arguments).
     #[arg(long, requires = "swap_controller_at")]
     pub to_cmd: Option<String>,
 }
 
-fn parse_scenario(s: &str) -> Result<Scenario, String> {
-    s.parse()
-}
-
 impl FlightArgs {
+    /// The scenario, the file and the `--set` list.
     pub fn overrides(&self) -> Result<Overrides, LoadError> {
-        let mut sets = Vec::new();
-        let q = |s: &str| format!("\"{s}\"");
-        if let Some(c) = &self.controller {
-            sets.push(("controller".to_string(), q(c)));
-        }
-        if let Some(o) = &self.observer {
-            sets.push(("observer".to_string(), q(o)));
-        }
-        if let Some(s) = self.seed {
-            sets.push(("seed".to_string(), s.to_string()));
-        }
-        if let Some(d) = self.duration {
-            sets.push(("duration_s".to_string(), fmt_f64(d)));
-        }
-        if let Some(d) = self.dt {
-            sets.push(("dt_s".to_string(), fmt_f64(d)));
-        }
-        if let Some(i) = &self.integrator {
-            sets.push(("plant.integrator.kind".to_string(), q(i)));
-        }
-        if self.no_noise {
-            sets.push(("plant.noise.enabled".to_string(), "false".to_string()));
-        }
-        if let Some(at) = self.swap_controller_at {
-            let target = match (&self.to, &self.to_cmd) {
-                (Some(to), _) => format!("to = {}", q(to)),
-                (None, Some(c)) => format!("to_cmd = {c:?}"),
-                (None, None) => {
-                    return Err(LoadError::Set {
-                        arg: "--swap-controller-at".into(),
-                        msg: "needs --to KIND or --to-cmd \"PATH ARGS\"".into(),
-                    })
-                }
-            };
-            sets.push((
-                "swap".to_string(),
-                format!("{{ at_s = {}, {target} }}", fmt_f64(at)),
-            ));
-        }
-        for s in &self.sets {
-            sets.push(parse_set(s)?);
-        }
+        let sets = self
+            .sets
+            .iter()
+            .map(|s| parse_set(s))
+            .collect::<Result<_, _>>()?;
         Ok(Overrides {
             scenario: self.scenario,
             config_file: self.config.clone(),
             sets,
         })
     }
+
+    /// The named options as typed config values.
+    pub fn named(&self, n: &mut Named) -> Result<(), LoadError> {
+        let controller = self.controller.map(ControllerKind::from);
+        n.set_opt("controller", controller.as_ref())?;
+        let observer = self.observer.map(EstimatorKind::from);
+        n.set_opt("observer", observer.as_ref())?;
+        n.set_opt("seed", self.seed.as_ref())?;
+        n.set_opt("duration_s", self.duration.as_ref())?;
+        n.set_opt("dt_s", self.dt.as_ref())?;
+        let integrator = self.integrator.map(IntegratorKind::from);
+        n.set_opt("plant.integrator.kind", integrator.as_ref())?;
+        if self.no_noise {
+            n.set("plant.noise.enabled", &false)?;
+        }
+        if let Some(at_s) = self.swap_controller_at {
+            if self.to.is_none() && self.to_cmd.is_none() {
+                return Err(LoadError::Option {
+                    option: "--swap-controller-at".into(),
+                    msg: "needs --to KIND or --to-cmd \"PATH ARGS\"".into(),
+                });
+            }
+            let swap = SwapConfig {
+                at_s,
+                to: self.to.map(ControllerKind::from),
+                to_cmd: self.to_cmd.clone(),
+            };
+            n.set("swap", &swap)?;
+        }
+        Ok(())
+    }
 }
 
-/// A float as a TOML literal (TOML has `nan` and `inf`, and needs a `.` or exponent).
+/// A float as a TOML literal (TOML has `nan` and `inf`, and needs a `.` or
+/// exponent), for callers that still build `--set` text.
 pub fn fmt_f64(v: f64) -> String {
     if v.is_nan() {
         "nan".into()
@@ -127,12 +296,12 @@ pub fn fmt_f64(v: f64) -> String {
 pub struct PipelineArgs {
     /// Cores of orchestrator,plant,estimator,controller: a preset (one-core, orch-alone, alternate, unpinned) or e.g. `0,1,1,1`.
     #[arg(long)]
-    pub placement: Option<String>,
-    /// Wait strategy of every process: block, spin, hybrid or hybrid:<us>.
+    pub placement: Option<Placement>,
+    /// Wait strategy of every process: block, spin, hybrid or hybrid:<us>; or four, comma-separated.
     #[arg(long)]
-    pub wait: Option<String>,
+    pub wait: Option<Wait>,
     /// Real-time tick rate [Hz] (default: lockstep, as fast as the chain goes).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub rate: Option<f64>,
     /// Folder with the stage binaries (default: next to this executable).
     #[arg(long)]
@@ -143,37 +312,201 @@ pub struct PipelineArgs {
     /// Deadline for one tick's chain before the run is declared failed [ms].
     #[arg(long)]
     pub tick_timeout_ms: Option<u64>,
-    /// When a stage process dies or hangs: stop (default) or restart it and fly on.
-    #[arg(long)]
-    pub on_stage_failure: Option<String>,
+    /// When a stage process dies or hangs (default: stop).
+    #[arg(long, value_enum)]
+    pub on_stage_failure: Option<FailurePolicy>,
 }
 
 impl PipelineArgs {
-    /// The options as config overrides (`pipeline.*`).
-    pub fn sets(&self) -> Vec<(String, String)> {
-        let q = |s: &str| format!("{s:?}");
-        let mut v = Vec::new();
-        if let Some(p) = &self.placement {
-            v.push(("pipeline.placement".to_string(), q(p)));
+    /// The options as typed config values (`pipeline.*`).
+    pub fn named(&self, n: &mut Named) -> Result<(), LoadError> {
+        n.set_opt("pipeline.placement", self.placement.as_ref())?;
+        n.set_opt("pipeline.wait", self.wait.as_ref())?;
+        n.set_opt("pipeline.rate_hz", self.rate.as_ref())?;
+        n.set_opt("pipeline.stage_dir", self.stage_dir.as_ref())?;
+        n.set_opt("pipeline.controller_cmd", self.controller_cmd.as_ref())?;
+        n.set_opt("pipeline.tick_timeout_ms", self.tick_timeout_ms.as_ref())?;
+        n.set_opt("pipeline.on_stage_failure", self.on_stage_failure.as_ref())
+    }
+}
+
+/// Load the one validated config of a subcommand: scenario defaults, the
+/// `--config` file, the named options (flight and, for `launch`, pipeline),
+/// then `--set`, which wins.
+pub fn load_config(
+    flight: &FlightArgs,
+    pipeline: Option<&PipelineArgs>,
+) -> Result<FlightConfig, LoadError> {
+    let o = flight.overrides()?;
+    let mut named = Named::default();
+    if let Some(p) = pipeline {
+        p.named(&mut named)?;
+    }
+    flight.named(&mut named)?;
+    config::load_with(&o, &named)
+}
+
+/// A clap error as the one line the user sees (without the usage block and
+/// the "For more information" hint), for exit code 2.
+pub fn one_line_error(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    let parts: Vec<&str> = text
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.starts_with("Usage:"))
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .collect();
+    parts.join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("orchestrator").chain(args.iter().copied()))
+    }
+
+    fn flight(args: &[&str]) -> FlightArgs {
+        let mut a = vec!["sim"];
+        a.extend_from_slice(args);
+        match parse(&a).expect("parses").cmd {
+            Cmd::Sim { flight, .. } => flight,
+            other => panic!("not sim: {other:?}"),
         }
-        if let Some(w) = &self.wait {
-            v.push(("pipeline.wait".to_string(), q(w)));
+    }
+
+    #[test]
+    fn cli_definition_is_consistent() {
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn value_enums_name_every_kind_as_its_config_spelling() {
+        for c in ControllerArg::value_variants() {
+            let kind = ControllerKind::from(*c);
+            assert_eq!(ControllerArg::from(kind), *c);
+            let name = c.to_possible_value().expect("visible");
+            assert_eq!(
+                toml::Value::try_from(kind).expect("serialises"),
+                toml::Value::String(name.get_name().into())
+            );
         }
-        if let Some(r) = self.rate {
-            v.push(("pipeline.rate_hz".to_string(), fmt_f64(r)));
+        for o in ObserverArg::value_variants() {
+            let kind = EstimatorKind::from(*o);
+            assert_eq!(ObserverArg::from(kind), *o);
+            let name = o.to_possible_value().expect("visible");
+            assert_eq!(
+                toml::Value::try_from(kind).expect("serialises"),
+                toml::Value::String(name.get_name().into())
+            );
         }
-        if let Some(d) = &self.stage_dir {
-            v.push(("pipeline.stage_dir".to_string(), q(&d.to_string_lossy())));
+        for i in IntegratorArg::value_variants() {
+            let kind = IntegratorKind::from(*i);
+            assert_eq!(IntegratorArg::from(kind), *i);
+            let name = i.to_possible_value().expect("visible");
+            assert_eq!(
+                toml::Value::try_from(kind).expect("serialises"),
+                toml::Value::String(name.get_name().into())
+            );
         }
-        if let Some(c) = &self.controller_cmd {
-            v.push(("pipeline.controller_cmd".to_string(), q(c)));
+    }
+
+    #[test]
+    fn named_options_are_applied_as_typed_values_and_set_wins() {
+        let a = flight(&[
+            "--scenario",
+            "c",
+            "--controller",
+            "pid",
+            "--duration",
+            "2.5",
+            "--dt",
+            "0.002",
+            "--integrator",
+            "rk4",
+            "--no-noise",
+            "--seed",
+            "9",
+            "--set",
+            "seed=10",
+            "--swap-controller-at",
+            "1",
+            "--to",
+            "smc",
+        ]);
+        let c = load_config(&a, None).expect("loads");
+        assert_eq!(c.scenario, Scenario::C);
+        assert_eq!(c.controller, ControllerKind::Pid);
+        assert_eq!(c.observer_kind(), EstimatorKind::Gyro);
+        assert_eq!((c.duration_s, c.dt_s), (2.5, 0.002));
+        assert_eq!(c.plant.integrator.kind, IntegratorKind::Rk4);
+        assert!(!c.plant.noise.enabled);
+        assert_eq!(c.seed, 10, "--set wins over --seed");
+        let sw = c.swap.expect("swap");
+        assert_eq!((sw.at_s, sw.to), (1.0, Some(ControllerKind::Smc)));
+    }
+
+    #[test]
+    fn pipeline_options_are_typed() {
+        let cli = parse(&[
+            "launch",
+            "--placement",
+            "0,1,-,1",
+            "--wait",
+            "spin,block,block,block",
+            "--rate",
+            "500",
+            "--on-stage-failure",
+            "restart",
+            "--tick-timeout-ms",
+            "700",
+            "--set",
+            "pipeline.max_restarts=5",
+        ])
+        .expect("parses");
+        let Cmd::Launch {
+            flight, pipeline, ..
+        } = cli.cmd
+        else {
+            panic!("launch");
+        };
+        let c = load_config(&flight, Some(&pipeline)).expect("loads");
+        assert_eq!(
+            c.pipeline.placement.cores,
+            [Some(0), Some(1), None, Some(1)]
+        );
+        assert_eq!(c.pipeline.wait.to_string(), "spin,block,block,block");
+        assert_eq!(c.pipeline.rate_hz, Some(500.0));
+        assert_eq!(c.pipeline.on_stage_failure, FailurePolicy::Restart);
+        assert_eq!(c.pipeline.tick_timeout_ms, 700);
+        assert_eq!(c.pipeline.max_restarts, 5);
+    }
+
+    #[test]
+    fn bad_input_is_one_line_naming_the_option() {
+        for (args, name) in [
+            (&["sim", "--controller", "lqr"][..], "--controller"),
+            (&["sim", "--observer", "kalman"][..], "--observer"),
+            (&["sim", "--scenario", "D"][..], "--scenario"),
+            (&["launch", "--placement", "1,2"][..], "--placement"),
+            (&["launch", "--wait", "nap"][..], "--wait"),
+            (
+                &["launch", "--on-stage-failure", "retry"][..],
+                "--on-stage-failure",
+            ),
+        ] {
+            let e = parse(args).expect_err("refused");
+            let line = one_line_error(&e);
+            assert!(line.contains(name), "{args:?}: `{line}` names {name}");
+            assert!(!line.contains('\n'), "{args:?}: one line: `{line}`");
         }
-        if let Some(t) = self.tick_timeout_ms {
-            v.push(("pipeline.tick_timeout_ms".to_string(), t.to_string()));
-        }
-        if let Some(f) = &self.on_stage_failure {
-            v.push(("pipeline.on_stage_failure".to_string(), q(f)));
-        }
-        v
+        let a = flight(&["--swap-controller-at", "1"]);
+        let e = load_config(&a, None).expect_err("needs a target");
+        assert!(e.to_string().contains("--to"), "{e}");
+        let a = flight(&["--dt", "-0.001"]);
+        let e = load_config(&a, None).expect_err("negative dt");
+        assert!(e.to_string().contains("dt_s"), "{e}");
     }
 }

@@ -1,80 +1,13 @@
 //! `orchestrator`: fly the quadrotor in process (`sim`) or as a
 //! multi-process pipeline (`launch`).
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
-use orchestrator::cli::FlightArgs;
-use orchestrator::cli::PipelineArgs;
-use orchestrator::config::{self, FlightConfig};
+use clap::Parser;
+use orchestrator::cli::{self, Cli, Cmd, FlightArgs, PipelineArgs};
+use orchestrator::config::FlightConfig;
 use orchestrator::{flight, metrics, pipeline, report};
-
-#[derive(Parser)]
-#[command(
-    name = "orchestrator",
-    version,
-    about = "Run, measure and compare quadrotor flight controllers"
-)]
-struct Cli {
-    #[command(subcommand)]
-    cmd: Cmd,
-}
-
-#[derive(Subcommand)]
-enum Cmd {
-    /// Fly in one process with the stage libraries (deterministic reference run).
-    Sim {
-        #[command(flatten)]
-        flight: FlightArgs,
-        /// Output folder for trajectory.csv and metrics.json.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-    },
-    /// Fly as a multi-process pipeline (plant, estimator, controller over iceoryx2) and measure it.
-    Launch {
-        #[command(flatten)]
-        flight: FlightArgs,
-        #[command(flatten)]
-        pipeline: PipelineArgs,
-        /// Output folder for trajectory.csv, metrics.json and the latency report.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-    },
-    /// Measure the lockstep pipeline for several placements and wait strategies, next to a raw ping-pong.
-    Bench {
-        #[command(flatten)]
-        flight: FlightArgs,
-        /// Lockstep ticks per configuration.
-        #[arg(long, default_value_t = 20_000)]
-        ticks: u64,
-        /// Time budget per configuration [s] (pathological ones stop early).
-        #[arg(long, default_value_t = 5.0)]
-        budget: f64,
-        /// Only these configurations: `PLACEMENT/WAIT`, e.g. `one-core/block` (repeatable).
-        #[arg(long = "only")]
-        only: Vec<String>,
-        /// Folder for bench.md and bench.json.
-        #[arg(long, default_value = "out")]
-        out: PathBuf,
-    },
-    /// The far side of the bench's raw ping-pong (internal).
-    #[command(hide = true)]
-    Pong {
-        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
-        args: Vec<String>,
-    },
-    /// Check that nothing of a finished run is left: no process mentioning
-    /// its run id, no iceoryx2 service, node or file (exit 1 if something is).
-    CheckClean {
-        /// Run id (16 hex digits) as written in latency.json.
-        run_id: String,
-    },
-    /// Draw the plots of a results folder written by sim or launch.
-    Plot(orchestrator::plot::PlotArgs),
-    /// Fly every controller on one scenario (or all) with the same noise and compare them.
-    Compare(orchestrator::compare::CompareArgs),
-}
 
 /// Exit code for refused input (config, options, output folder).
 const EXIT_USAGE: u8 = 2;
@@ -82,7 +15,15 @@ const EXIT_USAGE: u8 = 2;
 const EXIT_FAILED: u8 = 1;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        // --help, --version: clap prints them; a closed stdout is not an error.
+        Err(e) if !e.use_stderr() => {
+            let _ = e.print();
+            return ExitCode::SUCCESS;
+        }
+        Err(e) => return usage(&cli::one_line_error(&e)),
+    };
     match cli.cmd {
         Cmd::Sim { flight, out } => sim(&flight, &out),
         Cmd::Launch {
@@ -119,17 +60,12 @@ fn load_config_with(
     args: &FlightArgs,
     pipe: Option<&PipelineArgs>,
 ) -> Result<FlightConfig, ExitCode> {
-    let mut o = args.overrides().map_err(|e| usage(&e.to_string()))?;
-    if let Some(p) = pipe {
-        // Pipeline options come before the --set list so that --set still wins.
-        let mut sets = p.sets();
-        sets.append(&mut o.sets);
-        o.sets = sets;
-    }
-    config::load(&o).map_err(|e| usage(&e.to_string()))
+    cli::load_config(args, pipe).map_err(|e| usage(&e.to_string()))
 }
 
+/// Print a one-line refusal and give exit code 2.
 fn usage(msg: &str) -> ExitCode {
+    let msg = msg.strip_prefix("error: ").unwrap_or(msg);
     eprintln!("error: {msg}");
     ExitCode::from(EXIT_USAGE)
 }

@@ -21,7 +21,11 @@ pub struct Named(pub Vec<(&'static str, toml::Value)>);
 
 impl Named {
     /// Set `key` (a dotted path such as `pipeline.rate_hz`) to `v`.
-    pub fn set<T: Serialize + ?Sized>(&mut self, key: &'static str, v: &T) -> Result<(), LoadError> {
+    pub fn set<T: Serialize + ?Sized>(
+        &mut self,
+        key: &'static str,
+        v: &T,
+    ) -> Result<(), LoadError> {
         let value = toml::Value::try_from(v)
             .map_err(|e| ConfigError::new(key, one_line(&e.to_string())))?;
         self.0.push((key, value));
@@ -29,7 +33,11 @@ impl Named {
     }
 
     /// Set `key` to `v` if there is one.
-    pub fn set_opt<T: Serialize>(&mut self, key: &'static str, v: Option<&T>) -> Result<(), LoadError> {
+    pub fn set_opt<T: Serialize>(
+        &mut self,
+        key: &'static str,
+        v: Option<&T>,
+    ) -> Result<(), LoadError> {
         match v {
             Some(v) => self.set(key, v),
             None => Ok(()),
