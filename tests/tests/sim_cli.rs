@@ -96,6 +96,13 @@ fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
         (&["--set", "plant.bogus=1"], "bogus"),
         (&["--controller", "lqr"], "controller"),
         (&["--set", "seed=\"abc\""], "seed"),
+        // Refused by clap's value enums and parsers, still on one line.
+        (&["--observer", "kalman"], "--observer"),
+        (&["--integrator", "euler"], "--integrator"),
+        (&["--scenario", "D"], "--scenario"),
+        (&["--seed", "abc"], "--seed"),
+        (&["--swap-controller-at", "1"], "--to"),
+        (&["--set", "novalue"], "--set"),
     ];
     for (args, field) in cases {
         let out = out_dir("bad");
