@@ -1,10 +1,10 @@
 //! Config validation errors. Every error names the offending field by its
 //! dotted path as it is written in the TOML file, e.g. `plant.mass_kg`.
 
-use std::fmt;
-
-/// A configuration value that was refused at load time.
-#[derive(Debug, Clone, PartialEq)]
+/// A configuration value that was refused at load time. `Display` is the
+/// one-line message: ``invalid config: `field` reason``.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("invalid config: `{field}` {reason}")]
 pub struct ConfigError {
     /// Dotted path of the field, e.g. `controller.nsmc.phi.q`.
     pub field: String,
@@ -28,14 +28,6 @@ impl ConfigError {
         self
     }
 }
-
-impl fmt::Display for ConfigError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "invalid config: `{}` {}", self.field, self.reason)
-    }
-}
-
-impl std::error::Error for ConfigError {}
 
 /// `v` must be finite.
 pub fn finite(field: &str, v: f64) -> Result<(), ConfigError> {
