@@ -346,9 +346,33 @@ pub fn load_config(
     config::load_with(&o, &named)
 }
 
+/// The config field each named option sets (see [`FlightArgs::named`] and
+/// [`PipelineArgs::named`]), so that a refusal by clap names the field too.
+pub const OPTION_FIELDS: [(&str, &str); 17] = [
+    ("--scenario", "scenario"),
+    ("--controller", "controller"),
+    ("--observer", "observer"),
+    ("--seed", "seed"),
+    ("--duration", "duration_s"),
+    ("--dt", "dt_s"),
+    ("--integrator", "plant.integrator.kind"),
+    ("--swap-controller-at", "swap.at_s"),
+    ("--to", "swap.to"),
+    ("--to-cmd", "swap.to_cmd"),
+    ("--placement", "pipeline.placement"),
+    ("--wait", "pipeline.wait"),
+    ("--rate", "pipeline.rate_hz"),
+    ("--stage-dir", "pipeline.stage_dir"),
+    ("--controller-cmd", "pipeline.controller_cmd"),
+    ("--tick-timeout-ms", "pipeline.tick_timeout_ms"),
+    ("--on-stage-failure", "pipeline.on_stage_failure"),
+];
+
 /// A clap error as the one line the user sees (without the usage block and
-/// the "For more information" hint), for exit code 2.
+/// the "For more information" hint), for exit code 2. A refused value of a
+/// named option also names the config field it sets.
 pub fn one_line_error(e: &clap::Error) -> String {
+    use clap::error::{ContextKind, ContextValue};
     let text = e.render().to_string();
     let parts: Vec<&str> = text
         .lines()
@@ -356,7 +380,14 @@ pub fn one_line_error(e: &clap::Error) -> String {
         .take_while(|l| !l.starts_with("Usage:"))
         .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
         .collect();
-    parts.join(" ")
+    let mut line = parts.join(" ");
+    if let Some(ContextValue::String(arg)) = e.get(ContextKind::InvalidArg) {
+        let option = arg.split_whitespace().next().unwrap_or_default();
+        if let Some((_, field)) = OPTION_FIELDS.iter().find(|(o, _)| *o == option) {
+            line.push_str(&format!(" (config field `{field}`)"));
+        }
+    }
+    line
 }
 
 #[cfg(test)]
@@ -380,6 +411,26 @@ mod tests {
     #[test]
     fn cli_definition_is_consistent() {
         Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn every_named_option_has_its_config_field() {
+        let cmd = Cli::command();
+        let not_config = ["--config", "--set", "--out", "--no-noise"];
+        for sub in ["sim", "launch"] {
+            let sc = cmd.find_subcommand(sub).expect("subcommand");
+            for a in sc.get_arguments() {
+                let Some(long) = a.get_long() else { continue };
+                let option = format!("--{long}");
+                if not_config.contains(&option.as_str()) || long == "help" {
+                    continue;
+                }
+                assert!(
+                    OPTION_FIELDS.iter().any(|(o, _)| *o == option),
+                    "{sub} {option} is missing from OPTION_FIELDS"
+                );
+            }
+        }
     }
 
     #[test]
@@ -501,6 +552,12 @@ mod tests {
             let line = one_line_error(&e);
             assert!(line.contains(name), "{args:?}: `{line}` names {name}");
             assert!(!line.contains('\n'), "{args:?}: one line: `{line}`");
+            let field = OPTION_FIELDS
+                .iter()
+                .find(|(o, _)| *o == name)
+                .map(|(_, f)| *f)
+                .expect("known option");
+            assert!(line.contains(field), "{args:?}: `{line}` names {field}");
         }
         let a = flight(&["--swap-controller-at", "1"]);
         let e = load_config(&a, None).expect_err("needs a target");
