@@ -6,18 +6,15 @@
 //! * [`types`]: the in-process values passed between stages (measurement,
 //!   estimate, command, reference). Plain `Copy` data, no allocation.
 //! * [`validate`]: the one error type for config validation, naming the field.
-//! * [`wire`]: the `#[repr(C)]` shared-memory samples, service names and the
-//!   protocol version (the only place where these live).
+//!
+//! No transport here: the shared-memory samples, service names, protocol
+//! version and the stage shell live in the `quad-wire` crate, so that the
+//! stage libraries (and a pure simulation) compile without iceoryx2.
 
 pub mod mixing;
 pub mod params;
-#[cfg(feature = "ipc")]
-pub mod stage;
-#[cfg(feature = "ipc")]
-pub mod transport;
 pub mod types;
 pub mod validate;
-pub mod wire;
 
 pub use params::{Coeffs, QuadParams};
 pub use types::*;
@@ -57,3 +54,11 @@ pub const CHANNELS: [&str; 6] = ["phi", "theta", "psi", "z", "x", "y"];
 pub fn tick_time(k: u64, dt_s: f64) -> f64 {
     k as f64 * dt_s
 }
+
+/// Length of the estimator's resume snapshot [f64 words] (`EstimateMsg::state`
+/// on the wire; `estimator::job::state_to_wire`). Here, not in `quad-wire`,
+/// because the estimator library packs it without depending on the transport.
+pub const ESTIMATOR_STATE_LEN: usize = 19;
+/// Length of the controller's resume snapshot [f64 words] (`CommandMsg::state`
+/// on the wire; `controller::job::state_to_wire`).
+pub const CONTROLLER_STATE_LEN: usize = 11;

@@ -32,8 +32,8 @@ pub struct ControllerJob {
 }
 
 /// The controller state as it travels in `CommandMsg::state`.
-pub fn state_to_wire(s: &ControllerState) -> [f64; quad_common::wire::CONTROLLER_STATE_LEN] {
-    let mut w = [0.0; quad_common::wire::CONTROLLER_STATE_LEN];
+pub fn state_to_wire(s: &ControllerState) -> [f64; quad_common::CONTROLLER_STATE_LEN] {
+    let mut w = [0.0; quad_common::CONTROLLER_STATE_LEN];
     w[0..4].copy_from_slice(&s.prev_u);
     w[4] = s.prev_omega;
     w[5..8].copy_from_slice(&s.vel_int);
@@ -42,7 +42,7 @@ pub fn state_to_wire(s: &ControllerState) -> [f64; quad_common::wire::CONTROLLER
 }
 
 /// Inverse of [`state_to_wire`].
-pub fn state_from_wire(w: &[f64; quad_common::wire::CONTROLLER_STATE_LEN]) -> ControllerState {
+pub fn state_from_wire(w: &[f64; quad_common::CONTROLLER_STATE_LEN]) -> ControllerState {
     ControllerState {
         prev_u: [w[0], w[1], w[2], w[3]],
         prev_omega: w[4],

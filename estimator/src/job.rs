@@ -22,8 +22,8 @@ pub struct EstimatorJob {
 }
 
 /// The estimator state as it travels in `EstimateMsg::state`.
-pub fn state_to_wire(s: &EstimatorState) -> [f64; quad_common::wire::ESTIMATOR_STATE_LEN] {
-    let mut w = [0.0; quad_common::wire::ESTIMATOR_STATE_LEN];
+pub fn state_to_wire(s: &EstimatorState) -> [f64; quad_common::ESTIMATOR_STATE_LEN] {
+    let mut w = [0.0; quad_common::ESTIMATOR_STATE_LEN];
     w[0] = if s.initialized { 1.0 } else { 0.0 };
     for (i, a) in [s.angles, s.rates, s.w, s.z_a, s.z_b, s.z_c]
         .iter()
@@ -35,7 +35,7 @@ pub fn state_to_wire(s: &EstimatorState) -> [f64; quad_common::wire::ESTIMATOR_S
 }
 
 /// Inverse of [`state_to_wire`].
-pub fn state_from_wire(w: &[f64; quad_common::wire::ESTIMATOR_STATE_LEN]) -> EstimatorState {
+pub fn state_from_wire(w: &[f64; quad_common::ESTIMATOR_STATE_LEN]) -> EstimatorState {
     let a = |i: usize| [w[1 + 3 * i], w[2 + 3 * i], w[3 + 3 * i]];
     EstimatorState {
         initialized: w[0] != 0.0,

@@ -9,9 +9,9 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use quad_common::stage::StageArgs;
-use quad_common::transport::{self, Node, WaitStrategy};
-use quad_common::wire::{self, stage as who, CommandMsg, Header, TickMsg};
+use quad_wire::stage::StageArgs;
+use quad_wire::transport::{self, Node, WaitStrategy};
+use quad_wire::wire::{self, stage as who, CommandMsg, Header, TickMsg};
 use serde::Serialize;
 
 use crate::config::{FlightConfig, Placement, Wait};
@@ -203,7 +203,7 @@ fn raw_hop(
         .stdout(Stdio::null())
         .spawn()
         .map_err(|e| format!("cannot start the pong process: {e}"))?;
-    let mask = quad_common::stage::affinity();
+    let mask = quad_wire::stage::affinity();
     let result = (|| {
         let until = Instant::now() + Duration::from_secs(5);
         while inbox.publishers() < 1 || out.subscribers() < 1 {
@@ -213,7 +213,7 @@ fn raw_hop(
             std::thread::sleep(Duration::from_millis(1));
         }
         if let Some(c) = ping_core {
-            quad_common::stage::pin_to_core(c)?;
+            quad_wire::stage::pin_to_core(c)?;
         }
         let mut h =
             Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| e.to_string())?;
@@ -251,16 +251,16 @@ fn raw_hop(
     let _ = child.kill();
     let _ = child.wait();
     // Unpin again for the next pipeline run.
-    quad_common::stage::set_affinity(&mask);
+    quad_wire::stage::set_affinity(&mask);
     result
 }
 
 /// The pong side of the raw ping-pong (`orchestrator pong`, hidden): echo
 /// every tick as a command, stamping when it arrived.
 pub fn pong(args: &[String]) -> Result<(), String> {
-    let a = StageArgs::parse(args.iter().cloned())?;
+    let a = StageArgs::parse(args.iter().cloned()).map_err(|e| e.to_string())?;
     if let Some(c) = a.core {
-        quad_common::stage::pin_to_core(c)?;
+        quad_wire::stage::pin_to_core(c)?;
     }
     let node = Node::new(a.run_id, "pong").map_err(|e| e.to_string())?;
     let inbox = node.inbox::<TickMsg>().map_err(|e| e.to_string())?;

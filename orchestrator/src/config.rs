@@ -218,10 +218,10 @@ impl std::str::FromStr for Placement {
 /// orchestrator, plant, estimator, controller (e.g. `spin,block,block,block`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
-pub struct Wait(pub [quad_common::transport::WaitStrategy; 4]);
+pub struct Wait(pub [quad_wire::transport::WaitStrategy; 4]);
 
 impl Wait {
-    pub fn all(w: quad_common::transport::WaitStrategy) -> Self {
+    pub fn all(w: quad_wire::transport::WaitStrategy) -> Self {
         Wait([w; 4])
     }
 }
@@ -240,7 +240,7 @@ impl std::str::FromStr for Wait {
         match parts.len() {
             1 => Ok(Wait::all(parts[0].parse()?)),
             4 => {
-                let mut w = [quad_common::transport::WaitStrategy::Block; 4];
+                let mut w = [quad_wire::transport::WaitStrategy::Block; 4];
                 for (i, p) in parts.iter().enumerate() {
                     w[i] = p.parse()?;
                 }
@@ -309,7 +309,7 @@ impl Default for PipelineConfig {
     fn default() -> Self {
         PipelineConfig {
             placement: Placement::default(),
-            wait: Wait::all(quad_common::transport::WaitStrategy::Block),
+            wait: Wait::all(quad_wire::transport::WaitStrategy::Block),
             rate_hz: None,
             connect_timeout_ms: 5000,
             tick_timeout_ms: 500,

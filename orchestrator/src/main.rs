@@ -341,11 +341,11 @@ fn check_clean(run_id: &str) -> ExitCode {
     let Ok(id) = u64::from_str_radix(run_id, 16) else {
         return usage(&format!("`{run_id}` is not a run id (16 hex digits)"));
     };
-    let mut found: Vec<String> = quad_common::stage::processes_mentioning(run_id)
+    let mut found: Vec<String> = quad_wire::stage::processes_mentioning(run_id)
         .into_iter()
         .map(|(pid, cmd)| format!("process {pid}: {cmd}"))
         .collect();
-    found.extend(quad_common::transport::leftovers(id));
+    found.extend(quad_wire::transport::leftovers(id));
     if found.is_empty() {
         println!("run {run_id}: no process and no shared-memory resource left");
         ExitCode::SUCCESS

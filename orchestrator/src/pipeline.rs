@@ -23,13 +23,13 @@ use std::time::{Duration, Instant};
 use controller::job::ControllerJob;
 use estimator::job::EstimatorJob;
 use plant::job::PlantJob;
-use quad_common::stage::StageArgs;
-use quad_common::transport::{self, Inbox, Node, TransportError, WaitStrategy};
-use quad_common::wire::{
+use quad_common::{mixing, tick_time};
+use quad_wire::stage::StageArgs;
+use quad_wire::transport::{self, Inbox, Node, TransportError, WaitStrategy};
+use quad_wire::wire::{
     self, error_code, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header,
     MeasurementMsg, TickMsg,
 };
-use quad_common::{mixing, tick_time};
 
 use crate::config::FlightConfig;
 use crate::flight::Row;
@@ -478,9 +478,9 @@ pub fn launch(
         restarts: Vec::new(),
         memory: Vec::new(),
     };
-    let mask = quad_common::stage::affinity();
+    let mask = quad_wire::stage::affinity();
     let result = run(cfg, cmds, run_id, &mut children, &mut out, progress);
-    quad_common::stage::set_affinity(&mask);
+    quad_wire::stage::set_affinity(&mask);
     if let Err(e) = result {
         out.error_noticed_ns = Some(wire::monotonic_ns());
         out.error = Some(e);
@@ -703,7 +703,7 @@ fn run(
     let connect_timeout = Duration::from_millis(p.connect_timeout_ms);
     wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
     if let Some(c) = p.placement.cores[0] {
-        quad_common::stage::pin_to_core(c).map_err(PipelineError::Start)?;
+        quad_wire::stage::pin_to_core(c).map_err(PipelineError::Start)?;
     }
     eprintln!(
         "orchestrator: run {run_id:016x}: stages connected, flying {} ticks",

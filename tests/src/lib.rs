@@ -146,12 +146,12 @@ pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-pub use quad_common::stage::processes_mentioning;
+pub use quad_wire::stage::processes_mentioning;
 
 /// What iceoryx2 still holds of a run (services, nodes, files in /dev/shm and /tmp/iceoryx2).
 pub fn leftovers(run_id_hex: &str) -> Vec<String> {
     match u64::from_str_radix(run_id_hex, 16) {
-        Ok(id) => quad_common::transport::leftovers(id),
+        Ok(id) => quad_wire::transport::leftovers(id),
         Err(_) => vec![format!("bad run id {run_id_hex}")],
     }
 }

@@ -118,7 +118,7 @@ fn stage_killed(stage: &str, extra: &[&str]) {
     let (mut l, run_id) = start_long(&format!("kill-{stage}"), extra);
     let victim = l.stage(stage);
     let t0 = Instant::now();
-    let killed_ns = quad_common::wire::monotonic_ns();
+    let killed_ns = quad_wire::wire::monotonic_ns();
     assert!(signal(victim.pid, libc::SIGKILL));
     let st = l
         .wait_exit(Duration::from_secs(10))

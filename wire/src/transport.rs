@@ -100,11 +100,16 @@ impl FromStr for WaitStrategy {
 }
 
 /// Transport failure, always naming the node or service concerned.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TransportError {
     /// The node could not be created.
+    #[error("cannot create iceoryx2 node '{node}': {reason}")]
     Node { node: String, reason: String },
     /// A service could not be opened or created. `hint` explains common causes.
+    #[error(
+        "cannot open service '{service}' with payload '{type_name}': {reason}{}",
+        hint_suffix(hint)
+    )]
     Open {
         service: String,
         type_name: String,
@@ -112,62 +117,42 @@ pub enum TransportError {
         hint: &'static str,
     },
     /// A port (publisher, subscriber, notifier, listener) could not be created.
+    #[error("cannot create {port} on service '{service}': {reason}")]
     Port {
         service: String,
         port: &'static str,
         reason: String,
     },
     /// Loan / send / notify failed.
+    #[error("send on service '{service}' failed: {reason}")]
     Send { service: String, reason: String },
     /// Delivered to fewer subscribers than are attached: a subscriber buffer was
     /// full, the sample was dropped for it (no queued sample was overwritten).
+    #[error(
+        "overflow on service '{service}': delivered to {delivered} of {subscribers} \
+         subscribers (a subscriber buffer of {SUBSCRIBER_BUFFER} was full; sample dropped for it)"
+    )]
     Overflow {
         service: String,
         delivered: usize,
         subscribers: usize,
     },
     /// Receive / wait failed.
+    #[error("receive on service '{service}' failed: {reason}")]
     Receive { service: String, reason: String },
     /// SIGINT/SIGTERM arrived while waiting (iceoryx2 handles these signals;
     /// drop the ports and exit so that the resources are removed).
+    #[error("termination requested while waiting on service '{service}'")]
     Terminated { service: String },
 }
 
-impl fmt::Display for TransportError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            TransportError::Node { node, reason } => {
-                write!(f, "cannot create iceoryx2 node '{node}': {reason}")
-            }
-            TransportError::Open { service, type_name, reason, hint } => {
-                write!(f, "cannot open service '{service}' with payload '{type_name}': {reason}")?;
-                if !hint.is_empty() {
-                    write!(f, " ({hint})")?;
-                }
-                Ok(())
-            }
-            TransportError::Port { service, port, reason } => {
-                write!(f, "cannot create {port} on service '{service}': {reason}")
-            }
-            TransportError::Send { service, reason } => {
-                write!(f, "send on service '{service}' failed: {reason}")
-            }
-            TransportError::Overflow { service, delivered, subscribers } => write!(
-                f,
-                "overflow on service '{service}': delivered to {delivered} of {subscribers} \
-                 subscribers (a subscriber buffer of {SUBSCRIBER_BUFFER} was full; sample dropped for it)"
-            ),
-            TransportError::Receive { service, reason } => {
-                write!(f, "receive on service '{service}' failed: {reason}")
-            }
-            TransportError::Terminated { service } => {
-                write!(f, "termination requested while waiting on service '{service}'")
-            }
-        }
+fn hint_suffix(hint: &str) -> String {
+    if hint.is_empty() {
+        String::new()
+    } else {
+        format!(" ({hint})")
     }
 }
-
-impl std::error::Error for TransportError {}
 
 fn iox_service_name(name: &str) -> Result<ServiceName, String> {
     ServiceName::new(name).map_err(|e| format!("invalid service name ({e:?})"))
@@ -188,7 +173,7 @@ fn open_hint(e: &PublishSubscribeOpenOrCreateError) -> &'static str {
             | O::DoesNotSupportRequestedAmountOfSubscribers
             | O::DoesNotSupportRequestedMinHistorySize
             | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples,
-        ) => "the existing service was created with other QoS settings (not by quad_common::transport?)",
+        ) => "the existing service was created with other QoS settings (not by quad_wire::transport?)",
         PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
             O::ServiceInCorruptedState | O::HangsInCreation,
         ) => "stale resources of a crashed process? run transport::cleanup_dead_nodes()",

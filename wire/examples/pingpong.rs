@@ -1,6 +1,6 @@
 //! Raw iceoryx2 one-hop ping-pong between two processes.
 //!
-//! `cargo run --release -p quad-common --features ipc --example pingpong -- \
+//! `cargo run --release -p quad-wire --example pingpong -- \
 //!     [--placement same|split|all] [--strategy block|spin|hybrid[:us]|all] [--n 20000] [--max-s 10]`
 //!
 //! The ping side re-executes its own binary with `--pong ...` as the pong side.
@@ -15,8 +15,8 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use quad_common::transport::WaitStrategy;
-use quad_common::wire::monotonic_ns;
+use quad_wire::transport::WaitStrategy;
+use quad_wire::wire::monotonic_ns;
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -238,7 +238,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // After a SIGKILL: remove what dead nodes left behind.
         println!(
             "cleaned {} dead node(s)",
-            quad_common::transport::cleanup_dead_nodes()
+            quad_wire::transport::cleanup_dead_nodes()
         );
         return Ok(());
     }

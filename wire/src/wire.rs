@@ -18,11 +18,13 @@
 //! `type_name("quadpipe.vN.*")` below (the attribute needs a string literal, so it
 //! cannot be derived from the constant; the test `type_names_carry_version` checks it).
 //!
-//! The structs exist without the `ipc` feature (plain `Copy` data); with `ipc`
-//! they additionally implement iceoryx2's `ZeroCopySend`.
+//! The structs are plain `Copy` data implementing iceoryx2's `ZeroCopySend`.
+//! The two snapshot lengths ([`ESTIMATOR_STATE_LEN`], [`CONTROLLER_STATE_LEN`])
+//! are defined in `quad-common`, so that the stage libraries can pack their
+//! snapshots without depending on this crate.
 
-#[cfg(feature = "ipc")]
 use iceoryx2::prelude::ZeroCopySend;
+pub use quad_common::{CONTROLLER_STATE_LEN, ESTIMATOR_STATE_LEN};
 
 /// Version of the wire protocol (layout of the samples below and their meaning).
 pub const PROTOCOL_VERSION: u32 = 1;
@@ -58,8 +60,8 @@ pub mod tick_kind {
 
 /// Common header of every sample. 64 bytes, no padding.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(feature = "ipc", derive(ZeroCopySend), type_name("quadpipe.v1.Header"))]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadpipe.v1.Header")]
 pub struct Header {
     /// [`PROTOCOL_VERSION`] of the writer.
     pub protocol: u32,
@@ -182,12 +184,8 @@ impl Header {
 
 /// Orchestrator -> stages: advance or stop.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(
-    feature = "ipc",
-    derive(ZeroCopySend),
-    type_name("quadpipe.v1.TickMsg")
-)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadpipe.v1.TickMsg")]
 pub struct TickMsg {
     pub header: Header,
     /// See [`tick_kind`].
@@ -199,15 +197,11 @@ pub struct TickMsg {
 
 /// Plant -> estimator (and logger): sensor sample plus truth.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(
-    feature = "ipc",
-    derive(ZeroCopySend),
-    type_name("quadpipe.v1.MeasurementMsg")
-)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadpipe.v1.MeasurementMsg")]
 pub struct MeasurementMsg {
     pub header: Header,
-    /// Full plant state in `crate::State` order.
+    /// Full plant state in `quad_common::State` order.
     pub truth: [f64; 12],
     pub angles: [f64; 3],
     pub gyro: [f64; 3],
@@ -223,12 +217,8 @@ pub struct MeasurementMsg {
 
 /// Estimator -> controller.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(
-    feature = "ipc",
-    derive(ZeroCopySend),
-    type_name("quadpipe.v1.EstimateMsg")
-)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadpipe.v1.EstimateMsg")]
 pub struct EstimateMsg {
     pub header: Header,
     pub angles: [f64; 3],
@@ -242,19 +232,10 @@ pub struct EstimateMsg {
     pub state: [f64; ESTIMATOR_STATE_LEN],
 }
 
-/// Length of the estimator's resume snapshot on the wire.
-pub const ESTIMATOR_STATE_LEN: usize = 19;
-/// Length of the controller's resume snapshot on the wire.
-pub const CONTROLLER_STATE_LEN: usize = 11;
-
 /// Controller -> plant.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-#[cfg_attr(
-    feature = "ipc",
-    derive(ZeroCopySend),
-    type_name("quadpipe.v1.CommandMsg")
-)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadpipe.v1.CommandMsg")]
 pub struct CommandMsg {
     pub header: Header,
     pub u: [f64; 4],
@@ -269,8 +250,8 @@ pub struct CommandMsg {
 
 impl MeasurementMsg {
     /// The sensor part, as the estimator library takes it.
-    pub fn measurement(&self) -> crate::Measurement {
-        crate::Measurement {
+    pub fn measurement(&self) -> quad_common::Measurement {
+        quad_common::Measurement {
             angles: self.angles,
             gyro: self.gyro,
             pos: self.pos,
@@ -279,7 +260,7 @@ impl MeasurementMsg {
     }
 
     /// Fill the payload from the truth and a measurement.
-    pub fn set(&mut self, truth: &crate::State, m: &crate::Measurement) {
+    pub fn set(&mut self, truth: &quad_common::State, m: &quad_common::Measurement) {
         self.truth.copy_from_slice(truth.as_slice());
         self.angles = m.angles;
         self.gyro = m.gyro;
@@ -288,22 +269,22 @@ impl MeasurementMsg {
     }
 
     /// The true state.
-    pub fn truth_state(&self) -> crate::State {
-        crate::State::from_column_slice(&self.truth)
+    pub fn truth_state(&self) -> quad_common::State {
+        quad_common::State::from_column_slice(&self.truth)
     }
 
     /// All payload values finite.
     pub fn is_finite(&self) -> bool {
-        crate::all_finite(&self.truth)
+        quad_common::all_finite(&self.truth)
             && [self.angles, self.gyro, self.pos, self.vel]
                 .iter()
-                .all(|v| crate::all_finite(v))
+                .all(|v| quad_common::all_finite(v))
     }
 }
 
 impl EstimateMsg {
-    pub fn estimate(&self) -> crate::Estimate {
-        crate::Estimate {
+    pub fn estimate(&self) -> quad_common::Estimate {
+        quad_common::Estimate {
             angles: self.angles,
             rates: self.rates,
             angle_dot: self.angle_dot,
@@ -313,7 +294,7 @@ impl EstimateMsg {
         }
     }
 
-    pub fn set(&mut self, e: &crate::Estimate) {
+    pub fn set(&mut self, e: &quad_common::Estimate) {
         self.angles = e.angles;
         self.rates = e.rates;
         self.angle_dot = e.angle_dot;
@@ -332,29 +313,29 @@ impl EstimateMsg {
             self.vel,
         ]
         .iter()
-        .all(|v| crate::all_finite(v))
+        .all(|v| quad_common::all_finite(v))
     }
 }
 
 impl CommandMsg {
-    pub fn command(&self) -> crate::Command {
-        crate::Command {
+    pub fn command(&self) -> quad_common::Command {
+        quad_common::Command {
             u: self.u,
             sliding: self.sliding,
             angle_ref: self.angle_ref,
         }
     }
 
-    pub fn set(&mut self, c: &crate::Command) {
+    pub fn set(&mut self, c: &quad_common::Command) {
         self.u = c.u;
         self.sliding = c.sliding;
         self.angle_ref = c.angle_ref;
     }
 
     pub fn is_finite(&self) -> bool {
-        crate::all_finite(&self.u)
-            && crate::all_finite(&self.sliding)
-            && crate::all_finite(&self.angle_ref)
+        quad_common::all_finite(&self.u)
+            && quad_common::all_finite(&self.sliding)
+            && quad_common::all_finite(&self.angle_ref)
     }
 }
 
@@ -430,6 +411,10 @@ pub trait WireMsg: Copy + core::fmt::Debug + 'static {
     const TOPIC: Topic;
     fn header(&self) -> &Header;
     fn header_mut(&mut self) -> &mut Header;
+    /// Whether this sample ends the run in order (flag STOP; a tick also by its kind).
+    fn is_stop(&self) -> bool {
+        self.header().is_stop()
+    }
 }
 
 macro_rules! wire_msg {
@@ -445,14 +430,24 @@ macro_rules! wire_msg {
         }
     };
 }
-wire_msg!(TickMsg, Topic::Tick);
+impl WireMsg for TickMsg {
+    const TOPIC: Topic = Topic::Tick;
+    fn header(&self) -> &Header {
+        &self.header
+    }
+    fn header_mut(&mut self) -> &mut Header {
+        &mut self.header
+    }
+    fn is_stop(&self) -> bool {
+        self.header.is_stop() || self.kind == tick_kind::STOP
+    }
+}
 wire_msg!(MeasurementMsg, Topic::Measurement);
 wire_msg!(EstimateMsg, Topic::Estimate);
 wire_msg!(CommandMsg, Topic::Command);
 
 /// CLOCK_MONOTONIC in ns. Unlike `std::time::Instant`, the raw value is
 /// meaningful across processes on one machine (same clock, same epoch).
-#[cfg(feature = "ipc")]
 pub fn monotonic_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
@@ -495,7 +490,6 @@ mod tests {
         );
     }
 
-    #[cfg(feature = "ipc")]
     #[test]
     fn type_names_carry_version() {
         let v = format!("quadpipe.v{PROTOCOL_VERSION}.");
@@ -512,7 +506,6 @@ mod tests {
         }
     }
 
-    #[cfg(feature = "ipc")]
     #[test]
     fn monotonic_advances() {
         let a = monotonic_ns();
