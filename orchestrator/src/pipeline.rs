@@ -628,6 +628,13 @@ fn wait_connected(
     let until = Instant::now() + timeout;
     while let Some(m) = missing(ports) {
         if let Some((name, st)) = children.exited() {
+            // A stage of another protocol version refuses our `--protocol` at once.
+            if let Some(v) = st.code().and_then(quad_wire::stage::protocol_of_exit) {
+                return Err(PipelineError::Start(format!(
+                    "{name} speaks protocol v{v}, this orchestrator v{}",
+                    wire::PROTOCOL_VERSION
+                )));
+            }
             return Err(PipelineError::Start(format!(
                 "{name} {} during start-up",
                 describe(&st)

@@ -3,7 +3,8 @@
 //! * [`Node`]: one iceoryx2 node per process, named `quadpipe-v1-<run>-<stage>`.
 //! * [`Outbox<T>`]: publisher of one topic + event notifier (wakes blocked receivers).
 //! * [`Inbox<T>`]: subscriber + event listener; [`Inbox::recv`] waits per [`WaitStrategy`].
-//! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests.
+//! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests,
+//!   including nodes a process was killed while creating ([`HalfCreatedNode`]).
 //!
 //! Service QoS (identical on every side, since iceoryx2 treats the values given
 //! on `open` as *requirements* on the existing service):
@@ -608,8 +609,9 @@ fn quiet_iceoryx2_logs() {
 }
 
 /// Removes the stale resources of every dead iceoryx2 node on this machine
-/// (process gone without dropping its node, e.g. SIGKILL). Returns how many
-/// nodes were cleaned. Safe to call at any time; alive nodes are untouched.
+/// (process gone without dropping its node, e.g. SIGKILL), and every
+/// [`HalfCreatedNode`] whose creator is gone. Returns how many nodes were
+/// cleaned. Safe to call at any time; alive nodes are untouched.
 pub fn cleanup_dead_nodes() -> usize {
     quiet_iceoryx2_logs();
     let mut dead = Vec::new();
@@ -619,7 +621,7 @@ pub fn cleanup_dead_nodes() -> usize {
         }
         CallbackProgression::Continue
     });
-    let mut cleaned = 0;
+    let mut cleaned = remove_half_created_nodes();
     for view in dead {
         let id = view.id().value();
         let without_details = view.details().is_none();
@@ -630,6 +632,95 @@ pub fn cleanup_dead_nodes() -> usize {
         }
     }
     cleaned
+}
+
+/// A node that was never finished: its folder `<root>/nodes/<id>/` exists
+/// but its monitor (`<root>/nodes/<prefix><id>.node_monitor`) does not.
+/// iceoryx2 creates a node's folder and details file *before* its monitor
+/// token, so a process killed in between leaves this behind; `Node::list`
+/// (which enumerates monitors) never sees it and iceoryx2's clean-up never
+/// removes it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HalfCreatedNode {
+    /// iceoryx2 node id (the folder's name).
+    pub id: u128,
+    /// The creating process (bits 64..96 of the id: iceoryx2's
+    /// `UniqueSystemId` is `seconds, nanoseconds, pid, counter`).
+    pub pid: u32,
+    /// Node name from the details file, when that was written completely.
+    pub name: Option<String>,
+    /// Whether the creating process is still running.
+    pub owner_alive: bool,
+    pub dir: std::path::PathBuf,
+}
+
+/// iceoryx2's node folder (`/tmp/iceoryx2/nodes` by default): one
+/// sub-folder per node id, beside the nodes' monitor files.
+pub fn node_dir() -> std::path::PathBuf {
+    std::path::PathBuf::from(Config::global_config().global.node_dir().to_string())
+}
+
+/// Every [`HalfCreatedNode`] on this machine.
+pub fn half_created_nodes() -> Vec<HalfCreatedNode> {
+    let node_dir = node_dir();
+    let prefix = Config::global_config().global.prefix.to_string();
+    let Ok(rd) = std::fs::read_dir(&node_dir) else {
+        return Vec::new();
+    };
+    let mut v = Vec::new();
+    for e in rd.flatten() {
+        let dir = e.path();
+        let Some(id) = e.file_name().to_str().and_then(|n| n.parse::<u128>().ok()) else {
+            continue;
+        };
+        if !dir.is_dir() || node_dir.join(format!("{prefix}{id}.node_monitor")).exists() {
+            continue;
+        }
+        let pid = (id >> 64) as u32;
+        v.push(HalfCreatedNode {
+            id,
+            pid,
+            name: details_name(&dir),
+            owner_alive: process_alive(pid),
+            dir,
+        });
+    }
+    v
+}
+
+/// `name = "..."` of a node's details file (TOML written by iceoryx2), if complete.
+fn details_name(dir: &std::path::Path) -> Option<String> {
+    let rd = std::fs::read_dir(dir).ok()?;
+    let file = rd
+        .flatten()
+        .find(|e| e.file_name().to_string_lossy().ends_with(".details"))?;
+    let text = std::fs::read_to_string(file.path()).ok()?;
+    text.lines().find_map(|l| {
+        let rest = l.trim().strip_prefix("name")?.trim_start().strip_prefix('=')?;
+        Some(rest.trim().trim_matches('"').to_string())
+    })
+}
+
+/// Whether process `pid` exists (a zombie counts as gone: it runs no code).
+fn process_alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // Field 3, after the parenthesised command name, is the state.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X"),
+        Err(_) => false,
+    }
+}
+
+/// Removes every [`HalfCreatedNode`] whose creating process is gone (it can
+/// never be finished). Returns how many were removed. A pid reused by
+/// another process keeps its node until that process ends, too.
+pub fn remove_half_created_nodes() -> usize {
+    half_created_nodes()
+        .into_iter()
+        .filter(|n| !n.owner_alive && std::fs::remove_dir_all(&n.dir).is_ok())
+        .count()
 }
 
 /// How old a half-removed node must be before it counts as abandoned.
@@ -754,6 +845,19 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
         }
         CallbackProgression::Continue
     });
+
+    // Nodes of the run that were never finished (invisible to `Node::list`).
+    for n in half_created_nodes() {
+        if n.name.as_deref().is_some_and(|name| name.starts_with(&node_prefix)) {
+            let owner = if n.owner_alive { "alive" } else { "dead" };
+            out.push(format!(
+                "node {} (half-created: no monitor; creator pid {} {owner}; {})",
+                n.name.as_deref().unwrap_or_default(),
+                n.pid,
+                n.dir.display()
+            ));
+        }
+    }
 
     // Files named after those ids (data segments, connections, dynamic configs,
     // event sockets, node dirs).

@@ -1,0 +1,203 @@
+//! The stage shell (`quad_wire::stage`) seen from outside: a stage of another
+//! protocol version is refused at once, and a stage killed while it creates
+//! its iceoryx2 node leaves nothing that `check-clean` misses or that the
+//! clean-up keeps.
+
+use std::io::Write;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use e2e_tests::{bin, leftovers, out_dir, processes_mentioning, run_with_limit, stderr};
+use quad_wire::transport::{self, HalfCreatedNode};
+use quad_wire::wire::PROTOCOL_VERSION;
+
+/// Upper bound for any single command of these tests.
+const LIMIT: Duration = Duration::from_secs(60);
+
+fn run_id_hex() -> String {
+    format!("{:016x}", transport::unique_run_id())
+}
+
+#[test]
+fn a_stage_refuses_an_orchestrator_of_another_protocol_with_its_version() {
+    let theirs = PROTOCOL_VERSION + 1;
+    let mut c = Command::new(bin("plant"));
+    c.args(["--run-id", &run_id_hex(), "--wait", "block"])
+        .args(["--protocol", &theirs.to_string()])
+        .stdin(Stdio::null());
+    let out = run_with_limit(c, LIMIT);
+    let err = stderr(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(i32::from(quad_wire::stage::PROTOCOL_EXIT_BASE) + PROTOCOL_VERSION as i32),
+        "{err}"
+    );
+    assert_eq!(
+        quad_wire::stage::protocol_of_exit(out.status.code().unwrap_or(0)),
+        Some(PROTOCOL_VERSION)
+    );
+    for v in [PROTOCOL_VERSION, theirs] {
+        assert!(err.contains(&format!("v{v}")), "names v{v}: {err}");
+    }
+}
+
+/// A `--stage-dir` whose plant behaves like a stage built with protocol
+/// version `PROTOCOL_VERSION + 1`: it refuses the `--protocol` the
+/// orchestrator passes, with the exit code of its version. (Without that
+/// argument it would wait for ticks on its own version's services, as a real
+/// v2 stage does, and the run would end in a connect timeout.)
+fn stage_dir_with_newer_plant(tag: &str) -> std::path::PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let d = out_dir(tag);
+    let v = PROTOCOL_VERSION + 1;
+    let code = u32::from(quad_wire::stage::PROTOCOL_EXIT_BASE) + v;
+    let script = format!(
+        "#!/bin/sh\n\
+         case \" $* \" in\n\
+         *\" --protocol {PROTOCOL_VERSION} \"*)\n\
+           echo \"plant: error: this stage speaks protocol v{v}, the orchestrator v{PROTOCOL_VERSION}\" >&2\n\
+           exit {code};;\n\
+         esac\n\
+         exec sleep 30\n"
+    );
+    let p = d.join("plant");
+    std::fs::write(&p, script).expect("write the v2 plant");
+    std::fs::set_permissions(&p, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    for n in ["estimator", "controller"] {
+        std::os::unix::fs::symlink(bin(n), d.join(n)).expect("link a v1 stage");
+    }
+    d
+}
+
+#[test]
+fn a_stage_of_another_protocol_is_named_at_once_not_after_the_connect_timeout() {
+    let dir = stage_dir_with_newer_plant("v2-plant");
+    let out = out_dir("v2-plant-out");
+    let o = e2e_tests::orchestrator(
+        &[
+            "launch",
+            "--scenario",
+            "A",
+            "--duration",
+            "0.1",
+            "--out",
+            out.to_str().expect("utf8"),
+            "--stage-dir",
+            dir.to_str().expect("utf8"),
+        ],
+        LIMIT,
+    );
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    let want = format!(
+        "plant speaks protocol v{}, this orchestrator v{PROTOCOL_VERSION}",
+        PROTOCOL_VERSION + 1
+    );
+    assert!(err.contains(&want), "expected `{want}` in: {err}");
+    assert!(!err.contains("did not connect"), "{err}");
+    // The v1 stages that did start are gone, with their resources.
+    let so = e2e_tests::stdout(&o);
+    let run = so
+        .split("pipeline run ")
+        .nth(1)
+        .and_then(|r| r.get(..16))
+        .unwrap_or_default()
+        .to_string();
+    assert_eq!(run.len(), 16, "run id in: {so}");
+    assert!(processes_mentioning(&run).is_empty());
+    assert!(leftovers(&run).is_empty(), "{:#?}", leftovers(&run));
+}
+
+/// Start `plant` for run `run`, and SIGKILL it as soon as its node folder
+/// appears plus `extra` (spinning on the folder listing: the window between
+/// folder and monitor is short). Returns the plant's pid.
+fn kill_plant_while_it_creates_its_node(run: &str, extra: Duration) -> u32 {
+    let mut child = Command::new(bin("plant"))
+        .args(["--run-id", run, "--wait", "block"])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn plant");
+    let pid = child.id();
+    let nodes = transport::node_dir();
+    let start = Instant::now();
+    let mut seen: Option<Instant> = None;
+    while start.elapsed() < Duration::from_secs(5) {
+        if seen.is_none() && node_dirs_of(&nodes, pid).next().is_some() {
+            seen = Some(Instant::now());
+        }
+        if seen.is_some_and(|t| t.elapsed() >= extra) {
+            break;
+        }
+        if let Ok(Some(_)) = child.try_wait() {
+            break;
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    // Its stdin (the job) is never written: the plant would wait for it.
+    let _ = child.stdin.take().map(|mut s| s.flush());
+    pid
+}
+
+fn node_dirs_of(nodes: &Path, pid: u32) -> impl Iterator<Item = u128> {
+    std::fs::read_dir(nodes)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u128>().ok())
+        .filter(move |id| (id >> 64) as u32 == pid)
+}
+
+fn half_created_of(pid: u32) -> Vec<HalfCreatedNode> {
+    transport::half_created_nodes()
+        .into_iter()
+        .filter(|n| n.pid == pid)
+        .collect()
+}
+
+#[test]
+fn a_stage_killed_while_creating_its_node_is_seen_by_check_clean_and_removed() {
+    let nodes = transport::node_dir();
+    let mut half = 0;
+    let mut named = 0;
+    for attempt in 0..60u32 {
+        let run = run_id_hex();
+        // Kill at once when the folder appears, or a few tens of us later.
+        let extra = Duration::from_micros(u64::from(attempt % 6) * 20);
+        let pid = kill_plant_while_it_creates_its_node(&run, extra);
+        let left = half_created_of(pid);
+        for n in &left {
+            half += 1;
+            assert!(!n.owner_alive, "{n:?}");
+            if let Some(name) = &n.name {
+                assert!(name.contains(&run), "{name} names run {run}");
+                // `check-clean RUN` sees it (unless another process's clean-up,
+                // e.g. a launch running beside this test, removed it meanwhile).
+                let o = e2e_tests::orchestrator(&["check-clean", &run], LIMIT);
+                let reported = leftovers(&run);
+                if half_created_of(pid).is_empty() {
+                    continue;
+                }
+                named += 1;
+                assert_ne!(o.status.code(), Some(0), "check-clean misses {n:?}");
+                assert!(
+                    reported.iter().any(|l| l.contains("half-created")),
+                    "{reported:#?}"
+                );
+            }
+        }
+        // The clean-up every launch runs removes it (and any dead node of the plant).
+        transport::cleanup_dead_nodes();
+        assert!(half_created_of(pid).is_empty(), "half-created node of {pid} kept");
+        assert_eq!(node_dirs_of(&nodes, pid).count(), 0, "a node folder of {pid} kept");
+        assert!(leftovers(&run).is_empty(), "{:#?}", leftovers(&run));
+        if named >= 3 {
+            break;
+        }
+    }
+    eprintln!("half-created nodes reproduced: {half} (with a complete details file: {named})");
+    assert!(half > 0, "no kill landed between the node folder and its monitor");
+}
