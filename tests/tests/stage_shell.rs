@@ -191,13 +191,23 @@ fn a_stage_killed_while_creating_its_node_is_seen_by_check_clean_and_removed() {
         }
         // The clean-up every launch runs removes it (and any dead node of the plant).
         transport::cleanup_dead_nodes();
-        assert!(half_created_of(pid).is_empty(), "half-created node of {pid} kept");
-        assert_eq!(node_dirs_of(&nodes, pid).count(), 0, "a node folder of {pid} kept");
+        assert!(
+            half_created_of(pid).is_empty(),
+            "half-created node of {pid} kept"
+        );
+        assert_eq!(
+            node_dirs_of(&nodes, pid).count(),
+            0,
+            "a node folder of {pid} kept"
+        );
         assert!(leftovers(&run).is_empty(), "{:#?}", leftovers(&run));
         if named >= 3 {
             break;
         }
     }
     eprintln!("half-created nodes reproduced: {half} (with a complete details file: {named})");
-    assert!(half > 0, "no kill landed between the node folder and its monitor");
+    assert!(
+        half > 0,
+        "no kill landed between the node folder and its monitor"
+    );
 }

@@ -368,13 +368,16 @@ where
         }
     };
     let r = body(&stage);
+    let orphaned = matches!(r, Err(StageError::Orphaned)) || stage.orphaned();
     drop(stage);
-    if matches!(r, Err(StageError::Orphaned) | Err(StageError::Terminated)) {
-        // The orchestrator is gone (or stopping us): remove what its dead
-        // node left, so that nothing of the run outlives the last stage.
+    if orphaned {
+        // The orchestrator is gone (killed: we got SIGTERM by the parent-death
+        // signal, or noticed it): it cannot clean up after the run, so the
+        // last of its stages does. Otherwise the orchestrator, which outlives
+        // its stages, does it at the end of the run.
         crate::transport::cleanup_dead_nodes();
+        crate::transport::release_idle_domain();
     }
-    crate::transport::release_idle_domain();
     match r {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -657,6 +657,7 @@ pub struct HalfCreatedNode {
 /// iceoryx2's node folder (`/tmp/iceoryx2/nodes` by default): one
 /// sub-folder per node id, beside the nodes' monitor files.
 pub fn node_dir() -> std::path::PathBuf {
+    quiet_iceoryx2_logs();
     std::path::PathBuf::from(Config::global_config().global.node_dir().to_string())
 }
 
@@ -696,7 +697,11 @@ fn details_name(dir: &std::path::Path) -> Option<String> {
         .find(|e| e.file_name().to_string_lossy().ends_with(".details"))?;
     let text = std::fs::read_to_string(file.path()).ok()?;
     text.lines().find_map(|l| {
-        let rest = l.trim().strip_prefix("name")?.trim_start().strip_prefix('=')?;
+        let rest = l
+            .trim()
+            .strip_prefix("name")?
+            .trim_start()
+            .strip_prefix('=')?;
         Some(rest.trim().trim_matches('"').to_string())
     })
 }
@@ -759,8 +764,24 @@ fn remove_abandoned_node(id: u128) -> bool {
 /// 16 bytes: a counter for unique node ids) when no iceoryx2 node and no
 /// service exists on the machine any more, so that a finished run leaves
 /// nothing in `/dev/shm`. iceoryx2 recreates it with the next node. Returns
-/// whether it was removed. Called by the last process of a run (the
-/// orchestrator, or an orphaned stage).
+/// whether it was removed. Called only by the last process of a run: the
+/// orchestrator at the end of `launch` and `bench`, or a stage that outlived
+/// its orchestrator (see `stage::main`).
+///
+/// # Why iceoryx2's `testing` module
+///
+/// iceoryx2 0.10 creates this segment without ownership (it is meant to
+/// persist across processes) and offers no supported way to remove it: the
+/// segment type is crate-private, `Node::cleanup_dead_nodes` /
+/// `NodeView::blocking_remove_stale_resources` remove only the resources of
+/// dead nodes, and a service's `remove_stale_resources` only its own. The one
+/// public function that knows its name and storage type is
+/// `iceoryx2::testing::remove_global_mgmt_segment`. Rebuilding that name by
+/// hand through iceoryx2-cal (`NamedConceptMgmt::remove_cfg` with a copied
+/// prefix, `node` and `.<version>.global_mgmt` suffix) would duplicate a
+/// private naming scheme, which is worse. So the call stays, here only, and
+/// only when the domain is idle; dropping it would cost 16 bytes in
+/// `/dev/shm` that every later run reuses.
 ///
 /// The check and the removal are not atomic: a node created by another
 /// process in between keeps its open segment, and the next node creates a
@@ -848,7 +869,10 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
 
     // Nodes of the run that were never finished (invisible to `Node::list`).
     for n in half_created_nodes() {
-        if n.name.as_deref().is_some_and(|name| name.starts_with(&node_prefix)) {
+        if n.name
+            .as_deref()
+            .is_some_and(|name| name.starts_with(&node_prefix))
+        {
             let owner = if n.owner_alive { "alive" } else { "dead" };
             out.push(format!(
                 "node {} (half-created: no monitor; creator pid {} {owner}; {})",
