@@ -813,13 +813,30 @@ pub fn release_idle_domain() -> bool {
 /// services or ports. Empty = clean. Root is `/tmp/iceoryx2` by default.
 pub fn leftovers(run_id: u64) -> Vec<String> {
     quiet_iceoryx2_logs();
-    let config = Config::global_config();
     let mut out = Vec::new();
     let mut ids: Vec<String> = Vec::new();
+    run_services(run_id, &mut out, &mut ids);
+    run_nodes(run_id, &mut out, &mut ids);
+    // Nodes of the run that were never finished (invisible to `Node::list`).
+    let node_prefix = wire::node_name_prefix(run_id);
+    for n in half_created_nodes() {
+        if let Some(name) = n.name.as_deref().filter(|n| n.starts_with(&node_prefix)) {
+            let owner = if n.owner_alive { "alive" } else { "dead" };
+            out.push(format!(
+                "node {name} (half-created: no monitor; creator pid {} {owner}; {})",
+                n.pid,
+                n.dir.display()
+            ));
+        }
+    }
+    out.extend(files_named_after(&ids));
+    out
+}
 
-    // Services of the run (any protocol version).
+/// Services of run `run_id` (any protocol version) into `out`, their ids into `ids`.
+fn run_services(run_id: u64, out: &mut Vec<String>, ids: &mut Vec<String>) {
     let run_hex = format!("/{run_id:016x}/");
-    let _ = <Ipc as iceoryx2::service::Service>::list(config, |details| {
+    let _ = <Ipc as iceoryx2::service::Service>::list(Config::global_config(), |details| {
         let s = &details.static_details;
         let name = s.name().as_str();
         if name.starts_with(wire::NAMESPACE) && name.contains(&run_hex) {
@@ -832,9 +849,12 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
         }
         CallbackProgression::Continue
     });
+}
 
-    // Nodes of the run and their port ids (port tag files name the port ids).
-    let root = config.global.root_path().to_string();
+/// Nodes of run `run_id` (alive or dead) into `out`; their ids and their
+/// ports' ids (port tag files name them) into `ids`.
+fn run_nodes(run_id: u64, out: &mut Vec<String>, ids: &mut Vec<String>) {
+    let config = Config::global_config();
     let node_dir = config.global.node_dir().to_string();
     let node_prefix = wire::node_name_prefix(run_id);
     let prefix = config.global.prefix.to_string();
@@ -845,62 +865,48 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
             NodeState::Inaccessible(id) => (id.value(), None, "inaccessible"),
             NodeState::Undefined(id) => (id.value(), None, "undefined"),
         };
-        if let Some(d) = details {
-            let name = d.name().as_str().to_string();
-            if name.starts_with(&node_prefix) {
-                out.push(format!("node {name} ({kind}, id {id})"));
-                let dir = std::path::Path::new(&node_dir).join(id.to_string());
-                if let Ok(rd) = std::fs::read_dir(&dir) {
-                    for e in rd.flatten() {
-                        let f = e.file_name().to_string_lossy().to_string();
-                        if let Some(port) = f
-                            .strip_prefix(&prefix)
-                            .and_then(|r| r.strip_suffix(".port_tag"))
-                        {
-                            ids.push(port.to_string());
-                        }
-                    }
+        let Some(name) = details.map(|d| d.name().as_str().to_string()) else {
+            return CallbackProgression::Continue;
+        };
+        if name.starts_with(&node_prefix) {
+            out.push(format!("node {name} ({kind}, id {id})"));
+            let dir = std::path::Path::new(&node_dir).join(id.to_string());
+            for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+                let f = e.file_name().to_string_lossy().to_string();
+                if let Some(port) = f
+                    .strip_prefix(&prefix)
+                    .and_then(|r| r.strip_suffix(".port_tag"))
+                {
+                    ids.push(port.to_string());
                 }
-                ids.push(id.to_string());
             }
+            ids.push(id.to_string());
         }
         CallbackProgression::Continue
     });
+}
 
-    // Nodes of the run that were never finished (invisible to `Node::list`).
-    for n in half_created_nodes() {
-        if n.name
-            .as_deref()
-            .is_some_and(|name| name.starts_with(&node_prefix))
-        {
-            let owner = if n.owner_alive { "alive" } else { "dead" };
-            out.push(format!(
-                "node {} (half-created: no monitor; creator pid {} {owner}; {})",
-                n.name.as_deref().unwrap_or_default(),
-                n.pid,
-                n.dir.display()
-            ));
-        }
+/// Files in `/dev/shm` or iceoryx2's root named after one of `ids` (data
+/// segments, connections, dynamic configs, event sockets, node dirs).
+fn files_named_after(ids: &[String]) -> Vec<String> {
+    if ids.is_empty() {
+        return Vec::new();
     }
-
-    // Files named after those ids (data segments, connections, dynamic configs,
-    // event sockets, node dirs).
-    if !ids.is_empty() {
-        let mut files = Vec::new();
-        collect_files(std::path::Path::new("/dev/shm"), &mut files, 0);
-        collect_files(std::path::Path::new(&root), &mut files, 0);
-        for f in files {
-            let file_name = f.rsplit('/').next().unwrap_or(&f);
-            let hit = ids.iter().any(|id| {
+    let root = Config::global_config().global.root_path().to_string();
+    let mut files = Vec::new();
+    collect_files(std::path::Path::new("/dev/shm"), &mut files, 0);
+    collect_files(std::path::Path::new(&root), &mut files, 0);
+    files
+        .into_iter()
+        .filter(|f| {
+            let file_name = f.rsplit('/').next().unwrap_or(f);
+            ids.iter().any(|id| {
                 file_name.split(['_', '.']).any(|part| part == id)
                     || f.split('/').any(|part| part == id)
-            });
-            if hit {
-                out.push(format!("file {f}"));
-            }
-        }
-    }
-    out
+            })
+        })
+        .map(|f| format!("file {f}"))
+        .collect()
 }
 
 fn collect_files(dir: &std::path::Path, out: &mut Vec<String>, depth: u32) {
