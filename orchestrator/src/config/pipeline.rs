@@ -5,7 +5,7 @@
 use std::fmt;
 use std::path::PathBuf;
 
-use quad_common::transport::WaitStrategy;
+use quad_wire::transport::WaitStrategy;
 use quad_common::ConfigError;
 use serde::{Deserialize, Serialize};
 

@@ -6,7 +6,7 @@ use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-use quad_common::stage::StageArgs;
+use quad_wire::stage::StageArgs;
 
 use super::error::StartError;
 

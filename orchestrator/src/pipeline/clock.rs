@@ -1,6 +1,6 @@
 //! Real-time pacing: waiting for a tick's absolute deadline.
 
-use quad_common::wire;
+use quad_wire::wire;
 
 /// Sleep until CLOCK_MONOTONIC reaches `deadline_ns`: a timer sleep to
 /// `deadline_ns - spin_ns`, then a busy wait for the rest.

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use quad_common::transport::TransportError;
+use quad_wire::transport::TransportError;
 
 /// Refused before any process starts (bad options, missing binaries): the
 /// binary maps these to exit code 2, like bad config.
@@ -47,6 +47,13 @@ pub enum StartError {
     },
     #[error("{stage} {status} during start-up")]
     ExitedAtStart { stage: &'static str, status: String },
+    /// A stage of another protocol version refused the orchestrator's `--protocol` at once.
+    #[error("{stage} speaks protocol v{theirs}, this orchestrator v{ours}")]
+    Protocol {
+        stage: &'static str,
+        theirs: u32,
+        ours: u32,
+    },
     #[error("{stage} did not connect within {ms} ms")]
     NotConnected { stage: &'static str, ms: u128 },
     #[error("{0}")]

@@ -35,8 +35,8 @@ mod tick;
 use std::process::ExitStatus;
 use std::time::{Duration, Instant};
 
-use quad_common::transport;
-use quad_common::wire;
+use quad_wire::transport;
+use quad_wire::wire;
 
 pub use children::Memory;
 pub use error::{PipelineError, SetupError, StartError};
@@ -104,11 +104,11 @@ pub fn launch(
         restarts: Vec::new(),
         memory: Vec::new(),
     };
-    let mask = quad_common::stage::affinity();
+    let mask = quad_wire::stage::affinity();
     let spawner = Spawner { cfg, cmds, run_id };
     let result = TickLoop::start(cfg, spawner, &mut children, &mut out)
         .and_then(|mut flight| flight.fly(progress));
-    quad_common::stage::set_affinity(&mask);
+    quad_wire::stage::set_affinity(&mask);
     if let Err(e) = result {
         out.error_noticed_ns = Some(wire::monotonic_ns());
         out.error = Some(e);

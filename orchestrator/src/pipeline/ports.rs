@@ -3,8 +3,8 @@
 
 use std::time::{Duration, Instant};
 
-use quad_common::transport::{self, Inbox, Node, TransportError, WaitStrategy};
-use quad_common::wire::{self, CommandMsg, EstimateMsg, MeasurementMsg, TickMsg};
+use quad_wire::transport::{self, Inbox, Node, TransportError, WaitStrategy};
+use quad_wire::wire::{self, CommandMsg, EstimateMsg, MeasurementMsg, TickMsg};
 
 use crate::latency::{Recorder, SequenceCheck};
 

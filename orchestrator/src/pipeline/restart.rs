@@ -5,8 +5,8 @@
 
 use std::time::Duration;
 
-use quad_common::transport;
-use quad_common::wire::CommandMsg;
+use quad_wire::transport;
+use quad_wire::wire::CommandMsg;
 
 use super::error::PipelineError;
 use super::ports::Ports;

@@ -6,9 +6,9 @@ use std::time::{Duration, Instant};
 use controller::job::ControllerJob;
 use estimator::job::EstimatorJob;
 use plant::job::PlantJob;
-use quad_common::stage::StageArgs;
-use quad_common::transport::WaitStrategy;
-use quad_common::wire::{CommandMsg, EstimateMsg, MeasurementMsg};
+use quad_wire::stage::StageArgs;
+use quad_wire::transport::WaitStrategy;
+use quad_wire::wire::{CommandMsg, EstimateMsg, MeasurementMsg};
 
 use super::children::{describe, Children};
 use super::error::{PipelineError, SetupError, StartError};
@@ -235,6 +235,15 @@ pub(super) fn wait_connected(
     let until = Instant::now() + timeout;
     while let Some(m) = missing(ports) {
         if let Some((name, st)) = children.exited() {
+            // A stage of another protocol version refuses our `--protocol` at once.
+            if let Some(theirs) = st.code().and_then(quad_wire::stage::protocol_of_exit) {
+                return Err(StartError::Protocol {
+                    stage: name,
+                    theirs,
+                    ours: quad_wire::wire::PROTOCOL_VERSION,
+                }
+                .into());
+            }
             return Err(StartError::ExitedAtStart {
                 stage: name,
                 status: describe(&st),

@@ -5,8 +5,8 @@
 
 use std::time::{Duration, Instant};
 
-use quad_common::transport::{self, TransportError, WaitStrategy};
-use quad_common::wire::{
+use quad_wire::transport::{self, TransportError, WaitStrategy};
+use quad_wire::wire::{
     self, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header, MeasurementMsg, TickMsg,
 };
 use quad_common::{mixing, tick_time};
@@ -106,7 +106,7 @@ impl<'a> TickLoop<'a> {
         let connect_timeout = Duration::from_millis(p.connect_timeout_ms);
         wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
         if let Some(c) = p.placement.cores[0] {
-            quad_common::stage::pin_to_core(c).map_err(StartError::Pin)?;
+            quad_wire::stage::pin_to_core(c).map_err(StartError::Pin)?;
         }
         eprintln!(
             "orchestrator: run {:016x}: stages connected, flying {} ticks",

@@ -3,7 +3,8 @@
 //! * [`Node`]: one iceoryx2 node per process, named `quadpipe-v1-<run>-<stage>`.
 //! * [`Outbox<T>`]: publisher of one topic + event notifier (wakes blocked receivers).
 //! * [`Inbox<T>`]: subscriber + event listener; [`Inbox::recv`] waits per [`WaitStrategy`].
-//! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests.
+//! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests,
+//!   including nodes a process was killed while creating ([`HalfCreatedNode`]).
 //!
 //! Service QoS (identical on every side, since iceoryx2 treats the values given
 //! on `open` as *requirements* on the existing service):
@@ -100,11 +101,16 @@ impl FromStr for WaitStrategy {
 }
 
 /// Transport failure, always naming the node or service concerned.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum TransportError {
     /// The node could not be created.
+    #[error("cannot create iceoryx2 node '{node}': {reason}")]
     Node { node: String, reason: String },
     /// A service could not be opened or created. `hint` explains common causes.
+    #[error(
+        "cannot open service '{service}' with payload '{type_name}': {reason}{}",
+        hint_suffix(hint)
+    )]
     Open {
         service: String,
         type_name: String,
@@ -112,62 +118,42 @@ pub enum TransportError {
         hint: &'static str,
     },
     /// A port (publisher, subscriber, notifier, listener) could not be created.
+    #[error("cannot create {port} on service '{service}': {reason}")]
     Port {
         service: String,
         port: &'static str,
         reason: String,
     },
     /// Loan / send / notify failed.
+    #[error("send on service '{service}' failed: {reason}")]
     Send { service: String, reason: String },
     /// Delivered to fewer subscribers than are attached: a subscriber buffer was
     /// full, the sample was dropped for it (no queued sample was overwritten).
+    #[error(
+        "overflow on service '{service}': delivered to {delivered} of {subscribers} \
+         subscribers (a subscriber buffer of {SUBSCRIBER_BUFFER} was full; sample dropped for it)"
+    )]
     Overflow {
         service: String,
         delivered: usize,
         subscribers: usize,
     },
     /// Receive / wait failed.
+    #[error("receive on service '{service}' failed: {reason}")]
     Receive { service: String, reason: String },
     /// SIGINT/SIGTERM arrived while waiting (iceoryx2 handles these signals;
     /// drop the ports and exit so that the resources are removed).
+    #[error("termination requested while waiting on service '{service}'")]
     Terminated { service: String },
 }
 
-impl fmt::Display for TransportError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            TransportError::Node { node, reason } => {
-                write!(f, "cannot create iceoryx2 node '{node}': {reason}")
-            }
-            TransportError::Open { service, type_name, reason, hint } => {
-                write!(f, "cannot open service '{service}' with payload '{type_name}': {reason}")?;
-                if !hint.is_empty() {
-                    write!(f, " ({hint})")?;
-                }
-                Ok(())
-            }
-            TransportError::Port { service, port, reason } => {
-                write!(f, "cannot create {port} on service '{service}': {reason}")
-            }
-            TransportError::Send { service, reason } => {
-                write!(f, "send on service '{service}' failed: {reason}")
-            }
-            TransportError::Overflow { service, delivered, subscribers } => write!(
-                f,
-                "overflow on service '{service}': delivered to {delivered} of {subscribers} \
-                 subscribers (a subscriber buffer of {SUBSCRIBER_BUFFER} was full; sample dropped for it)"
-            ),
-            TransportError::Receive { service, reason } => {
-                write!(f, "receive on service '{service}' failed: {reason}")
-            }
-            TransportError::Terminated { service } => {
-                write!(f, "termination requested while waiting on service '{service}'")
-            }
-        }
+fn hint_suffix(hint: &str) -> String {
+    if hint.is_empty() {
+        String::new()
+    } else {
+        format!(" ({hint})")
     }
 }
-
-impl std::error::Error for TransportError {}
 
 fn iox_service_name(name: &str) -> Result<ServiceName, String> {
     ServiceName::new(name).map_err(|e| format!("invalid service name ({e:?})"))
@@ -188,7 +174,7 @@ fn open_hint(e: &PublishSubscribeOpenOrCreateError) -> &'static str {
             | O::DoesNotSupportRequestedAmountOfSubscribers
             | O::DoesNotSupportRequestedMinHistorySize
             | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples,
-        ) => "the existing service was created with other QoS settings (not by quad_common::transport?)",
+        ) => "the existing service was created with other QoS settings (not by quad_wire::transport?)",
         PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
             O::ServiceInCorruptedState | O::HangsInCreation,
         ) => "stale resources of a crashed process? run transport::cleanup_dead_nodes()",
@@ -623,8 +609,9 @@ fn quiet_iceoryx2_logs() {
 }
 
 /// Removes the stale resources of every dead iceoryx2 node on this machine
-/// (process gone without dropping its node, e.g. SIGKILL). Returns how many
-/// nodes were cleaned. Safe to call at any time; alive nodes are untouched.
+/// (process gone without dropping its node, e.g. SIGKILL), and every
+/// [`HalfCreatedNode`] whose creator is gone. Returns how many nodes were
+/// cleaned. Safe to call at any time; alive nodes are untouched.
 pub fn cleanup_dead_nodes() -> usize {
     quiet_iceoryx2_logs();
     let mut dead = Vec::new();
@@ -634,7 +621,7 @@ pub fn cleanup_dead_nodes() -> usize {
         }
         CallbackProgression::Continue
     });
-    let mut cleaned = 0;
+    let mut cleaned = remove_half_created_nodes();
     for view in dead {
         let id = view.id().value();
         let without_details = view.details().is_none();
@@ -645,6 +632,100 @@ pub fn cleanup_dead_nodes() -> usize {
         }
     }
     cleaned
+}
+
+/// A node that was never finished: its folder `<root>/nodes/<id>/` exists
+/// but its monitor (`<root>/nodes/<prefix><id>.node_monitor`) does not.
+/// iceoryx2 creates a node's folder and details file *before* its monitor
+/// token, so a process killed in between leaves this behind; `Node::list`
+/// (which enumerates monitors) never sees it and iceoryx2's clean-up never
+/// removes it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct HalfCreatedNode {
+    /// iceoryx2 node id (the folder's name).
+    pub id: u128,
+    /// The creating process (bits 64..96 of the id: iceoryx2's
+    /// `UniqueSystemId` is `seconds, nanoseconds, pid, counter`).
+    pub pid: u32,
+    /// Node name from the details file, when that was written completely.
+    pub name: Option<String>,
+    /// Whether the creating process is still running.
+    pub owner_alive: bool,
+    pub dir: std::path::PathBuf,
+}
+
+/// iceoryx2's node folder (`/tmp/iceoryx2/nodes` by default): one
+/// sub-folder per node id, beside the nodes' monitor files.
+pub fn node_dir() -> std::path::PathBuf {
+    quiet_iceoryx2_logs();
+    std::path::PathBuf::from(Config::global_config().global.node_dir().to_string())
+}
+
+/// Every [`HalfCreatedNode`] on this machine.
+pub fn half_created_nodes() -> Vec<HalfCreatedNode> {
+    let node_dir = node_dir();
+    let prefix = Config::global_config().global.prefix.to_string();
+    let Ok(rd) = std::fs::read_dir(&node_dir) else {
+        return Vec::new();
+    };
+    let mut v = Vec::new();
+    for e in rd.flatten() {
+        let dir = e.path();
+        let Some(id) = e.file_name().to_str().and_then(|n| n.parse::<u128>().ok()) else {
+            continue;
+        };
+        if !dir.is_dir() || node_dir.join(format!("{prefix}{id}.node_monitor")).exists() {
+            continue;
+        }
+        let pid = (id >> 64) as u32;
+        v.push(HalfCreatedNode {
+            id,
+            pid,
+            name: details_name(&dir),
+            owner_alive: process_alive(pid),
+            dir,
+        });
+    }
+    v
+}
+
+/// `name = "..."` of a node's details file (TOML written by iceoryx2), if complete.
+fn details_name(dir: &std::path::Path) -> Option<String> {
+    let rd = std::fs::read_dir(dir).ok()?;
+    let file = rd
+        .flatten()
+        .find(|e| e.file_name().to_string_lossy().ends_with(".details"))?;
+    let text = std::fs::read_to_string(file.path()).ok()?;
+    text.lines().find_map(|l| {
+        let rest = l
+            .trim()
+            .strip_prefix("name")?
+            .trim_start()
+            .strip_prefix('=')?;
+        Some(rest.trim().trim_matches('"').to_string())
+    })
+}
+
+/// Whether process `pid` exists (a zombie counts as gone: it runs no code).
+fn process_alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // Field 3, after the parenthesised command name, is the state.
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state != "Z" && state != "X"),
+        Err(_) => false,
+    }
+}
+
+/// Removes every [`HalfCreatedNode`] whose creating process is gone (it can
+/// never be finished). Returns how many were removed. A pid reused by
+/// another process keeps its node until that process ends, too.
+pub fn remove_half_created_nodes() -> usize {
+    half_created_nodes()
+        .into_iter()
+        .filter(|n| !n.owner_alive && std::fs::remove_dir_all(&n.dir).is_ok())
+        .count()
 }
 
 /// How old a half-removed node must be before it counts as abandoned.
@@ -683,8 +764,24 @@ fn remove_abandoned_node(id: u128) -> bool {
 /// 16 bytes: a counter for unique node ids) when no iceoryx2 node and no
 /// service exists on the machine any more, so that a finished run leaves
 /// nothing in `/dev/shm`. iceoryx2 recreates it with the next node. Returns
-/// whether it was removed. Called by the last process of a run (the
-/// orchestrator, or an orphaned stage).
+/// whether it was removed. Called only by the last process of a run: the
+/// orchestrator at the end of `launch` and `bench`, or a stage that outlived
+/// its orchestrator (see `stage::main`).
+///
+/// # Why iceoryx2's `testing` module
+///
+/// iceoryx2 0.10 creates this segment without ownership (it is meant to
+/// persist across processes) and offers no supported way to remove it: the
+/// segment type is crate-private, `Node::cleanup_dead_nodes` /
+/// `NodeView::blocking_remove_stale_resources` remove only the resources of
+/// dead nodes, and a service's `remove_stale_resources` only its own. The one
+/// public function that knows its name and storage type is
+/// `iceoryx2::testing::remove_global_mgmt_segment`. Rebuilding that name by
+/// hand through iceoryx2-cal (`NamedConceptMgmt::remove_cfg` with a copied
+/// prefix, `node` and `.<version>.global_mgmt` suffix) would duplicate a
+/// private naming scheme, which is worse. So the call stays, here only, and
+/// only when the domain is idle; dropping it would cost 16 bytes in
+/// `/dev/shm` that every later run reuses.
 ///
 /// The check and the removal are not atomic: a node created by another
 /// process in between keeps its open segment, and the next node creates a
@@ -716,13 +813,30 @@ pub fn release_idle_domain() -> bool {
 /// services or ports. Empty = clean. Root is `/tmp/iceoryx2` by default.
 pub fn leftovers(run_id: u64) -> Vec<String> {
     quiet_iceoryx2_logs();
-    let config = Config::global_config();
     let mut out = Vec::new();
     let mut ids: Vec<String> = Vec::new();
+    run_services(run_id, &mut out, &mut ids);
+    run_nodes(run_id, &mut out, &mut ids);
+    // Nodes of the run that were never finished (invisible to `Node::list`).
+    let node_prefix = wire::node_name_prefix(run_id);
+    for n in half_created_nodes() {
+        if let Some(name) = n.name.as_deref().filter(|n| n.starts_with(&node_prefix)) {
+            let owner = if n.owner_alive { "alive" } else { "dead" };
+            out.push(format!(
+                "node {name} (half-created: no monitor; creator pid {} {owner}; {})",
+                n.pid,
+                n.dir.display()
+            ));
+        }
+    }
+    out.extend(files_named_after(&ids));
+    out
+}
 
-    // Services of the run (any protocol version).
+/// Services of run `run_id` (any protocol version) into `out`, their ids into `ids`.
+fn run_services(run_id: u64, out: &mut Vec<String>, ids: &mut Vec<String>) {
     let run_hex = format!("/{run_id:016x}/");
-    let _ = <Ipc as iceoryx2::service::Service>::list(config, |details| {
+    let _ = <Ipc as iceoryx2::service::Service>::list(Config::global_config(), |details| {
         let s = &details.static_details;
         let name = s.name().as_str();
         if name.starts_with(wire::NAMESPACE) && name.contains(&run_hex) {
@@ -735,9 +849,12 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
         }
         CallbackProgression::Continue
     });
+}
 
-    // Nodes of the run and their port ids (port tag files name the port ids).
-    let root = config.global.root_path().to_string();
+/// Nodes of run `run_id` (alive or dead) into `out`; their ids and their
+/// ports' ids (port tag files name them) into `ids`.
+fn run_nodes(run_id: u64, out: &mut Vec<String>, ids: &mut Vec<String>) {
+    let config = Config::global_config();
     let node_dir = config.global.node_dir().to_string();
     let node_prefix = wire::node_name_prefix(run_id);
     let prefix = config.global.prefix.to_string();
@@ -748,46 +865,48 @@ pub fn leftovers(run_id: u64) -> Vec<String> {
             NodeState::Inaccessible(id) => (id.value(), None, "inaccessible"),
             NodeState::Undefined(id) => (id.value(), None, "undefined"),
         };
-        if let Some(d) = details {
-            let name = d.name().as_str().to_string();
-            if name.starts_with(&node_prefix) {
-                out.push(format!("node {name} ({kind}, id {id})"));
-                let dir = std::path::Path::new(&node_dir).join(id.to_string());
-                if let Ok(rd) = std::fs::read_dir(&dir) {
-                    for e in rd.flatten() {
-                        let f = e.file_name().to_string_lossy().to_string();
-                        if let Some(port) = f
-                            .strip_prefix(&prefix)
-                            .and_then(|r| r.strip_suffix(".port_tag"))
-                        {
-                            ids.push(port.to_string());
-                        }
-                    }
+        let Some(name) = details.map(|d| d.name().as_str().to_string()) else {
+            return CallbackProgression::Continue;
+        };
+        if name.starts_with(&node_prefix) {
+            out.push(format!("node {name} ({kind}, id {id})"));
+            let dir = std::path::Path::new(&node_dir).join(id.to_string());
+            for e in std::fs::read_dir(&dir).into_iter().flatten().flatten() {
+                let f = e.file_name().to_string_lossy().to_string();
+                if let Some(port) = f
+                    .strip_prefix(&prefix)
+                    .and_then(|r| r.strip_suffix(".port_tag"))
+                {
+                    ids.push(port.to_string());
                 }
-                ids.push(id.to_string());
             }
+            ids.push(id.to_string());
         }
         CallbackProgression::Continue
     });
+}
 
-    // Files named after those ids (data segments, connections, dynamic configs,
-    // event sockets, node dirs).
-    if !ids.is_empty() {
-        let mut files = Vec::new();
-        collect_files(std::path::Path::new("/dev/shm"), &mut files, 0);
-        collect_files(std::path::Path::new(&root), &mut files, 0);
-        for f in files {
-            let file_name = f.rsplit('/').next().unwrap_or(&f);
-            let hit = ids.iter().any(|id| {
+/// Files in `/dev/shm` or iceoryx2's root named after one of `ids` (data
+/// segments, connections, dynamic configs, event sockets, node dirs).
+fn files_named_after(ids: &[String]) -> Vec<String> {
+    if ids.is_empty() {
+        return Vec::new();
+    }
+    let root = Config::global_config().global.root_path().to_string();
+    let mut files = Vec::new();
+    collect_files(std::path::Path::new("/dev/shm"), &mut files, 0);
+    collect_files(std::path::Path::new(&root), &mut files, 0);
+    files
+        .into_iter()
+        .filter(|f| {
+            let file_name = f.rsplit('/').next().unwrap_or(f);
+            ids.iter().any(|id| {
                 file_name.split(['_', '.']).any(|part| part == id)
                     || f.split('/').any(|part| part == id)
-            });
-            if hit {
-                out.push(format!("file {f}"));
-            }
-        }
-    }
-    out
+            })
+        })
+        .map(|f| format!("file {f}"))
+        .collect()
 }
 
 fn collect_files(dir: &std::path::Path, out: &mut Vec<String>, depth: u32) {
