@@ -89,7 +89,12 @@ pub fn run(
         let cpu0 = cpu_seconds();
         let t0 = Instant::now();
         let started = Instant::now();
-        let o = pipeline::launch(&cfg, &cmds, &mut |_| started.elapsed() < budget);
+        let o = pipeline::launch(
+            &cfg,
+            &cmds,
+            crate::record::FlightRecord::without_file(cfg.dt_s),
+            &mut |_| started.elapsed() < budget,
+        );
         let wall = t0.elapsed().as_secs_f64();
         let cpu = (cpu_seconds() - cpu0) / wall.max(1e-9);
         let truncated = matches!(o.error, Some(pipeline::PipelineError::Aborted { .. }));
@@ -117,7 +122,7 @@ pub fn run(
             ticks.min(20_000),
             budget,
         )?;
-        let n = o.rows.len() as u64;
+        let n = o.rows.len();
         rows.push(BenchRow {
             placement: placement.to_string(),
             wait: wait.to_string(),

@@ -10,16 +10,14 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use plotters::prelude::SeriesLabelPosition;
-use quad_common::idx;
-
 use crate::cli::fmt_f64;
 use crate::config::{self, parse_set, FlightConfig, Overrides, Scenario};
 use crate::flight::{self, Row};
 use crate::latency::Metric;
 use crate::metrics::Metrics;
-use crate::plot::{self, Panel, Series, PALETTE, REF_COLOR};
-use crate::{pipeline, report};
+use crate::plot::{self, figures, Run, PALETTE};
+use crate::record::FlightRecord;
+use crate::{pipeline, report, say};
 
 /// `orchestrator compare`.
 #[derive(Debug, Clone, clap::Args)]
@@ -59,6 +57,7 @@ pub struct RunResult {
     pub observer: &'static str,
     pub seed: u64,
     pub dir: PathBuf,
+    /// The record's bounded, decimated rows (for the overlay figures).
     pub rows: Vec<Row>,
     pub metrics: Metrics,
     pub error: Option<String>,
@@ -163,24 +162,9 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
             eprintln!("error: cannot create {}: {e}", dir.display());
             return ExitCode::from(1);
         }
-        let r = match &cmds {
-            None => {
-                let (rows, err) = flight::run(cfg);
-                let err = err.map(|e| e.to_string());
-                report::write_flight(&dir, cfg, &rows, err.clone(), "sim")
-                    .map(|m| (rows, m, err, None))
-            }
-            Some(cmds) => {
-                let started = std::time::SystemTime::now();
-                let outcome = pipeline::launch(cfg, cmds, &mut |_| true);
-                let err = outcome.error.as_ref().map(|e| e.to_string());
-                let h = outcome.latency.histogram(Metric::EndToEnd);
-                let p50 = (!h.is_empty()).then(|| h.value_at_quantile(0.5));
-                report::write_flight(&dir, cfg, &outcome.rows, err.clone(), "launch")
-                    .and_then(|m| report::write_latency(&dir, cfg, &outcome, started).map(|_| m))
-                    .map(|m| (outcome.rows, m, err, p50))
-            }
-        };
+        let r = FlightRecord::create(&dir.join("trajectory.csv"), cfg.dt_s).and_then(|record| {
+            fly_one(&dir, cfg, cmds.as_ref(), record)
+        });
         let (rows, metrics, error, e2e_p50_ns) = match r {
             Ok(v) => v,
             Err(e) => {
@@ -209,7 +193,7 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
         eprintln!("error: writing {}: {e}", a.out.join("compare.md").display());
         return ExitCode::from(1);
     }
-    println!("{md}");
+    say!("{md}");
     let mut files = vec![a.out.join("compare.md")];
     for &s in &scen {
         let runs: Vec<&RunResult> = results.iter().filter(|r| r.scenario == s).collect();
@@ -222,15 +206,45 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
         }
     }
     for r in &results {
-        println!("wrote {}/{{trajectory.csv,metrics.json}}", r.dir.display());
+        say!("wrote {}/{{trajectory.csv,metrics.json}}", r.dir.display());
         if let Some(e) = &r.error {
             eprintln!("warning: scenario {} {}: {e}", r.scenario.name(), r.name());
         }
     }
     for f in &files {
-        println!("wrote {}", f.display());
+        say!("wrote {}", f.display());
     }
     ExitCode::SUCCESS
+}
+
+/// Fly one run (in process, or through the pipeline with `cmds`) into
+/// `record`; write its results. Returns the plot rows, metrics, error and
+/// end-to-end p50.
+type Flown = (Vec<Row>, Metrics, Option<String>, Option<u64>);
+
+fn fly_one(
+    dir: &Path,
+    cfg: &FlightConfig,
+    cmds: Option<&pipeline::StageCommands>,
+    mut record: FlightRecord,
+) -> std::io::Result<Flown> {
+    match cmds {
+        None => {
+            let err = flight::fly(cfg, &mut record).map(|e| e.to_string());
+            let fin = report::write_flight(dir, cfg, &mut record, err.clone(), "sim")?;
+            Ok((fin.plot_rows, fin.metrics, err, None))
+        }
+        Some(cmds) => {
+            let started = std::time::SystemTime::now();
+            let mut outcome = pipeline::launch(cfg, cmds, record, &mut |_| true);
+            let err = outcome.error.as_ref().map(|e| e.to_string());
+            let h = outcome.latency.histogram(Metric::EndToEnd);
+            let p50 = (!h.is_empty()).then(|| h.value_at_quantile(0.5));
+            let fin = report::write_flight(dir, cfg, &mut outcome.rows, err.clone(), "launch")?;
+            report::write_latency(dir, cfg, &outcome, started)?;
+            Ok((fin.plot_rows, fin.metrics, err, p50))
+        }
+    }
 }
 
 fn opt(v: Option<f64>) -> String {
@@ -249,7 +263,7 @@ fn pos_norm(s: Scenario, m: &Metrics, f: impl Fn(&crate::metrics::ChannelMetrics
 /// The comparison table (markdown).
 pub fn table(results: &[RunResult], pipeline: bool) -> String {
     let mut s = String::from("## Controller comparison\n\n");
-    s.push_str("Same seed (same disturbance and noise) for every controller of a scenario. Settling: 2 % band of the true angle around the desired one (`-`: never settled). Position errors: Euclidean norm over x, y, z of the per-axis RMS / final (last second) error; scenario A: z only (its horizontal loop is open, x and y drift). Chattering: total variation of u1 plus u2 per second.\n\n");
+    s.push_str("Same seed (same disturbance and noise) for every controller of a scenario. Settling: 2 % band of the true angle around the desired one (`-`: never settled). Position errors: Euclidean norm over x, y, z of the per-axis RMS / final (last second) error; scenario A: z only (its horizontal loop is open, x and y drift). Chattering: total variation of u1 plus that of u2 per second (`chattering_u1_u2_per_s` of metrics.json).\n\n");
     s.push_str("| scenario | controller | observer | settling 2% φ [s] | settling 2% θ [s] | RMS position error [m] | final position error [m] | chattering u1+u2 [N/s] |");
     if pipeline {
         s.push_str(" end-to-end tick p50 [µs] |");
@@ -270,7 +284,7 @@ pub fn table(results: &[RunResult], pipeline: bool) -> String {
             opt(m.theta.settling_time_s),
             pos_norm(r.scenario, m, |c| c.rms_error),
             pos_norm(r.scenario, m, |c| c.final_error),
-            m.chattering_per_s[0] + m.chattering_per_s[1],
+            m.chattering_u1_u2_per_s,
         ));
         if pipeline {
             s.push_str(&format!(
@@ -288,135 +302,55 @@ pub fn table(results: &[RunResult], pipeline: bool) -> String {
     s
 }
 
-/// Column of a run's rows.
-fn colv(rows: &[Row], f: impl Fn(&Row) -> f64) -> Vec<f64> {
-    rows.iter().map(f).collect()
-}
-
-/// The overlay figures of one scenario, into `dir`: A: `attitude` (roll and
-/// pitch); B, C: `xy`, `position` (x, y, z); all: `u1`.
+/// The overlay figures of one scenario, into `dir`, drawn by the same
+/// figure functions as a single run's: A: `attitude` (Fig 5); B, C: `xy`
+/// (Fig 7), `position` (Fig 8); all: `u1`.
 pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec<PathBuf>, String> {
     let mut files = Vec::new();
-    let Some(first) = runs.iter().find(|r| !r.rows.is_empty()) else {
+    let legends: Vec<String> = runs.iter().map(|r| r.legend()).collect();
+    // Only runs with rows; the first such run gives the reference.
+    let drawn_of: Vec<usize> = (0..runs.len()).filter(|&i| !runs[i].rows.is_empty()).collect();
+    let drawn: Vec<Run> = runs
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| !r.rows.is_empty())
+        .map(|(i, r)| Run {
+            legend: &legends[i],
+            rows: &r.rows,
+            color: PALETTE[i % PALETTE.len()],
+        })
+        .collect();
+    let Some(seed) = runs.iter().find(|r| !r.rows.is_empty()).map(|r| r.seed) else {
         return Ok(files);
     };
-    let t_ref = colv(&first.rows, |r| r.t_s);
-    let ts = "time t [s]";
-    let title = |what: &str| {
-        format!(
-            "Scenario {}: {what}, every controller, seed {}",
-            s.name(),
-            first.seed
-        )
-    };
-    let color = |i: usize| PALETTE[i % PALETTE.len()];
+    let title = |what: &str| format!("Scenario {}: {what}, every controller, seed {seed}", s.name());
     if s == Scenario::A {
-        let mut panels = Vec::new();
-        for (k, sym, name) in [(idx::PHI, "φ", "roll"), (idx::THETA, "θ", "pitch")] {
-            let mut series: Vec<Series> = runs
-                .iter()
-                .enumerate()
-                .map(|(i, r)| {
-                    Series::line(
-                        r.legend(),
-                        &colv(&r.rows, |w| w.t_s),
-                        &colv(&r.rows, |w| w.truth[k].to_degrees()),
-                        color(i),
-                    )
-                })
-                .collect();
-            let a = if k == idx::PHI { 0 } else { 1 };
-            series.push(Series::reference(
-                "desired",
-                &t_ref,
-                &colv(&first.rows, |w| w.cmd.angle_ref[a].to_degrees()),
-            ));
-            panels.push(Panel::new(
-                format!("{name} {sym}"),
-                ts,
-                format!("{name} {sym} [deg]"),
-                series,
-            ));
-        }
-        files.extend(plot::write_figure(
+        files.extend(figures::fig5_attitude(
             dir,
             "attitude",
             &title("roll and pitch (Fig 5)"),
-            &panels,
+            &drawn,
         )?);
     } else {
-        let mut series = vec![Series::reference(
-            "reference",
-            &colv(&first.rows, |w| w.reference.pos[0]),
-            &colv(&first.rows, |w| w.reference.pos[1]),
-        )];
-        series[0].color = REF_COLOR;
-        for (i, r) in runs.iter().enumerate() {
-            series.push(Series::line(
-                r.legend(),
-                &colv(&r.rows, |w| w.truth[idx::X]),
-                &colv(&r.rows, |w| w.truth[idx::Y]),
-                color(i),
-            ));
-        }
-        let p = Panel::new("x-y path", "x [m]", "y [m]", series)
-            .legend(SeriesLabelPosition::LowerRight)
-            .x_margin(0.05);
-        files.extend(plot::write_xy(dir, "xy", &title("x-y path (Fig 7)"), &p)?);
-        let mut panels = Vec::new();
-        for (c, k, a) in [("x", idx::X, 0), ("y", idx::Y, 1), ("z", idx::Z, 2)] {
-            let mut series: Vec<Series> = runs
-                .iter()
-                .enumerate()
-                .map(|(i, r)| {
-                    Series::line(
-                        r.legend(),
-                        &colv(&r.rows, |w| w.t_s),
-                        &colv(&r.rows, |w| w.truth[k]),
-                        color(i),
-                    )
-                })
-                .collect();
-            series.push(Series::reference(
-                "reference",
-                &t_ref,
-                &colv(&first.rows, |w| w.reference.pos[a]),
-            ));
-            panels.push(
-                Panel::new(c, ts, format!("{c} [m]"), series)
-                    .legend(SeriesLabelPosition::LowerRight),
-            );
-        }
-        files.extend(plot::write_figure(
+        files.extend(figures::fig7_xy(dir, "xy", &title("x-y path (Fig 7)"), &drawn)?);
+        files.extend(figures::fig8_position(
             dir,
             "position",
             &title("position (Fig 8)"),
-            &panels,
+            &drawn,
         )?);
     }
     // u1: the chattering ones drawn first so the smooth ones stay visible on top.
-    let mut order: Vec<usize> = (0..runs.len()).collect();
-    order.sort_by(|&i, &j| {
-        runs[j].metrics.chattering_per_s[0].total_cmp(&runs[i].metrics.chattering_per_s[0])
-    });
-    let series: Vec<Series> = order
-        .iter()
-        .map(|&i| {
-            let r = runs[i];
-            Series::line(
-                r.legend(),
-                &colv(&r.rows, |w| w.t_s),
-                &colv(&r.rows, |w| w.cmd.u[0]),
-                color(i),
-            )
-        })
-        .collect();
-    let p = Panel::new("u1 (roll thrust)", ts, "u1 [N]", series);
-    files.extend(plot::write_figure(
+    let mut order: Vec<usize> = (0..drawn.len()).collect();
+    let chat = |i: usize| runs[drawn_of[i]].metrics.chattering_per_s[0];
+    order.sort_by(|&i, &j| chat(j).total_cmp(&chat(i)));
+    let order: Vec<Run> = order.iter().map(|&i| drawn[i]).collect();
+    files.extend(figures::controls(
         dir,
         "u1",
         &title("control input u1"),
-        std::slice::from_ref(&p),
+        &order,
+        &[0],
     )?);
     Ok(files)
 }

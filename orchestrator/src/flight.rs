@@ -21,6 +21,7 @@ use plant::{Plant, PlantError};
 use quad_common::{mixing, tick_time, Command, Estimate, Measurement, Reference, State};
 
 use crate::config::FlightConfig;
+use crate::record::RowSink;
 
 /// Everything recorded about one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -161,20 +162,30 @@ impl Flight {
     }
 }
 
-/// Fly the whole configured duration in process. On an early stop the rows
-/// up to the last completed tick are returned with the error.
-pub fn run(cfg: &FlightConfig) -> (Vec<Row>, Option<FlightError>) {
-    let n = cfg.ticks();
-    let mut rows = Vec::with_capacity(n as usize);
+/// Fly the whole configured duration in process, recording every tick's
+/// row into `record` as it is flown. On an early stop the rows up to the
+/// last completed tick are recorded (the failing tick's row too when it was
+/// complete, as the pipeline keeps it) and the error is returned.
+pub fn fly(cfg: &FlightConfig, record: &mut impl RowSink) -> Option<FlightError> {
     let mut f = Flight::new(cfg);
-    for _ in 0..n {
+    for _ in 0..cfg.ticks() {
         match f.step() {
-            Ok(r) => rows.push(r),
+            Ok(r) => record.push(r),
             Err(mut e) => {
-                rows.extend(e.row.take().map(|r| *r));
-                return (rows, Some(e));
+                if let Some(r) = e.row.take() {
+                    record.push(*r);
+                }
+                return Some(e);
             }
         }
     }
-    (rows, None)
+    None
+}
+
+/// [`fly`] into memory: every row in a vector (tests and short flights;
+/// memory grows with the flight, about 0.5 GB per million ticks).
+pub fn run(cfg: &FlightConfig) -> (Vec<Row>, Option<FlightError>) {
+    let mut rows = Vec::new();
+    let err = fly(cfg, &mut rows);
+    (rows, err)
 }

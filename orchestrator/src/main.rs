@@ -8,7 +8,9 @@ use clap::{Parser, Subcommand};
 use orchestrator::cli::FlightArgs;
 use orchestrator::cli::PipelineArgs;
 use orchestrator::config::{self, FlightConfig};
-use orchestrator::{flight, metrics, pipeline, report};
+use orchestrator::metrics::Task;
+use orchestrator::record::FlightRecord;
+use orchestrator::{flight, metrics, pipeline, report, say};
 
 #[derive(Parser)]
 #[command(
@@ -166,38 +168,58 @@ fn sim(args: &FlightArgs, out: &Path) -> ExitCode {
     if let Err(code) = prepare_out(out) {
         return code;
     }
+    let mut record = match create_record(out, &cfg) {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
     let started = std::time::Instant::now();
-    let (rows, err) = flight::run(&cfg);
+    let err = flight::fly(&cfg, &mut record);
     let elapsed = started.elapsed();
-    match report::write_flight(out, &cfg, &rows, err.as_ref().map(|e| e.to_string()), "sim") {
-        Ok(m) => {
-            println!(
-                "scenario {} controller {:?} observer {:?} seed {}: {} ticks in {:.3} s",
-                cfg.scenario.name(),
-                cfg.controller,
-                cfg.observer_kind(),
-                cfg.seed,
-                rows.len(),
-                elapsed.as_secs_f64()
-            );
-            println!("{}", metrics::table(&m));
-            println!(
-                "wrote {}/trajectory.csv and {}/metrics.json",
-                out.display(),
-                out.display()
-            );
-            plots(out, false);
-        }
+    let fin = match report::write_flight(
+        out,
+        &cfg,
+        &mut record,
+        err.as_ref().map(|e| e.to_string()),
+        "sim",
+    ) {
+        Ok(f) => f,
         Err(e) => {
             eprintln!("error: writing results to {}: {e}", out.display());
             return ExitCode::from(EXIT_FAILED);
         }
+    };
+    if fin.ticks > 0 {
+        say!(
+            "scenario {} controller {:?} observer {:?} seed {}: {} ticks in {:.3} s",
+            cfg.scenario.name(),
+            cfg.controller,
+            cfg.observer_kind(),
+            cfg.seed,
+            fin.ticks,
+            elapsed.as_secs_f64()
+        );
+        say!("{}", metrics::table(&fin.metrics, Task::of(&cfg.reference)));
+        say!(
+            "wrote {}/trajectory.csv and {}/metrics.json",
+            out.display(),
+            out.display()
+        );
+        plots(out, &cfg, &fin.plot_rows, false);
     }
     if let Some(e) = err {
         eprintln!("error: {e}");
         return ExitCode::from(EXIT_FAILED);
     }
     ExitCode::SUCCESS
+}
+
+/// Open `out/trajectory.csv` for the rows as they are flown.
+fn create_record(out: &Path, cfg: &FlightConfig) -> Result<FlightRecord, ExitCode> {
+    let path = out.join("trajectory.csv");
+    FlightRecord::create(&path, cfg.dt_s).map_err(|e| {
+        eprintln!("error: creating {}: {e}", path.display());
+        ExitCode::from(EXIT_FAILED)
+    })
 }
 
 fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
@@ -214,16 +236,20 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
     if let Err(code) = prepare_out(out) {
         return code;
     }
+    let record = match create_record(out, &cfg) {
+        Ok(r) => r,
+        Err(code) => return code,
+    };
     let started = std::time::SystemTime::now();
     let bar = orchestrator::progress_bar(cfg.ticks(), "launch");
-    let outcome = pipeline::launch(&cfg, &cmds, &mut |k| {
+    let mut outcome = pipeline::launch(&cfg, &cmds, record, &mut |k| {
         bar.set(k);
         true
     });
     bar.finish();
     let err = outcome.error.as_ref().map(|e| e.to_string());
-    let m = match report::write_flight(out, &cfg, &outcome.rows, err.clone(), "launch") {
-        Ok(m) => m,
+    let fin = match report::write_flight(out, &cfg, &mut outcome.rows, err.clone(), "launch") {
+        Ok(f) => f,
         Err(e) => {
             eprintln!("error: writing results to {}: {e}", out.display());
             return ExitCode::from(EXIT_FAILED);
@@ -239,22 +265,24 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> ExitCode {
             return ExitCode::from(EXIT_FAILED);
         }
     };
-    println!(
-        "pipeline run {:016x}: scenario {} controller {:?} observer {:?} seed {}: {} ticks",
-        outcome.run_id,
-        cfg.scenario.name(),
-        cfg.controller,
-        cfg.observer_kind(),
-        cfg.seed,
-        outcome.rows.len()
-    );
-    println!("{}", metrics::table(&m));
-    println!("{md}");
-    println!(
-        "wrote trajectory.csv, metrics.json, latency.json, latency.md, latency.hlog to {}",
-        out.display()
-    );
-    plots(out, true);
+    if fin.ticks > 0 {
+        say!(
+            "pipeline run {:016x}: scenario {} controller {:?} observer {:?} seed {}: {} ticks",
+            outcome.run_id,
+            cfg.scenario.name(),
+            cfg.controller,
+            cfg.observer_kind(),
+            cfg.seed,
+            fin.ticks
+        );
+        say!("{}", metrics::table(&fin.metrics, Task::of(&cfg.reference)));
+        say!("{md}");
+        say!(
+            "wrote trajectory.csv, metrics.json, latency.json, latency.md, latency.hlog to {}",
+            out.display()
+        );
+        plots(out, &cfg, &fin.plot_rows, true);
+    }
     if let Some(e) = err {
         eprintln!("error: {e}");
         return ExitCode::from(EXIT_FAILED);
@@ -302,9 +330,9 @@ fn bench(args: &FlightArgs, ticks: u64, budget: f64, only: &[String], out: &Path
         out,
     ) {
         Ok(rows) => {
-            println!("{}\n", orchestrator::latency::cpu_description());
-            println!("{}", orchestrator::bench::table(&rows));
-            println!(
+            say!("{}\n", orchestrator::latency::cpu_description());
+            say!("{}", orchestrator::bench::table(&rows));
+            say!(
                 "wrote {}/bench.md and {}/bench.json",
                 out.display(),
                 out.display()
@@ -318,10 +346,11 @@ fn bench(args: &FlightArgs, ticks: u64, budget: f64, only: &[String], out: &Path
     }
 }
 
-/// Draw the plots next to the results; a missing font only warns (the
-/// numbers are written already).
-fn plots(out: &Path, latency: bool) {
-    let mut files = match orchestrator::plot::write_flight_plots(out) {
+/// Draw the plots next to the results from the record's decimated rows; a
+/// missing font only warns (the numbers are written already).
+fn plots(out: &Path, cfg: &FlightConfig, rows: &[flight::Row], latency: bool) {
+    let label = orchestrator::plot::run_label(cfg);
+    let mut files = match orchestrator::plot::write_flight_plots(out, &label, rows) {
         Ok(f) => f,
         Err(e) => {
             eprintln!("warning: no plots: {e}");
@@ -334,7 +363,7 @@ fn plots(out: &Path, latency: bool) {
             Err(e) => eprintln!("warning: no latency plots: {e}"),
         }
     }
-    println!("wrote {} plots to {}", files.len(), out.display());
+    say!("wrote {} plots to {}", files.len(), out.display());
 }
 
 fn check_clean(run_id: &str) -> ExitCode {
@@ -347,11 +376,11 @@ fn check_clean(run_id: &str) -> ExitCode {
         .collect();
     found.extend(quad_common::transport::leftovers(id));
     if found.is_empty() {
-        println!("run {run_id}: no process and no shared-memory resource left");
+        say!("run {run_id}: no process and no shared-memory resource left");
         ExitCode::SUCCESS
     } else {
         for f in &found {
-            println!("left behind: {f}");
+            say!("left behind: {f}");
         }
         ExitCode::from(EXIT_FAILED)
     }

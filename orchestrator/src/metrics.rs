@@ -1,6 +1,13 @@
 //! Flight metrics per channel: 2 % settling time, overshoot, RMS tracking
 //! error, final error; and chattering as the total variation of each input
-//! per second.
+//! per second ("chattering" alone always means u1 + u2, the two attitude
+//! inputs: [`Metrics::chattering_u1_u2_per_s`]).
+//!
+//! Computed incrementally while the rows stream in ([`Accumulator`]), with
+//! exactly the bits of the whole-flight definition ([`compute`], kept as the
+//! test oracle): the same summation order, the settling time from a monotone
+//! stack of suffix maxima, the final error from a ring buffer of the last
+//! second, the overshoot from running extremes.
 //!
 //! Error definitions: attitude channels `phi, theta, psi` are measured
 //! against the controller's desired angles (`angle_ref`, eq 20), position
@@ -43,6 +50,11 @@ pub struct Metrics {
     pub y: ChannelMetrics,
     /// Total variation of `u1..u4` per second of flight [N/s].
     pub chattering_per_s: [f64; 4],
+    /// Chattering: the total variation of `u1` plus that of `u2` per second
+    /// [N/s] (`chattering_per_s[0] + chattering_per_s[1]`); the one
+    /// chattering figure of the table, `compare.md` and the README.
+    #[serde(default)]
+    pub chattering_u1_u2_per_s: f64,
 }
 
 impl Metrics {
@@ -135,7 +147,8 @@ fn channel_metrics(rows: &[Row], c: usize, dt_s: f64) -> ChannelMetrics {
     }
 }
 
-/// Compute the metrics of a flight sampled every `dt_s`.
+/// Compute the metrics of a whole flight sampled every `dt_s` (the
+/// definition, and the test oracle of [`Accumulator`]).
 pub fn compute(rows: &[Row], dt_s: f64) -> Metrics {
     let mut tv = [0.0; 4];
     for w in rows.windows(2) {
@@ -154,6 +167,7 @@ pub fn compute(rows: &[Row], dt_s: f64) -> Metrics {
         z: channel_metrics(rows, 3, dt_s),
         x: channel_metrics(rows, 4, dt_s),
         y: channel_metrics(rows, 5, dt_s),
+        chattering_u1_u2_per_s: tv[0] + tv[1],
         chattering_per_s: tv,
     }
 }
@@ -165,33 +179,367 @@ fn opt(v: Option<f64>, prec: usize) -> String {
     }
 }
 
-/// The metrics as a markdown table a person reads.
-pub fn table(m: &Metrics) -> String {
-    let mut s = String::new();
-    s.push_str(
-        "| channel | settling 2% [s] | overshoot [%] | RMS error | final error | max error |\n",
-    );
-    s.push_str("|---|---:|---:|---:|---:|---:|\n");
-    for (name, c) in m.channels() {
-        let unit = if matches!(name, "phi" | "theta" | "psi") {
-            "rad"
-        } else {
-            "m"
-        };
-        s.push_str(&format!(
-            "| {name} | {} | {} | {:.3e} {unit} | {:.3e} {unit} | {:.3e} {unit} |\n",
-            opt(c.settling_time_s, 3),
-            opt(c.overshoot_pct, 2),
-            c.rms_error,
-            c.final_error,
-            c.max_error
-        ));
+/// What a scenario asks of the controller, which decides the metrics a
+/// control engineer reads in the table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Task {
+    /// Hold a point or step to one (scenarios A, C): settling and overshoot.
+    Regulation,
+    /// Follow a moving reference (scenario B): RMS and max tracking error.
+    Tracking,
+}
+
+impl Task {
+    /// The task of a reference trajectory: `MinJerk` tracks, `Hold` and `Step` regulate.
+    pub fn of(reference: &controller::reference::Trajectory) -> Self {
+        use controller::reference::Trajectory;
+        match reference {
+            Trajectory::MinJerk { .. } => Task::Tracking,
+            Trajectory::Hold { .. } | Trajectory::Step { .. } => Task::Regulation,
+        }
     }
-    s.push_str("\n| input | u1 | u2 | u3 | u4 |\n|---|---:|---:|---:|---:|\n");
+}
+
+fn unit(channel: &str) -> &'static str {
+    if matches!(channel, "phi" | "theta" | "psi") {
+        "rad"
+    } else {
+        "m"
+    }
+}
+
+/// The metrics as a markdown table a person reads: for a regulation task
+/// the 2 % settling time and the overshoot past the final set point (with the
+/// final error), for a tracking task the RMS and max tracking error (with the
+/// final error); then the chattering.
+pub fn table(m: &Metrics, task: Task) -> String {
+    let mut s = String::new();
+    match task {
+        Task::Regulation => {
+            s.push_str("| channel | settling 2% [s] | overshoot [%] | final error |\n");
+            s.push_str("|---|---:|---:|---:|\n");
+            for (name, c) in m.channels() {
+                let unit = unit(name);
+                s.push_str(&format!(
+                    "| {name} | {} | {} | {:.3e} {unit} |\n",
+                    opt(c.settling_time_s, 3),
+                    opt(c.overshoot_pct, 2),
+                    c.final_error,
+                ));
+            }
+        }
+        Task::Tracking => {
+            s.push_str("| channel | RMS tracking error | max tracking error | final error |\n");
+            s.push_str("|---|---:|---:|---:|\n");
+            for (name, c) in m.channels() {
+                let unit = unit(name);
+                s.push_str(&format!(
+                    "| {name} | {:.3e} {unit} | {:.3e} {unit} | {:.3e} {unit} |\n",
+                    c.rms_error, c.max_error, c.final_error
+                ));
+            }
+        }
+    }
     let t = m.chattering_per_s;
     s.push_str(&format!(
-        "| chattering (total variation) [N/s] | {:.3} | {:.3} | {:.3} | {:.3} |\n",
-        t[0], t[1], t[2], t[3]
+        "\nchattering (total variation of u1 + u2 per second): {:.3} N/s (u1 {:.3}, u2 {:.3}, u3 {:.3}, u4 {:.3} N/s)\n",
+        m.chattering_u1_u2_per_s, t[0], t[1], t[2], t[3]
     ));
     s
+}
+
+/// Running state of one channel (see [`Accumulator`]).
+#[derive(Debug, Clone)]
+struct ChannelAcc {
+    n: u64,
+    y0: f64,
+    r0: f64,
+    r_end: f64,
+    rmin: f64,
+    rmax: f64,
+    ymin: f64,
+    ymax: f64,
+    sum_sq: f64,
+    max_abs: f64,
+    /// Suffix maxima of `|e|` above the current band: `(index, |e|, t of the
+    /// next row)`, `|e|` strictly decreasing from bottom to top. The band
+    /// only grows (the scale is a running max), so what falls below it can
+    /// never be the last excursion and is pruned; the stack stays small
+    /// (`O(log n)` for noisy errors; at worst as long as a strictly
+    /// decreasing run of errors above the band).
+    stack: Vec<(u64, f64, f64)>,
+    /// `|e|` of the last `ring.len()` rows; `ring_next` is the oldest.
+    ring: Vec<f64>,
+    ring_next: usize,
+}
+
+impl ChannelAcc {
+    fn new(window: usize) -> Self {
+        ChannelAcc {
+            n: 0,
+            y0: 0.0,
+            r0: 0.0,
+            r_end: 0.0,
+            rmin: f64::INFINITY,
+            rmax: f64::NEG_INFINITY,
+            ymin: f64::INFINITY,
+            ymax: f64::NEG_INFINITY,
+            sum_sq: 0.0,
+            max_abs: 0.0,
+            stack: Vec::with_capacity(64),
+            ring: vec![0.0; window.max(1)],
+            ring_next: 0,
+        }
+    }
+
+    fn scale(&self) -> f64 {
+        (self.y0 - self.r0).abs().max(self.rmax - self.rmin)
+    }
+
+    fn push(&mut self, y: f64, yr: f64, t_s: f64) {
+        let e = y - yr;
+        if self.n == 0 {
+            self.y0 = y;
+            self.r0 = yr;
+        }
+        if let Some(top) = self.stack.last_mut() {
+            if top.0 + 1 == self.n {
+                top.2 = t_s;
+            }
+        }
+        self.r_end = yr;
+        self.rmin = self.rmin.min(yr);
+        self.rmax = self.rmax.max(yr);
+        self.ymin = self.ymin.min(y);
+        self.ymax = self.ymax.max(y);
+        self.sum_sq += e * e;
+        let a = e.abs();
+        self.max_abs = self.max_abs.max(a);
+        // A NaN band compares false with everything: keep every candidate then.
+        let band = 0.02 * self.scale();
+        let band = if band.is_nan() { f64::NEG_INFINITY } else { band };
+        while self.stack.last().is_some_and(|top| top.1 <= band) {
+            self.stack.pop();
+        }
+        if a > band {
+            while self.stack.last().is_some_and(|top| top.1 <= a) {
+                self.stack.pop();
+            }
+            self.stack.push((self.n, a, f64::NAN));
+        }
+        self.ring[self.ring_next] = a;
+        self.ring_next = (self.ring_next + 1) % self.ring.len();
+        self.n += 1;
+    }
+
+    /// The metrics of the rows so far, bit-identical to [`channel_metrics`].
+    fn finish(&self, dt_s: f64) -> ChannelMetrics {
+        let n = self.n;
+        if n == 0 {
+            return channel_metrics(&[], 0, dt_s);
+        }
+        let scale = self.scale();
+        let settling_time_s = if scale < MIN_SCALE {
+            None
+        } else {
+            let band = 0.02 * scale;
+            let last = self.stack.iter().rev().find(|c| c.1 > band);
+            match last {
+                _ if band.is_nan() => Some(0.0),
+                None => Some(0.0),
+                Some(c) if c.0 + 1 >= n => None,
+                Some(c) => Some(c.2),
+            }
+        };
+        let step = self.r_end - self.y0;
+        let overshoot_pct = if step.abs() < MIN_SCALE {
+            None
+        } else {
+            let dir = step.signum();
+            // Rounding is monotone: max (y - r) dir is (max y - r) for dir > 0, (min y - r) dir else.
+            let y = if dir > 0.0 { self.ymax } else { self.ymin };
+            let worst = 0.0f64.max((y - self.r_end) * dir);
+            Some(100.0 * worst / step.abs())
+        };
+        let rms_error = (self.sum_sq / n as f64).sqrt();
+        let n_us = n as usize;
+        let tail = ((1.0 / dt_s).round() as usize)
+            .min((n_us / 10).max(1))
+            .max(1);
+        let w = self.ring.len();
+        // The last `tail` values, oldest first (tail <= w and tail <= n).
+        let sum = (0..tail)
+            .map(|i| self.ring[(self.ring_next + w - tail + i) % w])
+            .sum::<f64>();
+        ChannelMetrics {
+            settling_time_s,
+            overshoot_pct,
+            rms_error,
+            final_error: sum / tail as f64,
+            max_error: self.max_abs,
+        }
+    }
+}
+
+/// The metrics of a flight computed while its rows stream in: constant
+/// memory (a ring of one second of errors per channel and a small stack),
+/// exactly the bits of [`compute`] on the same rows.
+#[derive(Debug, Clone)]
+pub struct Accumulator {
+    dt_s: f64,
+    channels: [ChannelAcc; 6],
+    tv: [f64; 4],
+    prev_u: Option<[f64; 4]>,
+    n: u64,
+}
+
+impl Accumulator {
+    pub fn new(dt_s: f64) -> Self {
+        let window = (1.0 / dt_s).round() as usize;
+        Accumulator {
+            dt_s,
+            channels: std::array::from_fn(|_| ChannelAcc::new(window)),
+            tv: [0.0; 4],
+            prev_u: None,
+            n: 0,
+        }
+    }
+
+    /// Take the next row.
+    pub fn push(&mut self, r: &Row) {
+        for (c, acc) in self.channels.iter_mut().enumerate() {
+            let (y, yr) = channel(r, c);
+            acc.push(y, yr, r.t_s);
+        }
+        if let Some(p) = self.prev_u {
+            for (i, t) in self.tv.iter_mut().enumerate() {
+                *t += (r.cmd.u[i] - p[i]).abs();
+            }
+        }
+        self.prev_u = Some(r.cmd.u);
+        self.n += 1;
+    }
+
+    /// The metrics of the rows so far.
+    pub fn finish(&self) -> Metrics {
+        let duration = (self.n as f64 * self.dt_s).max(self.dt_s);
+        let tv = self.tv.map(|t| t / duration);
+        let [phi, theta, psi, z, x, y] = std::array::from_fn(|c| self.channels[c].finish(self.dt_s));
+        Metrics {
+            phi,
+            theta,
+            psi,
+            z,
+            x,
+            y,
+            chattering_u1_u2_per_s: tv[0] + tv[1],
+            chattering_per_s: tv,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{self, parse_set, Overrides, Scenario};
+    use crate::flight;
+
+    fn rows(s: Scenario, sets: &[&str]) -> (Vec<Row>, f64) {
+        let o = Overrides {
+            scenario: Some(s),
+            config_file: None,
+            sets: sets.iter().map(|s| parse_set(s).expect("set")).collect(),
+        };
+        let cfg = config::load(&o).expect("valid test config");
+        (flight::run(&cfg).0, cfg.dt_s)
+    }
+
+    fn streamed(rows: &[Row], dt_s: f64) -> Metrics {
+        let mut a = Accumulator::new(dt_s);
+        for r in rows {
+            a.push(r);
+        }
+        a.finish()
+    }
+
+    /// Bit-equality through JSON (what metrics.json holds), NaN and `None` included.
+    fn assert_same_bits(a: &Metrics, b: &Metrics, what: &str) {
+        let ja = serde_json::to_string(a).expect("json");
+        let jb = serde_json::to_string(b).expect("json");
+        assert_eq!(ja, jb, "{what}");
+        for ((_, x), (_, y)) in a.channels().iter().zip(b.channels().iter()) {
+            for (p, q) in [
+                (x.rms_error, y.rms_error),
+                (x.final_error, y.final_error),
+                (x.max_error, y.max_error),
+            ] {
+                assert_eq!(p.to_bits(), q.to_bits(), "{what}");
+            }
+            assert_eq!(x.settling_time_s.map(f64::to_bits), y.settling_time_s.map(f64::to_bits));
+            assert_eq!(x.overshoot_pct.map(f64::to_bits), y.overshoot_pct.map(f64::to_bits));
+        }
+    }
+
+    #[test]
+    fn streamed_metrics_equal_the_whole_flight_definition_for_a_b_c_and_a_divergence() {
+        let flights: [(Scenario, &[&str]); 6] = [
+            (Scenario::A, &[]),
+            (Scenario::A, &["controller=\"smc\"", "observer=\"fd\""]),
+            (Scenario::B, &[]),
+            (Scenario::C, &["controller=\"pid\""]),
+            (Scenario::B, &["duration_s=0.0035"]),
+            // Diverges within the first second (DECISIONS P3, paper-literal Jr).
+            (Scenario::A, &["plant.params.paper_literal_jr=true"]),
+        ];
+        for (s, sets) in flights {
+            let (rows, dt) = rows(s, sets);
+            let what = format!("scenario {} {sets:?}, {} rows", s.name(), rows.len());
+            assert!(!rows.is_empty(), "{what}");
+            // Every prefix length would be too slow; these cover short-flight tails and settling ends.
+            for n in [1, 2, 9, 10, 11, 999, 1000, 1001, rows.len() / 2, rows.len()] {
+                let n = n.min(rows.len());
+                let p = &rows[..n];
+                assert_same_bits(&compute(p, dt), &streamed(p, dt), &format!("{what}, first {n}"));
+            }
+        }
+    }
+
+    #[test]
+    fn the_settling_stack_finds_the_last_excursion_above_the_final_band() {
+        // A decaying error with a late bump, on a reference whose range grows at the end.
+        let mut rows = Vec::new();
+        for k in 0..5000u64 {
+            let mut r = Row::zeroed();
+            r.tick = k;
+            r.t_s = k as f64 * 1e-3;
+            let e = (-(k as f64) / 300.0).exp() + if k == 3000 { 0.05 } else { 0.0 };
+            r.truth[idx::PHI] = e;
+            r.cmd.angle_ref[0] = if k > 4500 { 1.5 } else { 0.0 };
+            r.truth[idx::PHI] += r.cmd.angle_ref[0];
+            rows.push(r);
+        }
+        assert_same_bits(&compute(&rows, 1e-3), &streamed(&rows, 1e-3), "synthetic");
+        let m = streamed(&rows, 1e-3);
+        assert!(m.phi.settling_time_s.is_some());
+    }
+
+    #[test]
+    fn no_rows_give_nan_metrics_like_the_definition() {
+        assert_same_bits(&compute(&[], 1e-3), &streamed(&[], 1e-3), "empty");
+    }
+
+    #[test]
+    fn the_table_shows_settling_for_regulation_and_tracking_errors_for_tracking() {
+        let (rows, dt) = rows(Scenario::B, &["duration_s=2"]);
+        let m = compute(&rows, dt);
+        let reg = table(&m, Task::Regulation);
+        let trk = table(&m, Task::Tracking);
+        assert!(reg.contains("settling 2%") && !reg.contains("RMS"), "{reg}");
+        assert!(trk.contains("RMS tracking error") && !trk.contains("settling"), "{trk}");
+        assert!(trk.contains("chattering (total variation of u1 + u2"), "{trk}");
+        assert_eq!(
+            m.chattering_u1_u2_per_s,
+            m.chattering_per_s[0] + m.chattering_per_s[1]
+        );
+    }
 }

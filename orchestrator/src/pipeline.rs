@@ -33,6 +33,7 @@ use quad_common::{mixing, tick_time};
 
 use crate::config::FlightConfig;
 use crate::flight::Row;
+use crate::record::{FlightRecord, RowSink};
 use crate::latency::{Metric, Recorder, SequenceCheck};
 
 /// The processes of a pipeline, in the order of [`crate::config::Placement`].
@@ -175,7 +176,8 @@ impl From<TransportError> for PipelineError {
 /// Everything a pipeline run produced.
 pub struct Outcome {
     pub run_id: u64,
-    pub rows: Vec<Row>,
+    /// The flight record: every completed tick's row, streamed to disk.
+    pub rows: FlightRecord,
     pub latency: Recorder,
     pub error: Option<PipelineError>,
     /// Wall time of the tick loop [s].
@@ -450,12 +452,13 @@ fn take<T: wire::WireMsg + iceoryx2::prelude::ZeroCopySend>(
     }
 }
 
-/// Run the flight as a pipeline. Never leaves a stage process behind.
+/// Run the flight as a pipeline, recording into `rows`. Never leaves a stage process behind.
 /// `progress(ticks_done)` is called every 64 ticks; returning `false` stops
 /// the run early (it then ends with [`PipelineError::Aborted`]).
 pub fn launch(
     cfg: &FlightConfig,
     cmds: &StageCommands,
+    rows: FlightRecord,
     progress: &mut dyn FnMut(u64) -> bool,
 ) -> Outcome {
     let run_id = transport::unique_run_id();
@@ -468,7 +471,7 @@ pub fn launch(
     };
     let mut out = Outcome {
         run_id,
-        rows: Vec::new(),
+        rows,
         latency: Recorder::new(wire::monotonic_ns()),
         error: None,
         loop_s: 0.0,
@@ -711,12 +714,6 @@ fn run(
     );
 
     let n = cfg.ticks();
-    // The flight record is reserved and its pages touched before the first
-    // tick: recording never allocates or page-faults in the loop (no jitter
-    // from it), and resident memory stays flat through the run.
-    out.rows = Vec::with_capacity(n as usize);
-    out.rows.resize(n as usize, Row::zeroed());
-    out.rows.clear();
     let tick_timeout = Duration::from_millis(p.tick_timeout_ms);
     let first_timeout = tick_timeout.max(Duration::from_secs(2));
     let period_ns = p.rate_hz.map(|r| (1e9 / r).round() as u64);

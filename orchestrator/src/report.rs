@@ -9,20 +9,19 @@ use serde_json::json;
 use crate::config::FlightConfig;
 use crate::flight::Row;
 use crate::latency;
-use crate::metrics::{self, Metrics};
 use crate::pipeline::{Outcome, PROCESSES};
-use crate::record;
+use crate::record::{Finished, FlightRecord, RowSink};
 
-/// Write `trajectory.csv` and `metrics.json`; return the metrics.
+/// Finish the flight record (`trajectory.csv`, written while flying) and
+/// write `metrics.json`; return what the record gives back.
 pub fn write_flight(
     out: &Path,
     cfg: &FlightConfig,
-    rows: &[Row],
+    record: &mut FlightRecord,
     error: Option<String>,
     mode: &str,
-) -> std::io::Result<Metrics> {
-    record::write_trajectory(&out.join("trajectory.csv"), rows)?;
-    let m = metrics::compute(rows, cfg.dt_s);
+) -> std::io::Result<Finished> {
+    let fin = record.finish()?;
     let doc = json!({
         "mode": mode,
         "scenario": cfg.scenario.name(),
@@ -31,15 +30,31 @@ pub fn write_flight(
         "seed": cfg.seed,
         "dt_s": cfg.dt_s,
         "ticks_planned": cfg.ticks(),
-        "ticks_completed": rows.len(),
+        "ticks_completed": fin.ticks,
         "completed": error.is_none(),
         "error": error,
-        "metrics": m,
+        "metrics": fin.metrics,
         "config": cfg,
     });
     let text = serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?;
     std::fs::write(out.join("metrics.json"), text)?;
-    Ok(m)
+    Ok(fin)
+}
+
+/// [`write_flight`] of rows held in memory (tests, short flights): records
+/// them through the same [`FlightRecord`].
+pub fn write_flight_rows(
+    out: &Path,
+    cfg: &FlightConfig,
+    rows: &[Row],
+    error: Option<String>,
+    mode: &str,
+) -> std::io::Result<Finished> {
+    let mut record = FlightRecord::create(&out.join("trajectory.csv"), cfg.dt_s)?;
+    for r in rows {
+        record.push(*r);
+    }
+    write_flight(out, cfg, &mut record, error, mode)
 }
 
 /// Write the latency report of a pipeline run; returns the markdown.
@@ -68,7 +83,7 @@ pub fn write_latency(
     } else {
         "lockstep"
     };
-    let ticks = o.rows.len() as u64;
+    let ticks = o.rows.len();
     let complete = o.error.is_none();
     let doc = json!({
         "run_id": format!("{:016x}", o.run_id),
@@ -143,4 +158,30 @@ pub fn write_latency(
     std::fs::write(out.join("latency.md"), &md)?;
     o.latency.write_hlog(&out.join("latency.hlog"), started)?;
     Ok(md)
+}
+
+/// Set once stdout turned out closed (`orchestrator sim | head`): nothing more is printed.
+static STDOUT_CLOSED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Print to stdout; a closed pipe ends the printing quietly instead of
+/// panicking (the run itself goes on and its files are written). Use
+/// through [`say!`](crate::say).
+pub fn say_fmt(args: std::fmt::Arguments<'_>) {
+    use std::io::Write as _;
+    use std::sync::atomic::Ordering;
+    if STDOUT_CLOSED.load(Ordering::Relaxed) {
+        return;
+    }
+    let mut o = std::io::stdout().lock();
+    if o.write_fmt(args).and_then(|_| o.write_all(b"\n")).is_err() {
+        // EPIPE or any other failure of stdout: stop printing, keep running.
+        STDOUT_CLOSED.store(true, Ordering::Relaxed);
+    }
+}
+
+/// `println!` that stops quietly on a closed stdout (see [`report::say_fmt`](crate::report::say_fmt)).
+#[macro_export]
+macro_rules! say {
+    () => { $crate::report::say_fmt(format_args!("")) };
+    ($($arg:tt)*) => { $crate::report::say_fmt(format_args!($($arg)*)) };
 }

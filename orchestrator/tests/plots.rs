@@ -19,9 +19,12 @@ fn flight_plots_of_a_short_scenario_a_run_are_valid_pngs() {
     let dir = std::env::temp_dir().join(format!("plots-test-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("temp dir");
-    report::write_flight(&dir, &cfg, &rows, None, "sim").expect("write flight");
+    report::write_flight_rows(&dir, &cfg, &rows, None, "sim").expect("write flight");
 
-    let files = plot::write_flight_plots(&dir).expect("flight plots");
+    // As `plot DIR` draws them: typed rows read back from trajectory.csv.
+    let back = plot::read_dir_rows(&dir).expect("rows of trajectory.csv");
+    assert_eq!(back.len(), rows.len(), "a 1 s flight keeps every row");
+    let files = plot::write_flight_plots(&dir, &plot::run_label(&cfg), &back).expect("flight plots");
     let pngs: Vec<_> = files
         .iter()
         .filter(|f| f.extension().is_some_and(|e| e == "png"))
@@ -50,7 +53,8 @@ fn flight_plots_of_a_short_scenario_a_run_are_valid_pngs() {
                 "{} has the PNG signature",
                 f.display()
             );
-            let (w, h) = plot::png_size(f).expect("decodes");
+            let img = image::open(f).expect("the PNG decodes");
+            let (w, h) = (img.width(), img.height());
             assert!(w > 0 && h > 0, "{} is {w}x{h}", f.display());
         } else {
             let text = String::from_utf8(bytes).expect("svg is text");

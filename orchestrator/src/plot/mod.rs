@@ -1,0 +1,121 @@
+//! Plots: the paper's flight figures (Figs 5-8, the control inputs, the
+//! observer error) from typed rows, and the latency figures (percentile
+//! distribution of every histogram, start jitter over time) from
+//! `latency.hlog`. Every figure is written as PNG and SVG.
+//!
+//! * [`font`]: the TrueType font, loaded at run time;
+//! * [`draw`]: panels, series, x-y and 3-D figures;
+//! * [`figures`]: one function per flight figure, shared by `sim`,
+//!   `launch`, `plot DIR` and `compare`;
+//! * [`latency`]: the HLOG reader and the latency figures.
+
+pub mod draw;
+pub mod figures;
+pub mod font;
+pub mod latency;
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+pub use draw::{PALETTE, REF_COLOR};
+pub use figures::{write_flight_plots, Run};
+pub use font::{ensure_font, FONT_PATHS};
+pub use latency::{read_hlog, totals, write_latency_plots, LoggedInterval};
+
+use crate::config::FlightConfig;
+use crate::flight::Row;
+use crate::record::{self, Decimated};
+use crate::say;
+
+/// `orchestrator plot DIR`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct PlotArgs {
+    /// A folder written by `sim` or `launch`.
+    pub dir: PathBuf,
+}
+
+/// Draw everything that can be drawn for `a.dir`; print the files written.
+pub fn cli(a: &PlotArgs) -> ExitCode {
+    let traj = a.dir.join("trajectory.csv");
+    if !traj.is_file() {
+        eprintln!(
+            "error: {} has no trajectory.csv (not a folder written by sim or launch)",
+            a.dir.display()
+        );
+        return ExitCode::from(2);
+    }
+    let flight = read_dir_rows(&a.dir)
+        .and_then(|rows| write_flight_plots(&a.dir, &dir_label(&a.dir), &rows));
+    let mut files = match flight {
+        Ok(f) => f,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    let latency = write_latency_plots(&a.dir);
+    if let Ok(mut f) = latency.as_ref().map(Clone::clone) {
+        files.append(&mut f);
+    }
+    for f in &files {
+        say!("wrote {}", f.display());
+    }
+    match latency {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// The decimated rows of `dir/trajectory.csv`, read as a stream of typed
+/// rows (constant memory for any flight length).
+pub fn read_dir_rows(dir: &Path) -> Result<Vec<Row>, String> {
+    let p = dir.join("trajectory.csv");
+    let what = |e: std::io::Error| format!("reading {}: {e}", p.display());
+    let mut d = Decimated::new();
+    let mut n = 0u64;
+    for r in record::read_rows(&p).map_err(what)? {
+        d.push(&r.map_err(what)?);
+        n += 1;
+    }
+    if n == 0 {
+        return Err(format!("{} has no rows", p.display()));
+    }
+    Ok(d.into_rows())
+}
+
+/// The end of every figure title: ` — scenario A, nsmc + smo, seed 1`.
+pub fn run_label(cfg: &FlightConfig) -> String {
+    let name = |v: serde_json::Result<serde_json::Value>| {
+        v.ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_else(|| "?".into())
+    };
+    format!(
+        " — scenario {}, {} + {}, seed {}",
+        cfg.scenario.name(),
+        name(serde_json::to_value(cfg.controller)),
+        name(serde_json::to_value(cfg.observer_kind())),
+        cfg.seed
+    )
+}
+
+/// [`run_label`] from `dir/metrics.json`, or nothing without it.
+fn dir_label(dir: &Path) -> String {
+    let Ok(text) = std::fs::read_to_string(dir.join("metrics.json")) else {
+        return String::new();
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return String::new();
+    };
+    let s = |k: &str| v[k].as_str().unwrap_or("?").to_string();
+    format!(
+        " — scenario {}, {} + {}, seed {}",
+        s("scenario"),
+        s("controller"),
+        s("observer"),
+        v["seed"]
+    )
+}

@@ -1,0 +1,171 @@
+//! [`FlightRecord`]: where `sim` and `launch` put each tick's row. The row
+//! goes to `trajectory.csv` at once (through a 1 MiB buffer), into the
+//! incremental metrics ([`crate::metrics::Accumulator`]) and into the
+//! bounded plot series ([`Decimated`]); nothing grows with the flight.
+//!
+//! Writer: a buffered writer on the recording thread, between ticks. A
+//! writer thread with a bounded queue was measured against it (1 kHz
+//! real-time launch, lockstep ticks/s: see the commit that chose) and gave
+//! no better tick-start jitter; the inline writer has no thread, no queue
+//! and no back-pressure to explain.
+
+use std::io::{self, Write};
+use std::path::{Path, PathBuf};
+
+use super::csv::{format_row, header};
+use super::Decimated;
+use crate::flight::Row;
+use crate::metrics::{Accumulator, Metrics};
+
+/// Anything a flight can record its rows into.
+pub trait RowSink {
+    /// Record the next row (tick numbers increase by one).
+    fn push(&mut self, r: Row);
+}
+
+/// Whole flights in memory: for tests and short flights only.
+impl RowSink for Vec<Row> {
+    fn push(&mut self, r: Row) {
+        Vec::push(self, r);
+    }
+}
+
+/// What a finished record gives back.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    /// Rows recorded.
+    pub ticks: u64,
+    pub metrics: Metrics,
+    /// A bounded, evenly decimated copy of the rows for the figures.
+    pub plot_rows: Vec<Row>,
+}
+
+/// The streaming flight record of one run.
+pub struct FlightRecord {
+    /// `trajectory.csv` and the path it was opened at; `None`: rows are not written.
+    file: Option<(io::BufWriter<std::fs::File>, PathBuf)>,
+    line: String,
+    metrics: Accumulator,
+    plot: Decimated,
+    len: u64,
+    /// The first write error; later rows are not written, [`Self::finish`] reports it.
+    error: Option<io::Error>,
+    finished: bool,
+}
+
+impl FlightRecord {
+    /// Create `path` (`trajectory.csv`) and write its header.
+    pub fn create(path: &Path, dt_s: f64) -> io::Result<Self> {
+        let f = std::fs::File::create(path)?;
+        let mut w = io::BufWriter::with_capacity(1 << 20, f);
+        writeln!(w, "{}", header().join(","))?;
+        let mut r = Self::without_file(dt_s);
+        r.file = Some((w, path.to_path_buf()));
+        Ok(r)
+    }
+
+    /// A record that keeps the metrics and the plot rows but writes no file
+    /// (the bench's runs).
+    pub fn without_file(dt_s: f64) -> Self {
+        FlightRecord {
+            file: None,
+            line: String::with_capacity(1024),
+            metrics: Accumulator::new(dt_s),
+            plot: Decimated::new(),
+            len: 0,
+            error: None,
+            finished: false,
+        }
+    }
+
+    /// Rows recorded so far.
+    pub fn len(&self) -> u64 {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Flush the file and compute the metrics. Rows pushed after this are ignored.
+    pub fn finish(&mut self) -> io::Result<Finished> {
+        self.finished = true;
+        if let Some((w, path)) = &mut self.file {
+            if self.error.is_none() {
+                if let Err(e) = w.flush() {
+                    self.error = Some(e);
+                }
+            }
+            if let Some(e) = self.error.take() {
+                return Err(io::Error::new(
+                    e.kind(),
+                    format!("writing {}: {e}", path.display()),
+                ));
+            }
+        }
+        Ok(Finished {
+            ticks: self.len,
+            metrics: self.metrics.finish(),
+            plot_rows: std::mem::take(&mut self.plot).into_rows(),
+        })
+    }
+}
+
+impl RowSink for FlightRecord {
+    /// Append the row to the file, the metrics and the plot series. A write
+    /// error is kept for [`FlightRecord::finish`] (the flight itself goes on).
+    fn push(&mut self, r: Row) {
+        if self.finished {
+            return;
+        }
+        if let (Some((w, _)), None) = (&mut self.file, &self.error) {
+            self.line.clear();
+            format_row(&r, &mut self.line);
+            if let Err(e) = w.write_all(self.line.as_bytes()) {
+                self.error = Some(e);
+            }
+        }
+        self.metrics.push(&r);
+        self.plot.push(&r);
+        self.len += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{self, parse_set, Overrides, Scenario};
+
+    #[test]
+    fn a_record_streams_the_rows_to_a_file_that_reads_back_to_the_same_metrics() {
+        let o = Overrides {
+            scenario: Some(Scenario::C),
+            config_file: None,
+            sets: vec![parse_set("duration_s=3").expect("set")],
+        };
+        let cfg = config::load(&o).expect("config");
+        let (rows, err) = crate::flight::run(&cfg);
+        assert!(err.is_none());
+        let dir = std::env::temp_dir().join(format!("record-sink-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("trajectory.csv");
+        let mut rec = FlightRecord::create(&path, cfg.dt_s).expect("create");
+        for r in &rows {
+            rec.push(*r);
+        }
+        let fin = rec.finish().expect("finish");
+        assert_eq!(fin.ticks, rows.len() as u64);
+        assert_eq!(fin.plot_rows.len(), rows.len(), "3000 rows are under the plot capacity");
+        let back: Vec<Row> = super::super::read_rows(&path)
+            .expect("open")
+            .collect::<io::Result<_>>()
+            .expect("rows");
+        assert_eq!(back.len(), rows.len());
+        let m = crate::metrics::compute(&back, cfg.dt_s);
+        assert_eq!(
+            serde_json::to_string(&m).expect("json"),
+            serde_json::to_string(&fin.metrics).expect("json")
+        );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
