@@ -42,15 +42,37 @@ pub struct Finished {
 
 /// The streaming flight record of one run.
 pub struct FlightRecord {
+    /// The recording state, on this thread (`None` while a writer thread has it).
+    core: Option<Core>,
+    /// The writer thread and its bounded queue (`QUAD_RECORD_WRITER=thread`, measured only).
+    worker: Option<(std::sync::mpsc::SyncSender<Row>, std::thread::JoinHandle<Core>)>,
+    len: u64,
+    finished: bool,
+}
+
+/// File, metrics and plot rows: where the rows end up.
+struct Core {
     /// `trajectory.csv` and the path it was opened at; `None`: rows are not written.
     file: Option<(io::BufWriter<std::fs::File>, PathBuf)>,
     line: String,
     metrics: Accumulator,
     plot: Decimated,
-    len: u64,
-    /// The first write error; later rows are not written, [`Self::finish`] reports it.
+    /// The first write error; later rows are not written, [`FlightRecord::finish`] reports it.
     error: Option<io::Error>,
-    finished: bool,
+}
+
+impl Core {
+    fn push(&mut self, r: &Row) {
+        if let (Some((w, _)), None) = (&mut self.file, &self.error) {
+            self.line.clear();
+            format_row(r, &mut self.line);
+            if let Err(e) = w.write_all(self.line.as_bytes()) {
+                self.error = Some(e);
+            }
+        }
+        self.metrics.push(r);
+        self.plot.push(r);
+    }
 }
 
 impl FlightRecord {
@@ -60,20 +82,45 @@ impl FlightRecord {
         let mut w = io::BufWriter::with_capacity(1 << 20, f);
         writeln!(w, "{}", header().join(","))?;
         let mut r = Self::without_file(dt_s);
-        r.file = Some((w, path.to_path_buf()));
+        if let Some(c) = &mut r.core {
+            c.file = Some((w, path.to_path_buf()));
+        }
+        if std::env::var("QUAD_RECORD_WRITER").is_ok_and(|v| v == "thread") {
+            r.spawn_writer()?;
+        }
         Ok(r)
+    }
+
+    fn spawn_writer(&mut self) -> io::Result<()> {
+        let Some(mut core) = self.core.take() else {
+            return Ok(());
+        };
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Row>(4096);
+        let h = std::thread::Builder::new()
+            .name("record".into())
+            .spawn(move || {
+                for r in rx {
+                    core.push(&r);
+                }
+                core
+            })?;
+        self.worker = Some((tx, h));
+        Ok(())
     }
 
     /// A record that keeps the metrics and the plot rows but writes no file
     /// (the bench's runs).
     pub fn without_file(dt_s: f64) -> Self {
         FlightRecord {
-            file: None,
-            line: String::with_capacity(1024),
-            metrics: Accumulator::new(dt_s),
-            plot: Decimated::new(),
+            core: Some(Core {
+                file: None,
+                line: String::with_capacity(1024),
+                metrics: Accumulator::new(dt_s),
+                plot: Decimated::new(),
+                error: None,
+            }),
+            worker: None,
             len: 0,
-            error: None,
             finished: false,
         }
     }
@@ -90,13 +137,23 @@ impl FlightRecord {
     /// Flush the file and compute the metrics. Rows pushed after this are ignored.
     pub fn finish(&mut self) -> io::Result<Finished> {
         self.finished = true;
-        if let Some((w, path)) = &mut self.file {
-            if self.error.is_none() {
+        if let Some((tx, h)) = self.worker.take() {
+            drop(tx);
+            let core = h
+                .join()
+                .map_err(|_| io::Error::other("the record's writer thread panicked"))?;
+            self.core = Some(core);
+        }
+        let Some(core) = &mut self.core else {
+            return Err(io::Error::other("flight record already finished"));
+        };
+        if let Some((w, path)) = &mut core.file {
+            if core.error.is_none() {
                 if let Err(e) = w.flush() {
-                    self.error = Some(e);
+                    core.error = Some(e);
                 }
             }
-            if let Some(e) = self.error.take() {
+            if let Some(e) = core.error.take() {
                 return Err(io::Error::new(
                     e.kind(),
                     format!("writing {}: {e}", path.display()),
@@ -105,8 +162,8 @@ impl FlightRecord {
         }
         Ok(Finished {
             ticks: self.len,
-            metrics: self.metrics.finish(),
-            plot_rows: std::mem::take(&mut self.plot).into_rows(),
+            metrics: core.metrics.finish(),
+            plot_rows: std::mem::take(&mut core.plot).into_rows(),
         })
     }
 }
@@ -118,15 +175,12 @@ impl RowSink for FlightRecord {
         if self.finished {
             return;
         }
-        if let (Some((w, _)), None) = (&mut self.file, &self.error) {
-            self.line.clear();
-            format_row(&r, &mut self.line);
-            if let Err(e) = w.write_all(self.line.as_bytes()) {
-                self.error = Some(e);
-            }
+        if let Some(c) = &mut self.core {
+            c.push(&r);
+        } else if let Some((tx, _)) = &self.worker {
+            // The thread ends only when the sender is dropped: a send cannot fail before.
+            let _ = tx.send(r);
         }
-        self.metrics.push(&r);
-        self.plot.push(&r);
         self.len += 1;
     }
 }
