@@ -162,9 +162,8 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
             eprintln!("error: cannot create {}: {e}", dir.display());
             return ExitCode::from(1);
         }
-        let r = FlightRecord::create(&dir.join("trajectory.csv"), cfg.dt_s).and_then(|record| {
-            fly_one(&dir, cfg, cmds.as_ref(), record)
-        });
+        let r = FlightRecord::create(&dir.join("trajectory.csv"), cfg.dt_s)
+            .and_then(|record| fly_one(&dir, cfg, cmds.as_ref(), record));
         let (rows, metrics, error, e2e_p50_ns) = match r {
             Ok(v) => v,
             Err(e) => {
@@ -309,7 +308,9 @@ pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec
     let mut files = Vec::new();
     let legends: Vec<String> = runs.iter().map(|r| r.legend()).collect();
     // Only runs with rows; the first such run gives the reference.
-    let drawn_of: Vec<usize> = (0..runs.len()).filter(|&i| !runs[i].rows.is_empty()).collect();
+    let drawn_of: Vec<usize> = (0..runs.len())
+        .filter(|&i| !runs[i].rows.is_empty())
+        .collect();
     let drawn: Vec<Run> = runs
         .iter()
         .enumerate()
@@ -323,7 +324,12 @@ pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec
     let Some(seed) = runs.iter().find(|r| !r.rows.is_empty()).map(|r| r.seed) else {
         return Ok(files);
     };
-    let title = |what: &str| format!("Scenario {}: {what}, every controller, seed {seed}", s.name());
+    let title = |what: &str| {
+        format!(
+            "Scenario {}: {what}, every controller, seed {seed}",
+            s.name()
+        )
+    };
     if s == Scenario::A {
         files.extend(figures::fig5_attitude(
             dir,
@@ -332,7 +338,12 @@ pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec
             &drawn,
         )?);
     } else {
-        files.extend(figures::fig7_xy(dir, "xy", &title("x-y path (Fig 7)"), &drawn)?);
+        files.extend(figures::fig7_xy(
+            dir,
+            "xy",
+            &title("x-y path (Fig 7)"),
+            &drawn,
+        )?);
         files.extend(figures::fig8_position(
             dir,
             "position",

@@ -317,7 +317,11 @@ impl ChannelAcc {
         self.max_abs = self.max_abs.max(a);
         // A NaN band compares false with everything: keep every candidate then.
         let band = 0.02 * self.scale();
-        let band = if band.is_nan() { f64::NEG_INFINITY } else { band };
+        let band = if band.is_nan() {
+            f64::NEG_INFINITY
+        } else {
+            band
+        };
         while self.stack.last().is_some_and(|top| top.1 <= band) {
             self.stack.pop();
         }
@@ -424,7 +428,8 @@ impl Accumulator {
     pub fn finish(&self) -> Metrics {
         let duration = (self.n as f64 * self.dt_s).max(self.dt_s);
         let tv = self.tv.map(|t| t / duration);
-        let [phi, theta, psi, z, x, y] = std::array::from_fn(|c| self.channels[c].finish(self.dt_s));
+        let [phi, theta, psi, z, x, y] =
+            std::array::from_fn(|c| self.channels[c].finish(self.dt_s));
         Metrics {
             phi,
             theta,
@@ -475,8 +480,14 @@ mod tests {
             ] {
                 assert_eq!(p.to_bits(), q.to_bits(), "{what}");
             }
-            assert_eq!(x.settling_time_s.map(f64::to_bits), y.settling_time_s.map(f64::to_bits));
-            assert_eq!(x.overshoot_pct.map(f64::to_bits), y.overshoot_pct.map(f64::to_bits));
+            assert_eq!(
+                x.settling_time_s.map(f64::to_bits),
+                y.settling_time_s.map(f64::to_bits)
+            );
+            assert_eq!(
+                x.overshoot_pct.map(f64::to_bits),
+                y.overshoot_pct.map(f64::to_bits)
+            );
         }
     }
 
@@ -499,7 +510,11 @@ mod tests {
             for n in [1, 2, 9, 10, 11, 999, 1000, 1001, rows.len() / 2, rows.len()] {
                 let n = n.min(rows.len());
                 let p = &rows[..n];
-                assert_same_bits(&compute(p, dt), &streamed(p, dt), &format!("{what}, first {n}"));
+                assert_same_bits(
+                    &compute(p, dt),
+                    &streamed(p, dt),
+                    &format!("{what}, first {n}"),
+                );
             }
         }
     }
@@ -535,8 +550,14 @@ mod tests {
         let reg = table(&m, Task::Regulation);
         let trk = table(&m, Task::Tracking);
         assert!(reg.contains("settling 2%") && !reg.contains("RMS"), "{reg}");
-        assert!(trk.contains("RMS tracking error") && !trk.contains("settling"), "{trk}");
-        assert!(trk.contains("chattering (total variation of u1 + u2"), "{trk}");
+        assert!(
+            trk.contains("RMS tracking error") && !trk.contains("settling"),
+            "{trk}"
+        );
+        assert!(
+            trk.contains("chattering (total variation of u1 + u2"),
+            "{trk}"
+        );
         assert_eq!(
             m.chattering_u1_u2_per_s,
             m.chattering_per_s[0] + m.chattering_per_s[1]

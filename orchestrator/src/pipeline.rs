@@ -33,8 +33,8 @@ use quad_common::{mixing, tick_time};
 
 use crate::config::FlightConfig;
 use crate::flight::Row;
-use crate::record::{FlightRecord, RowSink};
 use crate::latency::{Metric, Recorder, SequenceCheck};
+use crate::record::{FlightRecord, RowSink};
 
 /// The processes of a pipeline, in the order of [`crate::config::Placement`].
 pub const PROCESSES: [&str; 4] = ["orchestrator", "plant", "estimator", "controller"];

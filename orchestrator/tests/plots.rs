@@ -24,7 +24,8 @@ fn flight_plots_of_a_short_scenario_a_run_are_valid_pngs() {
     // As `plot DIR` draws them: typed rows read back from trajectory.csv.
     let back = plot::read_dir_rows(&dir).expect("rows of trajectory.csv");
     assert_eq!(back.len(), rows.len(), "a 1 s flight keeps every row");
-    let files = plot::write_flight_plots(&dir, &plot::run_label(&cfg), &back).expect("flight plots");
+    let files =
+        plot::write_flight_plots(&dir, &plot::run_label(&cfg), &back).expect("flight plots");
     let pngs: Vec<_> = files
         .iter()
         .filter(|f| f.extension().is_some_and(|e| e == "png"))

@@ -7,51 +7,16 @@ use e2e_tests::{orchestrator, out_dir, stderr, stdout};
 
 const LIMIT: Duration = Duration::from_secs(300);
 
-/// A PNG file checked chunk by chunk: signature, IHDR first with a non-zero
-/// size, IDAT present, IEND last, every chunk inside the file.
+/// A PNG file that decodes fully (the `image` crate) to a non-empty picture.
 fn check_png(p: &Path) {
-    let b = std::fs::read(p).unwrap_or_else(|e| panic!("read {}: {e}", p.display()));
+    let img = image::open(p).unwrap_or_else(|e| panic!("{} does not decode: {e}", p.display()));
     assert!(
-        b.len() > 8 && &b[..8] == b"\x89PNG\r\n\x1a\n",
-        "{} lacks the PNG signature",
-        p.display()
+        img.width() > 0 && img.height() > 0,
+        "{}: {}x{}",
+        p.display(),
+        img.width(),
+        img.height()
     );
-    let mut i = 8;
-    let mut kinds = Vec::new();
-    while i + 12 <= b.len() {
-        let len = u32::from_be_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]) as usize;
-        let kind = String::from_utf8_lossy(&b[i + 4..i + 8]).into_owned();
-        assert!(
-            i + 12 + len <= b.len(),
-            "{}: chunk {kind} runs past the end",
-            p.display()
-        );
-        if kind == "IHDR" {
-            let w = u32::from_be_bytes([b[i + 8], b[i + 9], b[i + 10], b[i + 11]]);
-            let h = u32::from_be_bytes([b[i + 12], b[i + 13], b[i + 14], b[i + 15]]);
-            assert!(w > 0 && h > 0, "{}: {w}x{h}", p.display());
-        }
-        kinds.push(kind);
-        i += 12 + len;
-    }
-    assert_eq!(
-        kinds.first().map(String::as_str),
-        Some("IHDR"),
-        "{}: {kinds:?}",
-        p.display()
-    );
-    assert_eq!(
-        kinds.last().map(String::as_str),
-        Some("IEND"),
-        "{}: {kinds:?}",
-        p.display()
-    );
-    assert!(
-        kinds.iter().any(|k| k == "IDAT"),
-        "{}: no image data",
-        p.display()
-    );
-    assert_eq!(i, b.len(), "{}: trailing bytes", p.display());
 }
 
 #[test]
@@ -90,6 +55,19 @@ fn compare_scenario_a_has_one_row_per_controller_and_valid_plots() {
         );
     }
     assert!(stdout(&o).contains("| A | nsmc | smo |"), "table printed");
+    assert!(
+        md.contains("chattering u1+u2") && md.contains("chattering_u1_u2_per_s"),
+        "chattering named for what it sums, as in metrics.json:\n{md}"
+    );
+    let m: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("A").join("nsmc-smo").join("metrics.json"))
+            .expect("metrics.json"),
+    )
+    .expect("json");
+    let c = &m["metrics"];
+    let sum = c["chattering_per_s"][0].as_f64().expect("u1")
+        + c["chattering_per_s"][1].as_f64().expect("u2");
+    assert_eq!(c["chattering_u1_u2_per_s"].as_f64(), Some(sum));
     let written: Vec<String> = stdout(&o)
         .lines()
         .filter_map(|l| l.strip_prefix("wrote "))

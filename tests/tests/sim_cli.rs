@@ -142,3 +142,76 @@ fn a_toml_file_is_read_and_unknown_keys_in_it_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("mas_kg"), "{}", stderr(&o));
 }
+
+/// Run `orchestrator args` with its stdout a pipe closed before anything
+/// is written (as `orchestrator sim | head -0`); returns exit code and stderr.
+fn with_closed_stdout(args: &[&str]) -> (Option<i32>, String) {
+    use std::io::Read;
+    let mut c = std::process::Command::new(e2e_tests::bin("orchestrator"));
+    c.args(args)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped());
+    let mut child = c.spawn().expect("spawn");
+    drop(child.stdout.take());
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = e.read_to_string(&mut err);
+    }
+    let st = child.wait().expect("wait");
+    (st.code(), err)
+}
+
+#[test]
+fn a_closed_stdout_ends_the_printing_quietly_with_exit_0() {
+    let out = out_dir("closed-stdout");
+    let o = out.to_str().expect("utf8 path");
+    let runs: [&[&str]; 3] = [
+        &["sim", "--scenario", "A", "--duration", "0.5", "--out", o],
+        &["plot", o],
+        &["check-clean", "0123456789abcdef"],
+    ];
+    for args in runs {
+        let (code, err) = with_closed_stdout(args);
+        assert_eq!(code, Some(0), "{args:?} exits 0 on a closed stdout: {err}");
+        assert!(
+            !err.contains("panicked") && !err.contains("Broken pipe"),
+            "{args:?} is quiet: {err}"
+        );
+    }
+    // The results are written all the same.
+    let csv = std::fs::read_to_string(out.join("trajectory.csv")).expect("trajectory.csv");
+    assert_eq!(csv.lines().count(), 1 + 500);
+    assert!(out.join("metrics.json").is_file() && out.join("fig5_attitude.png").is_file());
+}
+
+#[test]
+fn a_run_that_fails_before_its_first_tick_prints_the_error_alone() {
+    let out = out_dir("fails-at-once");
+    // Stages that exit at once: the pipeline fails before its first tick.
+    let stages = e2e_tests::fake_stage_dir("fails-at-once-stages", None);
+    let o = orchestrator(
+        &[
+            "launch",
+            "--scenario",
+            "A",
+            "--duration",
+            "0.5",
+            "--stage-dir",
+            stages.to_str().expect("utf8 path"),
+            "--out",
+            out.to_str().expect("utf8 path"),
+        ],
+        LIMIT,
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        !stdout(&o).contains("NaN") && !stdout(&o).contains("| channel"),
+        "no metrics table: {}",
+        stdout(&o)
+    );
+    assert!(
+        stderr(&o).contains("error: "),
+        "the error is printed: {}",
+        stderr(&o)
+    );
+}

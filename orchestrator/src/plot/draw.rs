@@ -411,7 +411,6 @@ pub(crate) fn write_3d(
     })
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -97,7 +97,12 @@ pub fn fig5_attitude(
 }
 
 /// Fig 6: the 3-D path with the reference and its shadow on the floor (one run).
-pub fn fig6_path3d(dir: &Path, stem: &str, title: &str, rows: &[Row]) -> Result<Vec<PathBuf>, String> {
+pub fn fig6_path3d(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    rows: &[Row],
+) -> Result<Vec<PathBuf>, String> {
     let (x, y, z) = (
         col(rows, |r| r.truth[idx::X]),
         col(rows, |r| r.truth[idx::Y]),
@@ -255,7 +260,12 @@ pub fn observer_error(
     }
     let panels = [
         Panel::new("angle estimation error", TIME, "estimate − true [deg]", ang),
-        Panel::new("rate estimation error", TIME, "estimate − true [deg/s]", rate),
+        Panel::new(
+            "rate estimation error",
+            TIME,
+            "estimate − true [deg/s]",
+            rate,
+        ),
     ];
     write_figure(dir, stem, title, &panels)
 }
@@ -269,11 +279,37 @@ pub fn write_flight_plots(dir: &Path, label: &str, rows: &[Row]) -> Result<Vec<P
         return Err("no rows to plot".into());
     }
     let one = [Run::single(rows)];
-    let mut files = fig5_attitude(dir, "fig5_attitude", &format!("Attitude (Fig 5){label}"), &one)?;
-    files.extend(fig6_path3d(dir, "fig6_path3d", &format!("3-D path (Fig 6){label}"), rows)?);
-    files.extend(fig7_xy(dir, "fig7_xy", &format!("x-y path (Fig 7){label}"), &one)?);
-    files.extend(fig8_position(dir, "fig8_position", &format!("Position (Fig 8){label}"), &one)?);
-    files.extend(controls(dir, "controls", &format!("Control inputs{label}"), &one, &[0, 1, 2, 3])?);
+    let mut files = fig5_attitude(
+        dir,
+        "fig5_attitude",
+        &format!("Attitude (Fig 5){label}"),
+        &one,
+    )?;
+    files.extend(fig6_path3d(
+        dir,
+        "fig6_path3d",
+        &format!("3-D path (Fig 6){label}"),
+        rows,
+    )?);
+    files.extend(fig7_xy(
+        dir,
+        "fig7_xy",
+        &format!("x-y path (Fig 7){label}"),
+        &one,
+    )?);
+    files.extend(fig8_position(
+        dir,
+        "fig8_position",
+        &format!("Position (Fig 8){label}"),
+        &one,
+    )?);
+    files.extend(controls(
+        dir,
+        "controls",
+        &format!("Control inputs{label}"),
+        &one,
+        &[0, 1, 2, 3],
+    )?);
     files.extend(observer_error(
         dir,
         "observer_error",

@@ -16,7 +16,6 @@ use plotters::prelude::*;
 
 use super::draw::{err, write_both, write_figure, Backend, Panel, Series, PALETTE};
 
-
 /// One interval of the latency log.
 #[derive(Debug, Clone)]
 pub struct LoggedInterval {
@@ -302,7 +301,6 @@ pub fn write_latency_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
     }
     Ok(files)
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -53,15 +53,12 @@ pub fn cli(a: &PlotArgs) -> ExitCode {
             return ExitCode::from(1);
         }
     };
-    let latency = write_latency_plots(&a.dir);
-    if let Ok(mut f) = latency.as_ref().map(Clone::clone) {
-        files.append(&mut f);
-    }
+    let latency = write_latency_plots(&a.dir).map(|mut f| files.append(&mut f));
     for f in &files {
         say!("wrote {}", f.display());
     }
     match latency {
-        Ok(_) => ExitCode::SUCCESS,
+        Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::from(1)

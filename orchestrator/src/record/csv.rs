@@ -219,7 +219,10 @@ mod tests {
         assert_eq!(b.meas.angles, r.meas.angles);
         assert_eq!((b.cmd.u, b.omega), (r.cmd.u, r.omega));
         assert_eq!(b.reference.pos, r.reference.pos);
-        assert_eq!((b.cmd.angle_ref, b.cmd.sliding), (r.cmd.angle_ref, r.cmd.sliding));
+        assert_eq!(
+            (b.cmd.angle_ref, b.cmd.sliding),
+            (r.cmd.angle_ref, r.cmd.sliding)
+        );
     }
 
     #[test]

@@ -3,11 +3,14 @@
 //! incremental metrics ([`crate::metrics::Accumulator`]) and into the
 //! bounded plot series ([`Decimated`]); nothing grows with the flight.
 //!
-//! Writer: a buffered writer on the recording thread, between ticks. A
-//! writer thread with a bounded queue was measured against it (1 kHz
-//! real-time launch, lockstep ticks/s: see the commit that chose) and gave
-//! no better tick-start jitter; the inline writer has no thread, no queue
-//! and no back-pressure to explain.
+//! Writer: a buffered writer on the recording thread, between ticks (the
+//! row is formatted into a reused line; a `write` of 1 MiB every ~1300 rows). A
+//! writer thread with a bounded queue of 4096 rows was measured against it
+//! (issue 8; `launch --scenario B --rate 1000 --duration 20` start jitter,
+//! `launch --scenario B` lockstep, two runs each on a loaded 2-core machine):
+//! tick-start jitter p99 4.4-4.7 ms either way (the machine's load, not the
+//! record), lockstep 21.6-21.8 k ticks/s inline against 20.3-21.0 k with the
+//! thread, which competes with the stages for the cores. So: inline.
 
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
@@ -42,10 +45,7 @@ pub struct Finished {
 
 /// The streaming flight record of one run.
 pub struct FlightRecord {
-    /// The recording state, on this thread (`None` while a writer thread has it).
-    core: Option<Core>,
-    /// The writer thread and its bounded queue (`QUAD_RECORD_WRITER=thread`, measured only).
-    worker: Option<(std::sync::mpsc::SyncSender<Row>, std::thread::JoinHandle<Core>)>,
+    core: Core,
     len: u64,
     finished: bool,
 }
@@ -82,44 +82,21 @@ impl FlightRecord {
         let mut w = io::BufWriter::with_capacity(1 << 20, f);
         writeln!(w, "{}", header().join(","))?;
         let mut r = Self::without_file(dt_s);
-        if let Some(c) = &mut r.core {
-            c.file = Some((w, path.to_path_buf()));
-        }
-        if std::env::var("QUAD_RECORD_WRITER").is_ok_and(|v| v == "thread") {
-            r.spawn_writer()?;
-        }
+        r.core.file = Some((w, path.to_path_buf()));
         Ok(r)
-    }
-
-    fn spawn_writer(&mut self) -> io::Result<()> {
-        let Some(mut core) = self.core.take() else {
-            return Ok(());
-        };
-        let (tx, rx) = std::sync::mpsc::sync_channel::<Row>(4096);
-        let h = std::thread::Builder::new()
-            .name("record".into())
-            .spawn(move || {
-                for r in rx {
-                    core.push(&r);
-                }
-                core
-            })?;
-        self.worker = Some((tx, h));
-        Ok(())
     }
 
     /// A record that keeps the metrics and the plot rows but writes no file
     /// (the bench's runs).
     pub fn without_file(dt_s: f64) -> Self {
         FlightRecord {
-            core: Some(Core {
+            core: Core {
                 file: None,
                 line: String::with_capacity(1024),
                 metrics: Accumulator::new(dt_s),
                 plot: Decimated::new(),
                 error: None,
-            }),
-            worker: None,
+            },
             len: 0,
             finished: false,
         }
@@ -137,16 +114,7 @@ impl FlightRecord {
     /// Flush the file and compute the metrics. Rows pushed after this are ignored.
     pub fn finish(&mut self) -> io::Result<Finished> {
         self.finished = true;
-        if let Some((tx, h)) = self.worker.take() {
-            drop(tx);
-            let core = h
-                .join()
-                .map_err(|_| io::Error::other("the record's writer thread panicked"))?;
-            self.core = Some(core);
-        }
-        let Some(core) = &mut self.core else {
-            return Err(io::Error::other("flight record already finished"));
-        };
+        let core = &mut self.core;
         if let Some((w, path)) = &mut core.file {
             if core.error.is_none() {
                 if let Err(e) = w.flush() {
@@ -175,12 +143,7 @@ impl RowSink for FlightRecord {
         if self.finished {
             return;
         }
-        if let Some(c) = &mut self.core {
-            c.push(&r);
-        } else if let Some((tx, _)) = &self.worker {
-            // The thread ends only when the sender is dropped: a send cannot fail before.
-            let _ = tx.send(r);
-        }
+        self.core.push(&r);
         self.len += 1;
     }
 }
@@ -209,7 +172,11 @@ mod tests {
         }
         let fin = rec.finish().expect("finish");
         assert_eq!(fin.ticks, rows.len() as u64);
-        assert_eq!(fin.plot_rows.len(), rows.len(), "3000 rows are under the plot capacity");
+        assert_eq!(
+            fin.plot_rows.len(),
+            rows.len(),
+            "3000 rows are under the plot capacity"
+        );
         let back: Vec<Row> = super::super::read_rows(&path)
             .expect("open")
             .collect::<io::Result<_>>()
