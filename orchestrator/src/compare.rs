@@ -152,41 +152,13 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
         return usage(&e);
     }
 
-    let progress = crate::progress::Progress::new(plan.len() as u64, "compare");
-    let mut results: Vec<RunResult> = Vec::new();
-    for (i, (s, c, o, cfg)) in plan.iter().enumerate() {
-        progress.set_label(&format!("compare {} {c}-{o}", s.name()));
-        let dir = a.out.join(s.name()).join(format!("{c}-{o}"));
-        if let Err(e) = std::fs::create_dir_all(&dir) {
-            progress.finish();
-            eprintln!("error: cannot create {}: {e}", dir.display());
+    let results = match fly_all(&a.out, &plan, cmds.as_ref()) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {e}");
             return ExitCode::from(1);
         }
-        let r = FlightRecord::create(&dir.join("trajectory.csv"), cfg.dt_s)
-            .and_then(|record| fly_one(&dir, cfg, cmds.as_ref(), record));
-        let (rows, metrics, error, e2e_p50_ns) = match r {
-            Ok(v) => v,
-            Err(e) => {
-                progress.finish();
-                eprintln!("error: writing results to {}: {e}", dir.display());
-                return ExitCode::from(1);
-            }
-        };
-        results.push(RunResult {
-            scenario: *s,
-            controller: c,
-            observer: o,
-            seed: cfg.seed,
-            dir,
-            rows,
-            metrics,
-            error,
-            e2e_p50_ns,
-        });
-        progress.set(i as u64 + 1);
-    }
-    progress.finish();
-
+    };
     let md = table(&results, a.pipeline);
     if let Err(e) = std::fs::write(a.out.join("compare.md"), &md) {
         eprintln!("error: writing {}: {e}", a.out.join("compare.md").display());
@@ -214,6 +186,44 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
         say!("wrote {}", f.display());
     }
     ExitCode::SUCCESS
+}
+
+/// One planned run: scenario, controller, observer, config.
+type Planned = (Scenario, &'static str, &'static str, FlightConfig);
+
+/// Fly every planned run into `out/<scenario>/<controller>-<observer>/`.
+fn fly_all(
+    out: &Path,
+    plan: &[Planned],
+    cmds: Option<&pipeline::StageCommands>,
+) -> Result<Vec<RunResult>, String> {
+    let progress = crate::progress::Progress::new(plan.len() as u64, "compare");
+    let mut results: Vec<RunResult> = Vec::new();
+    for (i, (s, c, o, cfg)) in plan.iter().enumerate() {
+        progress.set_label(&format!("compare {} {c}-{o}", s.name()));
+        let dir = out.join(s.name()).join(format!("{c}-{o}"));
+        let r = std::fs::create_dir_all(&dir)
+            .and_then(|_| FlightRecord::create(&dir.join("trajectory.csv"), cfg.dt_s))
+            .and_then(|record| fly_one(&dir, cfg, cmds, record));
+        let (rows, metrics, error, e2e_p50_ns) = r.map_err(|e| {
+            progress.finish();
+            format!("writing results to {}: {e}", dir.display())
+        })?;
+        results.push(RunResult {
+            scenario: *s,
+            controller: c,
+            observer: o,
+            seed: cfg.seed,
+            dir,
+            rows,
+            metrics,
+            error,
+            e2e_p50_ns,
+        });
+        progress.set(i as u64 + 1);
+    }
+    progress.finish();
+    Ok(results)
 }
 
 /// Fly one run (in process, or through the pipeline with `cmds`) into

@@ -25,11 +25,11 @@ pub struct LoggedInterval {
     pub hist: Histogram<u64>,
 }
 
-/// Read every interval of an HdrHistogram V2 interval log.
-pub fn read_hlog(path: &Path) -> Result<Vec<LoggedInterval>, String> {
+/// Hand every interval of an HdrHistogram V2 interval log to `visit`, one
+/// at a time (one histogram in memory, whatever the run's length).
+pub fn for_each_interval(path: &Path, visit: &mut dyn FnMut(LoggedInterval)) -> Result<(), String> {
     let bytes = std::fs::read(path).map_err(|e| format!("reading {}: {e}", path.display()))?;
     let mut de = Deserializer::new();
-    let mut out = Vec::new();
     for entry in IntervalLogIterator::new(&bytes) {
         match entry {
             Ok(LogEntry::Interval(i)) => {
@@ -39,7 +39,7 @@ pub fn read_hlog(path: &Path) -> Result<Vec<LoggedInterval>, String> {
                 let hist: Histogram<u64> = de
                     .deserialize(&mut &raw[..])
                     .map_err(|e| format!("{}: bad histogram: {e:?}", path.display()))?;
-                out.push(LoggedInterval {
+                visit(LoggedInterval {
                     tag: i
                         .tag()
                         .map(|t| t.as_str().to_string())
@@ -52,23 +52,58 @@ pub fn read_hlog(path: &Path) -> Result<Vec<LoggedInterval>, String> {
             Err(e) => return Err(format!("{}: bad interval log: {e:?}", path.display())),
         }
     }
-    Ok(out)
+    Ok(())
 }
 
-/// The total histogram of every tag, in chain order (known tags first).
-pub fn totals(intervals: &[LoggedInterval]) -> Vec<(String, Histogram<u64>)> {
+/// Tick start jitter of one logged interval [µs].
+#[derive(Debug, Clone, Copy)]
+pub struct JitterInterval {
+    /// Start relative to the log's first interval [s].
+    pub start_s: f64,
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub max_us: f64,
+}
+
+/// What the latency figures need of a log, gathered in one pass.
+#[derive(Debug, Clone)]
+pub struct HlogSummary {
+    /// The total histogram of every tag, in chain order (known tags first).
+    pub totals: Vec<(String, Histogram<u64>)>,
+    /// `tick.start_jitter` per interval (real-time runs), in log order.
+    pub start_jitter: Vec<JitterInterval>,
+}
+
+/// Read `path` interval by interval into an [`HlogSummary`].
+pub fn summarize(path: &Path) -> Result<HlogSummary, String> {
     let mut m: BTreeMap<String, Histogram<u64>> = BTreeMap::new();
-    for i in intervals {
+    let mut jitter = Vec::new();
+    let mut t0 = f64::INFINITY;
+    let jitter_tag = crate::latency::Metric::StartJitter.name();
+    for_each_interval(path, &mut |i| {
+        t0 = t0.min(i.start_s);
+        if i.tag == jitter_tag && !i.hist.is_empty() {
+            let us = |v: u64| v as f64 / 1000.0;
+            jitter.push(JitterInterval {
+                start_s: i.start_s,
+                p50_us: us(i.hist.value_at_quantile(0.5)),
+                p99_us: us(i.hist.value_at_quantile(0.99)),
+                max_us: us(i.hist.max()),
+            });
+        }
         match m.get_mut(&i.tag) {
             Some(h) => {
                 let _ = h.add(&i.hist);
             }
             None => {
-                let mut h = i.hist.clone();
+                let mut h = i.hist;
                 h.auto(true);
-                m.insert(i.tag.clone(), h);
+                m.insert(i.tag, h);
             }
         }
+    })?;
+    for j in &mut jitter {
+        j.start_s -= t0;
     }
     let order = |t: &str| {
         crate::latency::Metric::ALL
@@ -76,9 +111,12 @@ pub fn totals(intervals: &[LoggedInterval]) -> Vec<(String, Histogram<u64>)> {
             .position(|m| m.name() == t)
             .unwrap_or(usize::MAX)
     };
-    let mut v: Vec<(String, Histogram<u64>)> = m.into_iter().collect();
-    v.sort_by_key(|(t, _)| (order(t), t.clone()));
-    v
+    let mut totals: Vec<(String, Histogram<u64>)> = m.into_iter().collect();
+    totals.sort_by_key(|(t, _)| (order(t), t.clone()));
+    Ok(HlogSummary {
+        totals,
+        start_jitter: jitter,
+    })
 }
 
 /// x of quantile `q` in the percentile plot: `log10(1 / (1 - q))`.
@@ -120,13 +158,12 @@ impl Ranged for PercentileAxis {
     }
 }
 
-fn draw_percentiles<DB: DrawingBackend>(
-    root: DrawingArea<DB, Shift>,
-    title: &str,
+/// Percentile lines, one per histogram: `(tag, [(x, latency [µs])])` with x
+/// on the [`PercentileAxis`]; its `x_max` and the y range with a margin.
+#[allow(clippy::type_complexity)]
+fn percentile_lines(
     hists: &[(String, Histogram<u64>)],
-) -> Result<(), String> {
-    let e = err(title);
-    root.fill(&WHITE).map_err(&e)?;
+) -> (f64, Vec<(String, Vec<(f64, f64)>)>, (f64, f64)) {
     let max_count = hists
         .iter()
         .map(|(_, h)| h.len())
@@ -166,6 +203,17 @@ fn draw_percentiles<DB: DrawingBackend>(
     } else {
         (0.01, 1.0)
     };
+    (x_max, lines, (lo, hi))
+}
+
+fn draw_percentiles<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    title: &str,
+    hists: &[(String, Histogram<u64>)],
+) -> Result<(), String> {
+    let e = err(title);
+    root.fill(&WHITE).map_err(&e)?;
+    let (x_max, lines, (lo, hi)) = percentile_lines(hists);
     let mut chart = ChartBuilder::on(&root)
         .caption(title, ("sans-serif", 22))
         .margin(15)
@@ -227,8 +275,10 @@ pub fn write_latency_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
     if !path.is_file() {
         return Ok(Vec::new());
     }
-    let intervals = read_hlog(&path)?;
-    let hists = totals(&intervals);
+    let HlogSummary {
+        totals: hists,
+        start_jitter: jit,
+    } = summarize(&path)?;
     if hists.is_empty() {
         return Ok(Vec::new());
     }
@@ -243,53 +293,21 @@ pub fn write_latency_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
             Backend::Svg(a) => draw_percentiles(a, title, &hists),
         },
     )?);
-    let tag = crate::latency::Metric::StartJitter.name();
-    let jit: Vec<&LoggedInterval> = intervals
-        .iter()
-        .filter(|i| i.tag == tag && !i.hist.is_empty())
-        .collect();
     if !jit.is_empty() {
-        let t0 = intervals
-            .iter()
-            .map(|i| i.start_s)
-            .fold(f64::INFINITY, f64::min);
-        let t: Vec<f64> = jit.iter().map(|i| i.start_s - t0).collect();
-        let q = |f: &dyn Fn(&Histogram<u64>) -> u64| {
-            jit.iter()
-                .map(|i| f(&i.hist) as f64 / 1000.0)
-                .collect::<Vec<f64>>()
+        let line = |name: &str, f: fn(&JitterInterval) -> f64, color| Series {
+            name: name.into(),
+            pts: jit.iter().map(|j| (j.start_s, f(j))).collect(),
+            color,
+            dashed: false,
         };
         let panel = Panel::new(
             "tick start jitter per 1 s interval",
             "run time [s] (interval start)",
             "start jitter [µs]",
             vec![
-                Series {
-                    name: "p50".into(),
-                    pts: t
-                        .iter()
-                        .copied()
-                        .zip(q(&|h| h.value_at_quantile(0.5)))
-                        .collect(),
-                    color: PALETTE[0],
-                    dashed: false,
-                },
-                Series {
-                    name: "p99".into(),
-                    pts: t
-                        .iter()
-                        .copied()
-                        .zip(q(&|h| h.value_at_quantile(0.99)))
-                        .collect(),
-                    color: PALETTE[3],
-                    dashed: false,
-                },
-                Series {
-                    name: "max".into(),
-                    pts: t.iter().copied().zip(q(&|h| h.max())).collect(),
-                    color: PALETTE[1],
-                    dashed: false,
-                },
+                line("p50", |j| j.p50_us, PALETTE[0]),
+                line("p99", |j| j.p99_us, PALETTE[3]),
+                line("max", |j| j.max_us, PALETTE[1]),
             ],
         );
         files.extend(write_figure(

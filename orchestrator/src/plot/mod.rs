@@ -20,7 +20,7 @@ use std::process::ExitCode;
 pub use draw::{PALETTE, REF_COLOR};
 pub use figures::{write_flight_plots, Run};
 pub use font::{ensure_font, FONT_PATHS};
-pub use latency::{read_hlog, totals, write_latency_plots, LoggedInterval};
+pub use latency::{for_each_interval, summarize, write_latency_plots, HlogSummary, LoggedInterval};
 
 use crate::config::FlightConfig;
 use crate::flight::Row;
