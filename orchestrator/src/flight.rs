@@ -40,7 +40,8 @@ pub struct Row {
 }
 
 impl Row {
-    /// A row of zeros (to pre-fault a reserved record).
+    /// A row of zeros (what a row read from `trajectory.csv` holds in the
+    /// fields the file does not have).
     pub fn zeroed() -> Self {
         Row {
             tick: 0,
