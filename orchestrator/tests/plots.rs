@@ -1,4 +1,5 @@
-//! The flight plots of a results folder: every file is a PNG (or SVG) that decodes.
+//! The plots of a results folder: flight figures from typed rows read back
+//! from trajectory.csv, latency figures from latency.hlog; every PNG decodes.
 
 use orchestrator::config::{self, parse_set, Overrides, Scenario};
 use orchestrator::{flight, plot, report};
@@ -70,5 +71,57 @@ fn flight_plots_of_a_short_scenario_a_run_are_valid_pngs() {
     assert!(plot::write_latency_plots(&dir)
         .expect("no log is fine")
         .is_empty());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn latency_plots_of_a_logged_run_decode_and_sum_every_interval() {
+    use orchestrator::latency::{Metric, Recorder};
+    let dir = std::env::temp_dir().join(format!("latency-plots-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    // Three seconds of a 1 kHz run: jitter 1..=50 us, end-to-end 20 us.
+    let t0 = 1_000_000_000u64;
+    let mut rec = Recorder::new(t0);
+    let n = 3000u64;
+    for k in 0..n {
+        rec.record(Metric::StartJitter, 1_000 * (1 + k % 50));
+        rec.record(Metric::EndToEnd, 20_000);
+        rec.tick(t0 + (k + 1) * 1_000_000);
+    }
+    rec.finish(t0 + (n + 1) * 1_000_000);
+    rec.write_hlog(&dir.join("latency.hlog"), std::time::SystemTime::now())
+        .expect("write hlog");
+
+    let s = plot::summarize(&dir.join("latency.hlog")).expect("read hlog");
+    let total = |tag: &str| {
+        s.totals
+            .iter()
+            .find(|(t, _)| t == tag)
+            .map(|(_, h)| h.len())
+    };
+    assert_eq!(
+        total(Metric::StartJitter.name()),
+        Some(n),
+        "every sample read back"
+    );
+    assert_eq!(total(Metric::EndToEnd.name()), Some(n));
+    assert!(
+        s.start_jitter.len() >= 3,
+        "one jitter point per interval: {:?}",
+        s.start_jitter
+    );
+    assert!(s
+        .start_jitter
+        .iter()
+        .all(|j| j.max_us >= 49.0 && j.max_us <= 51.0));
+
+    let files = plot::write_latency_plots(&dir).expect("latency plots");
+    for stem in ["latency_percentiles", "jitter_over_time"] {
+        let png = dir.join(format!("{stem}.png"));
+        assert!(files.contains(&png), "{stem}.png written: {files:?}");
+        let img = image::open(&png).expect("the PNG decodes");
+        assert!(img.width() > 0 && img.height() > 0);
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
