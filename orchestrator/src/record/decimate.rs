@@ -29,9 +29,14 @@ impl Decimated {
     /// Most rows held (about 2.2 MB).
     pub const CAPACITY: usize = 4096;
 
+    /// The buffer is reserved and its pages touched here, before the first
+    /// tick: pushing never allocates or page-faults in a real-time loop, and
+    /// resident memory is flat from the first tick on.
     pub fn new() -> Self {
+        let mut rows = vec![Row::zeroed(); Self::CAPACITY];
+        rows.clear();
         Decimated {
-            rows: Vec::with_capacity(Self::CAPACITY),
+            rows,
             stride: 1,
             seen: 0,
             last: None,
