@@ -81,7 +81,7 @@ pub fn write_latency(
     } else {
         "lockstep"
     };
-    let ticks = o.rows.len() as u64;
+    let ticks = o.rows.len();
     let complete = o.error.is_none();
     let doc = json!({
         "run_id": format!("{:016x}", o.run_id),

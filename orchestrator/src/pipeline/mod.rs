@@ -43,7 +43,7 @@ pub use error::{PipelineError, SetupError, StartError};
 pub use spawner::{check_placement, stage_commands, StageCommands};
 
 use crate::config::FlightConfig;
-use crate::flight::Row;
+use crate::record::FlightRecord;
 use crate::latency::Recorder;
 use children::Children;
 use spawner::Spawner;
@@ -55,7 +55,8 @@ pub const PROCESSES: [&str; 4] = ["orchestrator", "plant", "estimator", "control
 /// Everything a pipeline run produced.
 pub struct Outcome {
     pub run_id: u64,
-    pub rows: Vec<Row>,
+    /// The flight record: every completed tick's row, streamed to disk.
+    pub rows: FlightRecord,
     pub latency: Recorder,
     pub error: Option<PipelineError>,
     /// Wall time of the tick loop [s].
@@ -80,12 +81,13 @@ pub struct Restart {
     pub reason: String,
 }
 
-/// Run the flight as a pipeline. Never leaves a stage process behind.
+/// Run the flight as a pipeline, recording into `rows`. Never leaves a stage process behind.
 /// `progress(ticks_done)` is called every 64 ticks; returning `false` stops
 /// the run early (it then ends with [`PipelineError::Aborted`]).
 pub fn launch(
     cfg: &FlightConfig,
     cmds: &StageCommands,
+    rows: FlightRecord,
     progress: &mut dyn FnMut(u64) -> bool,
 ) -> Outcome {
     let run_id = transport::unique_run_id();
@@ -94,7 +96,7 @@ pub fn launch(
     let mut children = Children::new();
     let mut out = Outcome {
         run_id,
-        rows: Vec::new(),
+        rows,
         latency: Recorder::new(wire::monotonic_ns()),
         error: None,
         loop_s: 0.0,

@@ -22,6 +22,7 @@ use super::Outcome;
 use crate::config::FlightConfig;
 use crate::flight::Row;
 use crate::latency::{Metric, Recorder, SequenceCheck};
+use crate::record::RowSink;
 
 /// The processes' resident memory is sampled after this many ticks (and at the end).
 const MEMORY_SAMPLE_TICK: u64 = 1000;
@@ -139,7 +140,6 @@ impl<'a> TickLoop<'a> {
         progress: &mut dyn FnMut(u64) -> bool,
     ) -> Result<(), PipelineError> {
         let n = self.cfg.ticks();
-        self.begin_record(n);
         let start_ns = wire::monotonic_ns() + self.schedule.as_ref().map_or(0, |s| s.period_ns);
         if let Some(s) = &mut self.schedule {
             s.start_at(start_ns);
@@ -186,15 +186,6 @@ impl<'a> TickLoop<'a> {
         }
         let _ = progress(n);
         self.stop_chain(n)
-    }
-
-    /// The flight record is reserved and its pages touched before the first
-    /// tick: recording never allocates or page-faults in the loop (no jitter
-    /// from it), and resident memory stays flat through the run.
-    fn begin_record(&mut self, n: u64) {
-        self.out.rows = Vec::with_capacity(n as usize);
-        self.out.rows.resize(n as usize, Row::zeroed());
-        self.out.rows.clear();
     }
 
     fn finish_loop(&mut self, loop_start: Instant) {
