@@ -97,14 +97,17 @@ fn a_stage_of_another_protocol_is_named_at_once_not_after_the_connect_timeout() 
     assert!(err.contains(&want), "expected `{want}` in: {err}");
     assert!(!err.contains("did not connect"), "{err}");
     // The v1 stages that did start are gone, with their resources.
-    let so = e2e_tests::stdout(&o);
-    let run = so
-        .split("pipeline run ")
-        .nth(1)
-        .and_then(|r| r.get(..16))
+    // A run that fails before its first tick prints the error alone; its id is in latency.json.
+    let run = e2e_tests::read_json(&out.join("latency.json"))["run_id"]
+        .as_str()
         .unwrap_or_default()
         .to_string();
-    assert_eq!(run.len(), 16, "run id in: {so}");
+    assert_eq!(
+        run.len(),
+        16,
+        "run id in {}",
+        out.join("latency.json").display()
+    );
     assert!(processes_mentioning(&run).is_empty());
     assert!(leftovers(&run).is_empty(), "{:#?}", leftovers(&run));
 }

@@ -5,8 +5,8 @@
 use std::fmt;
 use std::path::PathBuf;
 
-use quad_wire::transport::WaitStrategy;
 use quad_common::ConfigError;
+use quad_wire::transport::WaitStrategy;
 use serde::{Deserialize, Serialize};
 
 /// What `launch` does when a stage process dies or hangs.

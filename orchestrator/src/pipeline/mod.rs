@@ -43,8 +43,8 @@ pub use error::{PipelineError, SetupError, StartError};
 pub use spawner::{check_placement, stage_commands, StageCommands};
 
 use crate::config::FlightConfig;
-use crate::record::FlightRecord;
 use crate::latency::Recorder;
+use crate::record::FlightRecord;
 use children::Children;
 use spawner::Spawner;
 use tick::TickLoop;

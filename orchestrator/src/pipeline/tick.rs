@@ -5,11 +5,11 @@
 
 use std::time::{Duration, Instant};
 
+use quad_common::{mixing, tick_time};
 use quad_wire::transport::{self, TransportError, WaitStrategy};
 use quad_wire::wire::{
     self, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header, MeasurementMsg, TickMsg,
 };
-use quad_common::{mixing, tick_time};
 
 use super::children::{describe, rss_kb, Children, Memory};
 use super::clock::Schedule;
