@@ -81,62 +81,9 @@ pub fn run(
     let mut rows = Vec::new();
     let progress = crate::progress_bar(matrix.len() as u64, "bench");
     for (i, (placement, wait)) in matrix.iter().enumerate() {
-        let mut cfg = base.clone();
-        cfg.duration_s = ticks as f64 * cfg.dt_s;
-        cfg.pipeline.placement = *placement;
-        cfg.pipeline.wait = *wait;
-        cfg.pipeline.rate_hz = None;
-        let cpu0 = cpu_seconds();
-        let t0 = Instant::now();
-        let started = Instant::now();
-        let o = pipeline::launch(
-            &cfg,
-            &cmds,
-            crate::record::FlightRecord::without_file(cfg.dt_s),
-            &mut |_| started.elapsed() < budget,
-        );
-        let wall = t0.elapsed().as_secs_f64();
-        let cpu = (cpu_seconds() - cpu0) / wall.max(1e-9);
-        let truncated = matches!(o.error, Some(pipeline::PipelineError::Aborted { .. }));
-        if let Some(e) = &o.error {
-            if !truncated {
-                return Err(format!("pipeline run ({placement}, {wait}) failed: {e}"));
-            }
-        }
-        let med = |m: Metric| o.latency.histogram(m).value_at_quantile(0.5) as f64 / 1000.0;
-        let mut hops = [
-            med(Metric::HopOrchestratorToPlant),
-            med(Metric::HopPlantToEstimator),
-            med(Metric::HopEstimatorToController),
-            med(Metric::HopControllerToOrchestrator),
-        ];
-        hops.sort_by(f64::total_cmp);
-        let hop = 0.5 * (hops[1] + hops[2]);
-        let e2e = Summary::of(o.latency.histogram(Metric::EndToEnd));
-        let raw = raw_hop(
-            &me,
-            placement.cores[0],
-            placement.cores[1],
-            wait.0[0],
-            wait.0[1],
-            ticks.min(20_000),
-            budget,
-        )?;
-        let n = o.rows.len();
-        rows.push(BenchRow {
-            placement: placement.to_string(),
-            wait: wait.to_string(),
-            ticks: n,
-            truncated,
-            ticks_per_s: n as f64 / o.loop_s.max(1e-9),
-            tick_p50_us: e2e.p50_ns as f64 / 1000.0,
-            tick_p99_us: e2e.p99_ns as f64 / 1000.0,
-            hop_p50_us: hop,
-            raw_hop_p50_us: raw,
-            hop_over_raw: hop / raw,
-            cpu_cores: cpu,
-            lost_samples: o.latency.lost_samples,
-        });
+        rows.push(bench_one(
+            base, &cmds, &me, *placement, *wait, ticks, budget,
+        )?);
         progress.set(i as u64 + 1);
     }
     progress.finish();
@@ -153,6 +100,74 @@ pub fn run(
     )
     .map_err(|e| e.to_string())?;
     Ok(rows)
+}
+
+/// One row of the bench: a lockstep run of `ticks` (or `budget`) with this
+/// placement and wait, and the raw ping-pong of the same placement.
+fn bench_one(
+    base: &FlightConfig,
+    cmds: &pipeline::StageCommands,
+    me: &Path,
+    placement: Placement,
+    wait: Wait,
+    ticks: u64,
+    budget: Duration,
+) -> Result<BenchRow, String> {
+    let mut cfg = base.clone();
+    cfg.duration_s = ticks as f64 * cfg.dt_s;
+    cfg.pipeline.placement = placement;
+    cfg.pipeline.wait = wait;
+    cfg.pipeline.rate_hz = None;
+    let cpu0 = cpu_seconds();
+    let started = Instant::now();
+    let o = pipeline::launch(
+        &cfg,
+        cmds,
+        crate::record::FlightRecord::without_file(cfg.dt_s),
+        &mut |_| started.elapsed() < budget,
+    );
+    let wall = started.elapsed().as_secs_f64();
+    let cpu = (cpu_seconds() - cpu0) / wall.max(1e-9);
+    let truncated = matches!(o.error, Some(pipeline::PipelineError::Aborted { .. }));
+    if let Some(e) = &o.error {
+        if !truncated {
+            return Err(format!("pipeline run ({placement}, {wait}) failed: {e}"));
+        }
+    }
+    let med = |m: Metric| o.latency.histogram(m).value_at_quantile(0.5) as f64 / 1000.0;
+    let mut hops = [
+        med(Metric::HopOrchestratorToPlant),
+        med(Metric::HopPlantToEstimator),
+        med(Metric::HopEstimatorToController),
+        med(Metric::HopControllerToOrchestrator),
+    ];
+    hops.sort_by(f64::total_cmp);
+    let hop = 0.5 * (hops[1] + hops[2]);
+    let e2e = Summary::of(o.latency.histogram(Metric::EndToEnd));
+    let raw = raw_hop(
+        me,
+        placement.cores[0],
+        placement.cores[1],
+        wait.0[0],
+        wait.0[1],
+        ticks.min(20_000),
+        budget,
+    )?;
+    let n = o.rows.len();
+    Ok(BenchRow {
+        placement: placement.to_string(),
+        wait: wait.to_string(),
+        ticks: n,
+        truncated,
+        ticks_per_s: n as f64 / o.loop_s.max(1e-9),
+        tick_p50_us: e2e.p50_ns as f64 / 1000.0,
+        tick_p99_us: e2e.p99_ns as f64 / 1000.0,
+        hop_p50_us: hop,
+        raw_hop_p50_us: raw,
+        hop_over_raw: hop / raw,
+        cpu_cores: cpu,
+        lost_samples: o.latency.lost_samples,
+    })
 }
 
 /// The bench table in markdown.

@@ -390,6 +390,16 @@ pub fn one_line_error(e: &clap::Error) -> String {
     line
 }
 
+/// `bench --only PLACEMENT/WAIT`, e.g. `one-core/block`.
+pub fn parse_bench_only(o: &str) -> Result<(Placement, Wait), String> {
+    let (p, w) = o
+        .split_once('/')
+        .ok_or_else(|| format!("--only `{o}`: expected PLACEMENT/WAIT"))?;
+    let p = p.parse().map_err(|e| format!("--only `{o}`: {e}"))?;
+    let w = w.parse().map_err(|e| format!("--only `{o}`: {e}"))?;
+    Ok((p, w))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

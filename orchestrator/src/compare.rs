@@ -7,17 +7,15 @@
 //! (and in pipeline mode the latency report), the overlay figures
 //! `DIR/<scenario>/*.png|svg` and the table `DIR/compare.md`.
 
-use std::path::{Path, PathBuf};
-use std::process::ExitCode;
-
-use crate::cli::fmt_f64;
-use crate::config::{self, parse_set, FlightConfig, Overrides, Scenario};
+use crate::config::{self, parse_set, FlightConfig, Named, Overrides, Scenario};
+use crate::error::CliError;
 use crate::flight::{self, Row};
 use crate::latency::Metric;
 use crate::metrics::Metrics;
 use crate::plot::{self, figures, Run, PALETTE};
 use crate::record::FlightRecord;
 use crate::{pipeline, report, say};
+use std::path::{Path, PathBuf};
 
 /// `orchestrator compare`.
 #[derive(Debug, Clone, clap::Args)]
@@ -74,107 +72,88 @@ impl RunResult {
     }
 }
 
-fn usage(msg: &str) -> ExitCode {
-    eprintln!("error: {msg}");
-    ExitCode::from(2)
-}
-
 /// Parse `--scenario`.
-pub fn scenarios(s: &str) -> Result<Vec<Scenario>, String> {
+pub fn scenarios(s: &str) -> Result<Vec<Scenario>, CliError> {
     if s.eq_ignore_ascii_case("all") {
         return Ok(Scenario::ALL.to_vec());
     }
     s.parse::<Scenario>()
         .map(|s| vec![s])
-        .map_err(|e| format!("--scenario: {e}, or all"))
+        .map_err(|e| CliError::Usage(format!("--scenario: {e}, or all")))
 }
 
-/// The config of one run.
+/// The config of one run: the scenario, `--set` for every run, then this
+/// run's controller and observer (typed values, not text), which win.
 pub fn run_config(
     a: &CompareArgs,
     s: Scenario,
     controller: &str,
     observer: &str,
-) -> Result<FlightConfig, String> {
-    let mut sets = Vec::new();
-    if let Some(seed) = a.seed {
-        sets.push(("seed".to_string(), seed.to_string()));
-    }
-    if let Some(d) = a.duration {
-        sets.push(("duration_s".to_string(), fmt_f64(d)));
-    }
-    for s in &a.sets {
-        sets.push(parse_set(s).map_err(|e| e.to_string())?);
-    }
-    sets.push(("controller".into(), format!("\"{controller}\"")));
-    sets.push(("observer".into(), format!("\"{observer}\"")));
-    config::load(&Overrides {
-        scenario: Some(s),
-        config_file: None,
-        sets,
-    })
-    .map_err(|e| e.to_string())
+) -> Result<FlightConfig, CliError> {
+    let mut named = Named::default();
+    named.set_opt("seed", a.seed.as_ref())?;
+    named.set_opt("duration_s", a.duration.as_ref())?;
+    let sets = a
+        .sets
+        .iter()
+        .map(|s| parse_set(s))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut cfg = config::load_with(
+        &Overrides {
+            scenario: Some(s),
+            config_file: None,
+            sets,
+        },
+        &named,
+    )?;
+    // The compared pair is the point of the run: it overrides `--set`.
+    cfg.controller = serde_plain(controller)?;
+    cfg.observer = Some(serde_plain(observer)?);
+    cfg.validate().map_err(config::LoadError::from)?;
+    Ok(cfg)
+}
+
+/// A kind from its config spelling (`"nsmc"`, `"smo"`, ...).
+fn serde_plain<T: serde::de::DeserializeOwned>(name: &str) -> Result<T, CliError> {
+    T::deserialize(serde::de::value::StrDeserializer::<serde::de::value::Error>::new(name))
+        .map_err(|e| CliError::Usage(format!("compare: `{name}`: {e}")))
 }
 
 /// `orchestrator compare ...`.
-pub fn cli(a: &CompareArgs) -> ExitCode {
-    let scen = match scenarios(&a.scenario) {
-        Ok(s) => s,
-        Err(e) => return usage(&e.to_string()),
-    };
+pub fn cli(a: &CompareArgs) -> Result<(), CliError> {
+    let scen = scenarios(&a.scenario)?;
     // Build and check every config before anything flies.
     let mut plan = Vec::new();
     for &s in &scen {
         for (c, o) in RUNS {
-            match run_config(a, s, c, o) {
-                Ok(cfg) => plan.push((s, c, o, cfg)),
-                Err(e) => return usage(&e.to_string()),
-            }
+            plan.push((s, c, o, run_config(a, s, c, o)?));
         }
     }
     let cmds = if a.pipeline {
         let cfg = &plan[0].3;
-        match pipeline::stage_commands(cfg).and_then(|c| pipeline::check_placement(cfg).map(|_| c))
-        {
-            Ok(c) => Some(c),
-            Err(e) => return usage(&e.to_string()),
-        }
+        pipeline::check_placement(cfg)?;
+        Some(pipeline::stage_commands(cfg)?)
     } else {
         None
     };
-    if let Err(e) = std::fs::create_dir_all(&a.out) {
-        return usage(&format!(
-            "--out {}: cannot create folder: {e}",
-            a.out.display()
-        ));
-    }
-    if let Err(e) = plot::ensure_font() {
-        return usage(&e);
-    }
+    std::fs::create_dir_all(&a.out).map_err(|source| CliError::Output {
+        path: a.out.clone(),
+        what: "cannot create folder",
+        source,
+    })?;
+    plot::ensure_font().map_err(|e| CliError::Usage(e.to_string()))?;
 
-    let results = match fly_all(&a.out, &plan, cmds.as_ref()) {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(1);
-        }
-    };
+    let results = fly_all(&a.out, &plan, cmds.as_ref())?;
     let md = table(&results, a.pipeline);
-    if let Err(e) = std::fs::write(a.out.join("compare.md"), &md) {
-        eprintln!("error: writing {}: {e}", a.out.join("compare.md").display());
-        return ExitCode::from(1);
-    }
+    let md_path = a.out.join("compare.md");
+    std::fs::write(&md_path, &md).map_err(CliError::write(&md_path))?;
     say!("{md}");
-    let mut files = vec![a.out.join("compare.md")];
+    let mut files = vec![md_path];
     for &s in &scen {
         let runs: Vec<&RunResult> = results.iter().filter(|r| r.scenario == s).collect();
-        match overlay_plots(&a.out.join(s.name()), s, &runs) {
-            Ok(mut f) => files.append(&mut f),
-            Err(e) => {
-                eprintln!("error: plots of scenario {}: {e}", s.name());
-                return ExitCode::from(1);
-            }
-        }
+        let mut f = overlay_plots(&a.out.join(s.name()), s, &runs)
+            .map_err(|e| plot::PlotError(format!("plots of scenario {}: {e}", s.name())))?;
+        files.append(&mut f);
     }
     for r in &results {
         say!("wrote {}/{{trajectory.csv,metrics.json}}", r.dir.display());
@@ -185,7 +164,7 @@ pub fn cli(a: &CompareArgs) -> ExitCode {
     for f in &files {
         say!("wrote {}", f.display());
     }
-    ExitCode::SUCCESS
+    Ok(())
 }
 
 /// One planned run: scenario, controller, observer, config.
@@ -196,7 +175,7 @@ fn fly_all(
     out: &Path,
     plan: &[Planned],
     cmds: Option<&pipeline::StageCommands>,
-) -> Result<Vec<RunResult>, String> {
+) -> Result<Vec<RunResult>, CliError> {
     let progress = crate::progress::Progress::new(plan.len() as u64, "compare");
     let mut results: Vec<RunResult> = Vec::new();
     for (i, (s, c, o, cfg)) in plan.iter().enumerate() {
@@ -207,7 +186,7 @@ fn fly_all(
             .and_then(|record| fly_one(&dir, cfg, cmds, record));
         let (rows, metrics, error, e2e_p50_ns) = r.map_err(|e| {
             progress.finish();
-            format!("writing results to {}: {e}", dir.display())
+            CliError::write(&dir)(e)
         })?;
         results.push(RunResult {
             scenario: *s,
@@ -314,7 +293,11 @@ pub fn table(results: &[RunResult], pipeline: bool) -> String {
 /// The overlay figures of one scenario, into `dir`, drawn by the same
 /// figure functions as a single run's: A: `attitude` (Fig 5); B, C: `xy`
 /// (Fig 7), `position` (Fig 8); all: `u1`.
-pub fn overlay_plots(dir: &Path, s: Scenario, runs: &[&RunResult]) -> Result<Vec<PathBuf>, String> {
+pub fn overlay_plots(
+    dir: &Path,
+    s: Scenario,
+    runs: &[&RunResult],
+) -> Result<Vec<PathBuf>, plot::PlotError> {
     let mut files = Vec::new();
     let legends: Vec<String> = runs.iter().map(|r| r.legend()).collect();
     // Only runs with rows; the first such run gives the reference.

@@ -6,6 +6,7 @@ pub mod bench;
 pub mod cli;
 pub mod compare;
 pub mod config;
+pub mod error;
 pub mod flight;
 pub mod latency;
 pub mod metrics;

@@ -55,17 +55,51 @@ pub fn markdown_table(summaries: &[(Metric, Summary)]) -> String {
     s
 }
 
-/// Write the latency report of a pipeline run; returns the markdown.
+/// Write the latency report of a pipeline run (`latency.json`,
+/// `latency.md`, `latency.hlog`); returns the markdown.
 pub fn write_latency(
     out: &Path,
     cfg: &FlightConfig,
     o: &Outcome,
     started: std::time::SystemTime,
 ) -> std::io::Result<String> {
-    let p = &cfg.pipeline;
     let summaries = o.latency.summaries();
+    let doc = json_report(cfg, o, &summaries)?;
+    std::fs::write(
+        out.join("latency.json"),
+        serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?,
+    )?;
+    let md = markdown_report(cfg, o, &summaries);
+    std::fs::write(out.join("latency.md"), &md)?;
+    o.latency.write_hlog(&out.join("latency.hlog"), started)?;
+    Ok(md)
+}
+
+fn mode_name(cfg: &FlightConfig) -> &'static str {
+    if cfg.pipeline.rate_hz.is_some() {
+        "realtime"
+    } else {
+        "lockstep"
+    }
+}
+
+fn ticks_per_s(o: &Outcome) -> f64 {
+    if o.loop_s > 0.0 {
+        o.rows.len() as f64 / o.loop_s
+    } else {
+        0.0
+    }
+}
+
+/// The document of `latency.json`.
+fn json_report(
+    cfg: &FlightConfig,
+    o: &Outcome,
+    summaries: &[(Metric, Summary)],
+) -> std::io::Result<serde_json::Value> {
+    let p = &cfg.pipeline;
     let mut hist = serde_json::Map::new();
-    for (m, s) in &summaries {
+    for (m, s) in summaries {
         hist.insert(
             m.name().to_string(),
             serde_json::to_value(s).map_err(std::io::Error::other)?,
@@ -76,24 +110,17 @@ pub fn write_latency(
         .zip(p.placement.cores.iter())
         .map(|(n, c)| (n.to_string(), json!(c)))
         .collect();
-    let mode = if p.rate_hz.is_some() {
-        "realtime"
-    } else {
-        "lockstep"
-    };
-    let ticks = o.rows.len();
-    let complete = o.error.is_none();
-    let doc = json!({
+    Ok(json!({
         "run_id": format!("{:016x}", o.run_id),
-        "mode": mode,
+        "mode": mode_name(cfg),
         "rate_hz": p.rate_hz,
-        "complete": complete,
+        "complete": o.error.is_none(),
         "error": o.error.as_ref().map(|e| e.to_string()),
         "error_noticed_monotonic_ns": o.error_noticed_ns,
         "ticks_planned": cfg.ticks(),
-        "ticks_completed": ticks,
+        "ticks_completed": o.rows.len(),
         "loop_wall_s": o.loop_s,
-        "ticks_per_s": if o.loop_s > 0.0 { ticks as f64 / o.loop_s } else { 0.0 },
+        "ticks_per_s": ticks_per_s(o),
         "lost_samples": o.latency.lost_samples,
         "duplicate_samples": o.latency.duplicate_samples,
         "out_of_order_samples": o.latency.out_of_order_samples,
@@ -108,34 +135,41 @@ pub fn write_latency(
         "restarts": o.restarts,
         "memory": o.memory,
         "swap": cfg.swap,
-    });
-    std::fs::write(
-        out.join("latency.json"),
-        serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?,
-    )?;
+    }))
+}
+
+/// The text of `latency.md`.
+fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summary)]) -> String {
+    let p = &cfg.pipeline;
     let mut md = String::new();
     md.push_str(&format!(
-        "## Latency report ({mode}{}){}\n\n",
+        "## Latency report ({}{}){}\n\n",
+        mode_name(cfg),
         p.rate_hz.map(|r| format!(" at {r} Hz")).unwrap_or_default(),
-        if complete { "" } else { " — INCOMPLETE" }
+        if o.error.is_none() {
+            ""
+        } else {
+            " — INCOMPLETE"
+        }
     ));
     if let Some(e) = &o.error {
         md.push_str(&format!("Run stopped early: {e}\n\n"));
     }
     md.push_str(&format!(
-        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- ticks: {ticks} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n\nAll times in microseconds.\n\n",
+        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- ticks: {} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n\nAll times in microseconds.\n\n",
         cpu_description(),
         p.placement,
         p.wait,
+        o.rows.len(),
         cfg.ticks(),
         o.loop_s,
-        if o.loop_s > 0.0 { ticks as f64 / o.loop_s } else { 0.0 },
+        ticks_per_s(o),
         o.latency.lost_samples,
         o.latency.duplicate_samples,
         o.latency.out_of_order_samples,
         o.latency.deadline_misses,
     ));
-    md.push_str(&markdown_table(&summaries));
+    md.push_str(&markdown_table(summaries));
     if !o.restarts.is_empty() {
         md.push_str("\nRestarts:\n");
         for r in &o.restarts {
@@ -153,7 +187,5 @@ pub fn write_latency(
             ));
         }
     }
-    std::fs::write(out.join("latency.md"), &md)?;
-    o.latency.write_hlog(&out.join("latency.hlog"), started)?;
-    Ok(md)
+    md
 }

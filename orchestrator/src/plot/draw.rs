@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use super::PlotError;
+
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
@@ -144,7 +146,10 @@ pub(crate) fn err<E: std::fmt::Display>(what: &str) -> impl Fn(E) -> String + '_
     move |e| format!("drawing {what}: {e}")
 }
 
-fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    p: &Panel,
+) -> Result<(), PlotError> {
     let e = err(&p.title);
     let (x0, x1) = span(
         p.series.iter().flat_map(|s| s.pts.iter().map(|q| q.0)),
@@ -211,7 +216,7 @@ fn draw_panels<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
     panels: &[Panel],
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
     let root = root.titled(title, ("sans-serif", 24)).map_err(&e)?;
@@ -228,8 +233,8 @@ pub(crate) fn write_both(
     dir: &Path,
     stem: &str,
     size: (u32, u32),
-    draw: &dyn Fn(Backend<'_>) -> Result<(), String>,
-) -> Result<Vec<PathBuf>, String> {
+    draw: &dyn Fn(Backend<'_>) -> Result<(), PlotError>,
+) -> Result<Vec<PathBuf>, PlotError> {
     ensure_font()?;
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
@@ -254,7 +259,7 @@ pub(crate) fn write_figure(
     stem: &str,
     title: &str,
     panels: &[Panel],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     let h = (320 * panels.len() as u32 + 40).max(480);
     write_both(dir, stem, (1100, h), &|b| match b {
         Backend::Png(a) => draw_panels(a, title, panels),
@@ -268,7 +273,7 @@ pub(crate) fn write_xy(
     stem: &str,
     title: &str,
     panel: &Panel,
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     let panels = std::slice::from_ref(panel);
     write_both(dir, stem, (850, 800), &|b| match b {
         Backend::Png(a) => draw_panels(a, title, panels),
@@ -320,7 +325,7 @@ fn draw_3d<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
     paths: &[Path3],
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
     let (x0, x1) = span(paths.iter().flat_map(|p| p.pts.iter().map(|q| q.0)), 0.05);
@@ -404,7 +409,7 @@ pub(crate) fn write_3d(
     stem: &str,
     title: &str,
     paths: &[Path3],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     write_both(dir, stem, (1000, 850), &|b| match b {
         Backend::Png(a) => draw_3d(a, title, paths),
         Backend::Svg(a) => draw_3d(a, title, paths),

@@ -9,6 +9,8 @@
 
 use std::path::{Path, PathBuf};
 
+use super::PlotError;
+
 use plotters::prelude::{RGBColor, SeriesLabelPosition};
 use quad_common::idx;
 
@@ -62,7 +64,7 @@ pub fn fig5_attitude(
     stem: &str,
     title: &str,
     runs: &[Run],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     let Some(first) = runs.first() else {
         return Ok(Vec::new());
     };
@@ -102,7 +104,7 @@ pub fn fig6_path3d(
     stem: &str,
     title: &str,
     rows: &[Row],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     let (x, y, z) = (
         col(rows, |r| r.truth[idx::X]),
         col(rows, |r| r.truth[idx::Y]),
@@ -132,7 +134,12 @@ pub fn fig6_path3d(
 }
 
 /// Fig 7: the x-y path with the first run's reference.
-pub fn fig7_xy(dir: &Path, stem: &str, title: &str, runs: &[Run]) -> Result<Vec<PathBuf>, String> {
+pub fn fig7_xy(
+    dir: &Path,
+    stem: &str,
+    title: &str,
+    runs: &[Run],
+) -> Result<Vec<PathBuf>, PlotError> {
     let Some(first) = runs.first() else {
         return Ok(Vec::new());
     };
@@ -161,7 +168,7 @@ pub fn fig8_position(
     stem: &str,
     title: &str,
     runs: &[Run],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     let Some(first) = runs.first() else {
         return Ok(Vec::new());
     };
@@ -199,7 +206,7 @@ pub fn controls(
     title: &str,
     runs: &[Run],
     inputs: &[usize],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     const WHAT: [(&str, &str); 4] = [
         ("u1", "roll thrust"),
         ("u2", "pitch thrust"),
@@ -239,7 +246,7 @@ pub fn observer_error(
     stem: &str,
     title: &str,
     rows: &[Row],
-) -> Result<Vec<PathBuf>, String> {
+) -> Result<Vec<PathBuf>, PlotError> {
     let t = time(rows);
     let mut ang = Vec::new();
     let mut rate = Vec::new();
@@ -273,7 +280,11 @@ pub fn observer_error(
 /// Draw the flight figures of one run into `dir`: `fig5_attitude`,
 /// `fig6_path3d`, `fig7_xy`, `fig8_position`, `controls`, `observer_error`
 /// (each `.png` and `.svg`); `label` ends every title. Returns the files.
-pub fn write_flight_plots(dir: &Path, label: &str, rows: &[Row]) -> Result<Vec<PathBuf>, String> {
+pub fn write_flight_plots(
+    dir: &Path,
+    label: &str,
+    rows: &[Row],
+) -> Result<Vec<PathBuf>, PlotError> {
     ensure_font()?;
     if rows.is_empty() {
         return Err("no rows to plot".into());

@@ -5,6 +5,8 @@
 
 use std::sync::OnceLock;
 
+use super::PlotError;
+
 use plotters::style::FontStyle;
 
 /// Where the font is looked for, in order (after `$QUAD_PLOT_FONT`).
@@ -20,7 +22,7 @@ pub const FONT_PATHS: &[&str] = &[
 ];
 
 /// Load and register the font once; the error says what to install.
-pub fn ensure_font() -> Result<(), String> {
+pub fn ensure_font() -> Result<(), PlotError> {
     static FONT: OnceLock<Result<(), String>> = OnceLock::new();
     FONT.get_or_init(|| {
         let env = std::env::var("QUAD_PLOT_FONT").ok().filter(|s| !s.is_empty());
@@ -42,4 +44,5 @@ pub fn ensure_font() -> Result<(), String> {
         ))
     })
     .clone()
+    .map_err(PlotError)
 }

@@ -6,6 +6,8 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use super::PlotError;
+
 use base64::Engine as _;
 use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
 use hdrhistogram::serialization::Deserializer;
@@ -27,7 +29,10 @@ pub struct LoggedInterval {
 
 /// Hand every interval of an HdrHistogram V2 interval log to `visit`, one
 /// at a time (one histogram in memory, whatever the run's length).
-pub fn for_each_interval(path: &Path, visit: &mut dyn FnMut(LoggedInterval)) -> Result<(), String> {
+pub fn for_each_interval(
+    path: &Path,
+    visit: &mut dyn FnMut(LoggedInterval),
+) -> Result<(), PlotError> {
     let bytes = std::fs::read(path).map_err(|e| format!("reading {}: {e}", path.display()))?;
     let mut de = Deserializer::new();
     for entry in IntervalLogIterator::new(&bytes) {
@@ -49,7 +54,7 @@ pub fn for_each_interval(path: &Path, visit: &mut dyn FnMut(LoggedInterval)) -> 
                 });
             }
             Ok(_) => {}
-            Err(e) => return Err(format!("{}: bad interval log: {e:?}", path.display())),
+            Err(e) => return Err(format!("{}: bad interval log: {e:?}", path.display()).into()),
         }
     }
     Ok(())
@@ -75,7 +80,7 @@ pub struct HlogSummary {
 }
 
 /// Read `path` interval by interval into an [`HlogSummary`].
-pub fn summarize(path: &Path) -> Result<HlogSummary, String> {
+pub fn summarize(path: &Path) -> Result<HlogSummary, PlotError> {
     let mut m: BTreeMap<String, Histogram<u64>> = BTreeMap::new();
     let mut jitter = Vec::new();
     let mut t0 = f64::INFINITY;
@@ -210,7 +215,7 @@ fn draw_percentiles<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
     hists: &[(String, Histogram<u64>)],
-) -> Result<(), String> {
+) -> Result<(), PlotError> {
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
     let (x_max, lines, (lo, hi)) = percentile_lines(hists);
@@ -270,7 +275,7 @@ fn draw_percentiles<DB: DrawingBackend>(
 /// Draw the latency figures of `dir/latency.hlog` into `dir`:
 /// `latency_percentiles` and, when the log has `tick.start_jitter`,
 /// `jitter_over_time` (each `.png` and `.svg`). No log: nothing, `Ok(vec![])`.
-pub fn write_latency_plots(dir: &Path) -> Result<Vec<PathBuf>, String> {
+pub fn write_latency_plots(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
     let path = dir.join("latency.hlog");
     if !path.is_file() {
         return Ok(Vec::new());

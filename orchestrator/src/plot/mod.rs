@@ -15,7 +15,6 @@ pub mod font;
 pub mod latency;
 
 use std::path::{Path, PathBuf};
-use std::process::ExitCode;
 
 pub use draw::{PALETTE, REF_COLOR};
 pub use figures::{write_flight_plots, Run};
@@ -23,9 +22,28 @@ pub use font::{ensure_font, FONT_PATHS};
 pub use latency::{for_each_interval, summarize, write_latency_plots, HlogSummary, LoggedInterval};
 
 use crate::config::FlightConfig;
+use crate::error::CliError;
 use crate::flight::Row;
 use crate::record::{self, Decimated};
 use crate::say;
+
+/// A figure that could not be drawn or read: the message names the file
+/// and what failed (font, backend, data).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct PlotError(pub String);
+
+impl From<String> for PlotError {
+    fn from(s: String) -> Self {
+        PlotError(s)
+    }
+}
+
+impl From<&str> for PlotError {
+    fn from(s: &str) -> Self {
+        PlotError(s.to_string())
+    }
+}
 
 /// `orchestrator plot DIR`.
 #[derive(Debug, Clone, clap::Args)]
@@ -35,40 +53,26 @@ pub struct PlotArgs {
 }
 
 /// Draw everything that can be drawn for `a.dir`; print the files written.
-pub fn cli(a: &PlotArgs) -> ExitCode {
+pub fn cli(a: &PlotArgs) -> Result<(), CliError> {
     let traj = a.dir.join("trajectory.csv");
     if !traj.is_file() {
-        eprintln!(
-            "error: {} has no trajectory.csv (not a folder written by sim or launch)",
+        return Err(CliError::Usage(format!(
+            "{} has no trajectory.csv (not a folder written by sim or launch)",
             a.dir.display()
-        );
-        return ExitCode::from(2);
+        )));
     }
-    let flight = read_dir_rows(&a.dir)
-        .and_then(|rows| write_flight_plots(&a.dir, &dir_label(&a.dir), &rows));
-    let mut files = match flight {
-        Ok(f) => f,
-        Err(e) => {
-            eprintln!("error: {e}");
-            return ExitCode::from(1);
-        }
-    };
+    let mut files = read_dir_rows(&a.dir)
+        .and_then(|rows| write_flight_plots(&a.dir, &dir_label(&a.dir), &rows))?;
     let latency = write_latency_plots(&a.dir).map(|mut f| files.append(&mut f));
     for f in &files {
         say!("wrote {}", f.display());
     }
-    match latency {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e}");
-            ExitCode::from(1)
-        }
-    }
+    Ok(latency?)
 }
 
 /// The decimated rows of `dir/trajectory.csv`, read as a stream of typed
 /// rows (constant memory for any flight length).
-pub fn read_dir_rows(dir: &Path) -> Result<Vec<Row>, String> {
+pub fn read_dir_rows(dir: &Path) -> Result<Vec<Row>, PlotError> {
     let p = dir.join("trajectory.csv");
     let what = |e: std::io::Error| format!("reading {}: {e}", p.display());
     let mut d = Decimated::new();
@@ -78,7 +82,7 @@ pub fn read_dir_rows(dir: &Path) -> Result<Vec<Row>, String> {
         n += 1;
     }
     if n == 0 {
-        return Err(format!("{} has no rows", p.display()));
+        return Err(format!("{} has no rows", p.display()).into());
     }
     Ok(d.into_rows())
 }

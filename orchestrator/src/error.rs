@@ -1,0 +1,99 @@
+//! What a subcommand can end with. Every layer keeps its own error enum
+//! (config [`crate::config::LoadError`], pipeline set-up
+//! [`crate::pipeline::SetupError`], run [`crate::pipeline::PipelineError`],
+//! flight [`crate::flight::FlightError`], plots [`crate::plot::PlotError`]);
+//! this one only sorts them into the two outcomes a caller can act on, and
+//! the binary's `main` is the one place that turns them into exit codes.
+
+use std::path::PathBuf;
+
+/// Exit code for refused input: config, options, output folder.
+pub const EXIT_USAGE: u8 = 2;
+/// Exit code for a run that failed at run time (divergence, stage failure, I/O).
+pub const EXIT_FAILED: u8 = 1;
+
+/// Why a subcommand did not succeed.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    // --- refused before anything ran (exit 2) ---
+    #[error(transparent)]
+    Config(#[from] crate::config::LoadError),
+    #[error(transparent)]
+    Setup(#[from] crate::pipeline::SetupError),
+    /// Command-line usage (clap's message, or an option refused by its meaning).
+    #[error("{0}")]
+    Usage(String),
+    #[error("--out {}: {what}: {source}", path.display())]
+    Output {
+        path: PathBuf,
+        what: &'static str,
+        #[source]
+        source: std::io::Error,
+    },
+    // --- failed while running (exit 1) ---
+    #[error(transparent)]
+    Flight(#[from] crate::flight::FlightError),
+    #[error(transparent)]
+    Pipeline(#[from] crate::pipeline::PipelineError),
+    #[error("writing results to {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Plot(#[from] crate::plot::PlotError),
+    /// A run that failed for a reason its own layer already described
+    /// (e.g. `bench`, `pong`, `check-clean` finding leftovers).
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    /// The process exit code: [`EXIT_USAGE`] for refused input,
+    /// [`EXIT_FAILED`] for a failed run.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            CliError::Config(_)
+            | CliError::Setup(_)
+            | CliError::Usage(_)
+            | CliError::Output { .. } => EXIT_USAGE,
+            CliError::Flight(_)
+            | CliError::Pipeline(_)
+            | CliError::Write { .. }
+            | CliError::Plot(_)
+            | CliError::Failed(_) => EXIT_FAILED,
+        }
+    }
+
+    /// Wrap an I/O error of writing `path`.
+    pub fn write(path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> CliError {
+        let path = path.into();
+        move |source| CliError::Write { path, source }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refused_input_exits_2_and_failed_runs_exit_1() {
+        assert_eq!(CliError::Usage("x".into()).exit_code(), 2);
+        let io = || std::io::Error::other("disk full");
+        assert_eq!(
+            CliError::Output {
+                path: "o".into(),
+                what: "cannot create folder",
+                source: io()
+            }
+            .exit_code(),
+            2
+        );
+        assert_eq!(CliError::write("o/x")(io()).exit_code(), 1);
+        assert_eq!(
+            CliError::Pipeline(crate::pipeline::PipelineError::Interrupted { tick: 1 }).exit_code(),
+            1
+        );
+    }
+}
