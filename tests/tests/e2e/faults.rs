@@ -26,9 +26,26 @@ fn s(p: &Path) -> &str {
     p.to_str().expect("utf8 path")
 }
 
-/// Run `orchestrator <sub>` to completion; returns (exit code, stderr).
+/// For `launch` in tests that are not about timing: a tick deadline a busy
+/// machine cannot miss (the default 500 ms was missed beside other
+/// pipelines), so such tests run side by side with the others.
+const PATIENT: [&str; 2] = ["--tick-timeout-ms", "10000"];
+
+/// `args` followed by [`PATIENT`].
+fn patient<'a>(args: &[&'a str]) -> Vec<&'a str> {
+    let mut v = args.to_vec();
+    v.extend_from_slice(&PATIENT);
+    v
+}
+
+/// Run `orchestrator <sub>` to completion (`launch` with [`PATIENT`]); returns (exit code, stderr).
 fn run(sub: &str, out: &Path, args: &[&str]) -> (Option<i32>, String) {
-    let mut l = Launched::start(sub, out, args, &[]);
+    let args = if sub == "launch" {
+        patient(args)
+    } else {
+        args.to_vec()
+    };
+    let mut l = Launched::start(sub, out, &args, &[]);
     let st = l
         .wait_exit(LIMIT)
         .unwrap_or_else(|| panic!("{sub} {args:?} did not finish within {LIMIT:?}"));
@@ -165,21 +182,25 @@ fn stage_killed(stage: &str, extra: &[&str]) {
 
 #[test]
 fn killed_plant_stops_the_run_within_a_second() {
+    let _lock = e2e_tests::serial::exclusive();
     stage_killed("plant", &[]);
 }
 
 #[test]
 fn killed_estimator_stops_the_run_within_a_second() {
+    let _lock = e2e_tests::serial::exclusive();
     stage_killed("estimator", &[]);
 }
 
 #[test]
 fn killed_controller_stops_the_run_within_a_second() {
+    let _lock = e2e_tests::serial::exclusive();
     stage_killed("controller", &[]);
 }
 
 #[test]
 fn killed_estimator_in_real_time_stops_the_run_within_a_second() {
+    let _lock = e2e_tests::serial::exclusive();
     stage_killed("estimator", &["--rate", "1000"]);
 }
 
@@ -188,6 +209,7 @@ fn killed_estimator_in_real_time_stops_the_run_within_a_second() {
 
 #[test]
 fn stages_exit_by_themselves_when_the_orchestrator_is_killed() {
+    let _lock = e2e_tests::serial::exclusive();
     let (mut l, run_id) = start_long("orch-kill", &[]);
     let stages = l.stages();
     assert_eq!(stages.len(), 3, "{stages:?}");
@@ -250,11 +272,13 @@ fn interrupted_by(sig: i32) {
 
 #[test]
 fn sigint_stops_the_orchestrator_gracefully() {
+    let _lock = e2e_tests::serial::exclusive();
     interrupted_by(libc::SIGINT);
 }
 
 #[test]
 fn sigterm_stops_the_orchestrator_gracefully() {
+    let _lock = e2e_tests::serial::exclusive();
     interrupted_by(libc::SIGTERM);
 }
 
@@ -263,6 +287,7 @@ fn sigterm_stops_the_orchestrator_gracefully() {
 
 #[test]
 fn a_stopped_estimator_misses_the_tick_deadline() {
+    let _lock = e2e_tests::serial::exclusive();
     let (mut l, run_id) = start_long("hang", &["--tick-timeout-ms", "100"]);
     let victim = l.stage("estimator");
     let t0 = Instant::now();
@@ -303,7 +328,7 @@ fn restarted_after_kill(stage: &str) {
     let out = out_dir(&format!("restart-{stage}"));
     let mut launch_args = args.to_vec();
     launch_args.extend_from_slice(&["--on-stage-failure", "restart"]);
-    let mut l = Launched::start("launch", &out, &launch_args, &[]);
+    let mut l = Launched::start("launch", &out, &patient(&launch_args), &[]);
     l.wait_stages(3, Duration::from_secs(10));
     l.wait_flying(Duration::from_secs(10));
     std::thread::sleep(Duration::from_millis(200));
@@ -342,11 +367,13 @@ fn restarted_after_kill(stage: &str) {
 
 #[test]
 fn restart_policy_survives_a_killed_estimator_exactly() {
+    let _lock = e2e_tests::serial::shared();
     restarted_after_kill("estimator");
 }
 
 #[test]
 fn restart_policy_survives_a_killed_plant_exactly() {
+    let _lock = e2e_tests::serial::shared();
     restarted_after_kill("plant");
 }
 
@@ -374,7 +401,7 @@ fn hot_swap_equals_sim(
     let out = out_dir(&format!("swap-{to}"));
     let mut launch_args = args.to_vec();
     launch_args.extend_from_slice(extra);
-    let mut l = Launched::start("launch", &out, &launch_args, &[]);
+    let mut l = Launched::start("launch", &out, &patient(&launch_args), &[]);
     // Watch the run's processes while it flies: when each stage pid was first and last seen.
     let mut seen: Vec<(e2e_tests::StageProc, Instant, Instant)> = Vec::new();
     let start = Instant::now();
@@ -414,6 +441,7 @@ fn hot_swap_equals_sim(
 
 #[test]
 fn hot_swap_to_pid_equals_sim_and_retires_the_old_controller() {
+    let _lock = e2e_tests::serial::exclusive();
     // Lockstep, exactly as documented.
     hot_swap_equals_sim("pid", &[]);
     // In real time (4 s) the processes can be watched: the old controller goes at the swap.
@@ -459,11 +487,13 @@ fn hot_swap_to_pid_equals_sim_and_retires_the_old_controller() {
 
 #[test]
 fn hot_swap_nsmc_to_smc_equals_sim() {
+    let _lock = e2e_tests::serial::shared();
     hot_swap_equals_sim("smc", &[]);
 }
 
 #[test]
 fn hot_swap_to_an_external_controller_flies_on_without_a_missed_tick() {
+    let _lock = e2e_tests::serial::shared();
     let pd = bin("pd-controller");
     let pd = pd.to_str().expect("utf8");
     let out = out_dir("swap-ext");
@@ -510,6 +540,7 @@ fn hot_swap_to_an_external_controller_flies_on_without_a_missed_tick() {
 
 #[test]
 fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
+    let _lock = e2e_tests::serial::shared();
     let fake = fake_stage_dir("fake-stages", None);
     let no_estimator = fake_stage_dir("fake-no-est", None);
     std::fs::remove_file(no_estimator.join("estimator")).expect("leave the estimator out");
@@ -661,7 +692,7 @@ fn malformed(mode: &str, names: &[&str]) {
     let mut l = Launched::start(
         "launch",
         &out,
-        &["--scenario", "A", "--controller-cmd", &cmd],
+        &patient(&["--scenario", "A", "--controller-cmd", &cmd]),
         &[("PD_MISBEHAVE", mode), ("PD_MISBEHAVE_AT", "50")],
     );
     l.wait_stages(3, Duration::from_secs(10));
@@ -689,21 +720,25 @@ fn malformed(mode: &str, names: &[&str]) {
 
 #[test]
 fn a_non_finite_command_is_refused_as_malformed() {
+    let _lock = e2e_tests::serial::shared();
     malformed("nan", &["non-finite"]);
 }
 
 #[test]
 fn a_command_of_another_run_is_refused_as_malformed() {
+    let _lock = e2e_tests::serial::shared();
     malformed("wrong_run", &["belongs to run"]);
 }
 
 #[test]
 fn a_command_of_another_protocol_is_refused_as_malformed() {
+    let _lock = e2e_tests::serial::shared();
     malformed("wrong_protocol", &["protocol"]);
 }
 
 #[test]
 fn a_diverging_plant_says_when_and_keeps_the_rows_up_to_then() {
+    let _lock = e2e_tests::serial::shared();
     let out = out_dir("diverge");
     let (code, err) = run(
         "launch",
@@ -757,6 +792,7 @@ fn a_diverging_plant_says_when_and_keeps_the_rows_up_to_then() {
 
 #[test]
 fn two_runs_at_once_each_equal_their_own_sim() {
+    let _lock = e2e_tests::serial::shared();
     let seeds = ["101", "202"];
     let outs: Vec<_> = seeds
         .iter()
@@ -769,7 +805,7 @@ fn two_runs_at_once_each_equal_their_own_sim() {
             Launched::start(
                 "launch",
                 o,
-                &["--scenario", "B", "--duration", "5", "--seed", sd],
+                &patient(&["--scenario", "B", "--duration", "5", "--seed", sd]),
                 &[],
             )
         })

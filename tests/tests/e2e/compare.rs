@@ -21,6 +21,7 @@ fn check_png(p: &Path) {
 
 #[test]
 fn compare_scenario_a_has_one_row_per_controller_and_valid_plots() {
+    let _lock = e2e_tests::serial::shared();
     let out = out_dir("compare-a");
     let o = orchestrator(
         &[
@@ -85,6 +86,7 @@ fn compare_scenario_a_has_one_row_per_controller_and_valid_plots() {
 
 #[test]
 fn compare_refuses_bad_options_with_exit_code_2() {
+    let _lock = e2e_tests::serial::shared();
     for args in [
         &["--scenario", "D"][..],
         &["--set", "plant.params.mass_kg=-1"][..],

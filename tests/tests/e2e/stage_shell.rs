@@ -21,6 +21,7 @@ fn run_id_hex() -> String {
 
 #[test]
 fn a_stage_refuses_an_orchestrator_of_another_protocol_with_its_version() {
+    let _lock = e2e_tests::serial::shared();
     let theirs = PROTOCOL_VERSION + 1;
     let mut c = Command::new(bin("plant"));
     c.args(["--run-id", &run_id_hex(), "--wait", "block"])
@@ -72,6 +73,7 @@ fn stage_dir_with_newer_plant(tag: &str) -> std::path::PathBuf {
 
 #[test]
 fn a_stage_of_another_protocol_is_named_at_once_not_after_the_connect_timeout() {
+    let _lock = e2e_tests::serial::shared();
     let dir = stage_dir_with_newer_plant("v2-plant");
     let out = out_dir("v2-plant-out");
     let o = e2e_tests::orchestrator(
@@ -163,6 +165,7 @@ fn half_created_of(pid: u32) -> Vec<HalfCreatedNode> {
 
 #[test]
 fn a_stage_killed_while_creating_its_node_is_seen_by_check_clean_and_removed() {
+    let _lock = e2e_tests::serial::shared();
     let nodes = transport::node_dir();
     let mut half = 0;
     let mut named = 0;

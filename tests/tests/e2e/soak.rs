@@ -38,11 +38,14 @@ fn read_all(p: &Path) -> Vec<u8> {
 
 #[test]
 fn soak_one_million_lockstep_ticks() {
+    let _lock = e2e_tests::serial::shared();
     let limit = Duration::from_secs(600);
     let (l, s) = (out_dir("soak-launch"), out_dir("soak-sim"));
     let args = ["--scenario", "B", "--duration", "1000", "--seed", "9"];
     let mut a = vec!["launch", "--out", l.to_str().expect("utf8")];
     a.extend_from_slice(&args);
+    // Not about timing: a deadline other tests running beside it cannot make it miss.
+    a.extend_from_slice(&["--tick-timeout-ms", "10000"]);
     let o = orchestrator(&a, limit);
     assert!(o.status.success(), "launch failed: {}", stderr(&o));
     let mut a = vec!["sim", "--out", s.to_str().expect("utf8")];

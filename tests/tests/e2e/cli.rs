@@ -14,6 +14,7 @@ fn sim(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
 
 #[test]
 fn sim_writes_trajectory_and_metrics_with_the_documented_columns() {
+    let _lock = e2e_tests::serial::shared();
     let out = out_dir("sim-cols");
     let o = sim(&out, &["--scenario", "A"]);
     assert!(o.status.success(), "sim failed: {}", stderr(&o));
@@ -67,6 +68,7 @@ fn sim_writes_trajectory_and_metrics_with_the_documented_columns() {
 
 #[test]
 fn same_seed_gives_byte_identical_trajectory_other_seed_does_not() {
+    let _lock = e2e_tests::serial::shared();
     let (a, b, c) = (out_dir("det-a"), out_dir("det-b"), out_dir("det-c"));
     for (d, seed) in [(&a, "5"), (&b, "5"), (&c, "6")] {
         let o = sim(d, &["--scenario", "B", "--duration", "5", "--seed", seed]);
@@ -85,6 +87,7 @@ fn same_seed_gives_byte_identical_trajectory_other_seed_does_not() {
 
 #[test]
 fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
+    let _lock = e2e_tests::serial::shared();
     let cases: &[(&[&str], &str)] = &[
         (&["--set", "plant.params.mass_kg=0"], "plant.params.mass_kg"),
         (&["--dt", "-0.001"], "dt_s"),
@@ -132,6 +135,7 @@ fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
 
 #[test]
 fn a_toml_file_is_read_and_unknown_keys_in_it_refused() {
+    let _lock = e2e_tests::serial::shared();
     let out = out_dir("toml");
     let good = out.join("good.toml");
     std::fs::write(
@@ -170,6 +174,7 @@ fn with_closed_stdout(args: &[&str]) -> (Option<i32>, String) {
 
 #[test]
 fn a_closed_stdout_ends_the_printing_quietly_with_exit_0() {
+    let _lock = e2e_tests::serial::shared();
     let out = out_dir("closed-stdout");
     let o = out.to_str().expect("utf8 path");
     let runs: [&[&str]; 3] = [
@@ -193,6 +198,7 @@ fn a_closed_stdout_ends_the_printing_quietly_with_exit_0() {
 
 #[test]
 fn a_run_that_fails_before_its_first_tick_prints_the_error_alone() {
+    let _lock = e2e_tests::serial::shared();
     let out = out_dir("fails-at-once");
     // Stages that exit at once: the pipeline fails before its first tick.
     let stages = e2e_tests::fake_stage_dir("fails-at-once-stages", None);

@@ -8,9 +8,14 @@ use e2e_tests::{bin, leftovers, orchestrator, out_dir, processes_mentioning, rea
 
 const LIMIT: Duration = Duration::from_secs(180);
 
+/// Run `orchestrator <cmd>`; `launch` gets a tick deadline a busy machine
+/// cannot miss, so these tests run beside others (none of them is about timing).
 fn run(cmd: &str, out: &Path, args: &[&str]) -> std::process::Output {
     let mut a = vec![cmd, "--out", out.to_str().expect("utf8")];
     a.extend_from_slice(args);
+    if cmd == "launch" {
+        a.extend_from_slice(&["--tick-timeout-ms", "10000"]);
+    }
     let o = orchestrator(&a, LIMIT);
     assert!(o.status.success(), "{cmd} {args:?} failed: {}", stderr(&o));
     o
@@ -82,6 +87,7 @@ fn same_bytes(a: &Path, b: &Path) {
 
 #[test]
 fn launch_equals_sim_bit_for_bit_for_every_controller() {
+    let _lock = e2e_tests::serial::shared();
     for (ctl, scenario, dur) in [
         ("nsmc", "A", "2"),
         ("smc", "A", "2"),
@@ -112,6 +118,7 @@ fn launch_equals_sim_bit_for_bit_for_every_controller() {
 
 #[test]
 fn launch_with_other_observers_and_integrator_equals_sim() {
+    let _lock = e2e_tests::serial::shared();
     let args = [
         "--scenario",
         "C",
@@ -134,6 +141,7 @@ fn launch_with_other_observers_and_integrator_equals_sim() {
 
 #[test]
 fn real_time_run_keeps_the_rate_and_reports_jitter() {
+    let _lock = e2e_tests::serial::shared();
     let l = out_dir("rt");
     run(
         "launch",
@@ -161,6 +169,7 @@ fn real_time_run_keeps_the_rate_and_reports_jitter() {
 
 #[test]
 fn an_external_controller_binary_can_be_swapped_in() {
+    let _lock = e2e_tests::serial::shared();
     let l = out_dir("ext");
     let pd = bin("pd-controller");
     let cmd = pd.to_str().expect("utf8").to_string();
@@ -186,6 +195,7 @@ fn an_external_controller_binary_can_be_swapped_in() {
 
 #[test]
 fn latency_markdown_is_a_readable_table() {
+    let _lock = e2e_tests::serial::shared();
     let l = out_dir("md");
     run("launch", &l, &["--scenario", "A", "--duration", "0.5"]);
     let md = std::fs::read_to_string(l.join("latency.md")).expect("md");
