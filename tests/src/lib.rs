@@ -51,23 +51,32 @@ fn newest_source(dir: &Path, newest: &mut std::time::SystemTime) {
     }
 }
 
+/// Modification time of `p`, if it exists.
+fn modified(p: &Path) -> Option<std::time::SystemTime> {
+    std::fs::metadata(p).and_then(|m| m.modified()).ok()
+}
+
 /// Build the workspace binaries once per test process, in the profile of
-/// the tests — unless every one of them is newer than every source file, so
-/// that parallel tests do not each start cargo.
+/// the tests — unless every one of them is newer than every source file, or
+/// a build that started after the last source change succeeded (its stamp
+/// file, `e2e-bins.stamp`: cargo leaves up-to-date binaries untouched, and
+/// a change to a test file alone does not rebuild them), so that parallel
+/// tests (one process each under nextest) do not each start cargo.
 pub fn ensure_built() {
     static BUILT: OnceLock<()> = OnceLock::new();
     BUILT.get_or_init(|| {
         let mut newest = std::time::SystemTime::UNIX_EPOCH;
         newest_source(&workspace_root(), &mut newest);
-        let fresh = BINARIES.iter().all(|b| {
-            std::fs::metadata(bin_dir().join(b))
-                .and_then(|m| m.modified())
-                .map(|t| t > newest)
-                .unwrap_or(false)
-        });
+        let stamp = bin_dir().join("e2e-bins.stamp");
+        let all_there = BINARIES.iter().all(|b| bin_dir().join(b).exists());
+        let fresh = BINARIES
+            .iter()
+            .all(|b| modified(&bin_dir().join(b)).is_some_and(|t| t > newest))
+            || (all_there && modified(&stamp).is_some_and(|t| t > newest));
         if fresh {
             return;
         }
+        let started = std::time::SystemTime::now();
         let profile = bin_dir()
             .file_name()
             .map(|s| s.to_string_lossy().into_owned())
@@ -80,6 +89,11 @@ pub fn ensure_built() {
         }
         let st = c.status().expect("run cargo build");
         assert!(st.success(), "cargo build of the workspace binaries failed");
+        // The stamp carries the time the build started: a source changed
+        // during the build is newer, and the next test builds again.
+        if let Ok(f) = std::fs::File::create(&stamp) {
+            let _ = f.set_modified(started);
+        }
     });
 }
 

@@ -26,14 +26,17 @@ fn lock_path() -> PathBuf {
 }
 
 fn lock(kind: libc::c_int) -> Guard {
-    let path = lock_path();
+    lock_file(&lock_path(), kind)
+}
+
+fn lock_file(path: &std::path::Path, kind: libc::c_int) -> Guard {
     // Each guard opens its own file description: flock locks belong to the
     // open file description, so two guards in one process exclude each other.
     let file = OpenOptions::new()
         .create(true)
         .truncate(false)
         .write(true)
-        .open(&path)
+        .open(path)
         .unwrap_or_else(|e| panic!("cannot open the test lock {}: {e}", path.display()));
     loop {
         // SAFETY: flock on a descriptor this function owns.
@@ -71,12 +74,16 @@ mod tests {
 
     #[test]
     fn exclusive_waits_for_shared_and_shared_for_exclusive() {
-        let a = shared();
-        let b = shared(); // two shared holders at once
+        // A lock file of its own: this test must neither wait for the
+        // end-to-end tests running beside it nor hold them up.
+        let path = crate::out_dir("serial-self-test").join("lock");
+        let a = lock_file(&path, libc::LOCK_SH);
+        let b = lock_file(&path, libc::LOCK_SH); // two shared holders at once
         let got = Arc::new(AtomicBool::new(false));
         let g = got.clone();
+        let p = path.clone();
         let t = std::thread::spawn(move || {
-            let _x = exclusive();
+            let _x = lock_file(&p, libc::LOCK_EX);
             g.store(true, Ordering::SeqCst);
         });
         std::thread::sleep(Duration::from_millis(100));
