@@ -329,8 +329,8 @@ fn restarted_after_kill(stage: &str) {
     let mut launch_args = args.to_vec();
     launch_args.extend_from_slice(&["--on-stage-failure", "restart"]);
     let mut l = Launched::start("launch", &out, &patient(&launch_args), &[]);
-    l.wait_stages(3, Duration::from_secs(10));
-    l.wait_flying(Duration::from_secs(10));
+    l.wait_stages(3, LIMIT);
+    l.wait_flying(LIMIT);
     std::thread::sleep(Duration::from_millis(200));
     let victim = l.stage(stage);
     assert!(
@@ -695,8 +695,8 @@ fn malformed(mode: &str, names: &[&str]) {
         &patient(&["--scenario", "A", "--controller-cmd", &cmd]),
         &[("PD_MISBEHAVE", mode), ("PD_MISBEHAVE_AT", "50")],
     );
-    l.wait_stages(3, Duration::from_secs(10));
-    l.wait_flying(Duration::from_secs(10));
+    l.wait_stages(3, LIMIT);
+    l.wait_flying(LIMIT);
     let run_id = l.run_id.clone().expect("run id");
     let st = l.wait_exit(LIMIT).expect("finishes");
     let err = error_line(&l.stderr());
