@@ -80,10 +80,16 @@ impl Children {
         let r = stdin.write_all(job.as_bytes());
         drop(stdin);
         self.procs.push((name, child));
-        r.map_err(|source| StartError::Job {
-            stage: name,
-            source,
-        })
+        match r {
+            // The stage closed its stdin before reading the job: it is exiting
+            // (e.g. it refused our `--protocol`). Its exit status says why, and
+            // the connection wait reports it (see `wait_connected`).
+            Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+            r => r.map_err(|source| StartError::Job {
+                stage: name,
+                source,
+            }),
+        }
     }
 
     /// Rename the process `from` to `to` (the stand-by controller becomes the controller).
