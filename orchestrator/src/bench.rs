@@ -26,11 +26,15 @@ pub fn default_matrix() -> Vec<(Placement, Wait)> {
         (p("one-core"), w("block")),
         (p("one-core"), w("hybrid:5")),
         (p("one-core"), w("spin")),
+        (p("one-core"), w("yield")),
         (p("orch-alone"), w("block")),
         (p("orch-alone"), w("spin,block,block,block")),
+        (p("orch-alone"), w("yield")),
         (p("alternate"), w("block")),
         (p("alternate"), w("spin")),
+        (p("alternate"), w("yield")),
         (p("unpinned"), w("block")),
+        (p("unpinned"), w("yield")),
     ]
 }
 
@@ -208,13 +212,13 @@ fn raw_hop(
     let run_id = transport::unique_run_id();
     let node = Node::new(run_id, "ping").map_err(|e| e.to_string())?;
     let mut out = node.outbox::<TickMsg>().map_err(|e| e.to_string())?;
-    out.set_notify(!matches!(pong_wait, WaitStrategy::Spin));
+    out.set_notify(pong_wait.needs_notify());
     let inbox = node.inbox::<CommandMsg>().map_err(|e| e.to_string())?;
     let args = StageArgs {
         run_id,
         wait: pong_wait,
         core: pong_core,
-        notify: !matches!(ping_wait, WaitStrategy::Spin),
+        notify: ping_wait.needs_notify(),
     };
     let mut child = Command::new(me)
         .arg("pong")

@@ -297,7 +297,7 @@ pub struct PipelineArgs {
     /// Cores of orchestrator,plant,estimator,controller: a preset (one-core, orch-alone, alternate, unpinned) or e.g. `0,1,1,1`.
     #[arg(long)]
     pub placement: Option<Placement>,
-    /// Wait strategy of every process: block, spin, hybrid or hybrid:<us>; or four, comma-separated.
+    /// Wait strategy of every process: block, spin, yield, hybrid or hybrid:<us>; or four, comma-separated.
     #[arg(long)]
     pub wait: Option<Wait>,
     /// Real-time tick rate [Hz] (default: lockstep, as fast as the chain goes).

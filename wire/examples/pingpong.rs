@@ -1,7 +1,7 @@
 //! Raw iceoryx2 one-hop ping-pong between two processes.
 //!
 //! `cargo run --release -p quad-wire --example pingpong -- \
-//!     [--placement same|split|all] [--strategy block|spin|hybrid[:us]|all] [--n 20000] [--max-s 10]`
+//!     [--placement same|split|all] [--strategy block|spin|yield|hybrid[:us]|all] [--n 20000] [--max-s 10]`
 //!
 //! The ping side re-executes its own binary with `--pong ...` as the pong side.
 //! `pingpong --cleanup` removes stale resources of dead nodes (after `kill -9`).
@@ -90,7 +90,7 @@ impl Ends {
     fn recv(&self, strategy: WaitStrategy, deadline: Instant) -> Option<(Stamp, u64)> {
         let spin_until = match strategy {
             WaitStrategy::Block => Instant::now(),
-            WaitStrategy::Spin => deadline,
+            WaitStrategy::Spin | WaitStrategy::Yield => deadline,
             WaitStrategy::Hybrid { spin_ns } => Instant::now() + Duration::from_nanos(spin_ns),
         };
         loop {
@@ -102,7 +102,12 @@ impl Ends {
                 return None;
             }
             if now < spin_until {
-                core::hint::spin_loop();
+                if strategy == WaitStrategy::Yield {
+                    // SAFETY: sched_yield has no preconditions.
+                    unsafe { libc::sched_yield() };
+                } else {
+                    core::hint::spin_loop();
+                }
             } else {
                 let _ = self
                     .listener
@@ -269,6 +274,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         vec![
             WaitStrategy::Block,
             WaitStrategy::Spin,
+            WaitStrategy::Yield,
             WaitStrategy::Hybrid { spin_ns: 50_000 },
         ]
     } else {

@@ -7,7 +7,7 @@
 //! A stage is started by the orchestrator as
 //!
 //! ```text
-//! STAGE --run-id <16 hex digits> --wait block|spin|hybrid[:us] [--core N] [--no-notify] [--protocol V]
+//! STAGE --run-id <16 hex digits> --wait block|spin|yield|hybrid[:us] [--core N] [--no-notify] [--protocol V]
 //! ```
 //!
 //! with its job (a JSON document: the stage's validated config) on standard

@@ -58,6 +58,11 @@ pub enum WaitStrategy {
     Block,
     /// Busy-poll `Subscriber::receive`. Needs a core of its own.
     Spin,
+    /// Cooperative spin: poll `Subscriber::receive`, `sched_yield` between
+    /// polls (the core goes to whoever else is runnable, e.g. the stage this
+    /// one waits for when they share a core). Same termination and deadline
+    /// checks as [`WaitStrategy::Spin`]; like it, needs no notification.
+    Yield,
     /// Spin for `spin_ns`, then block.
     Hybrid { spin_ns: u64 },
 }
@@ -65,7 +70,7 @@ pub enum WaitStrategy {
 impl WaitStrategy {
     /// Whether a publisher must notify for a receiver using this strategy.
     pub fn needs_notify(self) -> bool {
-        !matches!(self, WaitStrategy::Spin)
+        !matches!(self, WaitStrategy::Spin | WaitStrategy::Yield)
     }
 }
 
@@ -74,18 +79,20 @@ impl fmt::Display for WaitStrategy {
         match self {
             WaitStrategy::Block => write!(f, "block"),
             WaitStrategy::Spin => write!(f, "spin"),
+            WaitStrategy::Yield => write!(f, "yield"),
             WaitStrategy::Hybrid { spin_ns } => write!(f, "hybrid:{}", spin_ns / 1000),
         }
     }
 }
 
-/// `"block" | "spin" | "hybrid" | "hybrid:<us>"` (`hybrid` = 50 us of spinning).
+/// `"block" | "spin" | "yield" | "hybrid" | "hybrid:<us>"` (`hybrid` = 50 us of spinning).
 impl FromStr for WaitStrategy {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s.trim() {
             "block" => Ok(WaitStrategy::Block),
             "spin" => Ok(WaitStrategy::Spin),
+            "yield" => Ok(WaitStrategy::Yield),
             "hybrid" => Ok(WaitStrategy::Hybrid { spin_ns: 50_000 }),
             other => match other.strip_prefix("hybrid:") {
                 Some(us) => us
@@ -93,7 +100,7 @@ impl FromStr for WaitStrategy {
                     .map(|us| WaitStrategy::Hybrid { spin_ns: us * 1000 })
                     .map_err(|e| format!("wait strategy {other:?}: bad microseconds ({e})")),
                 None => Err(format!(
-                    "wait strategy {other:?}: expected block, spin, hybrid or hybrid:<us>"
+                    "wait strategy {other:?}: expected block, spin, yield, hybrid or hybrid:<us>"
                 )),
             },
         }
@@ -452,6 +459,9 @@ pub struct Inbox<T: WireMsg + ZeroCopySend> {
 const BLOCK_SLICE: Duration = Duration::from_millis(100);
 /// Spin iterations between termination checks.
 const SPIN_CHECK_EVERY: u32 = 1 << 16;
+/// Yielding polls between termination checks (a `sched_yield` costs about
+/// 0.3-1 us alone on a core, so this is a check every 0.3 ms or more).
+const YIELD_CHECK_EVERY: u32 = 1 << 10;
 
 impl<T: WireMsg + ZeroCopySend> Inbox<T> {
     fn open(
@@ -538,8 +548,14 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
         let start = Instant::now();
         let spin_until = match strategy {
             WaitStrategy::Block => None,
-            WaitStrategy::Spin => Some(None), // forever
+            WaitStrategy::Spin | WaitStrategy::Yield => Some(None), // forever
             WaitStrategy::Hybrid { spin_ns } => Some(Some(start + Duration::from_nanos(spin_ns))),
+        };
+        let yielding = strategy == WaitStrategy::Yield;
+        let check_every = if yielding {
+            YIELD_CHECK_EVERY
+        } else {
+            SPIN_CHECK_EVERY
         };
         let mut spins: u32 = 0;
         loop {
@@ -557,12 +573,17 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
             };
             if spinning {
                 spins = spins.wrapping_add(1);
-                if spins.is_multiple_of(SPIN_CHECK_EVERY) && self.terminated() {
+                if spins.is_multiple_of(check_every) && self.terminated() {
                     return Err(TransportError::Terminated {
                         service: self.name.clone(),
                     });
                 }
-                core::hint::spin_loop();
+                if yielding {
+                    // SAFETY: sched_yield has no preconditions.
+                    unsafe { libc::sched_yield() };
+                } else {
+                    core::hint::spin_loop();
+                }
                 continue;
             }
             // Block. A notification sent after our empty receive() is latched by
@@ -945,6 +966,10 @@ mod tests {
     fn wait_strategy_parses() {
         assert_eq!("block".parse::<WaitStrategy>(), Ok(WaitStrategy::Block));
         assert_eq!("spin".parse::<WaitStrategy>(), Ok(WaitStrategy::Spin));
+        assert_eq!("yield".parse::<WaitStrategy>(), Ok(WaitStrategy::Yield));
+        for w in ["block", "spin", "yield", "hybrid:20"] {
+            assert_eq!(w.parse::<WaitStrategy>().map(|s| s.to_string()), Ok(w.into()));
+        }
         assert_eq!(
             "hybrid:20".parse::<WaitStrategy>(),
             Ok(WaitStrategy::Hybrid { spin_ns: 20_000 })
@@ -964,6 +989,7 @@ mod tests {
             for strategy in [
                 WaitStrategy::Block,
                 WaitStrategy::Spin,
+                WaitStrategy::Yield,
                 WaitStrategy::Hybrid { spin_ns: 1000 },
             ] {
                 for tick in 0..20u64 {

@@ -116,7 +116,7 @@ impl std::str::FromStr for Placement {
 }
 
 /// Wait strategies as written in the config: one for every process
-/// (`block`, `spin`, `hybrid`, `hybrid:<us>`), or four comma-separated, for
+/// (`block`, `spin`, `yield`, `hybrid`, `hybrid:<us>`), or four comma-separated, for
 /// orchestrator, plant, estimator, controller (e.g. `spin,block,block,block`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]

@@ -7,7 +7,6 @@ use controller::job::ControllerJob;
 use estimator::job::EstimatorJob;
 use plant::job::PlantJob;
 use quad_wire::stage::StageArgs;
-use quad_wire::transport::WaitStrategy;
 use quad_wire::wire::{CommandMsg, EstimateMsg, MeasurementMsg};
 
 use super::children::{describe, Children};
@@ -139,7 +138,7 @@ impl Spawner<'_> {
             run_id: self.run_id,
             wait: waits[i],
             core: p.placement.cores[i],
-            notify: !matches!(waits[(i + 1) % 4], WaitStrategy::Spin),
+            notify: waits[(i + 1) % 4].needs_notify(),
         }
     }
 

@@ -95,7 +95,7 @@ impl<'a> TickLoop<'a> {
         let mut ports = Ports::open(spawner.run_id).map_err(StartError::Ports)?;
         ports
             .ticks
-            .set_notify(!matches!(waits[1], WaitStrategy::Spin));
+            .set_notify(waits[1].needs_notify());
         let plan = ControllerPlan {
             kind: cfg.controller,
             slot: 0,
