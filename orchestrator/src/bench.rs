@@ -46,6 +46,10 @@ pub struct BenchRow {
     pub ticks: u64,
     /// The run hit its time budget before all ticks were done.
     pub truncated: bool,
+    /// The run failed (e.g. a stage starved past the tick timeout: two
+    /// spinners on one core); its figures cover the ticks done until then.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub failed: Option<String>,
     pub ticks_per_s: f64,
     pub tick_p50_us: f64,
     pub tick_p99_us: f64,
@@ -133,11 +137,7 @@ fn bench_one(
     let wall = started.elapsed().as_secs_f64();
     let cpu = (cpu_seconds() - cpu0) / wall.max(1e-9);
     let truncated = matches!(o.error, Some(pipeline::PipelineError::Aborted { .. }));
-    if let Some(e) = &o.error {
-        if !truncated {
-            return Err(format!("pipeline run ({placement}, {wait}) failed: {e}"));
-        }
-    }
+    let failed = o.error.as_ref().filter(|_| !truncated).map(|e| e.to_string());
     let med = |m: Metric| o.latency.histogram(m).value_at_quantile(0.5) as f64 / 1000.0;
     let mut hops = [
         med(Metric::HopOrchestratorToPlant),
@@ -163,6 +163,7 @@ fn bench_one(
         wait: wait.to_string(),
         ticks: n,
         truncated,
+        failed,
         ticks_per_s: n as f64 / o.loop_s.max(1e-9),
         tick_p50_us: e2e.p50_ns as f64 / 1000.0,
         tick_p99_us: e2e.p99_ns as f64 / 1000.0,
@@ -185,7 +186,13 @@ pub fn table(rows: &[BenchRow]) -> String {
             r.placement,
             r.wait,
             r.ticks,
-            if r.truncated { " (time budget)" } else { "" },
+            if r.failed.is_some() {
+                " (failed)"
+            } else if r.truncated {
+                " (time budget)"
+            } else {
+                ""
+            },
             r.ticks_per_s,
             r.tick_p50_us,
             r.tick_p99_us,
@@ -219,6 +226,8 @@ fn raw_hop(
         wait: pong_wait,
         core: pong_core,
         notify: ping_wait.needs_notify(),
+        rt_priority: None,
+        mlock: false,
     };
     let mut child = Command::new(me)
         .arg("pong")

@@ -15,8 +15,8 @@ use estimator::EstimatorKind;
 use plant::IntegratorKind;
 
 use crate::config::{
-    self, parse_set, FailurePolicy, FlightConfig, LoadError, Named, Overrides, Placement, Scenario,
-    SwapConfig, Wait,
+    self, parse_set, FailurePolicy, FlightConfig, LoadError, Named, Overrides, Placement, RtClock,
+    Scenario, SwapConfig, Wait,
 };
 
 /// `orchestrator`: fly the quadrotor in process (`sim`) or as a multi-process pipeline (`launch`).
@@ -315,6 +315,12 @@ pub struct PipelineArgs {
     /// When a stage process dies or hangs (default: stop).
     #[arg(long, value_enum)]
     pub on_stage_failure: Option<FailurePolicy>,
+    /// Real time: how the orchestrator waits for each deadline: sleep, spin (a busy core) or hybrid[:us] (sleep, then spin the last us).
+    #[arg(long)]
+    pub rt_clock: Option<RtClock>,
+    /// SCHED_FIFO priority 1-99 for every process, with memory locking (when the machine grants them; a warning otherwise).
+    #[arg(long)]
+    pub rt_priority: Option<u32>,
 }
 
 impl PipelineArgs {
@@ -326,7 +332,9 @@ impl PipelineArgs {
         n.set_opt("pipeline.stage_dir", self.stage_dir.as_ref())?;
         n.set_opt("pipeline.controller_cmd", self.controller_cmd.as_ref())?;
         n.set_opt("pipeline.tick_timeout_ms", self.tick_timeout_ms.as_ref())?;
-        n.set_opt("pipeline.on_stage_failure", self.on_stage_failure.as_ref())
+        n.set_opt("pipeline.on_stage_failure", self.on_stage_failure.as_ref())?;
+        n.set_opt("pipeline.rt_clock", self.rt_clock.as_ref())?;
+        n.set_opt("pipeline.rt_priority", self.rt_priority.as_ref())
     }
 }
 
@@ -348,7 +356,7 @@ pub fn load_config(
 
 /// The config field each named option sets (see [`FlightArgs::named`] and
 /// [`PipelineArgs::named`]), so that a refusal by clap names the field too.
-pub const OPTION_FIELDS: [(&str, &str); 17] = [
+pub const OPTION_FIELDS: [(&str, &str); 19] = [
     ("--scenario", "scenario"),
     ("--controller", "controller"),
     ("--observer", "observer"),
@@ -366,6 +374,8 @@ pub const OPTION_FIELDS: [(&str, &str); 17] = [
     ("--controller-cmd", "pipeline.controller_cmd"),
     ("--tick-timeout-ms", "pipeline.tick_timeout_ms"),
     ("--on-stage-failure", "pipeline.on_stage_failure"),
+    ("--rt-clock", "pipeline.rt_clock"),
+    ("--rt-priority", "pipeline.rt_priority"),
 ];
 
 /// A clap error as the one line the user sees (without the usage block and

@@ -7,11 +7,13 @@
 //! * [`stage`]: the process shell of a stage (arguments, parent watch,
 //!   pinning, the job on stdin) and [`stage::serve`], the one serve loop
 //!   every stage binary runs with its step (see [`stage::Step`]).
+//! * [`rt`]: SCHED_FIFO and memory locking when the machine grants them.
 //!
 //! The stage libraries (`plant`, `estimator`, `controller`) do not depend on
 //! this crate; only their binaries (cargo feature `stage`) and the
 //! orchestrator do.
 
+pub mod rt;
 pub mod stage;
 pub mod transport;
 pub mod wire;

@@ -7,8 +7,14 @@
 //! A stage is started by the orchestrator as
 //!
 //! ```text
-//! STAGE --run-id <16 hex digits> --wait block|spin|yield|hybrid[:us] [--core N] [--no-notify] [--protocol V]
+//! STAGE --run-id <16 hex digits> --wait block|spin|yield|hybrid[:us] [--core N] [--no-notify]
+//!       [--rt-priority P] [--mlock] [--protocol V]
 //! ```
+//!
+//! (`--rt-priority` and `--mlock` only when the run asks for real-time
+//! privileges: the stage makes itself SCHED_FIFO at `P` and locks its memory
+//! when permitted, and runs on without them, silently, when not: the
+//! orchestrator reads back what every process got and reports it.)
 //!
 //! with its job (a JSON document: the stage's validated config) on standard
 //! input. A stage whose protocol version is not `V` exits at once with code
@@ -64,6 +70,10 @@ pub struct StageArgs {
     /// Whether this stage's output must wake its receiver (false when the
     /// receiver spins: saves a syscall per sample).
     pub notify: bool,
+    /// SCHED_FIFO priority to take, when permitted (see [`crate::rt`]).
+    pub rt_priority: Option<u32>,
+    /// Lock this process's memory, when permitted.
+    pub mlock: bool,
 }
 
 impl StageArgs {
@@ -86,6 +96,8 @@ impl StageArgs {
         let mut wait = WaitStrategy::Block;
         let mut core = None;
         let mut notify = true;
+        let mut rt_priority = None;
+        let mut mlock = false;
         let mut it = args.into_iter();
         while let Some(a) = it.next() {
             let mut val = |name: &str| {
@@ -106,6 +118,15 @@ impl StageArgs {
                     core = Some(v.parse().map_err(|e| format!("--core {v}: {e}"))?);
                 }
                 "--no-notify" => notify = false,
+                "--rt-priority" => {
+                    let v = val("--rt-priority")?;
+                    let p: u32 = v.parse().map_err(|e| format!("--rt-priority {v}: {e}"))?;
+                    if !(1..=99).contains(&p) {
+                        return Err(format!("--rt-priority {v}: a SCHED_FIFO priority is 1..=99").into());
+                    }
+                    rt_priority = Some(p);
+                }
+                "--mlock" => mlock = true,
                 "--protocol" => {
                     let v = val("--protocol")?;
                     let theirs: u32 = v.parse().map_err(|e| format!("--protocol {v}: {e}"))?;
@@ -121,6 +142,8 @@ impl StageArgs {
             wait,
             core,
             notify,
+            rt_priority,
+            mlock,
         })
     }
 
@@ -140,6 +163,13 @@ impl StageArgs {
         }
         if !self.notify {
             v.push("--no-notify".into());
+        }
+        if let Some(p) = self.rt_priority {
+            v.push("--rt-priority".into());
+            v.push(p.to_string());
+        }
+        if self.mlock {
+            v.push("--mlock".into());
         }
         v.push("--protocol".into());
         v.push(PROTOCOL_VERSION.to_string());
@@ -299,13 +329,16 @@ impl Stage {
         Ok(o)
     }
 
-    /// Parse the arguments, watch the parent, pin, create the node.
+    /// Parse the arguments, watch the parent, pin, take the real-time
+    /// privileges asked for (refusals are not errors: the orchestrator reads
+    /// back and reports what this process got), create the node.
     pub fn start(name: &str) -> Result<Self, StageError> {
         let args = StageArgs::parse(std::env::args().skip(1))?;
         let parent = watch_parent();
         if let Some(c) = args.core {
             pin_to_core(c).map_err(StageError::Pin)?;
         }
+        let _refused = crate::rt::apply(args.rt_priority, args.mlock);
         let node = Node::new(args.run_id, name)?;
         Ok(Self { args, node, parent })
     }
@@ -727,6 +760,8 @@ mod tests {
             wait: WaitStrategy::Hybrid { spin_ns: 20_000 },
             core: Some(1),
             notify: false,
+            rt_priority: Some(50),
+            mlock: true,
         };
         assert_eq!(StageArgs::parse(a.to_args()).expect("parse"), a);
         assert!(matches!(
@@ -737,6 +772,10 @@ mod tests {
             StageArgs::parse(vec!["--bogus".into()]),
             Err(StageError::Args(_))
         ));
+        let mut bad = a.to_args();
+        let i = bad.iter().position(|s| s == "--rt-priority").expect("passed") + 1;
+        bad[i] = "0".into();
+        assert!(matches!(StageArgs::parse(bad), Err(StageError::Args(m)) if m.contains("1..=99")));
     }
 
     #[test]
@@ -746,6 +785,8 @@ mod tests {
             wait: WaitStrategy::Block,
             core: None,
             notify: true,
+            rt_priority: None,
+            mlock: false,
         }
         .to_args();
         let n = args.len();

@@ -172,6 +172,85 @@ impl From<Wait> for String {
     }
 }
 
+/// How the orchestrator waits for the deadline of the next real-time tick
+/// (`pipeline.rt_clock`, `--rt-clock`). The stages wait for their input with
+/// their own [`Wait`] strategy whatever this is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum RtClock {
+    /// `sleep`: an absolute timer sleep to the deadline (`clock_nanosleep`,
+    /// timer slack 1 ns); costs nothing between ticks, starts late by the
+    /// machine's wake-up latency.
+    Sleep,
+    /// `spin`: busy-wait on CLOCK_MONOTONIC the whole period: a core busy
+    /// all the time, the tick starts within a clock read of its deadline.
+    Spin,
+    /// `hybrid[:us]`: a timer sleep to `spin_us` before the deadline, then a
+    /// busy wait (`hybrid` alone: [`RtClock::HYBRID_SPIN_US`]).
+    Hybrid { spin_us: u64 },
+}
+
+impl RtClock {
+    /// Spin window of a bare `hybrid` [us] (the earlier `rt_spin_us` default).
+    pub const HYBRID_SPIN_US: u64 = 200;
+
+    /// How long before each deadline the wait stops sleeping and spins [ns],
+    /// for a period of `period_ns` (`spin`: all of it).
+    pub fn spin_ns(self, period_ns: u64) -> u64 {
+        match self {
+            RtClock::Sleep => 0,
+            RtClock::Spin => period_ns,
+            RtClock::Hybrid { spin_us } => spin_us.saturating_mul(1000),
+        }
+    }
+}
+
+impl fmt::Display for RtClock {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RtClock::Sleep => write!(f, "sleep"),
+            RtClock::Spin => write!(f, "spin"),
+            RtClock::Hybrid { spin_us } => write!(f, "hybrid:{spin_us}"),
+        }
+    }
+}
+
+/// `sleep | spin | hybrid | hybrid:<us>`.
+impl std::str::FromStr for RtClock {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "sleep" => Ok(RtClock::Sleep),
+            "spin" => Ok(RtClock::Spin),
+            "hybrid" => Ok(RtClock::Hybrid {
+                spin_us: Self::HYBRID_SPIN_US,
+            }),
+            other => match other.strip_prefix("hybrid:") {
+                Some(us) => us
+                    .parse::<u64>()
+                    .map(|spin_us| RtClock::Hybrid { spin_us })
+                    .map_err(|e| format!("`{other}`: bad microseconds ({e})")),
+                None => Err(format!(
+                    "`{other}`: expected sleep, spin, hybrid or hybrid:<us>"
+                )),
+            },
+        }
+    }
+}
+
+impl TryFrom<String> for RtClock {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<RtClock> for String {
+    fn from(c: RtClock) -> String {
+        c.to_string()
+    }
+}
+
 /// The pipeline's own options.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -191,9 +270,20 @@ pub struct PipelineConfig {
     /// polled). Default 500: a shared machine can stall a process for tens
     /// of milliseconds.
     pub tick_timeout_ms: u64,
-    /// Real time: how long before each tick's deadline the orchestrator stops
-    /// sleeping and spins, so that ticks start on time [us].
-    pub rt_spin_us: u64,
+    /// Real time: how the orchestrator waits for each tick's deadline.
+    pub rt_clock: RtClock,
+    /// Replaced by `rt_clock = "hybrid:<us>"`; refused with that hint when set.
+    #[serde(default, skip_serializing)]
+    pub rt_spin_us: Option<u64>,
+    /// SCHED_FIFO priority (1-99) for every process of the pipeline, when the
+    /// machine grants it (one warning line per process naming what was refused
+    /// otherwise, never a failure). Absent: the normal scheduler.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rt_priority: Option<u32>,
+    /// Lock every process's memory (`mlockall(MCL_CURRENT | MCL_FUTURE)`)
+    /// when permitted (a warning otherwise). Default: on with `rt_priority`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mlock: Option<bool>,
     /// Folder holding the stage binaries; default: next to the orchestrator's executable.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stage_dir: Option<PathBuf>,
@@ -219,7 +309,12 @@ impl Default for PipelineConfig {
             controller_cmd: None,
             on_stage_failure: FailurePolicy::Stop,
             max_restarts: 3,
-            rt_spin_us: 200,
+            rt_clock: RtClock::Hybrid {
+                spin_us: RtClock::HYBRID_SPIN_US,
+            },
+            rt_spin_us: None,
+            rt_priority: None,
+            mlock: None,
         }
     }
 }
@@ -230,6 +325,11 @@ impl Default for PipelineConfig {
 pub const MAX_RATE_HZ: f64 = 20_000.0;
 
 impl PipelineConfig {
+    /// Whether the processes lock their memory: `mlock`, by default on with `rt_priority`.
+    pub fn mlock(&self) -> bool {
+        self.mlock.unwrap_or(self.rt_priority.is_some())
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         if let Some(r) = self.rate_hz {
             quad_common::validate::positive("rate_hz", r)?;
@@ -237,6 +337,20 @@ impl PipelineConfig {
                 return Err(ConfigError::new(
                     "rate_hz",
                     format!("{r} Hz (period {:.1} us) is faster than the chain can run; at most {MAX_RATE_HZ} Hz, or leave it out for lockstep", 1e6 / r),
+                ));
+            }
+        }
+        if let Some(us) = self.rt_spin_us {
+            return Err(ConfigError::new(
+                "rt_spin_us",
+                format!("was replaced by pipeline.rt_clock: write rt_clock = \"hybrid:{us}\" (or \"spin\" to busy-wait the whole period, \"sleep\" for no spinning)"),
+            ));
+        }
+        if let Some(pr) = self.rt_priority {
+            if !(1..=99).contains(&pr) {
+                return Err(ConfigError::new(
+                    "rt_priority",
+                    format!("{pr}: a SCHED_FIFO priority is 1..=99"),
                 ));
             }
         }

@@ -128,6 +128,10 @@ fn json_report(
         "placement": placement,
         "placement_name": p.placement.to_string(),
         "wait_strategy": p.wait.to_string(),
+        "rt_clock": p.rt_clock.to_string(),
+        "rt_priority_requested": p.rt_priority,
+        "mlock_requested": p.mlock(),
+        "rt_privileges": o.rt,
         "cpu": cpu_description(),
         "controller": cfg.controller,
         "observer": cfg.observer_kind(),
@@ -136,6 +140,33 @@ fn json_report(
         "memory": o.memory,
         "swap": cfg.swap,
     }))
+}
+
+/// The real-time clock and privileges of a run, for `latency.md` (empty
+/// for a lockstep run without privileges asked for).
+fn rt_lines(cfg: &FlightConfig, o: &Outcome) -> String {
+    let p = &cfg.pipeline;
+    let mut s = String::new();
+    if p.rate_hz.is_some() {
+        s.push_str(&format!("- real-time clock: {}\n", p.rt_clock));
+    }
+    if !o.rt.is_empty() {
+        let got: Vec<String> = o
+            .rt
+            .iter()
+            .map(|r| {
+                format!(
+                    "{} {} {} ({} kB locked)",
+                    r.process, r.state.policy, r.state.priority, r.state.locked_kb
+                )
+            })
+            .collect();
+        s.push_str(&format!("- real-time privileges: {}\n", got.join(", ")));
+    }
+    if !s.is_empty() {
+        s.push('\n');
+    }
+    s
 }
 
 /// The text of `latency.md`.
@@ -169,6 +200,7 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         o.latency.out_of_order_samples,
         o.latency.deadline_misses,
     ));
+    md.push_str(&rt_lines(cfg, o));
     md.push_str(&markdown_table(summaries));
     if !o.restarts.is_empty() {
         md.push_str("\nRestarts:\n");

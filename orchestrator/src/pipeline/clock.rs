@@ -1,6 +1,9 @@
-//! Real-time pacing: waiting for a tick's absolute deadline.
+//! Real-time pacing: waiting for a tick's absolute deadline, per
+//! [`RtClock`] (sleep, spin, or sleep then spin the last microseconds).
 
 use quad_wire::wire;
+
+use crate::config::RtClock;
 
 /// Sleep until CLOCK_MONOTONIC reaches `deadline_ns`: a timer sleep to
 /// `deadline_ns - spin_ns`, then a busy wait for the rest.
@@ -38,17 +41,18 @@ pub(super) struct Schedule {
 }
 
 impl Schedule {
-    /// A schedule at `rate_hz`; the orchestrator's timer slack goes to 1 ns
-    /// for precise absolute sleeps.
-    pub(super) fn new(rate_hz: f64, spin_us: u64) -> Self {
+    /// A schedule at `rate_hz`, waiting per `clock`; the orchestrator's
+    /// timer slack goes to 1 ns for precise absolute sleeps.
+    pub(super) fn new(rate_hz: f64, clock: RtClock) -> Self {
         // SAFETY: prctl with PR_SET_TIMERSLACK and a plain integer argument.
         unsafe {
             libc::prctl(libc::PR_SET_TIMERSLACK, 1);
         }
+        let period_ns = (1e9 / rate_hz).round() as u64;
         Schedule {
-            period_ns: (1e9 / rate_hz).round() as u64,
+            period_ns,
             start_ns: 0,
-            spin_ns: spin_us * 1000,
+            spin_ns: clock.spin_ns(period_ns),
         }
     }
 

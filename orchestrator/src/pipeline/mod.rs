@@ -72,6 +72,17 @@ pub struct Outcome {
     pub restarts: Vec<Restart>,
     /// Resident memory [kB] of each process after the first 1000 ticks and at the end.
     pub memory: Vec<Memory>,
+    /// The scheduling and memory locking every process ran with (read back
+    /// from the kernel once the chain was connected; see `pipeline.rt_priority`).
+    pub rt: Vec<RtProcess>,
+}
+
+/// What one process got of the real-time privileges asked for.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RtProcess {
+    pub process: &'static str,
+    #[serde(flatten)]
+    pub state: quad_wire::rt::RtState,
 }
 
 /// One restart, for the latency report.
@@ -105,12 +116,15 @@ pub fn launch(
         exits: Vec::new(),
         restarts: Vec::new(),
         memory: Vec::new(),
+        rt: Vec::new(),
     };
     let mask = quad_wire::stage::affinity();
+    let sched = quad_wire::rt::Saved::now();
     let spawner = Spawner { cfg, cmds, run_id };
     let result = TickLoop::start(cfg, spawner, &mut children, &mut out)
         .and_then(|mut flight| flight.fly(progress));
     quad_wire::stage::set_affinity(&mask);
+    sched.restore();
     if let Err(e) = result {
         out.error_noticed_ns = Some(wire::monotonic_ns());
         out.error = Some(e);

@@ -139,6 +139,8 @@ impl Spawner<'_> {
             wait: waits[i],
             core: p.placement.cores[i],
             notify: waits[(i + 1) % 4].needs_notify(),
+            rt_priority: p.rt_priority,
+            mlock: p.mlock(),
         }
     }
 

@@ -46,6 +46,48 @@ impl Sequences {
     }
 }
 
+/// Make the orchestrator SCHED_FIFO / memory-locked as `p` asks (the
+/// stages did so themselves at start), read back what every process got,
+/// and warn in one line about whatever the machine refused.
+fn take_rt_privileges(
+    p: &crate::config::PipelineConfig,
+    children: &Children,
+) -> Vec<super::RtProcess> {
+    let _ = quad_wire::rt::apply(p.rt_priority, p.mlock());
+    let got: Vec<super::RtProcess> = children
+        .pids()
+        .into_iter()
+        .map(|(process, pid)| super::RtProcess {
+            process,
+            state: quad_wire::rt::state_of(pid),
+        })
+        .collect();
+    let no_fifo: Vec<&str> = got
+        .iter()
+        .filter(|r| p.rt_priority.is_some() && r.state.policy != "fifo")
+        .map(|r| r.process)
+        .collect();
+    let no_lock: Vec<&str> = got
+        .iter()
+        .filter(|r| p.mlock() && r.state.locked_kb == 0)
+        .map(|r| r.process)
+        .collect();
+    let mut refused = Vec::new();
+    if let (false, Some(pr)) = (no_fifo.is_empty(), p.rt_priority) {
+        refused.push(format!("SCHED_FIFO {pr} for {}", no_fifo.join(", ")));
+    }
+    if !no_lock.is_empty() {
+        refused.push(format!("mlockall for {}", no_lock.join(", ")));
+    }
+    if !refused.is_empty() {
+        eprintln!(
+            "orchestrator: warning: real-time privileges refused by the machine: {} (running without)",
+            refused.join("; ")
+        );
+    }
+    got
+}
+
 /// The samples of one completed tick.
 struct TickSamples {
     meas: MeasurementMsg,
@@ -109,6 +151,9 @@ impl<'a> TickLoop<'a> {
         if let Some(c) = p.placement.cores[0] {
             quad_wire::stage::pin_to_core(c).map_err(StartError::Pin)?;
         }
+        if p.rt_priority.is_some() || p.mlock() {
+            out.rt = take_rt_privileges(p, children);
+        }
         eprintln!(
             "orchestrator: run {:016x}: stages connected, flying {} ticks",
             spawner.run_id,
@@ -127,7 +172,7 @@ impl<'a> TickLoop<'a> {
             last: None,
             resend: None,
             fresh: true,
-            schedule: p.rate_hz.map(|r| Schedule::new(r, p.rt_spin_us)),
+            schedule: p.rate_hz.map(|r| Schedule::new(r, p.rt_clock)),
             connect_timeout,
             tick_timeout: Duration::from_millis(p.tick_timeout_ms),
         })
