@@ -1,7 +1,15 @@
 //! Raw iceoryx2 one-hop ping-pong between two processes.
 //!
 //! `cargo run --release -p quad-wire --example pingpong -- \
-//!     [--placement same|split|all] [--strategy block|spin|yield|hybrid[:us]|all] [--n 20000] [--max-s 10]`
+//!     [--placement same|split|all] [--strategy block|spin|yield|hybrid[:us]|all] [--n 20000] [--max-s 10]
+//!     [--event socket|futex|all]`
+//!
+//! `--event` picks the iceoryx2 event behind the wake-ups: `socket` is
+//! `ipc::Service` (a unix datagram socket per listener, iceoryx2's default and
+//! what the Python bindings use), `futex` a service type that differs from it
+//! only in `Event = SemaphoreShmCountingBitSet` (a process-shared semaphore
+//! in shared memory, i.e. a futex). The two do not interoperate: a service
+//! is opened with one or the other by every side.
 //!
 //! The ping side re-executes its own binary with `--pong ...` as the pong side.
 //! `pingpong --cleanup` removes stale resources of dead nodes (after `kill -9`).
@@ -29,23 +37,61 @@ struct Stamp {
 }
 
 const STOP: u64 = u64::MAX;
-type Ipc = ipc::Service;
 
-struct Ends {
-    publisher: iceoryx2::port::publisher::Publisher<Ipc, Stamp, ()>,
-    notifier: iceoryx2::port::notifier::Notifier<Ipc>,
-    subscriber: Subscriber<Ipc, Stamp, ()>,
-    listener: Listener<Ipc>,
-    tx: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Stamp, ()>,
-    rx: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Stamp, ()>,
+/// `ipc::Service` with the futex-based semaphore event instead of the unix
+/// datagram socket (every other type as in iceoryx2-0.10.0/src/service/ipc.rs).
+#[derive(Debug, Clone)]
+struct Futex {}
+
+mod futex_service {
+    use core::fmt::Debug;
+    use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
+    use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+    use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
+    use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
+    use iceoryx2_cal::*;
+
+    impl iceoryx2::service::Service for super::Futex {
+        type StaticStorage = static_storage::recommended::Ipc;
+        type ConfigSerializer = serialize::recommended::Recommended;
+        type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
+            dynamic_storage::recommended::PersistentIpc<T>;
+        type Bag = bag::recommended::Recommended;
+        type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
+            dynamic_storage::recommended::Ipc<T>;
+        type ServiceNameHasher = hash::recommended::Recommended;
+        type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
+        type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
+        type Connection = zero_copy_connection::recommended::Ipc;
+        type Event = event::SemaphoreShmCountingBitSet;
+        type Monitoring = monitoring::recommended::Ipc;
+        type Reactor = reactor::recommended::Ipc;
+        type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> =
+            arc_sync_policy::single_threaded::SingleThreaded<T>;
+        type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
+            dynamic_storage::recommended::Ipc<KeyType>;
+        type BlackboardPayload = shared_memory::recommended::Ipc<BumpAllocator>;
+        type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
+    }
+
+    impl iceoryx2::service::internal::ServiceInternal<super::Futex> for super::Futex {}
 }
 
-fn ends(
-    node: &Node<Ipc>,
+struct Ends<S: iceoryx2::service::Service> {
+    publisher: iceoryx2::port::publisher::Publisher<S, Stamp, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<S>,
+    subscriber: Subscriber<S, Stamp, ()>,
+    listener: Listener<S>,
+    tx: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, Stamp, ()>,
+    rx: iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, Stamp, ()>,
+}
+
+fn ends<S: iceoryx2::service::Service>(
+    node: &Node<S>,
     base: &str,
     tx: &str,
     rx: &str,
-) -> Result<Ends, Box<dyn std::error::Error>> {
+) -> Result<Ends<S>, Box<dyn std::error::Error>> {
     let ps = |name: &str| {
         node.service_builder(&format!("{base}/{name}").as_str().try_into().unwrap())
             .publish_subscribe::<Stamp>()
@@ -75,7 +121,7 @@ fn ends(
     })
 }
 
-impl Ends {
+impl<S: iceoryx2::service::Service> Ends<S> {
     fn send(&self, mut s: Stamp, notify: bool) {
         let sample = self.publisher.loan_uninit().unwrap();
         s.publish_ns = monotonic_ns();
@@ -122,9 +168,13 @@ fn pin(core: usize) {
     assert!(ok, "cannot pin to core {core}");
 }
 
-fn pong(base: &str, core: usize, strategy: WaitStrategy) -> Result<(), Box<dyn std::error::Error>> {
+fn pong<S: iceoryx2::service::Service>(
+    base: &str,
+    core: usize,
+    strategy: WaitStrategy,
+) -> Result<(), Box<dyn std::error::Error>> {
     pin(core);
-    let node = NodeBuilder::new().create::<Ipc>()?;
+    let node = NodeBuilder::new().create::<S>()?;
     let e = ends(&node, base, "pong", "ping")?;
     let notify = strategy.needs_notify();
     loop {
@@ -151,7 +201,8 @@ fn pct(v: &mut [u64], p: f64) -> f64 {
     v[i] as f64 / 1000.0
 }
 
-fn ping(
+fn ping<S: iceoryx2::service::Service>(
+    event: &str,
     placement: &str,
     strategy: WaitStrategy,
     n: usize,
@@ -164,11 +215,12 @@ fn ping(
         std::process::id(),
         monotonic_ns()
     );
-    let node = NodeBuilder::new().create::<Ipc>()?;
+    let node = NodeBuilder::new().create::<S>()?;
     let e = ends(&node, &base, "ping", "pong")?;
     let mut child = Command::new(std::env::current_exe()?)
         .args([
             "--pong",
+            event,
             &base,
             &pong_core.to_string(),
             &strategy.to_string(),
@@ -226,7 +278,7 @@ fn ping(
     child.wait()?;
     let wall = start.elapsed().as_secs_f64();
     println!(
-        "| {placement} | {strategy} | {done} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} |",
+        "| {event} | {placement} | {strategy} | {done} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} |",
         pct(&mut hops, 0.5),
         pct(&mut hops, 0.99),
         pct(&mut rtts, 0.5),
@@ -248,12 +300,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         return Ok(());
     }
     if args.get(1).map(String::as_str) == Some("--pong") {
-        return pong(&args[2], args[3].parse()?, args[4].parse()?);
+        let (base, core, strategy) = (&args[3], args[4].parse()?, args[5].parse()?);
+        return match args[2].as_str() {
+            "futex" => pong::<Futex>(base, core, strategy),
+            _ => pong::<ipc::Service>(base, core, strategy),
+        };
     }
     let mut placement = "all".to_string();
     let mut strategy = "all".to_string();
     let mut n = 20_000usize;
     let mut max_s = 10.0f64;
+    let mut event = "all".to_string();
     let mut it = args.iter().skip(1);
     while let Some(a) = it.next() {
         let v = it.next().ok_or_else(|| format!("{a} needs a value"))?;
@@ -262,6 +319,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "--strategy" => strategy = v.clone(),
             "--n" => n = v.parse()?,
             "--max-s" => max_s = v.parse()?,
+            "--event" => event = v.clone(),
             _ => return Err(format!("unknown argument {a}").into()),
         }
     }
@@ -280,11 +338,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     } else {
         vec![strategy.parse()?]
     };
-    println!("| placement | strategy | round trips | hop p50 us | hop p99 us | rtt p50 us | rtt p99 us | wall s |");
-    println!("|---|---|---|---|---|---|---|---|");
+    let events: Vec<&str> = match event.as_str() {
+        "all" => vec!["socket", "futex"],
+        "socket" | "futex" => vec![event.as_str()],
+        other => return Err(format!("--event {other}: expected socket, futex or all").into()),
+    };
+    println!("| event | placement | strategy | round trips | hop p50 us | hop p99 us | rtt p50 us | rtt p99 us | wall s |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for p in &placements {
         for s in &strategies {
-            ping(p, *s, n, max_s)?;
+            // Interleaved: the two events of one row back to back.
+            for ev in &events {
+                match *ev {
+                    "futex" => ping::<Futex>(ev, p, *s, n, max_s)?,
+                    _ => ping::<ipc::Service>(ev, p, *s, n, max_s)?,
+                }
+            }
         }
     }
     Ok(())

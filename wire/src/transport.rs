@@ -635,6 +635,7 @@ fn quiet_iceoryx2_logs() {
 /// cleaned. Safe to call at any time; alive nodes are untouched.
 pub fn cleanup_dead_nodes() -> usize {
     quiet_iceoryx2_logs();
+    remove_stuck_dynamic_segments();
     let mut dead = Vec::new();
     let _ = iceoryx2::node::Node::<Ipc>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state {
@@ -653,6 +654,44 @@ pub fn cleanup_dead_nodes() -> usize {
         }
     }
     cleaned
+}
+
+/// How old an empty, unreadable dynamic segment must be to count as abandoned.
+const STUCK_AFTER: Duration = Duration::from_secs(10);
+
+/// Removes every `/dev/shm/iox2_*.dynamic` that is empty (0 bytes) and not
+/// readable by its owner (mode `--w-------`: iceoryx2 creates a service's
+/// dynamic config so, sizes it at once and makes it readable once
+/// initialised) and older than [`STUCK_AFTER`]: what a process killed
+/// between creating and sizing the segment leaves. Run as root, iceoryx2
+/// 0.10 opens such a segment in spite of its mode, finds a zero size
+/// (`MappingSizeIsZero`) and retries every millisecond **without** its
+/// timeout check (iceoryx2-cal `posix_shared_memory::Builder::open_impl`),
+/// so `Service::list` (and with it [`release_idle_domain`], [`leftovers`],
+/// every later run's clean-up) hangs for ever. Returns how many were removed.
+pub fn remove_stuck_dynamic_segments() -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    rd.flatten()
+        .filter(|e| {
+            let n = e.file_name();
+            let n = n.to_string_lossy();
+            n.starts_with("iox2_") && n.ends_with(".dynamic")
+        })
+        .filter(|e| {
+            e.metadata().is_ok_and(|m| {
+                m.len() == 0
+                    && m.permissions().mode() & 0o400 == 0
+                    && m.modified()
+                        .ok()
+                        .and_then(|t| t.elapsed().ok())
+                        .is_some_and(|age| age > STUCK_AFTER)
+            })
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
 }
 
 /// A node that was never finished: its folder `<root>/nodes/<id>/` exists
@@ -810,6 +849,7 @@ fn remove_abandoned_node(id: u128) -> bool {
 /// a timestamp, so they stay unique.
 pub fn release_idle_domain() -> bool {
     quiet_iceoryx2_logs();
+    remove_stuck_dynamic_segments();
     let config = Config::global_config();
     let mut busy = false;
     let _ = iceoryx2::node::Node::<Ipc>::list(config, |_| {
@@ -834,6 +874,7 @@ pub fn release_idle_domain() -> bool {
 /// services or ports. Empty = clean. Root is `/tmp/iceoryx2` by default.
 pub fn leftovers(run_id: u64) -> Vec<String> {
     quiet_iceoryx2_logs();
+    remove_stuck_dynamic_segments();
     let mut out = Vec::new();
     let mut ids: Vec<String> = Vec::new();
     run_services(run_id, &mut out, &mut ids);
