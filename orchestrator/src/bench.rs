@@ -137,7 +137,11 @@ fn bench_one(
     let wall = started.elapsed().as_secs_f64();
     let cpu = (cpu_seconds() - cpu0) / wall.max(1e-9);
     let truncated = matches!(o.error, Some(pipeline::PipelineError::Aborted { .. }));
-    let failed = o.error.as_ref().filter(|_| !truncated).map(|e| e.to_string());
+    let failed = o
+        .error
+        .as_ref()
+        .filter(|_| !truncated)
+        .map(|e| e.to_string());
     let med = |m: Metric| o.latency.histogram(m).value_at_quantile(0.5) as f64 / 1000.0;
     let mut hops = [
         med(Metric::HopOrchestratorToPlant),

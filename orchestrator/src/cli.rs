@@ -533,6 +533,10 @@ mod tests {
             "restart",
             "--tick-timeout-ms",
             "700",
+            "--rt-clock",
+            "hybrid:50",
+            "--rt-priority",
+            "40",
             "--set",
             "pipeline.max_restarts=5",
         ])
@@ -553,6 +557,50 @@ mod tests {
         assert_eq!(c.pipeline.on_stage_failure, FailurePolicy::Restart);
         assert_eq!(c.pipeline.tick_timeout_ms, 700);
         assert_eq!(c.pipeline.max_restarts, 5);
+        assert_eq!(c.pipeline.rt_clock, RtClock::Hybrid { spin_us: 50 });
+        assert_eq!(c.pipeline.rt_priority, Some(40));
+        assert!(c.pipeline.mlock(), "memory locking comes with rt_priority");
+    }
+
+    #[test]
+    fn rt_options_are_refused_naming_their_field() {
+        for (args, field) in [
+            (&["launch", "--rt-clock", "nap"][..], "pipeline.rt_clock"),
+            (
+                &["launch", "--rt-priority", "x"][..],
+                "pipeline.rt_priority",
+            ),
+        ] {
+            let line = one_line_error(&parse(args).expect_err("refused"));
+            assert!(line.contains(field), "{args:?}: `{line}`");
+        }
+        for (set, field, hint) in [
+            ("pipeline.rt_priority=0", "pipeline.rt_priority", "1..=99"),
+            (
+                "pipeline.rt_spin_us=1000",
+                "pipeline.rt_spin_us",
+                "rt_clock = \"hybrid:1000\"",
+            ),
+            (
+                "pipeline.rt_clock=\"hybrid:x\"",
+                "pipeline.rt_clock",
+                "microseconds",
+            ),
+        ] {
+            let a = flight(&["--set", set]);
+            let e = load_config(&a, None).expect_err("refused").to_string();
+            assert!(e.contains(field) && e.contains(hint), "{set}: `{e}`");
+        }
+        for (text, clock) in [
+            ("sleep", RtClock::Sleep),
+            ("spin", RtClock::Spin),
+            ("hybrid", RtClock::Hybrid { spin_us: 200 }),
+            ("hybrid:7", RtClock::Hybrid { spin_us: 7 }),
+        ] {
+            assert_eq!(text.parse::<RtClock>(), Ok(clock));
+        }
+        assert_eq!(RtClock::Spin.spin_ns(100_000), 100_000);
+        assert_eq!(RtClock::Sleep.spin_ns(100_000), 0);
     }
 
     #[test]

@@ -122,7 +122,9 @@ impl StageArgs {
                     let v = val("--rt-priority")?;
                     let p: u32 = v.parse().map_err(|e| format!("--rt-priority {v}: {e}"))?;
                     if !(1..=99).contains(&p) {
-                        return Err(format!("--rt-priority {v}: a SCHED_FIFO priority is 1..=99").into());
+                        return Err(
+                            format!("--rt-priority {v}: a SCHED_FIFO priority is 1..=99").into(),
+                        );
                     }
                     rt_priority = Some(p);
                 }
@@ -773,7 +775,11 @@ mod tests {
             Err(StageError::Args(_))
         ));
         let mut bad = a.to_args();
-        let i = bad.iter().position(|s| s == "--rt-priority").expect("passed") + 1;
+        let i = bad
+            .iter()
+            .position(|s| s == "--rt-priority")
+            .expect("passed")
+            + 1;
         bad[i] = "0".into();
         assert!(matches!(StageArgs::parse(bad), Err(StageError::Args(m)) if m.contains("1..=99")));
     }

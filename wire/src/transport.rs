@@ -1009,7 +1009,10 @@ mod tests {
         assert_eq!("spin".parse::<WaitStrategy>(), Ok(WaitStrategy::Spin));
         assert_eq!("yield".parse::<WaitStrategy>(), Ok(WaitStrategy::Yield));
         for w in ["block", "spin", "yield", "hybrid:20"] {
-            assert_eq!(w.parse::<WaitStrategy>().map(|s| s.to_string()), Ok(w.into()));
+            assert_eq!(
+                w.parse::<WaitStrategy>().map(|s| s.to_string()),
+                Ok(w.into())
+            );
         }
         assert_eq!(
             "hybrid:20".parse::<WaitStrategy>(),

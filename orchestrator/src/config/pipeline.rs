@@ -257,7 +257,10 @@ impl From<RtClock> for String {
 pub struct PipelineConfig {
     /// Cores of orchestrator, plant, estimator, controller.
     pub placement: Placement,
-    /// How every process waits for its next sample.
+    /// How every process waits for its next sample. Default `yield` (all on
+    /// core 0): medians of 3 interleaved `orchestrator bench` runs on the
+    /// 2-vCPU VM gave tick p50 12.6 us / 59 400 ticks/s against 30.9 us /
+    /// 20 800 for `block` (README, "Measured").
     pub wait: Wait,
     /// Real-time tick rate [Hz]; absent: lockstep (next tick as soon as the last command arrives).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -301,7 +304,7 @@ impl Default for PipelineConfig {
     fn default() -> Self {
         PipelineConfig {
             placement: Placement::default(),
-            wait: Wait::all(WaitStrategy::Block),
+            wait: Wait::all(WaitStrategy::Yield),
             rate_hz: None,
             connect_timeout_ms: 5000,
             tick_timeout_ms: 500,

@@ -151,16 +151,15 @@ fn rt_lines(cfg: &FlightConfig, o: &Outcome) -> String {
         s.push_str(&format!("- real-time clock: {}\n", p.rt_clock));
     }
     if !o.rt.is_empty() {
-        let got: Vec<String> = o
-            .rt
-            .iter()
-            .map(|r| {
-                format!(
-                    "{} {} {} ({} kB locked)",
-                    r.process, r.state.policy, r.state.priority, r.state.locked_kb
-                )
-            })
-            .collect();
+        let got: Vec<String> =
+            o.rt.iter()
+                .map(|r| {
+                    format!(
+                        "{} {} {} ({} kB locked)",
+                        r.process, r.state.policy, r.state.priority, r.state.locked_kb
+                    )
+                })
+                .collect();
         s.push_str(&format!("- real-time privileges: {}\n", got.join(", ")));
     }
     if !s.is_empty() {

@@ -135,9 +135,7 @@ impl<'a> TickLoop<'a> {
         let p = &cfg.pipeline;
         let waits = p.wait.0;
         let mut ports = Ports::open(spawner.run_id).map_err(StartError::Ports)?;
-        ports
-            .ticks
-            .set_notify(waits[1].needs_notify());
+        ports.ticks.set_notify(waits[1].needs_notify());
         let plan = ControllerPlan {
             kind: cfg.controller,
             slot: 0,
