@@ -15,8 +15,8 @@ use estimator::EstimatorKind;
 use plant::IntegratorKind;
 
 use crate::config::{
-    self, parse_set, FailurePolicy, FlightConfig, LoadError, Named, Overrides, Placement, Scenario,
-    SwapConfig, Wait,
+    self, parse_set, FailurePolicy, FlightConfig, LoadError, Named, Overrides, Placement, RtClock,
+    Scenario, SwapConfig, Wait,
 };
 
 /// `orchestrator`: fly the quadrotor in process (`sim`) or as a multi-process pipeline (`launch`).
@@ -297,7 +297,7 @@ pub struct PipelineArgs {
     /// Cores of orchestrator,plant,estimator,controller: a preset (one-core, orch-alone, alternate, unpinned) or e.g. `0,1,1,1`.
     #[arg(long)]
     pub placement: Option<Placement>,
-    /// Wait strategy of every process: block, spin, hybrid or hybrid:<us>; or four, comma-separated.
+    /// Wait strategy of every process: block, spin, yield, hybrid or hybrid:<us>; or four, comma-separated.
     #[arg(long)]
     pub wait: Option<Wait>,
     /// Real-time tick rate [Hz] (default: lockstep, as fast as the chain goes).
@@ -315,6 +315,12 @@ pub struct PipelineArgs {
     /// When a stage process dies or hangs (default: stop).
     #[arg(long, value_enum)]
     pub on_stage_failure: Option<FailurePolicy>,
+    /// Real time: how the orchestrator waits for each deadline: sleep, spin (a busy core) or hybrid[:us] (sleep, then spin the last us).
+    #[arg(long)]
+    pub rt_clock: Option<RtClock>,
+    /// SCHED_FIFO priority 1-99 for every process, with memory locking (when the machine grants them; a warning otherwise).
+    #[arg(long)]
+    pub rt_priority: Option<u32>,
 }
 
 impl PipelineArgs {
@@ -326,7 +332,9 @@ impl PipelineArgs {
         n.set_opt("pipeline.stage_dir", self.stage_dir.as_ref())?;
         n.set_opt("pipeline.controller_cmd", self.controller_cmd.as_ref())?;
         n.set_opt("pipeline.tick_timeout_ms", self.tick_timeout_ms.as_ref())?;
-        n.set_opt("pipeline.on_stage_failure", self.on_stage_failure.as_ref())
+        n.set_opt("pipeline.on_stage_failure", self.on_stage_failure.as_ref())?;
+        n.set_opt("pipeline.rt_clock", self.rt_clock.as_ref())?;
+        n.set_opt("pipeline.rt_priority", self.rt_priority.as_ref())
     }
 }
 
@@ -348,7 +356,7 @@ pub fn load_config(
 
 /// The config field each named option sets (see [`FlightArgs::named`] and
 /// [`PipelineArgs::named`]), so that a refusal by clap names the field too.
-pub const OPTION_FIELDS: [(&str, &str); 17] = [
+pub const OPTION_FIELDS: [(&str, &str); 19] = [
     ("--scenario", "scenario"),
     ("--controller", "controller"),
     ("--observer", "observer"),
@@ -366,6 +374,8 @@ pub const OPTION_FIELDS: [(&str, &str); 17] = [
     ("--controller-cmd", "pipeline.controller_cmd"),
     ("--tick-timeout-ms", "pipeline.tick_timeout_ms"),
     ("--on-stage-failure", "pipeline.on_stage_failure"),
+    ("--rt-clock", "pipeline.rt_clock"),
+    ("--rt-priority", "pipeline.rt_priority"),
 ];
 
 /// A clap error as the one line the user sees (without the usage block and
@@ -523,6 +533,10 @@ mod tests {
             "restart",
             "--tick-timeout-ms",
             "700",
+            "--rt-clock",
+            "hybrid:50",
+            "--rt-priority",
+            "40",
             "--set",
             "pipeline.max_restarts=5",
         ])
@@ -543,6 +557,50 @@ mod tests {
         assert_eq!(c.pipeline.on_stage_failure, FailurePolicy::Restart);
         assert_eq!(c.pipeline.tick_timeout_ms, 700);
         assert_eq!(c.pipeline.max_restarts, 5);
+        assert_eq!(c.pipeline.rt_clock, RtClock::Hybrid { spin_us: 50 });
+        assert_eq!(c.pipeline.rt_priority, Some(40));
+        assert!(c.pipeline.mlock(), "memory locking comes with rt_priority");
+    }
+
+    #[test]
+    fn rt_options_are_refused_naming_their_field() {
+        for (args, field) in [
+            (&["launch", "--rt-clock", "nap"][..], "pipeline.rt_clock"),
+            (
+                &["launch", "--rt-priority", "x"][..],
+                "pipeline.rt_priority",
+            ),
+        ] {
+            let line = one_line_error(&parse(args).expect_err("refused"));
+            assert!(line.contains(field), "{args:?}: `{line}`");
+        }
+        for (set, field, hint) in [
+            ("pipeline.rt_priority=0", "pipeline.rt_priority", "1..=99"),
+            (
+                "pipeline.rt_spin_us=1000",
+                "pipeline.rt_spin_us",
+                "rt_clock = \"hybrid:1000\"",
+            ),
+            (
+                "pipeline.rt_clock=\"hybrid:x\"",
+                "pipeline.rt_clock",
+                "microseconds",
+            ),
+        ] {
+            let a = flight(&["--set", set]);
+            let e = load_config(&a, None).expect_err("refused").to_string();
+            assert!(e.contains(field) && e.contains(hint), "{set}: `{e}`");
+        }
+        for (text, clock) in [
+            ("sleep", RtClock::Sleep),
+            ("spin", RtClock::Spin),
+            ("hybrid", RtClock::Hybrid { spin_us: 200 }),
+            ("hybrid:7", RtClock::Hybrid { spin_us: 7 }),
+        ] {
+            assert_eq!(text.parse::<RtClock>(), Ok(clock));
+        }
+        assert_eq!(RtClock::Spin.spin_ns(100_000), 100_000);
+        assert_eq!(RtClock::Sleep.spin_ns(100_000), 0);
     }
 
     #[test]

@@ -58,6 +58,11 @@ pub enum WaitStrategy {
     Block,
     /// Busy-poll `Subscriber::receive`. Needs a core of its own.
     Spin,
+    /// Cooperative spin: poll `Subscriber::receive`, `sched_yield` between
+    /// polls (the core goes to whoever else is runnable, e.g. the stage this
+    /// one waits for when they share a core). Same termination and deadline
+    /// checks as [`WaitStrategy::Spin`]; like it, needs no notification.
+    Yield,
     /// Spin for `spin_ns`, then block.
     Hybrid { spin_ns: u64 },
 }
@@ -65,7 +70,7 @@ pub enum WaitStrategy {
 impl WaitStrategy {
     /// Whether a publisher must notify for a receiver using this strategy.
     pub fn needs_notify(self) -> bool {
-        !matches!(self, WaitStrategy::Spin)
+        !matches!(self, WaitStrategy::Spin | WaitStrategy::Yield)
     }
 }
 
@@ -74,18 +79,20 @@ impl fmt::Display for WaitStrategy {
         match self {
             WaitStrategy::Block => write!(f, "block"),
             WaitStrategy::Spin => write!(f, "spin"),
+            WaitStrategy::Yield => write!(f, "yield"),
             WaitStrategy::Hybrid { spin_ns } => write!(f, "hybrid:{}", spin_ns / 1000),
         }
     }
 }
 
-/// `"block" | "spin" | "hybrid" | "hybrid:<us>"` (`hybrid` = 50 us of spinning).
+/// `"block" | "spin" | "yield" | "hybrid" | "hybrid:<us>"` (`hybrid` = 50 us of spinning).
 impl FromStr for WaitStrategy {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s.trim() {
             "block" => Ok(WaitStrategy::Block),
             "spin" => Ok(WaitStrategy::Spin),
+            "yield" => Ok(WaitStrategy::Yield),
             "hybrid" => Ok(WaitStrategy::Hybrid { spin_ns: 50_000 }),
             other => match other.strip_prefix("hybrid:") {
                 Some(us) => us
@@ -93,7 +100,7 @@ impl FromStr for WaitStrategy {
                     .map(|us| WaitStrategy::Hybrid { spin_ns: us * 1000 })
                     .map_err(|e| format!("wait strategy {other:?}: bad microseconds ({e})")),
                 None => Err(format!(
-                    "wait strategy {other:?}: expected block, spin, hybrid or hybrid:<us>"
+                    "wait strategy {other:?}: expected block, spin, yield, hybrid or hybrid:<us>"
                 )),
             },
         }
@@ -452,6 +459,9 @@ pub struct Inbox<T: WireMsg + ZeroCopySend> {
 const BLOCK_SLICE: Duration = Duration::from_millis(100);
 /// Spin iterations between termination checks.
 const SPIN_CHECK_EVERY: u32 = 1 << 16;
+/// Yielding polls between termination checks (a `sched_yield` costs about
+/// 0.3-1 us alone on a core, so this is a check every 0.3 ms or more).
+const YIELD_CHECK_EVERY: u32 = 1 << 10;
 
 impl<T: WireMsg + ZeroCopySend> Inbox<T> {
     fn open(
@@ -538,8 +548,14 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
         let start = Instant::now();
         let spin_until = match strategy {
             WaitStrategy::Block => None,
-            WaitStrategy::Spin => Some(None), // forever
+            WaitStrategy::Spin | WaitStrategy::Yield => Some(None), // forever
             WaitStrategy::Hybrid { spin_ns } => Some(Some(start + Duration::from_nanos(spin_ns))),
+        };
+        let yielding = strategy == WaitStrategy::Yield;
+        let check_every = if yielding {
+            YIELD_CHECK_EVERY
+        } else {
+            SPIN_CHECK_EVERY
         };
         let mut spins: u32 = 0;
         loop {
@@ -557,12 +573,17 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
             };
             if spinning {
                 spins = spins.wrapping_add(1);
-                if spins.is_multiple_of(SPIN_CHECK_EVERY) && self.terminated() {
+                if spins.is_multiple_of(check_every) && self.terminated() {
                     return Err(TransportError::Terminated {
                         service: self.name.clone(),
                     });
                 }
-                core::hint::spin_loop();
+                if yielding {
+                    // SAFETY: sched_yield has no preconditions.
+                    unsafe { libc::sched_yield() };
+                } else {
+                    core::hint::spin_loop();
+                }
                 continue;
             }
             // Block. A notification sent after our empty receive() is latched by
@@ -614,6 +635,7 @@ fn quiet_iceoryx2_logs() {
 /// cleaned. Safe to call at any time; alive nodes are untouched.
 pub fn cleanup_dead_nodes() -> usize {
     quiet_iceoryx2_logs();
+    remove_stuck_dynamic_segments();
     let mut dead = Vec::new();
     let _ = iceoryx2::node::Node::<Ipc>::list(Config::global_config(), |state| {
         if let NodeState::Dead(view) = state {
@@ -632,6 +654,44 @@ pub fn cleanup_dead_nodes() -> usize {
         }
     }
     cleaned
+}
+
+/// How old an empty, unreadable dynamic segment must be to count as abandoned.
+const STUCK_AFTER: Duration = Duration::from_secs(10);
+
+/// Removes every `/dev/shm/iox2_*.dynamic` that is empty (0 bytes) and not
+/// readable by its owner (mode `--w-------`: iceoryx2 creates a service's
+/// dynamic config so, sizes it at once and makes it readable once
+/// initialised) and older than [`STUCK_AFTER`]: what a process killed
+/// between creating and sizing the segment leaves. Run as root, iceoryx2
+/// 0.10 opens such a segment in spite of its mode, finds a zero size
+/// (`MappingSizeIsZero`) and retries every millisecond **without** its
+/// timeout check (iceoryx2-cal `posix_shared_memory::Builder::open_impl`),
+/// so `Service::list` (and with it [`release_idle_domain`], [`leftovers`],
+/// every later run's clean-up) hangs for ever. Returns how many were removed.
+pub fn remove_stuck_dynamic_segments() -> usize {
+    use std::os::unix::fs::PermissionsExt;
+    let Ok(rd) = std::fs::read_dir("/dev/shm") else {
+        return 0;
+    };
+    rd.flatten()
+        .filter(|e| {
+            let n = e.file_name();
+            let n = n.to_string_lossy();
+            n.starts_with("iox2_") && n.ends_with(".dynamic")
+        })
+        .filter(|e| {
+            e.metadata().is_ok_and(|m| {
+                m.len() == 0
+                    && m.permissions().mode() & 0o400 == 0
+                    && m.modified()
+                        .ok()
+                        .and_then(|t| t.elapsed().ok())
+                        .is_some_and(|age| age > STUCK_AFTER)
+            })
+        })
+        .filter(|e| std::fs::remove_file(e.path()).is_ok())
+        .count()
 }
 
 /// A node that was never finished: its folder `<root>/nodes/<id>/` exists
@@ -789,6 +849,7 @@ fn remove_abandoned_node(id: u128) -> bool {
 /// a timestamp, so they stay unique.
 pub fn release_idle_domain() -> bool {
     quiet_iceoryx2_logs();
+    remove_stuck_dynamic_segments();
     let config = Config::global_config();
     let mut busy = false;
     let _ = iceoryx2::node::Node::<Ipc>::list(config, |_| {
@@ -813,6 +874,7 @@ pub fn release_idle_domain() -> bool {
 /// services or ports. Empty = clean. Root is `/tmp/iceoryx2` by default.
 pub fn leftovers(run_id: u64) -> Vec<String> {
     quiet_iceoryx2_logs();
+    remove_stuck_dynamic_segments();
     let mut out = Vec::new();
     let mut ids: Vec<String> = Vec::new();
     run_services(run_id, &mut out, &mut ids);
@@ -945,6 +1007,13 @@ mod tests {
     fn wait_strategy_parses() {
         assert_eq!("block".parse::<WaitStrategy>(), Ok(WaitStrategy::Block));
         assert_eq!("spin".parse::<WaitStrategy>(), Ok(WaitStrategy::Spin));
+        assert_eq!("yield".parse::<WaitStrategy>(), Ok(WaitStrategy::Yield));
+        for w in ["block", "spin", "yield", "hybrid:20"] {
+            assert_eq!(
+                w.parse::<WaitStrategy>().map(|s| s.to_string()),
+                Ok(w.into())
+            );
+        }
         assert_eq!(
             "hybrid:20".parse::<WaitStrategy>(),
             Ok(WaitStrategy::Hybrid { spin_ns: 20_000 })
@@ -964,6 +1033,7 @@ mod tests {
             for strategy in [
                 WaitStrategy::Block,
                 WaitStrategy::Spin,
+                WaitStrategy::Yield,
                 WaitStrategy::Hybrid { spin_ns: 1000 },
             ] {
                 for tick in 0..20u64 {
