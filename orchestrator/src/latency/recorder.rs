@@ -15,14 +15,24 @@ const INTERVAL_NS: u64 = 1_000_000_000;
 
 fn new_hist() -> Histogram<u64> {
     // 3 significant digits from 1 ns to 60 s: fixed size, recording never allocates.
-    Histogram::new_with_bounds(1, MAX_NS, 3).expect("static histogram bounds are valid")
+    prefaulted(Histogram::new_with_bounds(1, MAX_NS, 3).expect("static histogram bounds are valid"))
+}
+
+/// The counts of a new histogram are zeroed pages the kernel maps only when
+/// first written: a rare outlier (a machine stall of milliseconds) would then
+/// fault in a new page during the run, and resident memory would creep up by
+/// ~220 kB per histogram. Writing every count once maps them all before the
+/// first tick.
+fn prefaulted(mut h: Histogram<u64>) -> Histogram<u64> {
+    h.reset();
+    h
 }
 
 /// Histograms of one interval of the interval log: 2 significant digits
 /// (1 % resolution), about 16 kB each instead of 300 kB, so that a long run's
 /// log stays small in memory (9 of them close every second).
 fn new_interval_hist() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, MAX_NS, 2).expect("static histogram bounds are valid")
+    prefaulted(Histogram::new_with_bounds(1, MAX_NS, 2).expect("static histogram bounds are valid"))
 }
 
 /// One closed interval of the interval log.
