@@ -312,9 +312,9 @@ impl Default for PipelineConfig {
             controller_cmd: None,
             on_stage_failure: FailurePolicy::Stop,
             max_restarts: 3,
-            rt_clock: RtClock::Hybrid {
-                spin_us: RtClock::HYBRID_SPIN_US,
-            },
+            // Busy-wait the whole period: on a quiet machine the best jitter and
+            // the fewest misses at 1 kHz (README "Measured"); it costs one core.
+            rt_clock: RtClock::Spin,
             rt_spin_us: None,
             rt_priority: None,
             mlock: None,
