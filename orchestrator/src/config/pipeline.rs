@@ -205,6 +205,28 @@ pub struct PipelineConfig {
     pub on_stage_failure: FailurePolicy,
     /// With `restart`: how many restarts a run may take before it gives up.
     pub max_restarts: u32,
+    /// When the machine-stall probe runs (`crate::stall`): `auto` in real-time runs and bench rows.
+    pub stall_probe: StallProbeWhen,
+    /// Cores the stall probe spins on; default: the online cores no pipeline
+    /// process is pinned to (a probe on a pipeline core steals it from the stages).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stall_probe_cores: Option<Vec<usize>>,
+    /// A gap in the probe's clock reads longer than this is a machine stall [us].
+    pub stall_threshold_us: u64,
+    /// Real time: a tick leaving later than this after its deadline is a late start [us].
+    pub late_start_us: u64,
+}
+
+/// When `launch` runs the machine-stall probe.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum StallProbeWhen {
+    /// In real-time runs (and in `bench`, which asks for it).
+    #[default]
+    Auto,
+    /// In every run, lockstep too.
+    On,
+    Off,
 }
 
 impl Default for PipelineConfig {
@@ -220,6 +242,10 @@ impl Default for PipelineConfig {
             on_stage_failure: FailurePolicy::Stop,
             max_restarts: 3,
             rt_spin_us: 200,
+            stall_probe: StallProbeWhen::Auto,
+            stall_probe_cores: None,
+            stall_threshold_us: 10,
+            late_start_us: 20,
         }
     }
 }
@@ -239,6 +265,9 @@ impl PipelineConfig {
                     format!("{r} Hz (period {:.1} us) is faster than the chain can run; at most {MAX_RATE_HZ} Hz, or leave it out for lockstep", 1e6 / r),
                 ));
             }
+        }
+        if self.stall_threshold_us == 0 {
+            return Err(ConfigError::new("stall_threshold_us", "must be > 0"));
         }
         if self.tick_timeout_ms == 0 {
             return Err(ConfigError::new("tick_timeout_ms", "must be > 0"));

@@ -11,13 +11,16 @@
 //! * [`recorder`]: the histograms and the per-second interval log, allocation-free per tick;
 //! * [`sequence`]: lost / duplicate / out-of-order samples from tick numbers;
 //! * [`hlog`]: writing the interval log;
-//! * [`report`]: `latency.json` and `latency.md`.
+//! * [`report`]: `latency.json` and `latency.md`;
+//! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share).
 
+pub mod breakdown;
 pub mod hlog;
 pub mod recorder;
 pub mod report;
 pub mod sequence;
 
+pub use breakdown::Breakdown;
 pub use recorder::{Recorder, Summary};
 pub use report::{cpu_description, markdown_table, us};
 pub use sequence::{Seen, SequenceCheck};
@@ -27,11 +30,19 @@ pub use sequence::{Seen, SequenceCheck};
 pub enum Metric {
     HopOrchestratorToPlant,
     ComputePlant,
+    /// A stage's own work besides computing: `publish_ns - recv_ns - compute_ns`
+    /// (taking the input, loaning and stamping the output; issue 9 item 6).
+    OverheadPlant,
     HopPlantToEstimator,
     ComputeEstimator,
+    OverheadEstimator,
     HopEstimatorToController,
     ComputeController,
+    OverheadController,
     HopControllerToOrchestrator,
+    /// Lockstep only: the orchestrator's own work between taking command
+    /// `k` and publishing tick `k + 1` (checks, the row, the next tick).
+    OrchestratorBetweenTicks,
     /// Tick sent to command received, at the orchestrator.
     EndToEnd,
     /// Real time only: tick sent minus its deadline.
@@ -39,14 +50,18 @@ pub enum Metric {
 }
 
 impl Metric {
-    pub const ALL: [Metric; 9] = [
+    pub const ALL: [Metric; 13] = [
         Metric::HopOrchestratorToPlant,
         Metric::ComputePlant,
+        Metric::OverheadPlant,
         Metric::HopPlantToEstimator,
         Metric::ComputeEstimator,
+        Metric::OverheadEstimator,
         Metric::HopEstimatorToController,
         Metric::ComputeController,
+        Metric::OverheadController,
         Metric::HopControllerToOrchestrator,
+        Metric::OrchestratorBetweenTicks,
         Metric::EndToEnd,
         Metric::StartJitter,
     ];
@@ -56,6 +71,10 @@ impl Metric {
         match self {
             Metric::HopOrchestratorToPlant => "hop.orchestrator_to_plant",
             Metric::ComputePlant => "compute.plant",
+            Metric::OverheadPlant => "overhead.plant",
+            Metric::OverheadEstimator => "overhead.estimator",
+            Metric::OverheadController => "overhead.controller",
+            Metric::OrchestratorBetweenTicks => "orchestrator.between_ticks",
             Metric::HopPlantToEstimator => "hop.plant_to_estimator",
             Metric::ComputeEstimator => "compute.estimator",
             Metric::HopEstimatorToController => "hop.estimator_to_controller",

@@ -6,6 +6,10 @@ use serde::Serialize;
 
 use super::sequence::Seen;
 use super::Metric;
+use crate::stall::{Late, Lateness};
+
+/// Late ticks kept for the attribution (16 kB per 512); later ones are counted, not kept.
+const LATE_CAPACITY: usize = 65_536;
 
 /// Largest value recorded [ns]; larger ones are clamped (60 s).
 const MAX_NS: u64 = 60_000_000_000;
@@ -23,6 +27,14 @@ fn new_hist() -> Histogram<u64> {
 /// log stays small in memory (9 of them close every second).
 fn new_interval_hist() -> Histogram<u64> {
     Histogram::new_with_bounds(1, MAX_NS, 2).expect("static histogram bounds are valid")
+}
+
+/// An empty vector of `n` slots whose pages are already written (no page
+/// fault when it fills while flying).
+fn touched<T: Copy + Default>(n: usize) -> Vec<T> {
+    let mut v = vec![T::default(); n];
+    v.clear();
+    v
 }
 
 /// One closed interval of the interval log.
@@ -52,6 +64,13 @@ pub struct Recorder {
     pub out_of_order_samples: u64,
     /// Real time: ticks whose chain was not done within the period.
     pub deadline_misses: u64,
+    /// Real time: deadline misses and late starts with their windows, for
+    /// the attribution to machine or pipeline ([`crate::stall::attribute`]).
+    pub late: Vec<Late>,
+    /// Late ticks that did not fit into `late` (not attributed).
+    pub late_not_kept: u64,
+    /// Lockstep: when the last command was taken [ns], for [`Metric::OrchestratorBetweenTicks`].
+    last_recv_ns: Option<u64>,
 }
 
 impl Recorder {
@@ -66,6 +85,49 @@ impl Recorder {
             duplicate_samples: 0,
             out_of_order_samples: 0,
             deadline_misses: 0,
+            late: touched(LATE_CAPACITY),
+            late_not_kept: 0,
+            last_recv_ns: None,
+        }
+    }
+
+    /// Real time: tick `k` due at `deadline_ns` left at `sent_ns`; a start
+    /// later than `late_start_ns` is kept as a late start.
+    pub fn start(&mut self, k: u64, deadline_ns: u64, sent_ns: u64, late_start_ns: u64) {
+        let jitter = sent_ns.saturating_sub(deadline_ns);
+        self.record(Metric::StartJitter, jitter);
+        if jitter > late_start_ns {
+            self.keep_late(k, Lateness::LateStart, deadline_ns, sent_ns);
+        }
+    }
+
+    /// Real time: tick `k`, due at `deadline_ns`, was through at `recv_ns`;
+    /// later than one `period_ns` is a deadline miss.
+    pub fn through(&mut self, k: u64, deadline_ns: u64, recv_ns: u64, period_ns: u64) {
+        if recv_ns > deadline_ns + period_ns {
+            self.deadline_misses += 1;
+            self.keep_late(k, Lateness::DeadlineMiss, deadline_ns, recv_ns);
+        }
+    }
+
+    fn keep_late(&mut self, tick: u64, kind: Lateness, from_ns: u64, to_ns: u64) {
+        if self.late.len() < LATE_CAPACITY {
+            self.late.push(Late {
+                tick,
+                kind,
+                from_ns,
+                to_ns,
+            });
+        } else {
+            self.late_not_kept += 1;
+        }
+    }
+
+    /// Lockstep: tick `k + 1` left at `sent_ns`; records the orchestrator's
+    /// time since it took command `k` ([`Metric::OrchestratorBetweenTicks`]).
+    pub fn next_tick_sent(&mut self, sent_ns: u64) {
+        if let Some(r) = self.last_recv_ns {
+            self.record(Metric::OrchestratorBetweenTicks, sent_ns.saturating_sub(r));
         }
     }
 
@@ -79,6 +141,7 @@ impl Recorder {
 
     /// Close the current interval if a second has passed.
     pub fn tick(&mut self, now_ns: u64) {
+        self.last_recv_ns = Some(now_ns);
         if now_ns.saturating_sub(self.interval_start_ns) >= INTERVAL_NS {
             self.close_interval(now_ns);
         }
@@ -109,6 +172,11 @@ impl Recorder {
     /// Close the last interval.
     pub fn finish(&mut self, now_ns: u64) {
         self.close_interval(now_ns);
+    }
+
+    /// When the run's first tick was due [ns, CLOCK_MONOTONIC].
+    pub fn run_start_ns(&self) -> u64 {
+        self.run_start_ns
     }
 
     pub fn histogram(&self, m: Metric) -> &Histogram<u64> {

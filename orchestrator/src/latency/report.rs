@@ -8,6 +8,7 @@ use serde_json::json;
 use super::{Metric, Summary};
 use crate::config::FlightConfig;
 use crate::pipeline::{Outcome, PROCESSES};
+use crate::stall::Attribution;
 
 /// The machine's CPU, from `/proc/cpuinfo`, and its core count.
 pub fn cpu_description() -> String {
@@ -98,6 +99,7 @@ fn json_report(
     summaries: &[(Metric, Summary)],
 ) -> std::io::Result<serde_json::Value> {
     let p = &cfg.pipeline;
+    let blame = attribution(o);
     let mut hist = serde_json::Map::new();
     for (m, s) in summaries {
         hist.insert(
@@ -125,6 +127,14 @@ fn json_report(
         "duplicate_samples": o.latency.duplicate_samples,
         "out_of_order_samples": o.latency.out_of_order_samples,
         "deadline_misses": o.latency.deadline_misses,
+        "deadline_misses_machine": blame.deadline_misses_machine,
+        "deadline_misses_pipeline": blame.deadline_misses_pipeline,
+        "late_start_threshold_us": p.late_start_us,
+        "late_starts_machine": blame.late_starts_machine,
+        "late_starts_pipeline": blame.late_starts_pipeline,
+        "late_ticks_not_attributed": o.latency.late_not_kept,
+        "machine_stalls": o.stalls.as_ref().map(|s| s.to_json(o.latency.run_start_ns())),
+        "tick_breakdown": o.latency.breakdown(),
         "placement": placement,
         "placement_name": p.placement.to_string(),
         "wait_strategy": p.wait.to_string(),
@@ -170,6 +180,12 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         o.latency.deadline_misses,
     ));
     md.push_str(&markdown_table(summaries));
+    if let Some(b) = o.latency.breakdown() {
+        md.push_str(&b.markdown());
+    }
+    if cfg.pipeline.rate_hz.is_some() || o.stalls.is_some() {
+        md.push_str(&stalls_markdown(cfg, o));
+    }
     if !o.restarts.is_empty() {
         md.push_str("\nRestarts:\n");
         for r in &o.restarts {
@@ -186,6 +202,48 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
                 m.process, m.rss_kb_start, m.rss_kb_end
             ));
         }
+    }
+    md
+}
+
+/// The run's late ticks, split into the machine's and the pipeline's (see [`crate::stall::attribute`]).
+fn attribution(o: &Outcome) -> Attribution {
+    let gaps = o.stalls.as_ref().map(|s| s.gap_lists()).unwrap_or_default();
+    crate::stall::attribute(&o.latency.late, &gaps)
+}
+
+/// The machine-stall section of `latency.md`: the probe's figures and the attribution.
+fn stalls_markdown(cfg: &FlightConfig, o: &Outcome) -> String {
+    let a = attribution(o);
+    let mut md = String::from("\n### Machine stalls and who missed the deadlines\n\n");
+    match &o.stalls {
+        Some(s) => {
+            md.push_str(&format!(
+                "Stall probe (a pinned thread reading CLOCK_MONOTONIC on each probed core; gaps over {} us):\n\n",
+                s.threshold_ns / 1000
+            ));
+            for l in s.summary_lines() {
+                md.push_str(&format!("- {l}\n"));
+            }
+        }
+        None => md.push_str(
+            "No stall probe ran (no idle core, or `pipeline.stall_probe = \"off\"`): every late tick counts as the pipeline's.\n",
+        ),
+    }
+    md.push_str(&format!(
+        "\n| late ticks | machine (a stall overlaps the window) | pipeline |\n|---|---:|---:|\n| deadline misses (chain not through within the period) | {} | {} |\n| late starts (tick left > {} us after its deadline) | {} | {} |\n",
+        a.deadline_misses_machine,
+        a.deadline_misses_pipeline,
+        cfg.pipeline.late_start_us,
+        a.late_starts_machine,
+        a.late_starts_pipeline
+    ));
+    if o.latency.late_not_kept > 0 {
+        md.push_str(&format!(
+            "\n{} late ticks beyond the first {} were counted, not attributed.\n",
+            o.latency.late_not_kept,
+            o.latency.late.len()
+        ));
     }
     md
 }

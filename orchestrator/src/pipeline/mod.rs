@@ -42,7 +42,8 @@ pub use children::Memory;
 pub use error::{PipelineError, SetupError, StartError};
 pub use spawner::{check_placement, stage_commands, StageCommands};
 
-use crate::config::FlightConfig;
+use crate::config::{FlightConfig, StallProbeWhen};
+use crate::stall::{StallProbe, Stalls};
 use crate::latency::Recorder;
 use crate::record::FlightRecord;
 use children::Children;
@@ -72,6 +73,8 @@ pub struct Outcome {
     pub restarts: Vec<Restart>,
     /// Resident memory [kB] of each process after the first 1000 ticks and at the end.
     pub memory: Vec<Memory>,
+    /// What the machine-stall probe saw during the run (`None`: not probed), see [`crate::stall`].
+    pub stalls: Option<Stalls>,
 }
 
 /// One restart, for the latency report.
@@ -105,11 +108,14 @@ pub fn launch(
         exits: Vec::new(),
         restarts: Vec::new(),
         memory: Vec::new(),
+        stalls: None,
     };
     let mask = quad_wire::stage::affinity();
+    let probe = start_stall_probe(cfg);
     let spawner = Spawner { cfg, cmds, run_id };
     let result = TickLoop::start(cfg, spawner, &mut children, &mut out)
         .and_then(|mut flight| flight.fly(progress));
+    out.stalls = probe.map(StallProbe::stop);
     quad_wire::stage::set_affinity(&mask);
     if let Err(e) = result {
         out.error_noticed_ns = Some(wire::monotonic_ns());
@@ -132,4 +138,34 @@ pub fn launch(
     transport::cleanup_dead_nodes();
     transport::release_idle_domain();
     out
+}
+
+/// The machine-stall probe of a run, if `pipeline.stall_probe` asks for one
+/// (`auto`: real-time runs) and there is a core to probe (default: the cores
+/// the placement leaves idle). A probe that cannot start is a warning, not a failure.
+fn start_stall_probe(cfg: &FlightConfig) -> Option<StallProbe> {
+    let p = &cfg.pipeline;
+    let wanted = match p.stall_probe {
+        StallProbeWhen::Auto => p.rate_hz.is_some(),
+        StallProbeWhen::On => true,
+        StallProbeWhen::Off => false,
+    };
+    if !wanted {
+        return None;
+    }
+    let cores = p
+        .stall_probe_cores
+        .clone()
+        .unwrap_or_else(|| crate::stall::idle_cores(&p.placement.cores));
+    if cores.is_empty() {
+        eprintln!("orchestrator: no stall probe: the placement leaves no core idle (set pipeline.stall_probe_cores to probe a pipeline core; it then competes with the stages)");
+        return None;
+    }
+    match StallProbe::start(&cores, p.stall_threshold_us * 1000) {
+        Ok(probe) => Some(probe),
+        Err(e) => {
+            eprintln!("orchestrator: no stall probe: cannot start its threads: {e}");
+            None
+        }
+    }
 }

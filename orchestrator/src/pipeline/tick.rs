@@ -79,6 +79,8 @@ pub(super) struct TickLoop<'a> {
     pub(super) schedule: Option<Schedule>,
     pub(super) connect_timeout: Duration,
     tick_timeout: Duration,
+    /// Real time: a tick leaving later than this after its deadline is a late start [ns].
+    late_start_ns: u64,
 }
 
 impl<'a> TickLoop<'a> {
@@ -130,6 +132,7 @@ impl<'a> TickLoop<'a> {
             schedule: p.rate_hz.map(|r| Schedule::new(r, p.rt_spin_us)),
             connect_timeout,
             tick_timeout: Duration::from_millis(p.tick_timeout_ms),
+            late_start_ns: p.late_start_us * 1000,
         })
     }
 
@@ -208,10 +211,9 @@ impl<'a> TickLoop<'a> {
         };
         tick.header.route = self.plan.slot;
         let sent = self.ports.ticks.send(tick)?;
-        if let Some(d) = deadline_ns {
-            self.out
-                .latency
-                .record(Metric::StartJitter, sent.publish_ns.saturating_sub(d));
+        match deadline_ns {
+            Some(d) => self.out.latency.start(k, d, sent.publish_ns, self.late_start_ns),
+            None => self.out.latency.next_tick_sent(sent.publish_ns),
         }
         let timeout = if self.fresh {
             self.tick_timeout.max(Duration::from_secs(2))
@@ -221,9 +223,7 @@ impl<'a> TickLoop<'a> {
         let s = self.await_tick(k, timeout)?;
         self.record_hops(sent.publish_ns, &s);
         if let (Some(d), Some(sch)) = (deadline_ns, &self.schedule) {
-            if s.recv_ns > d + sch.period_ns {
-                self.out.latency.deadline_misses += 1;
-            }
+            self.out.latency.through(k, d, s.recv_ns, sch.period_ns);
         }
         Ok(s)
     }
@@ -320,6 +320,15 @@ impl<'a> TickLoop<'a> {
             m.recv_ns.saturating_sub(sent_ns),
         );
         rec.record(Metric::ComputePlant, m.compute_ns);
+        // Each stage's own time besides computing (issue 9 item 6): the
+        // hops, computes and overheads of a tick add up to its end to end.
+        for (h, o) in [
+            (m, Metric::OverheadPlant),
+            (e, Metric::OverheadEstimator),
+            (c, Metric::OverheadController),
+        ] {
+            rec.record(o, h.publish_ns.saturating_sub(h.recv_ns + h.compute_ns));
+        }
         rec.record(
             Metric::HopPlantToEstimator,
             e.recv_ns.saturating_sub(m.publish_ns),
