@@ -10,14 +10,23 @@ use orchestrator::stall::StallProbe;
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let secs: f64 = args.first().map_or(Ok(20.0), |s| s.parse()).map_err(|e| format!("SECONDS: {e}"))?;
+    let secs: f64 = args
+        .first()
+        .map_or(Ok(20.0), |s| s.parse())
+        .map_err(|e| format!("SECONDS: {e}"))?;
     // SAFETY: sysconf has no preconditions.
     let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
     let cores: Vec<usize> = match args.get(1) {
-        Some(s) => s.split(',').map(|c| c.parse().map_err(|e| format!("CORES: {e}"))).collect::<Result<_, _>>()?,
+        Some(s) => s
+            .split(',')
+            .map(|c| c.parse().map_err(|e| format!("CORES: {e}")))
+            .collect::<Result<_, _>>()?,
         None => (0..online).collect(),
     };
-    let threshold_us: u64 = args.get(2).map_or(Ok(10), |s| s.parse()).map_err(|e| format!("THRESHOLD_US: {e}"))?;
+    let threshold_us: u64 = args
+        .get(2)
+        .map_or(Ok(10), |s| s.parse())
+        .map_err(|e| format!("THRESHOLD_US: {e}"))?;
     let probe = StallProbe::start(&cores, threshold_us * 1000).map_err(|e| e.to_string())?;
     std::thread::sleep(Duration::from_secs_f64(secs));
     let st = probe.stop();

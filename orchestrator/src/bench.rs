@@ -14,9 +14,11 @@ use quad_wire::transport::{self, Node, WaitStrategy};
 use quad_wire::wire::{self, stage as who, CommandMsg, Header, TickMsg};
 use serde::Serialize;
 
+use crate::config::StallProbeWhen;
 use crate::config::{FlightConfig, Placement, Wait};
-use crate::latency::{Metric, Summary};
+use crate::latency::{Breakdown, Metric, Summary};
 use crate::pipeline;
+use crate::stall::{StallProbe, Stalls};
 
 /// The placements and wait strategies measured by default.
 pub fn default_matrix() -> Vec<(Placement, Wait)> {
@@ -54,6 +56,47 @@ pub struct BenchRow {
     /// CPU time of all processes over wall time, in cores (2.0 = both cores busy).
     pub cpu_cores: f64,
     pub lost_samples: u64,
+    /// The machine-stall probe during this row (on the cores the placement leaves idle).
+    pub stalls: Option<RowStalls>,
+    /// Where the row's tick goes (medians of hops, computes, overheads, the orchestrator's share).
+    pub breakdown: Option<Breakdown>,
+}
+
+/// What the stall probe saw during one bench row (issue 9 item 3).
+#[derive(Debug, Clone, Serialize)]
+pub struct RowStalls {
+    /// The probed cores, e.g. `1` (none: the placement leaves no core idle).
+    pub cores: String,
+    /// Gaps over the threshold per second of probing, all probed cores together.
+    pub per_s: f64,
+    /// Gaps over 100 us.
+    pub over_100us: u64,
+    /// Longest gap [us].
+    pub max_us: f64,
+}
+
+impl RowStalls {
+    fn of(s: &Stalls) -> Option<RowStalls> {
+        let probed = s.cores.iter().filter(|c| c.refused.is_none());
+        let secs: f64 = probed.clone().map(|c| c.probed_ns as f64 * 1e-9).sum();
+        if secs <= 0.0 {
+            return None;
+        }
+        let cores: Vec<String> = probed.clone().map(|c| c.core.to_string()).collect();
+        Some(RowStalls {
+            cores: cores.join(","),
+            per_s: probed
+                .clone()
+                .map(|c| (c.gaps.len() as u64 + c.dropped) as f64)
+                .sum::<f64>()
+                / secs,
+            over_100us: probed
+                .clone()
+                .map(|c| crate::stall::bucket_counts(&c.hist)[3].1)
+                .sum(),
+            max_us: probed.map(|c| c.hist.max()).max().unwrap_or(0) as f64 / 1000.0,
+        })
+    }
 }
 
 fn cpu_seconds() -> f64 {
@@ -78,6 +121,15 @@ pub fn run(
 ) -> Result<Vec<BenchRow>, String> {
     let cmds = pipeline::stage_commands(base).map_err(|e| e.to_string())?;
     let me = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
+    let floor = match base.pipeline.stall_probe {
+        StallProbeWhen::Off => Vec::new(),
+        _ => machine_floor(base.pipeline.stall_threshold_us * 1000, FLOOR_S)
+            .map(|s| s.summary_lines())
+            .unwrap_or_default(),
+    };
+    for l in &floor {
+        eprintln!("bench: machine stalls with nothing running, {l}");
+    }
     let mut rows = Vec::new();
     let progress = crate::progress_bar(matrix.len() as u64, "bench");
     for (i, (placement, wait)) in matrix.iter().enumerate() {
@@ -91,7 +143,11 @@ pub fn run(
     let md = table(&rows);
     std::fs::write(
         out.join("bench.md"),
-        format!("{}\n\n{md}", crate::latency::cpu_description()),
+        format!(
+            "{}\n\n{}{md}",
+            crate::latency::cpu_description(),
+            floor_markdown(&floor)
+        ),
     )
     .map_err(|e| e.to_string())?;
     std::fs::write(
@@ -100,6 +156,23 @@ pub fn run(
     )
     .map_err(|e| e.to_string())?;
     Ok(rows)
+}
+
+/// How long the bench probes the idle machine before its rows [s].
+const FLOOR_S: f64 = 2.0;
+
+fn floor_markdown(lines: &[String]) -> String {
+    if lines.is_empty() {
+        return String::new();
+    }
+    let mut s = format!(
+        "Machine stalls with nothing of the pipeline running ({FLOOR_S} s, every core):\n\n"
+    );
+    for l in lines {
+        s.push_str(&format!("- {l}\n"));
+    }
+    s.push('\n');
+    s
 }
 
 /// One row of the bench: a lockstep run of `ticks` (or `budget`) with this
@@ -118,6 +191,9 @@ fn bench_one(
     cfg.pipeline.placement = placement;
     cfg.pipeline.wait = wait;
     cfg.pipeline.rate_hz = None;
+    if cfg.pipeline.stall_probe == StallProbeWhen::Auto {
+        cfg.pipeline.stall_probe = StallProbeWhen::On;
+    }
     let cpu0 = cpu_seconds();
     let started = Instant::now();
     let o = pipeline::launch(
@@ -127,7 +203,14 @@ fn bench_one(
         &mut |_| started.elapsed() < budget,
     );
     let wall = started.elapsed().as_secs_f64();
-    let cpu = (cpu_seconds() - cpu0) / wall.max(1e-9);
+    // The probe's own CPU is not the pipeline's.
+    let probe_cpu_s: f64 = o
+        .stalls
+        .iter()
+        .flat_map(|s| &s.cores)
+        .map(|c| c.cpu_ns as f64 * 1e-9)
+        .sum();
+    let cpu = (cpu_seconds() - cpu0 - probe_cpu_s) / wall.max(1e-9);
     let truncated = matches!(o.error, Some(pipeline::PipelineError::Aborted { .. }));
     if let Some(e) = &o.error {
         if !truncated {
@@ -167,6 +250,8 @@ fn bench_one(
         hop_over_raw: hop / raw,
         cpu_cores: cpu,
         lost_samples: o.latency.lost_samples,
+        stalls: o.stalls.as_ref().and_then(RowStalls::of),
+        breakdown: o.latency.breakdown(),
     })
 }
 
@@ -191,7 +276,56 @@ pub fn table(rows: &[BenchRow]) -> String {
             r.cpu_cores
         ));
     }
+    s.push_str(&side_tables(rows));
     s
+}
+
+/// The stall probe's figures and the tick breakdown beside the rows (issue 9 items 3 and 6).
+fn side_tables(rows: &[BenchRow]) -> String {
+    let mut s = String::from(
+        "\nMachine stalls during each row (probe on the cores the placement leaves idle; gaps over the threshold):\n\n| placement | wait | probed cores | stalls/s | > 100 us | max [us] |\n|---|---|---|---:|---:|---:|\n",
+    );
+    for r in rows {
+        match &r.stalls {
+            Some(x) => s.push_str(&format!(
+                "| {} | {} | {} | {:.0} | {} | {:.0} |\n",
+                r.placement, r.wait, x.cores, x.per_s, x.over_100us, x.max_us
+            )),
+            None => s.push_str(&format!(
+                "| {} | {} | none idle | - | - | - |\n",
+                r.placement, r.wait
+            )),
+        }
+    }
+    s.push_str("\nWhere a tick goes (medians [us]; hops + computes + stage overheads = the chain; the orchestrator's share is from a command to the next tick; cycle = 1 / ticks per second):\n\n| placement | wait | 4 hops | 3 computes | 3 overheads | chain (sum) | end to end | orchestrator | cycle |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
+    for r in rows {
+        if let Some(b) = &r.breakdown {
+            s.push_str(&format!(
+                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |\n",
+                r.placement,
+                r.wait,
+                b.hops_us(),
+                b.computes_us(),
+                b.overheads_us(),
+                b.chain_sum_p50_us,
+                b.end_to_end_p50_us,
+                b.between_ticks_p50_us.unwrap_or(0.0),
+                1e6 / r.ticks_per_s.max(1e-9)
+            ));
+        }
+    }
+    s
+}
+
+/// The machine's floor before the rows: the stall probe alone on every
+/// online core for `secs`, nothing of the pipeline running.
+fn machine_floor(threshold_ns: u64, secs: f64) -> Option<Stalls> {
+    // SAFETY: sysconf has no preconditions.
+    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
+    let cores: Vec<usize> = (0..online).collect();
+    let probe = StallProbe::start(&cores, threshold_ns).ok()?;
+    std::thread::sleep(Duration::from_secs_f64(secs));
+    Some(probe.stop())
 }
 
 /// Median one-way hop [us] of a ping-pong between this process (on

@@ -291,7 +291,10 @@ impl Stalls {
                     "probed_s": c.probed_ns as f64 * 1e-9,
                     "probe_cpu_s": c.cpu_ns as f64 * 1e-9,
                     "gaps_over_threshold": over,
-                    "gaps_over_us": bucket_counts(&c.hist),
+                    "gaps_over_us": bucket_counts(&c.hist)
+                        .iter()
+                        .map(|(b, n)| (b.to_string(), serde_json::json!(n)))
+                        .collect::<serde_json::Map<_, _>>(),
                     "histogram": (!c.hist.is_empty()).then(|| Summary::of(&c.hist)),
                     "gaps": listed,
                     "gaps_not_listed": over.saturating_sub(listed.len() as u64),
@@ -402,7 +405,10 @@ mod tests {
             len_ns: 10,
         }];
         let late = [late(7, Lateness::DeadlineMiss, 4_990, 5_001)];
-        assert_eq!(attribute(&late, &[&core0, &core1]).deadline_misses_machine, 1);
+        assert_eq!(
+            attribute(&late, &[&core0, &core1]).deadline_misses_machine,
+            1
+        );
         assert_eq!(attribute(&late, &[&core0]).deadline_misses_pipeline, 1);
         assert_eq!(attribute(&late, &[]).deadline_misses_pipeline, 1);
     }

@@ -21,7 +21,5 @@ pub mod pipeline;
 pub use error::LoadError;
 pub use flight::{default_observer, FlightConfig, SwapConfig};
 pub use load::{load, load_with, parse_set, Named, Overrides};
-pub use pipeline::{
-    FailurePolicy, PipelineConfig, Placement, StallProbeWhen, Wait, MAX_RATE_HZ,
-};
+pub use pipeline::{FailurePolicy, PipelineConfig, Placement, StallProbeWhen, Wait, MAX_RATE_HZ};
 pub use quad_common::scenario::Scenario;

@@ -91,9 +91,8 @@ impl Breakdown {
 
     /// The breakdown as a markdown section.
     pub fn markdown(&self) -> String {
-        let mut s = String::from(
-            "\n### Where a tick goes (medians)\n\n| part | p50 [us] |\n|---|---:|\n",
-        );
+        let mut s =
+            String::from("\n### Where a tick goes (medians)\n\n| part | p50 [us] |\n|---|---:|\n");
         for p in &self.chain {
             s.push_str(&format!("| {} | {:.2} |\n", p.name, p.p50_us));
         }
@@ -106,7 +105,9 @@ impl Breakdown {
             self.end_to_end_p50_us
         ));
         if let Some(b) = self.between_ticks_p50_us {
-            s.push_str(&format!("| orchestrator.between_ticks (command to next tick) | {b:.2} |\n"));
+            s.push_str(&format!(
+                "| orchestrator.between_ticks (command to next tick) | {b:.2} |\n"
+            ));
         }
         s
     }
@@ -126,7 +127,11 @@ mod tests {
         r.record(Metric::OrchestratorBetweenTicks, 2_000);
         let b = r.breakdown().expect("a tick was recorded");
         assert_eq!(b.chain.len(), 10);
-        assert!((b.chain_sum_p50_us - 55.0).abs() < 0.1, "{}", b.chain_sum_p50_us);
+        assert!(
+            (b.chain_sum_p50_us - 55.0).abs() < 0.1,
+            "{}",
+            b.chain_sum_p50_us
+        );
         assert!((b.hops_us() - (1.0 + 4.0 + 7.0 + 10.0)).abs() < 0.05);
         assert!((b.computes_us() - (2.0 + 5.0 + 8.0)).abs() < 0.05);
         assert!((b.overheads_us() - (3.0 + 6.0 + 9.0)).abs() < 0.05);

@@ -43,9 +43,9 @@ pub use error::{PipelineError, SetupError, StartError};
 pub use spawner::{check_placement, stage_commands, StageCommands};
 
 use crate::config::{FlightConfig, StallProbeWhen};
-use crate::stall::{StallProbe, Stalls};
 use crate::latency::Recorder;
 use crate::record::FlightRecord;
+use crate::stall::{StallProbe, Stalls};
 use children::Children;
 use spawner::Spawner;
 use tick::TickLoop;

@@ -212,7 +212,10 @@ impl<'a> TickLoop<'a> {
         tick.header.route = self.plan.slot;
         let sent = self.ports.ticks.send(tick)?;
         match deadline_ns {
-            Some(d) => self.out.latency.start(k, d, sent.publish_ns, self.late_start_ns),
+            Some(d) => self
+                .out
+                .latency
+                .start(k, d, sent.publish_ns, self.late_start_ns),
             None => self.out.latency.next_tick_sent(sent.publish_ns),
         }
         let timeout = if self.fresh {
