@@ -3,6 +3,12 @@
 //! the same transport with the same placement and wait strategy (the floor).
 //! Prints a table and writes `bench.json` and `bench.md`. A benchmark, not a
 //! test: it reports what it measures and asserts nothing.
+//!
+//! Beside the rows (issue 9 items 3 and 6): the machine-stall probe
+//! ([`crate::stall`]) runs during each row on the cores its placement leaves
+//! idle (none for placements using every core; its CPU is taken out of the
+//! row's), and each row's tick is broken into hops, computes, stage
+//! overheads and the orchestrator's share ([`crate::latency::breakdown`]).
 
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -18,7 +24,7 @@ use crate::config::StallProbeWhen;
 use crate::config::{FlightConfig, Placement, Wait};
 use crate::latency::{Breakdown, Metric, Summary};
 use crate::pipeline;
-use crate::stall::{StallProbe, Stalls};
+use crate::stall::Stalls;
 
 /// The placements and wait strategies measured by default.
 pub fn default_matrix() -> Vec<(Placement, Wait)> {
@@ -121,15 +127,6 @@ pub fn run(
 ) -> Result<Vec<BenchRow>, String> {
     let cmds = pipeline::stage_commands(base).map_err(|e| e.to_string())?;
     let me = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
-    let floor = match base.pipeline.stall_probe {
-        StallProbeWhen::Off => Vec::new(),
-        _ => machine_floor(base.pipeline.stall_threshold_us * 1000, FLOOR_S)
-            .map(|s| s.summary_lines())
-            .unwrap_or_default(),
-    };
-    for l in &floor {
-        eprintln!("bench: machine stalls with nothing running, {l}");
-    }
     let mut rows = Vec::new();
     let progress = crate::progress_bar(matrix.len() as u64, "bench");
     for (i, (placement, wait)) in matrix.iter().enumerate() {
@@ -143,11 +140,7 @@ pub fn run(
     let md = table(&rows);
     std::fs::write(
         out.join("bench.md"),
-        format!(
-            "{}\n\n{}{md}",
-            crate::latency::cpu_description(),
-            floor_markdown(&floor)
-        ),
+        format!("{}\n\n{md}", crate::latency::cpu_description()),
     )
     .map_err(|e| e.to_string())?;
     std::fs::write(
@@ -156,23 +149,6 @@ pub fn run(
     )
     .map_err(|e| e.to_string())?;
     Ok(rows)
-}
-
-/// How long the bench probes the idle machine before its rows [s].
-const FLOOR_S: f64 = 2.0;
-
-fn floor_markdown(lines: &[String]) -> String {
-    if lines.is_empty() {
-        return String::new();
-    }
-    let mut s = format!(
-        "Machine stalls with nothing of the pipeline running ({FLOOR_S} s, every core):\n\n"
-    );
-    for l in lines {
-        s.push_str(&format!("- {l}\n"));
-    }
-    s.push('\n');
-    s
 }
 
 /// One row of the bench: a lockstep run of `ticks` (or `budget`) with this
@@ -315,17 +291,6 @@ fn side_tables(rows: &[BenchRow]) -> String {
         }
     }
     s
-}
-
-/// The machine's floor before the rows: the stall probe alone on every
-/// online core for `secs`, nothing of the pipeline running.
-fn machine_floor(threshold_ns: u64, secs: f64) -> Option<Stalls> {
-    // SAFETY: sysconf has no preconditions.
-    let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize;
-    let cores: Vec<usize> = (0..online).collect();
-    let probe = StallProbe::start(&cores, threshold_ns).ok()?;
-    std::thread::sleep(Duration::from_secs_f64(secs));
-    Some(probe.stop())
 }
 
 /// Median one-way hop [us] of a ping-pong between this process (on
