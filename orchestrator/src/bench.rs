@@ -268,7 +268,7 @@ fn side_tables(rows: &[BenchRow]) -> String {
                 r.placement, r.wait, x.cores, x.per_s, x.over_100us, x.max_us
             )),
             None => s.push_str(&format!(
-                "| {} | {} | none idle | - | - | - |\n",
+                "| {} | {} | not probed (off, or no idle core) | - | - | - |\n",
                 r.placement, r.wait
             )),
         }
