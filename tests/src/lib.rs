@@ -15,7 +15,7 @@ pub fn bin_dir() -> PathBuf {
     deps.parent().expect("profile folder").to_path_buf()
 }
 
-fn workspace_root() -> PathBuf {
+pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .expect("workspace root")
@@ -581,3 +581,4 @@ pub fn markers(d: &Path) -> Vec<String> {
 }
 
 pub mod serial;
+pub mod python;

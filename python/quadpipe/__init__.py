@@ -1,0 +1,1 @@
+"""quadpipe: write a pipeline stage (a controller) in Python."""
