@@ -212,6 +212,14 @@ impl Node {
             .name(&node_name)
             .create::<Ipc>()
             .map_err(|e| err(e.to_string()))?;
+        // iceoryx2 installs its SIGINT/SIGTERM handler lazily, at the first
+        // termination check (`Node::wait`). A process that never waited long
+        // enough to check (a yielding stage in lockstep polls only a few times
+        // per sample) was killed by the default action of the parent-death
+        // SIGTERM and left its node behind: install the handler now.
+        if node.wait(Duration::ZERO).is_err() {
+            return Err(err("terminated (SIGINT/SIGTERM) while starting".into()));
+        }
         Ok(Self {
             node: Rc::new(node),
             run_id,

@@ -204,15 +204,53 @@ fn killed_estimator_in_real_time_stops_the_run_within_a_second() {
     stage_killed("estimator", &["--rate", "1000"]);
 }
 
+#[test]
+fn killed_controller_under_yield_stops_the_run_within_a_second() {
+    let _lock = e2e_tests::serial::exclusive();
+    stage_killed("controller", &["--wait", "yield"]);
+}
+
 // ---------------------------------------------------------------------------
 // 2. The orchestrator is killed or interrupted.
 
 #[test]
 fn stages_exit_by_themselves_when_the_orchestrator_is_killed() {
     let _lock = e2e_tests::serial::exclusive();
-    let (mut l, run_id) = start_long("orch-kill", &[]);
+    orchestrator_killed("orch-kill", &[]);
+}
+
+/// Regression: yielding stages poll only a few times per sample in lockstep,
+/// never reached iceoryx2's first termination check, so its SIGTERM handler
+/// was not installed and the parent-death SIGTERM killed them with their
+/// nodes left behind (2 of 3 runs failed before the handler was installed
+/// at node creation).
+#[test]
+fn yielding_stages_exit_by_themselves_when_the_orchestrator_is_killed() {
+    let _lock = e2e_tests::serial::exclusive();
+    orchestrator_killed("orch-kill-yield", &["--wait", "yield"]);
+}
+
+/// Whether process `pid` has a handler for `sig` (`SigCgt` in /proc/PID/status).
+fn catches(pid: u32, sig: i32) -> bool {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("SigCgt:"))
+        .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+        .is_some_and(|mask| mask & (1u64 << (sig - 1)) != 0)
+}
+
+fn orchestrator_killed(tag: &str, extra: &[&str]) {
+    let (mut l, run_id) = start_long(tag, extra);
     let stages = l.stages();
     assert_eq!(stages.len(), 3, "{stages:?}");
+    for p in &stages {
+        assert!(
+            catches(p.pid, libc::SIGTERM),
+            "{} does not catch SIGTERM: the parent-death signal would kill it with its node left behind",
+            p.name
+        );
+    }
     let t0 = Instant::now();
     assert!(signal(l.pid(), libc::SIGKILL));
     let _ = l
