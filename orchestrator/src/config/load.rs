@@ -7,10 +7,11 @@ use std::path::{Path, PathBuf};
 
 use quad_common::scenario::Scenario;
 use quad_common::ConfigError;
+use quad_wire::transport::WaitStrategy;
 use serde::Serialize;
 
 use super::error::one_line;
-use super::{FlightConfig, LoadError};
+use super::{FlightConfig, LoadError, Wait};
 
 /// Typed config values set by named command-line options (`--controller`,
 /// `--seed`, `--placement`, ...): `(dotted.key, value)` pairs, each value
@@ -104,6 +105,13 @@ pub fn load_with(o: &Overrides, named: &Named) -> Result<FlightConfig, LoadError
         }
     }
     let scenario = scenario.unwrap_or(Scenario::B);
+    let wait_given = file_table
+        .as_ref()
+        .and_then(|t| t.get("pipeline"))
+        .and_then(|p| p.get("wait"))
+        .is_some()
+        || named.0.iter().any(|(k, _)| *k == "pipeline.wait")
+        || o.sets.iter().any(|(k, _)| k == "pipeline.wait");
     let mut merged = defaults_table(scenario)?;
     if let Some(t) = file_table {
         merge(&mut merged, t);
@@ -121,7 +129,14 @@ pub fn load_with(o: &Overrides, named: &Named) -> Result<FlightConfig, LoadError
         "scenario".into(),
         toml::Value::String(scenario.name().into()),
     );
-    let cfg: FlightConfig = from_table(merged)?;
+    let mut cfg: FlightConfig = from_table(merged)?;
+    if !wait_given && cfg.pipeline.rate_hz.is_some() {
+        // Real time: the stages block between ticks unless told otherwise. The
+        // lockstep default (yield) keeps a core busy for the whole run; at a
+        // fixed rate that buys nothing between ticks and, on this VM, yielding
+        // stages ended real-time runs on the tick timeout during machine stalls.
+        cfg.pipeline.wait = Wait::all(WaitStrategy::Block);
+    }
     cfg.validate()?;
     Ok(cfg)
 }
