@@ -326,9 +326,7 @@ impl Default for PipelineConfig {
     fn default() -> Self {
         PipelineConfig {
             placement: Placement::default(),
-            // Block: `yield` is faster (README "Measured") but orphaned yielding
-            // stages were seen to leave their nodes behind (issue 9 note).
-            wait: Wait::all(WaitStrategy::Block),
+            wait: Wait::all(WaitStrategy::Yield),
             rate_hz: None,
             connect_timeout_ms: 5000,
             tick_timeout_ms: 500,
