@@ -326,6 +326,8 @@ impl Default for PipelineConfig {
     fn default() -> Self {
         PipelineConfig {
             placement: Placement::default(),
+            // Lockstep: yield on one core, the fastest with one core busy
+            // (README "Measured"). Real time: block unless told otherwise (load.rs).
             wait: Wait::all(WaitStrategy::Yield),
             rate_hz: None,
             connect_timeout_ms: 5000,
