@@ -321,6 +321,9 @@ fn raw_hop(
 ) -> Result<f64, String> {
     let run_id = transport::unique_run_id();
     let node = Node::new(run_id, "ping").map_err(|e| e.to_string())?;
+    let _services = node
+        .create_services(&quad_wire::wire::RunLimits::default())
+        .map_err(|e| e.to_string())?;
     let mut out = node.outbox::<TickMsg>().map_err(|e| e.to_string())?;
     out.set_notify(pong_wait.needs_notify());
     let inbox = node.inbox::<CommandMsg>().map_err(|e| e.to_string())?;

@@ -85,6 +85,10 @@ pub enum Cmd {
     Plot(crate::plot::PlotArgs),
     /// Fly every controller on one scenario (or all) with the same noise and compare them.
     Compare(crate::compare::CompareArgs),
+    /// Print the wire as JSON: every sample type's iceoryx2 type name, size and
+    /// field offsets, the service and node names, the protocol's constants
+    /// (what a stage in another language mirrors; see python/quadpipe/wire.py).
+    WireSchema,
 }
 
 /// `--controller`, `--to`: the built-in control laws.

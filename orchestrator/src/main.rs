@@ -47,6 +47,7 @@ fn main() -> ExitCode {
         Cmd::CheckClean { run_id } => check_clean(&run_id),
         Cmd::Plot(a) => orchestrator::plot::cli(&a),
         Cmd::Compare(a) => orchestrator::compare::cli(&a),
+        Cmd::WireSchema => wire_schema(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -254,4 +255,12 @@ fn check_clean(run_id: &str) -> Result<(), CliError> {
         "run {run_id}: {} things left behind",
         found.len()
     )))
+}
+
+/// `wire-schema`: the wire as JSON on stdout (see `quad_wire::schema`).
+fn wire_schema() -> Result<(), CliError> {
+    let doc = serde_json::to_string_pretty(&quad_wire::schema::schema())
+        .map_err(|e| CliError::Failed(format!("wire-schema: {e}")))?;
+    say!("{doc}");
+    Ok(())
 }

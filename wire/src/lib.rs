@@ -7,6 +7,7 @@
 //! * [`stage`]: the process shell of a stage (arguments, parent watch,
 //!   pinning, the job on stdin) and [`stage::serve`], the one serve loop
 //!   every stage binary runs with its step (see [`stage::Step`]).
+//! * [`schema`]: the wire described as data (`orchestrator wire-schema`), for other languages.
 //! * [`rt`]: SCHED_FIFO and memory locking when the machine grants them.
 //!
 //! The stage libraries (`plant`, `estimator`, `controller`) do not depend on
@@ -14,6 +15,7 @@
 //! orchestrator do.
 
 pub mod rt;
+pub mod schema;
 pub mod stage;
 pub mod transport;
 pub mod wire;

@@ -28,12 +28,13 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use iceoryx2::service::builder::publish_subscribe::{
-    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
-};
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
-use crate::wire::{self, monotonic_ns, Topic, WireMsg};
+use crate::wire::{
+    self, monotonic_ns, CommandMsg, EstimateMsg, MeasurementMsg, RunLimits, TelemetryMsg,
+    TickMsg, Topic, WireMsg, OBSERVER_BUFFER,
+};
 
 /// Per-subscriber queue depth. Lockstep needs 1; the rest is slack for a consumer
 /// that is late by a few ticks. Never overwritten (safe overflow is off).
@@ -166,27 +167,44 @@ fn iox_service_name(name: &str) -> Result<ServiceName, String> {
     ServiceName::new(name).map_err(|e| format!("invalid service name ({e:?})"))
 }
 
-fn open_hint(e: &PublishSubscribeOpenOrCreateError) -> &'static str {
+fn open_hint(e: &PublishSubscribeOpenError) -> &'static str {
     use PublishSubscribeOpenError as O;
     match e {
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(O::IncompatibleTypes) => {
+        O::IncompatibleTypes => {
             "the service exists with a different payload type: the peer speaks another \
              quadpipe protocol version or has a different struct layout \
              (this process speaks protocol v1)"
         }
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-            O::IncompatibleOverflowBehavior
-            | O::DoesNotSupportRequestedMinBufferSize
-            | O::DoesNotSupportRequestedAmountOfPublishers
-            | O::DoesNotSupportRequestedAmountOfSubscribers
-            | O::DoesNotSupportRequestedMinHistorySize
-            | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples,
-        ) => "the existing service was created with other QoS settings (not by quad_wire::transport?)",
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-            O::ServiceInCorruptedState | O::HangsInCreation,
-        ) => "stale resources of a crashed process? run transport::cleanup_dead_nodes()",
+        O::DoesNotExist => {
+            "the run's services are created by the orchestrator before it starts its \
+             stages: is the run still going?"
+        }
+        O::ExceedsMaxNumberOfNodes => {
+            "the pipeline's services admit exactly the run's own processes; \
+             observers subscribe to the run's `telemetry` service"
+        }
+        O::IncompatibleOverflowBehavior
+        | O::DoesNotSupportRequestedMinBufferSize
+        | O::DoesNotSupportRequestedAmountOfPublishers
+        | O::DoesNotSupportRequestedAmountOfSubscribers
+        | O::DoesNotSupportRequestedMinHistorySize
+        | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples => {
+            "the existing service was created with other QoS settings (not by quad_wire::transport?)"
+        }
+        O::ServiceInCorruptedState | O::HangsInCreation => {
+            "stale resources of a crashed process? run transport::cleanup_dead_nodes()"
+        }
         _ => "",
     }
+}
+
+/// The services of one run, created by their one owner (the orchestrator)
+/// before any stage starts, with exactly the ports and nodes the run's
+/// processes need ([`RunLimits`]); every other process only opens them.
+/// Dropping this (and every port) removes them.
+pub struct RunServices {
+    _held: Vec<Box<dyn std::any::Any>>,
+    _node: Rc<IoxNode>,
 }
 
 /// One iceoryx2 node per process. Ports created from it keep it alive.
@@ -250,7 +268,6 @@ impl Node {
         Inbox::open(
             self,
             &wire::service_name(self.run_id, T::TOPIC),
-            T::TOPIC,
             true,
             SUBSCRIBER_BUFFER,
         )
@@ -262,7 +279,6 @@ impl Node {
         Inbox::open(
             self,
             &wire::service_name(self.run_id, T::TOPIC),
-            T::TOPIC,
             true,
             WATCHER_BUFFER,
         )
@@ -275,7 +291,6 @@ impl Node {
         Inbox::open(
             self,
             &wire::service_name(self.run_id, T::TOPIC),
-            T::TOPIC,
             false,
             WATCHER_BUFFER,
         )
@@ -290,17 +305,97 @@ impl Node {
         Inbox::open(
             self,
             &wire::service_name(self.run_id, T::TOPIC),
-            T::TOPIC,
             false,
             SUBSCRIBER_BUFFER,
         )
     }
 
-    /// Opens or creates the pub/sub service `name` with the pipeline QoS.
+    /// An observer's subscriber of the run's `telemetry` (every completed
+    /// tick, [`OBSERVER_BUFFER`] deep, oldest overwritten when full), with a listener.
+    pub fn observe(&self) -> Result<Inbox<TelemetryMsg>, TransportError> {
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, Topic::Telemetry),
+            true,
+            OBSERVER_BUFFER,
+        )
+    }
+
+    /// Create every service of the run with the run's limits (the owner,
+    /// the orchestrator, does this once, before it starts the stages).
+    pub fn create_services(&self, limits: &RunLimits) -> Result<RunServices, TransportError> {
+        let mut held: Vec<Box<dyn std::any::Any>> = Vec::new();
+        held.push(Box::new(self.create_pubsub::<TickMsg>(limits)?));
+        held.push(Box::new(self.create_pubsub::<MeasurementMsg>(limits)?));
+        held.push(Box::new(self.create_pubsub::<EstimateMsg>(limits)?));
+        held.push(Box::new(self.create_pubsub::<CommandMsg>(limits)?));
+        held.push(Box::new(self.create_pubsub::<TelemetryMsg>(limits)?));
+        for topic in Topic::ALL {
+            held.push(Box::new(self.create_event(topic, limits)?));
+        }
+        Ok(RunServices {
+            _held: held,
+            _node: self.node.clone(),
+        })
+    }
+
+    fn create_pubsub<P: WireMsg + ZeroCopySend>(
+        &self,
+        l: &RunLimits,
+    ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
+        let topic = P::TOPIC;
+        let name = wire::service_name(self.run_id, topic);
+        let type_name = unsafe { <P as ZeroCopySend>::type_name() }.to_string();
+        let err = |reason: String| TransportError::Open {
+            service: name.clone(),
+            type_name: type_name.clone(),
+            reason,
+            hint: "",
+        };
+        let sn = iox_service_name(&name).map_err(err)?;
+        self.node
+            .service_builder(&sn)
+            .publish_subscribe::<P>()
+            .history_size(0)
+            .subscriber_max_buffer_size(WATCHER_BUFFER.max(OBSERVER_BUFFER))
+            .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
+            // The chain never loses a sample silently; observers lose their oldest.
+            .enable_safe_overflow(topic.lossy())
+            .max_publishers(topic.max_publishers(l))
+            .max_subscribers(topic.max_subscribers(l))
+            .max_nodes(topic.max_nodes(l))
+            .create()
+            .map_err(|e| err(e.to_string()))
+    }
+
+    fn create_event(
+        &self,
+        topic: Topic,
+        l: &RunLimits,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
+        let name = format!("{}/wake", wire::service_name(self.run_id, topic));
+        let err = |reason: String| TransportError::Open {
+            service: name.clone(),
+            type_name: "event".into(),
+            reason,
+            hint: "",
+        };
+        let sn = iox_service_name(&name).map_err(err)?;
+        self.node
+            .service_builder(&sn)
+            .event()
+            .max_notifiers(topic.max_publishers(l))
+            .max_listeners(topic.max_subscribers(l))
+            .max_nodes(topic.max_nodes(l))
+            .create()
+            .map_err(|e| err(e.to_string()))
+    }
+
+    /// Opens the pub/sub service `name` (created by the run's owner, see
+    /// [`Node::create_services`]); its limits are the owner's.
     fn pubsub<P: core::fmt::Debug + ZeroCopySend>(
         &self,
         name: &str,
-        topic: Topic,
     ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
         let type_name = unsafe { <P as ZeroCopySend>::type_name() }.to_string();
         let err = |reason: String, hint: &'static str| TransportError::Open {
@@ -313,22 +408,14 @@ impl Node {
         self.node
             .service_builder(&sn)
             .publish_subscribe::<P>()
-            .history_size(0)
-            .subscriber_max_buffer_size(WATCHER_BUFFER)
-            .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
-            .enable_safe_overflow(false)
-            .max_publishers(topic.max_publishers())
-            .max_subscribers(topic.max_subscribers())
-            .max_nodes(MAX_NODES)
-            .open_or_create()
+            .open()
             .map_err(|e| err(e.to_string(), open_hint(&e)))
     }
 
-    /// Opens or creates the wake-up event service of `service`.
+    /// Opens the wake-up event service of `service`.
     fn event(
         &self,
         service: &str,
-        topic: Topic,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
         let name = format!("{service}/wake");
         let err = |reason: String| TransportError::Open {
@@ -341,10 +428,7 @@ impl Node {
         self.node
             .service_builder(&sn)
             .event()
-            .max_notifiers(topic.max_publishers())
-            .max_listeners(topic.max_subscribers())
-            .max_nodes(MAX_NODES)
-            .open_or_create()
+            .open()
             .map_err(|e| err(e.to_string()))
     }
 }
@@ -359,12 +443,14 @@ pub struct Outbox<T: WireMsg + ZeroCopySend> {
     _node: Rc<IoxNode>,
     name: String,
     notify: bool,
+    /// Observers' topic: no delivery check (see [`Topic::lossy`]).
+    lossy: bool,
 }
 
 impl<T: WireMsg + ZeroCopySend> Outbox<T> {
     fn open(node: &Node, name: &str, topic: Topic) -> Result<Self, TransportError> {
-        let service = node.pubsub::<T>(name, topic)?;
-        let event = node.event(name, topic)?;
+        let service = node.pubsub::<T>(name)?;
+        let event = node.event(name)?;
         let port_err = |port: &'static str, reason: String| TransportError::Port {
             service: name.to_string(),
             port,
@@ -388,6 +474,7 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
             _node: node.node.clone(),
             name: name.to_string(),
             notify: true,
+            lossy: topic.lossy(),
         })
     }
 
@@ -428,13 +515,20 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
                 .notify()
                 .map_err(|e| err(format!("notify: {e}")))?;
         }
-        let subscribers = self.subscribers();
-        if delivered < subscribers {
-            return Err(TransportError::Overflow {
-                service: self.name.clone(),
-                delivered,
-                subscribers,
-            });
+        if !self.lossy && delivered < self.subscribers() {
+            // A subscriber did not get it. The stale port of a process that
+            // died (iceoryx2 removes a dead node's ports only when asked)
+            // fills up and refuses samples: remove dead nodes and count again.
+            // Only a live subscriber with a full queue is an overflow.
+            cleanup_dead_nodes();
+            let subscribers = self.subscribers();
+            if delivered < subscribers {
+                return Err(TransportError::Overflow {
+                    service: self.name.clone(),
+                    delivered,
+                    subscribers,
+                });
+            }
         }
         Ok(Sent {
             delivered,
@@ -475,12 +569,11 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
     fn open(
         node: &Node,
         name: &str,
-        topic: Topic,
         with_listener: bool,
         buffer: usize,
     ) -> Result<Self, TransportError> {
-        let service = node.pubsub::<T>(name, topic)?;
-        let event = node.event(name, topic)?;
+        let service = node.pubsub::<T>(name)?;
+        let event = node.event(name)?;
         let port_err = |port: &'static str, reason: String| TransportError::Port {
             service: name.to_string(),
             port,
@@ -1035,6 +1128,7 @@ mod tests {
         let run = run_id();
         {
             let node = Node::new(run, "test").unwrap();
+            let _services = node.create_services(&RunLimits::default()).unwrap();
             let out = node.outbox::<TickMsg>().unwrap();
             let inbox = node.inbox::<TickMsg>().unwrap();
             assert!(!leftovers(run).is_empty(), "resources visible while alive");
@@ -1086,6 +1180,7 @@ mod tests {
         let run = run_id();
         {
             let node = Node::new(run, "test").unwrap();
+            let _services = node.create_services(&RunLimits::default()).unwrap();
             let out = node.outbox::<CommandMsg>().unwrap();
             let inbox = node.inbox::<CommandMsg>().unwrap();
             let mut msg = CommandMsg::default();
@@ -1132,10 +1227,11 @@ mod tests {
         let run = run_id();
         {
             let node = Node::new(run, "test").unwrap();
+            let _services = node.create_services(&RunLimits::default()).unwrap();
             let _current = node.outbox::<TickMsg>().unwrap();
             let name = wire::service_name(run, Topic::Tick);
             let err = node
-                .pubsub::<OldTickMsg>(&name, Topic::Tick)
+                .pubsub::<OldTickMsg>(&name)
                 .expect_err("must be refused");
             let text = err.to_string();
             eprintln!("version mismatch error: {text}");

@@ -246,6 +246,39 @@ pub struct CommandMsg {
     pub state: [f64; CONTROLLER_STATE_LEN],
 }
 
+/// Orchestrator -> observers (a live view, a logger, a tap): the whole row
+/// of a completed tick, on a lossy service of its own (`telemetry`). A slow
+/// or dead observer loses the oldest samples of its own queue; it can never
+/// hold up or stop the run (the pipeline's own services admit exactly the
+/// run's stages, see [`RunLimits`]).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("quadpipe.v1.TelemetryMsg")]
+pub struct TelemetryMsg {
+    pub header: Header,
+    /// True state `x_k`, `quad_common::State` order (eq 3).
+    pub truth: [f64; 12],
+    /// Measured angles [rad], body rates [rad/s], position [m], velocity [m/s].
+    pub meas_angles: [f64; 3],
+    pub meas_gyro: [f64; 3],
+    pub meas_pos: [f64; 3],
+    pub meas_vel: [f64; 3],
+    /// Estimated angles [rad], body rates [rad/s], position [m], velocity [m/s].
+    pub est_angles: [f64; 3],
+    pub est_rates: [f64; 3],
+    pub est_pos: [f64; 3],
+    pub est_vel: [f64; 3],
+    /// Command `u_k` (eq 2) and its residual rotor speed [rad/s].
+    pub u: [f64; 4],
+    pub omega: f64,
+    /// Desired phi, theta, psi [rad] (eq 20).
+    pub angle_ref: [f64; 3],
+    /// Reference position [m], velocity [m/s], acceleration [m/s^2].
+    pub ref_pos: [f64; 3],
+    pub ref_vel: [f64; 3],
+    pub ref_acc: [f64; 3],
+}
+
 // Conversions between the wire samples and the in-process values of `types`.
 
 impl MeasurementMsg {
@@ -346,14 +379,44 @@ pub enum Topic {
     Measurement,
     Estimate,
     Command,
+    /// The observers' lossy copy of every completed tick ([`TelemetryMsg`]).
+    Telemetry,
+}
+
+/// Observers the `telemetry` service admits at once.
+pub const MAX_OBSERVERS: usize = 8;
+/// Queue depth of an observer [samples]; older samples are overwritten.
+pub const OBSERVER_BUFFER: usize = 256;
+
+/// Who uses the run's services: the orchestrator creates each one with
+/// exactly as many ports and nodes as the run's processes need, so that a
+/// foreign process cannot attach to the lockstep chain (a reader that
+/// stops reading would fill its queue and stop the run). Observers use
+/// [`Topic::Telemetry`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunLimits {
+    /// Controllers that can be attached at once: 1, or 2 in a run with a hot swap.
+    pub controllers: usize,
+    /// The orchestrator re-publishes the last command after a restart.
+    pub orchestrator_commands: bool,
+}
+
+impl Default for RunLimits {
+    fn default() -> Self {
+        RunLimits {
+            controllers: 1,
+            orchestrator_commands: false,
+        }
+    }
 }
 
 impl Topic {
-    pub const ALL: [Topic; 4] = [
+    pub const ALL: [Topic; 5] = [
         Topic::Tick,
         Topic::Measurement,
         Topic::Estimate,
         Topic::Command,
+        Topic::Telemetry,
     ];
 
     pub fn as_str(self) -> &'static str {
@@ -362,20 +425,47 @@ impl Topic {
             Topic::Measurement => "measurement",
             Topic::Estimate => "estimate",
             Topic::Command => "command",
+            Topic::Telemetry => "telemetry",
         }
     }
 
-    /// Publishers the service admits: 1, except `Command` (2, to hot-swap a controller).
-    pub fn max_publishers(self) -> usize {
+    /// Publishers the service admits: the controllers (and the
+    /// orchestrator's re-sent command after a restart) on `command`, one elsewhere.
+    pub fn max_publishers(self, l: &RunLimits) -> usize {
         match self {
-            Topic::Command => 2,
+            Topic::Command => l.controllers + usize::from(l.orchestrator_commands),
             _ => 1,
         }
     }
 
-    /// Subscribers the service admits (three per topic at most in a run, one spare).
-    pub fn max_subscribers(self) -> usize {
-        4
+    /// Subscribers the service admits: `tick` the plant; `measurement` the
+    /// estimator and the orchestrator; `estimate` the orchestrator and the
+    /// controllers; `command` plant, estimator, orchestrator and a stand-by
+    /// controller; `telemetry` [`MAX_OBSERVERS`].
+    pub fn max_subscribers(self, l: &RunLimits) -> usize {
+        match self {
+            Topic::Tick => 1,
+            Topic::Measurement => 2,
+            Topic::Estimate => 1 + l.controllers,
+            Topic::Command => 2 + l.controllers,
+            Topic::Telemetry => MAX_OBSERVERS,
+        }
+    }
+
+    /// Nodes (processes) the service admits: its publishers' and subscribers'.
+    pub fn max_nodes(self, l: &RunLimits) -> usize {
+        match self {
+            Topic::Tick => 2,
+            Topic::Measurement => 3,
+            Topic::Estimate => 2 + l.controllers,
+            Topic::Command => 3 + l.controllers,
+            Topic::Telemetry => 1 + MAX_OBSERVERS,
+        }
+    }
+
+    /// Observers' topic: lossy (a full queue overwrites its oldest sample).
+    pub fn lossy(self) -> bool {
+        self == Topic::Telemetry
     }
 }
 
@@ -445,6 +535,7 @@ impl WireMsg for TickMsg {
 wire_msg!(MeasurementMsg, Topic::Measurement);
 wire_msg!(EstimateMsg, Topic::Estimate);
 wire_msg!(CommandMsg, Topic::Command);
+wire_msg!(TelemetryMsg, Topic::Telemetry);
 
 /// CLOCK_MONOTONIC in ns. Unlike `std::time::Instant`, the raw value is
 /// meaningful across processes on one machine (same clock, same epoch).
@@ -500,10 +591,34 @@ mod tests {
                 <MeasurementMsg as ZeroCopySend>::type_name(),
                 <EstimateMsg as ZeroCopySend>::type_name(),
                 <CommandMsg as ZeroCopySend>::type_name(),
+                <TelemetryMsg as ZeroCopySend>::type_name(),
             ] {
                 assert!(n.starts_with(&v), "{n} lacks {v}");
             }
         }
+    }
+
+    #[test]
+    fn limits_admit_exactly_the_runs_processes() {
+        let plain = RunLimits::default();
+        let swap = RunLimits {
+            controllers: 2,
+            orchestrator_commands: true,
+        };
+        // command: plant, estimator, orchestrator (+ a stand-by controller).
+        assert_eq!(Topic::Command.max_subscribers(&plain), 3);
+        assert_eq!(Topic::Command.max_subscribers(&swap), 4);
+        assert_eq!(Topic::Command.max_publishers(&plain), 1);
+        assert_eq!(Topic::Command.max_publishers(&swap), 3);
+        for t in Topic::ALL {
+            // Every node holds a publisher or a subscriber, or both (the orchestrator
+            // re-sending a command also subscribes): never more nodes than ports.
+            assert!(
+                t.max_nodes(&swap) <= t.max_publishers(&swap) + t.max_subscribers(&swap),
+                "{t:?}"
+            );
+        }
+        assert!(Topic::Telemetry.lossy() && !Topic::Command.lossy());
     }
 
     #[test]

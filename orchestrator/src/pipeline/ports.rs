@@ -3,8 +3,12 @@
 
 use std::time::{Duration, Instant};
 
-use quad_wire::transport::{self, Inbox, Node, TransportError, WaitStrategy};
-use quad_wire::wire::{self, CommandMsg, EstimateMsg, MeasurementMsg, TickMsg};
+use quad_wire::transport::{self, Inbox, Node, RunServices, TransportError, WaitStrategy};
+use quad_wire::wire::{
+    self, CommandMsg, EstimateMsg, MeasurementMsg, RunLimits, TelemetryMsg, TickMsg,
+};
+
+use crate::flight::Row;
 
 use crate::latency::{Recorder, SequenceCheck};
 
@@ -14,19 +18,54 @@ pub(super) struct Ports {
     pub(super) meas: Inbox<MeasurementMsg>,
     pub(super) est: Inbox<EstimateMsg>,
     pub(super) cmd: Inbox<CommandMsg>,
+    /// The observers' lossy copy of every completed tick.
+    telemetry: transport::Outbox<TelemetryMsg>,
     pub(super) node: Node,
+    // Last: the services outlive the ports opened on them.
+    _services: RunServices,
 }
 
 impl Ports {
-    pub(super) fn open(run_id: u64) -> Result<Self, TransportError> {
+    /// Create the run's services with `limits` (exactly the run's processes
+    /// may attach), then open the orchestrator's own ports on them.
+    pub(super) fn open(run_id: u64, limits: &RunLimits) -> Result<Self, TransportError> {
         let node = Node::new(run_id, "orchestrator")?;
+        let services = node.create_services(limits)?;
+        let telemetry = node.outbox()?;
         Ok(Ports {
             ticks: node.outbox()?,
             meas: node.inbox_polled()?,
             est: node.inbox_polled()?,
             cmd: node.inbox()?,
+            telemetry,
             node,
+            _services: services,
         })
+    }
+
+    /// Publish a completed tick's row for the observers (lossy: never fails
+    /// the run; an observer that reads too slowly loses its oldest samples).
+    pub(super) fn publish_telemetry(&self, run_id: u64, row: &Row) {
+        let mut m = TelemetryMsg {
+            header: wire::Header::new(wire::stage::ORCHESTRATOR, run_id, row.tick, row.t_s),
+            ..TelemetryMsg::default()
+        };
+        m.truth.copy_from_slice(row.truth.as_slice());
+        m.meas_angles = row.meas.angles;
+        m.meas_gyro = row.meas.gyro;
+        m.meas_pos = row.meas.pos;
+        m.meas_vel = row.meas.vel;
+        m.est_angles = row.est.angles;
+        m.est_rates = row.est.rates;
+        m.est_pos = row.est.pos;
+        m.est_vel = row.est.vel;
+        m.u = row.cmd.u;
+        m.omega = row.omega;
+        m.angle_ref = row.cmd.angle_ref;
+        m.ref_pos = row.reference.pos;
+        m.ref_vel = row.reference.vel;
+        m.ref_acc = row.reference.acc;
+        let _ = self.telemetry.send(m);
     }
 
     /// Which part of the chain is not connected yet (`None`: all are).

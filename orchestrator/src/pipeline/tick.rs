@@ -8,7 +8,8 @@ use std::time::{Duration, Instant};
 use quad_common::{mixing, tick_time};
 use quad_wire::transport::{self, TransportError, WaitStrategy};
 use quad_wire::wire::{
-    self, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header, MeasurementMsg, TickMsg,
+    self, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header, MeasurementMsg,
+    RunLimits, TickMsg,
 };
 
 use super::children::{describe, rss_kb, Children, Memory};
@@ -19,7 +20,7 @@ use super::ports::{take, Ports};
 use super::spawner::{wait_connected, ControllerPlan, Last, Spawner};
 use super::swap::SwapPlan;
 use super::Outcome;
-use crate::config::FlightConfig;
+use crate::config::{FailurePolicy, FlightConfig};
 use crate::flight::Row;
 use crate::latency::{Metric, Recorder, SequenceCheck};
 use crate::record::RowSink;
@@ -136,7 +137,11 @@ impl<'a> TickLoop<'a> {
     ) -> Result<Self, PipelineError> {
         let p = &cfg.pipeline;
         let waits = p.wait.0;
-        let mut ports = Ports::open(spawner.run_id).map_err(StartError::Ports)?;
+        let limits = RunLimits {
+            controllers: 1 + usize::from(cfg.swap.is_some()),
+            orchestrator_commands: p.on_stage_failure == FailurePolicy::Restart,
+        };
+        let mut ports = Ports::open(spawner.run_id, &limits).map_err(StartError::Ports)?;
         ports.ticks.set_notify(waits[1].needs_notify());
         let plan = ControllerPlan {
             kind: cfg.controller,
@@ -398,7 +403,7 @@ impl<'a> TickLoop<'a> {
         self.resend = None;
         let t_s = tick_time(k, self.cfg.dt_s);
         let c = s.cmd.command();
-        self.out.rows.push(Row {
+        let row = Row {
             tick: k,
             t_s,
             truth: s.meas.truth_state(),
@@ -407,7 +412,9 @@ impl<'a> TickLoop<'a> {
             cmd: c,
             omega: mixing::residual_omega(c.u, &self.cfg.plant.params),
             reference: self.cfg.reference.eval(t_s),
-        });
+        };
+        self.ports.publish_telemetry(self.spawner.run_id, &row);
+        self.out.rows.push(row);
         self.last = Some(Last {
             meas: s.meas,
             est: s.est,
