@@ -224,9 +224,10 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         }
     }
     if !o.memory.is_empty() {
-        md.push_str(
-            "\n| process | RSS after 1000 ticks [kB] | RSS at the end [kB] |\n|---|---:|---:|\n",
-        );
+        md.push_str(&format!(
+            "\n| process | RSS after {} ticks [kB] | RSS at the end [kB] |\n|---|---:|---:|\n",
+            crate::pipeline::MEMORY_SAMPLE_TICK
+        ));
         for m in &o.memory {
             md.push_str(&format!(
                 "| {} | {} | {} |\n",

@@ -24,8 +24,13 @@ use crate::flight::Row;
 use crate::latency::{Metric, Recorder, SequenceCheck};
 use crate::record::RowSink;
 
-/// The processes' resident memory is sampled after this many ticks (and at the end).
-const MEMORY_SAMPLE_TICK: u64 = 1000;
+/// The processes' resident memory is sampled after this many ticks (and at
+/// the end). Not earlier: the first tenth of a second of a run still maps
+/// pages once (the trajectory writer's 1 MiB buffer fills, code paths run for
+/// the first time): 2 MB of the orchestrator's resident memory appeared
+/// between tick 1000 and tick 20 000 and then stayed flat over a million
+/// ticks, which is the growth the report is meant to show.
+pub const MEMORY_SAMPLE_TICK: u64 = 20_000;
 /// Progress and interruption are checked every this many ticks.
 const CHECK_EVERY: u64 = 64;
 

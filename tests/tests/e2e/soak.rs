@@ -72,7 +72,7 @@ fn soak_one_million_lockstep_ticks() {
             m["rss_kb_start"].as_u64().unwrap_or(0),
             m["rss_kb_end"].as_u64().unwrap_or(u64::MAX),
         );
-        println!("soak: {p}: RSS {a} kB after 1000 ticks, {b} kB after 1 000 000");
+        println!("soak: {p}: RSS {a} kB after 20 000 ticks, {b} kB after 1 000 000");
         assert!(a > 0, "{p}: RSS measured");
         assert!(
             b <= a + (a / 50).max(1024),
