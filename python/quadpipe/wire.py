@@ -26,6 +26,11 @@ TICK_STEP, TICK_STOP = 0, 1
 #: A stage refusing protocol ``V`` exits with this plus its own version.
 PROTOCOL_EXIT_BASE = 160
 
+#: Observers the ``telemetry`` service admits at once, and each one's queue depth
+#: [samples] (the oldest sample is overwritten when it is full).
+MAX_OBSERVERS = 8
+OBSERVER_BUFFER = 256
+
 ESTIMATOR_STATE_LEN = 19
 CONTROLLER_STATE_LEN = 11
 
@@ -142,8 +147,40 @@ class CommandMsg(ctypes.Structure):
         return _versioned("CommandMsg")
 
 
+class TelemetryMsg(ctypes.Structure):
+    """Orchestrator -> observers: the row of every completed tick, on the lossy
+    ``telemetry`` service (a slow observer loses its oldest samples, never the run)."""
+
+    _fields_ = [
+        ("header", Header),
+        ("truth", _f64 * 12),  # true state, eq (3) order
+        ("meas_angles", _f64 * 3),  # [rad]
+        ("meas_gyro", _f64 * 3),  # [rad/s]
+        ("meas_pos", _f64 * 3),  # [m]
+        ("meas_vel", _f64 * 3),  # [m/s]
+        ("est_angles", _f64 * 3),
+        ("est_rates", _f64 * 3),
+        ("est_pos", _f64 * 3),
+        ("est_vel", _f64 * 3),
+        ("u", _f64 * 4),  # command (eq 2) [N]
+        ("omega", _f64),  # residual rotor speed [rad/s]
+        ("angle_ref", _f64 * 3),  # desired angles (eq 20) [rad]
+        ("ref_pos", _f64 * 3),  # reference [m]
+        ("ref_vel", _f64 * 3),  # [m/s]
+        ("ref_acc", _f64 * 3),  # [m/s^2]
+    ]
+    TOPIC = "telemetry"
+
+    @staticmethod
+    def type_name():
+        return _versioned("TelemetryMsg")
+
+
 #: Every mirrored type, by its Rust name.
-TYPES = {c.__name__: c for c in (Header, TickMsg, MeasurementMsg, EstimateMsg, CommandMsg)}
+TYPES = {
+    c.__name__: c
+    for c in (Header, TickMsg, MeasurementMsg, EstimateMsg, CommandMsg, TelemetryMsg)
+}
 
 
 def service_name(run_id, topic):

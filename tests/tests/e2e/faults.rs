@@ -132,8 +132,13 @@ fn start_long(tag: &str, extra: &[&str]) -> (Launched, String) {
 // 1. A stage is SIGKILLed.
 
 fn stage_killed(stage: &str, extra: &[&str]) {
-    let (mut l, run_id) = start_long(&format!("kill-{stage}"), extra);
-    let victim = l.stage(stage);
+    stage_killed_as(stage, stage, extra);
+}
+
+/// Kill the stage process named `process`, which the orchestrator calls `stage`.
+fn stage_killed_as(process: &str, stage: &str, extra: &[&str]) {
+    let (mut l, run_id) = start_long(&format!("kill-{process}"), extra);
+    let victim = l.stage(process);
     let t0 = Instant::now();
     let killed_ns = quad_wire::wire::monotonic_ns();
     assert!(signal(victim.pid, libc::SIGKILL));
@@ -202,6 +207,17 @@ fn killed_controller_stops_the_run_within_a_second() {
 fn killed_estimator_in_real_time_stops_the_run_within_a_second() {
     let _lock = e2e_tests::serial::exclusive();
     stage_killed("estimator", &["--rate", "1000"]);
+}
+
+#[test]
+fn killed_python_controller_stops_the_run_within_a_second() {
+    let _lock = e2e_tests::serial::exclusive();
+    let py = e2e_tests::python::python();
+    let script = e2e_tests::workspace_root().join("python/examples/nsmc.py");
+    let cmd = format!("{} {}", py.display(), script.display());
+    // The stage is found by its program's name.
+    let name = py.file_name().and_then(|n| n.to_str()).expect("python name");
+    stage_killed_as(name, "controller", &["--controller-cmd", &cmd]);
 }
 
 #[test]

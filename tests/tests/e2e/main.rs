@@ -16,5 +16,6 @@ mod cli;
 mod compare;
 mod faults;
 mod pipeline;
+mod python;
 mod soak;
 mod stage_shell;

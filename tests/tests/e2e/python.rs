@@ -1,0 +1,293 @@
+//! Controllers written in Python with the `quadpipe` SDK (python/quadpipe),
+//! and outside readers of a running pipeline: the wire mirrors against
+//! `orchestrator wire-schema`, the Python NSMC against the Rust one, a hot
+//! swap to Python in flight, and a foreign reader that can neither attach to
+//! the chain nor stop the run. (A killed Python controller: faults.rs.)
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use e2e_tests::python::{python, run_script};
+use e2e_tests::{
+    assert_continuous, bin, leftovers, out_dir, read_json, run_processes, stdout, wait_for,
+    workspace_root, Launched,
+};
+
+const LIMIT: Duration = Duration::from_secs(120);
+/// A tick deadline a busy machine cannot miss (a Python process starts slowly).
+const PATIENT: [&str; 2] = ["--tick-timeout-ms", "10000"];
+
+fn example(name: &str) -> String {
+    let script: PathBuf = workspace_root().join("python/examples").join(name);
+    format!("{} {}", python().display(), script.display())
+}
+
+fn run_ok(sub: &str, out: &std::path::Path, args: &[&str]) -> Launched {
+    let mut a = args.to_vec();
+    if sub == "launch" {
+        a.extend_from_slice(&PATIENT);
+    }
+    let mut l = Launched::start(sub, out, &a, &[]);
+    let st = l.wait_exit(LIMIT).expect("run finishes");
+    assert_eq!(st.code(), Some(0), "{sub} {a:?}: {}", l.stderr());
+    l
+}
+
+/// Column `col` of every row of a trajectory.csv.
+fn column(p: &std::path::Path, col: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(p).expect("trajectory.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let i = header.iter().position(|h| *h == col).expect("column");
+    lines
+        .map(|l| l.split(',').nth(i).expect("field").parse().expect("number"))
+        .collect()
+}
+
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max)
+}
+
+fn assert_gone(run_id: &str) {
+    let clean = wait_for(Duration::from_secs(1), || {
+        run_processes(run_id).is_empty() && leftovers(run_id).is_empty()
+    });
+    assert!(
+        clean.is_some(),
+        "run {run_id} left {:?} / {:?}",
+        run_processes(run_id),
+        leftovers(run_id)
+    );
+}
+
+#[test]
+fn python_mirrors_match_the_wire_schema() {
+    let _lock = e2e_tests::serial::shared();
+    let o = e2e_tests::orchestrator(&["wire-schema"], LIMIT);
+    assert!(o.status.success(), "{}", e2e_tests::stderr(&o));
+    let schema: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    let py = run_script(
+        r#"
+import json
+from quadpipe import wire
+out = {"protocol": wire.PROTOCOL_VERSION, "types": {}}
+for name, cls in wire.TYPES.items():
+    size, align, fields = wire.layout(cls)
+    out["types"][name] = {"type_name": cls.type_name(), "size": size, "align": align,
+                          "fields": [[n, o, s] for n, o, s in fields]}
+out["consts"] = [wire.FLAG_STOP, wire.FLAG_ERROR, wire.ERROR_DIVERGED, wire.ERROR_MALFORMED,
+                 wire.ERROR_INTERNAL, wire.TICK_STEP, wire.TICK_STOP, wire.PROTOCOL_EXIT_BASE,
+                 wire.CONTROLLER, wire.MAX_OBSERVERS, wire.OBSERVER_BUFFER]
+print(json.dumps(out))
+"#,
+        &[],
+    );
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let mirror: serde_json::Value = serde_json::from_slice(&py.stdout).expect("JSON");
+    assert_eq!(mirror["protocol"], schema["protocol"]);
+    let types = schema["types"].as_array().expect("types");
+    assert_eq!(
+        types.len(),
+        mirror["types"].as_object().expect("mirrored types").len(),
+        "every Rust wire type has a Python mirror"
+    );
+    for t in types {
+        let name = t["name"].as_str().expect("name");
+        let m = &mirror["types"][name];
+        assert!(m.is_object(), "no Python mirror of {name}");
+        for k in ["type_name", "size", "align"] {
+            assert_eq!(m[k], t[k], "{name}.{k}");
+        }
+        let rust: Vec<(String, u64, u64)> = t["fields"]
+            .as_array()
+            .expect("fields")
+            .iter()
+            .map(|f| {
+                (
+                    f["name"].as_str().expect("n").to_string(),
+                    f["offset"].as_u64().expect("o"),
+                    f["size"].as_u64().expect("s"),
+                )
+            })
+            .collect();
+        let py: Vec<(String, u64, u64)> = m["fields"]
+            .as_array()
+            .expect("fields")
+            .iter()
+            .map(|f| {
+                (
+                    f[0].as_str().expect("n").to_string(),
+                    f[1].as_u64().expect("o"),
+                    f[2].as_u64().expect("s"),
+                )
+            })
+            .collect();
+        assert_eq!(py, rust, "{name}: fields (name, offset, size)");
+    }
+    let pairs = |k: &str| -> Vec<u64> {
+        schema[k]
+            .as_array()
+            .expect("pairs")
+            .iter()
+            .map(|p| p[1].as_u64().expect("value"))
+            .collect()
+    };
+    let mut want = pairs("flags");
+    want.extend(pairs("error_codes"));
+    want.extend(pairs("tick_kinds"));
+    want.push(schema["protocol_exit_base"].as_u64().expect("base"));
+    want.push(3); // stage id of the controller
+    want.push(schema["max_observers"].as_u64().expect("observers"));
+    want.push(schema["observer_buffer"].as_u64().expect("buffer"));
+    let got: Vec<u64> = mirror["consts"]
+        .as_array()
+        .expect("consts")
+        .iter()
+        .map(|v| v.as_u64().expect("u64"))
+        .collect();
+    assert_eq!(got, want, "protocol constants");
+}
+
+#[test]
+fn python_nsmc_flies_scenario_a_like_the_rust_nsmc() {
+    let _lock = e2e_tests::serial::shared();
+    let args = ["--scenario", "A", "--seed", "3"];
+    let sim = out_dir("py-nsmc-sim");
+    run_ok("sim", &sim, &args);
+    let out = out_dir("py-nsmc");
+    let cmd = example("nsmc.py");
+    let mut a = args.to_vec();
+    a.extend_from_slice(&["--controller-cmd", &cmd]);
+    run_ok("launch", &out, &a);
+    let (s, l) = (sim.join("trajectory.csv"), out.join("trajectory.csv"));
+    assert_eq!(assert_continuous(&l), 5000);
+    let mut worst = 0.0_f64;
+    for col in ["phi", "theta", "psi", "phidot", "thetadot", "psidot"] {
+        worst = worst.max(max_diff(&column(&s, col), &column(&l, col)));
+    }
+    let identical = std::fs::read(&s).ok() == std::fs::read(&l).ok();
+    eprintln!("[python] NSMC in numpy vs Rust, scenario A: max |angle or rate difference| {worst:e}, byte-identical: {identical}");
+    assert!(worst <= 1e-9, "the Python NSMC strays {worst:e} rad from the Rust one");
+    assert!(
+        max_diff(&column(&s, "u4"), &column(&l, "u4")) <= 1e-9,
+        "thrust"
+    );
+    let rep = read_json(&out.join("latency.json"));
+    assert_eq!(rep["lost_samples"].as_u64(), Some(0), "{rep}");
+    assert_gone(rep["run_id"].as_str().expect("run id"));
+}
+
+#[test]
+fn hot_swap_to_the_python_pd_flies_like_the_rust_pd() {
+    let _lock = e2e_tests::serial::shared();
+    let args = ["--scenario", "A", "--duration", "3", "--seed", "5"];
+    let swap_to = |tag: &str, to: &str| {
+        let out = out_dir(tag);
+        let mut a = args.to_vec();
+        a.extend_from_slice(&["--swap-controller-at", "1.5", "--to-cmd", to]);
+        run_ok("launch", &out, &a);
+        out
+    };
+    let py = swap_to("py-swap", &example("pd.py"));
+    let rust_pd = bin("pd-controller");
+    let rust = swap_to("py-swap-rust", rust_pd.to_str().expect("utf8"));
+    let (p, r) = (py.join("trajectory.csv"), rust.join("trajectory.csv"));
+    assert_eq!(assert_continuous(&p), 3000, "no missed tick across the swap");
+    let rep = read_json(&py.join("latency.json"));
+    for k in ["lost_samples", "duplicate_samples", "out_of_order_samples"] {
+        assert_eq!(rep[k].as_u64(), Some(0), "{k}: {rep}");
+    }
+    let mut worst = 0.0_f64;
+    for col in ["phi", "theta", "z", "u1", "u4"] {
+        worst = worst.max(max_diff(&column(&p, col), &column(&r, col)));
+    }
+    eprintln!("[python] swap to pd.py vs swap to pd-controller: max difference {worst:e}");
+    assert!(worst <= 1e-9, "Python PD strays {worst:e} from the Rust PD");
+    // And the swap did change the law: after 1.5 s it is not the NSMC's flight.
+    let sim = out_dir("py-swap-sim");
+    run_ok("sim", &sim, &args);
+    let (a, b) = (column(&sim.join("trajectory.csv"), "u1"), column(&p, "u1"));
+    assert_eq!(a[..1500], b[..1500], "the NSMC flies until the swap");
+    assert_ne!(a[1500..], b[1500..], "the Python PD flies after it");
+    assert_gone(rep["run_id"].as_str().expect("run id"));
+}
+
+/// Python: refused on the chain's `command` service; then an observer of
+/// `telemetry` that reads 50 samples and dies without cleaning up.
+const FOREIGN_READER: &str = r#"
+import os, sys, time
+import iceoryx2 as iox
+from quadpipe import wire
+run = int(sys.argv[1], 16)
+iox.set_log_level_from_env_or(iox.LogLevel.Fatal)
+node = iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
+try:
+    svc = node.service_builder(iox.ServiceName.new(wire.service_name(run, "command"))) \
+        .publish_subscribe(wire.CommandMsg).open()
+    sub = svc.subscriber_builder().create()
+    print("ATTACHED to command", flush=True)
+except Exception as e:
+    print("REFUSED command:", type(e).__name__, e, flush=True)
+svc = node.service_builder(iox.ServiceName.new(wire.service_name(run, "telemetry"))) \
+    .publish_subscribe(wire.TelemetryMsg).open()
+sub = svc.subscriber_builder().create()
+ticks = []
+deadline = time.monotonic() + 20
+while len(ticks) < 50 and time.monotonic() < deadline:
+    s = sub.receive()
+    if s is None:
+        time.sleep(0.0005)
+        continue
+    ticks.append(s.payload().contents.header.tick)
+print("READ", len(ticks), ticks[0] if ticks else -1, ticks[-1] if ticks else -1, flush=True)
+os._exit(0)  # dies with its ports still attached
+"#;
+
+#[test]
+fn a_foreign_reader_is_refused_and_an_observer_cannot_stop_the_run() {
+    let _lock = e2e_tests::serial::shared();
+    // Real time, 4 s: long enough for the reader to start and read.
+    let args = ["--scenario", "B", "--duration", "4", "--seed", "4"];
+    let out = out_dir("py-foreign");
+    let mut a = args.to_vec();
+    a.extend_from_slice(&["--rate", "1000"]);
+    a.extend_from_slice(&PATIENT);
+    let mut l = Launched::start("launch", &out, &a, &[]);
+    l.wait_stages(3, Duration::from_secs(20));
+    l.wait_flying(Duration::from_secs(20));
+    let run_id = l.run_id.clone().expect("run id");
+    let reader = run_script(FOREIGN_READER, &[&run_id]);
+    let said = String::from_utf8_lossy(&reader.stdout).to_string();
+    eprintln!(
+        "[python] foreign reader: {said}{}",
+        String::from_utf8_lossy(&reader.stderr)
+    );
+    assert!(said.contains("REFUSED command"), "{said}");
+    assert!(!said.contains("ATTACHED"), "{said}");
+    let read: Vec<i64> = said
+        .lines()
+        .find_map(|l| l.strip_prefix("READ "))
+        .expect("READ line")
+        .split(' ')
+        .map(|v| v.parse().expect("number"))
+        .collect();
+    assert_eq!(read[0], 50, "the observer got 50 telemetry samples: {said}");
+    assert_eq!(read[2] - read[1], 49, "50 consecutive ticks (it kept up): {said}");
+    let st = l.wait_exit(LIMIT).expect("the run ends");
+    assert_eq!(st.code(), Some(0), "the run flies on: {}", l.stderr());
+    assert_eq!(assert_continuous(&out.join("trajectory.csv")), 4000);
+    let rep = read_json(&out.join("latency.json"));
+    assert_eq!(rep["lost_samples"].as_u64(), Some(0), "{rep}");
+    let sim = out_dir("py-foreign-sim");
+    run_ok("sim", &sim, &args);
+    e2e_tests::assert_same_trajectory(&sim, &out);
+    assert_gone(&run_id);
+}
