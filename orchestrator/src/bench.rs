@@ -74,6 +74,23 @@ pub struct BenchRow {
     pub stalls: Option<RowStalls>,
     /// Where the row's tick goes (medians of hops, computes, overheads, the orchestrator's share).
     pub breakdown: Option<Breakdown>,
+    /// The controller stage alone: its compute and its two hops.
+    pub controller: ControllerFigures,
+}
+
+/// The controller's share of a row (issue 10: what a Python controller costs).
+#[derive(Debug, Clone, Serialize)]
+pub struct ControllerFigures {
+    /// `built-in` or the `--controller-cmd` program.
+    pub program: String,
+    pub compute_p50_us: f64,
+    pub compute_p99_us: f64,
+    /// Estimator -> controller.
+    pub hop_in_p50_us: f64,
+    pub hop_in_p99_us: f64,
+    /// Controller -> orchestrator (and plant, estimator).
+    pub hop_out_p50_us: f64,
+    pub hop_out_p99_us: f64,
 }
 
 /// What the stall probe saw during one bench row (issue 9 item 3).
@@ -201,7 +218,8 @@ fn bench_one(
         .as_ref()
         .filter(|_| !truncated)
         .map(|e| e.to_string());
-    let med = |m: Metric| o.latency.histogram(m).value_at_quantile(0.5) as f64 / 1000.0;
+    let q = |m: Metric, at: f64| o.latency.histogram(m).value_at_quantile(at) as f64 / 1000.0;
+    let med = |m: Metric| q(m, 0.5);
     let mut hops = [
         med(Metric::HopOrchestratorToPlant),
         med(Metric::HopPlantToEstimator),
@@ -237,6 +255,19 @@ fn bench_one(
         lost_samples: o.latency.lost_samples,
         stalls: o.stalls.as_ref().and_then(RowStalls::of),
         breakdown: o.latency.breakdown(),
+        controller: ControllerFigures {
+            program: cfg
+                .pipeline
+                .controller_cmd
+                .clone()
+                .unwrap_or_else(|| "built-in".to_string()),
+            compute_p50_us: q(Metric::ComputeController, 0.5),
+            compute_p99_us: q(Metric::ComputeController, 0.99),
+            hop_in_p50_us: q(Metric::HopEstimatorToController, 0.5),
+            hop_in_p99_us: q(Metric::HopEstimatorToController, 0.99),
+            hop_out_p50_us: q(Metric::HopControllerToOrchestrator, 0.5),
+            hop_out_p99_us: q(Metric::HopControllerToOrchestrator, 0.99),
+        },
     })
 }
 
@@ -304,6 +335,22 @@ fn side_tables(rows: &[BenchRow]) -> String {
                 1e6 / r.ticks_per_s.max(1e-9)
             ));
         }
+    }
+    s.push_str("\nThe controller stage (p50 / p99 [us]):\n\n| placement | wait | controller | compute | hop estimator -> controller | hop controller -> orchestrator |\n|---|---|---|---:|---:|---:|\n");
+    for r in rows {
+        let c = &r.controller;
+        s.push_str(&format!(
+            "| {} | {} | {} | {:.2} / {:.2} | {:.2} / {:.2} | {:.2} / {:.2} |\n",
+            r.placement,
+            r.wait,
+            c.program,
+            c.compute_p50_us,
+            c.compute_p99_us,
+            c.hop_in_p50_us,
+            c.hop_in_p99_us,
+            c.hop_out_p50_us,
+            c.hop_out_p99_us
+        ));
     }
     s
 }

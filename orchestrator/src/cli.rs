@@ -65,6 +65,10 @@ pub enum Cmd {
         /// Only these configurations: `PLACEMENT/WAIT`, e.g. `one-core/block` (repeatable).
         #[arg(long = "only")]
         only: Vec<String>,
+        /// Bench this controller program instead of the built-in controller
+        /// (e.g. `".venv/bin/python python/examples/nsmc.py"`).
+        #[arg(long)]
+        controller_cmd: Option<String>,
         /// Folder for bench.md and bench.json.
         #[arg(long, default_value = "out")]
         out: PathBuf,

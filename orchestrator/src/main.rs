@@ -39,8 +39,9 @@ fn main() -> ExitCode {
             ticks,
             budget,
             only,
+            controller_cmd,
             out,
-        } => bench(&flight, ticks, budget, &only, &out),
+        } => bench(&flight, ticks, budget, &only, controller_cmd, &out),
         Cmd::Pong { args } => {
             orchestrator::bench::pong(&args).map_err(|e| CliError::Failed(format!("pong: {e}")))
         }
@@ -177,9 +178,15 @@ fn bench(
     ticks: u64,
     budget: f64,
     only: &[String],
+    controller_cmd: Option<String>,
     out: &Path,
 ) -> Result<(), CliError> {
-    let cfg = cli::load_config(args, None)?;
+    let mut cfg = cli::load_config(args, None)?;
+    if controller_cmd.is_some() {
+        cfg.pipeline.controller_cmd = controller_cmd;
+        cfg.validate()
+            .map_err(orchestrator::config::LoadError::from)?;
+    }
     if ticks == 0 || !(budget > 0.0 && budget.is_finite()) {
         return Err(CliError::Usage(
             "--ticks and --budget must be positive".into(),

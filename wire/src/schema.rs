@@ -209,8 +209,14 @@ pub fn schema() -> Schema {
     Schema {
         protocol: PROTOCOL_VERSION,
         namespace: wire::NAMESPACE,
-        service_pattern: format!("{}/v{PROTOCOL_VERSION}/{{run_id:016x}}/{{topic}}", wire::NAMESPACE),
-        node_pattern: format!("{}-v{PROTOCOL_VERSION}-{{run_id:016x}}-{{stage}}", wire::NAMESPACE),
+        service_pattern: format!(
+            "{}/v{PROTOCOL_VERSION}/{{run_id:016x}}/{{topic}}",
+            wire::NAMESPACE
+        ),
+        node_pattern: format!(
+            "{}-v{PROTOCOL_VERSION}-{{run_id:016x}}-{{stage}}",
+            wire::NAMESPACE
+        ),
         types,
         stages: vec![
             ("orchestrator", stage::ORCHESTRATOR),
@@ -243,11 +249,21 @@ mod tests {
         for t in &s.types {
             let mut end = 0;
             for f in &t.fields {
-                assert_eq!(f.offset, end, "{}.{} starts at {}", t.name, f.name, f.offset);
+                assert_eq!(
+                    f.offset, end,
+                    "{}.{} starts at {}",
+                    t.name, f.name, f.offset
+                );
                 end = f.offset + f.size;
             }
-            assert_eq!(end, t.size, "{}: fields end at {end}, type is {}", t.name, t.size);
-            assert!(t.type_name.starts_with(&format!("quadpipe.v{PROTOCOL_VERSION}.")));
+            assert_eq!(
+                end, t.size,
+                "{}: fields end at {end}, type is {}",
+                t.name, t.size
+            );
+            assert!(t
+                .type_name
+                .starts_with(&format!("quadpipe.v{PROTOCOL_VERSION}.")));
         }
     }
 

@@ -32,8 +32,8 @@ use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
 use crate::wire::{
-    self, monotonic_ns, CommandMsg, EstimateMsg, MeasurementMsg, RunLimits, TelemetryMsg,
-    TickMsg, Topic, WireMsg, OBSERVER_BUFFER,
+    self, monotonic_ns, CommandMsg, EstimateMsg, MeasurementMsg, RunLimits, TelemetryMsg, TickMsg,
+    Topic, WireMsg, OBSERVER_BUFFER,
 };
 
 /// Per-subscriber queue depth. Lockstep needs 1; the rest is slack for a consumer
@@ -324,12 +324,13 @@ impl Node {
     /// Create every service of the run with the run's limits (the owner,
     /// the orchestrator, does this once, before it starts the stages).
     pub fn create_services(&self, limits: &RunLimits) -> Result<RunServices, TransportError> {
-        let mut held: Vec<Box<dyn std::any::Any>> = Vec::new();
-        held.push(Box::new(self.create_pubsub::<TickMsg>(limits)?));
-        held.push(Box::new(self.create_pubsub::<MeasurementMsg>(limits)?));
-        held.push(Box::new(self.create_pubsub::<EstimateMsg>(limits)?));
-        held.push(Box::new(self.create_pubsub::<CommandMsg>(limits)?));
-        held.push(Box::new(self.create_pubsub::<TelemetryMsg>(limits)?));
+        let mut held: Vec<Box<dyn std::any::Any>> = vec![
+            Box::new(self.create_pubsub::<TickMsg>(limits)?),
+            Box::new(self.create_pubsub::<MeasurementMsg>(limits)?),
+            Box::new(self.create_pubsub::<EstimateMsg>(limits)?),
+            Box::new(self.create_pubsub::<CommandMsg>(limits)?),
+            Box::new(self.create_pubsub::<TelemetryMsg>(limits)?),
+        ];
         for topic in Topic::ALL {
             held.push(Box::new(self.create_event(topic, limits)?));
         }
@@ -1096,7 +1097,7 @@ pub fn unique_run_id() -> u64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::wire::{CommandMsg, Header, TickMsg};
+    use crate::wire::{CommandMsg, Header, TelemetryMsg, TickMsg};
     use std::sync::atomic::{AtomicU64, Ordering};
 
     fn run_id() -> u64 {
@@ -1172,6 +1173,44 @@ mod tests {
         let left = leftovers(run);
         assert!(left.is_empty(), "leftovers after drop: {left:#?}");
         // Tests run one at a time: the domain is idle now, leave /dev/shm empty.
+        release_idle_domain();
+    }
+
+    #[test]
+    fn services_admit_exactly_the_runs_processes_and_observers_apart() {
+        let run = run_id();
+        {
+            let owner = Node::new(run, "orchestrator").unwrap();
+            let _services = owner.create_services(&RunLimits::default()).unwrap();
+            let ticks = owner.outbox::<TickMsg>().unwrap();
+            let plant = Node::new(run, "plant").unwrap();
+            let _inbox = plant.inbox::<TickMsg>().unwrap();
+            // tick: the orchestrator and the plant, nobody else.
+            let foreign = Node::new(run, "foreign").unwrap();
+            let e = foreign
+                .inbox::<TickMsg>()
+                .err()
+                .expect("a third node is refused");
+            assert!(
+                e.to_string().contains("telemetry"),
+                "the refusal names the way in: {e}"
+            );
+            // Observers have their own lossy service: a full queue never fails the sender.
+            let telemetry = owner.outbox::<TelemetryMsg>().unwrap();
+            let watch = foreign.observe().unwrap();
+            for tick in 0..(2 * OBSERVER_BUFFER) as u64 {
+                let mut m = TelemetryMsg::default();
+                m.header.tick = tick;
+                telemetry.send(m).expect("lossy send never overflows");
+            }
+            let first = watch.try_recv().unwrap().expect("queued");
+            assert_eq!(
+                first.header.tick, OBSERVER_BUFFER as u64,
+                "oldest overwritten"
+            );
+            drop(ticks);
+        }
+        assert!(leftovers(run).is_empty());
         release_idle_domain();
     }
 

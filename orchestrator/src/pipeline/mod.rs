@@ -39,9 +39,9 @@ use quad_wire::transport;
 use quad_wire::wire;
 
 pub use children::Memory;
-pub use tick::MEMORY_SAMPLE_TICK;
 pub use error::{PipelineError, SetupError, StartError};
 pub use spawner::{check_placement, stage_commands, StageCommands};
+pub use tick::MEMORY_SAMPLE_TICK;
 
 use crate::config::{FlightConfig, StallProbeWhen};
 use crate::latency::Recorder;

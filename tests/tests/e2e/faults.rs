@@ -216,7 +216,10 @@ fn killed_python_controller_stops_the_run_within_a_second() {
     let script = e2e_tests::workspace_root().join("python/examples/nsmc.py");
     let cmd = format!("{} {}", py.display(), script.display());
     // The stage is found by its program's name.
-    let name = py.file_name().and_then(|n| n.to_str()).expect("python name");
+    let name = py
+        .file_name()
+        .and_then(|n| n.to_str())
+        .expect("python name");
     stage_killed_as(name, "controller", &["--controller-cmd", &cmd]);
 }
 

@@ -175,7 +175,10 @@ fn python_nsmc_flies_scenario_a_like_the_rust_nsmc() {
     }
     let identical = std::fs::read(&s).ok() == std::fs::read(&l).ok();
     eprintln!("[python] NSMC in numpy vs Rust, scenario A: max |angle or rate difference| {worst:e}, byte-identical: {identical}");
-    assert!(worst <= 1e-9, "the Python NSMC strays {worst:e} rad from the Rust one");
+    assert!(
+        worst <= 1e-9,
+        "the Python NSMC strays {worst:e} rad from the Rust one"
+    );
     assert!(
         max_diff(&column(&s, "u4"), &column(&l, "u4")) <= 1e-9,
         "thrust"
@@ -200,7 +203,11 @@ fn hot_swap_to_the_python_pd_flies_like_the_rust_pd() {
     let rust_pd = bin("pd-controller");
     let rust = swap_to("py-swap-rust", rust_pd.to_str().expect("utf8"));
     let (p, r) = (py.join("trajectory.csv"), rust.join("trajectory.csv"));
-    assert_eq!(assert_continuous(&p), 3000, "no missed tick across the swap");
+    assert_eq!(
+        assert_continuous(&p),
+        3000,
+        "no missed tick across the swap"
+    );
     let rep = read_json(&py.join("latency.json"));
     for k in ["lost_samples", "duplicate_samples", "out_of_order_samples"] {
         assert_eq!(rep[k].as_u64(), Some(0), "{k}: {rep}");
@@ -280,7 +287,11 @@ fn a_foreign_reader_is_refused_and_an_observer_cannot_stop_the_run() {
         .map(|v| v.parse().expect("number"))
         .collect();
     assert_eq!(read[0], 50, "the observer got 50 telemetry samples: {said}");
-    assert_eq!(read[2] - read[1], 49, "50 consecutive ticks (it kept up): {said}");
+    assert_eq!(
+        read[2] - read[1],
+        49,
+        "50 consecutive ticks (it kept up): {said}"
+    );
     let st = l.wait_exit(LIMIT).expect("the run ends");
     assert_eq!(st.code(), Some(0), "the run flies on: {}", l.stderr());
     assert_eq!(assert_continuous(&out.join("trajectory.csv")), 4000);
@@ -290,4 +301,53 @@ fn a_foreign_reader_is_refused_and_an_observer_cannot_stop_the_run() {
     run_ok("sim", &sim, &args);
     e2e_tests::assert_same_trajectory(&sim, &out);
     assert_gone(&run_id);
+}
+
+#[test]
+fn the_latency_log_reads_back_with_the_pypi_hdrhistogram_reader() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("py-hlog");
+    run_ok("launch", &out, &["--scenario", "B", "--duration", "3"]);
+    let rep = read_json(&out.join("latency.json"));
+    let log = out.join("latency.hlog");
+    let py = run_script(
+        r#"
+import json, sys
+from hdrh.histogram import HdrHistogram
+from hdrh.log import HistogramLogReader
+reader = HistogramLogReader(sys.argv[1], HdrHistogram(1, 60_000_000_000, 2))
+merged = {}
+while True:
+    h = reader.get_next_interval_histogram()
+    if h is None:
+        break
+    tag = h.get_tag()
+    if tag not in merged:
+        merged[tag] = HdrHistogram(1, 60_000_000_000, 2)
+    merged[tag].add(h)
+print(json.dumps({t: [h.get_total_count(), h.get_value_at_percentile(50)] for t, h in merged.items()}))
+"#,
+        &[log.to_str().expect("utf8")],
+    );
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let got: serde_json::Value = serde_json::from_slice(&py.stdout).expect("JSON");
+    let hists = rep["histograms"].as_object().expect("histograms");
+    assert!(got.as_object().is_some_and(|g| g.len() >= 10), "{got}");
+    for (tag, v) in got.as_object().expect("tags") {
+        let want = &hists[tag];
+        assert_eq!(v[0].as_u64(), want["count"].as_u64(), "{tag}: count");
+        // The log's intervals have 2 significant digits, the report's totals 3.
+        let (p50, want_p50) = (
+            v[1].as_f64().expect("p50"),
+            want["p50_ns"].as_f64().expect("p50"),
+        );
+        assert!(
+            (p50 - want_p50).abs() <= 0.02 * want_p50 + 1.0,
+            "{tag}: p50 {p50} in the log against {want_p50} in latency.json"
+        );
+    }
 }
