@@ -6,10 +6,13 @@
 //! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests,
 //!   including nodes a process was killed while creating ([`HalfCreatedNode`]).
 //!
-//! Service QoS (identical on every side, since iceoryx2 treats the values given
-//! on `open` as *requirements* on the existing service):
-//! history 0, subscriber buffer [`SUBSCRIBER_BUFFER`], safe overflow **off**,
-//! publishers per [`Topic::max_publishers`], subscribers [`Topic::max_subscribers`].
+//! Services: the run's owner (the orchestrator) creates them all with
+//! [`Node::create_services`] before any stage starts, with exactly the ports
+//! and nodes the run's processes need ([`RunLimits`]: publishers per
+//! [`Topic::max_publishers`], subscribers [`Topic::max_subscribers`], nodes
+//! [`Topic::max_nodes`]), history 0, safe overflow **off** (on for the
+//! observers' lossy `telemetry`); every other process only opens them, without
+//! requirements, so a foreign process cannot attach to the chain.
 //! With safe overflow off and `BackpressureStrategy::DiscardData`, a sample sent to a
 //! subscriber whose buffer is full is *not delivered to that subscriber* (nothing
 //! already queued is overwritten) and [`Outbox::send`] reports
@@ -45,8 +48,6 @@ pub const SUBSCRIBER_BUFFER: usize = 16;
 pub const WATCHER_BUFFER: usize = 1024;
 /// Samples a subscriber may hold at once (`Inbox` copies out and releases at once).
 pub const SUBSCRIBER_BORROWED: usize = 2;
-/// Nodes that may open one service (3 stages + orchestrator + logger/tests + slack).
-pub const MAX_NODES: usize = 8;
 
 type Ipc = ipc::Service;
 type IoxNode = iceoryx2::node::Node<Ipc>;
