@@ -2,7 +2,8 @@
 //!
 //! * [`EstimatorKind::Smo`]: the super-twisting sliding mode observer of paper
 //!   eq (6)-(8), as corrected by DECISIONS.md section 2 (O1: error sign
-//!   `E = o - x_hat`; O2: Levant gains and a `sat(E/delta)` boundary layer),
+//!   `E = o - x_hat`; O2: Levant gains and a `sat(E/delta)` boundary layer;
+//!   O3: optionally linear inside the layer, [`SmoInner`]),
 //!   discretised with explicit Euler at the control period.
 //! * [`EstimatorKind::Fd`]: backward finite differences of the measured angles
 //!   (the paper's "conventional SMC without observer").
@@ -32,6 +33,27 @@ pub enum EstimatorKind {
     Gyro,
 }
 
+/// Shape of the SMO corrections inside the boundary layer `|E| < delta`
+/// (DECISIONS O3); outside the layer both are the power law of O2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SmoInner {
+    /// O2 as written: `k1 |E|^(2/3) E/delta`, `k2 |E|^(1/3) E/delta`,
+    /// `k3 E/delta`. The first two vanish faster than linearly, which
+    /// leaves a limit cycle of about 0.27 delta in angle, 0.02 rad/s in rate.
+    #[default]
+    Power,
+    /// O3: `k1 delta^(2/3) E/delta`, `k2 delta^(1/3) E/delta`, `k3 E/delta`:
+    /// linear inside the layer, continuous at its edge.
+    Linear,
+}
+
+impl SmoInner {
+    fn is_power(&self) -> bool {
+        *self == SmoInner::Power
+    }
+}
+
 /// Gains of the sliding mode observer (DECISIONS O2).
 ///
 /// Levant's second-order differentiator: `k1 = 2 L^(1/3)`, `k2 = 2.12 L^(2/3)`,
@@ -53,6 +75,11 @@ pub struct SmoConfig {
     /// Override of `k3` [rad/s^3]; default `1.1 L`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub k3: Option<f64>,
+    /// Corrections inside the boundary layer (DECISIONS O3): `power`
+    /// (default, O2 as written) or `linear`. Not serialised when `power`, so
+    /// configs written before O3 read and write the same.
+    #[serde(skip_serializing_if = "SmoInner::is_power")]
+    pub inner: SmoInner,
 }
 
 impl Default for SmoConfig {
@@ -63,6 +90,7 @@ impl Default for SmoConfig {
             k1: None,
             k2: None,
             k3: None,
+            inner: SmoInner::Power,
         }
     }
 }
@@ -140,6 +168,7 @@ pub struct Estimator {
     /// `[k1, k2, k3]`.
     k: [f64; 3],
     delta_rad: f64,
+    inner: SmoInner,
     dt_s: f64,
     state: EstimatorState,
 }
@@ -159,6 +188,26 @@ pub fn smo_corrections(e: f64, k: [f64; 3], delta_rad: f64) -> (f64, f64, f64) {
     (k[0] * c * c * s, k[1] * c * s, k[2] * s)
 }
 
+/// SMO corrections with the boundary-layer shape `inner` (DECISIONS O3).
+/// [`SmoInner::Power`] is [`smo_corrections`]; [`SmoInner::Linear`] replaces
+/// `|E|^(2/3)`, `|E|^(1/3)` by `delta^(2/3)`, `delta^(1/3)` while
+/// `|E| < delta`, so each correction is linear in `E` inside the layer and
+/// equal to the power law at `|E| = delta`.
+#[inline]
+pub fn smo_corrections_with(
+    e: f64,
+    k: [f64; 3],
+    delta_rad: f64,
+    inner: SmoInner,
+) -> (f64, f64, f64) {
+    if inner == SmoInner::Linear && e.abs() < delta_rad {
+        let s = e / delta_rad;
+        let c = delta_rad.cbrt();
+        return (k[0] * c * c * s, k[1] * c * s, k[2] * s);
+    }
+    smo_corrections(e, k, delta_rad)
+}
+
 impl Estimator {
     /// Build an estimator of `kind` for the control period `dt_s` [s].
     /// The config is expected to be validated; an invalid one does not panic.
@@ -169,6 +218,7 @@ impl Estimator {
             coeffs: params.coeffs(),
             k: cfg.smo.gains(),
             delta_rad: cfg.smo.delta_rad,
+            inner: cfg.smo.inner,
             dt_s,
             state: EstimatorState::default(),
         }
@@ -215,8 +265,12 @@ impl Estimator {
                     st.initialized = true;
                 }
                 for j in 0..3 {
-                    let (za, zb, zc) =
-                        smo_corrections(m.angles[j] - st.angles[j], self.k, self.delta_rad);
+                    let (za, zb, zc) = smo_corrections_with(
+                        m.angles[j] - st.angles[j],
+                        self.k,
+                        self.delta_rad,
+                        self.inner,
+                    );
                     st.z_a[j] = za;
                     st.z_b[j] = zb;
                     st.z_c[j] = zc;

@@ -359,3 +359,37 @@ fn smaller_boundary_layer_shrinks_residual_rate_error() {
     let (big, small) = (run(1e-3), run(1e-5));
     assert!(small < 0.2 * big && small < 3e-3, "{big} vs {small}");
 }
+
+#[test]
+fn linear_inner_corrections_are_linear_inside_and_continuous_at_the_edge() {
+    // DECISIONS O3.
+    let k = SmoConfig::default().gains();
+    let d = 1e-3;
+    let lin = |e| smo_corrections_with(e, k, d, SmoInner::Linear);
+    let pow = |e| smo_corrections_with(e, k, d, SmoInner::Power);
+    // Outside the layer both are the power law.
+    assert_eq!(lin(3e-3), pow(3e-3));
+    assert_eq!(pow(-0.2), smo_corrections(-0.2, k, d));
+    // Linear inside: half the error, half the correction.
+    let (a1, b1, c1) = lin(4e-4);
+    let (a2, b2, c2) = lin(2e-4);
+    assert!((a1 - 2.0 * a2).abs() < 1e-12 && (b1 - 2.0 * b2).abs() < 1e-12);
+    assert!((c1 - 2.0 * c2).abs() < 1e-12);
+    // Continuous at |E| = delta (from inside against the power law at the edge).
+    let inside = lin(d * (1.0 - 1e-12));
+    let edge = pow(d);
+    assert!((inside.0 - edge.0).abs() < 1e-9 && (inside.1 - edge.1).abs() < 1e-9);
+    // Inside the layer the power law is smaller: it vanishes faster than linearly.
+    assert!(pow(1e-4).0 < lin(1e-4).0 && pow(1e-4).1 < lin(1e-4).1);
+}
+
+#[test]
+fn inner_is_read_from_toml_and_written_only_when_linear() {
+    let cfg: EstimatorConfig = toml::from_str("[smo]\ninner = \"linear\"\n").unwrap();
+    assert_eq!(cfg.smo.inner, SmoInner::Linear);
+    assert!(toml::to_string(&cfg).unwrap().contains("inner"));
+    assert!(!toml::to_string(&EstimatorConfig::default())
+        .unwrap()
+        .contains("inner"));
+    assert!(toml::from_str::<EstimatorConfig>("[smo]\ninner = \"cubic\"\n").is_err());
+}

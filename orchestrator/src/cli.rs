@@ -85,6 +85,10 @@ pub enum Cmd {
     Plot(crate::plot::PlotArgs),
     /// Fly every controller on one scenario (or all) with the same noise and compare them.
     Compare(crate::compare::CompareArgs),
+    /// Monte Carlo sweep: fly every controller over runs drawn from a spec (metrics only; shardable).
+    Sweep(crate::sweep::SweepArgs),
+    /// Merge the shards of a sweep into what one unsharded sweep writes.
+    Merge(crate::sweep::MergeArgs),
 }
 
 /// `--controller`, `--to`: the built-in control laws.

@@ -20,6 +20,9 @@ pub enum CliError {
     Config(#[from] crate::config::LoadError),
     #[error(transparent)]
     Setup(#[from] crate::pipeline::SetupError),
+    /// A sweep spec refused, naming its field.
+    #[error(transparent)]
+    Spec(#[from] crate::sweep::spec::SpecError),
     /// Command-line usage (clap's message, or an option refused by its meaning).
     #[error("{0}")]
     Usage(String),
@@ -56,6 +59,7 @@ impl CliError {
         match self {
             CliError::Config(_)
             | CliError::Setup(_)
+            | CliError::Spec(_)
             | CliError::Usage(_)
             | CliError::Output { .. } => EXIT_USAGE,
             CliError::Flight(_)

@@ -15,6 +15,7 @@ pub mod plot;
 pub mod progress;
 pub mod record;
 pub mod report;
+pub mod sweep;
 
 /// A progress bar on a terminal, nothing otherwise (see [`progress`]).
 pub fn progress_bar(total: u64, label: &str) -> progress::Progress {

@@ -47,6 +47,8 @@ fn main() -> ExitCode {
         Cmd::CheckClean { run_id } => check_clean(&run_id),
         Cmd::Plot(a) => orchestrator::plot::cli(&a),
         Cmd::Compare(a) => orchestrator::compare::cli(&a),
+        Cmd::Sweep(a) => orchestrator::sweep::cli(&a),
+        Cmd::Merge(a) => orchestrator::sweep::merge_cli(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

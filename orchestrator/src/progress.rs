@@ -13,11 +13,26 @@ pub struct Progress {
 
 impl Progress {
     pub fn new(total: u64, label: &str) -> Progress {
+        Self::with_template(
+            total,
+            label,
+            "{msg} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})",
+        )
+    }
+
+    /// A bar that also shows the steps per second (`sweep`: flights/s).
+    pub fn with_rate(total: u64, label: &str) -> Progress {
+        Self::with_template(
+            total,
+            label,
+            "{msg} [{bar:40}] {pos}/{len} ({per_sec}, {elapsed}, eta {eta})",
+        )
+    }
+
+    fn with_template(total: u64, label: &str, template: &str) -> Progress {
         let bar = if std::io::stderr().is_terminal() {
             let b = ProgressBar::with_draw_target(Some(total), ProgressDrawTarget::stderr());
-            if let Ok(style) =
-                ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} ({elapsed}, eta {eta})")
-            {
+            if let Ok(style) = ProgressStyle::with_template(template) {
                 b.set_style(style.progress_chars("=> "));
             }
             b.set_message(label.to_string());

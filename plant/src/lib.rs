@@ -15,6 +15,7 @@
 pub mod dynamics;
 pub mod integrate;
 pub mod job;
+pub mod mismatch;
 pub mod noise;
 
 use std::fmt;
@@ -25,6 +26,7 @@ use quad_common::{
 use serde::{Deserialize, Serialize};
 
 pub use integrate::{IntegrateError, IntegratorConfig, IntegratorKind, StepStats};
+pub use mismatch::Mismatch;
 pub use noise::{Noise, NoiseConfig, NoiseSnapshot};
 
 /// Plant settings (TOML section `plant`).
@@ -39,6 +41,11 @@ pub struct PlantConfig {
     pub noise: NoiseConfig,
     /// Initial state in eq (3) order (rad, rad/s, m, m/s). Default: all zero.
     pub initial_state: [f64; 12],
+    /// Model error: factors from `params` (the model the estimator and the
+    /// controller use) to the parameters this plant flies with. Default all
+    /// 1; not serialised then, so configs without it read and write the same.
+    #[serde(skip_serializing_if = "Mismatch::is_nominal")]
+    pub mismatch: Mismatch,
 }
 
 impl PlantConfig {
@@ -50,6 +57,13 @@ impl PlantConfig {
             .validate()
             .map_err(|e| e.within("integrator"))?;
         self.noise.validate().map_err(|e| e.within("noise"))?;
+        self.mismatch
+            .validate()
+            .map_err(|e| e.within("mismatch"))?;
+        self.mismatch
+            .apply(&self.params)
+            .validate()
+            .map_err(|e| e.within("mismatch"))?;
         validate::all_finite("initial_state", &self.initial_state)?;
         Ok(())
     }
@@ -147,12 +161,14 @@ pub struct Plant {
 
 impl Plant {
     /// A plant at `cfg.initial_state`, time 0, with noise seeded by `seed`, advanced
-    /// in ticks of `dt_s` [s]. Call `cfg.validate()` first; a non-positive
-    /// `dt_s` makes every [`Plant::advance`] with Dormand-Prince fail.
+    /// in ticks of `dt_s` [s], flying the true parameters
+    /// `cfg.mismatch.apply(&cfg.params)`. Call `cfg.validate()` first; a
+    /// non-positive `dt_s` makes every [`Plant::advance`] with Dormand-Prince fail.
     pub fn new(cfg: &PlantConfig, seed: u64, dt_s: f64) -> Plant {
+        let params = cfg.mismatch.apply(&cfg.params);
         Plant {
-            params: cfg.params,
-            coeffs: cfg.params.coeffs(),
+            params,
+            coeffs: params.coeffs(),
             integrator: cfg.integrator,
             noise: Noise::new(seed, &cfg.noise),
             dt_s,

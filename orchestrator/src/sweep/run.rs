@@ -1,0 +1,286 @@
+//! Flying the runs: each (run, scenario, controller) is one flight, in
+//! process on every core (rayon over runs) with a metrics-only sink
+//! ([`MetricsOnly`]: the incremental [`Accumulator`], no trajectory, no
+//! plot rows; nothing grows per tick), or one after another through the
+//! multi-process pipeline (`--pipeline`). A diverging flight is a row
+//! with `failed`, its tick and time, never an error of the sweep.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use rayon::prelude::*;
+
+use super::draw::{draw, run_sets, Draw};
+use super::row::{metric_values, RunRow};
+use super::shard::Shard;
+use super::spec::{Spec, SpecError};
+use crate::config::{self, FlightConfig, Named, Overrides, Scenario};
+use crate::flight::{self, Row};
+use crate::metrics::{Accumulator, Metrics, Task};
+use crate::record::{FlightRecord, RowSink};
+use crate::{pipeline, progress};
+
+/// Only the incremental metrics of a flight.
+pub struct MetricsOnly {
+    acc: Accumulator,
+}
+
+impl MetricsOnly {
+    pub fn new(dt_s: f64) -> Self {
+        MetricsOnly {
+            acc: Accumulator::new(dt_s),
+        }
+    }
+    pub fn finish(&self) -> Metrics {
+        self.acc.finish()
+    }
+}
+
+impl RowSink for MetricsOnly {
+    fn push(&mut self, r: Row) {
+        self.acc.push(&r);
+    }
+}
+
+/// The spec made ready to fly: each scenario's base config table (its
+/// defaults with the spec's fixed `set`), on which relative draws act.
+pub struct Plan {
+    pub spec: Spec,
+    pub bases: Vec<(Scenario, toml::Table)>,
+}
+
+impl Plan {
+    /// Check every key of the spec by loading, for each scenario and
+    /// controller, the configs at each parameter's extreme values.
+    pub fn new(spec: Spec) -> Result<Plan, SpecError> {
+        let mut bases = Vec::new();
+        for &s in &spec.scenarios {
+            let cfg = config::load(&Overrides {
+                scenario: Some(s),
+                config_file: None,
+                sets: spec.sets.clone(),
+            })
+            .map_err(|e| SpecError::field("set", e.to_string()))?;
+            let t = match toml::Value::try_from(&cfg) {
+                Ok(toml::Value::Table(t)) => t,
+                _ => return Err(SpecError::field("set", "config is not a table")),
+            };
+            bases.push((s, t));
+        }
+        let plan = Plan { spec, bases };
+        plan.check()?;
+        Ok(plan)
+    }
+
+    fn check(&self) -> Result<(), SpecError> {
+        let spec = &self.spec;
+        let d0 = draw(spec, 0);
+        let mut probes = vec![d0.clone()];
+        for (i, p) in spec.params.iter().enumerate() {
+            for x in p.extremes() {
+                let mut d = d0.clone();
+                d.values[i] = x;
+                probes.push(d);
+            }
+        }
+        for (si, _) in self.bases.iter().enumerate() {
+            for (vi, v) in spec.variants.iter().enumerate() {
+                for d in &probes {
+                    self.config(si, vi, d).map_err(|e| match e {
+                        RunConfigError::Spec(e) => e,
+                        RunConfigError::Load(e) => SpecError::field(
+                            format!("controllers[{vi}] ({})", v.name),
+                            format!("with the drawn values {:?}: {e}", d.values),
+                        ),
+                    })?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The `--set` pairs of one flight: the spec's fixed ones, the
+    /// controller's, then the drawn ones.
+    pub fn sets(&self, si: usize, vi: usize, d: &Draw) -> Result<Vec<(String, String)>, SpecError> {
+        let mut sets = self.spec.sets.clone();
+        sets.extend(self.spec.variants[vi].sets.iter().cloned());
+        sets.extend(run_sets(&self.spec, &self.bases[si].1, d)?);
+        Ok(sets)
+    }
+
+    /// The config of one flight, loaded exactly as
+    /// `orchestrator sim --scenario S --seed SEED --set ...` loads it.
+    pub fn config(&self, si: usize, vi: usize, d: &Draw) -> Result<FlightConfig, RunConfigError> {
+        let sets = self.sets(si, vi, d).map_err(RunConfigError::Spec)?;
+        let mut named = Named::default();
+        named.set("seed", &d.seed).map_err(RunConfigError::Load)?;
+        config::load_with(
+            &Overrides {
+                scenario: Some(self.bases[si].0),
+                config_file: None,
+                sets,
+            },
+            &named,
+        )
+        .map_err(RunConfigError::Load)
+    }
+
+    /// The command that flies one row again.
+    pub fn replay(&self, si: usize, vi: usize, d: &Draw) -> String {
+        let mut s = format!(
+            "orchestrator sim --scenario {} --seed {}",
+            self.bases[si].0.name(),
+            d.seed
+        );
+        for (k, v) in self.sets(si, vi, d).unwrap_or_default() {
+            s.push_str(&format!(" --set {}", shell_word(&format!("{k}={v}"))));
+        }
+        s
+    }
+}
+
+/// Quote a word for a POSIX shell when it needs it.
+fn shell_word(w: &str) -> String {
+    if w.chars()
+        .all(|c| c.is_ascii_alphanumeric() || "_-.=+/:,".contains(c))
+    {
+        w.to_string()
+    } else {
+        format!("'{}'", w.replace('\'', r"'\''"))
+    }
+}
+
+/// A flight's config could not be built.
+#[derive(Debug)]
+pub enum RunConfigError {
+    Spec(SpecError),
+    Load(config::LoadError),
+}
+
+impl std::fmt::Display for RunConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunConfigError::Spec(e) => e.fmt(f),
+            RunConfigError::Load(e) => e.fmt(f),
+        }
+    }
+}
+
+/// How the flights fly.
+pub enum Mode<'a> {
+    /// In process, on `threads` worker threads (`None`: one per core).
+    InProcess { threads: Option<usize> },
+    /// Through the multi-process pipeline, one flight at a time.
+    Pipeline(&'a pipeline::StageCommands),
+}
+
+/// Fly every run of `shard`; rows ordered by run index, then scenario,
+/// then controller (spec order).
+pub fn fly(plan: &Plan, shard: Shard, mode: &Mode<'_>) -> Result<Vec<RunRow>, String> {
+    let runs: Vec<u64> = (0..plan.spec.runs).filter(|&r| shard.owns(r)).collect();
+    let per_run = (plan.bases.len() * plan.spec.variants.len()) as u64;
+    let bar = progress::Progress::with_rate(runs.len() as u64 * per_run, "sweep");
+    let done = AtomicU64::new(0);
+    let one = |r: u64| -> Vec<RunRow> {
+        let rows = fly_run(plan, r, mode);
+        bar.set(done.fetch_add(per_run, Ordering::Relaxed) + per_run);
+        rows
+    };
+    let rows: Vec<Vec<RunRow>> = match mode {
+        Mode::InProcess { threads } => {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads.unwrap_or(0))
+                .build()
+                .map_err(|e| format!("worker threads: {e}"))?;
+            pool.install(|| runs.par_iter().map(|&r| one(r)).collect())
+        }
+        Mode::Pipeline(_) => runs.iter().map(|&r| one(r)).collect(),
+    };
+    bar.finish();
+    Ok(rows.into_iter().flatten().collect())
+}
+
+/// Every scenario and controller of run `r`.
+fn fly_run(plan: &Plan, r: u64, mode: &Mode<'_>) -> Vec<RunRow> {
+    let d = draw(&plan.spec, r);
+    let mut out = Vec::with_capacity(plan.bases.len() * plan.spec.variants.len());
+    for si in 0..plan.bases.len() {
+        for vi in 0..plan.spec.variants.len() {
+            out.push(fly_one(plan, si, vi, &d, mode));
+        }
+    }
+    out
+}
+
+/// The end of one flight: metrics and, if it stopped early, where and why.
+struct Flown {
+    metrics: Option<Metrics>,
+    fail: Option<(Option<u64>, Option<f64>, String)>,
+}
+
+fn fly_one(plan: &Plan, si: usize, vi: usize, d: &Draw, mode: &Mode<'_>) -> RunRow {
+    let (scenario, _) = &plan.bases[si];
+    let v = &plan.spec.variants[vi];
+    let flown = match plan.config(si, vi, d) {
+        Err(e) => Flown {
+            metrics: None,
+            fail: Some((None, None, format!("config: {e}"))),
+        },
+        Ok(cfg) => fly_config(&cfg, mode),
+    };
+    let task = Task::of(&crate::config::FlightConfig::for_scenario(*scenario).reference);
+    let metrics = metric_values(flown.metrics.as_ref(), *scenario);
+    let (fail_tick, fail_time_s, fail_reason) = match flown.fail {
+        Some((t, s, w)) => (t, s, Some(w)),
+        None => (None, None, None),
+    };
+    let mut row = RunRow {
+        run: d.index,
+        scenario: *scenario,
+        law: v.name.clone(),
+        controller: v.controller.clone(),
+        observer: v.observer.clone(),
+        seed: d.seed,
+        params: d.values.clone(),
+        failed: fail_reason.is_some(),
+        fail_tick,
+        fail_time_s,
+        fail_reason,
+        metrics,
+        success: false,
+        replay: plan.replay(si, vi, d),
+    };
+    row.success = row.judge(task, &plan.spec.success);
+    row
+}
+
+fn fly_config(cfg: &FlightConfig, mode: &Mode<'_>) -> Flown {
+    match mode {
+        Mode::InProcess { .. } => {
+            let mut sink = MetricsOnly::new(cfg.dt_s);
+            let err = flight::fly(cfg, &mut sink);
+            Flown {
+                metrics: Some(sink.finish()),
+                fail: err.map(|e| (Some(e.tick), Some(e.t_s), e.what)),
+            }
+        }
+        Mode::Pipeline(cmds) => {
+            let record = FlightRecord::without_file(cfg.dt_s);
+            let mut outcome = pipeline::launch(cfg, cmds, record, &mut |_| true);
+            let ticks = outcome.rows.len();
+            let fin = outcome.rows.finish();
+            let fail = match (&outcome.error, &fin) {
+                (Some(e), _) => Some((
+                    Some(ticks),
+                    Some(quad_common::tick_time(ticks, cfg.dt_s)),
+                    e.to_string(),
+                )),
+                (None, Err(e)) => Some((None, None, e.to_string())),
+                (None, Ok(_)) => None,
+            };
+            Flown {
+                metrics: fin.ok().map(|f| f.metrics),
+                fail,
+            }
+        }
+    }
+}

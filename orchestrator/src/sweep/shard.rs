@@ -1,0 +1,195 @@
+//! Which share of the runs this process flies: `--shard I/N`, or the array
+//! index of the scheduler it runs under. A pure function of the flags and
+//! an environment map ([`resolve`]), so each source is tested alone.
+//!
+//! | scheduler | index | count |
+//! |---|---|---|
+//! | Slurm job array | `SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN` | `SLURM_ARRAY_TASK_COUNT` |
+//! | Kubernetes Indexed Job | `JOB_COMPLETION_INDEX` | `--shards N` (the Job's `completions`) |
+//! | HyperQueue task array | `HQ_TASK_ID` | `--shards N` |
+//! | AWS Batch array job | `AWS_BATCH_JOB_ARRAY_INDEX` | `AWS_BATCH_JOB_ARRAY_SIZE`, else `--shards N` |
+//!
+//! `--shard` wins over every variable; with none of them the sweep is not
+//! sharded (`0/1`).
+
+use std::collections::HashMap;
+
+/// Where the shard came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Source {
+    Flag,
+    Slurm,
+    Kubernetes,
+    HyperQueue,
+    AwsBatch,
+    /// Not sharded.
+    None,
+}
+
+impl Source {
+    pub fn describe(self) -> &'static str {
+        match self {
+            Source::Flag => "--shard",
+            Source::Slurm => "Slurm (SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT)",
+            Source::Kubernetes => "Kubernetes Indexed Job (JOB_COMPLETION_INDEX, --shards)",
+            Source::HyperQueue => "HyperQueue (HQ_TASK_ID, --shards)",
+            Source::AwsBatch => "AWS Batch (AWS_BATCH_JOB_ARRAY_INDEX)",
+            Source::None => "no scheduler variable: not sharded",
+        }
+    }
+}
+
+/// Runs with `run % count == index`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: u64,
+    pub count: u64,
+    pub source: Source,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard {
+        index: 0,
+        count: 1,
+        source: Source::None,
+    };
+
+    /// Whether this shard flies run `run`.
+    pub fn owns(&self, run: u64) -> bool {
+        run % self.count == self.index
+    }
+}
+
+/// Parse `I/N`.
+pub fn parse_flag(s: &str) -> Result<(u64, u64), String> {
+    let bad = || format!("--shard `{s}`: expected I/N with 0 <= I < N");
+    let (i, n) = s.split_once('/').ok_or_else(bad)?;
+    let i: u64 = i.trim().parse().map_err(|_| bad())?;
+    let n: u64 = n.trim().parse().map_err(|_| bad())?;
+    if n == 0 || i >= n {
+        return Err(bad());
+    }
+    Ok((i, n))
+}
+
+fn var(env: &HashMap<String, String>, k: &str) -> Result<Option<u64>, String> {
+    match env.get(k) {
+        None => Ok(None),
+        Some(v) => v
+            .trim()
+            .parse()
+            .map(Some)
+            .map_err(|_| format!("{k}=`{v}` is not a non-negative integer")),
+    }
+}
+
+/// The shard from `--shard` (`flag`), `--shards` (`shards`) and the
+/// environment `env`. Errors are one line naming the variable or flag.
+pub fn resolve(
+    flag: Option<&str>,
+    shards: Option<u64>,
+    env: &HashMap<String, String>,
+) -> Result<Shard, String> {
+    if let Some(f) = flag {
+        let (index, count) = parse_flag(f)?;
+        return Ok(Shard {
+            index,
+            count,
+            source: Source::Flag,
+        });
+    }
+    if shards == Some(0) {
+        return Err("--shards must be at least 1".into());
+    }
+    let need = |what: &str| format!("{what} is set: give the number of shards with --shards N");
+    let (index, count, source) = if let Some(id) = var(env, "SLURM_ARRAY_TASK_ID")? {
+        let min = var(env, "SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let count = var(env, "SLURM_ARRAY_TASK_COUNT")?.or(shards);
+        let idx = id
+            .checked_sub(min)
+            .ok_or("SLURM_ARRAY_TASK_ID is below SLURM_ARRAY_TASK_MIN")?;
+        (idx, count.ok_or_else(|| need("SLURM_ARRAY_TASK_ID"))?, Source::Slurm)
+    } else if let Some(i) = var(env, "JOB_COMPLETION_INDEX")? {
+        (i, shards.ok_or_else(|| need("JOB_COMPLETION_INDEX"))?, Source::Kubernetes)
+    } else if let Some(i) = var(env, "HQ_TASK_ID")? {
+        (i, shards.ok_or_else(|| need("HQ_TASK_ID"))?, Source::HyperQueue)
+    } else if let Some(i) = var(env, "AWS_BATCH_JOB_ARRAY_INDEX")? {
+        let count = var(env, "AWS_BATCH_JOB_ARRAY_SIZE")?.or(shards);
+        (i, count.ok_or_else(|| need("AWS_BATCH_JOB_ARRAY_INDEX"))?, Source::AwsBatch)
+    } else if let Some(n) = shards {
+        return Err(format!(
+            "--shards {n} without a scheduler index (SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX, HQ_TASK_ID, AWS_BATCH_JOB_ARRAY_INDEX): use --shard I/N"
+        ));
+    } else {
+        return Ok(Shard::WHOLE);
+    };
+    if let Some(n) = shards {
+        if n != count {
+            return Err(format!("--shards {n} disagrees with the scheduler's count {count}"));
+        }
+    }
+    if count == 0 || index >= count {
+        return Err(format!("{}: index {index} is not below the count {count}", source.describe()));
+    }
+    Ok(Shard {
+        index,
+        count,
+        source,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env(kv: &[(&str, &str)]) -> HashMap<String, String> {
+        kv.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect()
+    }
+
+    fn shard(index: u64, count: u64, source: Source) -> Shard {
+        Shard {
+            index,
+            count,
+            source,
+        }
+    }
+
+    #[test]
+    fn each_scheduler_picks_its_shard() {
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "7"),
+            ("SLURM_ARRAY_TASK_MIN", "4"),
+            ("SLURM_ARRAY_TASK_COUNT", "5"),
+        ]);
+        assert_eq!(resolve(None, None, &slurm), Ok(shard(3, 5, Source::Slurm)));
+        let k8s = env(&[("JOB_COMPLETION_INDEX", "2")]);
+        assert_eq!(resolve(None, Some(4), &k8s), Ok(shard(2, 4, Source::Kubernetes)));
+        assert!(resolve(None, None, &k8s).expect_err("needs --shards").contains("--shards"));
+        let hq = env(&[("HQ_TASK_ID", "0")]);
+        assert_eq!(resolve(None, Some(3), &hq), Ok(shard(0, 3, Source::HyperQueue)));
+        let aws = env(&[("AWS_BATCH_JOB_ARRAY_INDEX", "9"), ("AWS_BATCH_JOB_ARRAY_SIZE", "10")]);
+        assert_eq!(resolve(None, None, &aws), Ok(shard(9, 10, Source::AwsBatch)));
+        assert_eq!(resolve(None, None, &env(&[])), Ok(Shard::WHOLE));
+    }
+
+    #[test]
+    fn the_flag_wins_and_nonsense_is_refused() {
+        let slurm = env(&[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_COUNT", "2")]);
+        assert_eq!(resolve(Some("3/4"), None, &slurm), Ok(shard(3, 4, Source::Flag)));
+        for bad in ["4/4", "1", "a/2", "0/0"] {
+            assert!(resolve(Some(bad), None, &slurm).is_err(), "{bad}");
+        }
+        assert!(resolve(None, Some(3), &slurm).expect_err("disagree").contains("disagrees"));
+        let over = env(&[("JOB_COMPLETION_INDEX", "4")]);
+        assert!(resolve(None, Some(4), &over).is_err());
+        assert!(resolve(None, None, &env(&[("HQ_TASK_ID", "x")])).is_err());
+    }
+
+    #[test]
+    fn shards_partition_the_runs() {
+        let owners: Vec<u64> = (0..10)
+            .map(|r| (0..4).filter(|&i| shard(i, 4, Source::Flag).owns(r)).count() as u64)
+            .collect();
+        assert!(owners.iter().all(|&n| n == 1));
+    }
+}
