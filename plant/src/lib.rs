@@ -57,9 +57,7 @@ impl PlantConfig {
             .validate()
             .map_err(|e| e.within("integrator"))?;
         self.noise.validate().map_err(|e| e.within("noise"))?;
-        self.mismatch
-            .validate()
-            .map_err(|e| e.within("mismatch"))?;
+        self.mismatch.validate().map_err(|e| e.within("mismatch"))?;
         self.mismatch
             .apply(&self.params)
             .validate()

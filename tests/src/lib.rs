@@ -580,5 +580,5 @@ pub fn markers(d: &Path) -> Vec<String> {
     v
 }
 
-pub mod serial;
 pub mod python;
+pub mod serial;

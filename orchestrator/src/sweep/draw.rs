@@ -2,7 +2,8 @@
 //! ChaCha8 seeded with `s` on stream `i` (`set_stream`): its values depend on
 //! `(s, i)` alone, not on the shard, the thread or the other runs, and every
 //! controller and scenario of the run flies the same values. The first
-//! draw is the flight's seed (disturbance and noise, `seed`), then one
+//! draw is the flight's seed (disturbance and noise, `seed`; 63 bits, as
+//! TOML integers are `i64`), then one
 //! value per parameter in spec order.
 //!
 //! A drawn value becomes `--set KEY=VALUE` text ([`value_text`]): the sweep
@@ -29,8 +30,13 @@ pub struct Draw {
 pub fn draw(spec: &Spec, index: u64) -> Draw {
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     rng.set_stream(index);
-    let seed = rng.next_u64();
-    let values = spec.params.iter().map(|p| sample(&p.dist, &mut rng)).collect();
+    // TOML integers (and so `--set seed=`) are i64: 63 bits.
+    let seed = rng.next_u64() >> 1;
+    let values = spec
+        .params
+        .iter()
+        .map(|p| sample(&p.dist, &mut rng))
+        .collect();
     Draw {
         index,
         seed,
@@ -67,7 +73,8 @@ pub fn value_text(v: &toml::Value) -> String {
         toml::Value::Boolean(b) => b.to_string(),
         toml::Value::String(s)
             if !s.is_empty()
-                && s.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+                && s.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
                 && s.parse::<f64>().is_err()
                 && s != "true"
                 && s != "false" =>
@@ -126,7 +133,9 @@ pub fn apply(
             *slot = scaled(slot)?;
             Ok(toml::Value::Array(a))
         }
-        (Some(_), _) => Err(format!("`{key}` is not an array, so `index` does not apply")),
+        (Some(_), _) => Err(format!(
+            "`{key}` is not an array, so `index` does not apply"
+        )),
         (None, Some(toml::Value::Array(a))) if p.relative => Ok(toml::Value::Array(
             a.iter().map(scaled).collect::<Result<_, _>>()?,
         )),
@@ -152,8 +161,8 @@ pub fn run_sets(
                 .find(|(k, _)| k == key)
                 .map(|(_, v)| v)
                 .or_else(|| get(base, key));
-            let new = apply(p, cur, v, key)
-                .map_err(|m| SpecError::field(format!("params[{i}]"), m))?;
+            let new =
+                apply(p, cur, v, key).map_err(|m| SpecError::field(format!("params[{i}]"), m))?;
             match touched.iter_mut().find(|(k, _)| k == key) {
                 Some(slot) => slot.1 = new,
                 None => touched.push((key.clone(), new)),
@@ -262,6 +271,8 @@ values = [0.1, 0.2]
             .map(|b| format!("{:?}", b * f))
             .collect();
         assert_eq!(sets[1].1, format!("[{}]", want.join(",")));
-        assert!(sets[2].1.starts_with(&format!("[{}", value_text(&d.values[2]))));
+        assert!(sets[2]
+            .1
+            .starts_with(&format!("[{}", value_text(&d.values[2]))));
     }
 }

@@ -96,12 +96,17 @@ fn read_spec(path: &Path, runs: Option<u64>) -> Result<(Spec, String), CliError>
         path: path.to_path_buf(),
         err,
     })?;
-    let mut t: toml::Table = text.parse().map_err(|e: toml::de::Error| spec::SpecError::Parse {
-        path: path.to_path_buf(),
-        msg: e.to_string(),
-    })?;
+    let mut t: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| spec::SpecError::Parse {
+            path: path.to_path_buf(),
+            msg: e.to_string(),
+        })?;
     if let Some(n) = runs {
-        t.insert("runs".into(), toml::Value::Integer(n.min(i64::MAX as u64) as i64));
+        t.insert(
+            "runs".into(),
+            toml::Value::Integer(n.min(i64::MAX as u64) as i64),
+        );
     }
     let toml_text = toml::to_string(&t).map_err(usage)?;
     Ok((Spec::from_table(t)?, toml_text))
@@ -129,7 +134,8 @@ pub fn cli(a: &SweepArgs) -> Result<(), CliError> {
         None
     };
     let dir = if sh.count > 1 {
-        a.out.join(format!("shard-{:04}-of-{:04}", sh.index, sh.count))
+        a.out
+            .join(format!("shard-{:04}-of-{:04}", sh.index, sh.count))
     } else {
         a.out.clone()
     };
@@ -156,7 +162,11 @@ pub fn cli(a: &SweepArgs) -> Result<(), CliError> {
         "{} flights in {secs:.2} s: {:.1} flights/s ({threads} worker threads, {})",
         rows.len(),
         rows.len() as f64 / secs.max(1e-9),
-        if a.pipeline { "pipeline" } else { "in process, metrics only" }
+        if a.pipeline {
+            "pipeline"
+        } else {
+            "in process, metrics only"
+        }
     );
     let info = SweepInfo {
         spec_hash: plan.spec.hash(),
@@ -178,11 +188,17 @@ fn write_results(
     plots: bool,
 ) -> Result<(), CliError> {
     let pq = dir.join("runs.parquet");
-    table::write(&pq, spec, rows).map_err(|e| CliError::Failed(format!("writing {}: {e}", pq.display())))?;
+    table::write(&pq, spec, rows)
+        .map_err(|e| CliError::Failed(format!("writing {}: {e}", pq.display())))?;
     let js = dir.join("sweep.json");
     let text = serde_json::to_string_pretty(info).map_err(|e| CliError::Failed(e.to_string()))?;
     std::fs::write(&js, text + "\n").map_err(CliError::write(&js))?;
-    say!("wrote {} ({} rows) and {}", pq.display(), rows.len(), js.display());
+    say!(
+        "wrote {} ({} rows) and {}",
+        pq.display(),
+        rows.len(),
+        js.display()
+    );
     if info.shard_count > 1 {
         return Ok(());
     }
@@ -193,7 +209,11 @@ fn write_results(
     say!("wrote {}", mdp.display());
     if plots {
         let files = plots::write(&dir.join("plots"), spec, rows)?;
-        say!("wrote {} plots to {}", files.len(), dir.join("plots").display());
+        say!(
+            "wrote {} plots to {}",
+            files.len(),
+            dir.join("plots").display()
+        );
     }
     Ok(())
 }
@@ -212,11 +232,15 @@ fn shard_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| {
                 p.join("sweep.json").is_file()
-                    && p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("shard-"))
+                    && p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with("shard-"))
             })
             .collect();
         if subs.is_empty() {
-            return Err(usage(format!("merge: {} has no sweep.json and no shard-* folder", d.display())));
+            return Err(usage(format!(
+                "merge: {} has no sweep.json and no shard-* folder",
+                d.display()
+            )));
         }
         subs.sort();
         out.append(&mut subs);
@@ -226,7 +250,8 @@ fn shard_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, CliError> {
 
 fn read_info(dir: &Path) -> Result<SweepInfo, CliError> {
     let p = dir.join("sweep.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| usage(format!("merge: {}: {e}", p.display())))?;
+    let text =
+        std::fs::read_to_string(&p).map_err(|e| usage(format!("merge: {}: {e}", p.display())))?;
     serde_json::from_str(&text).map_err(|e| usage(format!("merge: {}: {e}", p.display())))
 }
 
@@ -247,7 +272,9 @@ fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), CliError> {
             }
         }
         let meta = table::read_meta(&d.join("runs.parquet")).map_err(usage)?;
-        if meta.spec_hash.as_deref() != Some(&i.spec_hash) || meta.version.as_deref() != Some(&i.version) {
+        if meta.spec_hash.as_deref() != Some(&i.spec_hash)
+            || meta.version.as_deref() != Some(&i.version)
+        {
             return Err(usage(format!(
                 "merge: {}: runs.parquet and sweep.json disagree on the spec hash or version",
                 d.display()
@@ -267,7 +294,9 @@ fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), CliError> {
     for k in 0..n {
         let c = found.iter().filter(|(_, i)| i.shard_index == k).count();
         if c != 1 {
-            return Err(usage(format!("merge: shard {k}/{n} given {c} times (need each of the {n} shards once)")));
+            return Err(usage(format!(
+                "merge: shard {k}/{n} given {c} times (need each of the {n} shards once)"
+            )));
         }
     }
     Ok(())
@@ -282,18 +311,31 @@ pub fn merge_cli(a: &MergeArgs) -> Result<(), CliError> {
         .collect::<Result<_, _>>()?;
     check_shards(&found)?;
     let first = found[0].1.clone();
-    let t: toml::Table = first.spec_toml.parse().map_err(|e: toml::de::Error| usage(format!("merge: spec in sweep.json: {e}")))?;
+    let t: toml::Table = first
+        .spec_toml
+        .parse()
+        .map_err(|e: toml::de::Error| usage(format!("merge: spec in sweep.json: {e}")))?;
     let spec = Spec::from_table(t)?;
     if spec.hash() != first.spec_hash {
-        return Err(usage("merge: the spec in sweep.json does not match its hash (written by another version?)"));
+        return Err(usage(
+            "merge: the spec in sweep.json does not match its hash (written by another version?)",
+        ));
     }
     let mut rows = Vec::new();
     for (d, _) in &found {
         rows.extend(table::read(&d.join("runs.parquet"), &spec).map_err(usage)?);
     }
     let pos = |r: &RunRow| {
-        let s = spec.scenarios.iter().position(|s| *s == r.scenario).unwrap_or(usize::MAX);
-        let v = spec.variants.iter().position(|v| v.name == r.law).unwrap_or(usize::MAX);
+        let s = spec
+            .scenarios
+            .iter()
+            .position(|s| *s == r.scenario)
+            .unwrap_or(usize::MAX);
+        let v = spec
+            .variants
+            .iter()
+            .position(|v| v.name == r.law)
+            .unwrap_or(usize::MAX);
         (r.run, s, v)
     };
     rows.sort_by_key(pos);

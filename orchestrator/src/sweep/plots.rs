@@ -18,15 +18,26 @@ use crate::plot::{PlotError, PALETTE};
 fn ecdf(mut vals: Vec<f64>, n: usize) -> (Vec<f64>, Vec<f64>) {
     vals.retain(|v| v.is_finite());
     vals.sort_by(f64::total_cmp);
-    let y = (1..=vals.len()).map(|k| k as f64 / n.max(1) as f64).collect();
+    let y = (1..=vals.len())
+        .map(|k| k as f64 / n.max(1) as f64)
+        .collect();
     (vals, y)
 }
 
 fn rows_of<'a>(rows: &'a [RunRow], sc: Scenario, law: &str) -> Vec<&'a RunRow> {
-    rows.iter().filter(|r| r.scenario == sc && r.law == law).collect()
+    rows.iter()
+        .filter(|r| r.scenario == sc && r.law == law)
+        .collect()
 }
 
-fn cdf_panel(spec: &Spec, rows: &[RunRow], sc: Scenario, metric: &str, log: bool, desc: &str) -> Panel {
+fn cdf_panel(
+    spec: &Spec,
+    rows: &[RunRow],
+    sc: Scenario,
+    metric: &str,
+    log: bool,
+    desc: &str,
+) -> Panel {
     let series = spec
         .variants
         .iter()
@@ -45,7 +56,11 @@ fn cdf_panel(spec: &Spec, rows: &[RunRow], sc: Scenario, metric: &str, log: bool
         .collect();
     Panel::new(
         format!("scenario {}: {desc}", sc.name()),
-        if log { format!("log10 {desc}") } else { desc.to_string() },
+        if log {
+            format!("log10 {desc}")
+        } else {
+            desc.to_string()
+        },
         "fraction of runs",
         series,
     )
@@ -55,7 +70,11 @@ fn cdf_panel(spec: &Spec, rows: &[RunRow], sc: Scenario, metric: &str, log: bool
 /// Success rate of each controller against parameter `pi`, in ten bins.
 fn success_panel(spec: &Spec, rows: &[RunRow], sc: Scenario, pi: usize) -> Panel {
     let p = &spec.params[pi];
-    let val = |r: &RunRow| r.params[pi].as_float().or(r.params[pi].as_integer().map(|i| i as f64));
+    let val = |r: &RunRow| {
+        r.params[pi]
+            .as_float()
+            .or(r.params[pi].as_integer().map(|i| i as f64))
+    };
     let all: Vec<f64> = rows.iter().filter_map(val).collect();
     let lo = all.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = all.iter().copied().fold(f64::NEG_INFINITY, f64::max);
@@ -102,14 +121,31 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[RunRow]) -> Result<Vec<PathBuf>, P
     let mut files = Vec::new();
     for &sc in &spec.scenarios {
         let n = sc.name();
-        let mut dist = vec![cdf_panel(spec, rows, sc, "pos_rms_m", true, "RMS position error [m]")];
+        let mut dist = vec![cdf_panel(
+            spec,
+            rows,
+            sc,
+            "pos_rms_m",
+            true,
+            "RMS position error [m]",
+        )];
         if task(sc) == Task::Regulation {
-            dist.push(cdf_panel(spec, rows, sc, "settling_s", false, "settling 2% roll and pitch [s]"));
+            dist.push(cdf_panel(
+                spec,
+                rows,
+                sc,
+                "settling_s",
+                false,
+                "settling 2% roll and pitch [s]",
+            ));
         }
         files.extend(write_figure(
             dir,
             &format!("{n}-distributions"),
-            &format!("Scenario {n}: distributions over {} runs per controller", spec.runs),
+            &format!(
+                "Scenario {n}: distributions over {} runs per controller",
+                spec.runs
+            ),
             &dist,
         )?);
         let panels: Vec<Panel> = (0..spec.params.len())

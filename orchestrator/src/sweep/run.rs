@@ -71,27 +71,65 @@ impl Plan {
         Ok(plan)
     }
 
+    /// Each parameter alone at its extremes (a refusal names `params[i]`),
+    /// then every parameter at run 0's draws (a refusal names the controller).
     fn check(&self) -> Result<(), SpecError> {
         let spec = &self.spec;
         let d0 = draw(spec, 0);
-        let mut probes = vec![d0.clone()];
         for (i, p) in spec.params.iter().enumerate() {
+            let alone = Spec {
+                params: vec![p.clone()],
+                ..spec.clone()
+            };
+            let one = Plan {
+                spec: alone,
+                bases: self.bases.clone(),
+            };
             for x in p.extremes() {
-                let mut d = d0.clone();
-                d.values[i] = x;
-                probes.push(d);
+                let d = Draw {
+                    values: vec![x.clone()],
+                    ..d0.clone()
+                };
+                one.check_draw(&d, true, |e| {
+                    SpecError::field(
+                        format!("params[{i}]"),
+                        format!("({} = {}): {e}", p.name, super::draw::value_text(&x)),
+                    )
+                })?;
             }
         }
-        for (si, _) in self.bases.iter().enumerate() {
-            for (vi, v) in spec.variants.iter().enumerate() {
-                for d in &probes {
-                    self.config(si, vi, d).map_err(|e| match e {
-                        RunConfigError::Spec(e) => e,
-                        RunConfigError::Load(e) => SpecError::field(
-                            format!("controllers[{vi}] ({})", v.name),
-                            format!("with the drawn values {:?}: {e}", d.values),
-                        ),
-                    })?;
+        self.check_draw(&d0, false, |e| {
+            SpecError::field(
+                "controllers",
+                format!("with {}: {e}", drawn_text(spec, &d0)),
+            )
+        })
+    }
+
+    /// Load every scenario's and controller's config of draw `d`; `name`
+    /// turns a refusal into the error (also a spec refusal of the draw
+    /// itself when `rename`).
+    fn check_draw(
+        &self,
+        d: &Draw,
+        rename: bool,
+        name: impl Fn(String) -> SpecError,
+    ) -> Result<(), SpecError> {
+        for si in 0..self.bases.len() {
+            for (vi, v) in self.spec.variants.iter().enumerate() {
+                match self.config(si, vi, d) {
+                    Ok(_) => {}
+                    Err(RunConfigError::Spec(SpecError::Field { msg, .. })) if rename => {
+                        return Err(name(msg))
+                    }
+                    Err(RunConfigError::Spec(e)) => return Err(e),
+                    Err(RunConfigError::Load(e)) => {
+                        return Err(name(format!(
+                            "{} on scenario {}: {e}",
+                            v.name,
+                            self.bases[si].0.name()
+                        )))
+                    }
                 }
             }
         }
@@ -136,6 +174,17 @@ impl Plan {
         }
         s
     }
+}
+
+/// `name = value, ...` of a draw, for messages.
+fn drawn_text(spec: &Spec, d: &Draw) -> String {
+    let v: Vec<String> = spec
+        .params
+        .iter()
+        .zip(&d.values)
+        .map(|(p, v)| format!("{} = {}", p.name, super::draw::value_text(v)))
+        .collect();
+    format!("seed = {}, {}", d.seed, v.join(", "))
 }
 
 /// Quote a word for a POSIX shell when it needs it.

@@ -108,14 +108,30 @@ pub fn resolve(
         let idx = id
             .checked_sub(min)
             .ok_or("SLURM_ARRAY_TASK_ID is below SLURM_ARRAY_TASK_MIN")?;
-        (idx, count.ok_or_else(|| need("SLURM_ARRAY_TASK_ID"))?, Source::Slurm)
+        (
+            idx,
+            count.ok_or_else(|| need("SLURM_ARRAY_TASK_ID"))?,
+            Source::Slurm,
+        )
     } else if let Some(i) = var(env, "JOB_COMPLETION_INDEX")? {
-        (i, shards.ok_or_else(|| need("JOB_COMPLETION_INDEX"))?, Source::Kubernetes)
+        (
+            i,
+            shards.ok_or_else(|| need("JOB_COMPLETION_INDEX"))?,
+            Source::Kubernetes,
+        )
     } else if let Some(i) = var(env, "HQ_TASK_ID")? {
-        (i, shards.ok_or_else(|| need("HQ_TASK_ID"))?, Source::HyperQueue)
+        (
+            i,
+            shards.ok_or_else(|| need("HQ_TASK_ID"))?,
+            Source::HyperQueue,
+        )
     } else if let Some(i) = var(env, "AWS_BATCH_JOB_ARRAY_INDEX")? {
         let count = var(env, "AWS_BATCH_JOB_ARRAY_SIZE")?.or(shards);
-        (i, count.ok_or_else(|| need("AWS_BATCH_JOB_ARRAY_INDEX"))?, Source::AwsBatch)
+        (
+            i,
+            count.ok_or_else(|| need("AWS_BATCH_JOB_ARRAY_INDEX"))?,
+            Source::AwsBatch,
+        )
     } else if let Some(n) = shards {
         return Err(format!(
             "--shards {n} without a scheduler index (SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX, HQ_TASK_ID, AWS_BATCH_JOB_ARRAY_INDEX): use --shard I/N"
@@ -125,11 +141,16 @@ pub fn resolve(
     };
     if let Some(n) = shards {
         if n != count {
-            return Err(format!("--shards {n} disagrees with the scheduler's count {count}"));
+            return Err(format!(
+                "--shards {n} disagrees with the scheduler's count {count}"
+            ));
         }
     }
     if count == 0 || index >= count {
-        return Err(format!("{}: index {index} is not below the count {count}", source.describe()));
+        return Err(format!(
+            "{}: index {index} is not below the count {count}",
+            source.describe()
+        ));
     }
     Ok(Shard {
         index,
@@ -143,7 +164,9 @@ mod tests {
     use super::*;
 
     fn env(kv: &[(&str, &str)]) -> HashMap<String, String> {
-        kv.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect()
+        kv.iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect()
     }
 
     fn shard(index: u64, count: u64, source: Source) -> Shard {
@@ -163,23 +186,45 @@ mod tests {
         ]);
         assert_eq!(resolve(None, None, &slurm), Ok(shard(3, 5, Source::Slurm)));
         let k8s = env(&[("JOB_COMPLETION_INDEX", "2")]);
-        assert_eq!(resolve(None, Some(4), &k8s), Ok(shard(2, 4, Source::Kubernetes)));
-        assert!(resolve(None, None, &k8s).expect_err("needs --shards").contains("--shards"));
+        assert_eq!(
+            resolve(None, Some(4), &k8s),
+            Ok(shard(2, 4, Source::Kubernetes))
+        );
+        assert!(resolve(None, None, &k8s)
+            .expect_err("needs --shards")
+            .contains("--shards"));
         let hq = env(&[("HQ_TASK_ID", "0")]);
-        assert_eq!(resolve(None, Some(3), &hq), Ok(shard(0, 3, Source::HyperQueue)));
-        let aws = env(&[("AWS_BATCH_JOB_ARRAY_INDEX", "9"), ("AWS_BATCH_JOB_ARRAY_SIZE", "10")]);
-        assert_eq!(resolve(None, None, &aws), Ok(shard(9, 10, Source::AwsBatch)));
+        assert_eq!(
+            resolve(None, Some(3), &hq),
+            Ok(shard(0, 3, Source::HyperQueue))
+        );
+        let aws = env(&[
+            ("AWS_BATCH_JOB_ARRAY_INDEX", "9"),
+            ("AWS_BATCH_JOB_ARRAY_SIZE", "10"),
+        ]);
+        assert_eq!(
+            resolve(None, None, &aws),
+            Ok(shard(9, 10, Source::AwsBatch))
+        );
         assert_eq!(resolve(None, None, &env(&[])), Ok(Shard::WHOLE));
     }
 
     #[test]
     fn the_flag_wins_and_nonsense_is_refused() {
-        let slurm = env(&[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_COUNT", "2")]);
-        assert_eq!(resolve(Some("3/4"), None, &slurm), Ok(shard(3, 4, Source::Flag)));
+        let slurm = env(&[
+            ("SLURM_ARRAY_TASK_ID", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "2"),
+        ]);
+        assert_eq!(
+            resolve(Some("3/4"), None, &slurm),
+            Ok(shard(3, 4, Source::Flag))
+        );
         for bad in ["4/4", "1", "a/2", "0/0"] {
             assert!(resolve(Some(bad), None, &slurm).is_err(), "{bad}");
         }
-        assert!(resolve(None, Some(3), &slurm).expect_err("disagree").contains("disagrees"));
+        assert!(resolve(None, Some(3), &slurm)
+            .expect_err("disagree")
+            .contains("disagrees"));
         let over = env(&[("JOB_COMPLETION_INDEX", "4")]);
         assert!(resolve(None, Some(4), &over).is_err());
         assert!(resolve(None, None, &env(&[("HQ_TASK_ID", "x")])).is_err());
@@ -188,7 +233,11 @@ mod tests {
     #[test]
     fn shards_partition_the_runs() {
         let owners: Vec<u64> = (0..10)
-            .map(|r| (0..4).filter(|&i| shard(i, 4, Source::Flag).owns(r)).count() as u64)
+            .map(|r| {
+                (0..4)
+                    .filter(|&i| shard(i, 4, Source::Flag).owns(r))
+                    .count() as u64
+            })
             .collect();
         assert!(owners.iter().all(|&n| n == 1));
     }

@@ -206,10 +206,12 @@ impl Spec {
             path: path.to_path_buf(),
             err,
         })?;
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| SpecError::Parse {
-            path: path.to_path_buf(),
-            msg: e.to_string(),
-        })?;
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| SpecError::Parse {
+                path: path.to_path_buf(),
+                msg: e.to_string(),
+            })?;
         Spec::from_table(table)
     }
 
@@ -217,8 +219,14 @@ impl Spec {
     pub fn from_table(t: toml::Table) -> Result<Spec, SpecError> {
         let raw: RawSpec =
             serde_path_to_error::deserialize(toml::Value::Table(t)).map_err(|e| {
-                let path = e.path().to_string();
-                SpecError::field(path, crate::config::error::one_line(&e.into_inner().to_string()))
+                let path = match e.path().to_string() {
+                    p if p == "." => "<root>".to_string(),
+                    p => p,
+                };
+                SpecError::field(
+                    path,
+                    crate::config::error::one_line(&e.into_inner().to_string()),
+                )
             })?;
         Spec::from_raw(raw)
     }
@@ -236,7 +244,10 @@ impl Spec {
                 .parse()
                 .map_err(|m: String| SpecError::field(format!("scenarios[{i}]"), m))?;
             if scenarios.contains(&sc) {
-                return Err(SpecError::field(format!("scenarios[{i}]"), "is listed twice"));
+                return Err(SpecError::field(
+                    format!("scenarios[{i}]"),
+                    "is listed twice",
+                ));
             }
             scenarios.push(sc);
         }
@@ -267,10 +278,16 @@ impl Spec {
         }
         let s = r.success;
         if !(s.settle_within_s > 0.0 && s.settle_within_s.is_finite()) {
-            return Err(SpecError::field("success.settle_within_s", "must be positive"));
+            return Err(SpecError::field(
+                "success.settle_within_s",
+                "must be positive",
+            ));
         }
         if !(s.max_pos_rms_m > 0.0 && s.max_pos_rms_m.is_finite()) {
-            return Err(SpecError::field("success.max_pos_rms_m", "must be positive"));
+            return Err(SpecError::field(
+                "success.max_pos_rms_m",
+                "must be positive",
+            ));
         }
         Ok(Spec {
             runs: r.runs,
@@ -298,17 +315,32 @@ impl Spec {
 
 /// Column names a parameter cannot take.
 pub const RESERVED: &[&str] = &[
-    "run", "scenario", "controller", "observer", "law", "seed", "failed", "fail_tick",
-    "fail_time_s", "fail_reason", "success",
+    "run",
+    "scenario",
+    "controller",
+    "observer",
+    "law",
+    "seed",
+    "failed",
+    "fail_tick",
+    "fail_time_s",
+    "fail_reason",
+    "success",
 ];
 
 fn variant(c: &RawController, i: usize) -> Result<Variant, SpecError> {
     let f = |k: &str| format!("controllers[{i}].{k}");
     if !["nsmc", "smc", "pid"].contains(&c.controller.as_str()) {
-        return Err(SpecError::field(f("controller"), format!("`{}`: expected nsmc, smc or pid", c.controller)));
+        return Err(SpecError::field(
+            f("controller"),
+            format!("`{}`: expected nsmc, smc or pid", c.controller),
+        ));
     }
     if !["smo", "fd", "gyro"].contains(&c.observer.as_str()) {
-        return Err(SpecError::field(f("observer"), format!("`{}`: expected smo, fd or gyro", c.observer)));
+        return Err(SpecError::field(
+            f("observer"),
+            format!("`{}`: expected smo, fd or gyro", c.observer),
+        ));
     }
     let name = c
         .name
@@ -337,7 +369,10 @@ fn sets_text(
     t.iter()
         .map(|(k, v)| {
             if k.trim().is_empty() || k.contains(char::is_whitespace) {
-                return Err(SpecError::field(format!("{field}.{k}"), "is not a config key"));
+                return Err(SpecError::field(
+                    format!("{field}.{k}"),
+                    "is not a config key",
+                ));
             }
             Ok((k.clone(), super::draw::value_text(v)))
         })
@@ -346,31 +381,53 @@ fn sets_text(
 
 fn param(p: &RawParam, i: usize) -> Result<Param, SpecError> {
     let f = |k: &str| format!("params[{i}].{k}");
-    if p.name.is_empty() || !p.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-        return Err(SpecError::field(f("name"), "must be letters, digits and `_`"));
+    if p.name.is_empty()
+        || !p
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_')
+    {
+        return Err(SpecError::field(
+            f("name"),
+            "must be letters, digits and `_`",
+        ));
     }
     let keys = match (&p.key, &p.keys) {
         (Some(k), None) => vec![k.clone()],
         (None, Some(ks)) if !ks.is_empty() => ks.clone(),
-        _ => return Err(SpecError::field(f("key"), "give exactly one of `key` and `keys` (non-empty)")),
+        _ => {
+            return Err(SpecError::field(
+                f("key"),
+                "give exactly one of `key` and `keys` (non-empty)",
+            ))
+        }
     };
     for (j, k) in keys.iter().enumerate() {
         if k.split('.').any(|s| s.is_empty()) || k.contains(char::is_whitespace) {
-            return Err(SpecError::field(format!("params[{i}].keys[{j}]"), format!("`{k}` is not a config key")));
+            return Err(SpecError::field(
+                format!("params[{i}].keys[{j}]"),
+                format!("`{k}` is not a config key"),
+            ));
         }
     }
     let num = |k: &str, v: Option<f64>| -> Result<f64, SpecError> {
         match v {
             Some(x) if x.is_finite() => Ok(x),
             Some(_) => Err(SpecError::field(f(k), "must be finite")),
-            None => Err(SpecError::field(f(k), format!("is needed by dist = \"{}\"", p.dist))),
+            None => Err(SpecError::field(
+                f(k),
+                format!("is needed by dist = \"{}\"", p.dist),
+            )),
         }
     };
     let dist = match p.dist.as_str() {
         "uniform" => {
             let (low, high) = (num("low", p.low)?, num("high", p.high)?);
             if low >= high {
-                return Err(SpecError::field(f("high"), format!("must be greater than low ({low})")));
+                return Err(SpecError::field(
+                    f("high"),
+                    format!("must be greater than low ({low})"),
+                ));
             }
             Dist::Uniform { low, high }
         }
@@ -384,23 +441,51 @@ fn param(p: &RawParam, i: usize) -> Result<Param, SpecError> {
             if min.is_nan() || max.is_nan() || min >= max {
                 return Err(SpecError::field(f("max"), "must be greater than min"));
             }
-            Dist::Normal { mean, std, min, max }
+            Dist::Normal {
+                mean,
+                std,
+                min,
+                max,
+            }
         }
         "choice" => match &p.values {
             Some(v) if !v.is_empty() => Dist::Choice { values: v.clone() },
-            _ => return Err(SpecError::field(f("values"), "is needed (non-empty) by dist = \"choice\"")),
+            _ => {
+                return Err(SpecError::field(
+                    f("values"),
+                    "is needed (non-empty) by dist = \"choice\"",
+                ))
+            }
         },
         other => {
-            return Err(SpecError::field(f("dist"), format!("`{other}`: expected uniform, normal or choice")))
+            return Err(SpecError::field(
+                f("dist"),
+                format!("`{other}`: expected uniform, normal or choice"),
+            ))
         }
     };
     let unused: &[(&str, bool)] = match dist {
-        Dist::Uniform { .. } => &[("mean", p.mean.is_some()), ("std", p.std.is_some()), ("values", p.values.is_some())],
-        Dist::Normal { .. } => &[("low", p.low.is_some()), ("high", p.high.is_some()), ("values", p.values.is_some())],
-        Dist::Choice { .. } => &[("low", p.low.is_some()), ("mean", p.mean.is_some()), ("min", p.min.is_some())],
+        Dist::Uniform { .. } => &[
+            ("mean", p.mean.is_some()),
+            ("std", p.std.is_some()),
+            ("values", p.values.is_some()),
+        ],
+        Dist::Normal { .. } => &[
+            ("low", p.low.is_some()),
+            ("high", p.high.is_some()),
+            ("values", p.values.is_some()),
+        ],
+        Dist::Choice { .. } => &[
+            ("low", p.low.is_some()),
+            ("mean", p.mean.is_some()),
+            ("min", p.min.is_some()),
+        ],
     };
     if let Some((k, _)) = unused.iter().find(|(_, set)| *set) {
-        return Err(SpecError::field(f(k), format!("does not apply to dist = \"{}\"", p.dist)));
+        return Err(SpecError::field(
+            f(k),
+            format!("does not apply to dist = \"{}\"", p.dist),
+        ));
     }
     let out = Param {
         name: p.name.clone(),
@@ -448,7 +533,12 @@ high = 1.3
         assert_eq!(s.variants[1].name, "pid-gyro");
         assert_eq!(s.sets, vec![("duration_s".to_string(), "1.0".to_string())]);
         assert_eq!(s.hash(), spec(GOOD).expect("good").hash());
-        assert_ne!(s.hash(), spec(&GOOD.replace("seed = 7", "seed = 8")).expect("ok").hash());
+        assert_ne!(
+            s.hash(),
+            spec(&GOOD.replace("seed = 7", "seed = 8"))
+                .expect("ok")
+                .hash()
+        );
     }
 
     #[test]
@@ -457,7 +547,11 @@ high = 1.3
             ("runs = 10", "runs = 0", "runs"),
             ("high = 1.3", "high = 0.5", "params[0].high"),
             ("dist = \"uniform\"", "dist = \"gauss\"", "params[0].dist"),
-            ("controller = \"pid\"", "controller = \"lqr\"", "controllers[1].controller"),
+            (
+                "controller = \"pid\"",
+                "controller = \"lqr\"",
+                "controllers[1].controller",
+            ),
             ("scenarios = [\"A\"]", "scenarios = [\"Q\"]", "scenarios[0]"),
             ("low = 0.7", "low = 0.7\nmean = 1.0", "params[0].mean"),
             ("seed = 7", "seed = 7\nrunz = 3", "runz"),

@@ -31,7 +31,10 @@ pub fn badness(r: &RunRow, task: Task) -> (u8, f64) {
     }
     match task {
         Task::Regulation => match r.metric("settling_s") {
-            None => (2, r.metric("phi_rms").unwrap_or(0.0) + r.metric("theta_rms").unwrap_or(0.0)),
+            None => (
+                2,
+                r.metric("phi_rms").unwrap_or(0.0) + r.metric("theta_rms").unwrap_or(0.0),
+            ),
             Some(t) => (1, t),
         },
         Task::Tracking => (1, r.metric("pos_rms_m").unwrap_or(f64::INFINITY)),
@@ -46,30 +49,65 @@ fn fmt_q(v: Option<f64>, digits: usize) -> String {
     }
 }
 
-/// The metrics of the table: (column, header, digits, `None` counts as never).
-const COLS: [(&str, &str, usize, bool); 4] = [
+/// A metric of the table: (column, header, digits, `None` counts as never).
+type Col = (&'static str, &'static str, usize, bool);
+
+/// Regulation (A, C): the 2 % settling, the final attitude errors, the chattering.
+const REGULATION: [Col; 4] = [
     ("settling_s", "settling 2% φ,θ [s]", 3, true),
-    ("pos_rms_m", "RMS position error [m]", 4, false),
-    ("pos_final_m", "final position error [m]", 4, false),
+    ("phi_final", "final φ error [rad]", 5, false),
+    ("theta_final", "final θ error [rad]", 5, false),
     ("chattering_u1_u2_per_s", "chattering u1+u2 [N/s]", 1, false),
 ];
+
+/// Tracking (B): the position errors, the chattering.
+const TRACKING: [Col; 4] = [
+    ("pos_rms_m", "RMS position error [m]", 4, false),
+    ("pos_final_m", "final position error [m]", 4, false),
+    ("z_max", "max z error [m]", 4, false),
+    ("chattering_u1_u2_per_s", "chattering u1+u2 [N/s]", 1, false),
+];
+
+fn cols(t: Task) -> &'static [Col] {
+    match t {
+        Task::Regulation => &REGULATION,
+        Task::Tracking => &TRACKING,
+    }
+}
 
 fn describe(spec: &Spec) -> String {
     let mut s = String::from("| parameter | keys | distribution |\n|---|---|---|\n");
     for p in &spec.params {
         let d = match &p.dist {
             Dist::Uniform { low, high } => format!("uniform [{low}, {high})"),
-            Dist::Normal { mean, std, min, max } => {
+            Dist::Normal {
+                mean,
+                std,
+                min,
+                max,
+            } => {
                 format!("normal mean {mean} std {std}, clipped to [{min}, {max}]")
             }
             Dist::Choice { values } => format!(
                 "choice of {}",
-                values.iter().map(super::draw::value_text).collect::<Vec<_>>().join(", ")
+                values
+                    .iter()
+                    .map(super::draw::value_text)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
         };
-        let rel = if p.relative { " (factor on the scenario's value)" } else { "" };
+        let rel = if p.relative {
+            " (factor on the scenario's value)"
+        } else {
+            ""
+        };
         let idx = p.index.map_or(String::new(), |i| format!("[{i}]"));
-        s.push_str(&format!("| {} | `{}`{idx} | {d}{rel} |\n", p.name, p.keys.join("`, `")));
+        s.push_str(&format!(
+            "| {} | `{}`{idx} | {d}{rel} |\n",
+            p.name,
+            p.keys.join("`, `")
+        ));
     }
     s
 }
@@ -96,45 +134,75 @@ pub fn markdown(spec: &Spec, rows: &[RunRow]) -> String {
 
 fn scenario_table(spec: &Spec, rows: &[RunRow], sc: Scenario) -> String {
     let t = task(sc);
-    let mut s = format!("\n## Scenario {}\n\n| controller | runs | success | diverged |", sc.name());
-    for (_, h, _, _) in COLS {
+    let mut s = format!(
+        "\n## Scenario {}\n\n| controller | runs | success | diverged |",
+        sc.name()
+    );
+    for (_, h, _, _) in cols(t) {
         s.push_str(&format!(" {h} median | p95 |"));
     }
     s.push_str("\n|---|---:|---:|---:|");
-    s.push_str(&"---:|---:|".repeat(COLS.len()));
+    s.push_str(&"---:|---:|".repeat(cols(t).len()));
     s.push('\n');
     let mut worst = String::new();
     for v in &spec.variants {
-        let mine: Vec<&RunRow> = rows.iter().filter(|r| r.scenario == sc && r.law == v.name).collect();
+        let mine: Vec<&RunRow> = rows
+            .iter()
+            .filter(|r| r.scenario == sc && r.law == v.name)
+            .collect();
         let n = mine.len();
         let ok = mine.iter().filter(|r| r.success).count();
         let failed = mine.iter().filter(|r| r.failed).count();
-        let pct = |k: usize| if n == 0 { 0.0 } else { 100.0 * k as f64 / n as f64 };
-        s.push_str(&format!("| {} | {n} | {:.1} % | {:.1} % |", v.name, pct(ok), pct(failed)));
+        let pct = |k: usize| {
+            if n == 0 {
+                0.0
+            } else {
+                100.0 * k as f64 / n as f64
+            }
+        };
+        s.push_str(&format!(
+            "| {} | {n} | {:.1} % | {:.1} % |",
+            v.name,
+            pct(ok),
+            pct(failed)
+        ));
         let flown: Vec<&&RunRow> = mine.iter().filter(|r| !r.failed).collect();
-        for (col, _, digits, never) in COLS {
+        for &(col, _, digits, never) in cols(t) {
             let mut vals: Vec<f64> = flown
                 .iter()
                 .filter_map(|r| r.metric(col).or(never.then_some(f64::INFINITY)))
                 .collect();
             let med = quantile(&mut vals, 0.5);
             let p95 = quantile(&mut vals, 0.95);
-            s.push_str(&format!(" {} | {} |", fmt_q(med, digits), fmt_q(p95, digits)));
+            s.push_str(&format!(
+                " {} | {} |",
+                fmt_q(med, digits),
+                fmt_q(p95, digits)
+            ));
         }
         s.push('\n');
         if let Some(w) = mine.iter().max_by(|a, b| {
             let (x, y) = (badness(a, t), badness(b, t));
-            x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)).then(b.run.cmp(&a.run))
+            x.0.cmp(&y.0)
+                .then(x.1.total_cmp(&y.1))
+                .then(b.run.cmp(&a.run))
         }) {
             worst.push_str(&worst_line(w));
         }
     }
-    s.push_str(&format!("\nWorst run of each controller on scenario {}:\n\n{worst}", sc.name()));
+    s.push_str(&format!(
+        "\nWorst run of each controller on scenario {}:\n\n{worst}",
+        sc.name()
+    ));
     s
 }
 
 fn worst_line(w: &RunRow) -> String {
-    let what = match (&w.fail_reason, w.metric("settling_s"), w.metric("pos_rms_m")) {
+    let what = match (
+        &w.fail_reason,
+        w.metric("settling_s"),
+        w.metric("pos_rms_m"),
+    ) {
         (Some(r), _, _) => format!("stopped: {r}"),
         (None, st, rms) => format!(
             "settling {}, RMS position error {}",
@@ -144,7 +212,11 @@ fn worst_line(w: &RunRow) -> String {
     };
     format!(
         "- {} run {} (seed {}): {}\n\n  ```sh\n  {}\n  ```\n\n",
-        w.law, w.run, w.seed, what.replace('|', "/"), w.replay
+        w.law,
+        w.run,
+        w.seed,
+        what.replace('|', "/"),
+        w.replay
     )
 }
 

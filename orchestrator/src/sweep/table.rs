@@ -85,12 +85,16 @@ fn batch(spec: &Spec, rows: &[RunRow]) -> Result<RecordBatch, String> {
         Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>()))
     };
     let mut cols: Vec<ArrayRef> = vec![
-        Arc::new(UInt64Array::from(rows.iter().map(|r| r.run).collect::<Vec<_>>())),
+        Arc::new(UInt64Array::from(
+            rows.iter().map(|r| r.run).collect::<Vec<_>>(),
+        )),
         strs(&|r| r.scenario.name().to_string()),
         strs(&|r| r.law.clone()),
         strs(&|r| r.controller.clone()),
         strs(&|r| r.observer.clone()),
-        Arc::new(UInt64Array::from(rows.iter().map(|r| r.seed).collect::<Vec<_>>())),
+        Arc::new(UInt64Array::from(
+            rows.iter().map(|r| r.seed).collect::<Vec<_>>(),
+        )),
     ];
     for (i, p) in spec.params.iter().enumerate() {
         if p.is_numeric() {
@@ -100,18 +104,28 @@ fn batch(spec: &Spec, rows: &[RunRow]) -> Result<RecordBatch, String> {
             cols.push(strs(&|r| value_text(&r.params[i])));
         }
     }
-    cols.push(Arc::new(BooleanArray::from(rows.iter().map(|r| r.failed).collect::<Vec<_>>())));
-    cols.push(Arc::new(UInt64Array::from(rows.iter().map(|r| r.fail_tick).collect::<Vec<_>>())));
-    cols.push(Arc::new(Float64Array::from(rows.iter().map(|r| r.fail_time_s).collect::<Vec<_>>())));
+    cols.push(Arc::new(BooleanArray::from(
+        rows.iter().map(|r| r.failed).collect::<Vec<_>>(),
+    )));
+    cols.push(Arc::new(UInt64Array::from(
+        rows.iter().map(|r| r.fail_tick).collect::<Vec<_>>(),
+    )));
+    cols.push(Arc::new(Float64Array::from(
+        rows.iter().map(|r| r.fail_time_s).collect::<Vec<_>>(),
+    )));
     cols.push(Arc::new(StringArray::from(
-        rows.iter().map(|r| r.fail_reason.clone()).collect::<Vec<_>>(),
+        rows.iter()
+            .map(|r| r.fail_reason.clone())
+            .collect::<Vec<_>>(),
     )));
     for m in 0..metric_names().len() {
         cols.push(Arc::new(Float64Array::from(
             rows.iter().map(|r| r.metrics[m]).collect::<Vec<_>>(),
         )));
     }
-    cols.push(Arc::new(BooleanArray::from(rows.iter().map(|r| r.success).collect::<Vec<_>>())));
+    cols.push(Arc::new(BooleanArray::from(
+        rows.iter().map(|r| r.success).collect::<Vec<_>>(),
+    )));
     cols.push(strs(&|r| r.replay.clone()));
     RecordBatch::try_new(Arc::new(schema(spec)), cols).map_err(|e| e.to_string())
 }

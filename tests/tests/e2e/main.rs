@@ -18,3 +18,4 @@ mod faults;
 mod pipeline;
 mod soak;
 mod stage_shell;
+mod sweep;
