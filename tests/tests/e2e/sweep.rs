@@ -506,3 +506,22 @@ fn the_slurm_script_submits_an_array_and_a_dependent_merge_that_works() {
         "the Slurm merge equals the unsharded sweep"
     );
 }
+
+/// `--pipeline` flies each run as real processes (the model error reaches
+/// the plant process through its job): the same rows as in process.
+#[test]
+fn a_pipeline_sweep_writes_the_rows_of_the_in_process_sweep() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("sweep-pipeline");
+    let text = SPEC
+        .replace("runs = 8", "runs = 2")
+        .replace("duration_s = 0.3", "duration_s = 0.2")
+        .replace("values = [1.0, 0.001]", "values = [1.0, 0.9]");
+    let spec = write_spec(&out, "spec.toml", &text);
+    ok(&sweep(&spec, &out.join("p"), &["--pipeline"], &[]), "pipeline sweep");
+    ok(&sweep(&spec, &out.join("s"), &[], &[]), "in-process sweep");
+    assert!(
+        std::fs::read(out.join("p/runs.parquet")).expect("p") == std::fs::read(out.join("s/runs.parquet")).expect("s"),
+        "pipeline and in-process rows are the same bytes"
+    );
+}
