@@ -258,12 +258,15 @@ print('failed' if row['failed'] else 'flown')
     }
 }
 
+/// Environment, extra flags, expected shard index and count, source named on stderr.
+type SchedCase<'a> = (&'a [(&'a str, &'a str)], &'a [&'a str], u64, u64, &'a str);
+
 #[test]
 fn each_scheduler_variable_picks_its_shard() {
     let _lock = e2e_tests::serial::shared();
     let out = out_dir("sweep-sched");
     let spec = write_spec(&out, "spec.toml", SPEC);
-    let cases: &[(&[(&str, &str)], &[&str], u64, u64, &str)] = &[
+    let cases: &[SchedCase] = &[
         (
             &[
                 ("SLURM_ARRAY_TASK_ID", "2"),
@@ -518,10 +521,14 @@ fn a_pipeline_sweep_writes_the_rows_of_the_in_process_sweep() {
         .replace("duration_s = 0.3", "duration_s = 0.2")
         .replace("values = [1.0, 0.001]", "values = [1.0, 0.9]");
     let spec = write_spec(&out, "spec.toml", &text);
-    ok(&sweep(&spec, &out.join("p"), &["--pipeline"], &[]), "pipeline sweep");
+    ok(
+        &sweep(&spec, &out.join("p"), &["--pipeline"], &[]),
+        "pipeline sweep",
+    );
     ok(&sweep(&spec, &out.join("s"), &[], &[]), "in-process sweep");
     assert!(
-        std::fs::read(out.join("p/runs.parquet")).expect("p") == std::fs::read(out.join("s/runs.parquet")).expect("s"),
+        std::fs::read(out.join("p/runs.parquet")).expect("p")
+            == std::fs::read(out.join("s/runs.parquet")).expect("s"),
         "pipeline and in-process rows are the same bytes"
     );
 }
