@@ -93,6 +93,10 @@ pub enum Cmd {
     /// field offsets, the service and node names, the protocol's constants
     /// (what a stage in another language mirrors; see python/quadpipe/wire.py).
     WireSchema,
+    /// Monte Carlo sweep: fly every controller over runs drawn from a spec (metrics only; shardable).
+    Sweep(crate::sweep::SweepArgs),
+    /// Merge the shards of a sweep into what one unsharded sweep writes.
+    Merge(crate::sweep::MergeArgs),
 }
 
 /// `--controller`, `--to`: the built-in control laws.

@@ -49,6 +49,8 @@ fn main() -> ExitCode {
         Cmd::Plot(a) => orchestrator::plot::cli(&a),
         Cmd::Compare(a) => orchestrator::compare::cli(&a),
         Cmd::WireSchema => wire_schema(),
+        Cmd::Sweep(a) => orchestrator::sweep::cli(&a),
+        Cmd::Merge(a) => orchestrator::sweep::merge_cli(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -19,3 +19,4 @@ mod pipeline;
 mod python;
 mod soak;
 mod stage_shell;
+mod sweep;
