@@ -837,7 +837,8 @@ pub fn half_created_nodes() -> Vec<HalfCreatedNode> {
         let Some(id) = e.file_name().to_str().and_then(|n| n.parse::<u128>().ok()) else {
             continue;
         };
-        if !dir.is_dir() || node_dir.join(format!("{prefix}{id}.node_monitor")).exists() {
+        if !dir.is_dir() || monitor_complete(&node_dir.join(format!("{prefix}{id}.node_monitor")))
+        {
             continue;
         }
         let pid = (id >> 64) as u32;
@@ -850,6 +851,16 @@ pub fn half_created_nodes() -> Vec<HalfCreatedNode> {
         });
     }
     v
+}
+
+/// Whether a node's monitor exists and is initialised. iceoryx2 creates the
+/// monitor files write-only (`--w-------`) and makes them readable once
+/// initialised: a process killed in between leaves a monitor that `Node::list`
+/// cannot classify as dead, so iceoryx2's clean-up never removes that node
+/// (seen in `stage_shell::a_stage_killed_while_creating_its_node_*`, 3 of 5 runs).
+fn monitor_complete(monitor: &std::path::Path) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(monitor).is_ok_and(|m| m.permissions().mode() & 0o400 != 0)
 }
 
 /// `name = "..."` of a node's details file (TOML written by iceoryx2), if complete.
@@ -885,9 +896,19 @@ fn process_alive(pid: u32) -> bool {
 /// never be finished). Returns how many were removed. A pid reused by
 /// another process keeps its node until that process ends, too.
 pub fn remove_half_created_nodes() -> usize {
+    let node_dir = node_dir();
+    let prefix = Config::global_config().global.prefix.to_string();
     half_created_nodes()
         .into_iter()
         .filter(|n| !n.owner_alive && std::fs::remove_dir_all(&n.dir).is_ok())
+        .inspect(|n| {
+            // Its monitor files, if it got as far as creating them.
+            for suffix in ["", "_context", "_owner_lock"] {
+                let _ = std::fs::remove_file(
+                    node_dir.join(format!("{prefix}{}.node_monitor{suffix}", n.id)),
+                );
+            }
+        })
         .count()
 }
 
