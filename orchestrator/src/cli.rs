@@ -226,6 +226,9 @@ pub struct FlightArgs {
     /// Hot swap (launch only): switch to this external controller program (with arguments).
     #[arg(long, requires = "swap_controller_at")]
     pub to_cmd: Option<String>,
+    /// Do not write flight.mcap (sets `record.mcap = false`).
+    #[arg(long)]
+    pub no_mcap: bool,
 }
 
 impl FlightArgs {
@@ -256,6 +259,9 @@ impl FlightArgs {
         n.set_opt("plant.integrator.kind", integrator.as_ref())?;
         if self.no_noise {
             n.set("plant.noise.enabled", &false)?;
+        }
+        if self.no_mcap {
+            n.set("record.mcap", &false)?;
         }
         if let Some(at_s) = self.swap_controller_at {
             if self.to.is_none() && self.to_cmd.is_none() {

@@ -11,7 +11,7 @@ use orchestrator::cli::{self, Cli, Cmd, FlightArgs, PipelineArgs};
 use orchestrator::config::FlightConfig;
 use orchestrator::error::{CliError, EXIT_USAGE};
 use orchestrator::metrics::Task;
-use orchestrator::record::FlightRecord;
+use orchestrator::record::{FlightRecord, Streams};
 use orchestrator::{flight, metrics, pipeline, report, say};
 
 fn main() -> ExitCode {
@@ -79,10 +79,22 @@ fn prepare_out(out: &Path) -> Result<(), CliError> {
     Ok(())
 }
 
-/// Open `out/trajectory.csv` for the rows as they are flown.
-fn create_record(out: &Path, cfg: &FlightConfig) -> Result<FlightRecord, CliError> {
+/// Open `out/trajectory.csv` (and `out/flight.mcap` unless `record.mcap`
+/// is off) for the rows as they are flown.
+fn create_record(
+    out: &Path,
+    cfg: &FlightConfig,
+    streams: Streams,
+) -> Result<FlightRecord, CliError> {
     let path = out.join("trajectory.csv");
-    FlightRecord::create(&path, cfg.dt_s).map_err(CliError::write(path))
+    let record = FlightRecord::create(&path, cfg.dt_s).map_err(CliError::write(path))?;
+    if !cfg.record.mcap {
+        return Ok(record);
+    }
+    let path = out.join("flight.mcap");
+    record
+        .with_mcap(&path, streams)
+        .map_err(CliError::write(path))
 }
 
 fn sim(args: &FlightArgs, out: &Path) -> Result<(), CliError> {
@@ -93,7 +105,7 @@ fn sim(args: &FlightArgs, out: &Path) -> Result<(), CliError> {
         ));
     }
     prepare_out(out)?;
-    let mut record = create_record(out, &cfg)?;
+    let mut record = create_record(out, &cfg, Streams::Flight)?;
     let started = std::time::Instant::now();
     let err = flight::fly(&cfg, &mut record);
     let elapsed = started.elapsed();
@@ -134,7 +146,7 @@ fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> Result<(), Cli
     let cmds = pipeline::stage_commands(&cfg)?;
     pipeline::check_placement(&cfg)?;
     prepare_out(out)?;
-    let record = create_record(out, &cfg)?;
+    let record = create_record(out, &cfg, Streams::FlightAndTiming)?;
     let started = std::time::SystemTime::now();
     let bar = orchestrator::progress_bar(cfg.ticks(), "launch");
     let mut outcome = pipeline::launch(&cfg, &cmds, record, &mut |k| {

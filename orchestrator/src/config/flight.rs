@@ -46,6 +46,29 @@ pub struct FlightConfig {
     /// Hot swap: switch to another control law during the flight.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub swap: Option<SwapConfig>,
+    /// What `sim` and `launch` record besides `trajectory.csv`.
+    #[serde(default)]
+    pub record: RecordConfig,
+}
+
+/// The optional outputs of the flight record (`record.*`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordConfig {
+    /// Write `flight.mcap` (every stream, one JSON message per tick; see
+    /// `crate::record::mcap`). `--no-mcap` sets it to false.
+    #[serde(default = "yes")]
+    pub mcap: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        RecordConfig { mcap: true }
+    }
 }
 
 /// Switch the control law at a tick boundary (`--swap-controller-at S
@@ -137,6 +160,7 @@ impl FlightConfig {
             reference: Trajectory::from(spec.reference),
             pipeline: PipelineConfig::default(),
             swap: None,
+            record: RecordConfig::default(),
         }
     }
 

@@ -19,7 +19,7 @@ pub mod load;
 pub mod pipeline;
 
 pub use error::LoadError;
-pub use flight::{default_observer, FlightConfig, SwapConfig};
+pub use flight::{default_observer, FlightConfig, RecordConfig, SwapConfig};
 pub use load::{load, load_with, parse_set, Named, Overrides};
 pub use pipeline::{FailurePolicy, PipelineConfig, Placement, RtClock, Wait, MAX_RATE_HZ};
 pub use quad_common::scenario::Scenario;

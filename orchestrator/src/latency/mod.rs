@@ -18,7 +18,7 @@ pub mod recorder;
 pub mod report;
 pub mod sequence;
 
-pub use recorder::{Recorder, Summary};
+pub use recorder::{Recorder, Summary, TickLatencies};
 pub use report::{cpu_description, markdown_table, us};
 pub use sequence::{Seen, SequenceCheck};
 

@@ -46,6 +46,19 @@ pub(super) struct Interval {
     pub(super) encoded: Vec<u8>,
 }
 
+/// What was recorded for each metric during one tick [ns] (for the
+/// flight log's per-tick timing channel, `crate::record::mcap`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TickLatencies([u64; Metric::ALL.len()]);
+
+impl TickLatencies {
+    /// The value of `m` in this tick (clamped to 1 ns .. 60 s as in the
+    /// histograms), `None` if it was not recorded.
+    pub fn get(&self, m: Metric) -> Option<u64> {
+        Some(self.0[m.index()]).filter(|v| *v != 0)
+    }
+}
+
 /// Records the latencies of a run. `record` is allocation-free; closing an
 /// interval (once a second) copies the interval histograms.
 pub struct Recorder {
@@ -62,6 +75,8 @@ pub struct Recorder {
     pub out_of_order_samples: u64,
     /// Real time: ticks whose chain was not done within the period.
     pub deadline_misses: u64,
+    /// The values recorded since the last [`Recorder::take_tick`].
+    this_tick: TickLatencies,
 }
 
 impl Recorder {
@@ -76,6 +91,7 @@ impl Recorder {
             duplicate_samples: 0,
             out_of_order_samples: 0,
             deadline_misses: 0,
+            this_tick: TickLatencies::default(),
         }
     }
 
@@ -85,6 +101,12 @@ impl Recorder {
         let v = ns.clamp(1, MAX_NS);
         self.total[m.index()].saturating_record(v);
         self.current[m.index()].saturating_record(v);
+        self.this_tick.0[m.index()] = v;
+    }
+
+    /// The values recorded since the last call (one tick's), and start afresh.
+    pub fn take_tick(&mut self) -> TickLatencies {
+        std::mem::take(&mut self.this_tick)
     }
 
     /// Close the current interval if a second has passed.

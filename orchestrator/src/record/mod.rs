@@ -6,12 +6,15 @@
 //! * [`csv`]: the file format, its writer and a typed streaming reader;
 //! * [`sink`]: [`FlightRecord`], the one sink `sim` and `launch` both record
 //!   through (so equal rows give byte-identical files);
-//! * [`decimate`]: the bounded series of rows the figures are drawn from.
+//! * [`decimate`]: the bounded series of rows the figures are drawn from;
+//! * [`mcap`]: `flight.mcap`, every stream as JSON messages for Foxglove.
 
 pub mod csv;
 pub mod decimate;
+pub mod mcap;
 pub mod sink;
 
 pub use csv::{format_row, header, read_rows, RowReader};
 pub use decimate::Decimated;
+pub use mcap::{McapLog, Streams};
 pub use sink::{Finished, FlightRecord, RowSink};

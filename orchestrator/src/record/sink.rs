@@ -11,13 +11,20 @@
 //! tick-start jitter p99 4.4-4.7 ms either way (the machine's load, not the
 //! record), lockstep 21.6-21.8 k ticks/s inline against 20.3-21.0 k with the
 //! thread, which competes with the stages for the cores. So: inline.
+//!
+//! `flight.mcap` ([`super::mcap`], [`FlightRecord::with_mcap`]) is written
+//! the same way: each row's messages go into the open 1 MiB chunk on the
+//! recording thread, and `launch` adds each tick's hop and compute times
+//! ([`FlightRecord::push_latencies`]).
 
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 use super::csv::{format_row, header};
+use super::mcap::{McapLog, Streams};
 use super::Decimated;
 use crate::flight::Row;
+use crate::latency::TickLatencies;
 use crate::metrics::{Accumulator, Metrics};
 
 /// Anything a flight can record its rows into.
@@ -57,6 +64,10 @@ struct Core {
     line: String,
     metrics: Accumulator,
     plot: Decimated,
+    /// `flight.mcap`, when asked for.
+    mcap: Option<McapLog>,
+    /// Control period [s] (the time of a tick's latencies).
+    dt_s: f64,
     /// The first write error; later rows are not written, [`FlightRecord::finish`] reports it.
     error: Option<io::Error>,
 }
@@ -69,6 +80,9 @@ impl Core {
             if let Err(e) = w.write_all(self.line.as_bytes()) {
                 self.error = Some(e);
             }
+        }
+        if let Some(m) = &mut self.mcap {
+            m.push(r);
         }
         self.metrics.push(r);
         self.plot.push(r);
@@ -95,10 +109,28 @@ impl FlightRecord {
                 line: String::with_capacity(1024),
                 metrics: Accumulator::new(dt_s),
                 plot: Decimated::new(),
+                mcap: None,
+                dt_s,
                 error: None,
             },
             len: 0,
             finished: false,
+        }
+    }
+
+    /// Also write `path` (`flight.mcap`) with `streams`, while the flight runs.
+    pub fn with_mcap(mut self, path: &Path, streams: Streams) -> io::Result<Self> {
+        let log = McapLog::create(path, streams)
+            .map_err(|e| io::Error::new(e.kind(), format!("creating {}: {e}", path.display())))?;
+        self.core.mcap = Some(log);
+        Ok(self)
+    }
+
+    /// Record tick `tick`'s hop and compute times (`launch`: into
+    /// `flight.mcap`'s timing channel; nothing without one).
+    pub fn push_latencies(&mut self, tick: u64, l: TickLatencies) {
+        if let (Some(m), false) = (&mut self.core.mcap, self.finished) {
+            m.push_latencies(tick, quad_common::tick_time(tick, self.core.dt_s), &l);
         }
     }
 
@@ -111,10 +143,11 @@ impl FlightRecord {
         self.len == 0
     }
 
-    /// Flush the file and compute the metrics. Rows pushed after this are ignored.
+    /// Flush the files and compute the metrics. Rows pushed after this are ignored.
     pub fn finish(&mut self) -> io::Result<Finished> {
         self.finished = true;
         let core = &mut self.core;
+        let mcap = core.mcap.as_mut().map_or(Ok(()), McapLog::finish);
         if let Some((w, path)) = &mut core.file {
             if core.error.is_none() {
                 if let Err(e) = w.flush() {
@@ -128,6 +161,7 @@ impl FlightRecord {
                 ));
             }
         }
+        mcap?;
         Ok(Finished {
             ticks: self.len,
             metrics: core.metrics.finish(),
