@@ -15,6 +15,7 @@
 mod cli;
 mod compare;
 mod faults;
+mod mcap;
 mod pipeline;
 mod soak;
 mod stage_shell;

@@ -1,0 +1,113 @@
+//! `flight.mcap`, read back with the PyPI `mcap` reader (`mcap_read.py`
+//! beside this file): channels, schemas, message counts, log times, values
+//! against `trajectory.csv`, and the same flight messages from `sim` and
+//! `launch`.
+
+use std::path::Path;
+use std::time::Duration;
+
+use e2e_tests::{orchestrator, out_dir, python, read_json, stderr};
+
+const LIMIT: Duration = Duration::from_secs(180);
+
+/// The reader script: prints one JSON report of the run folders it is given.
+const READER: &str = include_str!("mcap_read.py");
+
+/// Every flight channel and its schema (both modes).
+const FLIGHT_CHANNELS: [(&str, &str); 8] = [
+    ("/pose", "foxglove.PoseInFrame"),
+    ("/tf", "foxglove.FrameTransform"),
+    ("/reference_pose", "foxglove.PoseInFrame"),
+    ("/state", "quadpipe.TrueState"),
+    ("/measurement", "quadpipe.Measurement"),
+    ("/estimate", "quadpipe.Estimate"),
+    ("/command", "quadpipe.Command"),
+    ("/reference", "quadpipe.Reference"),
+];
+
+fn fly(cmd: &str, out: &Path, args: &[&str]) {
+    let mut a = vec![cmd, "--out", out.to_str().expect("utf8")];
+    a.extend_from_slice(args);
+    if cmd == "launch" {
+        a.extend_from_slice(&["--tick-timeout-ms", "10000"]);
+    }
+    let o = orchestrator(&a, LIMIT);
+    assert!(o.status.success(), "{cmd} {args:?} failed: {}", stderr(&o));
+}
+
+/// Run the reader on `dirs`; its JSON report.
+fn read_back(dirs: &[&Path]) -> serde_json::Value {
+    let args: Vec<&str> = dirs.iter().map(|d| d.to_str().expect("utf8")).collect();
+    let o = python::run_script(READER, &args);
+    assert!(
+        o.status.success(),
+        "the mcap reader failed on {dirs:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    serde_json::from_slice(&o.stdout).expect("the reader prints JSON")
+}
+
+/// One run's report: the channels `want`, one message per tick on each,
+/// JSON with JSON Schemas, log times `0 .. (ticks - 1) dt`, every compared
+/// value equal to trajectory.csv's.
+fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u64) {
+    assert_eq!(r["problem_count"], 0, "problems: {}", r["problems"]);
+    assert_eq!(r["csv_rows"].as_u64(), Some(ticks));
+    let counts = r["counts"].as_object().expect("counts");
+    assert_eq!(counts.len(), want.len(), "channels: {counts:?}");
+    for (topic, schema) in want {
+        assert_eq!(r["counts"][topic].as_u64(), Some(ticks), "{topic}: {counts:?}");
+        assert_eq!(r["schemas"][topic], *schema, "schema of {topic}");
+    }
+    assert_eq!(r["schema_encodings"], serde_json::json!(["jsonschema"]));
+    assert_eq!(r["message_encodings"], serde_json::json!(["json"]));
+    assert_eq!(r["start_ns"].as_u64(), Some(0));
+    assert_eq!(r["end_ns"].as_u64(), Some((ticks - 1) * dt_ns));
+    // ~2.7 kB per tick in 1 MiB chunks: more than one chunk, so the file is chunked as it is written.
+    assert!(r["chunks"].as_u64().is_some_and(|c| c > 1), "{}", r["chunks"]);
+    for topic in ["/pose", "/tf", "/state", "/estimate", "/command", "/reference"] {
+        assert!(
+            r["compared"][topic].as_u64().is_some_and(|n| n >= ticks),
+            "{topic}: every tick compared with trajectory.csv: {}",
+            r["compared"]
+        );
+    }
+}
+
+#[test]
+fn flight_mcap_reads_back_with_the_mcap_reader_and_agrees_with_the_trajectory() {
+    let _lock = e2e_tests::serial::shared();
+    let (s, l) = (out_dir("mcap-sim"), out_dir("mcap-launch"));
+    let args = ["--scenario", "A", "--seed", "7", "--duration", "1.5"];
+    fly("sim", &s, &args);
+    fly("launch", &l, &args);
+    let m = read_json(&s.join("metrics.json"));
+    let ticks = m["ticks_completed"].as_u64().expect("ticks");
+    assert_eq!(ticks, 1500);
+    let dt_ns = (m["dt_s"].as_f64().expect("dt") * 1e9).round() as u64;
+    let report = read_back(&[&s, &l]);
+    let runs = report["runs"].as_array().expect("runs");
+    assert_run(&runs[0], &FLIGHT_CHANNELS, ticks, dt_ns);
+    let mut with_timing = FLIGHT_CHANNELS.to_vec();
+    with_timing.push(("/timing", "quadpipe.TickTiming"));
+    assert_run(&runs[1], &with_timing, ticks, dt_ns);
+    assert_eq!(
+        report["same_flight_messages"], true,
+        "sim and launch must write the same messages on every channel but /timing"
+    );
+}
+
+#[test]
+fn no_mcap_writes_no_flight_log_and_the_same_trajectory() {
+    let _lock = e2e_tests::serial::shared();
+    let (with, without) = (out_dir("mcap-on"), out_dir("mcap-off"));
+    let args = ["--scenario", "C", "--duration", "0.3"];
+    fly("sim", &with, &args);
+    fly("sim", &without, &[&args[..], &["--no-mcap"]].concat());
+    assert!(with.join("flight.mcap").exists());
+    assert!(!without.join("flight.mcap").exists(), "--no-mcap wrote one");
+    let csv = |d: &Path| std::fs::read(d.join("trajectory.csv")).expect("csv");
+    assert_eq!(csv(&with), csv(&without));
+    let m = read_json(&without.join("metrics.json"));
+    assert_eq!(m["config"]["record"]["mcap"], false, "{}", m["config"]);
+}
