@@ -223,20 +223,23 @@ struct ReferenceMsg {
     zddot_m_s2: f64,
 }
 
-/// One tick of `launch` on the wall clock [ns, CLOCK_MONOTONIC differences]: each hop (receiver's recv stamp minus sender's publish stamp), each stage's compute time, tick sent to command received, and in real time the start jitter (tick sent minus its deadline).
+/// One tick of `launch` on the wall clock [ns, CLOCK_MONOTONIC differences]: each hop (receiver's recv stamp minus sender's publish stamp), each stage's compute time, tick sent to command received, and in real time the start jitter (tick sent minus its deadline; absent in lockstep). Values are clamped to 1 ns .. 60 s as in the latency histograms; 0 means not measured (never for a completed tick).
 #[derive(Serialize, JsonSchema)]
 #[schemars(title = "quadpipe.TickTiming")]
 struct TickTiming {
     tick: u64,
-    hop_orchestrator_to_plant_ns: Option<u64>,
-    compute_plant_ns: Option<u64>,
-    hop_plant_to_estimator_ns: Option<u64>,
-    compute_estimator_ns: Option<u64>,
-    hop_estimator_to_controller_ns: Option<u64>,
-    compute_controller_ns: Option<u64>,
-    hop_controller_to_orchestrator_ns: Option<u64>,
-    end_to_end_ns: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
+    hop_orchestrator_to_plant_ns: u64,
+    compute_plant_ns: u64,
+    hop_plant_to_estimator_ns: u64,
+    compute_estimator_ns: u64,
+    hop_estimator_to_controller_ns: u64,
+    compute_controller_ns: u64,
+    hop_controller_to_orchestrator_ns: u64,
+    end_to_end_ns: u64,
+    // Declared as a plain integer that may be missing (not `["integer", "null"]`,
+    // which not every JSON Schema reader of the field takes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(with = "u64")]
     start_jitter_ns: Option<u64>,
 }
 
@@ -428,16 +431,17 @@ impl McapLog {
         let Some(channel) = self.ch.timing else {
             return;
         };
+        let ns = |m| l.get(m).unwrap_or(0);
         let msg = TickTiming {
             tick,
-            hop_orchestrator_to_plant_ns: l.get(Metric::HopOrchestratorToPlant),
-            compute_plant_ns: l.get(Metric::ComputePlant),
-            hop_plant_to_estimator_ns: l.get(Metric::HopPlantToEstimator),
-            compute_estimator_ns: l.get(Metric::ComputeEstimator),
-            hop_estimator_to_controller_ns: l.get(Metric::HopEstimatorToController),
-            compute_controller_ns: l.get(Metric::ComputeController),
-            hop_controller_to_orchestrator_ns: l.get(Metric::HopControllerToOrchestrator),
-            end_to_end_ns: l.get(Metric::EndToEnd),
+            hop_orchestrator_to_plant_ns: ns(Metric::HopOrchestratorToPlant),
+            compute_plant_ns: ns(Metric::ComputePlant),
+            hop_plant_to_estimator_ns: ns(Metric::HopPlantToEstimator),
+            compute_estimator_ns: ns(Metric::ComputeEstimator),
+            hop_estimator_to_controller_ns: ns(Metric::HopEstimatorToController),
+            compute_controller_ns: ns(Metric::ComputeController),
+            hop_controller_to_orchestrator_ns: ns(Metric::HopControllerToOrchestrator),
+            end_to_end_ns: ns(Metric::EndToEnd),
             start_jitter_ns: l.get(Metric::StartJitter),
         };
         self.put(channel, tick, nanos(t_s), &msg);
@@ -623,6 +627,23 @@ mod tests {
         check(schema_of::<EstimateMsg>(), v(to_value(estimate(&row))));
         check(schema_of::<CommandMsg>(), v(to_value(command(&row))));
         check(schema_of::<ReferenceMsg>(), v(to_value(reference(&row))));
+        let timing: serde_json::Value =
+            serde_json::from_slice(&schema_of::<TickTiming>()).expect("json");
+        let required = timing["required"].as_array().expect("required");
+        assert!(!required.contains(&"start_jitter_ns".into()), "{timing}");
+        assert!(required.contains(&"end_to_end_ns".into()), "{timing}");
+        for schema in [
+            schema_of::<PoseInFrame>(),
+            schema_of::<FrameTransform>(),
+            schema_of::<TickTiming>(),
+            schema_of::<CommandMsg>(),
+        ] {
+            let text = String::from_utf8(schema).expect("utf8");
+            assert!(
+                !text.contains("\"type\":[") && !text.contains("$ref"),
+                "one plain type per field, nothing to resolve: {text}"
+            );
+        }
         let s: serde_json::Value =
             serde_json::from_slice(&schema_of::<PoseInFrame>()).expect("json");
         assert_eq!(s["title"], "foxglove.PoseInFrame");

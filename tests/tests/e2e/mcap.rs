@@ -91,6 +91,7 @@ fn flight_mcap_reads_back_with_the_mcap_reader_and_agrees_with_the_trajectory() 
     let mut with_timing = FLIGHT_CHANNELS.to_vec();
     with_timing.push(("/timing", "quadpipe.TickTiming"));
     assert_run(&runs[1], &with_timing, ticks, dt_ns);
+    assert_eq!(runs[1]["timing_with_start_jitter"], 0, "lockstep has no deadlines");
     assert_eq!(
         report["same_flight_messages"], true,
         "sim and launch must write the same messages on every channel but /timing"
@@ -110,4 +111,20 @@ fn no_mcap_writes_no_flight_log_and_the_same_trajectory() {
     assert_eq!(csv(&with), csv(&without));
     let m = read_json(&without.join("metrics.json"));
     assert_eq!(m["config"]["record"]["mcap"], false, "{}", m["config"]);
+}
+
+#[test]
+fn a_real_time_launch_logs_every_ticks_start_jitter() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("mcap-rt");
+    fly(
+        "launch",
+        &out,
+        &["--scenario", "A", "--duration", "0.4", "--rate", "1000"],
+    );
+    let report = read_back(&[&out]);
+    let r = &report["runs"][0];
+    assert_eq!(r["problem_count"], 0, "problems: {}", r["problems"]);
+    assert_eq!(r["counts"]["/timing"].as_u64(), Some(400));
+    assert_eq!(r["timing_with_start_jitter"].as_u64(), Some(400));
 }

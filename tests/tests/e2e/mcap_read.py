@@ -100,6 +100,7 @@ def read(run_dir):
         schemas = {c.topic: summary.schemas[c.schema_id] for c in channels}
         decoded_schemas = {t: json.loads(s.data) for t, s in schemas.items()}
         problems, compared, by_topic = [], {}, {}
+        with_jitter = 0
         last_log_time = -1
         # File order (not the index's): log times never go back.
         for schema, channel, m in reader.iter_messages(log_time_order=False):
@@ -123,6 +124,7 @@ def read(run_dir):
             if m.log_time < last_log_time:
                 problems.append(f"{topic} tick {tick}: log time goes back")
             last_log_time = m.log_time
+            with_jitter += "start_jitter_ns" in msg
             if topic != "/timing":
                 by_topic.setdefault(topic, []).append((m.log_time, m.data.decode()))
     return {
@@ -137,6 +139,7 @@ def read(run_dir):
         "message_encodings": sorted({c.message_encoding for c in channels}),
         "csv_rows": len(rows),
         "compared": compared,
+        "timing_with_start_jitter": with_jitter,
         "problems": problems[:20],
         "problem_count": len(problems),
     }, by_topic
