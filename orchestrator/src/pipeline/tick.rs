@@ -401,7 +401,9 @@ impl<'a> TickLoop<'a> {
             est: s.est,
             cmd: s.cmd,
         });
-        self.out.rows.push_latencies(k, self.out.latency.take_tick());
+        self.out
+            .rows
+            .push_latencies(k, self.out.latency.take_tick());
         self.out.latency.tick(s.recv_ns);
     }
 

@@ -314,11 +314,9 @@ impl Channels {
             reference: channel::<ReferenceMsg>(w, "/reference", "quadpipe.Reference")?,
             timing: match streams {
                 Streams::Flight => None,
-                Streams::FlightAndTiming => Some(channel::<TickTiming>(
-                    w,
-                    "/timing",
-                    "quadpipe.TickTiming",
-                )?),
+                Streams::FlightAndTiming => {
+                    Some(channel::<TickTiming>(w, "/timing", "quadpipe.TickTiming")?)
+                }
             },
         })
     }
@@ -623,7 +621,10 @@ mod tests {
         let v = |m: Result<serde_json::Value, _>| m.expect("to json");
         use serde_json::to_value;
         check(schema_of::<TrueState>(), v(to_value(true_state(&row))));
-        check(schema_of::<MeasurementMsg>(), v(to_value(measurement(&row))));
+        check(
+            schema_of::<MeasurementMsg>(),
+            v(to_value(measurement(&row))),
+        );
         check(schema_of::<EstimateMsg>(), v(to_value(estimate(&row))));
         check(schema_of::<CommandMsg>(), v(to_value(command(&row))));
         check(schema_of::<ReferenceMsg>(), v(to_value(reference(&row))));
@@ -648,8 +649,7 @@ mod tests {
             serde_json::from_slice(&schema_of::<PoseInFrame>()).expect("json");
         assert_eq!(s["title"], "foxglove.PoseInFrame");
         assert_eq!(
-            s["properties"]["pose"]["properties"]["orientation"]["title"],
-            "foxglove.Quaternion",
+            s["properties"]["pose"]["properties"]["orientation"]["title"], "foxglove.Quaternion",
             "nested types are inlined, with their Foxglove names: {s}"
         );
     }

@@ -56,7 +56,11 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
     let counts = r["counts"].as_object().expect("counts");
     assert_eq!(counts.len(), want.len(), "channels: {counts:?}");
     for (topic, schema) in want {
-        assert_eq!(r["counts"][topic].as_u64(), Some(ticks), "{topic}: {counts:?}");
+        assert_eq!(
+            r["counts"][topic].as_u64(),
+            Some(ticks),
+            "{topic}: {counts:?}"
+        );
         assert_eq!(r["schemas"][topic], *schema, "schema of {topic}");
     }
     assert_eq!(r["schema_encodings"], serde_json::json!(["jsonschema"]));
@@ -64,8 +68,19 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
     assert_eq!(r["start_ns"].as_u64(), Some(0));
     assert_eq!(r["end_ns"].as_u64(), Some((ticks - 1) * dt_ns));
     // ~2.7 kB per tick in 1 MiB chunks: more than one chunk, so the file is chunked as it is written.
-    assert!(r["chunks"].as_u64().is_some_and(|c| c > 1), "{}", r["chunks"]);
-    for topic in ["/pose", "/tf", "/state", "/estimate", "/command", "/reference"] {
+    assert!(
+        r["chunks"].as_u64().is_some_and(|c| c > 1),
+        "{}",
+        r["chunks"]
+    );
+    for topic in [
+        "/pose",
+        "/tf",
+        "/state",
+        "/estimate",
+        "/command",
+        "/reference",
+    ] {
         assert!(
             r["compared"][topic].as_u64().is_some_and(|n| n >= ticks),
             "{topic}: every tick compared with trajectory.csv: {}",
@@ -91,7 +106,10 @@ fn flight_mcap_reads_back_with_the_mcap_reader_and_agrees_with_the_trajectory() 
     let mut with_timing = FLIGHT_CHANNELS.to_vec();
     with_timing.push(("/timing", "quadpipe.TickTiming"));
     assert_run(&runs[1], &with_timing, ticks, dt_ns);
-    assert_eq!(runs[1]["timing_with_start_jitter"], 0, "lockstep has no deadlines");
+    assert_eq!(
+        runs[1]["timing_with_start_jitter"], 0,
+        "lockstep has no deadlines"
+    );
     assert_eq!(
         report["same_flight_messages"], true,
         "sim and launch must write the same messages on every channel but /timing"
