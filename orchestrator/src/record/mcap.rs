@@ -33,10 +33,10 @@
 //! file is uncompressed (about 2.6 kB per tick); `mcap compress` or
 //! Foxglove's own tools compress it afterwards when it is to be kept.
 //!
-//! Memory: chunks of 1 MiB are written straight to the file as they fill
+//! Memory: chunks of 8 MiB are written straight to the file as they fill
 //! (the writer seeks back to patch each chunk's header); what stays in
 //! memory is one chunk's message index and one index entry per chunk
-//! (tens of bytes per MiB of log).
+//! ([`CHUNK_BYTES`]: about 0.25 MB per million ticks).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -52,8 +52,12 @@ use serde::Serialize;
 use crate::flight::Row;
 use crate::latency::{Metric, TickLatencies};
 
-/// Target size of one chunk [bytes].
-const CHUNK_BYTES: u64 = 1 << 20;
+/// Target size of one chunk [bytes]. The writer keeps one index entry per
+/// chunk (~0.6 kB with its allocations) until the summary is written at the
+/// end: 1 MiB chunks grew the orchestrator by 1.9 MB over the soak's million
+/// ticks (3.1 GB of log), 8 MiB chunks by an eighth of that. Foxglove and
+/// the MCAP readers load one chunk at a time, so 8 MiB is no burden to them.
+const CHUNK_BYTES: u64 = 8 << 20;
 
 /// Which streams a log has: `sim` has no tick timing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -13,7 +13,7 @@
 //! thread, which competes with the stages for the cores. So: inline.
 //!
 //! `flight.mcap` ([`super::mcap`], [`FlightRecord::with_mcap`]) is written
-//! the same way: each row's messages go into the open 1 MiB chunk on the
+//! the same way: each row's messages go into the open 8 MiB chunk on the
 //! recording thread, and `launch` adds each tick's hop and compute times
 //! ([`FlightRecord::push_latencies`]).
 

@@ -67,7 +67,7 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
     assert_eq!(r["message_encodings"], serde_json::json!(["json"]));
     assert_eq!(r["start_ns"].as_u64(), Some(0));
     assert_eq!(r["end_ns"].as_u64(), Some((ticks - 1) * dt_ns));
-    // ~2.7 kB per tick in 1 MiB chunks: more than one chunk, so the file is chunked as it is written.
+    // ~2.8 kB per tick in 8 MiB chunks: more than one chunk, so the file is chunked as it is written.
     assert!(
         r["chunks"].as_u64().is_some_and(|c| c > 1),
         "{}",
@@ -93,12 +93,12 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
 fn flight_mcap_reads_back_with_the_mcap_reader_and_agrees_with_the_trajectory() {
     let _lock = e2e_tests::serial::shared();
     let (s, l) = (out_dir("mcap-sim"), out_dir("mcap-launch"));
-    let args = ["--scenario", "A", "--seed", "7", "--duration", "1.5"];
+    let args = ["--scenario", "A", "--seed", "7", "--duration", "4"];
     fly("sim", &s, &args);
     fly("launch", &l, &args);
     let m = read_json(&s.join("metrics.json"));
     let ticks = m["ticks_completed"].as_u64().expect("ticks");
-    assert_eq!(ticks, 1500);
+    assert_eq!(ticks, 4000);
     let dt_ns = (m["dt_s"].as_f64().expect("dt") * 1e9).round() as u64;
     let report = read_back(&[&s, &l]);
     let runs = report["runs"].as_array().expect("runs");
