@@ -36,7 +36,7 @@
 //! Memory: chunks of 8 MiB are written straight to the file as they fill
 //! (the writer seeks back to patch each chunk's header); what stays in
 //! memory is one chunk's message index and one index entry per chunk
-//! ([`CHUNK_BYTES`]: about 0.25 MB per million ticks).
+//! ([`CHUNK_BYTES`]: about 0.25 MB per million ticks, 3.1 GB of log).
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -52,11 +52,14 @@ use serde::Serialize;
 use crate::flight::Row;
 use crate::latency::{Metric, TickLatencies};
 
-/// Target size of one chunk [bytes]. The writer keeps one index entry per
-/// chunk (~0.6 kB with its allocations) until the summary is written at the
-/// end: 1 MiB chunks grew the orchestrator by 1.9 MB over the soak's million
-/// ticks (3.1 GB of log), 8 MiB chunks by an eighth of that. Foxglove and
-/// the MCAP readers load one chunk at a time, so 8 MiB is no burden to them.
+/// Target size of one chunk [bytes]. The writer keeps the open chunk's
+/// message index (16 B per message) and, for the summary written at the end,
+/// one index entry per finished chunk (~0.6 kB with its allocations).
+/// Measured, orchestrator of `launch --scenario B --duration 1000` (3.1 GB of
+/// log): RSS 15.4 MB at tick 1000, 16.3 MB once the first chunk is through,
+/// 16.9 MB after a million ticks (without the log: 15.2 and 15.7 MB). With
+/// 1 MiB chunks it grew 1.9 MB over the same flight. Foxglove and the MCAP
+/// readers load one chunk at a time, so 8 MiB is no burden to them.
 const CHUNK_BYTES: u64 = 8 << 20;
 
 /// Which streams a log has: `sim` has no tick timing.

@@ -41,7 +41,19 @@ fn soak_one_million_lockstep_ticks() {
     let _lock = e2e_tests::serial::shared();
     let limit = Duration::from_secs(600);
     let (l, s) = (out_dir("soak-launch"), out_dir("soak-sim"));
-    let args = ["--scenario", "B", "--duration", "1000", "--seed", "9"];
+    // Without flight.mcap: two 3.1 GB logs are not what this tests, and the
+    // log's writer grows by its chunk index (one entry per 8 MiB, see
+    // `orchestrator/src/record/mcap.rs`) and warms up over its first chunk,
+    // after the 1000-tick sample this compares with.
+    let args = [
+        "--scenario",
+        "B",
+        "--duration",
+        "1000",
+        "--seed",
+        "9",
+        "--no-mcap",
+    ];
     let mut a = vec!["launch", "--out", l.to_str().expect("utf8")];
     a.extend_from_slice(&args);
     // Not about timing: a deadline other tests running beside it cannot make it miss.
