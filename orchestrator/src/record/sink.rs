@@ -118,11 +118,10 @@ impl FlightRecord {
         }
     }
 
-    /// Also write `path` (`flight.mcap`) with `streams`, while the flight runs.
+    /// Also write `path` (`flight.mcap`) with `streams`, while the flight
+    /// runs. The error does not repeat the path (the caller names it).
     pub fn with_mcap(mut self, path: &Path, streams: Streams) -> io::Result<Self> {
-        let log = McapLog::create(path, streams)
-            .map_err(|e| io::Error::new(e.kind(), format!("creating {}: {e}", path.display())))?;
-        self.core.mcap = Some(log);
+        self.core.mcap = Some(McapLog::create(path, streams)?);
         Ok(self)
     }
 
