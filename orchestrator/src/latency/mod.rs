@@ -21,7 +21,7 @@ pub mod report;
 pub mod sequence;
 
 pub use breakdown::Breakdown;
-pub use recorder::{Recorder, Summary};
+pub use recorder::{Recorder, Summary, TickLatencies};
 pub use report::{cpu_description, markdown_table, us};
 pub use sequence::{Seen, SequenceCheck};
 

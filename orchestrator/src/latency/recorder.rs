@@ -58,6 +58,19 @@ pub(super) struct Interval {
     pub(super) encoded: Vec<u8>,
 }
 
+/// What was recorded for each metric during one tick [ns] (for the
+/// flight log's per-tick timing channel, `crate::record::mcap`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TickLatencies([u64; Metric::ALL.len()]);
+
+impl TickLatencies {
+    /// The value of `m` in this tick (clamped to 1 ns .. 60 s as in the
+    /// histograms), `None` if it was not recorded.
+    pub fn get(&self, m: Metric) -> Option<u64> {
+        Some(self.0[m.index()]).filter(|v| *v != 0)
+    }
+}
+
 /// Records the latencies of a run. `record` is allocation-free; closing an
 /// interval (once a second) copies the interval histograms.
 pub struct Recorder {
@@ -81,6 +94,8 @@ pub struct Recorder {
     pub late_not_kept: u64,
     /// Lockstep: when the last command was taken [ns], for [`Metric::OrchestratorBetweenTicks`].
     last_recv_ns: Option<u64>,
+    /// The values recorded since the last [`Recorder::take_tick`].
+    this_tick: TickLatencies,
 }
 
 impl Recorder {
@@ -98,6 +113,7 @@ impl Recorder {
             late: touched(LATE_CAPACITY),
             late_not_kept: 0,
             last_recv_ns: None,
+            this_tick: TickLatencies::default(),
         }
     }
 
@@ -147,6 +163,12 @@ impl Recorder {
         let v = ns.clamp(1, MAX_NS);
         self.total[m.index()].saturating_record(v);
         self.current[m.index()].saturating_record(v);
+        self.this_tick.0[m.index()] = v;
+    }
+
+    /// The values recorded since the last call (one tick's), and start afresh.
+    pub fn take_tick(&mut self) -> TickLatencies {
+        std::mem::take(&mut self.this_tick)
     }
 
     /// Close the current interval if a second has passed.
