@@ -837,8 +837,7 @@ pub fn half_created_nodes() -> Vec<HalfCreatedNode> {
         let Some(id) = e.file_name().to_str().and_then(|n| n.parse::<u128>().ok()) else {
             continue;
         };
-        if !dir.is_dir() || monitor_complete(&node_dir.join(format!("{prefix}{id}.node_monitor")))
-        {
+        if !dir.is_dir() || monitor_complete(&node_dir.join(format!("{prefix}{id}.node_monitor"))) {
             continue;
         }
         let pid = (id >> 64) as u32;
