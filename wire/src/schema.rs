@@ -93,8 +93,7 @@ fn type_schema<T: ZeroCopySend>(
 ) -> TypeSchema {
     TypeSchema {
         name,
-        // SAFETY: `type_name` only reads the `#[type_name]` attribute's string.
-        type_name: unsafe { <T as ZeroCopySend>::type_name() }.to_string(),
+        type_name: wire::type_name_of::<T>(),
         size: core::mem::size_of::<T>(),
         align: core::mem::align_of::<T>(),
         topic: topic.map(Topic::as_str),

@@ -347,13 +347,7 @@ impl Node {
     ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
         let topic = P::TOPIC;
         let name = wire::service_name(self.run_id, topic);
-        let type_name = unsafe { <P as ZeroCopySend>::type_name() }.to_string();
-        let err = |reason: String| TransportError::Open {
-            service: name.clone(),
-            type_name: type_name.clone(),
-            reason,
-            hint: "",
-        };
+        let err = |reason: String| open_error::<P>(&name, reason, "");
         let sn = iox_service_name(&name).map_err(err)?;
         self.node
             .service_builder(&sn)
@@ -375,13 +369,8 @@ impl Node {
         topic: Topic,
         l: &RunLimits,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
-        let name = format!("{}/wake", wire::service_name(self.run_id, topic));
-        let err = |reason: String| TransportError::Open {
-            service: name.clone(),
-            type_name: "event".into(),
-            reason,
-            hint: "",
-        };
+        let name = wake_name(&wire::service_name(self.run_id, topic));
+        let err = |reason: String| event_error(&name, reason);
         let sn = iox_service_name(&name).map_err(err)?;
         self.node
             .service_builder(&sn)
@@ -399,19 +388,12 @@ impl Node {
         &self,
         name: &str,
     ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
-        let type_name = unsafe { <P as ZeroCopySend>::type_name() }.to_string();
-        let err = |reason: String, hint: &'static str| TransportError::Open {
-            service: name.to_string(),
-            type_name: type_name.clone(),
-            reason,
-            hint,
-        };
-        let sn = iox_service_name(name).map_err(|r| err(r, ""))?;
+        let sn = iox_service_name(name).map_err(|r| open_error::<P>(name, r, ""))?;
         self.node
             .service_builder(&sn)
             .publish_subscribe::<P>()
             .open()
-            .map_err(|e| err(e.to_string(), open_hint(&e)))
+            .map_err(|e| open_error::<P>(name, e.to_string(), open_hint(&e)))
     }
 
     /// Opens the wake-up event service of `service`.
@@ -419,19 +401,43 @@ impl Node {
         &self,
         service: &str,
     ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
-        let name = format!("{service}/wake");
-        let err = |reason: String| TransportError::Open {
-            service: name.clone(),
-            type_name: "event".into(),
-            reason,
-            hint: "",
-        };
+        let name = wake_name(service);
+        let err = |reason: String| event_error(&name, reason);
         let sn = iox_service_name(&name).map_err(err)?;
         self.node
             .service_builder(&sn)
             .event()
             .open()
             .map_err(|e| err(e.to_string()))
+    }
+}
+
+/// The wake-up event service that goes with pub/sub service `service`.
+fn wake_name(service: &str) -> String {
+    format!("{service}/wake")
+}
+
+/// [`TransportError::Open`] of pub/sub service `service` with payload `P`.
+fn open_error<P: ZeroCopySend>(
+    service: &str,
+    reason: String,
+    hint: &'static str,
+) -> TransportError {
+    TransportError::Open {
+        service: service.to_string(),
+        type_name: wire::type_name_of::<P>(),
+        reason,
+        hint,
+    }
+}
+
+/// [`TransportError::Open`] of event service `service`.
+fn event_error(service: &str, reason: String) -> TransportError {
+    TransportError::Open {
+        service: service.to_string(),
+        type_name: "event".into(),
+        reason,
+        hint: "",
     }
 }
 

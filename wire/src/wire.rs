@@ -537,6 +537,13 @@ wire_msg!(EstimateMsg, Topic::Estimate);
 wire_msg!(CommandMsg, Topic::Command);
 wire_msg!(TelemetryMsg, Topic::Telemetry);
 
+/// The iceoryx2 type name of `P` (its `#[type_name]`), which iceoryx2
+/// compares when a service is opened.
+pub fn type_name_of<P: ZeroCopySend>() -> String {
+    // SAFETY: `type_name` only returns the string of the `#[type_name]` attribute.
+    unsafe { <P as ZeroCopySend>::type_name() }.to_string()
+}
+
 /// CLOCK_MONOTONIC in ns. Unlike `std::time::Instant`, the raw value is
 /// meaningful across processes on one machine (same clock, same epoch).
 pub fn monotonic_ns() -> u64 {

@@ -30,19 +30,9 @@ pub struct Breakdown {
     pub between_ticks_p50_us: Option<f64>,
 }
 
-/// The chain's parts, in order.
-const CHAIN: [Metric; 10] = [
-    Metric::HopOrchestratorToPlant,
-    Metric::ComputePlant,
-    Metric::OverheadPlant,
-    Metric::HopPlantToEstimator,
-    Metric::ComputeEstimator,
-    Metric::OverheadEstimator,
-    Metric::HopEstimatorToController,
-    Metric::ComputeController,
-    Metric::OverheadController,
-    Metric::HopControllerToOrchestrator,
-];
+/// The chain's parts, in order: the first ten of [`Metric::ALL`], which lists
+/// them in the order a tick runs through them.
+const CHAIN: &[Metric] = Metric::ALL.split_at(10).0;
 
 impl Recorder {
     /// The breakdown of this run's ticks; `None` before the first tick.

@@ -45,7 +45,11 @@ impl Ports {
 
     /// Publish a completed tick's row for the observers (lossy: never fails
     /// the run; an observer that reads too slowly loses its oldest samples).
-    pub(super) fn publish_telemetry(&self, run_id: u64, row: &Row) {
+    pub(super) fn publish_telemetry(&self, row: &Row) {
+        if self.telemetry.subscribers() == 0 {
+            return; // no observer: one shared-memory read per tick, nothing sent
+        }
+        let run_id = self.node.run_id();
         let mut m = TelemetryMsg {
             header: wire::Header::new(wire::stage::ORCHESTRATOR, run_id, row.tick, row.t_s),
             ..TelemetryMsg::default()

@@ -418,7 +418,7 @@ impl<'a> TickLoop<'a> {
             omega: mixing::residual_omega(c.u, &self.cfg.plant.params),
             reference: self.cfg.reference.eval(t_s),
         };
-        self.ports.publish_telemetry(self.spawner.run_id, &row);
+        self.ports.publish_telemetry(&row);
         self.out.rows.push(row);
         self.last = Some(Last {
             meas: s.meas,
