@@ -17,6 +17,7 @@ pub mod params;
 pub mod scenario;
 pub mod types;
 pub mod validate;
+pub mod wait;
 
 pub use params::{Coeffs, QuadParams};
 pub use types::*;

@@ -14,7 +14,7 @@ use controller::ControllerKind;
 use estimator::EstimatorKind;
 use plant::IntegratorKind;
 
-use crate::config::{
+use quad_flight::config::{
     self, parse_set, FailurePolicy, FlightConfig, LoadError, Named, Overrides, Placement, RtClock,
     Scenario, SwapConfig, Wait,
 };
@@ -86,17 +86,17 @@ pub enum Cmd {
         run_id: String,
     },
     /// Draw the plots of a results folder written by sim or launch.
-    Plot(crate::plot::PlotArgs),
+    Plot(crate::cmd::plot::PlotArgs),
     /// Fly every controller on one scenario (or all) with the same noise and compare them.
-    Compare(crate::compare::CompareArgs),
+    Compare(crate::cmd::compare::CompareArgs),
     /// Print the wire as JSON: every sample type's iceoryx2 type name, size and
     /// field offsets, the service and node names, the protocol's constants
     /// (what a stage in another language mirrors; see python/quadpipe/wire.py).
     WireSchema,
     /// Monte Carlo sweep: fly every controller over runs drawn from a spec (metrics only; shardable).
-    Sweep(crate::sweep::SweepArgs),
+    Sweep(crate::cmd::sweep::SweepArgs),
     /// Merge the shards of a sweep into what one unsharded sweep writes.
-    Merge(crate::sweep::MergeArgs),
+    Merge(crate::cmd::sweep::MergeArgs),
 }
 
 /// `--controller`, `--to`: the built-in control laws.
@@ -187,6 +187,34 @@ impl From<IntegratorKind> for IntegratorArg {
         match i {
             IntegratorKind::Rk4 => IntegratorArg::Rk4,
             IntegratorKind::Dopri5 => IntegratorArg::Dopri5,
+        }
+    }
+}
+
+/// `--on-stage-failure`: what `launch` does when a stage process dies or hangs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum FailureArg {
+    /// Stop the run, keep the results up to the last completed tick, exit non-zero.
+    Stop,
+    /// Restart the stage processes from the last completed tick's snapshots and fly on.
+    Restart,
+}
+
+impl From<FailureArg> for FailurePolicy {
+    fn from(f: FailureArg) -> Self {
+        match f {
+            FailureArg::Stop => FailurePolicy::Stop,
+            FailureArg::Restart => FailurePolicy::Restart,
+        }
+    }
+}
+
+impl From<FailurePolicy> for FailureArg {
+    /// Exhaustive on purpose: a new policy fails to compile here until it has a value.
+    fn from(f: FailurePolicy) -> Self {
+        match f {
+            FailurePolicy::Stop => FailureArg::Stop,
+            FailurePolicy::Restart => FailureArg::Restart,
         }
     }
 }
@@ -293,22 +321,6 @@ impl FlightArgs {
     }
 }
 
-/// A float as a TOML literal (TOML has `nan` and `inf`, and needs a `.` or
-/// exponent), for callers that still build `--set` text.
-pub fn fmt_f64(v: f64) -> String {
-    if v.is_nan() {
-        "nan".into()
-    } else if v.is_infinite() {
-        if v > 0.0 {
-            "inf".into()
-        } else {
-            "-inf".into()
-        }
-    } else {
-        format!("{v:?}")
-    }
-}
-
 /// The pipeline's own options of `launch` (and `bench`).
 #[derive(Debug, Clone, Args)]
 pub struct PipelineArgs {
@@ -332,7 +344,7 @@ pub struct PipelineArgs {
     pub tick_timeout_ms: Option<u64>,
     /// When a stage process dies or hangs (default: stop).
     #[arg(long, value_enum)]
-    pub on_stage_failure: Option<FailurePolicy>,
+    pub on_stage_failure: Option<FailureArg>,
     /// Real time: how the orchestrator waits for each deadline: sleep, spin (a busy core) or hybrid[:us] (sleep, then spin the last us).
     #[arg(long)]
     pub rt_clock: Option<RtClock>,
@@ -350,7 +362,10 @@ impl PipelineArgs {
         n.set_opt("pipeline.stage_dir", self.stage_dir.as_ref())?;
         n.set_opt("pipeline.controller_cmd", self.controller_cmd.as_ref())?;
         n.set_opt("pipeline.tick_timeout_ms", self.tick_timeout_ms.as_ref())?;
-        n.set_opt("pipeline.on_stage_failure", self.on_stage_failure.as_ref())?;
+        n.set_opt(
+            "pipeline.on_stage_failure",
+            self.on_stage_failure.map(FailurePolicy::from).as_ref(),
+        )?;
         n.set_opt("pipeline.rt_clock", self.rt_clock.as_ref())?;
         n.set_opt("pipeline.rt_priority", self.rt_priority.as_ref())
     }
@@ -495,6 +510,15 @@ mod tests {
             let kind = IntegratorKind::from(*i);
             assert_eq!(IntegratorArg::from(kind), *i);
             let name = i.to_possible_value().expect("visible");
+            assert_eq!(
+                toml::Value::try_from(kind).expect("serialises"),
+                toml::Value::String(name.get_name().into())
+            );
+        }
+        for f in FailureArg::value_variants() {
+            let kind = FailurePolicy::from(*f);
+            assert_eq!(FailureArg::from(kind), *f);
+            let name = f.to_possible_value().expect("visible");
             assert_eq!(
                 toml::Value::try_from(kind).expect("serialises"),
                 toml::Value::String(name.get_name().into())

@@ -1,7 +1,8 @@
-//! What a subcommand can end with. Every layer keeps its own error enum
-//! (config [`crate::config::LoadError`], pipeline set-up
-//! [`crate::pipeline::SetupError`], run [`crate::pipeline::PipelineError`],
-//! flight [`crate::flight::FlightError`], plots [`crate::plot::PlotError`]);
+//! What a subcommand can end with. Every library keeps its own error enum
+//! (config [`quad_flight::config::LoadError`], pipeline set-up
+//! [`quad_pipeline::SetupError`], run [`quad_pipeline::PipelineError`],
+//! flight [`quad_flight::FlightError`], plots [`quad_plot::PlotError`],
+//! sweeps [`quad_sweep::SweepError`]);
 //! this one only sorts them into the two outcomes a caller can act on, and
 //! the binary's `main` is the one place that turns them into exit codes.
 
@@ -17,12 +18,12 @@ pub const EXIT_FAILED: u8 = 1;
 pub enum CliError {
     // --- refused before anything ran (exit 2) ---
     #[error(transparent)]
-    Config(#[from] crate::config::LoadError),
+    Config(#[from] quad_flight::config::LoadError),
     #[error(transparent)]
-    Setup(#[from] crate::pipeline::SetupError),
+    Setup(#[from] quad_pipeline::SetupError),
     /// A sweep spec refused, naming its field.
     #[error(transparent)]
-    Spec(#[from] crate::sweep::spec::SpecError),
+    Spec(#[from] quad_sweep::spec::SpecError),
     /// Command-line usage (clap's message, or an option refused by its meaning).
     #[error("{0}")]
     Usage(String),
@@ -35,9 +36,9 @@ pub enum CliError {
     },
     // --- failed while running (exit 1) ---
     #[error(transparent)]
-    Flight(#[from] crate::flight::FlightError),
+    Flight(#[from] quad_flight::FlightError),
     #[error(transparent)]
-    Pipeline(#[from] crate::pipeline::PipelineError),
+    Pipeline(#[from] quad_pipeline::PipelineError),
     #[error("writing results to {}: {source}", path.display())]
     Write {
         path: PathBuf,
@@ -45,7 +46,10 @@ pub enum CliError {
         source: std::io::Error,
     },
     #[error(transparent)]
-    Plot(#[from] crate::plot::PlotError),
+    Plot(#[from] quad_plot::PlotError),
+    /// A sweep or merge: refused input or a failure, as [`quad_sweep::SweepError::is_usage`] says.
+    #[error(transparent)]
+    Sweep(#[from] quad_sweep::SweepError),
     /// A run that failed for a reason its own layer already described
     /// (e.g. `bench`, `pong`, `check-clean` finding leftovers).
     #[error("{0}")]
@@ -62,10 +66,12 @@ impl CliError {
             | CliError::Spec(_)
             | CliError::Usage(_)
             | CliError::Output { .. } => EXIT_USAGE,
+            CliError::Sweep(e) if e.is_usage() => EXIT_USAGE,
             CliError::Flight(_)
             | CliError::Pipeline(_)
             | CliError::Write { .. }
             | CliError::Plot(_)
+            | CliError::Sweep(_)
             | CliError::Failed(_) => EXIT_FAILED,
         }
     }
@@ -96,7 +102,7 @@ mod tests {
         );
         assert_eq!(CliError::write("o/x")(io()).exit_code(), 1);
         assert_eq!(
-            CliError::Pipeline(crate::pipeline::PipelineError::Interrupted { tick: 1 }).exit_code(),
+            CliError::Pipeline(quad_pipeline::PipelineError::Interrupted { tick: 1 }).exit_code(),
             1
         );
     }

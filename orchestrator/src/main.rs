@@ -3,16 +3,17 @@
 //! subcommands and is the one place where an error becomes an exit code
 //! ([`CliError::exit_code`]: 2 for refused input, 1 for a failed run).
 
-use std::path::Path;
+mod cli;
+mod cmd;
+mod error;
+mod progress;
+mod say;
+
 use std::process::ExitCode;
 
 use clap::Parser;
-use orchestrator::cli::{self, Cli, Cmd, FlightArgs, PipelineArgs};
-use orchestrator::config::FlightConfig;
-use orchestrator::error::{CliError, EXIT_USAGE};
-use orchestrator::metrics::Task;
-use orchestrator::record::{FlightRecord, Streams};
-use orchestrator::{flight, metrics, pipeline, report, say};
+use cli::{Cli, Cmd};
+use error::{CliError, EXIT_USAGE};
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -28,12 +29,12 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.cmd {
-        Cmd::Sim { flight, out } => sim(&flight, &out),
+        Cmd::Sim { flight, out } => cmd::sim::sim(&flight, &out),
         Cmd::Launch {
             flight,
             pipeline,
             out,
-        } => launch(&flight, &pipeline, &out),
+        } => cmd::launch::launch(&flight, &pipeline, &out),
         Cmd::Bench {
             flight,
             ticks,
@@ -41,16 +42,16 @@ fn main() -> ExitCode {
             only,
             controller_cmd,
             out,
-        } => bench(&flight, ticks, budget, &only, controller_cmd, &out),
+        } => cmd::bench::bench(&flight, ticks, budget, &only, controller_cmd, &out),
         Cmd::Pong { args } => {
-            orchestrator::bench::pong(&args).map_err(|e| CliError::Failed(format!("pong: {e}")))
+            quad_pipeline::bench::pong(&args).map_err(|e| CliError::Failed(format!("pong: {e}")))
         }
-        Cmd::CheckClean { run_id } => check_clean(&run_id),
-        Cmd::Plot(a) => orchestrator::plot::cli(&a),
-        Cmd::Compare(a) => orchestrator::compare::cli(&a),
-        Cmd::WireSchema => wire_schema(),
-        Cmd::Sweep(a) => orchestrator::sweep::cli(&a),
-        Cmd::Merge(a) => orchestrator::sweep::merge_cli(&a),
+        Cmd::CheckClean { run_id } => cmd::check_clean::check_clean(&run_id),
+        Cmd::Plot(a) => cmd::plot::cli(&a),
+        Cmd::Compare(a) => cmd::compare::cli(&a),
+        Cmd::WireSchema => cmd::wire_schema::wire_schema(),
+        Cmd::Sweep(a) => cmd::sweep::sweep(&a),
+        Cmd::Merge(a) => cmd::sweep::merge(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -65,223 +66,4 @@ fn main() -> ExitCode {
 fn print_error(msg: &str) {
     let msg = msg.strip_prefix("error: ").unwrap_or(msg);
     eprintln!("error: {msg}");
-}
-
-/// Make sure the output folder exists and is writable before anything runs.
-fn prepare_out(out: &Path) -> Result<(), CliError> {
-    let refused = |what| {
-        move |source| CliError::Output {
-            path: out.to_path_buf(),
-            what,
-            source,
-        }
-    };
-    std::fs::create_dir_all(out).map_err(refused("cannot create folder"))?;
-    let probe = out.join(".write-test");
-    std::fs::write(&probe, b"").map_err(refused("folder is not writable"))?;
-    let _ = std::fs::remove_file(probe);
-    Ok(())
-}
-
-/// Open `out/trajectory.csv` (and `out/flight.mcap` unless `record.mcap`
-/// is off) for the rows as they are flown.
-fn create_record(
-    out: &Path,
-    cfg: &FlightConfig,
-    streams: Streams,
-) -> Result<FlightRecord, CliError> {
-    let path = out.join("trajectory.csv");
-    let record = FlightRecord::create(&path, cfg.dt_s).map_err(CliError::write(path))?;
-    if !cfg.record.mcap {
-        return Ok(record);
-    }
-    let path = out.join("flight.mcap");
-    record
-        .with_mcap(&path, streams)
-        .map_err(CliError::write(path))
-}
-
-fn sim(args: &FlightArgs, out: &Path) -> Result<(), CliError> {
-    let cfg = cli::load_config(args, None)?;
-    if cfg.swap.as_ref().is_some_and(|s| s.to_cmd.is_some()) {
-        return Err(CliError::Usage(
-            "invalid config: `swap.to_cmd` only `launch` can swap to an external controller".into(),
-        ));
-    }
-    prepare_out(out)?;
-    let mut record = create_record(out, &cfg, Streams::Flight)?;
-    let started = std::time::Instant::now();
-    let err = flight::fly(&cfg, &mut record);
-    let elapsed = started.elapsed();
-    let fin = report::write_flight(
-        out,
-        &cfg,
-        &mut record,
-        err.as_ref().map(|e| e.to_string()),
-        "sim",
-    )
-    .map_err(CliError::write(out))?;
-    if fin.ticks > 0 {
-        say!(
-            "scenario {} controller {:?} observer {:?} seed {}: {} ticks in {:.3} s",
-            cfg.scenario.name(),
-            cfg.controller,
-            cfg.observer_kind(),
-            cfg.seed,
-            fin.ticks,
-            elapsed.as_secs_f64()
-        );
-        say!("{}", metrics::table(&fin.metrics, Task::of(&cfg.reference)));
-        say!(
-            "wrote {}/trajectory.csv and {}/metrics.json",
-            out.display(),
-            out.display()
-        );
-        plots(out, &cfg, &fin.plot_rows, false);
-    }
-    match err {
-        Some(e) => Err(e.into()),
-        None => Ok(()),
-    }
-}
-
-fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> Result<(), CliError> {
-    let cfg = cli::load_config(args, Some(pargs))?;
-    let cmds = pipeline::stage_commands(&cfg)?;
-    pipeline::check_placement(&cfg)?;
-    prepare_out(out)?;
-    let record = create_record(out, &cfg, Streams::FlightAndTiming)?;
-    let started = std::time::SystemTime::now();
-    let bar = orchestrator::progress_bar(cfg.ticks(), "launch");
-    let mut outcome = pipeline::launch(&cfg, &cmds, record, &mut |k| {
-        bar.set(k);
-        true
-    });
-    bar.finish();
-    let err = outcome.error.as_ref().map(|e| e.to_string());
-    let fin = report::write_flight(out, &cfg, &mut outcome.rows, err, "launch")
-        .map_err(CliError::write(out))?;
-    let md = orchestrator::latency::report::write_latency(out, &cfg, &outcome, started)
-        .map_err(CliError::write(out.join("latency.json")))?;
-    if fin.ticks > 0 {
-        say!(
-            "pipeline run {:016x}: scenario {} controller {:?} observer {:?} seed {}: {} ticks",
-            outcome.run_id,
-            cfg.scenario.name(),
-            cfg.controller,
-            cfg.observer_kind(),
-            cfg.seed,
-            fin.ticks
-        );
-        say!("{}", metrics::table(&fin.metrics, Task::of(&cfg.reference)));
-        say!("{md}");
-        say!(
-            "wrote trajectory.csv, metrics.json, latency.json, latency.md, latency.hlog to {}",
-            out.display()
-        );
-        plots(out, &cfg, &fin.plot_rows, true);
-    }
-    match outcome.error {
-        Some(e) => Err(e.into()),
-        None => Ok(()),
-    }
-}
-
-fn bench(
-    args: &FlightArgs,
-    ticks: u64,
-    budget: f64,
-    only: &[String],
-    controller_cmd: Option<String>,
-    out: &Path,
-) -> Result<(), CliError> {
-    let mut cfg = cli::load_config(args, None)?;
-    if controller_cmd.is_some() {
-        cfg.pipeline.controller_cmd = controller_cmd;
-        cfg.validate()
-            .map_err(orchestrator::config::LoadError::from)?;
-    }
-    if ticks == 0 || !(budget > 0.0 && budget.is_finite()) {
-        return Err(CliError::Usage(
-            "--ticks and --budget must be positive".into(),
-        ));
-    }
-    let mut matrix = orchestrator::bench::default_matrix();
-    if !only.is_empty() {
-        matrix = only
-            .iter()
-            .map(|o| cli::parse_bench_only(o).map_err(CliError::Usage))
-            .collect::<Result<_, _>>()?;
-    }
-    let mut probe = cfg.clone();
-    for (p, _) in &matrix {
-        probe.pipeline.placement = *p;
-        pipeline::check_placement(&probe)?;
-    }
-    prepare_out(out)?;
-    let rows = orchestrator::bench::run(
-        &cfg,
-        &matrix,
-        ticks,
-        std::time::Duration::from_secs_f64(budget),
-        out,
-    )
-    .map_err(CliError::Failed)?;
-    say!("{}\n", orchestrator::latency::cpu_description());
-    say!("{}", orchestrator::bench::table(&rows));
-    say!(
-        "wrote {}/bench.md and {}/bench.json",
-        out.display(),
-        out.display()
-    );
-    Ok(())
-}
-
-/// Draw the plots next to the results from the record's decimated rows; a
-/// missing font only warns (the numbers are written already).
-fn plots(out: &Path, cfg: &FlightConfig, rows: &[flight::Row], latency: bool) {
-    let label = orchestrator::plot::run_label(cfg);
-    let mut files = match orchestrator::plot::write_flight_plots(out, &label, rows) {
-        Ok(f) => f,
-        Err(e) => {
-            eprintln!("warning: no plots: {e}");
-            return;
-        }
-    };
-    if latency {
-        match orchestrator::plot::write_latency_plots(out) {
-            Ok(mut f) => files.append(&mut f),
-            Err(e) => eprintln!("warning: no latency plots: {e}"),
-        }
-    }
-    say!("wrote {} plots to {}", files.len(), out.display());
-}
-
-fn check_clean(run_id: &str) -> Result<(), CliError> {
-    let id = u64::from_str_radix(run_id, 16)
-        .map_err(|_| CliError::Usage(format!("`{run_id}` is not a run id (16 hex digits)")))?;
-    let mut found: Vec<String> = quad_wire::stage::processes_mentioning(run_id)
-        .into_iter()
-        .map(|(pid, cmd)| format!("process {pid}: {cmd}"))
-        .collect();
-    found.extend(quad_wire::transport::leftovers(id));
-    if found.is_empty() {
-        say!("run {run_id}: no process and no shared-memory resource left");
-        return Ok(());
-    }
-    for f in &found {
-        say!("left behind: {f}");
-    }
-    Err(CliError::Failed(format!(
-        "run {run_id}: {} things left behind",
-        found.len()
-    )))
-}
-
-/// `wire-schema`: the wire as JSON on stdout (see `quad_wire::schema`).
-fn wire_schema() -> Result<(), CliError> {
-    let doc = serde_json::to_string_pretty(&quad_wire::schema::schema())
-        .map_err(|e| CliError::Failed(format!("wire-schema: {e}")))?;
-    say!("{doc}");
-    Ok(())
 }

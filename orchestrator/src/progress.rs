@@ -43,11 +43,6 @@ impl Progress {
         Progress { bar }
     }
 
-    /// Whether anything is drawn.
-    pub fn is_visible(&self) -> bool {
-        !self.bar.is_hidden()
-    }
-
     /// Set the number of steps done.
     pub fn set(&self, n: u64) {
         self.bar.set_position(n);

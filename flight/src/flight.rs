@@ -1,0 +1,192 @@
+//! The in-process flight: the stage libraries stepped in the order the
+//! pipeline runs them. This is the reference the multi-process run must
+//! reproduce bit for bit.
+//!
+//! Order inside tick `k` (DECISIONS.md section 2):
+//! 1. the plant measures its state `x_k` (measurement noise drawn);
+//! 2. the estimator corrects with the measurement;
+//! 3. the controller computes `u_k` from the estimate and the reference at `t_k`;
+//! 4. the estimator propagates with `u_k`;
+//! 5. the plant integrates `x_k -> x_{k+1}` holding `u_k`, `Omega(u_k)` and
+//!    the tick's disturbance.
+//!
+//! In the pipeline step 4 runs in the estimator process at the start of
+//! tick `k + 1` and step 5 in the plant process on tick `k + 1`: the same
+//! operations on the same values, so the same bits.
+
+use controller::reference::Trajectory;
+use controller::Controller;
+use estimator::Estimator;
+use plant::{Plant, PlantError};
+use quad_common::{mixing, tick_time, Command, Estimate, Measurement, Reference, State};
+
+use crate::config::FlightConfig;
+use crate::RowSink;
+
+/// Everything recorded about one tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Row {
+    pub tick: u64,
+    /// `t_k = k dt` [s].
+    pub t_s: f64,
+    /// True state `x_k` (eq 3 order).
+    pub truth: State,
+    pub meas: Measurement,
+    pub est: Estimate,
+    pub cmd: Command,
+    /// Residual rotor speed of `u_k` [rad/s] (eq 2).
+    pub omega: f64,
+    pub reference: Reference,
+}
+
+impl Row {
+    /// A row of zeros (what a row read from `trajectory.csv` holds in the
+    /// fields the file does not have).
+    pub fn zeroed() -> Self {
+        Row {
+            tick: 0,
+            t_s: 0.0,
+            truth: State::zeros(),
+            meas: Measurement::default(),
+            est: Estimate::default(),
+            cmd: Command::default(),
+            omega: 0.0,
+            reference: Reference::default(),
+        }
+    }
+}
+
+/// A flight that stopped early.
+#[derive(Debug, Clone)]
+pub struct FlightError {
+    pub tick: u64,
+    pub t_s: f64,
+    pub what: String,
+    /// The row of tick `tick` when it was complete (measured, estimated,
+    /// commanded) and only the step to the next tick failed: it is kept, as
+    /// the pipeline keeps it.
+    pub row: Option<Box<Row>>,
+}
+
+impl std::fmt::Display for FlightError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "flight stopped at tick {} (t = {:.3} s): {}",
+            self.tick, self.t_s, self.what
+        )
+    }
+}
+
+impl std::error::Error for FlightError {}
+
+/// The three stages in one process.
+#[derive(Clone)]
+pub struct Flight {
+    pub plant: Plant,
+    pub estimator: Estimator,
+    pub controller: Controller,
+    pub reference: Trajectory,
+    params: quad_common::QuadParams,
+    dt_s: f64,
+    tick: u64,
+    /// Hot swap: at this tick, the law changes to this controller.
+    swap: Option<(u64, Controller)>,
+}
+
+impl Flight {
+    pub fn new(cfg: &FlightConfig) -> Self {
+        let params = cfg.plant.params;
+        Flight {
+            plant: Plant::new(&cfg.plant, cfg.seed, cfg.dt_s),
+            estimator: Estimator::new(cfg.observer_kind(), &cfg.estimator, &params, cfg.dt_s),
+            controller: Controller::new(cfg.controller, &cfg.control, &params, cfg.dt_s),
+            reference: cfg.reference.clone(),
+            params,
+            dt_s: cfg.dt_s,
+            tick: 0,
+            // An external law (`to_cmd`) cannot fly in process; `sim` refuses such a config.
+            swap: cfg.swap.as_ref().and_then(|sw| {
+                sw.to.map(|to| {
+                    (
+                        sw.tick(cfg.dt_s),
+                        Controller::new(to, &cfg.control, &params, cfg.dt_s),
+                    )
+                })
+            }),
+        }
+    }
+
+    /// Next tick number.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+
+    /// One control tick; allocation-free.
+    pub fn step(&mut self) -> Result<Row, FlightError> {
+        let k = self.tick;
+        let t_s = tick_time(k, self.dt_s);
+        let truth = self.plant.state();
+        let meas = self.plant.measure();
+        let est = self.estimator.correct(&meas);
+        let reference = self.reference.eval(t_s);
+        if self.swap.as_ref().is_some_and(|(at, _)| *at == k) {
+            if let Some((_, mut next)) = self.swap.take() {
+                // The new law takes over the previous command and its Omega (C4).
+                next.restore(controller::job::handover(&self.controller.snapshot()));
+                self.controller = next;
+            }
+        }
+        let cmd = self.controller.step(&est, &reference);
+        self.estimator.propagate(cmd.u);
+        let omega = mixing::residual_omega(cmd.u, &self.params);
+        let row = Row {
+            tick: k,
+            t_s,
+            truth,
+            meas,
+            est,
+            cmd,
+            omega,
+            reference,
+        };
+        self.plant
+            .advance(cmd.u)
+            .map_err(|e: PlantError| FlightError {
+                tick: k + 1,
+                t_s: tick_time(k + 1, self.dt_s),
+                what: e.to_string(),
+                row: Some(Box::new(row)),
+            })?;
+        self.tick += 1;
+        Ok(row)
+    }
+}
+
+/// Fly the whole configured duration in process, recording every tick's
+/// row into `record` as it is flown. On an early stop the rows up to the
+/// last completed tick are recorded (the failing tick's row too when it was
+/// complete, as the pipeline keeps it) and the error is returned.
+pub fn fly(cfg: &FlightConfig, record: &mut impl RowSink) -> Option<FlightError> {
+    let mut f = Flight::new(cfg);
+    for _ in 0..cfg.ticks() {
+        match f.step() {
+            Ok(r) => record.push(r),
+            Err(mut e) => {
+                if let Some(r) = e.row.take() {
+                    record.push(*r);
+                }
+                return Some(e);
+            }
+        }
+    }
+    None
+}
+
+/// [`fly`] into memory: every row in a vector (tests and short flights;
+/// memory grows with the flight, about 0.5 GB per million ticks).
+pub fn run(cfg: &FlightConfig) -> (Vec<Row>, Option<FlightError>) {
+    let mut rows = Vec::new();
+    let err = fly(cfg, &mut rows);
+    (rows, err)
+}

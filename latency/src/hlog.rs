@@ -1,0 +1,81 @@
+//! `latency.hlog`: the run's per-second intervals as an HdrHistogram interval
+//! log (V2 deflate), readable by the standard HdrHistogram tools.
+
+use std::io::{self, Write};
+use std::path::Path;
+use std::time::{Duration, SystemTime};
+
+use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
+use hdrhistogram::serialization::{Deserializer, V2DeflateSerializer};
+use hdrhistogram::Histogram;
+
+use super::Recorder;
+
+impl Recorder {
+    /// Write the interval log.
+    pub fn write_hlog(&self, path: &Path, start: SystemTime) -> io::Result<()> {
+        let mut f = io::BufWriter::new(std::fs::File::create(path)?);
+        let mut ser = V2DeflateSerializer::new();
+        let mut w = IntervalLogWriterBuilder::new()
+            .add_comment("quadpipe latency log: values in ns, one interval per second per tag")
+            .with_start_time(start)
+            .with_base_time(start)
+            .with_max_value_divisor(1.0)
+            .begin_log_with(&mut f, &mut ser)?;
+        let mut de = Deserializer::new();
+        for i in &self.intervals {
+            let hist: Histogram<u64> = de
+                .deserialize(&mut i.encoded.as_slice())
+                .map_err(|e| io::Error::other(format!("interval histogram: {e:?}")))?;
+            w.write_histogram(
+                &hist,
+                Duration::from_nanos(i.start_ns),
+                Duration::from_nanos(i.duration_ns),
+                Tag::new(i.metric.name()),
+            )
+            .map_err(|e| io::Error::other(format!("{e:?}")))?;
+        }
+        drop(w);
+        f.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Metric;
+
+    #[test]
+    fn summaries_and_interval_log() {
+        let mut r = Recorder::new(0);
+        for i in 1..=1000u64 {
+            r.record(Metric::EndToEnd, i * 1000);
+            r.tick(i * 2_000_000); // 2 s in total: two intervals
+        }
+        r.finish(2_000_000_001);
+        let s = r.summaries();
+        assert_eq!(s.len(), 1);
+        let e = s[0].1;
+        assert_eq!(e.count, 1000);
+        assert!(
+            (e.p50_ns as f64 - 500_000.0).abs() < 1000.0,
+            "p50 {}",
+            e.p50_ns
+        );
+        let dir = std::env::temp_dir().join(format!("hlog-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let p = dir.join("l.hlog");
+        r.write_hlog(&p, SystemTime::UNIX_EPOCH).expect("write");
+        let text = std::fs::read(&p).expect("read");
+        let n = hdrhistogram::serialization::interval_log::IntervalLogIterator::new(&text)
+            .filter_map(|e| match e {
+                Ok(hdrhistogram::serialization::interval_log::LogEntry::Interval(i)) => {
+                    Some(i.tag().map(|t| t.as_str().to_string()))
+                }
+                _ => None,
+            })
+            .count();
+        assert!(n >= 2, "at least two intervals, got {n}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+}

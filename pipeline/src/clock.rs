@@ -1,0 +1,77 @@
+//! Real-time pacing: waiting for a tick's absolute deadline, per
+//! [`RtClock`] (sleep, spin, or sleep then spin the last microseconds).
+
+use quad_wire::wire;
+
+use quad_flight::config::RtClock;
+
+/// Sleep until CLOCK_MONOTONIC reaches `deadline_ns`: a timer sleep to
+/// `deadline_ns - spin_ns`, then a busy wait for the rest.
+pub(super) fn sleep_until(deadline_ns: u64, spin_ns: u64) {
+    let wake = deadline_ns.saturating_sub(spin_ns);
+    if wire::monotonic_ns() < wake {
+        let ts = libc::timespec {
+            tv_sec: (wake / 1_000_000_000) as libc::time_t,
+            tv_nsec: (wake % 1_000_000_000) as libc::c_long,
+        };
+        // SAFETY: valid timespec; absolute sleep on CLOCK_MONOTONIC; EINTR just ends the sleep early.
+        unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            );
+        }
+    }
+    while wire::monotonic_ns() < deadline_ns {
+        std::hint::spin_loop();
+    }
+}
+
+/// The absolute deadlines of a real-time run: tick `k` is due at
+/// `start_ns + k period_ns` (CLOCK_MONOTONIC).
+pub(super) struct Schedule {
+    /// Tick period [ns].
+    pub(super) period_ns: u64,
+    /// Deadline of tick 0 [ns].
+    start_ns: u64,
+    /// Busy-wait this long before each deadline instead of sleeping [ns].
+    spin_ns: u64,
+}
+
+impl Schedule {
+    /// A schedule at `rate_hz`, waiting per `clock`; the orchestrator's
+    /// timer slack goes to 1 ns for precise absolute sleeps.
+    pub(super) fn new(rate_hz: f64, clock: RtClock) -> Self {
+        // SAFETY: prctl with PR_SET_TIMERSLACK and a plain integer argument.
+        unsafe {
+            libc::prctl(libc::PR_SET_TIMERSLACK, 1);
+        }
+        let period_ns = (1e9 / rate_hz).round() as u64;
+        Schedule {
+            period_ns,
+            start_ns: 0,
+            spin_ns: clock.spin_ns(period_ns),
+        }
+    }
+
+    /// Tick 0 is due at `start_ns`.
+    pub(super) fn start_at(&mut self, start_ns: u64) {
+        self.start_ns = start_ns;
+    }
+
+    /// After a restart: tick `k` is due one period from now, and the rest follow.
+    pub(super) fn resume_at(&mut self, k: u64) {
+        self.start_ns = (wire::monotonic_ns() + self.period_ns).wrapping_sub(k * self.period_ns);
+    }
+
+    /// Wait for the deadline of tick `k`, and return it. The chain is idle
+    /// then (the previous tick is done), so the final spin costs no stage
+    /// any time even when it shares the orchestrator's core.
+    pub(super) fn wait_for(&self, k: u64) -> u64 {
+        let d = self.start_ns.wrapping_add(k * self.period_ns);
+        sleep_until(d, self.spin_ns);
+        d
+    }
+}

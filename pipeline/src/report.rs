@@ -1,0 +1,235 @@
+//! The latency report of a pipeline run: `latency.json`, `latency.md`, and
+//! (through `quad_latency::hlog`) `latency.hlog`.
+
+use std::path::Path;
+
+use serde_json::json;
+
+use crate::{Outcome, PROCESSES};
+use quad_flight::config::FlightConfig;
+use quad_latency::stall::Attribution;
+use quad_latency::{cpu_description, markdown_table, Metric, Summary};
+
+/// Write the latency report of a pipeline run (`latency.json`,
+/// `latency.md`, `latency.hlog`); returns the markdown.
+pub fn write_latency(
+    out: &Path,
+    cfg: &FlightConfig,
+    o: &Outcome,
+    started: std::time::SystemTime,
+) -> std::io::Result<String> {
+    let summaries = o.latency.summaries();
+    let doc = json_report(cfg, o, &summaries)?;
+    std::fs::write(
+        out.join("latency.json"),
+        serde_json::to_string_pretty(&doc).map_err(std::io::Error::other)?,
+    )?;
+    let md = markdown_report(cfg, o, &summaries);
+    std::fs::write(out.join("latency.md"), &md)?;
+    o.latency.write_hlog(&out.join("latency.hlog"), started)?;
+    Ok(md)
+}
+
+fn mode_name(cfg: &FlightConfig) -> &'static str {
+    if cfg.pipeline.rate_hz.is_some() {
+        "realtime"
+    } else {
+        "lockstep"
+    }
+}
+
+fn ticks_per_s(o: &Outcome) -> f64 {
+    if o.loop_s > 0.0 {
+        o.rows.len() as f64 / o.loop_s
+    } else {
+        0.0
+    }
+}
+
+/// The document of `latency.json`.
+fn json_report(
+    cfg: &FlightConfig,
+    o: &Outcome,
+    summaries: &[(Metric, Summary)],
+) -> std::io::Result<serde_json::Value> {
+    let p = &cfg.pipeline;
+    let blame = attribution(o);
+    let mut hist = serde_json::Map::new();
+    for (m, s) in summaries {
+        hist.insert(
+            m.name().to_string(),
+            serde_json::to_value(s).map_err(std::io::Error::other)?,
+        );
+    }
+    let placement: serde_json::Map<String, serde_json::Value> = PROCESSES
+        .iter()
+        .zip(p.placement.cores.iter())
+        .map(|(n, c)| (n.to_string(), json!(c)))
+        .collect();
+    Ok(json!({
+        "run_id": format!("{:016x}", o.run_id),
+        "mode": mode_name(cfg),
+        "rate_hz": p.rate_hz,
+        "complete": o.error.is_none(),
+        "error": o.error.as_ref().map(|e| e.to_string()),
+        "error_noticed_monotonic_ns": o.error_noticed_ns,
+        "ticks_planned": cfg.ticks(),
+        "ticks_completed": o.rows.len(),
+        "loop_wall_s": o.loop_s,
+        "ticks_per_s": ticks_per_s(o),
+        "lost_samples": o.latency.lost_samples,
+        "duplicate_samples": o.latency.duplicate_samples,
+        "out_of_order_samples": o.latency.out_of_order_samples,
+        "deadline_misses": o.latency.deadline_misses,
+        "deadline_misses_machine": blame.deadline_misses_machine,
+        "deadline_misses_pipeline": blame.deadline_misses_pipeline,
+        "late_start_threshold_us": p.late_start_us,
+        "late_starts_machine": blame.late_starts_machine,
+        "late_starts_pipeline": blame.late_starts_pipeline,
+        "late_ticks_not_attributed": o.latency.late_not_kept,
+        "machine_stalls": o.stalls.as_ref().map(|s| s.to_json(o.latency.run_start_ns())),
+        "tick_breakdown": o.latency.breakdown(),
+        "placement": placement,
+        "placement_name": p.placement.to_string(),
+        "wait_strategy": p.wait.to_string(),
+        "rt_clock": p.rt_clock.to_string(),
+        "rt_priority_requested": p.rt_priority,
+        "mlock_requested": p.mlock(),
+        "rt_privileges": o.rt,
+        "cpu": cpu_description(),
+        "controller": cfg.controller,
+        "observer": cfg.observer_kind(),
+        "histograms": hist,
+        "restarts": o.restarts,
+        "memory": o.memory,
+        "swap": cfg.swap,
+    }))
+}
+
+/// The real-time clock and privileges of a run, for `latency.md` (empty
+/// for a lockstep run without privileges asked for).
+fn rt_lines(cfg: &FlightConfig, o: &Outcome) -> String {
+    let p = &cfg.pipeline;
+    let mut s = String::new();
+    if p.rate_hz.is_some() {
+        s.push_str(&format!("- real-time clock: {}\n", p.rt_clock));
+    }
+    if !o.rt.is_empty() {
+        let got: Vec<String> =
+            o.rt.iter()
+                .map(|r| {
+                    format!(
+                        "{} {} {} ({} kB locked)",
+                        r.process, r.state.policy, r.state.priority, r.state.locked_kb
+                    )
+                })
+                .collect();
+        s.push_str(&format!("- real-time privileges: {}\n", got.join(", ")));
+    }
+    if !s.is_empty() {
+        s.push('\n');
+    }
+    s
+}
+
+/// The text of `latency.md`.
+fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summary)]) -> String {
+    let p = &cfg.pipeline;
+    let mut md = String::new();
+    md.push_str(&format!(
+        "## Latency report ({}{}){}\n\n",
+        mode_name(cfg),
+        p.rate_hz.map(|r| format!(" at {r} Hz")).unwrap_or_default(),
+        if o.error.is_none() {
+            ""
+        } else {
+            " — INCOMPLETE"
+        }
+    ));
+    if let Some(e) = &o.error {
+        md.push_str(&format!("Run stopped early: {e}\n\n"));
+    }
+    md.push_str(&format!(
+        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- ticks: {} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n\nAll times in microseconds.\n\n",
+        cpu_description(),
+        p.placement,
+        p.wait,
+        o.rows.len(),
+        cfg.ticks(),
+        o.loop_s,
+        ticks_per_s(o),
+        o.latency.lost_samples,
+        o.latency.duplicate_samples,
+        o.latency.out_of_order_samples,
+        o.latency.deadline_misses,
+    ));
+    md.push_str(&rt_lines(cfg, o));
+    md.push_str(&markdown_table(summaries));
+    if let Some(b) = o.latency.breakdown() {
+        md.push_str(&b.markdown());
+    }
+    if cfg.pipeline.rate_hz.is_some() || o.stalls.is_some() {
+        md.push_str(&stalls_markdown(cfg, o));
+    }
+    if !o.restarts.is_empty() {
+        md.push_str("\nRestarts:\n");
+        for r in &o.restarts {
+            md.push_str(&format!("- at tick {}: {}\n", r.tick, r.reason));
+        }
+    }
+    if !o.memory.is_empty() {
+        md.push_str(&format!(
+            "\n| process | RSS after {} ticks [kB] | RSS at the end [kB] |\n|---|---:|---:|\n",
+            crate::MEMORY_SAMPLE_TICK
+        ));
+        for m in &o.memory {
+            md.push_str(&format!(
+                "| {} | {} | {} |\n",
+                m.process, m.rss_kb_start, m.rss_kb_end
+            ));
+        }
+    }
+    md
+}
+
+/// The run's late ticks, split into the machine's and the pipeline's (see [`quad_latency::stall::attribute`]).
+fn attribution(o: &Outcome) -> Attribution {
+    let gaps = o.stalls.as_ref().map(|s| s.gap_lists()).unwrap_or_default();
+    quad_latency::stall::attribute(&o.latency.late, &gaps)
+}
+
+/// The machine-stall section of `latency.md`: the probe's figures and the attribution.
+fn stalls_markdown(cfg: &FlightConfig, o: &Outcome) -> String {
+    let a = attribution(o);
+    let mut md = String::from("\n### Machine stalls and who missed the deadlines\n\n");
+    match &o.stalls {
+        Some(s) => {
+            md.push_str(&format!(
+                "Stall probe (a pinned thread reading CLOCK_MONOTONIC on each probed core; gaps over {} us):\n\n",
+                s.threshold_ns / 1000
+            ));
+            for l in s.summary_lines() {
+                md.push_str(&format!("- {l}\n"));
+            }
+        }
+        None => md.push_str(
+            "No stall probe ran (no idle core, or `pipeline.stall_probe = \"off\"`): every late tick counts as the pipeline's.\n",
+        ),
+    }
+    md.push_str(&format!(
+        "\n| late ticks | machine (a stall overlaps the window) | pipeline |\n|---|---:|---:|\n| deadline misses (chain not through within the period) | {} | {} |\n| late starts (tick left > {} us after its deadline) | {} | {} |\n",
+        a.deadline_misses_machine,
+        a.deadline_misses_pipeline,
+        cfg.pipeline.late_start_us,
+        a.late_starts_machine,
+        a.late_starts_pipeline
+    ));
+    if o.latency.late_not_kept > 0 {
+        md.push_str(&format!(
+            "\n{} late ticks beyond the first {} were counted, not attributed.\n",
+            o.latency.late_not_kept,
+            o.latency.late.len()
+        ));
+    }
+    md
+}

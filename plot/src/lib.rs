@@ -1,0 +1,97 @@
+//! Plots: the paper's flight figures (Figs 5-8, the control inputs, the
+//! observer error) from typed rows, and the latency figures (percentile
+//! distribution of every histogram, start jitter over time) from
+//! `latency.hlog`. Every figure is written as PNG and SVG.
+//!
+//! * [`font`]: the TrueType font, loaded at run time;
+//! * [`draw`]: panels, series, x-y and 3-D figures;
+//! * [`figures`]: one function per flight figure, shared by `sim`,
+//!   `launch`, `plot DIR` and `compare`;
+//! * [`latency`]: the HLOG reader and the latency figures;
+//! * [`sweep`]: the figures of a sweep (distributions, success against each drawn parameter).
+
+pub mod draw;
+pub mod figures;
+pub mod font;
+pub mod latency;
+pub mod sweep;
+
+use std::path::Path;
+
+pub use draw::{PALETTE, REF_COLOR};
+pub use figures::{write_flight_plots, Run};
+pub use font::{ensure_font, FONT_PATHS};
+pub use latency::{for_each_interval, summarize, write_latency_plots, HlogSummary, LoggedInterval};
+
+use quad_flight::config::FlightConfig;
+use quad_flight::Row;
+use quad_record::{self as record, Decimated};
+
+/// A figure that could not be drawn or read: the message names the file
+/// and what failed (font, backend, data).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct PlotError(pub String);
+
+impl From<String> for PlotError {
+    fn from(s: String) -> Self {
+        PlotError(s)
+    }
+}
+
+impl From<&str> for PlotError {
+    fn from(s: &str) -> Self {
+        PlotError(s.to_string())
+    }
+}
+
+/// The decimated rows of `dir/trajectory.csv`, read as a stream of typed
+/// rows (constant memory for any flight length).
+pub fn read_dir_rows(dir: &Path) -> Result<Vec<Row>, PlotError> {
+    let p = dir.join("trajectory.csv");
+    let what = |e: std::io::Error| format!("reading {}: {e}", p.display());
+    let mut d = Decimated::new();
+    let mut n = 0u64;
+    for r in record::read_rows(&p).map_err(what)? {
+        d.push(&r.map_err(what)?);
+        n += 1;
+    }
+    if n == 0 {
+        return Err(format!("{} has no rows", p.display()).into());
+    }
+    Ok(d.into_rows())
+}
+
+/// The end of every figure title: ` — scenario A, nsmc + smo, seed 1`.
+pub fn run_label(cfg: &FlightConfig) -> String {
+    let name = |v: serde_json::Result<serde_json::Value>| {
+        v.ok()
+            .and_then(|v| v.as_str().map(String::from))
+            .unwrap_or_else(|| "?".into())
+    };
+    format!(
+        " — scenario {}, {} + {}, seed {}",
+        cfg.scenario.name(),
+        name(serde_json::to_value(cfg.controller)),
+        name(serde_json::to_value(cfg.observer_kind())),
+        cfg.seed
+    )
+}
+
+/// [`run_label`] from `dir/metrics.json`, or nothing without it.
+pub fn dir_label(dir: &Path) -> String {
+    let Ok(text) = std::fs::read_to_string(dir.join("metrics.json")) else {
+        return String::new();
+    };
+    let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return String::new();
+    };
+    let s = |k: &str| v[k].as_str().unwrap_or("?").to_string();
+    format!(
+        " — scenario {}, {} + {}, seed {}",
+        s("scenario"),
+        s("controller"),
+        s("observer"),
+        v["seed"]
+    )
+}

@@ -1,0 +1,24 @@
+//! The flight record: one [`Row`](quad_flight::Row) per tick, streamed to
+//! `trajectory.csv` while the flight runs, with the metrics computed
+//! incrementally and a bounded, decimated copy of the rows kept for the
+//! plots. Memory is independent of the flight's length (issue 8 point 3).
+//!
+//! * [`csv`]: the file format, its writer and a typed streaming reader;
+//! * [`sink`]: [`FlightRecord`], the one sink `sim` and `launch` both record
+//!   through (so equal rows give byte-identical files);
+//! * [`decimate`]: the bounded series of rows the figures are drawn from;
+//! * [`mcap`]: `flight.mcap`, every stream as JSON messages for Foxglove;
+//! * [`outputs`]: finishing a run's files (`metrics.json`).
+
+pub mod csv;
+pub mod decimate;
+pub mod mcap;
+pub mod outputs;
+pub mod sink;
+
+pub use csv::{format_row, header, read_rows, RowReader};
+pub use decimate::Decimated;
+pub use mcap::{McapLog, Streams};
+pub use outputs::{write_flight, write_flight_rows};
+pub use quad_flight::RowSink;
+pub use sink::{Finished, FlightRecord};

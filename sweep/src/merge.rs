@@ -1,0 +1,199 @@
+//! `merge`: the shard folders of one sweep, checked to belong together
+//! (same spec hash and tool version, each shard exactly once), read back
+//! and put in the order the unsharded sweep writes.
+
+use std::path::{Path, PathBuf};
+
+use crate::row::RunRow;
+use crate::spec::{Spec, SpecError};
+use crate::{table, SweepInfo};
+
+/// Why shards cannot be merged.
+#[derive(Debug, thiserror::Error)]
+pub enum MergeError {
+    #[error("merge: {}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("merge: {} has no sweep.json and no shard-* folder", .0.display())]
+    NoShards(PathBuf),
+    #[error("merge: {}: {source}", path.display())]
+    Info {
+        path: PathBuf,
+        #[source]
+        source: serde_json::Error,
+    },
+    #[error("merge: {}: {msg}", path.display())]
+    Table { path: PathBuf, msg: String },
+    #[error("merge: {} has {what} {this} but {} has {first}: shards of different sweeps", dir.display(), first_dir.display())]
+    Mismatch {
+        dir: PathBuf,
+        first_dir: PathBuf,
+        what: &'static str,
+        this: String,
+        first: String,
+    },
+    #[error("merge: {}: runs.parquet and sweep.json disagree on the spec hash or version", .0.display())]
+    Disagree(PathBuf),
+    #[error("merge: {} is a shard of {count} but {} of {first_count}", dir.display(), first_dir.display())]
+    Count {
+        dir: PathBuf,
+        count: u64,
+        first_dir: PathBuf,
+        first_count: u64,
+    },
+    #[error(
+        "merge: shard {index}/{count} given {times} times (need each of the {count} shards once)"
+    )]
+    Shard {
+        index: u64,
+        count: u64,
+        times: usize,
+    },
+    #[error("merge: spec in sweep.json: {0}")]
+    Spec(#[source] SpecError),
+    #[error("merge: the spec in sweep.json does not match its hash (written by another version?)")]
+    Hash,
+}
+
+/// The shards of one sweep, read back.
+#[derive(Debug)]
+pub struct Merged {
+    pub spec: Spec,
+    /// The merged sweep's `sweep.json` (shard 0 of 1).
+    pub info: SweepInfo,
+    /// Every row, in the order of the unsharded sweep.
+    pub rows: Vec<RunRow>,
+    pub shards: usize,
+}
+
+/// Find, check and read the shards named by `dirs` (shard folders, or
+/// folders holding `shard-*` folders).
+pub fn merge(dirs: &[PathBuf]) -> Result<Merged, MergeError> {
+    let found: Vec<(PathBuf, SweepInfo)> = shard_dirs(dirs)?
+        .into_iter()
+        .map(|d| read_info(&d).map(|i| (d, i)))
+        .collect::<Result<_, _>>()?;
+    check_shards(&found)?;
+    let first = found[0].1.clone();
+    let t: toml::Table = first.spec_toml.parse().map_err(|e: toml::de::Error| {
+        MergeError::Spec(SpecError::Parse {
+            path: found[0].0.join("sweep.json"),
+            msg: e.to_string(),
+        })
+    })?;
+    let spec = Spec::from_table(t).map_err(MergeError::Spec)?;
+    if spec.hash() != first.spec_hash {
+        return Err(MergeError::Hash);
+    }
+    let mut rows = Vec::new();
+    for (d, _) in &found {
+        let p = d.join("runs.parquet");
+        rows.extend(table::read(&p, &spec).map_err(|msg| MergeError::Table { path: p, msg })?);
+    }
+    let pos = |r: &RunRow| {
+        let s = spec.scenarios.iter().position(|s| *s == r.scenario);
+        let v = spec.variants.iter().position(|v| v.name == r.law);
+        (r.run, s.unwrap_or(usize::MAX), v.unwrap_or(usize::MAX))
+    };
+    rows.sort_by_key(pos);
+    Ok(Merged {
+        spec,
+        info: SweepInfo {
+            shard_index: 0,
+            shard_count: 1,
+            ..first
+        },
+        rows,
+        shards: found.len(),
+    })
+}
+
+/// The shard folders named by `dirs`: each folder with a `sweep.json`, or
+/// its `shard-*` subfolders.
+fn shard_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, MergeError> {
+    let mut out = Vec::new();
+    for d in dirs {
+        if d.join("sweep.json").is_file() {
+            out.push(d.clone());
+            continue;
+        }
+        let mut subs: Vec<PathBuf> = std::fs::read_dir(d)
+            .map_err(|source| MergeError::Read {
+                path: d.clone(),
+                source,
+            })?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.join("sweep.json").is_file()
+                    && p.file_name()
+                        .is_some_and(|n| n.to_string_lossy().starts_with("shard-"))
+            })
+            .collect();
+        if subs.is_empty() {
+            return Err(MergeError::NoShards(d.clone()));
+        }
+        subs.sort();
+        out.append(&mut subs);
+    }
+    Ok(out)
+}
+
+fn read_info(dir: &Path) -> Result<SweepInfo, MergeError> {
+    let path = dir.join("sweep.json");
+    let text = std::fs::read_to_string(&path).map_err(|source| MergeError::Read {
+        path: path.clone(),
+        source,
+    })?;
+    serde_json::from_str(&text).map_err(|source| MergeError::Info { path, source })
+}
+
+/// Check that the shards are all the shards of one sweep, each once.
+fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), MergeError> {
+    let (d0, first) = &found[0];
+    for (d, i) in found {
+        for (what, a, b) in [
+            ("spec hash", &i.spec_hash, &first.spec_hash),
+            ("tool version", &i.version, &first.version),
+        ] {
+            if a != b {
+                return Err(MergeError::Mismatch {
+                    dir: d.clone(),
+                    first_dir: d0.clone(),
+                    what,
+                    this: a.clone(),
+                    first: b.clone(),
+                });
+            }
+        }
+        let p = d.join("runs.parquet");
+        let meta = table::read_meta(&p).map_err(|msg| MergeError::Table { path: p, msg })?;
+        if meta.spec_hash.as_deref() != Some(&i.spec_hash)
+            || meta.version.as_deref() != Some(&i.version)
+        {
+            return Err(MergeError::Disagree(d.clone()));
+        }
+        if i.shard_count != first.shard_count {
+            return Err(MergeError::Count {
+                dir: d.clone(),
+                count: i.shard_count,
+                first_dir: d0.clone(),
+                first_count: first.shard_count,
+            });
+        }
+    }
+    let n = first.shard_count;
+    for k in 0..n {
+        let times = found.iter().filter(|(_, i)| i.shard_index == k).count();
+        if times != 1 {
+            return Err(MergeError::Shard {
+                index: k,
+                count: n,
+                times,
+            });
+        }
+    }
+    Ok(())
+}

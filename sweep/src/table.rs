@@ -1,0 +1,246 @@
+//! `runs.parquet`: one row per (run, scenario, controller), written and read
+//! with the `parquet` crate's Arrow API.
+//!
+//! Features chosen: `default-features = false, features = ["arrow", "snap"]`.
+//! The defaults bring every codec, and zstd, lz4 and brotli are C libraries
+//! built by `cc` (plus flate2); `arrow` gives the `RecordBatch` writer and
+//! reader used here; `snap` is Snappy in pure Rust, the codec pandas and
+//! pyarrow read everywhere. The file is one row group written in one go,
+//! so the same rows always give the same bytes (`merge` relies on it).
+//!
+//! Columns: `run` (u64), `scenario`, `law` (the spec's controller label),
+//! `controller`, `observer` (strings), `seed` (u64), one column per drawn
+//! parameter (f64, or the `--set` text of a non-numeric choice), `failed`,
+//! `fail_tick`, `fail_time_s`, `fail_reason`, the metrics of
+//! [`super::row::metric_names`] (f64, null where undefined), `success`,
+//! `replay`. Key-value metadata: `quadpipe.spec_hash`, `quadpipe.version`.
+
+use std::fs::File;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::{
+    Array, ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt64Array,
+};
+use arrow_schema::{DataType, Field, Schema};
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
+
+use crate::draw::value_text;
+use crate::row::{metric_names, RunRow};
+use crate::spec::Spec;
+
+/// Metadata key of the spec hash.
+pub const META_SPEC_HASH: &str = "quadpipe.spec_hash";
+/// Metadata key of the tool version.
+pub const META_VERSION: &str = "quadpipe.version";
+
+/// The version written into every result: the crate version.
+pub fn tool_version() -> String {
+    format!("orchestrator {}", env!("CARGO_PKG_VERSION"))
+}
+
+fn schema(spec: &Spec) -> Schema {
+    let mut f = vec![
+        Field::new("run", DataType::UInt64, false),
+        Field::new("scenario", DataType::Utf8, false),
+        Field::new("law", DataType::Utf8, false),
+        Field::new("controller", DataType::Utf8, false),
+        Field::new("observer", DataType::Utf8, false),
+        Field::new("seed", DataType::UInt64, false),
+    ];
+    for p in &spec.params {
+        let t = if p.is_numeric() {
+            DataType::Float64
+        } else {
+            DataType::Utf8
+        };
+        f.push(Field::new(&p.name, t, false));
+    }
+    f.push(Field::new("failed", DataType::Boolean, false));
+    f.push(Field::new("fail_tick", DataType::UInt64, true));
+    f.push(Field::new("fail_time_s", DataType::Float64, true));
+    f.push(Field::new("fail_reason", DataType::Utf8, true));
+    for m in metric_names() {
+        f.push(Field::new(m, DataType::Float64, true));
+    }
+    f.push(Field::new("success", DataType::Boolean, false));
+    f.push(Field::new("replay", DataType::Utf8, false));
+    Schema::new(f)
+}
+
+fn as_f64(v: &toml::Value) -> f64 {
+    match v {
+        toml::Value::Float(x) => *x,
+        toml::Value::Integer(i) => *i as f64,
+        _ => f64::NAN,
+    }
+}
+
+fn batch(spec: &Spec, rows: &[RunRow]) -> Result<RecordBatch, String> {
+    let strs = |f: &dyn Fn(&RunRow) -> String| -> ArrayRef {
+        Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>()))
+    };
+    let mut cols: Vec<ArrayRef> = vec![
+        Arc::new(UInt64Array::from(
+            rows.iter().map(|r| r.run).collect::<Vec<_>>(),
+        )),
+        strs(&|r| r.scenario.name().to_string()),
+        strs(&|r| r.law.clone()),
+        strs(&|r| r.controller.clone()),
+        strs(&|r| r.observer.clone()),
+        Arc::new(UInt64Array::from(
+            rows.iter().map(|r| r.seed).collect::<Vec<_>>(),
+        )),
+    ];
+    for (i, p) in spec.params.iter().enumerate() {
+        if p.is_numeric() {
+            let v: Vec<f64> = rows.iter().map(|r| as_f64(&r.params[i])).collect();
+            cols.push(Arc::new(Float64Array::from(v)));
+        } else {
+            cols.push(strs(&|r| value_text(&r.params[i])));
+        }
+    }
+    cols.push(Arc::new(BooleanArray::from(
+        rows.iter().map(|r| r.failed).collect::<Vec<_>>(),
+    )));
+    cols.push(Arc::new(UInt64Array::from(
+        rows.iter().map(|r| r.fail_tick).collect::<Vec<_>>(),
+    )));
+    cols.push(Arc::new(Float64Array::from(
+        rows.iter().map(|r| r.fail_time_s).collect::<Vec<_>>(),
+    )));
+    cols.push(Arc::new(StringArray::from(
+        rows.iter()
+            .map(|r| r.fail_reason.clone())
+            .collect::<Vec<_>>(),
+    )));
+    for m in 0..metric_names().len() {
+        cols.push(Arc::new(Float64Array::from(
+            rows.iter().map(|r| r.metrics[m]).collect::<Vec<_>>(),
+        )));
+    }
+    cols.push(Arc::new(BooleanArray::from(
+        rows.iter().map(|r| r.success).collect::<Vec<_>>(),
+    )));
+    cols.push(strs(&|r| r.replay.clone()));
+    RecordBatch::try_new(Arc::new(schema(spec)), cols).map_err(|e| e.to_string())
+}
+
+/// Write `rows` to `path` (one row group, Snappy).
+pub fn write(path: &Path, spec: &Spec, rows: &[RunRow]) -> Result<(), String> {
+    let b = batch(spec, rows)?;
+    let props = WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .set_max_row_group_size(rows.len().max(1))
+        .set_key_value_metadata(Some(vec![
+            KeyValue::new(META_SPEC_HASH.into(), spec.hash()),
+            KeyValue::new(META_VERSION.into(), tool_version()),
+        ]))
+        .build();
+    let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut w = ArrowWriter::try_new(file, b.schema(), Some(props)).map_err(|e| e.to_string())?;
+    w.write(&b).map_err(|e| e.to_string())?;
+    w.close().map_err(|e| e.to_string())?;
+    Ok(())
+}
+
+/// What a `runs.parquet` says about itself.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FileMeta {
+    pub spec_hash: Option<String>,
+    pub version: Option<String>,
+}
+
+/// The metadata of `path`.
+pub fn read_meta(path: &Path) -> Result<FileMeta, String> {
+    let file = File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let b = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let kv = b.metadata().file_metadata().key_value_metadata();
+    let get = |k: &str| {
+        kv.and_then(|kv| kv.iter().find(|e| e.key == k))
+            .and_then(|e| e.value.clone())
+    };
+    Ok(FileMeta {
+        spec_hash: get(META_SPEC_HASH),
+        version: get(META_VERSION),
+    })
+}
+
+fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
+    b.column_by_name(name)
+        .and_then(|c| c.as_any().downcast_ref::<T>())
+        .ok_or_else(|| format!("column `{name}` missing or of another type"))
+}
+
+fn opt<T>(a: &dyn Array, i: usize, v: T) -> Option<T> {
+    (!a.is_null(i)).then_some(v)
+}
+
+/// Read the rows of `path`, written for `spec`.
+pub fn read(path: &Path, spec: &Spec) -> Result<Vec<RunRow>, String> {
+    let ctx = |e: String| format!("{}: {e}", path.display());
+    let file = File::open(path).map_err(|e| ctx(e.to_string()))?;
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .and_then(|b| b.build())
+        .map_err(|e| ctx(e.to_string()))?;
+    let mut rows = Vec::new();
+    for b in reader {
+        let b = b.map_err(|e| ctx(e.to_string()))?;
+        rows.extend(rows_of(&b, spec).map_err(ctx)?);
+    }
+    Ok(rows)
+}
+
+fn rows_of(b: &RecordBatch, spec: &Spec) -> Result<Vec<RunRow>, String> {
+    let run = column::<UInt64Array>(b, "run")?;
+    let s = |n| column::<StringArray>(b, n);
+    let (scen, law, ctrl, obs) = (s("scenario")?, s("law")?, s("controller")?, s("observer")?);
+    let seed = column::<UInt64Array>(b, "seed")?;
+    let failed = column::<BooleanArray>(b, "failed")?;
+    let ft = column::<UInt64Array>(b, "fail_tick")?;
+    let fs = column::<Float64Array>(b, "fail_time_s")?;
+    let fr = s("fail_reason")?;
+    let success = column::<BooleanArray>(b, "success")?;
+    let replay = s("replay")?;
+    let metrics: Vec<&Float64Array> = metric_names()
+        .iter()
+        .map(|m| column::<Float64Array>(b, m))
+        .collect::<Result<_, _>>()?;
+    let mut out = Vec::with_capacity(b.num_rows());
+    for i in 0..b.num_rows() {
+        let mut params = Vec::with_capacity(spec.params.len());
+        for p in &spec.params {
+            params.push(if p.is_numeric() {
+                toml::Value::Float(column::<Float64Array>(b, &p.name)?.value(i))
+            } else {
+                let text = s(&p.name)?.value(i);
+                p.extremes()
+                    .into_iter()
+                    .find(|v| value_text(v) == text)
+                    .unwrap_or_else(|| toml::Value::String(text.to_string()))
+            });
+        }
+        out.push(RunRow {
+            run: run.value(i),
+            scenario: scen.value(i).parse()?,
+            law: law.value(i).to_string(),
+            controller: ctrl.value(i).to_string(),
+            observer: obs.value(i).to_string(),
+            seed: seed.value(i),
+            params,
+            failed: failed.value(i),
+            fail_tick: opt(ft, i, ft.value(i)),
+            fail_time_s: opt(fs, i, fs.value(i)),
+            fail_reason: opt(fr, i, fr.value(i).to_string()),
+            metrics: metrics.iter().map(|m| opt(*m, i, m.value(i))).collect(),
+            success: success.value(i),
+            replay: replay.value(i).to_string(),
+        });
+    }
+    Ok(out)
+}
