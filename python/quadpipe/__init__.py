@@ -1,20 +1,40 @@
 """quadpipe: write a pipeline stage (a controller) in Python.
 
-    from quadpipe import Controller, Command, run
+    from quadpipe import Command, Controller, run
 
     class Hover(Controller):
         def step(self, est, ref):
             ...
             return Command(u=[u1, u2, u3, u4])
 
-    run(Hover)
+    if __name__ == "__main__":
+        run(Hover)
 
 ``run`` speaks the stage protocol (``wire/src/stage.rs``) over iceoryx2;
 ``quadpipe.wire`` mirrors the wire types; ``quadpipe.model`` and
-``quadpipe.reference`` give the model's coefficients and the reference.
+``quadpipe.reference`` give the model's coefficients and the reference;
+``quadpipe.testing`` steps a controller without a pipeline. Units and the
+keys of ``Controller.params``: see :class:`quadpipe.Controller`.
 """
 
+from .args import user_args
+from .controller import Command, Controller, Estimate, Job
+from .errors import CommandError, JobError, StageExit, StepFailure
 from .reference import Reference, Trajectory
-from .stage import Command, Controller, Estimate, Job, run, serve
+from .stage import run, serve
 
-__all__ = ["Command", "Controller", "Estimate", "Job", "Reference", "Trajectory", "run", "serve"]
+__all__ = [
+    "Command",
+    "CommandError",
+    "Controller",
+    "Estimate",
+    "Job",
+    "JobError",
+    "Reference",
+    "StageExit",
+    "StepFailure",
+    "Trajectory",
+    "run",
+    "serve",
+    "user_args",
+]

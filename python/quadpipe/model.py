@@ -1,15 +1,35 @@
-"""The quadrotor model's numbers a controller needs (Rust: ``common/src/params.rs``,
-``common/src/mixing.rs``), from the ``params`` of the job.
+"""The quadrotor model's numbers a controller needs, from the ``params`` of the job.
 
-The arithmetic is written in the same order as the Rust code, so that the
-same IEEE-754 operations give the same bits.
+Rust: ``common/src/params.rs``, ``common/src/mixing.rs``. The arithmetic is
+written in the same order as the Rust code, so that the same IEEE-754
+operations give the same bits.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 #: The paper's printed rotor inertia (DECISIONS P3), used only with ``paper_literal_jr``.
 PAPER_LITERAL_JR = 1.4193
+
+#: The default ``params`` (Rust ``QuadParams::default()``): paper Table 1 with
+#: DECISIONS P3 and P4, and the chosen rotor constants of section 1.
+DEFAULT_PARAMS: dict[str, Any] = {
+    "mass_kg": 0.23,
+    "arm_m": 0.215,
+    "ix_kgm2": 5.136e-3,
+    "iy_kgm2": 5.136e-3,
+    "iz_kgm2": 1.0616e-2,
+    "jr_kgm2": 1.4193e-5,
+    "gravity_mps2": 9.8,
+    "thrust_factor_ns2": 2.98e-6,
+    "drag_torque_nms2": 1.14e-7,
+    "paper_literal_gyro_sign": False,
+    "paper_literal_jr": False,
+}
 
 
 @dataclass(frozen=True)
@@ -30,7 +50,7 @@ class Coeffs:
     g: float  # gravity [m/s^2]
 
 
-def coeffs(p):
+def coeffs(p: Mapping[str, Any]) -> Coeffs:
     """Eq (4) coefficients from the job's ``params``."""
     jr = PAPER_LITERAL_JR if p.get("paper_literal_jr") else p["jr_kgm2"]
     ix, iy, iz, arm = p["ix_kgm2"], p["iy_kgm2"], p["iz_kgm2"], p["arm_m"]
@@ -50,7 +70,7 @@ def coeffs(p):
     )
 
 
-def omega_squared(u, p):
+def omega_squared(u: Sequence[float], p: Mapping[str, Any]) -> list[float]:
     """Inverse of eq (2): squared rotor speeds [rad^2/s^2], each clipped at zero."""
     t = p["thrust_factor_ns2"]
     d = p["drag_torque_nms2"] / p["arm_m"]  # P5: drag torque over arm length
@@ -67,7 +87,7 @@ def omega_squared(u, p):
     return [max(o1, 0.0), max(o2, 0.0), max(o3, 0.0), max(o4, 0.0)]
 
 
-def residual_omega(u, p):
+def residual_omega(u: Sequence[float], p: Mapping[str, Any]) -> float:
     """Residual rotor speed ``Omega = O2 + O4 - O1 - O3`` [rad/s] of eq (2)."""
     sq = omega_squared(u, p)
     return math.sqrt(sq[1]) + math.sqrt(sq[3]) - math.sqrt(sq[0]) - math.sqrt(sq[2])

@@ -1,37 +1,62 @@
-"""Position references (Rust: ``controller/src/reference.rs``), evaluated
-from the job's ``reference`` at the tick's time, in the same operation order
-as the Rust code (same bits)."""
+"""Position references (Rust: ``controller/src/reference.rs``).
+
+Evaluated from the job's ``reference`` at the tick's time, in the same
+operation order as the Rust code (same bits).
+"""
+
+from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
+
+#: The reference kinds a job may carry.
+KINDS = ("hold", "min_jerk", "step")
+
+
+def _zeros() -> NDArray[np.float64]:
+    return np.zeros(3)
 
 
 @dataclass
 class Reference:
-    """Reference position [m], velocity [m/s] and acceleration [m/s^2] (numpy arrays of 3)."""
+    """Reference position [m], velocity [m/s] and acceleration [m/s^2] (numpy float64 arrays of 3)."""
 
-    pos: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    vel: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    acc: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    pos: NDArray[np.float64] = field(default_factory=_zeros)
+    vel: NDArray[np.float64] = field(default_factory=_zeros)
+    acc: NDArray[np.float64] = field(default_factory=_zeros)
 
 
-def _rest(pos):
-    return Reference(pos=np.array(pos, dtype=float))
+def _rest(pos: Sequence[float]) -> Reference:
+    return Reference(pos=np.array(pos, dtype=np.float64))
 
 
 class Trajectory:
-    """``hold`` (constant position), ``min_jerk`` (minimum-jerk segments
-    between waypoints) or ``step`` (from -> to at ``at_s``)."""
+    """A reference of the job: ``hold``, ``min_jerk`` or ``step``.
 
-    def __init__(self, spec):
+    - ``{"kind": "hold", "pos": [x, y, z]}``: constant position [m].
+    - ``{"kind": "min_jerk", "waypoints": [[x, y, z], ...], "start_s": t0,
+      "segment_s": T}``: minimum-jerk segments ``s(tau) = 10 tau^3 - 15 tau^4
+      + 6 tau^5`` of ``T`` [s] each between consecutive waypoints [m] from
+      ``t0`` [s]; at rest at every waypoint, the first one before ``t0`` and
+      the last one after the end.
+    - ``{"kind": "step", "from": [..], "to": [..], "at_s": t}``: ``from``
+      before ``t`` [s], ``to`` from ``t`` on.
+    """
+
+    def __init__(self, spec: dict[str, Any]) -> None:
+        """Check the kind of ``spec`` (raises ``ValueError`` for an unknown one)."""
         self.kind = spec["kind"]
         self.spec = spec
-        if self.kind not in ("hold", "min_jerk", "step"):
+        if self.kind not in KINDS:
             raise ValueError(f"unknown reference kind `{self.kind}`")
 
-    def eval(self, t_s):
+    def eval(self, t_s: float) -> Reference:
+        """The reference at time ``t_s`` [s]."""
         s = self.spec
         if self.kind == "hold":
             return _rest(s["pos"])
@@ -39,7 +64,7 @@ class Trajectory:
             return _rest(s["from"] if t_s < s["at_s"] else s["to"])
         return self._min_jerk(t_s)
 
-    def _min_jerk(self, t_s):
+    def _min_jerk(self, t_s: float) -> Reference:
         wps = self.spec["waypoints"]
         if not wps:
             return Reference()

@@ -8,7 +8,10 @@ compare these mirrors field by field with ``orchestrator wire-schema``, so a
 layout change on either side fails a test instead of reading garbage.
 """
 
+from __future__ import annotations
+
 import ctypes
+from typing import ClassVar
 
 #: Version of the wire protocol these mirrors speak (``PROTOCOL_VERSION``).
 PROTOCOL_VERSION = 1
@@ -39,12 +42,40 @@ _u32 = ctypes.c_uint32
 _u64 = ctypes.c_uint64
 
 
-def _versioned(name):
+def _versioned(name: str) -> str:
     return f"{NAMESPACE}.v{PROTOCOL_VERSION}.{name}"
 
 
-class Header(ctypes.Structure):
-    """Common header of every sample (64 bytes, no padding)."""
+class Mirror(ctypes.Structure):
+    """Base of the mirrors: ``type_name()`` is ``quadpipe.v<protocol>.<class name>``.
+
+    ``TOPIC`` is the service topic a message travels on (empty for ``Header``).
+    """
+
+    TOPIC: ClassVar[str] = ""
+
+    @classmethod
+    def type_name(cls) -> str:
+        """The iceoryx2 type name of the Rust struct this class mirrors."""
+        return _versioned(cls.__name__)
+
+
+class Header(Mirror):
+    """Common header of every sample (72 bytes, no padding)."""
+
+    # The fields' Python types, for type checkers (ctypes makes the attributes from `_fields_`).
+    protocol: int
+    stage: int
+    run_id: int
+    tick: int
+    sim_time_s: float
+    publish_ns: int
+    recv_ns: int
+    compute_ns: int
+    flags: int
+    origin: int
+    route: int
+    reserved: int
 
     _fields_ = [
         ("protocol", _u32),
@@ -61,19 +92,17 @@ class Header(ctypes.Structure):
         ("reserved", _u32),
     ]
 
-    @staticmethod
-    def type_name():
-        return _versioned("Header")
+    def error_code(self) -> int:
+        """The error code of an ERROR sample (bits 8..16 of ``flags``)."""
+        return int((self.flags >> 8) & 0xFF)
 
-    def error_code(self):
-        return (self.flags >> 8) & 0xFF
-
-    def set_error(self, origin, code):
+    def set_error(self, origin: int, code: int) -> None:
+        """Flag this sample ERROR with ``code``, raised by stage ``origin``."""
         self.flags = (self.flags & 0xFF) | FLAG_ERROR | ((code & 0xFF) << 8)
         self.origin = origin
 
 
-class TickMsg(ctypes.Structure):
+class TickMsg(Mirror):
     """Orchestrator -> stages: advance or stop (topic ``tick``)."""
 
     _fields_ = [
@@ -82,14 +111,10 @@ class TickMsg(ctypes.Structure):
         ("reserved", _u32),
         ("arg", _f64 * 4),
     ]
-    TOPIC = "tick"
-
-    @staticmethod
-    def type_name():
-        return _versioned("TickMsg")
+    TOPIC: ClassVar[str] = "tick"
 
 
-class MeasurementMsg(ctypes.Structure):
+class MeasurementMsg(Mirror):
     """Plant -> estimator: sensor sample plus truth (topic ``measurement``)."""
 
     _fields_ = [
@@ -103,14 +128,10 @@ class MeasurementMsg(ctypes.Structure):
         ("omega", _f64),  # residual rotor speed [rad/s]
         ("noise_pos", _u64 * 4),
     ]
-    TOPIC = "measurement"
-
-    @staticmethod
-    def type_name():
-        return _versioned("MeasurementMsg")
+    TOPIC: ClassVar[str] = "measurement"
 
 
-class EstimateMsg(ctypes.Structure):
+class EstimateMsg(Mirror):
     """Estimator -> controller (topic ``estimate``)."""
 
     _fields_ = [
@@ -123,14 +144,10 @@ class EstimateMsg(ctypes.Structure):
         ("vel", _f64 * 3),  # [m/s]
         ("state", _f64 * ESTIMATOR_STATE_LEN),
     ]
-    TOPIC = "estimate"
-
-    @staticmethod
-    def type_name():
-        return _versioned("EstimateMsg")
+    TOPIC: ClassVar[str] = "estimate"
 
 
-class CommandMsg(ctypes.Structure):
+class CommandMsg(Mirror):
     """Controller -> plant and estimator (topic ``command``)."""
 
     _fields_ = [
@@ -140,16 +157,15 @@ class CommandMsg(ctypes.Structure):
         ("angle_ref", _f64 * 3),  # desired phi, theta, psi [rad]
         ("state", _f64 * CONTROLLER_STATE_LEN),
     ]
-    TOPIC = "command"
-
-    @staticmethod
-    def type_name():
-        return _versioned("CommandMsg")
+    TOPIC: ClassVar[str] = "command"
 
 
-class TelemetryMsg(ctypes.Structure):
-    """Orchestrator -> observers: the row of every completed tick, on the lossy
-    ``telemetry`` service (a slow observer loses its oldest samples, never the run)."""
+class TelemetryMsg(Mirror):
+    """Orchestrator -> observers: the row of every completed tick.
+
+    On the lossy ``telemetry`` service: a slow observer loses its oldest
+    samples, never the run.
+    """
 
     _fields_ = [
         ("header", Header),
@@ -169,32 +185,31 @@ class TelemetryMsg(ctypes.Structure):
         ("ref_vel", _f64 * 3),  # [m/s]
         ("ref_acc", _f64 * 3),  # [m/s^2]
     ]
-    TOPIC = "telemetry"
-
-    @staticmethod
-    def type_name():
-        return _versioned("TelemetryMsg")
+    TOPIC: ClassVar[str] = "telemetry"
 
 
 #: Every mirrored type, by its Rust name.
-TYPES = {
-    c.__name__: c
-    for c in (Header, TickMsg, MeasurementMsg, EstimateMsg, CommandMsg, TelemetryMsg)
+TYPES: dict[str, type[Mirror]] = {
+    c.__name__: c for c in (Header, TickMsg, MeasurementMsg, EstimateMsg, CommandMsg, TelemetryMsg)
 }
 
 
-def service_name(run_id, topic):
+def service_name(run_id: int, topic: str) -> str:
     """``quadpipe/v1/<run id, 16 hex digits>/<topic>``."""
     return f"{NAMESPACE}/v{PROTOCOL_VERSION}/{run_id:016x}/{topic}"
 
 
-def node_name(run_id, stage):
+def node_name(run_id: int, stage: str) -> str:
     """``quadpipe-v1-<run id, 16 hex digits>-<stage>``."""
     return f"{NAMESPACE}-v{PROTOCOL_VERSION}-{run_id:016x}-{stage}"
 
 
-def layout(cls):
-    """The layout of a mirror as ``orchestrator wire-schema`` describes a type:
-    ``(size, alignment, [(field, offset, size), ...])``."""
-    fields = [(name, getattr(cls, name).offset, getattr(cls, name).size) for name, _ in cls._fields_]
+def layout(cls: type[Mirror]) -> tuple[int, int, list[tuple[str, int, int]]]:
+    """The layout of a mirror as ``orchestrator wire-schema`` describes a type.
+
+    Returns ``(size, alignment, [(field, offset, size), ...])``.
+    """
+    fields = [
+        (name, getattr(cls, name).offset, getattr(cls, name).size) for name in (f[0] for f in cls._fields_)
+    ]
     return ctypes.sizeof(cls), ctypes.alignment(cls), fields
