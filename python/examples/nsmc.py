@@ -1,5 +1,6 @@
-"""The paper's NSMC law (eq 9-20 as corrected by DECISIONS.md sections 3-4:
-S1, S2, C1-C4) in numpy, as a pipeline controller process. The Python twin
+"""The paper's NSMC law in numpy, as a pipeline controller process.
+
+Eq 9-20 as corrected by DECISIONS.md sections 3-4 (S1, S2, C1-C4). The Python twin
 of ``controller/src/lib.rs`` (``Controller::step_smc``) and
 ``controller/src/law.rs`` (``sliding_law``, ``desired_angles``): the same
 operations in the same order, so that in lockstep it flies the same
@@ -11,11 +12,17 @@ The job's ``kind`` picks NSMC or the conventional SMC (q = 0 on every
 channel); ``control.nsmc`` holds the gains of the six channels.
 """
 
+from __future__ import annotations
+
 import math
+from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
-from quadpipe import Command, Controller, model, run
+from quadpipe import Command, Controller, Estimate, Job, Reference, model, run, wire
+
+Vec = NDArray[np.float64]
 
 CHANNELS = ("phi", "theta", "psi", "z", "x", "y")
 U4_EPS_N = 1e-6  # below this total thrust [N] the horizontal direction is undefined
@@ -25,8 +32,10 @@ MIN_TILT_COS = 0.3  # floor of cos(phi) cos(theta) in the thrust law (C4)
 class Gains:
     """Sliding-law gains of a group of channels, as numpy arrays."""
 
-    def __init__(self, table, names, linear):
-        col = lambda key: np.array([float(table[n][key]) for n in names])  # noqa: E731
+    def __init__(self, table: dict[str, Any], names: tuple[str, ...], linear: bool) -> None:
+        def col(key: str) -> Vec:
+            return np.array([float(table[n][key]) for n in names])
+
         self.lam, self.mu_a, self.mu_b = col("lambda"), col("mu_a"), col("mu_b")
         self.beta, self.a = col("beta"), col("a")
         self.q = np.zeros(len(names)) if linear else col("q")
@@ -35,17 +44,23 @@ class Gains:
         self.cos_s = np.array([math.cos(x) for x in theta_s])
 
 
-def tanh(v):
+def tanh(v: Vec) -> Vec:
+    """Elementwise tanh, with libm's tanh."""
     # libm's tanh, the one Rust's f64::tanh calls (numpy's may differ in the last bit).
     return np.array([math.tanh(x) for x in v])
 
 
-def sliding_law(g, surface, e1, e2, v1):
-    """Eq (9)-(16): commanded error acceleration and sliding variable per
-    channel (e1 error, e2 rate error, v1 the law's value of e1')."""
+def sliding_law(g: Gains, surface: str, e1: Vec, e2: Vec, v1: Vec) -> tuple[Vec, Vec]:
+    """Eq (9)-(16): commanded error acceleration and sliding variable per channel.
+
+    ``e1`` the error, ``e2`` the rate error, ``v1`` the law's value of e1'.
+    """
     sigma = e2 + g.lam * e1  # eq (9)
     p = e2 - e1 / g.lam
-    reach = lambda s: -g.mu_a * np.clip(s / g.beta, -1.0, 1.0) - g.mu_b * s  # noqa: E731 eq (14), (16)
+
+    def reach(s: Vec) -> Vec:  # eq (14), (16)
+        return -g.mu_a * np.clip(s / g.beta, -1.0, 1.0) - g.mu_b * s
+
     if surface == "eq11":
         half_height = 0.5 * g.q * g.cos_s  # eq (11): h(p) = (q cos theta_s/2) tanh(a p/2)
         slope = 0.25 * g.q * g.cos_s * g.a
@@ -62,11 +77,12 @@ def sliding_law(g, surface, e1, e2, v1):
     return (reach(sighat) - (g.lam * hp - 1.0 / g.lam) * v1) / (1.0 + hp), sighat
 
 
-def clip(v, lo, hi):
+def clip(v: float, lo: float, hi: float) -> float:
+    """``v`` clipped to ``[lo, hi]``."""
     return min(max(v, lo), hi)
 
 
-def desired_angles(ux, uy, psi, sin_tilt):
+def desired_angles(ux: float, uy: float, psi: float, sin_tilt: float) -> tuple[float, float]:
     """Eq (20): desired roll and pitch [rad], asin arguments clipped (C4)."""
     sp, cp = math.sin(psi), math.cos(psi)
     s = min(max(sin_tilt, 0.0), 0.999_999)
@@ -75,12 +91,15 @@ def desired_angles(ux, uy, psi, sin_tilt):
     return math.asin(a1), math.asin(a2)
 
 
-def wrap_pi(a):
+def wrap_pi(a: float) -> float:
+    """``a`` [rad] wrapped into ``[-pi, pi)``."""
     return a if -math.pi <= a < math.pi else (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class Nsmc(Controller):
-    def __init__(self, job):
+    """NSMC (or, with the job's ``kind`` ``smc``, the conventional SMC)."""
+
+    def __init__(self, job: Job) -> None:
         super().__init__(job)
         cfg = job.control["nsmc"]
         linear = job.raw["kind"] == "smc"
@@ -93,14 +112,14 @@ class Nsmc(Controller):
         self.horizontal = job.control.get("horizontal_loop", True)
         self.prev_omega = 0.0  # Omega [rad/s] of the previous command (C4)
 
-    def resume(self, state):
+    def resume(self, state: dict[str, Any]) -> None:
         self.prev_omega = state["prev_omega"]
 
-    def take_over(self, last):
+    def take_over(self, last: wire.CommandMsg | None) -> None:
         if last is not None:
             self.prev_omega = last.state[4]
 
-    def step(self, est, ref):
+    def step(self, est: Estimate, ref: Reference) -> Command:
         c = self.c
         # Altitude and position (channels z, x, y), C3.
         idx = [2, 0, 1]
@@ -133,4 +152,5 @@ class Nsmc(Controller):
         return Command(u=u, sliding=np.concatenate([s_att, s_pos]), angle_ref=angle_ref)
 
 
-run(Nsmc)
+if __name__ == "__main__":
+    run(Nsmc)

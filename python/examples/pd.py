@@ -1,19 +1,24 @@
-"""A PD attitude and altitude hold in Python (level attitude, z = reference z):
-the Python twin of tests/src/bin/pd_controller.rs.
+"""A PD attitude and altitude hold in Python: level attitude, z = 0.
+
+The Python twin of tests/src/bin/pd_controller.rs.
 
     orchestrator launch --scenario A --controller-cmd "python3 python/examples/pd.py"
 """
 
+from __future__ import annotations
+
 import numpy as np
 
-from quadpipe import Command, Controller, run
+from quadpipe import Command, Controller, Estimate, Reference, run
 
 KP, KD = 25.0, 10.0  # angular acceleration [rad/s^2] per rad and per rad/s
 KPZ, KDZ = 4.0, 4.0  # vertical acceleration [m/s^2] per m and per m/s
 
 
 class Pd(Controller):
-    def step(self, est, ref):
+    """PD on the angles and on z; the reference is not used."""
+
+    def step(self, est: Estimate, ref: Reference) -> Command:
         p = self.params
         inertia = np.array([p["ix_kgm2"], p["iy_kgm2"], p["iz_kgm2"]])
         alpha = -KP * est.angles - KD * est.rates  # [rad/s^2]
@@ -24,4 +29,5 @@ class Pd(Controller):
         return Command(u=[*(alpha * inertia / p["arm_m"]), u4])
 
 
-run(Pd)
+if __name__ == "__main__":
+    run(Pd)
