@@ -19,7 +19,8 @@ def test_the_users_arguments_pass_through_in_order() -> None:
     args, mine = parse_args(["--kp", "30", "-v", "gains.toml", *STAGE, "--no-notify"])
     assert mine == ["--kp", "30", "-v", "gains.toml"]
     assert args.run_id == 0xFF
-    assert (args.wait, args.spin_s) == ("hybrid", pytest.approx(20e-6))
+    assert args.wait == "hybrid"
+    assert args.spin_s == pytest.approx(20e-6)
     assert args.notify is False
     assert user_args(["--kp", "30", *STAGE]) == ["--kp", "30"]
 
