@@ -351,3 +351,92 @@ print(json.dumps({t: [h.get_total_count(), h.get_value_at_percentile(50)] for t,
         );
     }
 }
+
+/// A controller program in the run's output folder: `body` after the imports
+/// of the SDK and of `python/examples/pd.py`; its command is
+/// `<python> <script> <args>`.
+fn controller_script(out: &std::path::Path, body: &str, args: &str) -> String {
+    let examples = workspace_root().join("python/examples");
+    let script = out.join("mine.py");
+    let text = format!(
+        "import sys\nsys.path.insert(0, {:?})\nfrom pd import Pd\nfrom quadpipe import run, user_args\n{body}",
+        examples.display().to_string()
+    );
+    std::fs::write(&script, text).expect("write the controller script");
+    format!("{} {} {args}", python().display(), script.display())
+}
+
+/// Issue 15: `--controller-cmd "python mine.py --kp 30"` was refused with
+/// "unknown argument `--kp`"; the user's arguments reach the user's program.
+#[test]
+fn a_python_controllers_own_arguments_reach_it() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("py-user-args");
+    let body = r#"
+import argparse
+parser = argparse.ArgumentParser()
+parser.add_argument("--kp", type=float, required=True)
+opts = parser.parse_args(user_args())  # exits 2 on anything but --kp
+
+class Mine(Pd):
+    def __init__(self, job):
+        super().__init__(job)
+        sys.stderr.write(f"USER ARGS {self.args} ARGV {sys.argv[1:]} KP {opts.kp}\n")
+
+if __name__ == "__main__":
+    run(Mine)
+"#;
+    let cmd = controller_script(&out, body, "--kp 30");
+    let l = run_ok(
+        "launch",
+        &out,
+        &["--scenario", "A", "--duration", "0.2", "--controller-cmd", &cmd],
+    );
+    let err = l.stderr();
+    assert!(
+        err.contains("USER ARGS ['--kp', '30'] ARGV ['--kp', '30'] KP 30.0"),
+        "{err}"
+    );
+    let rep = read_json(&out.join("latency.json"));
+    assert_gone(rep["run_id"].as_str().expect("run id"));
+}
+
+/// Issue 15: an exception in `step` showed no traceback and the run ended
+/// with "failed at tick 100: failed". The traceback and the exception's
+/// name come first, then the orchestrator's line naming the stage and tick.
+#[test]
+fn an_exception_in_a_python_step_shows_its_traceback() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("py-raises");
+    let body = r#"
+class Mine(Pd):
+    def step(self, est, ref):
+        if est.tick == 100:
+            self.broken(est.tick)
+        return super().step(est, ref)
+
+    def broken(self, tick):
+        return {}["gain"]
+
+if __name__ == "__main__":
+    run(Mine)
+"#;
+    let cmd = controller_script(&out, body, "");
+    let mut a = vec!["--scenario", "A", "--duration", "0.5", "--controller-cmd", &cmd];
+    a.extend_from_slice(&PATIENT);
+    let mut l = Launched::start("launch", &out, &a, &[]);
+    let st = l.wait_exit(LIMIT).expect("the run ends");
+    let err = l.stderr();
+    assert!(!st.success(), "{err}");
+    let traceback = err.find("Traceback (most recent call last):");
+    let named = err.find("error: the controller raised KeyError at tick 100: 'gain'");
+    let orchestrator = err.find("stage controller failed at tick 100: it reported an internal error");
+    assert!(err.contains("in broken"), "{err}");
+    assert!(
+        traceback.is_some() && named.is_some() && orchestrator.is_some(),
+        "{err}"
+    );
+    assert!(traceback < named && named < orchestrator, "in this order: {err}");
+    let rep = read_json(&out.join("latency.json"));
+    assert_gone(rep["run_id"].as_str().expect("run id"));
+}
