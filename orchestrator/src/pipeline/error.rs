@@ -97,7 +97,7 @@ pub enum PipelineError {
         what: String,
     },
     /// A stage reported another failure on its output; its own message says what.
-    #[error("stage {stage} failed at tick {tick}: failed; see its message above")]
+    #[error("stage {stage} failed at tick {tick}: it reported an internal error; its message above says what")]
     StageFailed { stage: &'static str, tick: u64 },
     /// The orchestrator's own consistency checks.
     #[error("stage orchestrator failed at tick {tick}: command arrived without its measurement or estimate")]
