@@ -390,7 +390,14 @@ if __name__ == "__main__":
     let l = run_ok(
         "launch",
         &out,
-        &["--scenario", "A", "--duration", "0.2", "--controller-cmd", &cmd],
+        &[
+            "--scenario",
+            "A",
+            "--duration",
+            "0.2",
+            "--controller-cmd",
+            &cmd,
+        ],
     );
     let err = l.stderr();
     assert!(
@@ -422,7 +429,14 @@ if __name__ == "__main__":
     run(Mine)
 "#;
     let cmd = controller_script(&out, body, "");
-    let mut a = vec!["--scenario", "A", "--duration", "0.5", "--controller-cmd", &cmd];
+    let mut a = vec![
+        "--scenario",
+        "A",
+        "--duration",
+        "0.5",
+        "--controller-cmd",
+        &cmd,
+    ];
     a.extend_from_slice(&PATIENT);
     let mut l = Launched::start("launch", &out, &a, &[]);
     let st = l.wait_exit(LIMIT).expect("the run ends");
@@ -430,13 +444,17 @@ if __name__ == "__main__":
     assert!(!st.success(), "{err}");
     let traceback = err.find("Traceback (most recent call last):");
     let named = err.find("error: the controller raised KeyError at tick 100: 'gain'");
-    let orchestrator = err.find("stage controller failed at tick 100: it reported an internal error");
+    let orchestrator =
+        err.find("stage controller failed at tick 100: it reported an internal error");
     assert!(err.contains("in broken"), "{err}");
     assert!(
         traceback.is_some() && named.is_some() && orchestrator.is_some(),
         "{err}"
     );
-    assert!(traceback < named && named < orchestrator, "in this order: {err}");
+    assert!(
+        traceback < named && named < orchestrator,
+        "in this order: {err}"
+    );
     let rep = read_json(&out.join("latency.json"));
     assert_gone(rep["run_id"].as_str().expect("run id"));
 }
