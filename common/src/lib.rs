@@ -1,11 +1,11 @@
 //! Shared vocabulary of the quadrotor pipeline.
 //!
-//! * [`params`]: the physical model of paper Table 1 with DECISIONS.md P1-P5,
+//! * [`params`]: the physical model of paper Table 1 with docs/decisions.md P1-P5,
 //!   and the coefficients `c1..c8` of eq (4).
 //! * [`mixing`]: rotor mixing of eq (2) and its inverse.
 //! * [`types`]: the in-process values passed between stages (measurement,
 //!   estimate, command, reference). Plain `Copy` data, no allocation.
-//! * [`scenario`]: the scenario catalog of DECISIONS.md section 5 as plain data.
+//! * [`scenario`]: the scenario catalog of docs/decisions.md SC-A..SC-C as plain data.
 //! * [`validate`]: the one error type for config validation, naming the field.
 //!
 //! No transport here: the shared-memory samples, service names, protocol

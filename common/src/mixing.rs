@@ -1,4 +1,4 @@
-//! Rotor mixing of eq (2) and its inverse (DECISIONS section 1).
+//! Rotor mixing of eq (2) and its inverse (docs/decisions.md R1).
 //!
 //! `u1 = t(O4^2 - O2^2)`, `u2 = t(O3^2 - O1^2)`, `u3 = d(O2^2 + O4^2 - O1^2 - O3^2)`,
 //! `u4 = t(O1^2 + O2^2 + O3^2 + O4^2)`, `Omega = O2 + O4 - O1 - O3`.

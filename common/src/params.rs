@@ -1,4 +1,4 @@
-//! Physical parameters (paper Table 1, DECISIONS.md section 1) and the
+//! Physical parameters (paper Table 1, docs/decisions.md §1) and the
 //! coefficients of eq (4).
 
 use serde::{Deserialize, Serialize};
@@ -7,7 +7,7 @@ use crate::validate::{self, ConfigError};
 
 /// Physical parameters of the quadrotor. SI units throughout.
 ///
-/// Defaults are paper Table 1 with DECISIONS.md P3 (`Jr` exponent restored)
+/// Defaults are paper Table 1 with docs/decisions.md P3 (`Jr` exponent restored)
 /// and P4 (inertias in kg m^2), plus the chosen rotor constants of section 1.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -22,11 +22,11 @@ pub struct QuadParams {
     pub iy_kgm2: f64,
     /// Body inertia about z, `Iz` [kg m^2].
     pub iz_kgm2: f64,
-    /// Rotor inertia `Jr` [kg m^2]. DECISIONS P3: 1.4193e-5 (the paper prints 1.4193).
+    /// Rotor inertia `Jr` [kg m^2]. docs/decisions.md P3: 1.4193e-5 (the paper prints 1.4193).
     pub jr_kgm2: f64,
     /// Gravity `g` [m/s^2].
     pub gravity_mps2: f64,
-    /// Thrust factor `t` of eq (2) [N s^2] (chosen, DECISIONS section 1).
+    /// Thrust factor `t` of eq (2) [N s^2] (chosen, docs/decisions.md R1).
     pub thrust_factor_ns2: f64,
     /// Rotor drag torque coefficient [N m s^2]; the `d` of eq (2) is this over `l` (P5).
     pub drag_torque_nms2: f64,
@@ -37,7 +37,7 @@ pub struct QuadParams {
     pub paper_literal_jr: bool,
 }
 
-/// The rotor inertia printed in paper Table 1 (DECISIONS P3).
+/// The rotor inertia printed in paper Table 1 (docs/decisions.md P3).
 pub const PAPER_LITERAL_JR: f64 = 1.4193;
 
 impl Default for QuadParams {
@@ -113,7 +113,7 @@ impl QuadParams {
     }
 }
 
-/// Coefficients of eq (4), with the gyroscopic signs of DECISIONS P2 and the
+/// Coefficients of eq (4), with the gyroscopic signs of docs/decisions.md P2 and the
 /// mass and gravity needed by eq (5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coeffs {
@@ -147,7 +147,7 @@ impl Coeffs {
     /// Angular accelerations of eq (5) without disturbance [rad/s^2], from
     /// the rates `(phidot, thetadot, psidot)` [rad/s], the inputs `u1..u3` and
     /// the residual rotor speed `omega` [rad/s]. Shared by the plant and the
-    /// observer's model term (DECISIONS section 2), so that both use the same
+    /// observer's model term (docs/decisions.md §2), so that both use the same
     /// floating-point expression.
     #[inline]
     pub fn angular_accel(&self, rates: [f64; 3], u: [f64; 4], omega: f64) -> [f64; 3] {

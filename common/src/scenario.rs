@@ -1,4 +1,4 @@
-//! The scenario catalog of DECISIONS.md section 5 as plain data: initial
+//! The scenario catalog of docs/decisions.md SC-A..SC-C as plain data: initial
 //! state, position reference, duration and which loops are closed. No
 //! dependency on the stage crates: the orchestrator turns a [`ScenarioSpec`]
 //! into its flight config (`FlightConfig::for_scenario`), the controller's
@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::idx;
 
-/// The built-in scenarios of DECISIONS.md section 5.
+/// The built-in scenarios of docs/decisions.md SC-A..SC-C.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum Scenario {
     /// Paper Fig 5: 17 deg roll and pitch; hold level attitude and z = 0 (horizontal loop open); 5 s.
@@ -33,7 +33,7 @@ impl Scenario {
         }
     }
 
-    /// The scenario's data (DECISIONS.md section 5).
+    /// The scenario's data (docs/decisions.md SC-A..SC-C).
     pub fn spec(self) -> ScenarioSpec {
         match self {
             Scenario::A => ScenarioSpec {
@@ -118,7 +118,7 @@ const B_WAYPOINTS_M: [[f64; 3]; 5] = [
     [7.0, 7.0, 5.0],
 ];
 
-/// A scenario's data: what DECISIONS.md section 5 says about it.
+/// A scenario's data: what the specification says about it (docs/decisions.md SC-A..SC-C).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScenarioSpec {
     /// Which scenario this is.
@@ -175,7 +175,7 @@ mod tests {
         else {
             panic!("B is a minimum-jerk tour");
         };
-        // Arrives at 1 + 4 * 8 = 33 s (DECISIONS 5).
+        // Arrives at 1 + 4 * 8 = 33 s (docs/decisions.md SC-B).
         assert_eq!(start_s + segment_s * (waypoints_m.len() - 1) as f64, 33.0);
         assert_eq!(waypoints_m.first(), Some(&[3.0, 3.0, 0.0]));
         assert_eq!(waypoints_m.last(), Some(&[7.0, 7.0, 5.0]));

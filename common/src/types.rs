@@ -1,7 +1,7 @@
 //! In-process values passed between the stages. All are `Copy` and contain
 //! only fixed-size arrays, so stepping a stage never allocates.
 
-/// What the plant reports at a tick (DECISIONS section 2 and 5): noisy
+/// What the plant reports at a tick (docs/decisions.md §2, N2): noisy
 /// angles, noisy gyro rates, noisy position and velocity.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Measurement {

@@ -10,7 +10,7 @@ use quad_common::{Estimate, QuadParams};
 
 fn bench(c: &mut Criterion) {
     let p = QuadParams::default();
-    // Scenario B's tour (DECISIONS section 5), from the shared catalog.
+    // Scenario B's tour (docs/decisions.md SC-B), from the shared catalog.
     let spec = Scenario::B.spec();
     let tr = Trajectory::from(spec.reference);
     let cfg = ControllerConfig {

@@ -1,4 +1,4 @@
-//! Controller configuration (DECISIONS sections 4 and 6).
+//! Controller configuration (docs/decisions.md G1, C4, B1, B2).
 
 use quad_common::validate::{non_negative, positive};
 use quad_common::ConfigError;
@@ -10,13 +10,13 @@ use crate::law::{ChannelGains, Surface};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ControllerKind {
-    /// Nonlinear-surface SMC (eq 11-20 with DECISIONS S1, S2, C1-C4).
+    /// Nonlinear-surface SMC (eq 11-20 with docs/decisions.md S1, S2, C1-C4).
     #[default]
     Nsmc,
     /// Conventional SMC: the same law with `q = 0` on every channel (linear
     /// surface eq 9), always on the eq (11) form.
     Smc,
-    /// PX4-style cascade (DECISIONS 6).
+    /// PX4-style cascade (docs/decisions.md B2).
     Pid,
 }
 
@@ -34,7 +34,7 @@ pub struct SmcConfig {
     pub z: ChannelGains,
     pub x: ChannelGains,
     pub y: ChannelGains,
-    /// Sliding surface of the NSMC (default eq 11, DECISIONS S1).
+    /// Sliding surface of the NSMC (default eq 11, docs/decisions.md S1).
     pub surface: Surface,
     /// Limit on the tilt commands `phi_d, theta_d` [deg] (C4: 30).
     pub tilt_limit_deg: f64,
@@ -140,7 +140,7 @@ impl From<SmcConfigDe> for SmcConfig {
     }
 }
 
-/// PX4-style cascade (DECISIONS 6). Translational arrays are `(x, y, z)`,
+/// PX4-style cascade (docs/decisions.md B2). Translational arrays are `(x, y, z)`,
 /// rotational arrays `(phi, theta, psi)`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

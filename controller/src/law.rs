@@ -1,5 +1,6 @@
-//! The sliding law shared by every channel (DECISIONS sections 3 and 4) and
-//! the desired-angle mapping of eq (20).
+//! The sliding law shared by every channel (eq 9-12, 14, 16;
+//! docs/decisions.md S1, S2, C1, C2) and the desired-angle mapping of
+//! eq (20) (C4).
 
 use quad_common::validate::{non_negative, positive};
 use quad_common::ConfigError;
@@ -19,7 +20,7 @@ pub(crate) fn clip(v: f64, lo: f64, hi: f64) -> f64 {
 
 /// Gains of one channel's sliding law.
 ///
-/// `Default` is the attitude/altitude set of DECISIONS 4 (`lambda = 2`,
+/// `Default` is the attitude/altitude set of docs/decisions.md G1 (`lambda = 2`,
 /// `mu_a = mu_b = 30`, `beta = 0.5`, `q = 0.5`, `a = 4`); see
 /// [`ChannelGains::x_default`] and [`ChannelGains::y_default`] for x, y.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -46,7 +47,7 @@ impl Default for ChannelGains {
 }
 
 impl ChannelGains {
-    /// Attitude and altitude channels (DECISIONS 4: `lambda1..4 = 2`, `mu1..8 = 30`,
+    /// Attitude and altitude channels (docs/decisions.md G1: `lambda1..4 = 2`, `mu1..8 = 30`,
     /// chosen `beta = 0.5`, `q = 0.5`, `a = 4`, `k = 0.447`).
     pub const fn attitude_default() -> Self {
         Self {
@@ -88,13 +89,13 @@ impl ChannelGains {
         (1.0 / self.lambda).atan()
     }
 
-    /// Stability number of the eq (11) surface, `k = q a cos(theta_s)/4` (DECISIONS S2).
+    /// Stability number of the eq (11) surface, `k = q a cos(theta_s)/4` (docs/decisions.md S2).
     pub fn k(&self) -> f64 {
         self.q * self.a * self.theta_s().cos() / 4.0
     }
 
     /// Refuse meaningless gains (field names relative to the channel), and
-    /// the unstable eq (11) surfaces `k >= 1` (DECISIONS S2) as field `q`.
+    /// the unstable eq (11) surfaces `k >= 1` (docs/decisions.md S2) as field `q`.
     pub fn validate(&self) -> Result<(), ConfigError> {
         positive("lambda", self.lambda)?;
         non_negative("mu_a", self.mu_a)?;
@@ -108,7 +109,7 @@ impl ChannelGains {
                 "q",
                 format!(
                     "gives k = q a cos(atan(1/lambda))/4 = {k:.4} (q = {}, a = {}, lambda = {}): \
-                     the eq (11) surface is stable only for k < 1 (DECISIONS S2)",
+                     the eq (11) surface is stable only for k < 1 (docs/decisions.md S2)",
                     self.q, self.a, self.lambda
                 ),
             ));
@@ -121,10 +122,10 @@ impl ChannelGains {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Surface {
-    /// Eq (11) (DECISIONS S1): `sighat = sigma - h(p)`. Default.
+    /// Eq (11) (docs/decisions.md S1): `sighat = sigma - h(p)`. Default.
     #[default]
     Eq11,
-    /// Paper-literal eq (12) as printed (DECISIONS S1):
+    /// Paper-literal eq (12) as printed (docs/decisions.md S1):
     /// `sighat = p + q [gamma(a sin(theta_s) sigma) - 1/2]`, `gamma` the
     /// logistic function, i.e. `sighat = p + (q/2) tanh(a sin(theta_s) sigma/2)`:
     /// amplitude `q/2`, slope `a sin(theta_s)` on `sigma`. With `q = 0` it
@@ -133,7 +134,8 @@ pub enum Surface {
     PaperEq12,
 }
 
-/// One channel's sliding law (DECISIONS 4 "exact law", S1, S2, C1, C2).
+/// One channel's sliding law, eq (9)-(12), (14), (16) (docs/decisions.md §4
+/// "exact law", S1, S2, C1, C2).
 ///
 /// Inputs: `e1` the error (state minus desired), `e2` the rate error, `v1`
 /// the controller's value of `e1'` (for attitude `rate_hat + z_a`, eq 14).
@@ -184,7 +186,7 @@ pub fn sliding_law(g: &ChannelGains, surface: Surface, e1: f64, e2: f64, v1: f64
     }
 }
 
-/// Desired roll and pitch [rad] of eq (20) (DECISIONS 4, consistent with eq 4)
+/// Desired roll and pitch [rad] of eq (20) (docs/decisions.md §4 and C4, consistent with eq 4)
 /// from the normalised horizontal thrust components `ux, uy` [1] and the yaw
 /// `psi` [rad]:
 /// `phi_d = asin(ux sin psi - uy cos psi)`,

@@ -1,10 +1,10 @@
 //! Controllers of the quadrotor pipeline and the reference trajectories.
 //!
 //! * [`ControllerKind::Nsmc`]: nonlinear-surface sliding mode control, paper
-//!   eq (9)-(20) as corrected by DECISIONS.md sections 3 and 4 (S1, S2, C1-C4).
+//!   eq (9)-(20) as corrected by docs/decisions.md S1, S2, C1-C4, G1.
 //! * [`ControllerKind::Smc`]: conventional SMC, the same law with `q = 0` on
 //!   every channel (bit-identical to NSMC configured with all `q = 0`).
-//! * [`ControllerKind::Pid`]: the PX4-style cascade of DECISIONS section 6.
+//! * [`ControllerKind::Pid`]: the PX4-style cascade of docs/decisions.md B2.
 //! * [`reference`]: hold, minimum-jerk and step position references.
 //!
 //! [`Controller::step`] is pure and allocation-free; it never panics.
@@ -150,8 +150,9 @@ impl Controller {
         desired_angles(ux, uy, psi, self.sin_tilt)
     }
 
-    /// NSMC / SMC tick (DECISIONS 4, C3, C4): altitude, then position and
-    /// eq (20), then attitude with the observer's corrections.
+    /// NSMC / SMC tick (eq 15, 17-20; docs/decisions.md §4, C3, C4, B1):
+    /// altitude, then position and eq (20), then attitude with the
+    /// observer's corrections.
     ///
     /// * z: `e1 = z - z_ref`, `e2 = zdot - zref'`, `v1 = e2`,
     ///   `u4 = m (g + z_ref'' + e2'_cmd)/max(cos phi cos theta, 0.3)` in `[0, 3 m g]`.
@@ -208,7 +209,7 @@ impl Controller {
         }
     }
 
-    /// PX4-style cascade (DECISIONS 6): position P -> velocity PI (+ reference
+    /// PX4-style cascade (docs/decisions.md B2): position P -> velocity PI (+ reference
     /// velocity and acceleration feed-forward) -> acceleration -> thrust and
     /// tilt via the same eq (20) mapping; attitude P -> rate setpoint; rate PI
     /// on `est.rates` -> angular acceleration -> `u1..u3` dividing by `c6, c7, c8`.

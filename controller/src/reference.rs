@@ -1,4 +1,4 @@
-//! Position references (DECISIONS section 5 scenarios): hold, minimum-jerk
+//! Position references (docs/decisions.md SC-A..SC-C): hold, minimum-jerk
 //! through waypoints, and a set-point step. [`Trajectory::eval`] is pure and
 //! allocation-free.
 
@@ -57,7 +57,7 @@ fn finite3(field: &str, v: &[f64; 3]) -> Result<(), ConfigError> {
 }
 
 impl From<ReferenceSpec> for Trajectory {
-    /// The reference of a catalog scenario (DECISIONS section 5).
+    /// The reference of a catalog scenario (docs/decisions.md SC-A..SC-C).
     fn from(r: ReferenceSpec) -> Self {
         match r {
             ReferenceSpec::Hold { pos_m } => Trajectory::Hold { pos: pos_m },

@@ -12,7 +12,7 @@ pub struct EstimatorJob {
     pub kind: EstimatorKind,
     /// Control period [s].
     pub dt_s: f64,
-    /// The model the SMO's prediction uses (DECISIONS section 2).
+    /// The model the SMO's prediction uses (docs/decisions.md §2).
     pub params: QuadParams,
     pub estimator: EstimatorConfig,
     /// Resume from this state (restart): the state after the correction of

@@ -1,7 +1,7 @@
 //! Attitude-rate estimators for the quadrotor pipeline.
 //!
 //! * [`EstimatorKind::Smo`]: the super-twisting sliding mode observer of paper
-//!   eq (6)-(8), as corrected by DECISIONS.md section 2 (O1: error sign
+//!   eq (6)-(8), as corrected by docs/decisions.md §2 (O1: error sign
 //!   `E = o - x_hat`; O2: Levant gains and a `sat(E/delta)` boundary layer;
 //!   O3: optionally linear inside the layer, [`SmoInner`]),
 //!   discretised with explicit Euler at the control period.
@@ -9,7 +9,7 @@
 //!   (the paper's "conventional SMC without observer").
 //! * [`EstimatorKind::Gyro`]: measured angles and gyro rates passed through.
 //!
-//! Tick order (DECISIONS section 2): [`Estimator::correct`] with the new
+//! Tick order (docs/decisions.md E1): [`Estimator::correct`] with the new
 //! measurement, then the control law, then [`Estimator::propagate`] with that
 //! tick's input `u`. Both are pure, allocation-free and never panic.
 
@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum EstimatorKind {
-    /// Sliding mode observer, eq (6)-(8) with DECISIONS O1, O2.
+    /// Sliding mode observer, eq (6)-(8) with docs/decisions.md O1-O3, E1.
     #[default]
     Smo,
     /// Backward finite differences of the measured angles.
@@ -34,7 +34,7 @@ pub enum EstimatorKind {
 }
 
 /// Shape of the SMO corrections inside the boundary layer `|E| < delta`
-/// (DECISIONS O3); outside the layer both are the power law of O2.
+/// (docs/decisions.md O3); outside the layer both are the power law of O2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SmoInner {
@@ -54,7 +54,7 @@ impl SmoInner {
     }
 }
 
-/// Gains of the sliding mode observer (DECISIONS O2).
+/// Gains of the sliding mode observer (docs/decisions.md O2).
 ///
 /// Levant's second-order differentiator: `k1 = 2 L^(1/3)`, `k2 = 2.12 L^(2/3)`,
 /// `k3 = 1.1 L`, unless overridden individually.
@@ -75,7 +75,7 @@ pub struct SmoConfig {
     /// Override of `k3` [rad/s^3]; default `1.1 L`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub k3: Option<f64>,
-    /// Corrections inside the boundary layer (DECISIONS O3): `power`
+    /// Corrections inside the boundary layer (docs/decisions.md O3): `power`
     /// (default, O2 as written) or `linear`. Not serialised when `power`, so
     /// configs written before O3 read and write the same.
     #[serde(skip_serializing_if = "SmoInner::is_power")]
@@ -179,7 +179,7 @@ fn sat(s: f64) -> f64 {
     s.clamp(-1.0, 1.0)
 }
 
-/// SMO corrections of eq (7) (DECISIONS O1, O2) for an output error
+/// SMO corrections of eq (7) (docs/decisions.md O1, O2) for an output error
 /// `E = o - x_hat` [rad]: `(z_a, z_b, z_c) = (k1 |E|^(2/3), k2 |E|^(1/3), k3) * sat(E/delta)`.
 #[inline]
 pub fn smo_corrections(e: f64, k: [f64; 3], delta_rad: f64) -> (f64, f64, f64) {
@@ -188,7 +188,7 @@ pub fn smo_corrections(e: f64, k: [f64; 3], delta_rad: f64) -> (f64, f64, f64) {
     (k[0] * c * c * s, k[1] * c * s, k[2] * s)
 }
 
-/// SMO corrections with the boundary-layer shape `inner` (DECISIONS O3).
+/// SMO corrections with the boundary-layer shape `inner` (docs/decisions.md O3).
 /// [`SmoInner::Power`] is [`smo_corrections`]; [`SmoInner::Linear`] replaces
 /// `|E|^(2/3)`, `|E|^(1/3)` by `delta^(2/3)`, `delta^(1/3)` while
 /// `|E| < delta`, so each correction is linear in `E` inside the layer and
@@ -242,7 +242,7 @@ impl Estimator {
     /// Correct with the tick's measurement and return the estimate used by
     /// the controller at this tick.
     ///
-    /// * SMO (eq 7, 8; DECISIONS O1, O2): `E = o - x_hat`, corrections
+    /// * SMO (eq 7, 8; docs/decisions.md O1, O2): `E = o - x_hat`, corrections
     ///   `z_a, z_b, z_c`; `angle_dot = rate_hat + z_a`, `accel_corr = w + z_b`.
     ///   The first call initialises `x_hat = o`, `rate_hat = w = 0`.
     /// * FD: `rates = (o_k - o_{k-1})/dt` (0 at the first tick).
@@ -308,7 +308,7 @@ impl Estimator {
 
     /// Propagate the observer over one control period with the tick's input
     /// `u = [u1, u2, u3, u4]` [N] (zero-order hold), explicit Euler
-    /// (DECISIONS section 2):
+    /// (eq 7, 8; docs/decisions.md E1):
     ///
     /// `x_hat' = rate_hat + z_a`, `rate_hat' = f(rate_hat, u, Omega) + w + z_b`,
     /// `w' = z_c`, with `f` = [`Coeffs::angular_accel`] (eq 5 without

@@ -362,7 +362,7 @@ fn smaller_boundary_layer_shrinks_residual_rate_error() {
 
 #[test]
 fn linear_inner_corrections_are_linear_inside_and_continuous_at_the_edge() {
-    // DECISIONS O3.
+    // docs/decisions.md O3.
     let k = SmoConfig::default().gains();
     let d = 1e-3;
     let lin = |e| smo_corrections_with(e, k, d, SmoInner::Linear);

@@ -1,8 +1,8 @@
-//! The continuous-time plant of paper eq (5) (DECISIONS.md section 1).
+//! The continuous-time plant of paper eq (5) (docs/decisions.md §1).
 
 use quad_common::{idx::*, Coeffs, State};
 
-/// Time derivative of the state of eq (3), i.e. eq (5) with DECISIONS P1-P5.
+/// Time derivative of the state of eq (3), i.e. eq (5) with docs/decisions.md P1-P5.
 ///
 /// * `x`: state `[phi, phidot, theta, thetadot, psi, psidot, z, zdot, X, Xdot, Y, Ydot]`
 ///   (rad, rad/s, m, m/s).
@@ -10,7 +10,7 @@ use quad_common::{idx::*, Coeffs, State};
 ///   `l u3`, P5), total thrust [N].
 /// * `omega`: residual rotor speed `Omega = O2 + O4 - O1 - O3` [rad/s] (eq 2).
 /// * `d`: additive acceleration disturbance `[d_phi, d_theta, d_psi, d_z, d_x, d_y]`
-///   (rad/s^2 for the angles, m/s^2 for z, X, Y; DECISIONS section 1 and 5).
+///   (rad/s^2 for the angles, m/s^2 for z, X, Y; docs/decisions.md N1).
 /// * `c`: coefficients of eq (4), from `QuadParams::coeffs()` (P1 `c3 = (Iz-Ix)/Iy`,
 ///   P2 signs `s_r = +1, s_p = -1`, P3 `Jr`, P5 `c8 = l/Iz`).
 ///

@@ -1,4 +1,4 @@
-//! One-tick integrators (DECISIONS.md section 1, "Integration").
+//! One-tick integrators (docs/decisions.md I1).
 //!
 //! The paper integrates with MATLAB ODE45, i.e. adaptive Dormand-Prince 5(4).
 //! The project offers that ([`dopri5_step`]) and one fixed classical RK4 step

@@ -1,5 +1,5 @@
 //! Quadrotor plant of the paper (Lee et al. 2021, eq 1-5) as pure step
-//! functions: DECISIONS.md section 1 (model, integration) and section 5 (noise).
+//! functions: docs/decisions.md §1 (model P1-P5, R1; integration I1), N1, N2 (noise).
 //!
 //! * [`dynamics::derivative`]: eq (5) with P1-P5.
 //! * [`integrate`]: one fixed RK4 step or adaptive Dormand-Prince 5(4) per tick.

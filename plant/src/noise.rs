@@ -1,4 +1,4 @@
-//! Disturbance and measurement noise (DECISIONS.md section 5).
+//! Disturbance and measurement noise (docs/decisions.md N1, N2).
 //!
 //! Two independent ChaCha8 streams derived from one seed: stream 0 for the
 //! disturbance, stream 1 for the measurement noise. Drawing one never shifts

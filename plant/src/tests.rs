@@ -59,7 +59,7 @@ fn hover_stays_put_without_noise() {
     }
 }
 
-/// DECISIONS section 1: at 1 ms, one RK4 step and adaptive Dormand-Prince
+/// docs/decisions.md I1: at 1 ms, one RK4 step and adaptive Dormand-Prince
 /// agree to about 1e-11 in the states. Checked over 1 s from the 17 deg tilt
 /// with noise and a PD loop, same seed.
 #[test]
