@@ -5,7 +5,8 @@
 
 use crate::params::QuadParams;
 
-/// Eq (2): inputs `[u1, u2, u3, u4]` from squared rotor speeds `Oi^2` [rad^2/s^2].
+/// Eq (2) (docs/decisions.md R1, P5): inputs `[u1, u2, u3, u4]` from squared
+/// rotor speeds `Oi^2` [rad^2/s^2].
 pub fn mix(omega_sq: [f64; 4], p: &QuadParams) -> [f64; 4] {
     let t = p.thrust_factor_ns2;
     let d = p.drag_factor();
@@ -18,7 +19,7 @@ pub fn mix(omega_sq: [f64; 4], p: &QuadParams) -> [f64; 4] {
     ]
 }
 
-/// Inverse of eq (2): squared rotor speeds `Oi^2` [rad^2/s^2] from `u`, each
+/// Inverse of eq (2) (docs/decisions.md R1): squared rotor speeds `Oi^2` [rad^2/s^2] from `u`, each
 /// clipped at zero (a rotor cannot produce negative thrust).
 pub fn omega_squared(u: [f64; 4], p: &QuadParams) -> [f64; 4] {
     let t = p.thrust_factor_ns2;
@@ -38,7 +39,8 @@ pub fn omega_squared(u: [f64; 4], p: &QuadParams) -> [f64; 4] {
     [o1.max(0.0), o2.max(0.0), o3.max(0.0), o4.max(0.0)]
 }
 
-/// Residual rotor speed `Omega = O2 + O4 - O1 - O3` [rad/s] of eq (2) for inputs `u`.
+/// Residual rotor speed `Omega = O2 + O4 - O1 - O3` [rad/s] of eq (2) for
+/// inputs `u` (docs/decisions.md R1).
 pub fn residual_omega(u: [f64; 4], p: &QuadParams) -> f64 {
     let sq = omega_squared(u, p);
     sq[1].sqrt() + sq[3].sqrt() - sq[0].sqrt() - sq[2].sqrt()

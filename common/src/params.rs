@@ -8,7 +8,7 @@ use crate::validate::{self, ConfigError};
 /// Physical parameters of the quadrotor. SI units throughout.
 ///
 /// Defaults are paper Table 1 with docs/decisions.md P3 (`Jr` exponent restored)
-/// and P4 (inertias in kg m^2), plus the chosen rotor constants of section 1.
+/// and P4 (inertias in kg m^2), plus the chosen rotor constants of R1.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct QuadParams {
@@ -87,7 +87,8 @@ impl QuadParams {
         self.drag_torque_nms2 / self.arm_m
     }
 
-    /// Coefficients of eq (4) with P1 and P2 applied.
+    /// Coefficients of eq (4) with docs/decisions.md P1 and P2 applied (P3
+    /// through [`QuadParams::jr_effective`], P5 in `c8`).
     pub fn coeffs(&self) -> Coeffs {
         let jr = self.jr_effective();
         Coeffs {

@@ -160,7 +160,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn catalog_matches_decisions_section_5() {
+    fn catalog_matches_the_specification() {
         let a = Scenario::A.spec();
         assert_eq!(a.initial_state[idx::PHI], 17f64.to_radians());
         assert_eq!(a.initial_state[idx::THETA], 17f64.to_radians());

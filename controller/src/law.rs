@@ -6,7 +6,8 @@ use quad_common::validate::{non_negative, positive};
 use quad_common::ConfigError;
 use serde::{Deserialize, Serialize};
 
-/// `sat(s) = clamp(s, -1, 1)`. Never panics; NaN passes through.
+/// `sat(s) = clamp(s, -1, 1)`, the saturation of eq (16) (with `s = sighat/beta`).
+/// Never panics; NaN passes through.
 #[inline]
 pub fn sat(s: f64) -> f64 {
     s.clamp(-1.0, 1.0)
@@ -84,7 +85,8 @@ impl ChannelGains {
         }
     }
 
-    /// `theta_s = atan(1/lambda)` [rad] (section 3).
+    /// `theta_s = atan(1/lambda)` [rad], the rotation of eq (11), (12)
+    /// (docs/decisions.md §3).
     pub fn theta_s(&self) -> f64 {
         (1.0 / self.lambda).atan()
     }

@@ -65,7 +65,8 @@ pub struct Controller {
 impl Controller {
     /// Build a controller of `kind` for the control period `dt_s` [s]. The
     /// config is expected to be validated ([`ControllerConfig::validate`]); an
-    /// invalid one does not make `step` panic.
+    /// invalid one does not make `step` panic. For [`ControllerKind::Smc`]
+    /// every `q` is set to 0 and the surface to eq (11) (docs/decisions.md B1).
     pub fn new(
         kind: ControllerKind,
         cfg: &ControllerConfig,
@@ -115,7 +116,9 @@ impl Controller {
         self.state = state;
     }
 
-    /// One control tick from the estimate `est` and the reference `r`.
+    /// One control tick from the estimate `est` and the reference `r`; keeps
+    /// the command and its `Omega` (eq 2) for the next tick's law
+    /// (docs/decisions.md C4).
     pub fn step(&mut self, est: &Estimate, r: &Reference) -> Command {
         let cmd = match self.kind {
             ControllerKind::Nsmc | ControllerKind::Smc => self.step_smc(est, r),
@@ -127,7 +130,8 @@ impl Controller {
     }
 
     /// Total thrust [N] for a desired vertical acceleration `acc_z` [m/s^2]:
-    /// `u4 = m (g + acc_z)/max(cos phi cos theta, 0.3)` clipped to `[0, u4_max]` (C3, C4).
+    /// `u4 = m (g + acc_z)/max(cos phi cos theta, 0.3)` clipped to `[0, u4_max]`
+    /// (eq 18; docs/decisions.md C3, C4).
     #[inline]
     fn thrust(&self, acc_z: f64, angles: &[f64; 3]) -> f64 {
         let c = &self.coeffs;
@@ -136,7 +140,8 @@ impl Controller {
     }
 
     /// Desired `(phi_d, theta_d)` [rad] from desired horizontal accelerations
-    /// [m/s^2]: `ux = m acc_x/u4`, `uy = m acc_y/u4`, then eq (20).
+    /// [m/s^2]: `ux = m acc_x/u4`, `uy = m acc_y/u4` (eq 19, C3), then eq (20)
+    /// (docs/decisions.md C4); `(0, 0)` with the horizontal loop open (SC-A).
     #[inline]
     fn tilt_commands(&self, acc_x: f64, acc_y: f64, u4: f64, psi: f64) -> [f64; 2] {
         if !self.horizontal_loop {

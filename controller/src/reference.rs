@@ -123,7 +123,8 @@ impl Trajectory {
         }
     }
 
-    /// Reference position [m], velocity [m/s] and acceleration [m/s^2] at `t_s` [s].
+    /// Reference position [m], velocity [m/s] and acceleration [m/s^2] at `t_s` [s]
+    /// (the `x_d`, `x_d'`, `x_d''` of eq 18, 19; docs/decisions.md SC-A..SC-C).
     pub fn eval(&self, t_s: f64) -> Reference {
         match self {
             Trajectory::Hold { pos } => rest(*pos),

@@ -188,7 +188,8 @@ pub fn smo_corrections(e: f64, k: [f64; 3], delta_rad: f64) -> (f64, f64, f64) {
     (k[0] * c * c * s, k[1] * c * s, k[2] * s)
 }
 
-/// SMO corrections with the boundary-layer shape `inner` (docs/decisions.md O3).
+/// SMO corrections of eq (7) with the boundary-layer shape `inner`
+/// (docs/decisions.md O3).
 /// [`SmoInner::Power`] is [`smo_corrections`]; [`SmoInner::Linear`] replaces
 /// `|E|^(2/3)`, `|E|^(1/3)` by `delta^(2/3)`, `delta^(1/3)` while
 /// `|E| < delta`, so each correction is linear in `E` inside the layer and
@@ -242,7 +243,7 @@ impl Estimator {
     /// Correct with the tick's measurement and return the estimate used by
     /// the controller at this tick.
     ///
-    /// * SMO (eq 7, 8; docs/decisions.md O1, O2): `E = o - x_hat`, corrections
+    /// * SMO (eq 7, 8; docs/decisions.md O1-O3, E1): `E = o - x_hat`, corrections
     ///   `z_a, z_b, z_c`; `angle_dot = rate_hat + z_a`, `accel_corr = w + z_b`.
     ///   The first call initialises `x_hat = o`, `rate_hat = w = 0`.
     /// * FD: `rates = (o_k - o_{k-1})/dt` (0 at the first tick).

@@ -108,6 +108,7 @@ impl std::error::Error for IntegrateError {}
 
 /// One classical fourth-order Runge-Kutta step of length `h` [s] for the
 /// autonomous ODE `x' = f(x)`. Local error `O(h^5)`, global `O(h^4)`.
+/// The alternative integrator of docs/decisions.md I1 (`kind = "rk4"`).
 #[inline]
 pub fn rk4_step<const N: usize, F>(mut f: F, x: &SVector<f64, N>, h: f64) -> SVector<f64, N>
 where
@@ -200,7 +201,8 @@ fn error_norm<const N: usize>(
 }
 
 /// Integrate the autonomous ODE `x' = f(x)` over exactly one tick of length
-/// `dt` [s] with adaptive Dormand-Prince 5(4) (FSAL), like MATLAB ODE45.
+/// `dt` [s] with adaptive Dormand-Prince 5(4) (FSAL), like MATLAB ODE45:
+/// the default integrator of docs/decisions.md I1.
 ///
 /// The first trial substep is the whole tick; each substep is accepted when
 /// the RMS error norm with `rtol`, `atol` of `cfg` is `<= 1`. The next step is

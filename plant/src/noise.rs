@@ -98,7 +98,8 @@ impl Noise {
     }
 
     /// This tick's acceleration disturbance `[d_phi, d_theta, d_psi, d_z, d_x, d_y]`
-    /// (rad/s^2, m/s^2), drawn in that order. Zeros, with no draw, when disabled.
+    /// (rad/s^2, m/s^2), drawn in that order, added to the accelerations of
+    /// eq (5) (docs/decisions.md N1). Zeros, with no draw, when disabled.
     pub fn disturbance(&mut self) -> [f64; 6] {
         let mut d = [0.0; 6];
         if self.cfg.enabled {
@@ -112,7 +113,8 @@ impl Noise {
 
     /// A noisy measurement of `x`. Draw order: angles `(phi, theta, psi)`,
     /// gyro `(phidot, thetadot, psidot)`, position `(x, y, z)`, velocity
-    /// `(xdot, ydot, zdot)`. The exact truth, with no draw, when disabled.
+    /// `(xdot, ydot, zdot)` (docs/decisions.md N2). The exact truth, with no
+    /// draw, when disabled.
     pub fn measure(&mut self, x: &State) -> Measurement {
         let mut m = Measurement {
             angles: [x[PHI], x[THETA], x[PSI]],
