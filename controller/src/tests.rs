@@ -78,7 +78,10 @@ fn sighat_matches_the_surfaces() {
     let gamma = |s: f64| 1.0 / (1.0 + (-s).exp());
     assert!((s12 - (p + g.q * (gamma(g.a * ss * sigma) - 0.5))).abs() < 1e-15);
     assert!((g.k() - 0.5 * 4.0 * cs / 4.0).abs() < 1e-15);
-    assert!((g.k() - 0.447).abs() < 1e-3, "docs/decisions.md G1 quotes k = 0.447");
+    assert!(
+        (g.k() - 0.447).abs() < 1e-3,
+        "docs/decisions.md G1 quotes k = 0.447"
+    );
     assert!(
         (ChannelGains::x_default().k() - 0.144).abs() < 1e-3,
         "docs/decisions.md G1 quotes k = 0.144"
