@@ -1,10 +1,10 @@
 //! Controllers of the quadrotor pipeline and the reference trajectories.
 //!
 //! * [`ControllerKind::Nsmc`]: nonlinear-surface sliding mode control, paper
-//!   eq (9)-(20) as corrected by DECISIONS.md sections 3 and 4 (S1, S2, C1-C4).
+//!   eq (9)-(20) as corrected by docs/decisions.md S1, S2, C1-C4, G1.
 //! * [`ControllerKind::Smc`]: conventional SMC, the same law with `q = 0` on
 //!   every channel (bit-identical to NSMC configured with all `q = 0`).
-//! * [`ControllerKind::Pid`]: the PX4-style cascade of DECISIONS section 6.
+//! * [`ControllerKind::Pid`]: the PX4-style cascade of docs/decisions.md B2.
 //! * [`reference`]: hold, minimum-jerk and step position references.
 //!
 //! [`Controller::step`] is pure and allocation-free; it never panics.
@@ -65,7 +65,8 @@ pub struct Controller {
 impl Controller {
     /// Build a controller of `kind` for the control period `dt_s` [s]. The
     /// config is expected to be validated ([`ControllerConfig::validate`]); an
-    /// invalid one does not make `step` panic.
+    /// invalid one does not make `step` panic. For [`ControllerKind::Smc`]
+    /// every `q` is set to 0 and the surface to eq (11) (docs/decisions.md B1).
     pub fn new(
         kind: ControllerKind,
         cfg: &ControllerConfig,
@@ -115,7 +116,9 @@ impl Controller {
         self.state = state;
     }
 
-    /// One control tick from the estimate `est` and the reference `r`.
+    /// One control tick from the estimate `est` and the reference `r`; keeps
+    /// the command and its `Omega` (eq 2) for the next tick's law
+    /// (docs/decisions.md C4).
     pub fn step(&mut self, est: &Estimate, r: &Reference) -> Command {
         let cmd = match self.kind {
             ControllerKind::Nsmc | ControllerKind::Smc => self.step_smc(est, r),
@@ -127,7 +130,8 @@ impl Controller {
     }
 
     /// Total thrust [N] for a desired vertical acceleration `acc_z` [m/s^2]:
-    /// `u4 = m (g + acc_z)/max(cos phi cos theta, 0.3)` clipped to `[0, u4_max]` (C3, C4).
+    /// `u4 = m (g + acc_z)/max(cos phi cos theta, 0.3)` clipped to `[0, u4_max]`
+    /// (eq 18; docs/decisions.md C3, C4).
     #[inline]
     fn thrust(&self, acc_z: f64, angles: &[f64; 3]) -> f64 {
         let c = &self.coeffs;
@@ -136,7 +140,8 @@ impl Controller {
     }
 
     /// Desired `(phi_d, theta_d)` [rad] from desired horizontal accelerations
-    /// [m/s^2]: `ux = m acc_x/u4`, `uy = m acc_y/u4`, then eq (20).
+    /// [m/s^2]: `ux = m acc_x/u4`, `uy = m acc_y/u4` (eq 19, C3), then eq (20)
+    /// (docs/decisions.md C4); `(0, 0)` with the horizontal loop open (SC-A).
     #[inline]
     fn tilt_commands(&self, acc_x: f64, acc_y: f64, u4: f64, psi: f64) -> [f64; 2] {
         if !self.horizontal_loop {
@@ -150,8 +155,9 @@ impl Controller {
         desired_angles(ux, uy, psi, self.sin_tilt)
     }
 
-    /// NSMC / SMC tick (DECISIONS 4, C3, C4): altitude, then position and
-    /// eq (20), then attitude with the observer's corrections.
+    /// NSMC / SMC tick (eq 15, 17-20; docs/decisions.md §4, C3, C4, B1):
+    /// altitude, then position and eq (20), then attitude with the
+    /// observer's corrections.
     ///
     /// * z: `e1 = z - z_ref`, `e2 = zdot - zref'`, `v1 = e2`,
     ///   `u4 = m (g + z_ref'' + e2'_cmd)/max(cos phi cos theta, 0.3)` in `[0, 3 m g]`.
@@ -208,7 +214,7 @@ impl Controller {
         }
     }
 
-    /// PX4-style cascade (DECISIONS 6): position P -> velocity PI (+ reference
+    /// PX4-style cascade (docs/decisions.md B2): position P -> velocity PI (+ reference
     /// velocity and acceleration feed-forward) -> acceleration -> thrust and
     /// tilt via the same eq (20) mapping; attitude P -> rate setpoint; rate PI
     /// on `est.rates` -> angular acceleration -> `u1..u3` dividing by `c6, c7, c8`.
