@@ -1,7 +1,7 @@
 //! Monte Carlo sweeps (`orchestrator sweep SPEC.toml --out DIR`) and the
 //! merge of their shards (`orchestrator merge DIR... --out DIR`).
 //!
-//! * [`spec`]: the spec file, checked field by field (exit 2 naming the field);
+//! * [`spec`]: the spec file, its fields checked against one table (exit 2 naming the field);
 //! * [`draw`]: run `i`'s values from (base seed, `i`) alone, as `--set` text;
 //! * [`run`]: the flights (rayon in process, or the pipeline), metrics only;
 //! * [`shard`]: `--shard I/N` or the scheduler's array index;
@@ -50,8 +50,8 @@ pub struct SweepArgs {
     /// Override the spec's number of runs.
     #[arg(long)]
     pub runs: Option<u64>,
-    /// Worker threads for in-process flights (default: one per core).
-    #[arg(long)]
+    /// Worker threads for in-process flights, at least 1 (default: one per core).
+    #[arg(long, value_parser = worker_threads)]
     pub jobs: Option<usize>,
     /// Fly every run through the multi-process pipeline (one at a time).
     #[arg(long)]
@@ -59,6 +59,15 @@ pub struct SweepArgs {
     /// Skip the figures.
     #[arg(long)]
     pub no_plots: bool,
+}
+
+/// `--jobs N`: a number of worker threads, at least one.
+fn worker_threads(s: &str) -> Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1 (worker threads)".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 /// `orchestrator merge`.

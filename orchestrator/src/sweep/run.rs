@@ -71,9 +71,12 @@ impl Plan {
         Ok(plan)
     }
 
-    /// Each parameter alone at its extremes (a refusal names `params[i]`),
-    /// then every parameter at run 0's draws (a refusal names the controller).
+    /// Each controller's fixed `set` with nothing drawn (a refusal names
+    /// `controllers[i].set`), each parameter alone at its extremes (a
+    /// refusal names `params[i]`), then every parameter at run 0's draws
+    /// (a refusal names the controller).
     fn check(&self) -> Result<(), SpecError> {
+        self.check_controller_sets()?;
         let spec = &self.spec;
         let d0 = draw(spec, 0);
         for (i, p) in spec.params.iter().enumerate() {
@@ -104,6 +107,29 @@ impl Plan {
                 format!("with {}: {e}", drawn_text(spec, &d0)),
             )
         })
+    }
+
+    /// Load each controller's config on each scenario with the spec's and
+    /// the controller's `set` alone.
+    fn check_controller_sets(&self) -> Result<(), SpecError> {
+        for (vi, v) in self.spec.variants.iter().enumerate() {
+            for &(s, _) in &self.bases {
+                let mut sets = self.spec.sets.clone();
+                sets.extend(v.sets.iter().cloned());
+                config::load(&Overrides {
+                    scenario: Some(s),
+                    config_file: None,
+                    sets,
+                })
+                .map_err(|e| {
+                    SpecError::field(
+                        format!("controllers[{vi}].set"),
+                        format!("on scenario {}: {e}", s.name()),
+                    )
+                })?;
+            }
+        }
+        Ok(())
     }
 
     /// Load every scenario's and controller's config of draw `d`; `name`
@@ -330,6 +356,56 @@ fn fly_config(cfg: &FlightConfig, mode: &Mode<'_>) -> Flown {
                 metrics: fin.ok().map(|f| f.metrics),
                 fail,
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(controller_set: &str) -> Result<Plan, SpecError> {
+        let text = format!(
+            r#"
+runs = 2
+seed = 3
+scenarios = ["A", "B"]
+[[controllers]]
+controller = "nsmc"
+observer = "smo"
+[[controllers]]
+controller = "pid"
+observer = "gyro"
+{controller_set}
+[[params]]
+name = "mass"
+key = "plant.mismatch.mass"
+dist = "uniform"
+low = 0.8
+high = 1.2
+"#
+        );
+        Plan::new(Spec::from_table(text.parse().expect("toml"))?)
+    }
+
+    #[test]
+    fn a_bad_key_in_a_controllers_set_names_that_controllers_set_and_the_key() {
+        plan("set = { \"estimator.smo.inner\" = \"linear\" }").expect("a good set");
+        for (set, key) in [
+            (
+                "set = { \"estimator.smo.innr\" = \"linear\" }",
+                "estimator.smo.innr",
+            ),
+            (
+                "set = { \"plant.mismatch.mass\" = \"heavy\" }",
+                "plant.mismatch.mass",
+            ),
+        ] {
+            let e = plan(set).err().expect(set).to_string();
+            assert!(
+                e.contains("`controllers[1].set`") && e.contains(key) && !e.contains("params"),
+                "{set}: {e}"
+            );
         }
     }
 }

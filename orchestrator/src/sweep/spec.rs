@@ -3,8 +3,10 @@
 //! the drawn config keys. Read in two steps: serde into the raw tables
 //! (unknown fields refused, the field named by its path through
 //! `serde_path_to_error`), then [`Spec::from_raw`] checks each value and
-//! builds the typed spec. Every refusal is one [`SpecError`] line naming
-//! the field (`params[2].high`, `controllers[0].controller`); `main` exits 2.
+//! builds the typed spec. A parameter's fields are those of one table,
+//! [`TARGET_FIELDS`] and its distribution's row of [`DIST_FIELDS`]: any
+//! other is refused. Every refusal is one [`SpecError`] line naming the
+//! field (`params[2].high`, `controllers[0].controller`); `main` exits 2.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -49,7 +51,7 @@ struct RawSpec {
     set: BTreeMap<String, toml::Value>,
     controllers: Vec<RawController>,
     #[serde(default)]
-    params: Vec<RawParam>,
+    params: Vec<toml::Table>,
     #[serde(default)]
     success: Success,
 }
@@ -65,6 +67,8 @@ struct RawController {
     set: BTreeMap<String, toml::Value>,
 }
 
+/// A `[[params]]` entry as written. Its table is checked against
+/// [`TARGET_FIELDS`] and [`DIST_FIELDS`] before these fields are read.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawParam {
@@ -77,7 +81,7 @@ struct RawParam {
     index: Option<usize>,
     #[serde(default)]
     relative: bool,
-    dist: String,
+    dist: DistKind,
     low: Option<f64>,
     high: Option<f64>,
     mean: Option<f64>,
@@ -86,6 +90,37 @@ struct RawParam {
     max: Option<f64>,
     values: Option<Vec<toml::Value>>,
 }
+
+/// A parameter's distribution, as its `dist` names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+enum DistKind {
+    Uniform,
+    Normal,
+    Choice,
+}
+
+impl DistKind {
+    fn name(self) -> &'static str {
+        match self {
+            DistKind::Uniform => "uniform",
+            DistKind::Normal => "normal",
+            DistKind::Choice => "choice",
+        }
+    }
+}
+
+/// The fields of every parameter, whatever its distribution: what is set
+/// (`key`/`keys`, `index`, `relative`), the column `name` and the `dist`.
+const TARGET_FIELDS: &[&str] = &["name", "key", "keys", "index", "relative", "dist"];
+
+/// The fields of each distribution. With [`TARGET_FIELDS`], the one table
+/// a parameter's fields are checked against: any other field is refused.
+const DIST_FIELDS: &[(DistKind, &[&str])] = &[
+    (DistKind::Uniform, &["low", "high"]),
+    (DistKind::Normal, &["mean", "std", "min", "max"]),
+    (DistKind::Choice, &["values"]),
+];
 
 /// When a run counts as a success (on top of flying the whole duration).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -217,85 +252,29 @@ impl Spec {
 
     /// Deserialise (naming the field) and check.
     pub fn from_table(t: toml::Table) -> Result<Spec, SpecError> {
-        let raw: RawSpec =
-            serde_path_to_error::deserialize(toml::Value::Table(t)).map_err(|e| {
-                let path = match e.path().to_string() {
-                    p if p == "." => "<root>".to_string(),
-                    p => p,
-                };
-                SpecError::field(
-                    path,
-                    crate::config::error::one_line(&e.into_inner().to_string()),
-                )
-            })?;
-        Spec::from_raw(raw)
+        Spec::from_raw(deserialize_at(toml::Value::Table(t), "")?)
     }
 
     fn from_raw(r: RawSpec) -> Result<Spec, SpecError> {
         if r.runs == 0 || r.runs > MAX_RUNS {
             return Err(SpecError::field("runs", format!("must be 1..={MAX_RUNS}")));
         }
-        if r.scenarios.is_empty() {
-            return Err(SpecError::field("scenarios", "is empty"));
-        }
-        let mut scenarios = Vec::new();
-        for (i, s) in r.scenarios.iter().enumerate() {
-            let sc: Scenario = s
-                .parse()
-                .map_err(|m: String| SpecError::field(format!("scenarios[{i}]"), m))?;
-            if scenarios.contains(&sc) {
-                return Err(SpecError::field(
-                    format!("scenarios[{i}]"),
-                    "is listed twice",
-                ));
-            }
-            scenarios.push(sc);
-        }
-        if r.controllers.is_empty() {
-            return Err(SpecError::field("controllers", "is empty"));
-        }
-        let mut variants: Vec<Variant> = Vec::new();
-        for (i, c) in r.controllers.iter().enumerate() {
-            let v = variant(c, i)?;
-            if variants.iter().any(|w| w.name == v.name) {
-                return Err(SpecError::field(
-                    format!("controllers[{i}].name"),
-                    format!("`{}` is used twice", v.name),
-                ));
-            }
-            variants.push(v);
-        }
-        let mut params: Vec<Param> = Vec::new();
-        for (i, p) in r.params.iter().enumerate() {
-            let p = param(p, i)?;
-            if params.iter().any(|q| q.name == p.name) || RESERVED.contains(&p.name.as_str()) {
-                return Err(SpecError::field(
-                    format!("params[{i}].name"),
-                    format!("`{}` is used twice or is a column of its own", p.name),
-                ));
-            }
-            params.push(p);
-        }
         let s = r.success;
-        if !(s.settle_within_s > 0.0 && s.settle_within_s.is_finite()) {
-            return Err(SpecError::field(
-                "success.settle_within_s",
-                "must be positive",
-            ));
-        }
-        if !(s.max_pos_rms_m > 0.0 && s.max_pos_rms_m.is_finite()) {
-            return Err(SpecError::field(
-                "success.max_pos_rms_m",
-                "must be positive",
-            ));
+        for (field, v) in [
+            ("success.settle_within_s", s.settle_within_s),
+            ("success.max_pos_rms_m", s.max_pos_rms_m),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(SpecError::field(field, "must be positive"));
+            }
         }
         Ok(Spec {
             runs: r.runs,
             seed: r.seed,
-            scenarios,
+            scenarios: scenarios(&r.scenarios)?,
             sets: sets_text(&r.set, "set")?,
-            variants,
-            params,
+            variants: variants(&r.controllers)?,
+            params: params(&r.params)?,
             success: s,
         })
     }
@@ -379,8 +358,85 @@ fn sets_text(
         .collect()
 }
 
-fn param(p: &RawParam, i: usize) -> Result<Param, SpecError> {
-    let f = |k: &str| format!("params[{i}].{k}");
+/// Deserialise `v` into `T`, a refusal naming its field by its path below
+/// `prefix` (`params[2]` + `.low`; the root is `<root>`).
+fn deserialize_at<T: serde::de::DeserializeOwned>(
+    v: toml::Value,
+    prefix: &str,
+) -> Result<T, SpecError> {
+    serde_path_to_error::deserialize(v).map_err(|e| {
+        let path = match (prefix, e.path().to_string()) {
+            ("", p) if p == "." => "<root>".to_string(),
+            (pre, p) if p == "." => pre.to_string(),
+            ("", p) => p,
+            (pre, p) => format!("{pre}.{p}"),
+        };
+        SpecError::field(
+            path,
+            crate::config::error::one_line(&e.into_inner().to_string()),
+        )
+    })
+}
+
+fn scenarios(names: &[String]) -> Result<Vec<Scenario>, SpecError> {
+    if names.is_empty() {
+        return Err(SpecError::field("scenarios", "is empty"));
+    }
+    let mut scenarios = Vec::new();
+    for (i, s) in names.iter().enumerate() {
+        let sc: Scenario = s
+            .parse()
+            .map_err(|m: String| SpecError::field(format!("scenarios[{i}]"), m))?;
+        if scenarios.contains(&sc) {
+            return Err(SpecError::field(
+                format!("scenarios[{i}]"),
+                "is listed twice",
+            ));
+        }
+        scenarios.push(sc);
+    }
+    Ok(scenarios)
+}
+
+fn variants(controllers: &[RawController]) -> Result<Vec<Variant>, SpecError> {
+    if controllers.is_empty() {
+        return Err(SpecError::field("controllers", "is empty"));
+    }
+    let mut variants: Vec<Variant> = Vec::new();
+    for (i, c) in controllers.iter().enumerate() {
+        let v = variant(c, i)?;
+        if variants.iter().any(|w| w.name == v.name) {
+            return Err(SpecError::field(
+                format!("controllers[{i}].name"),
+                format!("`{}` is used twice", v.name),
+            ));
+        }
+        variants.push(v);
+    }
+    Ok(variants)
+}
+
+fn params(tables: &[toml::Table]) -> Result<Vec<Param>, SpecError> {
+    let mut params: Vec<Param> = Vec::new();
+    for (i, t) in tables.iter().enumerate() {
+        let p = param(t, i)?;
+        if params.iter().any(|q| q.name == p.name) || RESERVED.contains(&p.name.as_str()) {
+            return Err(SpecError::field(
+                format!("params[{i}].name"),
+                format!("`{}` is used twice or is a column of its own", p.name),
+            ));
+        }
+        params.push(p);
+    }
+    Ok(params)
+}
+
+/// Parameter `i` of the spec, from its table.
+fn param(t: &toml::Table, i: usize) -> Result<Param, SpecError> {
+    let at = format!("params[{i}]");
+    let f = |k: &str| format!("{at}.{k}");
+    let p: RawParam = deserialize_at(toml::Value::Table(t.clone()), &at)?;
+    check_fields(t, p.dist, &at)?;
     if p.name.is_empty()
         || !p
             .name
@@ -392,107 +448,12 @@ fn param(p: &RawParam, i: usize) -> Result<Param, SpecError> {
             "must be letters, digits and `_`",
         ));
     }
-    let keys = match (&p.key, &p.keys) {
-        (Some(k), None) => vec![k.clone()],
-        (None, Some(ks)) if !ks.is_empty() => ks.clone(),
-        _ => {
-            return Err(SpecError::field(
-                f("key"),
-                "give exactly one of `key` and `keys` (non-empty)",
-            ))
-        }
-    };
-    for (j, k) in keys.iter().enumerate() {
-        if k.split('.').any(|s| s.is_empty()) || k.contains(char::is_whitespace) {
-            return Err(SpecError::field(
-                format!("params[{i}].keys[{j}]"),
-                format!("`{k}` is not a config key"),
-            ));
-        }
-    }
-    let num = |k: &str, v: Option<f64>| -> Result<f64, SpecError> {
-        match v {
-            Some(x) if x.is_finite() => Ok(x),
-            Some(_) => Err(SpecError::field(f(k), "must be finite")),
-            None => Err(SpecError::field(
-                f(k),
-                format!("is needed by dist = \"{}\"", p.dist),
-            )),
-        }
-    };
-    let dist = match p.dist.as_str() {
-        "uniform" => {
-            let (low, high) = (num("low", p.low)?, num("high", p.high)?);
-            if low >= high {
-                return Err(SpecError::field(
-                    f("high"),
-                    format!("must be greater than low ({low})"),
-                ));
-            }
-            Dist::Uniform { low, high }
-        }
-        "normal" => {
-            let (mean, std) = (num("mean", p.mean)?, num("std", p.std)?);
-            if std <= 0.0 {
-                return Err(SpecError::field(f("std"), "must be positive"));
-            }
-            let min = p.min.unwrap_or(f64::NEG_INFINITY);
-            let max = p.max.unwrap_or(f64::INFINITY);
-            if min.is_nan() || max.is_nan() || min >= max {
-                return Err(SpecError::field(f("max"), "must be greater than min"));
-            }
-            Dist::Normal {
-                mean,
-                std,
-                min,
-                max,
-            }
-        }
-        "choice" => match &p.values {
-            Some(v) if !v.is_empty() => Dist::Choice { values: v.clone() },
-            _ => {
-                return Err(SpecError::field(
-                    f("values"),
-                    "is needed (non-empty) by dist = \"choice\"",
-                ))
-            }
-        },
-        other => {
-            return Err(SpecError::field(
-                f("dist"),
-                format!("`{other}`: expected uniform, normal or choice"),
-            ))
-        }
-    };
-    let unused: &[(&str, bool)] = match dist {
-        Dist::Uniform { .. } => &[
-            ("mean", p.mean.is_some()),
-            ("std", p.std.is_some()),
-            ("values", p.values.is_some()),
-        ],
-        Dist::Normal { .. } => &[
-            ("low", p.low.is_some()),
-            ("high", p.high.is_some()),
-            ("values", p.values.is_some()),
-        ],
-        Dist::Choice { .. } => &[
-            ("low", p.low.is_some()),
-            ("mean", p.mean.is_some()),
-            ("min", p.min.is_some()),
-        ],
-    };
-    if let Some((k, _)) = unused.iter().find(|(_, set)| *set) {
-        return Err(SpecError::field(
-            f(k),
-            format!("does not apply to dist = \"{}\"", p.dist),
-        ));
-    }
     let out = Param {
         name: p.name.clone(),
-        keys,
+        keys: param_keys(&p, &at)?,
         index: p.index,
         relative: p.relative,
-        dist,
+        dist: dist(&p, &at)?,
     };
     if out.relative && !out.is_numeric() {
         return Err(SpecError::field(f("relative"), "needs numeric values"));
@@ -500,67 +461,117 @@ fn param(p: &RawParam, i: usize) -> Result<Param, SpecError> {
     Ok(out)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    const GOOD: &str = r#"
-runs = 10
-seed = 7
-scenarios = ["A"]
-set = { duration_s = 1.0 }
-[[controllers]]
-controller = "nsmc"
-observer = "smo"
-[[controllers]]
-controller = "pid"
-observer = "gyro"
-[[params]]
-name = "mass"
-key = "plant.mismatch.mass"
-dist = "uniform"
-low = 0.7
-high = 1.3
-"#;
-
-    fn spec(text: &str) -> Result<Spec, SpecError> {
-        Spec::from_table(text.parse().expect("toml"))
-    }
-
-    #[test]
-    fn a_good_spec_reads() {
-        let s = spec(GOOD).expect("good");
-        assert_eq!(s.variants[1].name, "pid-gyro");
-        assert_eq!(s.sets, vec![("duration_s".to_string(), "1.0".to_string())]);
-        assert_eq!(s.hash(), spec(GOOD).expect("good").hash());
-        assert_ne!(
-            s.hash(),
-            spec(&GOOD.replace("seed = 7", "seed = 8"))
-                .expect("ok")
-                .hash()
-        );
-    }
-
-    #[test]
-    fn bad_specs_name_the_field() {
-        let cases = [
-            ("runs = 10", "runs = 0", "runs"),
-            ("high = 1.3", "high = 0.5", "params[0].high"),
-            ("dist = \"uniform\"", "dist = \"gauss\"", "params[0].dist"),
-            (
-                "controller = \"pid\"",
-                "controller = \"lqr\"",
-                "controllers[1].controller",
+/// Refuse every field of `t` that is neither a target field nor one of
+/// distribution `kind`'s (per [`TARGET_FIELDS`] and [`DIST_FIELDS`]).
+fn check_fields(t: &toml::Table, kind: DistKind, at: &str) -> Result<(), SpecError> {
+    let own: &[&str] = DIST_FIELDS
+        .iter()
+        .find(|(k, _)| *k == kind)
+        .map_or(&[], |(_, fields)| fields);
+    match t
+        .keys()
+        .find(|k| !TARGET_FIELDS.contains(&k.as_str()) && !own.contains(&k.as_str()))
+    {
+        None => Ok(()),
+        Some(k) => Err(SpecError::field(
+            format!("{at}.{k}"),
+            format!(
+                "is not a field of a `{}` parameter (its own are {})",
+                kind.name(),
+                own.join(", ")
             ),
-            ("scenarios = [\"A\"]", "scenarios = [\"Q\"]", "scenarios[0]"),
-            ("low = 0.7", "low = 0.7\nmean = 1.0", "params[0].mean"),
-            ("seed = 7", "seed = 7\nrunz = 3", "runz"),
-            ("name = \"mass\"", "name = \"run\"", "params[0].name"),
-        ];
-        for (from, to, field) in cases {
-            let e = spec(&GOOD.replace(from, to)).expect_err(to).to_string();
-            assert!(e.contains(field), "`{to}`: `{e}` should name `{field}`");
-            assert!(!e.contains('\n'), "one line: {e}");
-        }
+        )),
     }
 }
+
+/// The config keys a parameter sets: exactly one of `key` and `keys`.
+fn param_keys(p: &RawParam, at: &str) -> Result<Vec<String>, SpecError> {
+    let keys = match (&p.key, &p.keys) {
+        (Some(k), None) => vec![k.clone()],
+        (None, Some(ks)) if !ks.is_empty() => ks.clone(),
+        _ => {
+            return Err(SpecError::field(
+                format!("{at}.key"),
+                "give exactly one of `key` and `keys` (non-empty)",
+            ))
+        }
+    };
+    for (j, k) in keys.iter().enumerate() {
+        if k.split('.').any(|s| s.is_empty()) || k.contains(char::is_whitespace) {
+            return Err(SpecError::field(
+                format!("{at}.keys[{j}]"),
+                format!("`{k}` is not a config key"),
+            ));
+        }
+    }
+    Ok(keys)
+}
+
+/// The distribution of a parameter whose fields passed [`check_fields`].
+fn dist(p: &RawParam, at: &str) -> Result<Dist, SpecError> {
+    let f = |k: &str| format!("{at}.{k}");
+    let num = |k: &str, v: Option<f64>| -> Result<f64, SpecError> {
+        match v {
+            Some(x) if x.is_finite() => Ok(x),
+            Some(_) => Err(SpecError::field(f(k), "must be finite")),
+            None => Err(SpecError::field(
+                f(k),
+                format!("is needed by dist = \"{}\"", p.dist.name()),
+            )),
+        }
+    };
+    match p.dist {
+        DistKind::Uniform => {
+            let (low, high) = (num("low", p.low)?, num("high", p.high)?);
+            if low >= high {
+                return Err(SpecError::field(
+                    f("high"),
+                    format!("must be greater than low ({low})"),
+                ));
+            }
+            Ok(Dist::Uniform { low, high })
+        }
+        DistKind::Normal => normal(num("mean", p.mean)?, num("std", p.std)?, p, &f),
+        DistKind::Choice => match &p.values {
+            Some(v) if !v.is_empty() => Ok(Dist::Choice { values: v.clone() }),
+            _ => Err(SpecError::field(
+                f("values"),
+                "is needed (non-empty) by dist = \"choice\"",
+            )),
+        },
+    }
+}
+
+/// A normal distribution clipped to `[min, max]` (each optional), with
+/// its mean inside: a mean outside would make every draw the bound.
+fn normal(
+    mean: f64,
+    std: f64,
+    p: &RawParam,
+    f: &dyn Fn(&str) -> String,
+) -> Result<Dist, SpecError> {
+    if std <= 0.0 {
+        return Err(SpecError::field(f("std"), "must be positive"));
+    }
+    let min = p.min.unwrap_or(f64::NEG_INFINITY);
+    let max = p.max.unwrap_or(f64::INFINITY);
+    if min.is_nan() || max.is_nan() || min >= max {
+        return Err(SpecError::field(f("max"), "must be greater than min"));
+    }
+    if !(min..=max).contains(&mean) {
+        return Err(SpecError::field(
+            f("mean"),
+            format!("({mean}) lies outside the clip range [{min}, {max}]"),
+        ));
+    }
+    Ok(Dist::Normal {
+        mean,
+        std,
+        min,
+        max,
+    })
+}
+
+#[cfg(test)]
+#[path = "spec_tests.rs"]
+mod tests;

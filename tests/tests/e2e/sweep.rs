@@ -357,23 +357,46 @@ fn each_scheduler_variable_picks_its_shard() {
 fn bad_specs_and_mismatched_shards_are_refused_with_exit_2() {
     let _lock = e2e_tests::serial::shared();
     let out = out_dir("sweep-bad");
-    let cases = [
-        ("low = 0.8", "low = 1.5", "params[0].high"),
-        ("dist = \"uniform\"", "dist = \"beta\"", "params[0].dist"),
+    // (replaced text, replacement, what the one-line message must name)
+    let cases: [(&str, &str, &[&str]); 10] = [
+        ("low = 0.8", "low = 1.5", &["params[0].high"]),
+        ("dist = \"uniform\"", "dist = \"beta\"", &["params[0].dist"]),
         (
             "controller = \"pid\"",
             "controller = \"lqr\"",
-            "controllers[1].controller",
+            &["controllers[1].controller"],
         ),
-        ("runs = 8", "runs = -1", "runs"),
+        ("runs = 8", "runs = -1", &["runs"]),
         (
             "key = \"plant.mismatch.mass\"",
             "key = \"plant.mismatch.massx\"",
-            "massx",
+            &["massx"],
         ),
-        ("seed = 5", "seed = 5\nrunz = 1", "runz"),
+        ("seed = 5", "seed = 5\nrunz = 1", &["runz"]),
+        // Issue 15: a field of another distribution, a mean outside the
+        // clip range, a bad key in a controller's `set`.
+        (
+            "low = 0.8",
+            "low = 0.8\nmin = 0.5",
+            &["`params[0].min` is not a field of a `uniform` parameter"],
+        ),
+        (
+            "values = [1.0, 0.001]",
+            "values = [1.0, 0.001]\nstd = 0.1",
+            &["`params[2].std` is not a field of a `choice` parameter"],
+        ),
+        (
+            "mean = 1.0",
+            "mean = 3.5",
+            &["`params[1].mean`", "clip range"],
+        ),
+        (
+            "observer = \"smo\"",
+            "observer = \"smo\"\nset = { \"estimator.smo.innr\" = \"linear\" }",
+            &["`controllers[0].set`", "estimator.smo.innr"],
+        ),
     ];
-    for (k, (from, to, field)) in cases.iter().enumerate() {
+    for (k, (from, to, names)) in cases.iter().enumerate() {
         assert!(SPEC.contains(from), "{from}");
         let spec = write_spec(&out, &format!("bad-{k}.toml"), &SPEC.replacen(from, to, 1));
         let o = sweep(&spec, &out.join(format!("bad-{k}")), &[], &[]);
@@ -384,8 +407,10 @@ fn bad_specs_and_mismatched_shards_are_refused_with_exit_2() {
             .filter(|l| !l.starts_with("sweep: shard"))
             .collect();
         assert!(
-            lines.len() == 1 && lines[0].starts_with("error: ") && e.contains(field),
-            "{to}: one line naming `{field}`: {e}"
+            lines.len() == 1
+                && lines[0].starts_with("error: ")
+                && names.iter().all(|n| e.contains(n)),
+            "{to}: one line naming {names:?}: {e}"
         );
     }
     // Shards of two different specs, and an incomplete set, are refused.
@@ -421,6 +446,25 @@ fn bad_specs_and_mismatched_shards_are_refused_with_exit_2() {
         "{}",
         stderr(&o)
     );
+}
+
+/// `--jobs 0` (no worker thread) is refused while parsing the arguments,
+/// exit 2 naming the flag, before any flight; `--jobs 1` flies.
+#[test]
+fn jobs_0_is_refused_with_exit_2() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("sweep-jobs");
+    let spec = write_spec(&out, "spec.toml", &SPEC.replace("runs = 8", "runs = 1"));
+    let o = sweep(&spec, &out.join("j0"), &["--jobs", "0"], &[]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{e}");
+    assert!(e.contains("--jobs"), "names the flag: {e}");
+    assert!(!out.join("j0").exists(), "nothing written");
+    ok(
+        &sweep(&spec, &out.join("j1"), &["--jobs", "1"], &[]),
+        "--jobs 1",
+    );
+    assert!(out.join("j1/runs.parquet").exists());
 }
 
 /// `deploy/slurm/sweep.sbatch` with a stand-in `sbatch` that records its
