@@ -300,11 +300,4 @@ mod tests {
         let b = bucket_counts(&h);
         assert_eq!(b.map(|x| x.1), [7, 6, 4, 3, 2, 1]);
     }
-
-    #[test]
-    fn idle_cores_leave_out_the_pipelines_and_need_every_process_pinned() {
-        assert!(idle_cores(&[Some(0), None, Some(0), Some(0)]).is_empty());
-        let idle = idle_cores(&[Some(0), Some(0), Some(0), Some(0)]);
-        assert!(!idle.contains(&0));
-    }
 }

@@ -2,6 +2,7 @@
 //! stopped, and always reaped: dropping [`Children`] kills whatever still runs.
 
 use std::io::Write;
+use std::os::fd::AsFd;
 use std::path::Path;
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -62,11 +63,22 @@ impl Children {
         args: &StageArgs,
         job: &str,
     ) -> Result<(), StartError> {
+        // A stage's standard output (a user's `print()` in a Python
+        // controller, say) goes to the orchestrator's standard error: seen on
+        // the terminal, and never mixed into the report on standard output.
+        let stdout = std::io::stderr()
+            .as_fd()
+            .try_clone_to_owned()
+            .map_err(|source| StartError::Spawn {
+                stage: name,
+                prog: prog.to_path_buf(),
+                source,
+            })?;
         let mut c = Command::new(prog);
         c.args(extra)
             .args(args.to_args())
             .stdin(Stdio::piped())
-            .stdout(Stdio::null())
+            .stdout(Stdio::from(stdout))
             .stderr(Stdio::inherit());
         let mut child = c.spawn().map_err(|source| StartError::Spawn {
             stage: name,

@@ -97,7 +97,7 @@ fn json_report(
         "mlock_requested": p.mlock(),
         "rt_privileges": o.rt,
         "cpu": cpu_description(),
-        "controller": cfg.controller,
+        "controller": cfg.controller_label(),
         "observer": cfg.observer_kind(),
         "histograms": hist,
         "restarts": o.restarts,

@@ -72,7 +72,7 @@ pub fn run_label(cfg: &FlightConfig) -> String {
     format!(
         " — scenario {}, {} + {}, seed {}",
         cfg.scenario.name(),
-        name(serde_json::to_value(cfg.controller)),
+        cfg.controller_label(),
         name(serde_json::to_value(cfg.observer_kind())),
         cfg.seed
     )

@@ -23,7 +23,7 @@ pub fn write_flight(
     let doc = json!({
         "mode": mode,
         "scenario": cfg.scenario.name(),
-        "controller": cfg.controller,
+        "controller": cfg.controller_label(),
         "observer": cfg.observer_kind(),
         "seed": cfg.seed,
         "dt_s": cfg.dt_s,

@@ -170,6 +170,21 @@ impl FlightConfig {
             .unwrap_or_else(|| default_observer(self.controller))
     }
 
+    /// The controller as reports name it: the built-in law's config name
+    /// (`nsmc`, `smc`, `pid`), or the command of an external controller
+    /// (`pipeline.controller_cmd`), which is what flies then.
+    pub fn controller_label(&self) -> String {
+        match &self.pipeline.controller_cmd {
+            Some(cmd) => cmd.clone(),
+            None => match self.controller {
+                ControllerKind::Nsmc => "nsmc",
+                ControllerKind::Smc => "smc",
+                ControllerKind::Pid => "pid",
+            }
+            .to_string(),
+        }
+    }
+
     /// Number of control ticks in the flight.
     pub fn ticks(&self) -> u64 {
         (self.duration_s / self.dt_s).round() as u64

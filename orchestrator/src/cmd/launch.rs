@@ -31,10 +31,10 @@ pub fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> Result<(),
         .map_err(CliError::write(out.join("latency.json")))?;
     if fin.ticks > 0 {
         say!(
-            "pipeline run {:016x}: scenario {} controller {:?} observer {:?} seed {}: {} ticks",
+            "pipeline run {:016x}: scenario {} controller {} observer {:?} seed {}: {} ticks",
             outcome.run_id,
             cfg.scenario.name(),
-            cfg.controller,
+            cfg.controller_label(),
             cfg.observer_kind(),
             cfg.seed,
             fin.ticks

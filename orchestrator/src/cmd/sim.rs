@@ -32,9 +32,9 @@ pub fn sim(args: &FlightArgs, out: &Path) -> Result<(), CliError> {
     .map_err(CliError::write(out))?;
     if fin.ticks > 0 {
         say!(
-            "scenario {} controller {:?} observer {:?} seed {}: {} ticks in {:.3} s",
+            "scenario {} controller {} observer {:?} seed {}: {} ticks in {:.3} s",
             cfg.scenario.name(),
-            cfg.controller,
+            cfg.controller_label(),
             cfg.observer_kind(),
             cfg.seed,
             fin.ticks,

@@ -408,6 +408,48 @@ if __name__ == "__main__":
     assert_gone(rep["run_id"].as_str().expect("run id"));
 }
 
+/// Issue 15: `print()` in a controller went nowhere (the stage's stdout was
+/// discarded). It reaches the orchestrator's stderr while the run flies, and
+/// the report on stdout stays the orchestrator's alone; the run is labelled
+/// by the controller's command, not by the built-in law it replaced.
+#[test]
+fn a_python_controllers_prints_reach_stderr_and_the_run_is_labelled_by_its_command() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("py-prints");
+    let body = r#"
+class Mine(Pd):
+    def step(self, est, ref):
+        if est.tick == 50:
+            print(f"USER PRINT at tick {est.tick}")
+        return super().step(est, ref)
+
+if __name__ == "__main__":
+    run(Mine)
+"#;
+    let cmd = controller_script(&out, body, "");
+    let l = run_ok(
+        "launch",
+        &out,
+        &[
+            "--scenario",
+            "A",
+            "--duration",
+            "0.2",
+            "--controller-cmd",
+            &cmd,
+        ],
+    );
+    let (err, stdout) = (l.stderr(), l.stdout());
+    assert!(err.contains("USER PRINT at tick 50"), "stderr: {err}");
+    assert!(!stdout.contains("USER PRINT"), "stdout: {stdout}");
+    assert!(stdout.contains(&format!("controller {cmd} observer")), "stdout: {stdout}");
+    let rep = read_json(&out.join("latency.json"));
+    assert_eq!(rep["controller"].as_str(), Some(cmd.as_str()));
+    let m = read_json(&out.join("metrics.json"));
+    assert_eq!(m["controller"].as_str(), Some(cmd.as_str()));
+    assert_gone(rep["run_id"].as_str().expect("run id"));
+}
+
 /// Issue 15: an exception in `step` showed no traceback and the run ended
 /// with "failed at tick 100: failed". The traceback and the exception's
 /// name come first, then the orchestrator's line naming the stage and tick.
