@@ -43,7 +43,7 @@ fn soak_one_million_lockstep_ticks() {
     let (l, s) = (out_dir("soak-launch"), out_dir("soak-sim"));
     // Without flight.mcap: two 3.1 GB logs are not what this tests, and the
     // log's writer grows by its chunk index (one entry per 8 MiB, see
-    // `orchestrator/src/record/mcap.rs`) and warms up over its first chunk,
+    // `record/src/mcap.rs`) and warms up over its first chunk,
     // after the 1000-tick sample this compares with.
     let args = [
         "--scenario",
