@@ -5,6 +5,7 @@
 //! * [`mixing`]: rotor mixing of eq (2) and its inverse.
 //! * [`types`]: the in-process values passed between stages (measurement,
 //!   estimate, command, reference). Plain `Copy` data, no allocation.
+//! * [`reference`]: the position references (hold, minimum-jerk, step), [`Trajectory::eval`].
 //! * [`scenario`]: the scenario catalog of DECISIONS.md section 5 as plain data.
 //! * [`validate`]: the one error type for config validation, naming the field.
 //!
@@ -14,11 +15,13 @@
 
 pub mod mixing;
 pub mod params;
+pub mod reference;
 pub mod scenario;
 pub mod types;
 pub mod validate;
 
 pub use params::{Coeffs, QuadParams};
+pub use reference::Trajectory;
 pub use types::*;
 pub use validate::ConfigError;
 

@@ -12,7 +12,8 @@
 pub mod config;
 pub mod job;
 pub mod law;
-pub mod reference;
+/// The references live in `quad-common` (shared with `quad_wire::controller`).
+pub use quad_common::reference;
 
 pub use config::{ControllerConfig, ControllerKind, PidConfig, SmcConfig};
 pub use law::{desired_angles, sat, sliding_law, wrap_pi, ChannelGains, Surface};

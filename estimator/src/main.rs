@@ -7,8 +7,8 @@
 use std::process::ExitCode;
 
 use estimator::{job::EstimatorJob, Estimator};
-use quad_wire::stage::{self, Fault, Role, StageError, Step};
-use quad_wire::wire::{stage as who, CommandMsg, EstimateMsg, MeasurementMsg};
+use quad_wire::stage::{self, Fault, JobError, Role, Step};
+use quad_wire::wire::{who, CommandMsg, EstimateMsg, MeasurementMsg};
 
 struct EstimatorStep {
     est: Estimator,
@@ -61,7 +61,7 @@ fn main() -> ExitCode {
         let job: EstimatorJob = stage::read_job()?;
         job.estimator
             .validate()
-            .map_err(|e| StageError::Job(e.within("estimator").to_string()))?;
+            .map_err(|e| JobError::Invalid(e.within("estimator")))?;
         let est = Estimator::new(job.kind, &job.estimator, &job.params, job.dt_s);
         let pending = job.resume.is_some();
         let mut step = EstimatorStep { est, pending };

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 use hdrhistogram::Histogram;
 use quad_wire::stage::StageArgs;
 use quad_wire::transport::{self, Node, WaitStrategy};
-use quad_wire::wire::{self, stage as who, CommandMsg, Header, TickMsg};
+use quad_wire::wire::{self, who, CommandMsg, Header, TickMsg};
 use serde::Serialize;
 
 use crate::config::StallProbeWhen;
@@ -389,7 +389,7 @@ fn raw_hop(
         .stdout(Stdio::null())
         .spawn()
         .map_err(|e| format!("cannot start the pong process: {e}"))?;
-    let mask = quad_wire::stage::affinity();
+    let mask = quad_wire::host::affinity();
     let result = (|| {
         let until = Instant::now() + Duration::from_secs(5);
         while inbox.publishers() < 1 || out.subscribers() < 1 {
@@ -399,7 +399,7 @@ fn raw_hop(
             std::thread::sleep(Duration::from_millis(1));
         }
         if let Some(c) = ping_core {
-            quad_wire::stage::pin_to_core(c)?;
+            quad_wire::host::pin_to_core(c).map_err(|e| e.to_string())?;
         }
         let mut h =
             Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| e.to_string())?;
@@ -437,7 +437,7 @@ fn raw_hop(
     let _ = child.kill();
     let _ = child.wait();
     // Unpin again for the next pipeline run.
-    quad_wire::stage::set_affinity(&mask);
+    quad_wire::host::set_affinity(&mask);
     result
 }
 
@@ -446,7 +446,7 @@ fn raw_hop(
 pub fn pong(args: &[String]) -> Result<(), String> {
     let a = StageArgs::parse(args.iter().cloned()).map_err(|e| e.to_string())?;
     if let Some(c) = a.core {
-        quad_wire::stage::pin_to_core(c)?;
+        quad_wire::host::pin_to_core(c).map_err(|e| e.to_string())?;
     }
     let node = Node::new(a.run_id, "pong").map_err(|e| e.to_string())?;
     let inbox = node.inbox::<TickMsg>().map_err(|e| e.to_string())?;

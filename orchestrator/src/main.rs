@@ -260,7 +260,7 @@ fn plots(out: &Path, cfg: &FlightConfig, rows: &[flight::Row], latency: bool) {
 fn check_clean(run_id: &str) -> Result<(), CliError> {
     let id = u64::from_str_radix(run_id, 16)
         .map_err(|_| CliError::Usage(format!("`{run_id}` is not a run id (16 hex digits)")))?;
-    let mut found: Vec<String> = quad_wire::stage::processes_mentioning(run_id)
+    let mut found: Vec<String> = quad_wire::host::processes_mentioning(run_id)
         .into_iter()
         .map(|(pid, cmd)| format!("process {pid}: {cmd}"))
         .collect();

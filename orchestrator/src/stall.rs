@@ -149,7 +149,9 @@ fn probe_core(core: usize, threshold_ns: u64, stop: &AtomicBool, ready: &Barrier
     gaps.clear(); // keeps the touched pages
     let mut hist = Histogram::new_with_bounds(1, 60_000_000_000, 3)
         .expect("static histogram bounds are valid");
-    let refused = quad_wire::stage::pin_to_core(core).err();
+    let refused = quad_wire::host::pin_to_core(core)
+        .err()
+        .map(|e| e.to_string());
     ready.wait();
     let mut dropped = 0;
     let cpu0 = thread_cpu_ns();
@@ -196,7 +198,7 @@ pub fn idle_cores(placement: &[Option<usize>]) -> Vec<usize> {
     if placement.iter().any(|c| c.is_none()) {
         return Vec::new();
     }
-    let mask = quad_wire::stage::affinity();
+    let mask = quad_wire::host::affinity();
     // SAFETY: sysconf has no preconditions.
     let online = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(0) as usize;
     (0..online)

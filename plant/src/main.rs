@@ -7,7 +7,7 @@ use std::process::ExitCode;
 
 use plant::{job::PlantJob, Plant};
 use quad_wire::stage::{self, Fault, Role, Step};
-use quad_wire::wire::{stage as who, CommandMsg, MeasurementMsg, TickMsg};
+use quad_wire::wire::{who, CommandMsg, MeasurementMsg, TickMsg};
 
 struct PlantStep(Plant);
 
@@ -59,7 +59,7 @@ fn main() -> ExitCode {
         let job: PlantJob = stage::read_job()?;
         job.plant
             .validate()
-            .map_err(|e| stage::StageError::Job(e.within("plant").to_string()))?;
+            .map_err(|e| stage::JobError::Invalid(e.within("plant")))?;
         let mut p = Plant::new(&job.plant, job.seed, job.dt_s);
         if let Some(s) = &job.resume {
             p.restore(s);

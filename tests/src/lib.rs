@@ -23,12 +23,13 @@ pub fn workspace_root() -> PathBuf {
 }
 
 /// The binaries the end-to-end tests run.
-pub const BINARIES: [&str; 5] = [
+pub const BINARIES: [&str; 6] = [
     "orchestrator",
     "plant",
     "estimator",
     "controller",
     "pd-controller",
+    "rogue-controller",
 ];
 
 /// Newest modification time of the workspace's sources (`*.rs`, `Cargo.toml`, `Cargo.lock`).
@@ -160,7 +161,7 @@ pub fn stdout(o: &Output) -> String {
     String::from_utf8_lossy(&o.stdout).into_owned()
 }
 
-pub use quad_wire::stage::processes_mentioning;
+pub use quad_wire::host::processes_mentioning;
 
 /// What iceoryx2 still holds of a run (services, nodes, files in /dev/shm and /tmp/iceoryx2).
 pub fn leftovers(run_id_hex: &str) -> Vec<String> {

@@ -12,7 +12,7 @@ use serde::Serialize;
 use crate::stage::PROTOCOL_EXIT_BASE;
 use crate::transport::{SUBSCRIBER_BUFFER, WATCHER_BUFFER};
 use crate::wire::{
-    self, error_code, flags, stage, tick_kind, CommandMsg, EstimateMsg, Header, MeasurementMsg,
+    self, error_code, flags, tick_kind, who, CommandMsg, EstimateMsg, Header, MeasurementMsg,
     TelemetryMsg, TickMsg, Topic, WireMsg, MAX_OBSERVERS, OBSERVER_BUFFER, PROTOCOL_VERSION,
 };
 
@@ -218,10 +218,10 @@ pub fn schema() -> Schema {
         ),
         types,
         stages: vec![
-            ("orchestrator", stage::ORCHESTRATOR),
-            ("plant", stage::PLANT),
-            ("estimator", stage::ESTIMATOR),
-            ("controller", stage::CONTROLLER),
+            ("orchestrator", who::ORCHESTRATOR),
+            ("plant", who::PLANT),
+            ("estimator", who::ESTIMATOR),
+            ("controller", who::CONTROLLER),
         ],
         flags: vec![("stop", flags::STOP), ("error", flags::ERROR)],
         error_codes: vec![

@@ -32,8 +32,8 @@ pub const PROTOCOL_VERSION: u32 = 1;
 /// Root of every service and node name.
 pub const NAMESPACE: &str = "quadpipe";
 
-/// Who published a sample (`Header::stage`).
-pub mod stage {
+/// Who published a sample (`Header::stage`): the stage ids.
+pub mod who {
     pub const ORCHESTRATOR: u32 = 0;
     pub const PLANT: u32 = 1;
     pub const ESTIMATOR: u32 = 2;

@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use quad_wire::wire::{error_code, stage as who, Header, MeasurementMsg};
+use quad_wire::wire::{error_code, who, Header, MeasurementMsg};
 
 use super::children::{describe, Children};
 use super::error::PipelineError;

@@ -56,8 +56,8 @@ pub enum StartError {
     },
     #[error("{stage} did not connect within {ms} ms")]
     NotConnected { stage: &'static str, ms: u128 },
-    #[error("{0}")]
-    Pin(String),
+    #[error(transparent)]
+    Pin(#[from] quad_wire::host::PinError),
 }
 
 /// Why a pipeline run ended early. The messages name the stage and the tick.

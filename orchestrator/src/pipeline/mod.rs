@@ -123,14 +123,14 @@ pub fn launch(
         rt: Vec::new(),
         stalls: None,
     };
-    let mask = quad_wire::stage::affinity();
+    let mask = quad_wire::host::affinity();
     let sched = quad_wire::rt::Saved::now();
     let probe = start_stall_probe(cfg);
     let spawner = Spawner { cfg, cmds, run_id };
     let result = TickLoop::start(cfg, spawner, &mut children, &mut out)
         .and_then(|mut flight| flight.fly(progress));
     out.stalls = probe.map(StallProbe::stop);
-    quad_wire::stage::set_affinity(&mask);
+    quad_wire::host::set_affinity(&mask);
     sched.restore();
     if let Err(e) = result {
         out.error_noticed_ns = Some(wire::monotonic_ns());

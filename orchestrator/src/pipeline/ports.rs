@@ -51,7 +51,7 @@ impl Ports {
         }
         let run_id = self.node.run_id();
         let mut m = TelemetryMsg {
-            header: wire::Header::new(wire::stage::ORCHESTRATOR, run_id, row.tick, row.t_s),
+            header: wire::Header::new(wire::who::ORCHESTRATOR, run_id, row.tick, row.t_s),
             ..TelemetryMsg::default()
         };
         m.truth.copy_from_slice(row.truth.as_slice());

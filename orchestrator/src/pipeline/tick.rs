@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 use quad_common::{mixing, tick_time};
 use quad_wire::transport::{self, TransportError, WaitStrategy};
 use quad_wire::wire::{
-    self, flags, stage as who, tick_kind, CommandMsg, EstimateMsg, Header, MeasurementMsg,
-    RunLimits, TickMsg,
+    self, flags, tick_kind, who, CommandMsg, EstimateMsg, Header, MeasurementMsg, RunLimits,
+    TickMsg,
 };
 
 use super::children::{describe, rss_kb, Children, Memory};
@@ -159,7 +159,7 @@ impl<'a> TickLoop<'a> {
         let connect_timeout = Duration::from_millis(p.connect_timeout_ms);
         wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
         if let Some(c) = p.placement.cores[0] {
-            quad_wire::stage::pin_to_core(c).map_err(StartError::Pin)?;
+            quad_wire::host::pin_to_core(c).map_err(StartError::Pin)?;
         }
         if p.rt_priority.is_some() || p.mlock() {
             out.rt = take_rt_privileges(p, children);

@@ -744,20 +744,20 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
 
 fn malformed(mode: &str, names: &[&str]) {
     let out = out_dir(&format!("malformed-{mode}"));
-    let pd = bin("pd-controller");
-    let cmd = pd.to_str().expect("utf8").to_string();
+    let rogue = bin("rogue-controller");
+    let cmd = rogue.to_str().expect("utf8").to_string();
     let mut l = Launched::start(
         "launch",
         &out,
         &patient(&["--scenario", "A", "--controller-cmd", &cmd]),
-        &[("PD_MISBEHAVE", mode), ("PD_MISBEHAVE_AT", "50")],
+        &[("ROGUE_MODE", mode), ("ROGUE_AT", "50")],
     );
     l.wait_stages(3, LIMIT);
     l.wait_flying(LIMIT);
     let run_id = l.run_id.clone().expect("run id");
     let st = l.wait_exit(LIMIT).expect("finishes");
     let err = error_line(&l.stderr());
-    eprintln!("[faults] PD_MISBEHAVE={mode}: {err}");
+    eprintln!("[faults] ROGUE_MODE={mode}: {err}");
     assert_eq!(st.code(), Some(1), "{}", l.stderr());
     assert!(
         err.contains("malformed") && err.contains("controller"),

@@ -1,10 +1,12 @@
 //! Position references (DECISIONS section 5 scenarios): hold, minimum-jerk
 //! through waypoints, and a set-point step. [`Trajectory::eval`] is pure and
-//! allocation-free.
+//! allocation-free. Here, beside the [`Reference`] it yields, so that every
+//! controller (the built-in laws, `quad_wire::controller` for a user's
+//! law) evaluates the reference of a tick the same way.
 
-use quad_common::scenario::ReferenceSpec;
-use quad_common::validate::{finite, positive};
-use quad_common::{ConfigError, Reference};
+use crate::scenario::ReferenceSpec;
+use crate::validate::{finite, positive};
+use crate::{ConfigError, Reference};
 use serde::{Deserialize, Serialize};
 
 /// A position reference in `(x, y, z)` [m].

@@ -1,0 +1,219 @@
+//! The command line every stage takes, and the protocol refusal's exit code.
+
+use crate::transport::WaitStrategy;
+use crate::wire::PROTOCOL_VERSION;
+
+use super::StageError;
+
+/// A stage of another protocol version exits with this code plus its version
+/// (e.g. 162 for a v2 stage), so that the orchestrator can name both versions.
+pub const PROTOCOL_EXIT_BASE: u8 = 160;
+
+/// The protocol version a stage claims by its exit code (see [`PROTOCOL_EXIT_BASE`]),
+/// if the code is one of a protocol refusal.
+pub fn protocol_of_exit(code: i32) -> Option<u32> {
+    let base = i32::from(PROTOCOL_EXIT_BASE);
+    (base < code && code <= 255).then(|| (code - base) as u32)
+}
+
+/// Command-line arguments every stage takes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StageArgs {
+    /// Run id (hex on the command line).
+    pub run_id: u64,
+    pub wait: WaitStrategy,
+    /// Core to pin this process to.
+    pub core: Option<usize>,
+    /// Whether this stage's output must wake its receiver (false when the
+    /// receiver spins: saves a syscall per sample).
+    pub notify: bool,
+    /// SCHED_FIFO priority to take, when permitted (see [`crate::rt`]).
+    pub rt_priority: Option<u32>,
+    /// Lock this process's memory, when permitted.
+    pub mlock: bool,
+}
+
+impl StageArgs {
+    /// Parse `--run-id HEX --wait S [--core N] [--no-notify] [--protocol V]` from
+    /// `args` (without the program name). `--protocol` other than this
+    /// process's [`PROTOCOL_VERSION`] is refused with [`StageError::Protocol`];
+    /// anything else that is wrong with [`StageError::Args`].
+    pub fn parse<I: IntoIterator<Item = String>>(args: I) -> Result<Self, StageError> {
+        Self::parse_inner(args).map_err(|e| match e {
+            ArgsOrProtocol::Args(s) => StageError::Args(s),
+            ArgsOrProtocol::Protocol(theirs) => StageError::Protocol {
+                ours: PROTOCOL_VERSION,
+                theirs,
+            },
+        })
+    }
+
+    fn parse_inner<I: IntoIterator<Item = String>>(args: I) -> Result<Self, ArgsOrProtocol> {
+        let mut run_id = None;
+        let mut wait = WaitStrategy::Block;
+        let mut core = None;
+        let mut notify = true;
+        let mut rt_priority = None;
+        let mut mlock = false;
+        let mut it = args.into_iter();
+        while let Some(a) = it.next() {
+            let mut val = |name: &str| {
+                it.next()
+                    .ok_or_else(|| ArgsOrProtocol::Args(format!("{name} needs a value")))
+            };
+            match a.as_str() {
+                "--run-id" => {
+                    let v = val("--run-id")?;
+                    run_id = Some(
+                        u64::from_str_radix(v.trim_start_matches("0x"), 16)
+                            .map_err(|e| format!("--run-id {v}: {e}"))?,
+                    );
+                }
+                "--wait" => wait = val("--wait")?.parse()?,
+                "--core" => {
+                    let v = val("--core")?;
+                    core = Some(v.parse().map_err(|e| format!("--core {v}: {e}"))?);
+                }
+                "--no-notify" => notify = false,
+                "--rt-priority" => {
+                    let v = val("--rt-priority")?;
+                    let p: u32 = v.parse().map_err(|e| format!("--rt-priority {v}: {e}"))?;
+                    if !(1..=99).contains(&p) {
+                        return Err(
+                            format!("--rt-priority {v}: a SCHED_FIFO priority is 1..=99").into(),
+                        );
+                    }
+                    rt_priority = Some(p);
+                }
+                "--mlock" => mlock = true,
+                "--protocol" => {
+                    let v = val("--protocol")?;
+                    let theirs: u32 = v.parse().map_err(|e| format!("--protocol {v}: {e}"))?;
+                    if theirs != PROTOCOL_VERSION {
+                        return Err(ArgsOrProtocol::Protocol(theirs));
+                    }
+                }
+                other => return Err(format!("unknown argument `{other}`").into()),
+            }
+        }
+        Ok(Self {
+            run_id: run_id.ok_or_else(|| "--run-id is required".to_string())?,
+            wait,
+            core,
+            notify,
+            rt_priority,
+            mlock,
+        })
+    }
+
+    /// The arguments as the orchestrator passes them (with `--protocol` of
+    /// this process's [`PROTOCOL_VERSION`], so that a stage of another version
+    /// refuses at once).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = vec![
+            "--run-id".into(),
+            format!("{:016x}", self.run_id),
+            "--wait".into(),
+            self.wait.to_string(),
+        ];
+        if let Some(c) = self.core {
+            v.push("--core".into());
+            v.push(c.to_string());
+        }
+        if !self.notify {
+            v.push("--no-notify".into());
+        }
+        if let Some(p) = self.rt_priority {
+            v.push("--rt-priority".into());
+            v.push(p.to_string());
+        }
+        if self.mlock {
+            v.push("--mlock".into());
+        }
+        v.push("--protocol".into());
+        v.push(PROTOCOL_VERSION.to_string());
+        v
+    }
+}
+
+/// Why [`StageArgs::parse_inner`] refused.
+enum ArgsOrProtocol {
+    Args(String),
+    Protocol(u32),
+}
+
+impl From<String> for ArgsOrProtocol {
+    fn from(s: String) -> Self {
+        ArgsOrProtocol::Args(s)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn args_round_trip() {
+        let a = StageArgs {
+            run_id: 0xabc,
+            wait: WaitStrategy::Hybrid { spin_ns: 20_000 },
+            core: Some(1),
+            notify: false,
+            rt_priority: Some(50),
+            mlock: true,
+        };
+        assert_eq!(StageArgs::parse(a.to_args()).expect("parse"), a);
+        assert!(matches!(
+            StageArgs::parse(vec!["--wait".into(), "block".into()]),
+            Err(StageError::Args(_))
+        ));
+        assert!(matches!(
+            StageArgs::parse(vec!["--bogus".into()]),
+            Err(StageError::Args(_))
+        ));
+        let mut bad = a.to_args();
+        let i = bad
+            .iter()
+            .position(|s| s == "--rt-priority")
+            .expect("passed")
+            + 1;
+        bad[i] = "0".into();
+        assert!(matches!(StageArgs::parse(bad), Err(StageError::Args(m)) if m.contains("1..=99")));
+    }
+
+    #[test]
+    fn another_protocol_is_refused_with_its_exit_code() {
+        let mut args = StageArgs {
+            run_id: 1,
+            wait: WaitStrategy::Block,
+            core: None,
+            notify: true,
+            rt_priority: None,
+            mlock: false,
+        }
+        .to_args();
+        let n = args.len();
+        assert_eq!(
+            args[n - 2..],
+            ["--protocol".to_string(), PROTOCOL_VERSION.to_string()]
+        );
+        args[n - 1] = (PROTOCOL_VERSION + 1).to_string();
+        let e = StageArgs::parse(args).expect_err("must refuse");
+        assert!(
+            matches!(e, StageError::Protocol { ours, theirs } if ours == PROTOCOL_VERSION && theirs == PROTOCOL_VERSION + 1),
+            "{e:?}"
+        );
+        let text = e.to_string();
+        assert!(text.contains(&format!("v{PROTOCOL_VERSION}")), "{text}");
+        assert!(
+            text.contains(&format!("v{}", PROTOCOL_VERSION + 1)),
+            "{text}"
+        );
+        assert_eq!(
+            protocol_of_exit(i32::from(e.exit_code())),
+            Some(PROTOCOL_VERSION)
+        );
+        assert_eq!(protocol_of_exit(1), None);
+        assert_eq!(protocol_of_exit(101), None);
+    }
+}

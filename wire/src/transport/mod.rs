@@ -1,0 +1,461 @@
+//! Typed helpers over iceoryx2 (ipc::Service) so that stage binaries stay thin.
+//!
+//! * [`Node`]: one iceoryx2 node per process, named `quadpipe-v1-<run>-<stage>`.
+//! * [`Outbox<T>`]: publisher of one topic + event notifier (wakes blocked receivers).
+//! * [`Inbox<T>`]: subscriber + event listener; [`Inbox::recv`] waits per [`WaitStrategy`].
+//! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests,
+//!   including nodes a process was killed while creating ([`HalfCreatedNode`]).
+//!
+//! Services: the run's owner (the orchestrator) creates them all with
+//! [`Node::create_services`] before any stage starts, with exactly the ports
+//! and nodes the run's processes need ([`RunLimits`]: publishers per
+//! [`Topic::max_publishers`], subscribers [`Topic::max_subscribers`], nodes
+//! [`Topic::max_nodes`]), history 0, safe overflow **off** (on for the
+//! observers' lossy `telemetry`); every other process only opens them, without
+//! requirements, so a foreign process cannot attach to the chain.
+//! With safe overflow off and `BackpressureStrategy::DiscardData`, a sample sent to a
+//! subscriber whose buffer is full is *not delivered to that subscriber* (nothing
+//! already queued is overwritten) and [`Outbox::send`] reports
+//! [`TransportError::Overflow`]. In lockstep the buffer holds at most 1-2 samples,
+//! so an overflow means a consumer stalled for [`SUBSCRIBER_BUFFER`] ticks.
+//! See `docs/iceoryx2.md`.
+
+use std::fmt;
+use std::rc::Rc;
+use std::str::FromStr;
+use std::time::Duration;
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use crate::wire::{
+    self, monotonic_ns, CommandMsg, EstimateMsg, MeasurementMsg, RunLimits, TelemetryMsg, TickMsg,
+    Topic, WireMsg, OBSERVER_BUFFER,
+};
+
+mod clean;
+mod ports;
+#[cfg(test)]
+mod tests;
+
+pub use clean::{
+    cleanup_dead_nodes, half_created_nodes, leftovers, node_dir, release_idle_domain,
+    remove_half_created_nodes, remove_stuck_dynamic_segments, HalfCreatedNode,
+};
+pub use ports::{Inbox, Outbox, Sent};
+
+/// Per-subscriber queue depth. Lockstep needs 1; the rest is slack for a consumer
+/// that is late by a few ticks. Never overwritten (safe overflow is off).
+pub const SUBSCRIBER_BUFFER: usize = 16;
+/// Queue depth of a watcher that is not part of the lockstep chain and may
+/// lag behind it (the stand-by controller of a hot swap, while it starts):
+/// 1024 ticks, about 25 ms of lockstep.
+pub const WATCHER_BUFFER: usize = 1024;
+/// Samples a subscriber may hold at once (`Inbox` copies out and releases at once).
+pub const SUBSCRIBER_BORROWED: usize = 2;
+
+type Ipc = ipc::Service;
+type IoxNode = iceoryx2::node::Node<Ipc>;
+
+/// How [`Inbox::recv`] waits for the next sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WaitStrategy {
+    /// Sleep on the event listener (a unix datagram socket): costs a wake-up.
+    #[default]
+    Block,
+    /// Busy-poll `Subscriber::receive`. Needs a core of its own.
+    Spin,
+    /// Cooperative spin: poll `Subscriber::receive`, `sched_yield` between
+    /// polls (the core goes to whoever else is runnable, e.g. the stage this
+    /// one waits for when they share a core). Same termination and deadline
+    /// checks as [`WaitStrategy::Spin`]; like it, needs no notification.
+    Yield,
+    /// Spin for `spin_ns`, then block.
+    Hybrid { spin_ns: u64 },
+}
+
+impl WaitStrategy {
+    /// Whether a publisher must notify for a receiver using this strategy.
+    pub fn needs_notify(self) -> bool {
+        !matches!(self, WaitStrategy::Spin | WaitStrategy::Yield)
+    }
+}
+
+impl fmt::Display for WaitStrategy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            WaitStrategy::Block => write!(f, "block"),
+            WaitStrategy::Spin => write!(f, "spin"),
+            WaitStrategy::Yield => write!(f, "yield"),
+            WaitStrategy::Hybrid { spin_ns } => write!(f, "hybrid:{}", spin_ns / 1000),
+        }
+    }
+}
+
+/// `"block" | "spin" | "yield" | "hybrid" | "hybrid:<us>"` (`hybrid` = 50 us of spinning).
+impl FromStr for WaitStrategy {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "block" => Ok(WaitStrategy::Block),
+            "spin" => Ok(WaitStrategy::Spin),
+            "yield" => Ok(WaitStrategy::Yield),
+            "hybrid" => Ok(WaitStrategy::Hybrid { spin_ns: 50_000 }),
+            other => match other.strip_prefix("hybrid:") {
+                Some(us) => us
+                    .parse::<u64>()
+                    .map(|us| WaitStrategy::Hybrid { spin_ns: us * 1000 })
+                    .map_err(|e| format!("wait strategy {other:?}: bad microseconds ({e})")),
+                None => Err(format!(
+                    "wait strategy {other:?}: expected block, spin, yield, hybrid or hybrid:<us>"
+                )),
+            },
+        }
+    }
+}
+
+/// Transport failure, always naming the node or service concerned.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TransportError {
+    /// The node could not be created.
+    #[error("cannot create iceoryx2 node '{node}': {reason}")]
+    Node { node: String, reason: String },
+    /// A service could not be opened or created. `hint` explains common causes.
+    #[error(
+        "cannot open service '{service}' with payload '{type_name}': {reason}{}",
+        hint_suffix(hint)
+    )]
+    Open {
+        service: String,
+        type_name: String,
+        reason: String,
+        hint: &'static str,
+    },
+    /// A port (publisher, subscriber, notifier, listener) could not be created.
+    #[error("cannot create {port} on service '{service}': {reason}")]
+    Port {
+        service: String,
+        port: &'static str,
+        reason: String,
+    },
+    /// Loan / send / notify failed.
+    #[error("send on service '{service}' failed: {reason}")]
+    Send { service: String, reason: String },
+    /// Delivered to fewer subscribers than are attached: a subscriber buffer was
+    /// full, the sample was dropped for it (no queued sample was overwritten).
+    #[error(
+        "overflow on service '{service}': delivered to {delivered} of {subscribers} \
+         subscribers (a subscriber buffer of {SUBSCRIBER_BUFFER} was full; sample dropped for it)"
+    )]
+    Overflow {
+        service: String,
+        delivered: usize,
+        subscribers: usize,
+    },
+    /// Receive / wait failed.
+    #[error("receive on service '{service}' failed: {reason}")]
+    Receive { service: String, reason: String },
+    /// SIGINT/SIGTERM arrived while waiting (iceoryx2 handles these signals;
+    /// drop the ports and exit so that the resources are removed).
+    #[error("termination requested while waiting on service '{service}'")]
+    Terminated { service: String },
+}
+
+fn hint_suffix(hint: &str) -> String {
+    if hint.is_empty() {
+        String::new()
+    } else {
+        format!(" ({hint})")
+    }
+}
+
+fn iox_service_name(name: &str) -> Result<ServiceName, String> {
+    ServiceName::new(name).map_err(|e| format!("invalid service name ({e:?})"))
+}
+
+fn open_hint(e: &PublishSubscribeOpenError) -> &'static str {
+    use PublishSubscribeOpenError as O;
+    match e {
+        O::IncompatibleTypes => {
+            "the service exists with a different payload type: the peer speaks another \
+             quadpipe protocol version or has a different struct layout \
+             (this process speaks protocol v1)"
+        }
+        O::DoesNotExist => {
+            "the run's services are created by the orchestrator before it starts its \
+             stages: is the run still going?"
+        }
+        O::ExceedsMaxNumberOfNodes => {
+            "the pipeline's services admit exactly the run's own processes; \
+             observers subscribe to the run's `telemetry` service"
+        }
+        O::IncompatibleOverflowBehavior
+        | O::DoesNotSupportRequestedMinBufferSize
+        | O::DoesNotSupportRequestedAmountOfPublishers
+        | O::DoesNotSupportRequestedAmountOfSubscribers
+        | O::DoesNotSupportRequestedMinHistorySize
+        | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples => {
+            "the existing service was created with other QoS settings (not by quad_wire::transport?)"
+        }
+        O::ServiceInCorruptedState | O::HangsInCreation => {
+            "stale resources of a crashed process? run transport::cleanup_dead_nodes()"
+        }
+        _ => "",
+    }
+}
+
+/// The services of one run, created by their one owner (the orchestrator)
+/// before any stage starts, with exactly the ports and nodes the run's
+/// processes need ([`RunLimits`]); every other process only opens them.
+/// Dropping this (and every port) removes them.
+pub struct RunServices {
+    _held: Vec<Box<dyn std::any::Any>>,
+    _node: Rc<IoxNode>,
+}
+
+/// One iceoryx2 node per process. Ports created from it keep it alive.
+pub struct Node {
+    node: Rc<IoxNode>,
+    run_id: u64,
+    name: String,
+}
+
+impl Node {
+    /// Creates the node `quadpipe-v1-<run hex>-<stage_name>` (see [`wire::node_name`]).
+    /// iceoryx2 removes stale resources of dead nodes while creating a node.
+    pub fn new(run_id: u64, stage_name: &str) -> Result<Self, TransportError> {
+        quiet_iceoryx2_logs();
+        let name = wire::node_name(run_id, stage_name);
+        let err = |reason: String| TransportError::Node {
+            node: name.clone(),
+            reason,
+        };
+        let node_name =
+            NodeName::new(&name).map_err(|e| err(format!("invalid node name ({e:?})")))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .create::<Ipc>()
+            .map_err(|e| err(e.to_string()))?;
+        // iceoryx2 installs its SIGINT/SIGTERM handler lazily, at the first
+        // termination check (`Node::wait`). A process that never waited long
+        // enough to check (a yielding stage in lockstep polls only a few times
+        // per sample) was killed by the default action of the parent-death
+        // SIGTERM and left its node behind: install the handler now.
+        if node.wait(Duration::ZERO).is_err() {
+            return Err(err("terminated (SIGINT/SIGTERM) while starting".into()));
+        }
+        Ok(Self {
+            node: Rc::new(node),
+            run_id,
+            name,
+        })
+    }
+
+    pub fn run_id(&self) -> u64 {
+        self.run_id
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// The underlying iceoryx2 node (for anything these helpers do not cover).
+    pub fn raw(&self) -> &IoxNode {
+        &self.node
+    }
+
+    /// Publisher of `T::TOPIC` for this run.
+    pub fn outbox<T: WireMsg + ZeroCopySend>(&self) -> Result<Outbox<T>, TransportError> {
+        Outbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC)
+    }
+
+    /// Subscriber of `T::TOPIC` for this run, with a listener to block on.
+    pub fn inbox<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, T::TOPIC),
+            true,
+            SUBSCRIBER_BUFFER,
+        )
+    }
+
+    /// Subscriber with a listener and a [`WATCHER_BUFFER`]-deep queue, for a
+    /// process that is not in the lockstep chain and may lag behind it.
+    pub fn inbox_watcher<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, T::TOPIC),
+            true,
+            WATCHER_BUFFER,
+        )
+    }
+
+    /// [`Node::inbox_polled`] with a [`WATCHER_BUFFER`]-deep queue.
+    pub fn inbox_polled_watcher<T: WireMsg + ZeroCopySend>(
+        &self,
+    ) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, T::TOPIC),
+            false,
+            WATCHER_BUFFER,
+        )
+    }
+
+    /// Subscriber of `T::TOPIC` without a listener, for samples that are
+    /// normally queued before they are looked for (the orchestrator's copies
+    /// of the measurement and estimate, the stages' copies of the command).
+    /// Publishers then wake one listener fewer: a syscall saved per sample.
+    /// [`Inbox::recv`] on it polls (yielding the core between polls).
+    pub fn inbox_polled<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, T::TOPIC),
+            false,
+            SUBSCRIBER_BUFFER,
+        )
+    }
+
+    /// An observer's subscriber of the run's `telemetry` (every completed
+    /// tick, [`OBSERVER_BUFFER`] deep, oldest overwritten when full), with a listener.
+    pub fn observe(&self) -> Result<Inbox<TelemetryMsg>, TransportError> {
+        Inbox::open(
+            self,
+            &wire::service_name(self.run_id, Topic::Telemetry),
+            true,
+            OBSERVER_BUFFER,
+        )
+    }
+
+    /// Create every service of the run with the run's limits (the owner,
+    /// the orchestrator, does this once, before it starts the stages).
+    pub fn create_services(&self, limits: &RunLimits) -> Result<RunServices, TransportError> {
+        let mut held: Vec<Box<dyn std::any::Any>> = vec![
+            Box::new(self.create_pubsub::<TickMsg>(limits)?),
+            Box::new(self.create_pubsub::<MeasurementMsg>(limits)?),
+            Box::new(self.create_pubsub::<EstimateMsg>(limits)?),
+            Box::new(self.create_pubsub::<CommandMsg>(limits)?),
+            Box::new(self.create_pubsub::<TelemetryMsg>(limits)?),
+        ];
+        for topic in Topic::ALL {
+            held.push(Box::new(self.create_event(topic, limits)?));
+        }
+        Ok(RunServices {
+            _held: held,
+            _node: self.node.clone(),
+        })
+    }
+
+    fn create_pubsub<P: WireMsg + ZeroCopySend>(
+        &self,
+        l: &RunLimits,
+    ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
+        let topic = P::TOPIC;
+        let name = wire::service_name(self.run_id, topic);
+        let err = |reason: String| open_error::<P>(&name, reason, "");
+        let sn = iox_service_name(&name).map_err(err)?;
+        self.node
+            .service_builder(&sn)
+            .publish_subscribe::<P>()
+            .history_size(0)
+            .subscriber_max_buffer_size(WATCHER_BUFFER.max(OBSERVER_BUFFER))
+            .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
+            // The chain never loses a sample silently; observers lose their oldest.
+            .enable_safe_overflow(topic.lossy())
+            .max_publishers(topic.max_publishers(l))
+            .max_subscribers(topic.max_subscribers(l))
+            .max_nodes(topic.max_nodes(l))
+            .create()
+            .map_err(|e| err(e.to_string()))
+    }
+
+    fn create_event(
+        &self,
+        topic: Topic,
+        l: &RunLimits,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
+        let name = wake_name(&wire::service_name(self.run_id, topic));
+        let err = |reason: String| event_error(&name, reason);
+        let sn = iox_service_name(&name).map_err(err)?;
+        self.node
+            .service_builder(&sn)
+            .event()
+            .max_notifiers(topic.max_publishers(l))
+            .max_listeners(topic.max_subscribers(l))
+            .max_nodes(topic.max_nodes(l))
+            .create()
+            .map_err(|e| err(e.to_string()))
+    }
+
+    /// Opens the pub/sub service `name` (created by the run's owner, see
+    /// [`Node::create_services`]); its limits are the owner's.
+    fn pubsub<P: core::fmt::Debug + ZeroCopySend>(
+        &self,
+        name: &str,
+    ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
+        let sn = iox_service_name(name).map_err(|r| open_error::<P>(name, r, ""))?;
+        self.node
+            .service_builder(&sn)
+            .publish_subscribe::<P>()
+            .open()
+            .map_err(|e| open_error::<P>(name, e.to_string(), open_hint(&e)))
+    }
+
+    /// Opens the wake-up event service of `service`.
+    fn event(
+        &self,
+        service: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
+        let name = wake_name(service);
+        let err = |reason: String| event_error(&name, reason);
+        let sn = iox_service_name(&name).map_err(err)?;
+        self.node
+            .service_builder(&sn)
+            .event()
+            .open()
+            .map_err(|e| err(e.to_string()))
+    }
+}
+
+/// The wake-up event service that goes with pub/sub service `service`.
+fn wake_name(service: &str) -> String {
+    format!("{service}/wake")
+}
+
+/// [`TransportError::Open`] of pub/sub service `service` with payload `P`.
+fn open_error<P: ZeroCopySend>(
+    service: &str,
+    reason: String,
+    hint: &'static str,
+) -> TransportError {
+    TransportError::Open {
+        service: service.to_string(),
+        type_name: wire::type_name_of::<P>(),
+        reason,
+        hint,
+    }
+}
+
+/// [`TransportError::Open`] of event service `service`.
+fn event_error(service: &str, reason: String) -> TransportError {
+    TransportError::Open {
+        service: service.to_string(),
+        type_name: "event".into(),
+        reason,
+        hint: "",
+    }
+}
+
+/// The default `Config` (no config file) makes iceoryx2 warn on first use; keep
+/// warnings unless `IOX2_LOG_LEVEL` says otherwise, but drop that one by
+/// defaulting to `Error`.
+fn quiet_iceoryx2_logs() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| set_log_level_from_env_or(LogLevel::Error));
+}
+
+/// A run id that is unique on this machine: pid in the high bits, ns clock in the low.
+pub fn unique_run_id() -> u64 {
+    ((std::process::id() as u64) << 40) ^ (monotonic_ns() & ((1u64 << 40) - 1))
+}

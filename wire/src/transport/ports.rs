@@ -1,0 +1,304 @@
+//! The ports: [`Outbox`] (publisher and notifier) and [`Inbox`] (subscriber
+//! and listener, [`Inbox::recv`] waiting per [`WaitStrategy`]).
+
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+use super::{cleanup_dead_nodes, IoxNode, Ipc, Node, TransportError, WaitStrategy};
+use crate::wire::{monotonic_ns, Topic, WireMsg};
+
+/// Publisher side of one topic.
+pub struct Outbox<T: WireMsg + ZeroCopySend> {
+    // field order = drop order: ports before their services, node last.
+    publisher: Publisher<Ipc, T, ()>,
+    notifier: Notifier<Ipc>,
+    service: PubSubFactory<Ipc, T, ()>,
+    _event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    _node: Rc<IoxNode>,
+    name: String,
+    notify: bool,
+    /// Observers' topic: no delivery check (see [`Topic::lossy`]).
+    lossy: bool,
+}
+
+impl<T: WireMsg + ZeroCopySend> Outbox<T> {
+    pub(super) fn open(node: &Node, name: &str, topic: Topic) -> Result<Self, TransportError> {
+        let service = node.pubsub::<T>(name)?;
+        let event = node.event(name)?;
+        let port_err = |port: &'static str, reason: String| TransportError::Port {
+            service: name.to_string(),
+            port,
+            reason,
+        };
+        let publisher = service
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|e| port_err("publisher", e.to_string()))?;
+        let notifier = event
+            .notifier_builder()
+            .create()
+            .map_err(|e| port_err("notifier", e.to_string()))?;
+        Ok(Self {
+            publisher,
+            notifier,
+            service,
+            _event: event,
+            _node: node.node.clone(),
+            name: name.to_string(),
+            notify: true,
+            lossy: topic.lossy(),
+        })
+    }
+
+    /// Service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Turn the wake-up notification off when every receiver spins
+    /// (saves one `sendto` per sample). Default: on.
+    pub fn set_notify(&mut self, on: bool) {
+        self.notify = on;
+    }
+
+    /// Subscribers currently attached to the service.
+    pub fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Zero-copy send: loan a slot in shared memory, write `value` into it, stamp
+    /// `header.publish_ns` (CLOCK_MONOTONIC) last, publish, notify. Returns the
+    /// number of subscribers it was delivered to and the `publish_ns` stamped.
+    pub fn send(&self, value: T) -> Result<Sent, TransportError> {
+        let err = |reason: String| TransportError::Send {
+            service: self.name.clone(),
+            reason,
+        };
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err(format!("loan: {e}")))?;
+        let mut sample = sample.write_payload(value);
+        let publish_ns = monotonic_ns();
+        sample.payload_mut().header_mut().publish_ns = publish_ns;
+        let delivered = sample.send().map_err(|e| err(format!("send: {e}")))?;
+        if self.notify {
+            self.notifier
+                .notify()
+                .map_err(|e| err(format!("notify: {e}")))?;
+        }
+        if !self.lossy && delivered < self.subscribers() {
+            // A subscriber did not get it. The stale port of a process that
+            // died (iceoryx2 removes a dead node's ports only when asked)
+            // fills up and refuses samples: remove dead nodes and count again.
+            // Only a live subscriber with a full queue is an overflow.
+            cleanup_dead_nodes();
+            let subscribers = self.subscribers();
+            if delivered < subscribers {
+                return Err(TransportError::Overflow {
+                    service: self.name.clone(),
+                    delivered,
+                    subscribers,
+                });
+            }
+        }
+        Ok(Sent {
+            delivered,
+            publish_ns,
+        })
+    }
+}
+
+/// What [`Outbox::send`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Sent {
+    /// Subscribers the sample was delivered to.
+    pub delivered: usize,
+    /// The `header.publish_ns` stamped into the sample (CLOCK_MONOTONIC ns).
+    pub publish_ns: u64,
+}
+
+/// Subscriber side of one topic.
+pub struct Inbox<T: WireMsg + ZeroCopySend> {
+    subscriber: Subscriber<Ipc, T, ()>,
+    listener: Option<Listener<Ipc>>,
+    _service: PubSubFactory<Ipc, T, ()>,
+    _event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    node: Rc<IoxNode>,
+    name: String,
+}
+
+/// Longest single sleep while blocking without deadline, so that SIGINT/SIGTERM
+/// are noticed even if the wait is restarted after the signal.
+const BLOCK_SLICE: Duration = Duration::from_millis(100);
+/// Spin iterations between termination checks.
+const SPIN_CHECK_EVERY: u32 = 1 << 16;
+/// Yielding polls between termination checks (a `sched_yield` costs about
+/// 0.3-1 us alone on a core, so this is a check every 0.3 ms or more).
+const YIELD_CHECK_EVERY: u32 = 1 << 10;
+
+impl<T: WireMsg + ZeroCopySend> Inbox<T> {
+    pub(super) fn open(
+        node: &Node,
+        name: &str,
+        with_listener: bool,
+        buffer: usize,
+    ) -> Result<Self, TransportError> {
+        let service = node.pubsub::<T>(name)?;
+        let event = node.event(name)?;
+        let port_err = |port: &'static str, reason: String| TransportError::Port {
+            service: name.to_string(),
+            port,
+            reason,
+        };
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .map_err(|e| port_err("subscriber", e.to_string()))?;
+        let listener = if with_listener {
+            Some(
+                event
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| port_err("listener", e.to_string()))?,
+            )
+        } else {
+            None
+        };
+        Ok(Self {
+            subscriber,
+            listener,
+            _service: service,
+            _event: event,
+            node: node.node.clone(),
+            name: name.to_string(),
+        })
+    }
+
+    /// Service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Publishers currently attached to the service.
+    pub fn publishers(&self) -> usize {
+        self._service.dynamic_config().number_of_publishers()
+    }
+
+    /// Subscribers currently attached to the service (this one included).
+    pub fn subscribers(&self) -> usize {
+        self._service.dynamic_config().number_of_subscribers()
+    }
+
+    fn err(&self, reason: String) -> TransportError {
+        TransportError::Receive {
+            service: self.name.clone(),
+            reason,
+        }
+    }
+
+    fn terminated(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+
+    /// Takes one sample if one is queued (copied out, slot released at once).
+    pub fn try_recv(&self) -> Result<Option<T>, TransportError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(self.err(e.to_string())),
+        }
+    }
+
+    /// Takes the oldest queued sample, waiting per `strategy` until `deadline`
+    /// (`None` = forever). `Ok(None)` = deadline passed without a sample.
+    pub fn recv(
+        &self,
+        strategy: WaitStrategy,
+        deadline: Option<Instant>,
+    ) -> Result<Option<T>, TransportError> {
+        let start = Instant::now();
+        let spin_until = match strategy {
+            WaitStrategy::Block => None,
+            WaitStrategy::Spin | WaitStrategy::Yield => Some(None), // forever
+            WaitStrategy::Hybrid { spin_ns } => Some(Some(start + Duration::from_nanos(spin_ns))),
+        };
+        let yielding = strategy == WaitStrategy::Yield;
+        let check_every = if yielding {
+            YIELD_CHECK_EVERY
+        } else {
+            SPIN_CHECK_EVERY
+        };
+        let mut spins: u32 = 0;
+        loop {
+            if let Some(v) = self.try_recv()? {
+                return Ok(Some(v));
+            }
+            let now = Instant::now();
+            if deadline.is_some_and(|d| now >= d) {
+                return Ok(None);
+            }
+            let spinning = match spin_until {
+                None => false,
+                Some(None) => true,
+                Some(Some(until)) => now < until,
+            };
+            if spinning {
+                spins = spins.wrapping_add(1);
+                if spins.is_multiple_of(check_every) && self.terminated() {
+                    return Err(TransportError::Terminated {
+                        service: self.name.clone(),
+                    });
+                }
+                if yielding {
+                    // SAFETY: sched_yield has no preconditions.
+                    unsafe { libc::sched_yield() };
+                } else {
+                    core::hint::spin_loop();
+                }
+                continue;
+            }
+            // Block. A notification sent after our empty receive() is latched by
+            // the event, so the wake-up cannot be lost; spurious wake-ups just loop.
+            let slice = match deadline {
+                Some(d) => (d - now).min(BLOCK_SLICE),
+                None => BLOCK_SLICE,
+            };
+            match &self.listener {
+                Some(listener) => match listener.timed_wait(|_| {}, slice) {
+                    Ok(_) => {}
+                    Err(e) => {
+                        if self.terminated() {
+                            return Err(TransportError::Terminated {
+                                service: self.name.clone(),
+                            });
+                        }
+                        return Err(self.err(format!("wait: {e}")));
+                    }
+                },
+                // No listener: poll, giving the core away between polls.
+                None => std::thread::yield_now(),
+            }
+            // Fast path after a wake-up: the sample is there; check for a
+            // termination request (a syscall) only when it is not.
+            if let Some(v) = self.try_recv()? {
+                return Ok(Some(v));
+            }
+            if self.terminated() {
+                return Err(TransportError::Terminated {
+                    service: self.name.clone(),
+                });
+            }
+        }
+    }
+}

@@ -1,0 +1,181 @@
+use super::*;
+use crate::wire::{CommandMsg, Header, TelemetryMsg, TickMsg};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+fn run_id() -> u64 {
+    static N: AtomicU64 = AtomicU64::new(0);
+    unique_run_id() ^ (N.fetch_add(1, Ordering::Relaxed) << 32)
+}
+
+#[test]
+fn wait_strategy_parses() {
+    assert_eq!("block".parse::<WaitStrategy>(), Ok(WaitStrategy::Block));
+    assert_eq!("spin".parse::<WaitStrategy>(), Ok(WaitStrategy::Spin));
+    assert_eq!("yield".parse::<WaitStrategy>(), Ok(WaitStrategy::Yield));
+    for w in ["block", "spin", "yield", "hybrid:20"] {
+        assert_eq!(
+            w.parse::<WaitStrategy>().map(|s| s.to_string()),
+            Ok(w.into())
+        );
+    }
+    assert_eq!(
+        "hybrid:20".parse::<WaitStrategy>(),
+        Ok(WaitStrategy::Hybrid { spin_ns: 20_000 })
+    );
+    assert!("hybrid:x".parse::<WaitStrategy>().is_err());
+    assert!("nap".parse::<WaitStrategy>().is_err());
+}
+
+#[test]
+fn pubsub_round_trip_and_clean_after_drop() {
+    let run = run_id();
+    {
+        let node = Node::new(run, "test").unwrap();
+        let _services = node.create_services(&RunLimits::default()).unwrap();
+        let out = node.outbox::<TickMsg>().unwrap();
+        let inbox = node.inbox::<TickMsg>().unwrap();
+        assert!(!leftovers(run).is_empty(), "resources visible while alive");
+        for strategy in [
+            WaitStrategy::Block,
+            WaitStrategy::Spin,
+            WaitStrategy::Yield,
+            WaitStrategy::Hybrid { spin_ns: 1000 },
+        ] {
+            for tick in 0..20u64 {
+                let msg = TickMsg {
+                    header: Header::new(wire::who::ORCHESTRATOR, run, tick, tick as f64 * 0.01),
+                    kind: wire::tick_kind::STEP,
+                    reserved: 0,
+                    arg: [1.0, 2.0, 3.0, 4.0],
+                };
+                assert_eq!(out.send(msg).unwrap().delivered, 1);
+                let got = inbox
+                    .recv(strategy, Some(Instant::now() + Duration::from_secs(2)))
+                    .unwrap()
+                    .expect("sample");
+                assert_eq!(got.header.tick, tick);
+                assert_eq!(got.header.protocol, wire::PROTOCOL_VERSION);
+                assert!(got.header.publish_ns > 0);
+                assert_eq!(got.arg, msg.arg);
+            }
+        }
+        // Deadline without sample.
+        let t0 = Instant::now();
+        let none = inbox
+            .recv(WaitStrategy::Block, Some(t0 + Duration::from_millis(20)))
+            .unwrap();
+        assert!(none.is_none());
+        assert!(t0.elapsed() >= Duration::from_millis(20));
+    }
+    let left = leftovers(run);
+    assert!(left.is_empty(), "leftovers after drop: {left:#?}");
+    // Tests run one at a time: the domain is idle now, leave /dev/shm empty.
+    release_idle_domain();
+}
+
+#[test]
+fn services_admit_exactly_the_runs_processes_and_observers_apart() {
+    let run = run_id();
+    {
+        let owner = Node::new(run, "orchestrator").unwrap();
+        let _services = owner.create_services(&RunLimits::default()).unwrap();
+        let ticks = owner.outbox::<TickMsg>().unwrap();
+        let plant = Node::new(run, "plant").unwrap();
+        let _inbox = plant.inbox::<TickMsg>().unwrap();
+        // tick: the orchestrator and the plant, nobody else.
+        let foreign = Node::new(run, "foreign").unwrap();
+        let e = foreign
+            .inbox::<TickMsg>()
+            .err()
+            .expect("a third node is refused");
+        assert!(
+            e.to_string().contains("telemetry"),
+            "the refusal names the way in: {e}"
+        );
+        // Observers have their own lossy service: a full queue never fails the sender.
+        let telemetry = owner.outbox::<TelemetryMsg>().unwrap();
+        let watch = foreign.observe().unwrap();
+        for tick in 0..(2 * OBSERVER_BUFFER) as u64 {
+            let mut m = TelemetryMsg::default();
+            m.header.tick = tick;
+            telemetry.send(m).expect("lossy send never overflows");
+        }
+        let first = watch.try_recv().unwrap().expect("queued");
+        assert_eq!(
+            first.header.tick, OBSERVER_BUFFER as u64,
+            "oldest overwritten"
+        );
+        drop(ticks);
+    }
+    assert!(leftovers(run).is_empty());
+    release_idle_domain();
+}
+
+#[test]
+fn overflow_is_reported_not_overwritten() {
+    let run = run_id();
+    {
+        let node = Node::new(run, "test").unwrap();
+        let _services = node.create_services(&RunLimits::default()).unwrap();
+        let out = node.outbox::<CommandMsg>().unwrap();
+        let inbox = node.inbox::<CommandMsg>().unwrap();
+        let mut msg = CommandMsg::default();
+        for tick in 0..SUBSCRIBER_BUFFER as u64 {
+            msg.header.tick = tick;
+            out.send(msg).unwrap();
+        }
+        msg.header.tick = 999;
+        let e = out.send(msg).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                TransportError::Overflow {
+                    delivered: 0,
+                    subscribers: 1,
+                    ..
+                }
+            ),
+            "{e}"
+        );
+        // The queued samples are intact and in order; the overflowing one is absent.
+        for tick in 0..SUBSCRIBER_BUFFER as u64 {
+            assert_eq!(inbox.try_recv().unwrap().unwrap().header.tick, tick);
+        }
+        assert!(inbox.try_recv().unwrap().is_none());
+    }
+    assert!(leftovers(run).is_empty());
+    release_idle_domain();
+}
+
+/// Same layout as `TickMsg`, but the type identity of another protocol version.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("quadpipe.v0.TickMsg")]
+struct OldTickMsg {
+    header: Header,
+    kind: u32,
+    reserved: u32,
+    arg: [f64; 4],
+}
+
+#[test]
+fn version_mismatch_is_refused() {
+    let run = run_id();
+    {
+        let node = Node::new(run, "test").unwrap();
+        let _services = node.create_services(&RunLimits::default()).unwrap();
+        let _current = node.outbox::<TickMsg>().unwrap();
+        let name = wire::service_name(run, Topic::Tick);
+        let err = node
+            .pubsub::<OldTickMsg>(&name)
+            .expect_err("must be refused");
+        let text = err.to_string();
+        eprintln!("version mismatch error: {text}");
+        assert!(text.contains("IncompatibleTypes"), "{text}");
+        assert!(text.contains("quadpipe.v0.TickMsg"), "{text}");
+        assert!(text.contains(&name), "{text}");
+    }
+    assert!(leftovers(run).is_empty());
+    release_idle_domain();
+}
