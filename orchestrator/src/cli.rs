@@ -81,9 +81,15 @@ pub enum Cmd {
     },
     /// Check that nothing of a finished run is left: no process mentioning
     /// its run id, no iceoryx2 service, node or file (exit 1 if something is).
+    /// With --orphans: list and remove the iceoryx2 node files whose owner
+    /// process is dead, whatever their state (exit 0 when none is left).
     CheckClean {
         /// Run id (16 hex digits) as written in latency.json.
-        run_id: String,
+        #[arg(required_unless_present = "orphans")]
+        run_id: Option<String>,
+        /// List and remove node files of dead processes (of any run, or none).
+        #[arg(long)]
+        orphans: bool,
     },
     /// Draw the plots of a results folder written by sim or launch.
     Plot(crate::plot::PlotArgs),

@@ -45,7 +45,7 @@ fn main() -> ExitCode {
         Cmd::Pong { args } => {
             orchestrator::bench::pong(&args).map_err(|e| CliError::Failed(format!("pong: {e}")))
         }
-        Cmd::CheckClean { run_id } => check_clean(&run_id),
+        Cmd::CheckClean { run_id, orphans } => check_clean(run_id.as_deref(), orphans),
         Cmd::Plot(a) => orchestrator::plot::cli(&a),
         Cmd::Compare(a) => orchestrator::compare::cli(&a),
         Cmd::WireSchema => wire_schema(),
@@ -257,7 +257,43 @@ fn plots(out: &Path, cfg: &FlightConfig, rows: &[flight::Row], latency: bool) {
     say!("wrote {} plots to {}", files.len(), out.display());
 }
 
-fn check_clean(run_id: &str) -> Result<(), CliError> {
+fn check_clean(run_id: Option<&str>, orphans: bool) -> Result<(), CliError> {
+    if orphans {
+        check_orphans()?;
+    }
+    run_id.map_or(Ok(()), check_run_clean)
+}
+
+/// `check-clean --orphans`: list and remove node files whose owner is dead.
+fn check_orphans() -> Result<(), CliError> {
+    use quad_wire::transport::{self, OrphanScope};
+    for n in transport::orphan_nodes() {
+        let name = n.name.as_deref().unwrap_or("(no name)");
+        say!(
+            "orphan: node {} {name} of dead pid {}: {} files",
+            n.id,
+            n.pid,
+            n.files.len()
+        );
+    }
+    // iceoryx2's own clean-up first (it also removes the ports of complete nodes).
+    transport::cleanup_dead_nodes();
+    let report = transport::remove_orphan_nodes(OrphanScope::All);
+    for f in &report.failed {
+        say!("not removed: {f}");
+    }
+    let left = transport::orphan_nodes();
+    if left.is_empty() {
+        say!("no orphan node left");
+        return Ok(());
+    }
+    Err(CliError::Failed(format!(
+        "{} orphan nodes left",
+        left.len()
+    )))
+}
+
+fn check_run_clean(run_id: &str) -> Result<(), CliError> {
     let id = u64::from_str_radix(run_id, 16)
         .map_err(|_| CliError::Usage(format!("`{run_id}` is not a run id (16 hex digits)")))?;
     let mut found: Vec<String> = quad_wire::host::processes_mentioning(run_id)

@@ -1,14 +1,17 @@
 //! The stage shell (`quad_wire::stage`) seen from outside: a stage of another
-//! protocol version is refused at once, and a stage killed while it creates
+//! protocol version is refused at once, a stage killed while it creates
 //! its iceoryx2 node leaves nothing that `check-clean` misses or that the
-//! clean-up keeps.
+//! clean-up keeps, and launches whose plant is killed during start-up leave
+//! no node files once the next launch has run (issue 15, item 7).
 
 use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use e2e_tests::{bin, leftovers, out_dir, processes_mentioning, run_with_limit, stderr};
+use e2e_tests::{
+    bin, leftovers, out_dir, processes_mentioning, run_with_limit, signal, stderr, Launched,
+};
 use quad_wire::transport::{self, HalfCreatedNode};
 use quad_wire::wire::PROTOCOL_VERSION;
 
@@ -216,4 +219,115 @@ fn a_stage_killed_while_creating_its_node_is_seen_by_check_clean_and_removed() {
         half > 0,
         "no kill landed between the node folder and its monitor"
     );
+}
+
+/// Node ids in iceoryx2's node folder (folders and monitor files) owned by one of `pids`.
+fn node_files_of(pids: &[u32]) -> Vec<String> {
+    let owned = |id: u128| pids.contains(&((id >> 64) as u32));
+    std::fs::read_dir(transport::node_dir())
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| {
+            let id = n
+                .split(['_', '.'])
+                .find_map(|part| part.parse::<u128>().ok());
+            id.is_some_and(owned)
+        })
+        .collect()
+}
+
+/// Start a launch, SIGKILL its plant `after` it appears; returns the pids
+/// of the run's processes (orchestrator first) and its run id.
+fn launch_and_kill_the_plant(after: Duration) -> (Vec<u32>, String) {
+    let out = out_dir("kill-at-start");
+    let args = ["--scenario", "A", "--duration", "1"];
+    let mut l = Launched::start("launch", &out, &args, &[]);
+    let start = Instant::now();
+    let plant = loop {
+        if let Some(p) = l.stages().into_iter().find(|p| p.name == "plant") {
+            break p;
+        }
+        assert!(l.try_wait().is_none(), "launch ended: {}", l.stderr());
+        assert!(start.elapsed() < LIMIT, "no plant within {LIMIT:?}");
+    };
+    std::thread::sleep(after);
+    signal(plant.pid, libc::SIGKILL);
+    let st = l.wait_exit(LIMIT).expect("the launch ends");
+    assert_ne!(st.code(), Some(0), "a run without its plant fails");
+    let mut pids = vec![l.pid()];
+    pids.extend(l.seen.iter().map(|p| p.pid));
+    (pids, plant.run_id)
+}
+
+#[test]
+fn plants_killed_during_start_up_leave_no_node_files_after_the_next_launch() {
+    let _lock = e2e_tests::serial::shared();
+    let mut pids = Vec::new();
+    let mut runs = Vec::new();
+    for ms in 0..8u64 {
+        let (p, run) = launch_and_kill_the_plant(Duration::from_millis(ms));
+        pids.extend(p);
+        runs.push(run);
+    }
+    eprintln!(
+        "[stage_shell] after 8 launches with a killed plant: {} node files of theirs",
+        node_files_of(&pids).len()
+    );
+    let out = out_dir("after-kill-at-start");
+    let o = e2e_tests::orchestrator(
+        &[
+            "launch",
+            "--out",
+            out.to_str().expect("utf8"),
+            "--scenario",
+            "A",
+            "--duration",
+            "0.2",
+        ],
+        LIMIT,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        node_files_of(&pids),
+        Vec::<String>::new(),
+        "node files of the killed runs"
+    );
+    let orphans: Vec<_> = transport::orphan_nodes()
+        .into_iter()
+        .filter(|n| pids.contains(&n.pid))
+        .collect();
+    assert!(orphans.is_empty(), "{orphans:#?}");
+    for run in &runs {
+        assert!(leftovers(run).is_empty(), "{run}: {:#?}", leftovers(run));
+    }
+    let o = e2e_tests::orchestrator(&["check-clean", "--orphans"], LIMIT);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+#[test]
+fn check_clean_orphans_removes_a_dead_processs_node_and_keeps_a_live_ones() {
+    let _lock = e2e_tests::serial::shared();
+    let dead = {
+        let mut c = Command::new("true").spawn().expect("true");
+        let pid = c.id();
+        c.wait().expect("reap");
+        pid
+    };
+    let fake = |pid: u32| {
+        let low = u128::from(quad_wire::wire::monotonic_ns()) & u128::from(u64::MAX);
+        let dir = transport::node_dir().join(((u128::from(pid) << 64) | low).to_string());
+        std::fs::create_dir_all(&dir).expect("node folder");
+        std::fs::write(dir.join("iox2_7.service_tag"), b"").expect("tag");
+        dir
+    };
+    let (orphan, live) = (fake(dead), fake(std::process::id()));
+    let o = e2e_tests::orchestrator(&["check-clean", "--orphans"], LIMIT);
+    let text = e2e_tests::stdout(&o);
+    assert_eq!(o.status.code(), Some(0), "{text}{}", stderr(&o));
+    assert!(text.contains("no orphan node left"), "{text}");
+    assert!(!orphan.exists(), "the dead process's node is removed");
+    assert!(live.exists(), "the live process's node is kept");
+    std::fs::remove_dir_all(&live).expect("remove the live fake");
 }

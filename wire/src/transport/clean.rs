@@ -11,8 +11,9 @@ use super::{quiet_iceoryx2_logs, Ipc};
 use crate::wire;
 
 /// Removes the stale resources of every dead iceoryx2 node on this machine
-/// (process gone without dropping its node, e.g. SIGKILL), and every
-/// [`HalfCreatedNode`] whose creator is gone. Returns how many nodes were
+/// (process gone without dropping its node, e.g. SIGKILL), every
+/// [`HalfCreatedNode`] whose creator is gone, and then every node iceoryx2
+/// cannot remove whose owner is gone ([`super::OrphanScope::Broken`]). Returns how many nodes were
 /// cleaned. Safe to call at any time; alive nodes are untouched.
 pub fn cleanup_dead_nodes() -> usize {
     quiet_iceoryx2_logs();
@@ -34,7 +35,12 @@ pub fn cleanup_dead_nodes() -> usize {
             Err(_) => {}
         }
     }
+    // What iceoryx2 gave up on (e.g. a stage killed during start-up) and
+    // whose owner is gone can never be finished: remove its files.
     cleaned
+        + super::remove_orphan_nodes(super::OrphanScope::Broken)
+            .removed
+            .len()
 }
 
 /// How old an empty, unreadable dynamic segment must be to count as abandoned.
@@ -135,13 +141,13 @@ pub fn half_created_nodes() -> Vec<HalfCreatedNode> {
 /// initialised: a process killed in between leaves a monitor that `Node::list`
 /// cannot classify as dead, so iceoryx2's clean-up never removes that node
 /// (seen in `stage_shell::a_stage_killed_while_creating_its_node_*`, 3 of 5 runs).
-fn monitor_complete(monitor: &std::path::Path) -> bool {
+pub(super) fn monitor_complete(monitor: &std::path::Path) -> bool {
     use std::os::unix::fs::PermissionsExt;
     std::fs::metadata(monitor).is_ok_and(|m| m.permissions().mode() & 0o400 != 0)
 }
 
 /// `name = "..."` of a node's details file (TOML written by iceoryx2), if complete.
-fn details_name(dir: &std::path::Path) -> Option<String> {
+pub(super) fn details_name(dir: &std::path::Path) -> Option<String> {
     let rd = std::fs::read_dir(dir).ok()?;
     let file = rd
         .flatten()

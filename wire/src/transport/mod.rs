@@ -4,7 +4,8 @@
 //! * [`Outbox<T>`]: publisher of one topic + event notifier (wakes blocked receivers).
 //! * [`Inbox<T>`]: subscriber + event listener; [`Inbox::recv`] waits per [`WaitStrategy`].
 //! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests,
-//!   including nodes a process was killed while creating ([`HalfCreatedNode`]).
+//!   including nodes a process was killed while creating ([`HalfCreatedNode`])
+//!   and node files whose owner is dead, whatever their state ([`orphan_nodes`]).
 //!
 //! Services: the run's owner (the orchestrator) creates them all with
 //! [`Node::create_services`] before any stage starts, with exactly the ports
@@ -35,6 +36,7 @@ use crate::wire::{
 };
 
 mod clean;
+mod orphans;
 mod ports;
 #[cfg(test)]
 mod tests;
@@ -42,6 +44,9 @@ mod tests;
 pub use clean::{
     cleanup_dead_nodes, half_created_nodes, leftovers, node_dir, release_idle_domain,
     remove_half_created_nodes, remove_stuck_dynamic_segments, HalfCreatedNode,
+};
+pub use orphans::{
+    orphan_nodes, remove_orphan_nodes, OrphanNode, OrphanReport, OrphanScope, RemoveFailure,
 };
 pub use ports::{Inbox, Outbox, Sent};
 
