@@ -5,6 +5,7 @@
 //! * [`mixing`]: rotor mixing of eq (2) and its inverse.
 //! * [`types`]: the in-process values passed between stages (measurement,
 //!   estimate, command, reference). Plain `Copy` data, no allocation.
+//! * [`reference`]: the position references (hold, minimum-jerk, step), [`Trajectory::eval`].
 //! * [`scenario`]: the scenario catalog of docs/decisions.md SC-A..SC-C as plain data.
 //! * [`validate`]: the one error type for config validation, naming the field.
 //!
@@ -14,12 +15,14 @@
 
 pub mod mixing;
 pub mod params;
+pub mod reference;
 pub mod scenario;
 pub mod types;
 pub mod validate;
 pub mod wait;
 
 pub use params::{Coeffs, QuadParams};
+pub use reference::Trajectory;
 pub use types::*;
 pub use validate::ConfigError;
 

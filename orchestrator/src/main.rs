@@ -46,7 +46,9 @@ fn main() -> ExitCode {
         Cmd::Pong { args } => {
             quad_pipeline::bench::pong(&args).map_err(|e| CliError::Failed(format!("pong: {e}")))
         }
-        Cmd::CheckClean { run_id } => cmd::check_clean::check_clean(&run_id),
+        Cmd::CheckClean { run_id, orphans } => {
+            cmd::check_clean::check_clean(run_id.as_deref(), orphans)
+        }
         Cmd::Plot(a) => cmd::plot::cli(&a),
         Cmd::Compare(a) => cmd::compare::cli(&a),
         Cmd::WireSchema => cmd::wire_schema::wire_schema(),
