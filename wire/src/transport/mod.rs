@@ -21,9 +21,7 @@
 //! so an overflow means a consumer stalled for [`SUBSCRIBER_BUFFER`] ticks.
 //! See `docs/iceoryx2.md`.
 
-use std::fmt;
 use std::rc::Rc;
-use std::str::FromStr;
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
@@ -63,62 +61,7 @@ pub const SUBSCRIBER_BORROWED: usize = 2;
 type Ipc = ipc::Service;
 type IoxNode = iceoryx2::node::Node<Ipc>;
 
-/// How [`Inbox::recv`] waits for the next sample.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum WaitStrategy {
-    /// Sleep on the event listener (a unix datagram socket): costs a wake-up.
-    #[default]
-    Block,
-    /// Busy-poll `Subscriber::receive`. Needs a core of its own.
-    Spin,
-    /// Cooperative spin: poll `Subscriber::receive`, `sched_yield` between
-    /// polls (the core goes to whoever else is runnable, e.g. the stage this
-    /// one waits for when they share a core). Same termination and deadline
-    /// checks as [`WaitStrategy::Spin`]; like it, needs no notification.
-    Yield,
-    /// Spin for `spin_ns`, then block.
-    Hybrid { spin_ns: u64 },
-}
-
-impl WaitStrategy {
-    /// Whether a publisher must notify for a receiver using this strategy.
-    pub fn needs_notify(self) -> bool {
-        !matches!(self, WaitStrategy::Spin | WaitStrategy::Yield)
-    }
-}
-
-impl fmt::Display for WaitStrategy {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            WaitStrategy::Block => write!(f, "block"),
-            WaitStrategy::Spin => write!(f, "spin"),
-            WaitStrategy::Yield => write!(f, "yield"),
-            WaitStrategy::Hybrid { spin_ns } => write!(f, "hybrid:{}", spin_ns / 1000),
-        }
-    }
-}
-
-/// `"block" | "spin" | "yield" | "hybrid" | "hybrid:<us>"` (`hybrid` = 50 us of spinning).
-impl FromStr for WaitStrategy {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s.trim() {
-            "block" => Ok(WaitStrategy::Block),
-            "spin" => Ok(WaitStrategy::Spin),
-            "yield" => Ok(WaitStrategy::Yield),
-            "hybrid" => Ok(WaitStrategy::Hybrid { spin_ns: 50_000 }),
-            other => match other.strip_prefix("hybrid:") {
-                Some(us) => us
-                    .parse::<u64>()
-                    .map(|us| WaitStrategy::Hybrid { spin_ns: us * 1000 })
-                    .map_err(|e| format!("wait strategy {other:?}: bad microseconds ({e})")),
-                None => Err(format!(
-                    "wait strategy {other:?}: expected block, spin, yield, hybrid or hybrid:<us>"
-                )),
-            },
-        }
-    }
-}
+pub use quad_common::wait::WaitStrategy;
 
 /// Transport failure, always naming the node or service concerned.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
