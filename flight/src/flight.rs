@@ -2,7 +2,7 @@
 //! pipeline runs them. This is the reference the multi-process run must
 //! reproduce bit for bit.
 //!
-//! Order inside tick `k` (DECISIONS.md section 2):
+//! Order inside tick `k` (docs/decisions.md E1):
 //! 1. the plant measures its state `x_k` (measurement noise drawn);
 //! 2. the estimator corrects with the measurement;
 //! 3. the controller computes `u_k` from the estimate and the reference at `t_k`;

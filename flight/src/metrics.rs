@@ -499,7 +499,7 @@ mod tests {
             (Scenario::B, &[]),
             (Scenario::C, &["controller=\"pid\""]),
             (Scenario::B, &["duration_s=0.0035"]),
-            // Diverges within the first second (DECISIONS P3, paper-literal Jr).
+            // Diverges within the first second (docs/decisions.md P3, paper-literal Jr).
             (Scenario::A, &["plant.params.paper_literal_jr=true"]),
         ];
         for (s, sets) in flights {

@@ -1,4 +1,4 @@
-//! The paper's claims (DECISIONS.md section 5) asserted as numbers, on the
+//! The paper's claims (docs/decisions.md PC1, PC2) asserted as numbers, on the
 //! in-process flight. Each test states the claim it checks.
 
 use quad_flight::config::{self, parse_set, FlightConfig, Overrides, Scenario};
@@ -84,7 +84,7 @@ fn scenario_b_nsmc_tracks_better_and_chatters_less() {
     );
 }
 
-/// DECISIONS S1: the printed eq (12) surface,
+/// docs/decisions.md S1: the printed eq (12) surface,
 /// `sighat = p + q [gamma(a sin(theta_s) sigma) - 1/2]`, is only locally
 /// stable. From 17 deg it drifts away from level, to about 27 deg by the end
 /// of scenario A, where the eq (11) surface settles; from 35 deg it diverges.
@@ -112,7 +112,7 @@ fn paper_literal_surface_fails() {
     for (name, d) in [("phi", phi_deg), ("theta", theta_deg)] {
         assert!(
             (25.0..29.0).contains(&d),
-            "eq (12) from 17 deg drifts to about 27 deg (DECISIONS S1): {name} ends at {d:.2} deg"
+            "eq (12) from 17 deg drifts to about 27 deg (docs/decisions.md S1): {name} ends at {d:.2} deg"
         );
     }
     assert!(
@@ -151,7 +151,7 @@ fn paper_literal_surface_fails() {
     );
 }
 
-/// DECISIONS P3: with the literal `Jr = 1.4193` every controller diverges
+/// docs/decisions.md P3: with the literal `Jr = 1.4193` every controller diverges
 /// within a few ticks; with the corrected one they all fly.
 #[test]
 fn paper_literal_rotor_inertia_diverges() {

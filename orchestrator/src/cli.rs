@@ -112,7 +112,7 @@ pub enum ControllerArg {
     Nsmc,
     /// Conventional sliding mode control (linear surface, eq 9).
     Smc,
-    /// PX4-style PID cascade (DECISIONS 6).
+    /// PX4-style PID cascade (docs/decisions.md B2).
     Pid,
 }
 
@@ -228,7 +228,7 @@ impl From<FailurePolicy> for FailureArg {
 /// The flight options of `sim` (and of every subcommand that flies).
 #[derive(Debug, Clone, Args)]
 pub struct FlightArgs {
-    /// Built-in scenario supplying the defaults (DECISIONS.md section 5): A, B or C.
+    /// Built-in scenario supplying the defaults (docs/decisions.md SC-A..SC-C): A, B or C.
     #[arg(long)]
     pub scenario: Option<Scenario>,
     /// Control law.

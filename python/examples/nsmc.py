@@ -1,6 +1,6 @@
 """The paper's NSMC law in numpy, as a pipeline controller process.
 
-Eq 9-20 as corrected by DECISIONS.md sections 3-4 (S1, S2, C1-C4). The Python twin
+Eq 9-20 as corrected by docs/decisions.md §3-§4 (S1, S2, C1-C4). The Python twin
 of ``controller/src/lib.rs`` (``Controller::step_smc``) and
 ``controller/src/law.rs`` (``sliding_law``, ``desired_angles``): the same
 operations in the same order, so that in lockstep it flies the same
@@ -68,7 +68,7 @@ def sliding_law(g: Gains, surface: str, e1: Vec, e2: Vec, v1: Vec) -> tuple[Vec,
         hp = slope * (1.0 - t * t)
         sighat = sigma - half_height * t
         return (reach(sighat) - (g.lam + hp / g.lam) * v1) / (1.0 - hp), sighat  # C1, C2
-    a12 = g.a * g.sin_s  # eq (12) as printed (DECISIONS S1: only locally stable)
+    a12 = g.a * g.sin_s  # eq (12) as printed (docs/decisions.md S1: only locally stable)
     half_height = 0.5 * g.q
     slope = 0.25 * g.q * a12
     t = tanh(0.5 * a12 * sigma)

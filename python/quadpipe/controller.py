@@ -1,9 +1,9 @@
 """What a controller's author sees: :class:`Controller`, its inputs and its answer.
 
-Units (DECISIONS.md section 1, eq (2)-(5)): SI throughout. The four inputs
+Units (docs/decisions.md §1, eq (2)-(5)): SI throughout. The four inputs
 ``u = (u1, u2, u3, u4)`` are forces [N]: ``u1``, ``u2`` the roll and pitch
 torques divided by the arm length ``l`` (roll torque = ``l * u1``), ``u3``
-the yaw torque divided by ``l`` (yaw torque = ``l * u3``, DECISIONS P5) and
+the yaw torque divided by ``l`` (yaw torque = ``l * u3``, docs/decisions.md P5) and
 ``u4`` the total thrust. The plant applies ``phi'' = ... + (l/Ix) u1``,
 ``theta'' = ... + (l/Iy) u2``, ``psi'' = ... + (l/Iz) u3`` and
 ``z'' = -g + cos(phi) cos(theta) u4 / m``.
@@ -51,7 +51,7 @@ class Command:
     """A controller's answer: ``u = (u1, u2, u3, u4)`` [N], the eq (2) inputs.
 
     ``u1``, ``u2``, ``u3``: roll, pitch and yaw torques divided by the arm
-    length ``l`` [N m / m = N] (DECISIONS P5); ``u4``: the total thrust [N].
+    length ``l`` [N m / m = N] (docs/decisions.md P5); ``u4``: the total thrust [N].
     ``sliding`` (6 sliding variables, channels phi, theta, psi, z, x, y) and
     ``angle_ref`` (desired phi, theta, psi [rad]) are recorded in
     ``trajectory.csv`` when given (zeros otherwise).
@@ -138,7 +138,7 @@ class Controller:
       (thrust factor t of eq (2) [N s^2]), ``drag_torque_nms2`` (rotor drag
       torque coefficient [N m s^2]; eq (2)'s ``d`` is this over ``l``),
       ``paper_literal_gyro_sign`` and ``paper_literal_jr`` (bool switches of
-      DECISIONS P2 and P3). :func:`quadpipe.model.coeffs` turns them into
+      docs/decisions.md P2 and P3). :func:`quadpipe.model.coeffs` turns them into
       the eq (4) coefficients.
 
     ``print()`` works: the SDK makes standard output line-buffered.

@@ -12,11 +12,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-#: The paper's printed rotor inertia (DECISIONS P3), used only with ``paper_literal_jr``.
+#: The paper's printed rotor inertia (docs/decisions.md P3), used only with ``paper_literal_jr``.
 PAPER_LITERAL_JR = 1.4193
 
 #: The default ``params`` (Rust ``QuadParams::default()``): paper Table 1 with
-#: DECISIONS P3 and P4, and the chosen rotor constants of section 1.
+#: docs/decisions.md P3 and P4, and the chosen rotor constants of section 1.
 DEFAULT_PARAMS: dict[str, Any] = {
     "mass_kg": 0.23,
     "arm_m": 0.215,
@@ -34,7 +34,7 @@ DEFAULT_PARAMS: dict[str, Any] = {
 
 @dataclass(frozen=True)
 class Coeffs:
-    """Coefficients of eq (4) with DECISIONS P1 and P2 applied."""
+    """Coefficients of eq (4) with docs/decisions.md P1 and P2 applied."""
 
     c1: float  # (Iy - Iz)/Ix
     c2: float  # Jr/Ix

@@ -1,4 +1,4 @@
-"""The example laws: the PD's signs, and one NSMC tick against DECISIONS.md section 4 by hand."""
+"""The example laws: the PD's signs, and one NSMC tick against docs/decisions.md §4 by hand."""
 
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ NSMC: dict[str, Any] = {
 
 
 def _law(g: dict[str, float], e1: float, e2: float, v1: float) -> float:
-    """DECISIONS.md section 4, the exact law on the eq (11) surface: e2'_cmd."""
+    """docs/decisions.md §4, the exact law on the eq (11) surface: e2'_cmd."""
     lam, q, a = g["lambda"], g["q"], g["a"]
     cos_s = math.cos(math.atan(1.0 / lam))
     sigma = e2 + lam * e1

@@ -1,4 +1,4 @@
-"""Eq (4) coefficients and the eq (2) mixing, against DECISIONS.md section 1 computed here."""
+"""Eq (4) coefficients and the eq (2) mixing, against docs/decisions.md §1 computed here."""
 
 from __future__ import annotations
 

@@ -145,7 +145,7 @@ struct TrueState {
     ydot_m_s: f64,
 }
 
-/// What the plant measured (DECISIONS section 2 and 5): noisy angles, gyro rates, position, velocity.
+/// What the plant measured (docs/decisions.md §2, N2): noisy angles, gyro rates, position, velocity.
 #[derive(Serialize, JsonSchema)]
 #[schemars(title = "quadpipe.Measurement")]
 struct MeasurementMsg {
@@ -189,7 +189,7 @@ struct EstimateMsg {
     zdot_m_s: f64,
 }
 
-/// The command `u_k` [N] (u3: yaw input, torque `l u3`, DECISIONS P5), the residual rotor speed `Omega` (eq 2) [rad/s], the desired angles of eq (20) [rad] and the sliding variables per channel (0 for PID).
+/// The command `u_k` [N] (u3: yaw input, torque `l u3`, docs/decisions.md P5), the residual rotor speed `Omega` (eq 2) [rad/s], the desired angles of eq (20) [rad] and the sliding variables per channel (0 for PID).
 #[derive(Serialize, JsonSchema)]
 #[schemars(title = "quadpipe.Command")]
 struct CommandMsg {

@@ -28,7 +28,7 @@ pub struct FlightConfig {
     pub seed: u64,
     /// Flight duration [s].
     pub duration_s: f64,
-    /// Control period [s] (DECISIONS section 1: 1 ms).
+    /// Control period [s] (docs/decisions.md I1: 1 ms).
     pub dt_s: f64,
     /// Plant: physical parameters, integrator, noise, initial state.
     pub plant: PlantConfig,
@@ -134,8 +134,8 @@ pub fn default_observer(c: ControllerKind) -> EstimatorKind {
 }
 
 impl FlightConfig {
-    /// The defaults of DECISIONS.md for a scenario: its catalog data
-    /// (`quad_common::scenario`, DECISIONS section 5) over the default
+    /// The defaults of docs/decisions.md for a scenario: its catalog data
+    /// (`quad_common::scenario`, docs/decisions.md SC-A..SC-C) over the default
     /// model, gains and pipeline options.
     pub fn for_scenario(s: Scenario) -> Self {
         let spec = s.spec();

@@ -1,7 +1,7 @@
 //! Flight configuration, split by concern:
 //!
 //! * [`flight`]: [`FlightConfig`] (built from a catalog scenario of
-//!   DECISIONS.md section 5, `quad_common::scenario`), [`SwapConfig`] and the
+//!   docs/decisions.md SC-A..SC-C, `quad_common::scenario`), [`SwapConfig`] and the
 //!   checks across fields;
 //! * [`pipeline`]: the options of `launch` ([`PipelineConfig`], [`Placement`],
 //!   [`Wait`], [`FailurePolicy`]);
