@@ -8,7 +8,7 @@
 //! * [`row`], [`table`]: the rows and `runs.parquet`;
 //! * [`summary`]: `summary.md` (the figures are `quad_plot::sweep`);
 //! * [`merge`]: checking and reading the shards of one sweep;
-//! * [`error`]: [`SweepError`].
+//! * [`error`]: the errors, [`SweepError`].
 //!
 //! An unsharded sweep writes `DIR/{runs.parquet, sweep.json, summary.md,
 //! plots/}`; shard `I` of `N` writes `DIR/shard-IIII-of-NNNN/{runs.parquet,
