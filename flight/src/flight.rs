@@ -21,7 +21,20 @@ use plant::{Plant, PlantError};
 use quad_common::{mixing, tick_time, Command, Estimate, Measurement, Reference, State};
 
 use crate::config::FlightConfig;
-use crate::RowSink;
+
+/// Anything a flight can record its rows into (the streaming flight record
+/// of `quad-record`, a metrics-only sink in the sweep, a vector in tests).
+pub trait RowSink {
+    /// Record the next row (tick numbers increase by one).
+    fn push(&mut self, r: Row);
+}
+
+/// Whole flights in memory: for tests and short flights only.
+impl RowSink for Vec<Row> {
+    fn push(&mut self, r: Row) {
+        Vec::push(self, r);
+    }
+}
 
 /// Everything recorded about one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]

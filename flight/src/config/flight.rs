@@ -56,7 +56,7 @@ pub struct FlightConfig {
 #[serde(deny_unknown_fields)]
 pub struct RecordConfig {
     /// Write `flight.mcap` (every stream, one JSON message per tick; see
-    /// `crate::record::mcap`). `--no-mcap` sets it to false.
+    /// `quad_record::mcap`). `--no-mcap` sets it to false.
     #[serde(default = "yes")]
     pub mcap: bool,
 }

@@ -298,7 +298,7 @@ pub struct PipelineConfig {
     pub on_stage_failure: FailurePolicy,
     /// With `restart`: how many restarts a run may take before it gives up.
     pub max_restarts: u32,
-    /// When the machine-stall probe runs (`crate::stall`): `auto` in real-time runs and bench rows.
+    /// When the machine-stall probe runs (`quad_pipeline::probe`): `auto` in real-time runs and bench rows.
     pub stall_probe: StallProbeWhen,
     /// Cores the stall probe spins on; default: the online cores no pipeline
     /// process is pinned to (a probe on a pipeline core steals it from the stages).
