@@ -238,7 +238,7 @@ fn node_files_of(pids: &[u32]) -> Vec<String> {
         .collect()
 }
 
-/// Start a launch, SIGKILL its plant `after` it appears; returns the pids
+/// Start a launch, SIGKILL its plant `after` its node folder appears; returns the pids
 /// of the run's processes (orchestrator first) and its run id.
 fn launch_and_kill_the_plant(after: Duration) -> (Vec<u32>, String) {
     let out = out_dir("kill-at-start");
@@ -252,6 +252,13 @@ fn launch_and_kill_the_plant(after: Duration) -> (Vec<u32>, String) {
         assert!(l.try_wait().is_none(), "launch ended: {}", l.stderr());
         assert!(start.elapsed() < LIMIT, "no plant within {LIMIT:?}");
     };
+    // From its node folder on, it opens the run's services and ports.
+    let nodes = transport::node_dir();
+    while node_dirs_of(&nodes, plant.pid).next().is_none() && start.elapsed() < LIMIT {
+        if l.try_wait().is_some() {
+            break;
+        }
+    }
     std::thread::sleep(after);
     signal(plant.pid, libc::SIGKILL);
     let st = l.wait_exit(LIMIT).expect("the launch ends");
