@@ -201,6 +201,20 @@ fn pct(v: &mut [u64], p: f64) -> f64 {
     v[i] as f64 / 1000.0
 }
 
+/// Wait until both directions are connected.
+fn wait_connected<S: iceoryx2::service::Service>(e: &Ends<S>) {
+    let t0 = Instant::now();
+    while e.tx.dynamic_config().number_of_subscribers() < 1
+        || e.rx.dynamic_config().number_of_publishers() < 1
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(10),
+            "pong did not show up"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+}
+
 fn ping<S: iceoryx2::service::Service>(
     event: &str,
     placement: &str,
@@ -227,17 +241,7 @@ fn ping<S: iceoryx2::service::Service>(
         ])
         .stdin(Stdio::null())
         .spawn()?;
-    // Wait until both directions are connected.
-    let t0 = Instant::now();
-    while e.tx.dynamic_config().number_of_subscribers() < 1
-        || e.rx.dynamic_config().number_of_publishers() < 1
-    {
-        assert!(
-            t0.elapsed() < Duration::from_secs(10),
-            "pong did not show up"
-        );
-        std::thread::sleep(Duration::from_millis(1));
-    }
+    wait_connected(&e);
     let notify = strategy.needs_notify();
     let warmup = 200.min(n / 10);
     let (mut hops, mut rtts) = (Vec::with_capacity(2 * n), Vec::with_capacity(n));
