@@ -2,7 +2,7 @@
 //! (config [`quad_flight::config::LoadError`], pipeline set-up
 //! [`quad_pipeline::SetupError`], run [`quad_pipeline::PipelineError`],
 //! flight [`quad_flight::FlightError`], plots [`quad_plot::PlotError`],
-//! sweeps [`quad_sweep::SweepError`]);
+//! sweeps [`quad_sweep::SweepError`], bench [`quad_pipeline::bench::BenchError`]);
 //! this one only sorts them into the two outcomes a caller can act on, and
 //! the binary's `main` is the one place that turns them into exit codes.
 
@@ -47,11 +47,23 @@ pub enum CliError {
     },
     #[error(transparent)]
     Plot(#[from] quad_plot::PlotError),
+    /// The overlay figures of one scenario of `compare`.
+    #[error("plots of scenario {scenario}: {source}")]
+    ScenarioPlots {
+        scenario: &'static str,
+        #[source]
+        source: quad_plot::PlotError,
+    },
     /// A sweep or merge: refused input or a failure, as [`quad_sweep::SweepError::is_usage`] says.
     #[error(transparent)]
     Sweep(#[from] quad_sweep::SweepError),
+    #[error(transparent)]
+    Bench(#[from] quad_pipeline::bench::BenchError),
+    /// The hidden `pong` side of bench's raw ping-pong.
+    #[error("pong: {0}")]
+    Pong(#[source] quad_pipeline::bench::BenchError),
     /// A run that failed for a reason its own layer already described
-    /// (e.g. `bench`, `pong`, `check-clean` finding leftovers).
+    /// (e.g. `check-clean` finding leftovers).
     #[error("{0}")]
     Failed(String),
 }
@@ -71,7 +83,10 @@ impl CliError {
             | CliError::Pipeline(_)
             | CliError::Write { .. }
             | CliError::Plot(_)
+            | CliError::ScenarioPlots { .. }
             | CliError::Sweep(_)
+            | CliError::Bench(_)
+            | CliError::Pong(_)
             | CliError::Failed(_) => EXIT_FAILED,
         }
     }
@@ -105,5 +120,10 @@ mod tests {
             CliError::Pipeline(quad_pipeline::PipelineError::Interrupted { tick: 1 }).exit_code(),
             1
         );
+        let silent = || quad_pipeline::bench::BenchError::PingSilent { secs: 5 };
+        assert_eq!(CliError::from(silent()).exit_code(), 1);
+        let pong = CliError::Pong(silent());
+        assert_eq!(pong.exit_code(), 1);
+        assert_eq!(pong.to_string(), "pong: ping went silent for 5 s");
     }
 }

@@ -43,9 +43,7 @@ fn main() -> ExitCode {
             controller_cmd,
             out,
         } => cmd::bench::bench(&flight, ticks, budget, &only, controller_cmd, &out),
-        Cmd::Pong { args } => {
-            quad_pipeline::bench::pong(&args).map_err(|e| CliError::Failed(format!("pong: {e}")))
-        }
+        Cmd::Pong { args } => quad_pipeline::bench::pong(&args).map_err(CliError::Pong),
         Cmd::CheckClean { run_id } => cmd::check_clean::check_clean(&run_id),
         Cmd::Plot(a) => cmd::plot::cli(&a),
         Cmd::Compare(a) => cmd::compare::cli(&a),

@@ -10,13 +10,13 @@
 //! row's), and each row's tick is broken into hops, computes, stage
 //! overheads and the orchestrator's share ([`quad_latency::breakdown`]).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use quad_wire::stage::StageArgs;
-use quad_wire::transport::{self, Node, WaitStrategy};
+use quad_wire::stage::{StageArgs, StageError};
+use quad_wire::transport::{self, Node, TransportError, WaitStrategy};
 use quad_wire::wire::{self, stage as who, CommandMsg, Header, TickMsg};
 use serde::Serialize;
 
@@ -24,6 +24,52 @@ use quad_flight::config::StallProbeWhen;
 use quad_flight::config::{FlightConfig, Placement, Wait};
 use quad_latency::stall::Stalls;
 use quad_latency::{Breakdown, Metric, Summary};
+
+/// Why the bench (or its `pong` side) stopped. A failed pipeline run is
+/// not one of them: it is reported in its row ([`BenchRow::failed`]).
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// The stage programs could not be found or checked.
+    #[error(transparent)]
+    Setup(#[from] crate::SetupError),
+    /// The pong process is this executable: its path is needed.
+    #[error("cannot locate this executable (to start the pong process): {0}")]
+    CurrentExe(#[source] std::io::Error),
+    /// Writing `bench.md` or `bench.json`.
+    #[error("writing {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("bench.json: {0}")]
+    Json(#[from] serde_json::Error),
+    /// The raw ping-pong's node, services or ports (the error names them).
+    #[error("raw ping-pong: {0}")]
+    Transport(#[from] TransportError),
+    #[error("raw ping-pong: cannot start the pong process: {0}")]
+    SpawnPong(#[source] std::io::Error),
+    #[error("raw ping-pong: pong did not connect within {secs} s")]
+    PongConnect { secs: u64 },
+    #[error("raw ping-pong: pong did not answer tick {tick}")]
+    PongSilent { tick: u64 },
+    /// The pong side heard nothing for `secs` seconds.
+    #[error("ping went silent for {secs} s")]
+    PingSilent { secs: u64 },
+    /// The pong side's command line.
+    #[error(transparent)]
+    Args(#[from] StageError),
+    /// Pinning to a core (the message names the core).
+    #[error("{0}")]
+    Pin(String),
+    #[error("raw ping-pong: histogram: {0}")]
+    Histogram(#[from] hdrhistogram::CreationError),
+}
+
+/// How long the raw ping-pong waits for pong to connect [s].
+const CONNECT_S: u64 = 5;
+/// How long pong waits for the next tick of ping [s].
+const PING_SILENT_S: u64 = 5;
 
 /// The placements and wait strategies measured by default.
 pub fn default_matrix() -> Vec<(Placement, Wait)> {
@@ -149,9 +195,9 @@ pub fn run(
     budget: Duration,
     out: &Path,
     progress: &dyn Fn(u64),
-) -> Result<Vec<BenchRow>, String> {
-    let cmds = crate::stage_commands(base).map_err(|e| e.to_string())?;
-    let me = std::env::current_exe().map_err(|e| format!("cannot locate this executable: {e}"))?;
+) -> Result<Vec<BenchRow>, BenchError> {
+    let cmds = crate::stage_commands(base)?;
+    let me = std::env::current_exe().map_err(BenchError::CurrentExe)?;
     let mut rows = Vec::new();
     for (i, (placement, wait)) in matrix.iter().enumerate() {
         rows.push(bench_one(
@@ -160,17 +206,16 @@ pub fn run(
         progress(i as u64 + 1);
     }
     transport::release_idle_domain();
+    let write = |name: &str, text: String| {
+        let path = out.join(name);
+        std::fs::write(&path, text).map_err(|source| BenchError::Write { path, source })
+    };
     let md = table(&rows);
-    std::fs::write(
-        out.join("bench.md"),
+    write(
+        "bench.md",
         format!("{}\n\n{md}", quad_latency::cpu_description()),
-    )
-    .map_err(|e| e.to_string())?;
-    std::fs::write(
-        out.join("bench.json"),
-        serde_json::to_string_pretty(&rows).map_err(|e| e.to_string())?,
-    )
-    .map_err(|e| e.to_string())?;
+    )?;
+    write("bench.json", serde_json::to_string_pretty(&rows)?)?;
     Ok(rows)
 }
 
@@ -184,7 +229,7 @@ fn bench_one(
     wait: Wait,
     ticks: u64,
     budget: Duration,
-) -> Result<BenchRow, String> {
+) -> Result<BenchRow, BenchError> {
     let mut cfg = base.clone();
     cfg.duration_s = ticks as f64 * cfg.dt_s;
     cfg.pipeline.placement = placement;
@@ -363,15 +408,13 @@ fn raw_hop(
     pong_wait: WaitStrategy,
     n: u64,
     budget: Duration,
-) -> Result<f64, String> {
+) -> Result<f64, BenchError> {
     let run_id = transport::unique_run_id();
-    let node = Node::new(run_id, "ping").map_err(|e| e.to_string())?;
-    let _services = node
-        .create_services(&quad_wire::wire::RunLimits::default())
-        .map_err(|e| e.to_string())?;
-    let mut out = node.outbox::<TickMsg>().map_err(|e| e.to_string())?;
+    let node = Node::new(run_id, "ping")?;
+    let _services = node.create_services(&quad_wire::wire::RunLimits::default())?;
+    let mut out = node.outbox::<TickMsg>()?;
     out.set_notify(pong_wait.needs_notify());
-    let inbox = node.inbox::<CommandMsg>().map_err(|e| e.to_string())?;
+    let inbox = node.inbox::<CommandMsg>()?;
     let args = StageArgs {
         run_id,
         wait: pong_wait,
@@ -386,33 +429,29 @@ fn raw_hop(
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .spawn()
-        .map_err(|e| format!("cannot start the pong process: {e}"))?;
+        .map_err(BenchError::SpawnPong)?;
     let mask = quad_wire::stage::affinity();
     let result = (|| {
-        let until = Instant::now() + Duration::from_secs(5);
+        let until = Instant::now() + Duration::from_secs(CONNECT_S);
         while inbox.publishers() < 1 || out.subscribers() < 1 {
             if Instant::now() > until {
-                return Err("pong did not connect".to_string());
+                return Err(BenchError::PongConnect { secs: CONNECT_S });
             }
             std::thread::sleep(Duration::from_millis(1));
         }
         if let Some(c) = ping_core {
-            quad_wire::stage::pin_to_core(c)?;
+            quad_wire::stage::pin_to_core(c).map_err(|e| BenchError::Pin(e.to_string()))?;
         }
-        let mut h =
-            Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| e.to_string())?;
+        let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
         let started = Instant::now();
         for k in 0..n {
-            let sent = out
-                .send(TickMsg {
-                    header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0),
-                    ..Default::default()
-                })
-                .map_err(|e| e.to_string())?;
+            let sent = out.send(TickMsg {
+                header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0),
+                ..Default::default()
+            })?;
             let r = inbox
-                .recv(ping_wait, Some(Instant::now() + Duration::from_secs(2)))
-                .map_err(|e| e.to_string())?
-                .ok_or("pong did not answer")?;
+                .recv(ping_wait, Some(Instant::now() + Duration::from_secs(2)))?
+                .ok_or(BenchError::PongSilent { tick: k })?;
             let now = wire::monotonic_ns();
             h.saturating_record(r.header.recv_ns.saturating_sub(sent.publish_ns).max(1));
             h.saturating_record(now.saturating_sub(r.header.publish_ns).max(1));
@@ -441,22 +480,21 @@ fn raw_hop(
 
 /// The pong side of the raw ping-pong (`orchestrator pong`, hidden): echo
 /// every tick as a command, stamping when it arrived.
-pub fn pong(args: &[String]) -> Result<(), String> {
-    let a = StageArgs::parse(args.iter().cloned()).map_err(|e| e.to_string())?;
+pub fn pong(args: &[String]) -> Result<(), BenchError> {
+    let a = StageArgs::parse(args.iter().cloned())?;
     if let Some(c) = a.core {
-        quad_wire::stage::pin_to_core(c)?;
+        quad_wire::stage::pin_to_core(c).map_err(|e| BenchError::Pin(e.to_string()))?;
     }
-    let node = Node::new(a.run_id, "pong").map_err(|e| e.to_string())?;
-    let inbox = node.inbox::<TickMsg>().map_err(|e| e.to_string())?;
-    let mut out = node.outbox::<CommandMsg>().map_err(|e| e.to_string())?;
+    let node = Node::new(a.run_id, "pong")?;
+    let inbox = node.inbox::<TickMsg>()?;
+    let mut out = node.outbox::<CommandMsg>()?;
     out.set_notify(a.notify);
+    let silent = Duration::from_secs(PING_SILENT_S);
     loop {
-        let t = match inbox
-            .recv(a.wait, Some(Instant::now() + Duration::from_secs(5)))
-            .map_err(|e| e.to_string())?
-        {
-            Some(t) => t,
-            None => return Err("ping went silent".into()),
+        let Some(t) = inbox.recv(a.wait, Some(Instant::now() + silent))? else {
+            return Err(BenchError::PingSilent {
+                secs: PING_SILENT_S,
+            });
         };
         let recv_ns = wire::monotonic_ns();
         if t.header.is_stop() {
@@ -467,7 +505,18 @@ pub fn pong(args: &[String]) -> Result<(), String> {
         out.send(CommandMsg {
             header: h,
             ..Default::default()
-        })
-        .map_err(|e| e.to_string())?;
+        })?;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pong_refuses_its_command_line_with_the_stage_error() {
+        let e = pong(&["--core".to_string()]).expect_err("--core without a value");
+        assert!(matches!(e, BenchError::Args(StageError::Args(_))), "{e:?}");
+        assert_eq!(e.to_string(), "--core needs a value");
     }
 }

@@ -50,8 +50,7 @@ pub fn bench(
         std::time::Duration::from_secs_f64(budget),
         out,
         &|done| bar.set(done),
-    )
-    .map_err(CliError::Failed)?;
+    )?;
     bar.finish();
     say!("{}\n", quad_latency::cpu_description());
     say!("{}", quad_pipeline::bench::table(&rows));
