@@ -3,7 +3,9 @@
 use std::path::PathBuf;
 
 use crate::merge::MergeError;
+use crate::shard::ShardError;
 use crate::spec::SpecError;
+use crate::table::TableError;
 
 /// Why a sweep or a merge stopped. [`SweepError::is_usage`] sorts them
 /// into refused input and a failure at run time.
@@ -13,13 +15,14 @@ pub enum SweepError {
     #[error(transparent)]
     Spec(#[from] SpecError),
     /// `--shard` / `--shards` or the scheduler's variables refused.
-    #[error("{0}")]
-    Shard(String),
+    #[error(transparent)]
+    Shard(#[from] ShardError),
     /// The shards given to `merge` are not the shards of one sweep.
     #[error(transparent)]
     Merge(#[from] MergeError),
-    #[error("writing {}: {msg}", path.display())]
-    Table { path: PathBuf, msg: String },
+    /// Writing `runs.parquet` (the error names it).
+    #[error(transparent)]
+    Table(#[from] TableError),
     #[error("writing {}: {source}", path.display())]
     Write {
         path: PathBuf,
@@ -28,9 +31,9 @@ pub enum SweepError {
     },
     #[error("sweep.json: {0}")]
     Json(#[source] serde_json::Error),
-    /// The flights could not be flown (the worker pool, or the pipeline's set-up).
-    #[error("{0}")]
-    Fly(String),
+    /// The worker threads of the in-process flights could not be started.
+    #[error("worker threads: {0}")]
+    Fly(#[source] rayon::ThreadPoolBuildError),
 }
 
 impl SweepError {

@@ -8,7 +8,7 @@
 //! * [`row`], [`table`]: the rows and `runs.parquet`;
 //! * [`summary`]: `summary.md` (the figures are `quad_plot::sweep`);
 //! * [`merge`]: checking and reading the shards of one sweep;
-//! * [`error`]: [`SweepError`].
+//! * [`error`]: [`SweepError`] (with [`shard::ShardError`], [`table::TableError`], [`merge::MergeError`]).
 //!
 //! An unsharded sweep writes `DIR/{runs.parquet, sweep.json, summary.md,
 //! plots/}`; shard `I` of `N` writes `DIR/shard-IIII-of-NNNN/{runs.parquet,
@@ -96,10 +96,7 @@ pub fn write_tables(
     rows: &[RunRow],
 ) -> Result<Written, SweepError> {
     let parquet = dir.join("runs.parquet");
-    table::write(&parquet, spec, rows).map_err(|msg| SweepError::Table {
-        path: parquet.clone(),
-        msg,
-    })?;
+    table::write(&parquet, spec, rows)?;
     let js = dir.join("sweep.json");
     let text = serde_json::to_string_pretty(info).map_err(SweepError::Json)?;
     std::fs::write(&js, text + "\n").map_err(SweepError::write(&js))?;

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 
 use crate::row::RunRow;
 use crate::spec::{Spec, SpecError};
-use crate::{table, SweepInfo};
+use crate::table::{self, TableError};
+use crate::SweepInfo;
 
 /// Why shards cannot be merged.
 #[derive(Debug, thiserror::Error)]
@@ -25,8 +26,9 @@ pub enum MergeError {
         #[source]
         source: serde_json::Error,
     },
-    #[error("merge: {}: {msg}", path.display())]
-    Table { path: PathBuf, msg: String },
+    /// A shard's `runs.parquet` (the error names it).
+    #[error("merge: {0}")]
+    Table(#[from] TableError),
     #[error("merge: {} has {what} {this} but {} has {first}: shards of different sweeps", dir.display(), first_dir.display())]
     Mismatch {
         dir: PathBuf,
@@ -90,8 +92,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Merged, MergeError> {
     }
     let mut rows = Vec::new();
     for (d, _) in &found {
-        let p = d.join("runs.parquet");
-        rows.extend(table::read(&p, &spec).map_err(|msg| MergeError::Table { path: p, msg })?);
+        rows.extend(table::read(&d.join("runs.parquet"), &spec)?);
     }
     let pos = |r: &RunRow| {
         let s = spec.scenarios.iter().position(|s| *s == r.scenario);
@@ -168,8 +169,7 @@ fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), MergeError> {
                 });
             }
         }
-        let p = d.join("runs.parquet");
-        let meta = table::read_meta(&p).map_err(|msg| MergeError::Table { path: p, msg })?;
+        let meta = table::read_meta(&d.join("runs.parquet"))?;
         if meta.spec_hash.as_deref() != Some(&i.spec_hash)
             || meta.version.as_deref() != Some(&i.version)
         {

@@ -60,9 +60,44 @@ impl Shard {
     }
 }
 
+/// Why the shard was refused (refused input: exit 2). Each message is one
+/// line naming the flag or variable.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ShardError {
+    #[error("--shard `{0}`: expected I/N with 0 <= I < N")]
+    Flag(String),
+    #[error("--shards must be at least 1")]
+    ZeroShards,
+    /// A scheduler variable that is not a non-negative integer.
+    #[error("{name}=`{value}` is not a non-negative integer")]
+    Var {
+        name: &'static str,
+        value: String,
+        #[source]
+        source: std::num::ParseIntError,
+    },
+    /// A scheduler gives an index but not the number of shards.
+    #[error("{0} is set: give the number of shards with --shards N")]
+    NeedShards(&'static str),
+    #[error("SLURM_ARRAY_TASK_ID is below SLURM_ARRAY_TASK_MIN")]
+    SlurmBelowMin,
+    #[error(
+        "--shards {0} without a scheduler index (SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX, HQ_TASK_ID, AWS_BATCH_JOB_ARRAY_INDEX): use --shard I/N"
+    )]
+    NoIndex(u64),
+    #[error("--shards {shards} disagrees with the scheduler's count {count}")]
+    Disagree { shards: u64, count: u64 },
+    #[error("{}: index {index} is not below the count {count}", from.describe())]
+    OutOfRange {
+        from: Source,
+        index: u64,
+        count: u64,
+    },
+}
+
 /// Parse `I/N`.
-pub fn parse_flag(s: &str) -> Result<(u64, u64), String> {
-    let bad = || format!("--shard `{s}`: expected I/N with 0 <= I < N");
+pub fn parse_flag(s: &str) -> Result<(u64, u64), ShardError> {
+    let bad = || ShardError::Flag(s.to_string());
     let (i, n) = s.split_once('/').ok_or_else(bad)?;
     let i: u64 = i.trim().parse().map_err(|_| bad())?;
     let n: u64 = n.trim().parse().map_err(|_| bad())?;
@@ -72,14 +107,18 @@ pub fn parse_flag(s: &str) -> Result<(u64, u64), String> {
     Ok((i, n))
 }
 
-fn var(env: &HashMap<String, String>, k: &str) -> Result<Option<u64>, String> {
-    match env.get(k) {
+fn var(env: &HashMap<String, String>, name: &'static str) -> Result<Option<u64>, ShardError> {
+    match env.get(name) {
         None => Ok(None),
         Some(v) => v
             .trim()
             .parse()
             .map(Some)
-            .map_err(|_| format!("{k}=`{v}` is not a non-negative integer")),
+            .map_err(|source| ShardError::Var {
+                name,
+                value: v.clone(),
+                source,
+            }),
     }
 }
 
@@ -89,7 +128,7 @@ pub fn resolve(
     flag: Option<&str>,
     shards: Option<u64>,
     env: &HashMap<String, String>,
-) -> Result<Shard, String> {
+) -> Result<Shard, ShardError> {
     if let Some(f) = flag {
         let (index, count) = parse_flag(f)?;
         return Ok(Shard {
@@ -99,58 +138,49 @@ pub fn resolve(
         });
     }
     if shards == Some(0) {
-        return Err("--shards must be at least 1".into());
+        return Err(ShardError::ZeroShards);
     }
-    let need = |what: &str| format!("{what} is set: give the number of shards with --shards N");
+    let need = ShardError::NeedShards;
     let (index, count, source) = if let Some(id) = var(env, "SLURM_ARRAY_TASK_ID")? {
         let min = var(env, "SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
         let count = var(env, "SLURM_ARRAY_TASK_COUNT")?.or(shards);
-        let idx = id
-            .checked_sub(min)
-            .ok_or("SLURM_ARRAY_TASK_ID is below SLURM_ARRAY_TASK_MIN")?;
+        let idx = id.checked_sub(min).ok_or(ShardError::SlurmBelowMin)?;
         (
             idx,
-            count.ok_or_else(|| need("SLURM_ARRAY_TASK_ID"))?,
+            count.ok_or(need("SLURM_ARRAY_TASK_ID"))?,
             Source::Slurm,
         )
     } else if let Some(i) = var(env, "JOB_COMPLETION_INDEX")? {
         (
             i,
-            shards.ok_or_else(|| need("JOB_COMPLETION_INDEX"))?,
+            shards.ok_or(need("JOB_COMPLETION_INDEX"))?,
             Source::Kubernetes,
         )
     } else if let Some(i) = var(env, "HQ_TASK_ID")? {
-        (
-            i,
-            shards.ok_or_else(|| need("HQ_TASK_ID"))?,
-            Source::HyperQueue,
-        )
+        (i, shards.ok_or(need("HQ_TASK_ID"))?, Source::HyperQueue)
     } else if let Some(i) = var(env, "AWS_BATCH_JOB_ARRAY_INDEX")? {
         let count = var(env, "AWS_BATCH_JOB_ARRAY_SIZE")?.or(shards);
         (
             i,
-            count.ok_or_else(|| need("AWS_BATCH_JOB_ARRAY_INDEX"))?,
+            count.ok_or(need("AWS_BATCH_JOB_ARRAY_INDEX"))?,
             Source::AwsBatch,
         )
     } else if let Some(n) = shards {
-        return Err(format!(
-            "--shards {n} without a scheduler index (SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX, HQ_TASK_ID, AWS_BATCH_JOB_ARRAY_INDEX): use --shard I/N"
-        ));
+        return Err(ShardError::NoIndex(n));
     } else {
         return Ok(Shard::WHOLE);
     };
     if let Some(n) = shards {
         if n != count {
-            return Err(format!(
-                "--shards {n} disagrees with the scheduler's count {count}"
-            ));
+            return Err(ShardError::Disagree { shards: n, count });
         }
     }
     if count == 0 || index >= count {
-        return Err(format!(
-            "{}: index {index} is not below the count {count}",
-            source.describe()
-        ));
+        return Err(ShardError::OutOfRange {
+            from: source,
+            index,
+            count,
+        });
     }
     Ok(Shard {
         index,
@@ -190,9 +220,12 @@ mod tests {
             resolve(None, Some(4), &k8s),
             Ok(shard(2, 4, Source::Kubernetes))
         );
-        assert!(resolve(None, None, &k8s)
-            .expect_err("needs --shards")
-            .contains("--shards"));
+        let e = resolve(None, None, &k8s).expect_err("needs --shards");
+        assert_eq!(e, ShardError::NeedShards("JOB_COMPLETION_INDEX"));
+        assert_eq!(
+            e.to_string(),
+            "JOB_COMPLETION_INDEX is set: give the number of shards with --shards N"
+        );
         let hq = env(&[("HQ_TASK_ID", "0")]);
         assert_eq!(
             resolve(None, Some(3), &hq),
@@ -220,14 +253,33 @@ mod tests {
             Ok(shard(3, 4, Source::Flag))
         );
         for bad in ["4/4", "1", "a/2", "0/0"] {
-            assert!(resolve(Some(bad), None, &slurm).is_err(), "{bad}");
+            assert_eq!(
+                resolve(Some(bad), None, &slurm),
+                Err(ShardError::Flag(bad.to_string()))
+            );
         }
-        assert!(resolve(None, Some(3), &slurm)
-            .expect_err("disagree")
-            .contains("disagrees"));
+        assert_eq!(
+            resolve(None, Some(3), &slurm),
+            Err(ShardError::Disagree {
+                shards: 3,
+                count: 2
+            })
+        );
         let over = env(&[("JOB_COMPLETION_INDEX", "4")]);
-        assert!(resolve(None, Some(4), &over).is_err());
-        assert!(resolve(None, None, &env(&[("HQ_TASK_ID", "x")])).is_err());
+        let e = resolve(None, Some(4), &over).expect_err("index 4 of 4");
+        assert_eq!(
+            e.to_string(),
+            "Kubernetes Indexed Job (JOB_COMPLETION_INDEX, --shards): index 4 is not below the count 4"
+        );
+        let e = resolve(None, None, &env(&[("HQ_TASK_ID", "x")])).expect_err("not a number");
+        assert_eq!(
+            e.to_string(),
+            "HQ_TASK_ID=`x` is not a non-negative integer"
+        );
+        assert!(
+            std::error::Error::source(&e).is_some(),
+            "keeps the parse error"
+        );
     }
 
     #[test]

@@ -16,16 +16,17 @@
 //! `replay`. Key-value metadata: `quadpipe.spec_hash`, `quadpipe.version`.
 
 use std::fs::File;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use arrow_array::{
     Array, ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt64Array,
 };
-use arrow_schema::{DataType, Field, Schema};
+use arrow_schema::{ArrowError, DataType, Field, Schema};
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
+use parquet::errors::ParquetError;
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
@@ -37,6 +38,58 @@ use crate::spec::Spec;
 pub const META_SPEC_HASH: &str = "quadpipe.spec_hash";
 /// Metadata key of the tool version.
 pub const META_VERSION: &str = "quadpipe.version";
+
+/// Why `runs.parquet` could not be written or read; every variant names
+/// the file (`op` is `writing` or `reading`).
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error("{op} {}: {source}", path.display())]
+    Io {
+        op: &'static str,
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{op} {}: {source}", path.display())]
+    Parquet {
+        op: &'static str,
+        path: PathBuf,
+        #[source]
+        source: ParquetError,
+    },
+    #[error("{op} {}: {source}", path.display())]
+    Arrow {
+        op: &'static str,
+        path: PathBuf,
+        #[source]
+        source: ArrowError,
+    },
+    #[error("reading {}: column `{name}` missing or of another type", path.display())]
+    Column { path: PathBuf, name: String },
+    /// A `scenario` cell that is not A, B or C (`reason` is the scenario's own message).
+    #[error("reading {}: column `scenario`: {reason}", path.display())]
+    Scenario { path: PathBuf, reason: String },
+}
+
+const WRITING: &str = "writing";
+const READING: &str = "reading";
+
+impl TableError {
+    fn io(op: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> TableError {
+        let path = path.to_path_buf();
+        move |source| TableError::Io { op, path, source }
+    }
+
+    fn parquet(op: &'static str, path: &Path) -> impl FnOnce(ParquetError) -> TableError {
+        let path = path.to_path_buf();
+        move |source| TableError::Parquet { op, path, source }
+    }
+
+    fn arrow(op: &'static str, path: &Path) -> impl FnOnce(ArrowError) -> TableError {
+        let path = path.to_path_buf();
+        move |source| TableError::Arrow { op, path, source }
+    }
+}
 
 /// The version written into every result: the crate version.
 pub fn tool_version() -> String {
@@ -80,7 +133,7 @@ fn as_f64(v: &toml::Value) -> f64 {
     }
 }
 
-fn batch(spec: &Spec, rows: &[RunRow]) -> Result<RecordBatch, String> {
+fn batch(spec: &Spec, rows: &[RunRow]) -> Result<RecordBatch, ArrowError> {
     let strs = |f: &dyn Fn(&RunRow) -> String| -> ArrayRef {
         Arc::new(StringArray::from(rows.iter().map(f).collect::<Vec<_>>()))
     };
@@ -127,12 +180,12 @@ fn batch(spec: &Spec, rows: &[RunRow]) -> Result<RecordBatch, String> {
         rows.iter().map(|r| r.success).collect::<Vec<_>>(),
     )));
     cols.push(strs(&|r| r.replay.clone()));
-    RecordBatch::try_new(Arc::new(schema(spec)), cols).map_err(|e| e.to_string())
+    RecordBatch::try_new(Arc::new(schema(spec)), cols)
 }
 
 /// Write `rows` to `path` (one row group, Snappy).
-pub fn write(path: &Path, spec: &Spec, rows: &[RunRow]) -> Result<(), String> {
-    let b = batch(spec, rows)?;
+pub fn write(path: &Path, spec: &Spec, rows: &[RunRow]) -> Result<(), TableError> {
+    let b = batch(spec, rows).map_err(TableError::arrow(WRITING, path))?;
     let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
         .set_max_row_group_size(rows.len().max(1))
@@ -141,10 +194,14 @@ pub fn write(path: &Path, spec: &Spec, rows: &[RunRow]) -> Result<(), String> {
             KeyValue::new(META_VERSION.into(), tool_version()),
         ]))
         .build();
-    let file = File::create(path).map_err(|e| format!("{}: {e}", path.display()))?;
-    let mut w = ArrowWriter::try_new(file, b.schema(), Some(props)).map_err(|e| e.to_string())?;
-    w.write(&b).map_err(|e| e.to_string())?;
-    w.close().map_err(|e| e.to_string())?;
+    let file = File::create(path).map_err(TableError::io(WRITING, path))?;
+    let failed = TableError::parquet(WRITING, path);
+    ArrowWriter::try_new(file, b.schema(), Some(props))
+        .and_then(|mut w| {
+            w.write(&b)?;
+            w.close()
+        })
+        .map_err(failed)?;
     Ok(())
 }
 
@@ -156,10 +213,10 @@ pub struct FileMeta {
 }
 
 /// The metadata of `path`.
-pub fn read_meta(path: &Path) -> Result<FileMeta, String> {
-    let file = File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+pub fn read_meta(path: &Path) -> Result<FileMeta, TableError> {
+    let file = File::open(path).map_err(TableError::io(READING, path))?;
     let b = ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(TableError::parquet(READING, path))?;
     let kv = b.metadata().file_metadata().key_value_metadata();
     let get = |k: &str| {
         kv.and_then(|kv| kv.iter().find(|e| e.key == k))
@@ -171,10 +228,17 @@ pub fn read_meta(path: &Path) -> Result<FileMeta, String> {
     })
 }
 
-fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
+fn column<'a, T: 'static>(
+    b: &'a RecordBatch,
+    path: &Path,
+    name: &str,
+) -> Result<&'a T, TableError> {
     b.column_by_name(name)
         .and_then(|c| c.as_any().downcast_ref::<T>())
-        .ok_or_else(|| format!("column `{name}` missing or of another type"))
+        .ok_or_else(|| TableError::Column {
+            path: path.to_path_buf(),
+            name: name.to_string(),
+        })
 }
 
 fn opt<T>(a: &dyn Array, i: usize, v: T) -> Option<T> {
@@ -182,41 +246,40 @@ fn opt<T>(a: &dyn Array, i: usize, v: T) -> Option<T> {
 }
 
 /// Read the rows of `path`, written for `spec`.
-pub fn read(path: &Path, spec: &Spec) -> Result<Vec<RunRow>, String> {
-    let ctx = |e: String| format!("{}: {e}", path.display());
-    let file = File::open(path).map_err(|e| ctx(e.to_string()))?;
+pub fn read(path: &Path, spec: &Spec) -> Result<Vec<RunRow>, TableError> {
+    let file = File::open(path).map_err(TableError::io(READING, path))?;
     let reader = ParquetRecordBatchReaderBuilder::try_new(file)
         .and_then(|b| b.build())
-        .map_err(|e| ctx(e.to_string()))?;
+        .map_err(TableError::parquet(READING, path))?;
     let mut rows = Vec::new();
     for b in reader {
-        let b = b.map_err(|e| ctx(e.to_string()))?;
-        rows.extend(rows_of(&b, spec).map_err(ctx)?);
+        let b = b.map_err(TableError::arrow(READING, path))?;
+        rows.extend(rows_of(&b, path, spec)?);
     }
     Ok(rows)
 }
 
-fn rows_of(b: &RecordBatch, spec: &Spec) -> Result<Vec<RunRow>, String> {
-    let run = column::<UInt64Array>(b, "run")?;
-    let s = |n| column::<StringArray>(b, n);
+fn rows_of(b: &RecordBatch, path: &Path, spec: &Spec) -> Result<Vec<RunRow>, TableError> {
+    let run = column::<UInt64Array>(b, path, "run")?;
+    let s = |n| column::<StringArray>(b, path, n);
     let (scen, law, ctrl, obs) = (s("scenario")?, s("law")?, s("controller")?, s("observer")?);
-    let seed = column::<UInt64Array>(b, "seed")?;
-    let failed = column::<BooleanArray>(b, "failed")?;
-    let ft = column::<UInt64Array>(b, "fail_tick")?;
-    let fs = column::<Float64Array>(b, "fail_time_s")?;
+    let seed = column::<UInt64Array>(b, path, "seed")?;
+    let failed = column::<BooleanArray>(b, path, "failed")?;
+    let ft = column::<UInt64Array>(b, path, "fail_tick")?;
+    let fs = column::<Float64Array>(b, path, "fail_time_s")?;
     let fr = s("fail_reason")?;
-    let success = column::<BooleanArray>(b, "success")?;
+    let success = column::<BooleanArray>(b, path, "success")?;
     let replay = s("replay")?;
     let metrics: Vec<&Float64Array> = metric_names()
         .iter()
-        .map(|m| column::<Float64Array>(b, m))
+        .map(|m| column::<Float64Array>(b, path, m))
         .collect::<Result<_, _>>()?;
     let mut out = Vec::with_capacity(b.num_rows());
     for i in 0..b.num_rows() {
         let mut params = Vec::with_capacity(spec.params.len());
         for p in &spec.params {
             params.push(if p.is_numeric() {
-                toml::Value::Float(column::<Float64Array>(b, &p.name)?.value(i))
+                toml::Value::Float(column::<Float64Array>(b, path, &p.name)?.value(i))
             } else {
                 let text = s(&p.name)?.value(i);
                 p.extremes()
@@ -227,7 +290,13 @@ fn rows_of(b: &RecordBatch, spec: &Spec) -> Result<Vec<RunRow>, String> {
         }
         out.push(RunRow {
             run: run.value(i),
-            scenario: scen.value(i).parse()?,
+            scenario: scen
+                .value(i)
+                .parse()
+                .map_err(|reason| TableError::Scenario {
+                    path: path.to_path_buf(),
+                    reason,
+                })?,
             law: law.value(i).to_string(),
             controller: ctrl.value(i).to_string(),
             observer: obs.value(i).to_string(),
@@ -243,4 +312,39 @@ fn rows_of(b: &RecordBatch, spec: &Spec) -> Result<Vec<RunRow>, String> {
         });
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn read_errors_name_the_file_and_keep_their_source() {
+        let dir = std::env::temp_dir().join(format!("table-errs-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let missing = dir.join("missing.parquet");
+        match read_meta(&missing) {
+            Err(e @ TableError::Io { .. }) => {
+                assert_eq!(
+                    e.to_string(),
+                    format!(
+                        "reading {}: {}",
+                        missing.display(),
+                        std::error::Error::source(&e).expect("io source")
+                    )
+                );
+            }
+            other => panic!("expected an I/O error, got {other:?}"),
+        }
+        let bogus = dir.join("runs.parquet");
+        std::fs::write(&bogus, "not a parquet file").expect("write");
+        match read_meta(&bogus) {
+            Err(TableError::Parquet { op, path, source }) => {
+                assert_eq!((op, path), (READING, bogus.clone()));
+                assert!(!source.to_string().is_empty());
+            }
+            other => panic!("expected a parquet error, got {other:?}"),
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -69,7 +69,8 @@ pub struct MergeArgs {
 pub fn sweep(a: &SweepArgs) -> Result<(), CliError> {
     let (spec, spec_toml) = quad_sweep::read_spec(&a.spec, a.runs)?;
     let env: HashMap<String, String> = std::env::vars().collect();
-    let sh = shard::resolve(a.shard.as_deref(), a.shards, &env).map_err(CliError::Usage)?;
+    let sh =
+        shard::resolve(a.shard.as_deref(), a.shards, &env).map_err(quad_sweep::SweepError::from)?;
     eprintln!(
         "sweep: shard {}/{} from {}",
         sh.index,
