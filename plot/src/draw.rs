@@ -142,14 +142,37 @@ pub(crate) fn span(vals: impl Iterator<Item = f64>, margin: f64) -> (f64, f64) {
     (lo - margin * w, hi + margin * w)
 }
 
-pub(crate) fn err<E: std::fmt::Display>(what: &str) -> impl Fn(E) -> String + '_ {
-    move |e| format!("drawing {what}: {e}")
+/// A drawing failure, before [`write_both`] names its file: the figure's
+/// title and the backend's error.
+pub(crate) struct DrawFail {
+    figure: String,
+    source: Box<dyn std::error::Error + Send + Sync>,
 }
 
-fn draw_panel<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    p: &Panel,
-) -> Result<(), PlotError> {
+/// Wrap a backend error of drawing the figure titled `what`.
+pub(crate) fn err<E: std::error::Error + Send + Sync + 'static>(
+    what: &str,
+) -> impl Fn(E) -> DrawFail + '_ {
+    move |e| DrawFail {
+        figure: what.to_string(),
+        source: Box::new(e),
+    }
+}
+
+impl DrawFail {
+    fn into_plot_error(self, path: &Path) -> PlotError {
+        PlotError::Draw {
+            path: path.to_path_buf(),
+            figure: self.figure,
+            source: self.source,
+        }
+    }
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), DrawFail>
+where
+    DB::ErrorType: 'static,
+{
     let e = err(&p.title);
     let (x0, x1) = span(
         p.series.iter().flat_map(|s| s.pts.iter().map(|q| q.0)),
@@ -216,7 +239,10 @@ fn draw_panels<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
     panels: &[Panel],
-) -> Result<(), PlotError> {
+) -> Result<(), DrawFail>
+where
+    DB::ErrorType: 'static,
+{
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
     let root = root.titled(title, ("sans-serif", 24)).map_err(&e)?;
@@ -233,17 +259,19 @@ pub(crate) fn write_both(
     dir: &Path,
     stem: &str,
     size: (u32, u32),
-    draw: &dyn Fn(Backend<'_>) -> Result<(), PlotError>,
+    draw: &dyn Fn(Backend<'_>) -> Result<(), DrawFail>,
 ) -> Result<Vec<PathBuf>, PlotError> {
     ensure_font()?;
     let png = dir.join(format!("{stem}.png"));
     let svg = dir.join(format!("{stem}.svg"));
     draw(Backend::Png(
         BitMapBackend::new(&png, size).into_drawing_area(),
-    ))?;
+    ))
+    .map_err(|f| f.into_plot_error(&png))?;
     draw(Backend::Svg(
         SVGBackend::new(&svg, size).into_drawing_area(),
-    ))?;
+    ))
+    .map_err(|f| f.into_plot_error(&svg))?;
     Ok(vec![png, svg])
 }
 
@@ -325,7 +353,10 @@ fn draw_3d<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
     paths: &[Path3],
-) -> Result<(), PlotError> {
+) -> Result<(), DrawFail>
+where
+    DB::ErrorType: 'static,
+{
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
     let (x0, x1) = span(paths.iter().flat_map(|p| p.pts.iter().map(|q| q.0)), 0.05);

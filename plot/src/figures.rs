@@ -287,7 +287,7 @@ pub fn write_flight_plots(
 ) -> Result<Vec<PathBuf>, PlotError> {
     ensure_font()?;
     if rows.is_empty() {
-        return Err("no rows to plot".into());
+        return Err(PlotError::Empty);
     }
     let one = [Run::single(rows)];
     let mut files = fig5_attitude(

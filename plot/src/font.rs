@@ -23,12 +23,21 @@ pub const FONT_PATHS: &[&str] = &[
 
 /// Load and register the font once; the error says what to install.
 pub fn ensure_font() -> Result<(), PlotError> {
-    static FONT: OnceLock<Result<(), String>> = OnceLock::new();
+    // The paths tried, when none worked.
+    static FONT: OnceLock<Result<(), Vec<String>>> = OnceLock::new();
     FONT.get_or_init(|| {
-        let env = std::env::var("QUAD_PLOT_FONT").ok().filter(|s| !s.is_empty());
-        let candidates: Vec<String> = env.iter().cloned().chain(FONT_PATHS.iter().map(|s| s.to_string())).collect();
+        let env = std::env::var("QUAD_PLOT_FONT")
+            .ok()
+            .filter(|s| !s.is_empty());
+        let candidates: Vec<String> = env
+            .iter()
+            .cloned()
+            .chain(FONT_PATHS.iter().map(|s| s.to_string()))
+            .collect();
         for p in &candidates {
-            let Ok(bytes) = std::fs::read(p) else { continue };
+            let Ok(bytes) = std::fs::read(p) else {
+                continue;
+            };
             let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
             let mut ok = true;
             for family in ["sans-serif", "serif", "monospace"] {
@@ -38,11 +47,8 @@ pub fn ensure_font() -> Result<(), PlotError> {
                 return Ok(());
             }
         }
-        Err(format!(
-            "no usable TrueType font for the plots: install fonts-dejavu-core (apt-get install fonts-dejavu-core) or set QUAD_PLOT_FONT=/path/to/font.ttf; looked at {}",
-            candidates.join(", ")
-        ))
+        Err(candidates)
     })
     .clone()
-    .map_err(PlotError)
+    .map_err(|tried| PlotError::Font { tried })
 }

@@ -9,14 +9,14 @@ use std::path::{Path, PathBuf};
 use super::PlotError;
 
 use base64::Engine as _;
-use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry, LogIteratorError};
 use hdrhistogram::serialization::Deserializer;
 use hdrhistogram::Histogram;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 
-use super::draw::{err, write_both, write_figure, Backend, Panel, Series, PALETTE};
+use super::draw::{err, write_both, write_figure, Backend, DrawFail, Panel, Series, PALETTE};
 
 /// One interval of the latency log.
 #[derive(Debug, Clone)]
@@ -33,17 +33,23 @@ pub fn for_each_interval(
     path: &Path,
     visit: &mut dyn FnMut(LoggedInterval),
 ) -> Result<(), PlotError> {
-    let bytes = std::fs::read(path).map_err(|e| format!("reading {}: {e}", path.display()))?;
+    let bytes = std::fs::read(path).map_err(PlotError::reading(path))?;
     let mut de = Deserializer::new();
     for entry in IntervalLogIterator::new(&bytes) {
         match entry {
             Ok(LogEntry::Interval(i)) => {
                 let raw = base64::engine::general_purpose::STANDARD
                     .decode(i.encoded_histogram())
-                    .map_err(|e| format!("{}: bad base64 histogram: {e}", path.display()))?;
-                let hist: Histogram<u64> = de
-                    .deserialize(&mut &raw[..])
-                    .map_err(|e| format!("{}: bad histogram: {e:?}", path.display()))?;
+                    .map_err(|source| PlotError::Base64 {
+                        path: path.to_path_buf(),
+                        source,
+                    })?;
+                let hist: Histogram<u64> =
+                    de.deserialize(&mut &raw[..])
+                        .map_err(|source| PlotError::Histogram {
+                            path: path.to_path_buf(),
+                            source,
+                        })?;
                 visit(LoggedInterval {
                     tag: i
                         .tag()
@@ -54,7 +60,12 @@ pub fn for_each_interval(
                 });
             }
             Ok(_) => {}
-            Err(e) => return Err(format!("{}: bad interval log: {e:?}", path.display()).into()),
+            Err(LogIteratorError::ParseError { offset }) => {
+                return Err(PlotError::IntervalLog {
+                    path: path.to_path_buf(),
+                    offset,
+                })
+            }
         }
     }
     Ok(())
@@ -215,7 +226,10 @@ fn draw_percentiles<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
     hists: &[(String, Histogram<u64>)],
-) -> Result<(), PlotError> {
+) -> Result<(), DrawFail>
+where
+    DB::ErrorType: 'static,
+{
     let e = err(title);
     root.fill(&WHITE).map_err(&e)?;
     let (x_max, lines, (lo, hi)) = percentile_lines(hists);

@@ -16,7 +16,7 @@ pub mod font;
 pub mod latency;
 pub mod sweep;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 pub use draw::{PALETTE, REF_COLOR};
 pub use figures::{write_flight_plots, Run};
@@ -27,21 +27,63 @@ use quad_flight::config::FlightConfig;
 use quad_flight::Row;
 use quad_record::{self as record, Decimated};
 
-/// A figure that could not be drawn or read: the message names the file
-/// and what failed (font, backend, data).
+/// A figure that could not be drawn, or its data read. Every message is
+/// one line naming the file (or the font paths tried) and what failed.
 #[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct PlotError(pub String);
-
-impl From<String> for PlotError {
-    fn from(s: String) -> Self {
-        PlotError(s)
-    }
+pub enum PlotError {
+    /// No font could be loaded from `$QUAD_PLOT_FONT` or [`FONT_PATHS`].
+    #[error(
+        "no usable TrueType font for the plots: install fonts-dejavu-core (apt-get install fonts-dejavu-core) or set QUAD_PLOT_FONT=/path/to/font.ttf; looked at {}",
+        tried.join(", ")
+    )]
+    Font { tried: Vec<String> },
+    /// The drawing backend failed on `figure` (its title) while writing `path`.
+    #[error("drawing {figure} into {}: {source}", path.display())]
+    Draw {
+        path: PathBuf,
+        figure: String,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// Reading `trajectory.csv` or `latency.hlog`, or creating the folder of the figures.
+    #[error("{what} {}: {source}", path.display())]
+    Io {
+        what: &'static str,
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{}: bad base64 histogram: {source}", path.display())]
+    Base64 {
+        path: PathBuf,
+        #[source]
+        source: base64::DecodeError,
+    },
+    #[error("{}: bad histogram: {source}", path.display())]
+    Histogram {
+        path: PathBuf,
+        #[source]
+        source: hdrhistogram::serialization::DeserializeError,
+    },
+    /// A line of the interval log that does not parse (`offset` in bytes).
+    #[error("{}: bad interval log at byte {offset}", path.display())]
+    IntervalLog { path: PathBuf, offset: usize },
+    /// `trajectory.csv` with a header and no row.
+    #[error("{} has no rows", .0.display())]
+    NoRows(PathBuf),
+    /// Flight figures asked for without any row.
+    #[error("no rows to plot")]
+    Empty,
 }
 
-impl From<&str> for PlotError {
-    fn from(s: &str) -> Self {
-        PlotError(s.to_string())
+impl PlotError {
+    /// Wrap an I/O error of reading `path`.
+    pub(crate) fn reading(path: &Path) -> impl Fn(std::io::Error) -> PlotError + '_ {
+        move |source| PlotError::Io {
+            what: "reading",
+            path: path.to_path_buf(),
+            source,
+        }
     }
 }
 
@@ -49,15 +91,15 @@ impl From<&str> for PlotError {
 /// rows (constant memory for any flight length).
 pub fn read_dir_rows(dir: &Path) -> Result<Vec<Row>, PlotError> {
     let p = dir.join("trajectory.csv");
-    let what = |e: std::io::Error| format!("reading {}: {e}", p.display());
+    let what = PlotError::reading(&p);
     let mut d = Decimated::new();
     let mut n = 0u64;
-    for r in record::read_rows(&p).map_err(what)? {
-        d.push(&r.map_err(what)?);
+    for r in record::read_rows(&p).map_err(&what)? {
+        d.push(&r.map_err(&what)?);
         n += 1;
     }
     if n == 0 {
-        return Err(format!("{} has no rows", p.display()).into());
+        return Err(PlotError::NoRows(p.clone()));
     }
     Ok(d.into_rows())
 }

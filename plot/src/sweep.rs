@@ -118,7 +118,11 @@ fn success_panel(spec: &Spec, rows: &[RunRow], sc: Scenario, pi: usize) -> Panel
 
 /// Write every figure into `dir`; returns the files.
 pub fn write(dir: &Path, spec: &Spec, rows: &[RunRow]) -> Result<Vec<PathBuf>, PlotError> {
-    std::fs::create_dir_all(dir).map_err(|e| PlotError(format!("{}: {e}", dir.display())))?;
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::Io {
+        what: "creating",
+        path: dir.to_path_buf(),
+        source,
+    })?;
     let mut files = Vec::new();
     for &sc in &spec.scenarios {
         let n = sc.name();

@@ -127,3 +127,58 @@ fn latency_plots_of_a_logged_run_decode_and_sum_every_interval() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn errors_name_the_file_and_keep_their_source() {
+    let dir = std::env::temp_dir().join(format!("plot-errs-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let traj = dir.join("trajectory.csv");
+
+    // No trajectory.csv: the I/O error, with the path.
+    match plot::read_dir_rows(&dir) {
+        Err(e @ plot::PlotError::Io { .. }) => {
+            let io = std::error::Error::source(&e)
+                .and_then(|s| s.downcast_ref::<std::io::Error>())
+                .expect("keeps the io::Error");
+            assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
+            assert!(e
+                .to_string()
+                .starts_with(&format!("reading {}: ", traj.display())));
+        }
+        other => panic!("expected an I/O error, got {other:?}"),
+    }
+
+    // A header and no row.
+    let o = Overrides {
+        scenario: Some(Scenario::A),
+        config_file: None,
+        sets: vec![parse_set("duration_s=0.1").expect("set")],
+    };
+    let cfg = config::load(&o).expect("valid test config");
+    let (rows, _) = flight::run(&cfg);
+    report::write_flight_rows(&dir, &cfg, &rows, None, "sim").expect("write flight");
+    let text = std::fs::read_to_string(&traj).expect("trajectory.csv");
+    let header = text.lines().next().expect("header line");
+    std::fs::write(&traj, format!("{header}\n")).expect("truncate");
+    let e = plot::read_dir_rows(&dir).expect_err("no rows");
+    assert!(
+        matches!(&e, plot::PlotError::NoRows(p) if *p == traj),
+        "{e:?}"
+    );
+    assert_eq!(e.to_string(), format!("{} has no rows", traj.display()));
+
+    // Flight figures of nothing.
+    let e = plot::write_flight_plots(&dir, "", &[]).expect_err("no rows");
+    assert!(matches!(e, plot::PlotError::Empty), "{e:?}");
+
+    // A latency log that is not one: the byte where parsing stopped.
+    let hlog = dir.join("latency.hlog");
+    std::fs::write(&hlog, "this is not an interval log\n").expect("write");
+    let e = plot::for_each_interval(&hlog, &mut |_| {}).expect_err("bad log");
+    assert!(
+        matches!(&e, plot::PlotError::IntervalLog { path, .. } if *path == hlog),
+        "{e:?}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -153,8 +153,12 @@ pub fn cli(a: &CompareArgs) -> Result<(), CliError> {
     let mut files = vec![md_path];
     for &s in &scen {
         let runs: Vec<&RunResult> = results.iter().filter(|r| r.scenario == s).collect();
-        let mut f = overlay_plots(&a.out.join(s.name()), s, &runs)
-            .map_err(|e| plot::PlotError(format!("plots of scenario {}: {e}", s.name())))?;
+        let mut f = overlay_plots(&a.out.join(s.name()), s, &runs).map_err(|source| {
+            CliError::ScenarioPlots {
+                scenario: s.name(),
+                source,
+            }
+        })?;
         files.append(&mut f);
     }
     for r in &results {
