@@ -56,29 +56,21 @@ impl Row {
     }
 }
 
-/// A flight that stopped early.
-#[derive(Debug, Clone)]
+/// A flight that stopped early: the plant could not step to tick `tick`.
+/// Its text is the `error` of `metrics.json` (the pipeline writes the same).
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("flight stopped at tick {tick} (t = {t_s:.3} s): {cause}")]
 pub struct FlightError {
     pub tick: u64,
     pub t_s: f64,
-    pub what: String,
+    /// Why the plant's step failed.
+    #[source]
+    pub cause: PlantError,
     /// The row of tick `tick` when it was complete (measured, estimated,
     /// commanded) and only the step to the next tick failed: it is kept, as
     /// the pipeline keeps it.
     pub row: Option<Box<Row>>,
 }
-
-impl std::fmt::Display for FlightError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "flight stopped at tick {} (t = {:.3} s): {}",
-            self.tick, self.t_s, self.what
-        )
-    }
-}
-
-impl std::error::Error for FlightError {}
 
 /// The three stages in one process.
 #[derive(Clone)]
@@ -152,10 +144,10 @@ impl Flight {
         };
         self.plant
             .advance(cmd.u)
-            .map_err(|e: PlantError| FlightError {
+            .map_err(|cause: PlantError| FlightError {
                 tick: k + 1,
                 t_s: tick_time(k + 1, self.dt_s),
-                what: e.to_string(),
+                cause,
                 row: Some(Box::new(row)),
             })?;
         self.tick += 1;
@@ -189,4 +181,31 @@ pub fn run(cfg: &FlightConfig) -> (Vec<Row>, Option<FlightError>) {
     let mut rows = Vec::new();
     let err = fly(cfg, &mut rows);
     (rows, err)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_error_text_is_unchanged_and_the_plant_error_is_its_source() {
+        let cause = PlantError::Diverged {
+            t_s: 1.25,
+            what: "phi",
+            value: f64::INFINITY,
+        };
+        let e = FlightError {
+            tick: 1250,
+            t_s: 1.25,
+            cause,
+            row: None,
+        };
+        // metrics.json's `error` (sim and launch must write the same text).
+        assert_eq!(
+            e.to_string(),
+            format!("flight stopped at tick 1250 (t = 1.250 s): {cause}")
+        );
+        let src = std::error::Error::source(&e).expect("the plant's error");
+        assert_eq!(src.downcast_ref::<PlantError>(), Some(&cause));
+    }
 }

@@ -280,7 +280,7 @@ pub fn fly(
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads.unwrap_or(0))
                 .build()
-                .map_err(|e| SweepError::Fly(format!("worker threads: {e}")))?;
+                .map_err(SweepError::Fly)?;
             pool.install(|| runs.par_iter().map(|&r| one(r)).collect())
         }
         #[cfg(feature = "pipeline")]
@@ -352,7 +352,7 @@ fn fly_config(cfg: &FlightConfig, mode: &Mode<'_>) -> Flown {
             let err = quad_flight::fly(cfg, &mut sink);
             Flown {
                 metrics: Some(sink.finish()),
-                fail: err.map(|e| (Some(e.tick), Some(e.t_s), e.what)),
+                fail: err.map(|e| (Some(e.tick), Some(e.t_s), e.cause.to_string())),
             }
         }
         #[cfg(feature = "pipeline")]
