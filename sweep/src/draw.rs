@@ -107,6 +107,20 @@ fn num(v: &toml::Value) -> Option<f64> {
     }
 }
 
+/// Why a drawn value cannot be applied to its key (a spec that does not
+/// fit the config: refused input).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ApplyError {
+    #[error("`{0}` is not a number, so it cannot be relative")]
+    NotNumber(String),
+    #[error("`{key}` has no element {index}")]
+    NoElement { key: String, index: usize },
+    #[error("`{0}` is not an array, so `index` does not apply")]
+    NotArray(String),
+    #[error("`{0}` has no value to be relative to")]
+    NoBase(String),
+}
+
 /// The new value of one key: `drawn` (absolute) or `drawn * base`
 /// (relative), into element `index` of an array or the whole value.
 pub fn apply(
@@ -114,34 +128,33 @@ pub fn apply(
     base: Option<&toml::Value>,
     drawn: &toml::Value,
     key: &str,
-) -> Result<toml::Value, String> {
-    let scaled = |b: &toml::Value| -> Result<toml::Value, String> {
+) -> Result<toml::Value, ApplyError> {
+    let scaled = |b: &toml::Value| -> Result<toml::Value, ApplyError> {
         if !p.relative {
             return Ok(drawn.clone());
         }
         match (num(b), num(drawn)) {
             (Some(b), Some(f)) => Ok((b * f).into()),
-            _ => Err(format!("`{key}` is not a number, so it cannot be relative")),
+            _ => Err(ApplyError::NotNumber(key.to_string())),
         }
     };
     match (p.index, base) {
         (Some(i), Some(toml::Value::Array(a))) => {
             let mut a = a.clone();
-            let slot = a
-                .get_mut(i)
-                .ok_or_else(|| format!("`{key}` has no element {i}"))?;
+            let slot = a.get_mut(i).ok_or_else(|| ApplyError::NoElement {
+                key: key.to_string(),
+                index: i,
+            })?;
             *slot = scaled(slot)?;
             Ok(toml::Value::Array(a))
         }
-        (Some(_), _) => Err(format!(
-            "`{key}` is not an array, so `index` does not apply"
-        )),
+        (Some(_), _) => Err(ApplyError::NotArray(key.to_string())),
         (None, Some(toml::Value::Array(a))) if p.relative => Ok(toml::Value::Array(
             a.iter().map(scaled).collect::<Result<_, _>>()?,
         )),
         (None, Some(b)) => scaled(b),
         (None, None) if !p.relative => Ok(drawn.clone()),
-        (None, None) => Err(format!("`{key}` has no value to be relative to")),
+        (None, None) => Err(ApplyError::NoBase(key.to_string())),
     }
 }
 
@@ -161,8 +174,8 @@ pub fn run_sets(
                 .find(|(k, _)| k == key)
                 .map(|(_, v)| v)
                 .or_else(|| get(base, key));
-            let new =
-                apply(p, cur, v, key).map_err(|m| SpecError::field(format!("params[{i}]"), m))?;
+            let new = apply(p, cur, v, key)
+                .map_err(|e| SpecError::field(format!("params[{i}]"), e.to_string()))?;
             match touched.iter_mut().find(|(k, _)| k == key) {
                 Some(slot) => slot.1 = new,
                 None => touched.push((key.clone(), new)),
