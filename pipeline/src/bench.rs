@@ -230,14 +230,7 @@ fn bench_one(
     ticks: u64,
     budget: Duration,
 ) -> Result<BenchRow, BenchError> {
-    let mut cfg = base.clone();
-    cfg.duration_s = ticks as f64 * cfg.dt_s;
-    cfg.pipeline.placement = placement;
-    cfg.pipeline.wait = wait;
-    cfg.pipeline.rate_hz = None;
-    if cfg.pipeline.stall_probe == StallProbeWhen::Auto {
-        cfg.pipeline.stall_probe = StallProbeWhen::On;
-    }
+    let cfg = row_config(base, placement, wait, ticks);
     let cpu0 = cpu_seconds();
     let started = Instant::now();
     let o = crate::launch(
@@ -298,7 +291,29 @@ fn bench_one(
         lost_samples: o.latency.lost_samples,
         stalls: o.stalls.as_ref().and_then(RowStalls::of),
         breakdown: o.latency.breakdown(),
-        controller: ControllerFigures {
+        controller: ControllerFigures::of(&cfg, &o.latency),
+    })
+}
+
+/// The config of one bench row: `base` with this placement and wait, in
+/// lockstep for `ticks`, the stall probe on unless turned off.
+fn row_config(base: &FlightConfig, placement: Placement, wait: Wait, ticks: u64) -> FlightConfig {
+    let mut cfg = base.clone();
+    cfg.duration_s = ticks as f64 * cfg.dt_s;
+    cfg.pipeline.placement = placement;
+    cfg.pipeline.wait = wait;
+    cfg.pipeline.rate_hz = None;
+    if cfg.pipeline.stall_probe == StallProbeWhen::Auto {
+        cfg.pipeline.stall_probe = StallProbeWhen::On;
+    }
+    cfg
+}
+
+impl ControllerFigures {
+    /// The controller's figures of a row's run.
+    fn of(cfg: &FlightConfig, latency: &quad_latency::Recorder) -> Self {
+        let q = |m: Metric, at: f64| latency.histogram(m).value_at_quantile(at) as f64 / 1000.0;
+        ControllerFigures {
             program: cfg
                 .pipeline
                 .controller_cmd
@@ -310,8 +325,8 @@ fn bench_one(
             hop_in_p99_us: q(Metric::HopEstimatorToController, 0.99),
             hop_out_p50_us: q(Metric::HopControllerToOrchestrator, 0.5),
             hop_out_p99_us: q(Metric::HopControllerToOrchestrator, 0.99),
-        },
-    })
+        }
+    }
 }
 
 /// The bench table in markdown.

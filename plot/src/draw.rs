@@ -349,6 +349,17 @@ impl Path3 {
     }
 }
 
+/// The view of the 3-D path figures: pitched and turned so that the
+/// climb and both horizontal axes show.
+fn view_3d(
+    mut p: plotters::coord::ranged3d::ProjectionMatrixBuilder,
+) -> plotters::coord::ranged3d::ProjectionMatrix {
+    p.pitch = 0.3;
+    p.yaw = 0.7;
+    p.scale = 0.85;
+    p.into_matrix()
+}
+
 fn draw_3d<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     title: &str,
@@ -368,12 +379,7 @@ where
         .margin(20)
         .build_cartesian_3d(x0..x1, z0..z1, y0..y1)
         .map_err(&e)?;
-    chart.with_projection(|mut p| {
-        p.pitch = 0.3;
-        p.yaw = 0.7;
-        p.scale = 0.85;
-        p.into_matrix()
-    });
+    chart.with_projection(view_3d);
     let fx = |v: &f64| format!("x {v:.1} m");
     let fz = |v: &f64| format!("z {v:.1} m");
     let fy = |v: &f64| format!("y {v:.1} m");

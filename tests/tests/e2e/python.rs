@@ -442,7 +442,10 @@ if __name__ == "__main__":
     let (err, stdout) = (l.stderr(), l.stdout());
     assert!(err.contains("USER PRINT at tick 50"), "stderr: {err}");
     assert!(!stdout.contains("USER PRINT"), "stdout: {stdout}");
-    assert!(stdout.contains(&format!("controller {cmd} observer")), "stdout: {stdout}");
+    assert!(
+        stdout.contains(&format!("controller {cmd} observer")),
+        "stdout: {stdout}"
+    );
     let rep = read_json(&out.join("latency.json"));
     assert_eq!(rep["controller"].as_str(), Some(cmd.as_str()));
     let m = read_json(&out.join("metrics.json"));
