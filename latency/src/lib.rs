@@ -11,11 +11,15 @@
 //! * [`recorder`]: the histograms and the per-second interval log, allocation-free per tick;
 //! * [`sequence`]: lost / duplicate / out-of-order samples from tick numbers;
 //! * [`hlog`]: writing the interval log;
-//! * [`stall`]: what the machine-stall probe saw, and the attribution of late ticks;
+//! * [`stall`]: what the machine-stall probe saw, and the late ticks;
+//! * [`cause`]: one cause per late tick (stage overrun, machine, pipeline core, unexplained);
+//! * [`realtime`]: whether a real-time run held real time, in one line;
 //! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share).
 
 pub mod breakdown;
+pub mod cause;
 pub mod hlog;
+pub mod realtime;
 pub mod recorder;
 pub mod sequence;
 pub mod stall;

@@ -8,8 +8,9 @@ use super::sequence::Seen;
 use super::Metric;
 use crate::stall::{Late, Lateness};
 
-/// Late ticks kept for the attribution (16 kB per 512); later ones are counted, not kept.
-const LATE_CAPACITY: usize = 65_536;
+/// Late ticks kept for the attribution (136 bytes each with their timings:
+/// 4.5 MB, written before the flight); later ones are counted, not kept.
+const LATE_CAPACITY: usize = 32_768;
 
 /// Largest value recorded [ns]; larger ones are clamped (60 s).
 const MAX_NS: u64 = 60_000_000_000;
@@ -69,6 +70,11 @@ impl TickLatencies {
     pub fn get(&self, m: Metric) -> Option<u64> {
         Some(self.0[m.index()]).filter(|v| *v != 0)
     }
+
+    /// Set the value of `m` [ns] (0: not recorded).
+    pub fn set(&mut self, m: Metric, ns: u64) {
+        self.0[m.index()] = ns;
+    }
 }
 
 /// Records the latencies of a run. `record` is allocation-free; closing an
@@ -87,8 +93,8 @@ pub struct Recorder {
     pub out_of_order_samples: u64,
     /// Real time: ticks whose chain was not done within the period.
     pub deadline_misses: u64,
-    /// Real time: deadline misses and late starts with their windows, for
-    /// the attribution to machine or pipeline ([`crate::stall::attribute`]).
+    /// Real time: deadline misses and late starts with their windows (and a
+    /// miss with its tick's timings), for their causes ([`crate::cause::attribute`]).
     pub late: Vec<Late>,
     /// Late ticks that did not fit into `late` (not attributed).
     pub late_not_kept: u64,
@@ -123,7 +129,8 @@ impl Recorder {
         let jitter = sent_ns.saturating_sub(deadline_ns);
         self.record(Metric::StartJitter, jitter);
         if jitter > late_start_ns {
-            self.keep_late(k, Lateness::LateStart, deadline_ns, sent_ns);
+            let none = TickLatencies::default();
+            self.keep_late(k, Lateness::LateStart, deadline_ns, sent_ns, none);
         }
     }
 
@@ -132,17 +139,26 @@ impl Recorder {
     pub fn through(&mut self, k: u64, deadline_ns: u64, recv_ns: u64, period_ns: u64) {
         if recv_ns > deadline_ns + period_ns {
             self.deadline_misses += 1;
-            self.keep_late(k, Lateness::DeadlineMiss, deadline_ns, recv_ns);
+            let timings = self.this_tick;
+            self.keep_late(k, Lateness::DeadlineMiss, deadline_ns, recv_ns, timings);
         }
     }
 
-    fn keep_late(&mut self, tick: u64, kind: Lateness, from_ns: u64, to_ns: u64) {
+    fn keep_late(
+        &mut self,
+        tick: u64,
+        kind: Lateness,
+        from_ns: u64,
+        to_ns: u64,
+        timings: TickLatencies,
+    ) {
         if self.late.len() < LATE_CAPACITY {
             self.late.push(Late {
                 tick,
                 kind,
                 from_ns,
                 to_ns,
+                timings,
             });
         } else {
             self.late_not_kept += 1;
@@ -213,6 +229,18 @@ impl Recorder {
 
     pub fn histogram(&self, m: Metric) -> &Histogram<u64> {
         &self.total[m.index()]
+    }
+
+    /// The median of every histogram [ns] (0 where nothing was recorded).
+    pub fn medians(&self) -> TickLatencies {
+        let mut t = TickLatencies::default();
+        for m in Metric::ALL {
+            let h = &self.total[m.index()];
+            if !h.is_empty() {
+                t.set(m, h.value_at_quantile(0.5));
+            }
+        }
+        t
     }
 
     /// Summaries of every non-empty histogram, in chain order.

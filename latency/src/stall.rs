@@ -1,15 +1,14 @@
 //! The machine's own stalls, as data and their analysis: what the probe
 //! threads saw ([`Stalls`], one [`CoreStalls`] per probed core, each gap
 //! with its start [ns, CLOCK_MONOTONIC] and length), their summary for the
-//! report, and the attribution of late ticks ([`attribute`]): a pure
-//! function of the late ticks and the gaps (a late tick is the machine's
-//! when a gap overlaps its window). The probe itself, which pins threads
+//! report, and the late ticks ([`Late`]) whose causes
+//! [`crate::cause::attribute`] finds. The probe itself, which pins threads
 //! and reads the clock, is `quad_pipeline::probe`.
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-use crate::Summary;
+use crate::{Summary, TickLatencies};
 
 /// Gaps kept per probed core (16 bytes each: 4 MB per core). The machine
 /// measured ~330 gaps over 10 us per second, so this holds about 13 minutes
@@ -85,44 +84,14 @@ pub struct Late {
     pub kind: Lateness,
     pub from_ns: u64,
     pub to_ns: u64,
-}
-
-/// Late ticks, split by who is to blame.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Attribution {
-    pub deadline_misses_machine: u64,
-    pub deadline_misses_pipeline: u64,
-    pub late_starts_machine: u64,
-    pub late_starts_pipeline: u64,
-}
-
-/// Attribute each late tick: the machine's if any of `gaps` (each list in
-/// time order, as a probe records them) overlaps its window, else the
-/// pipeline's. Without gaps (no probe), everything is the pipeline's.
-pub fn attribute(late: &[Late], gaps: &[&[Gap]]) -> Attribution {
-    let mut a = Attribution::default();
-    for l in late {
-        let machine = gaps.iter().any(|g| overlapping(g, l.from_ns, l.to_ns));
-        match (l.kind, machine) {
-            (Lateness::DeadlineMiss, true) => a.deadline_misses_machine += 1,
-            (Lateness::DeadlineMiss, false) => a.deadline_misses_pipeline += 1,
-            (Lateness::LateStart, true) => a.late_starts_machine += 1,
-            (Lateness::LateStart, false) => a.late_starts_pipeline += 1,
-        }
-    }
-    a
-}
-
-/// Does a gap of the time-ordered `gaps` overlap `[a_ns, b_ns]`? Gaps of
-/// one probe do not overlap each other, so their ends are ordered too:
-/// binary search for the first gap ending at or after `a_ns`.
-fn overlapping(gaps: &[Gap], a_ns: u64, b_ns: u64) -> bool {
-    let i = gaps.partition_point(|g| g.end_ns() < a_ns);
-    gaps.get(i).is_some_and(|g| g.overlaps(a_ns, b_ns))
+    /// A deadline miss: what the tick's parts took (for [`crate::cause::attribute`]);
+    /// a late start: empty (the tick's chain had not run yet).
+    #[serde(skip)]
+    pub timings: TickLatencies,
 }
 
 impl Stalls {
-    /// The gap lists of the probed cores, for [`attribute`].
+    /// The gap lists of the probed cores, for [`crate::cause::attribute`].
     pub fn gap_lists(&self) -> Vec<&[Gap]> {
         self.cores.iter().map(|c| c.gaps.as_slice()).collect()
     }
@@ -214,83 +183,6 @@ pub fn bucket_counts(h: &Histogram<u64>) -> [(u64, u64); 6] {
 mod tests {
     use super::*;
 
-    fn late(tick: u64, kind: Lateness, from_ns: u64, to_ns: u64) -> Late {
-        Late {
-            tick,
-            kind,
-            from_ns,
-            to_ns,
-        }
-    }
-
-    #[test]
-    fn a_stall_overlapping_the_window_makes_the_miss_the_machines() {
-        let gaps = [
-            Gap {
-                start_ns: 1_000,
-                len_ns: 500,
-            },
-            Gap {
-                start_ns: 10_000,
-                len_ns: 2_000,
-            },
-        ];
-        let late = [
-            // inside the second gap
-            late(0, Lateness::DeadlineMiss, 10_500, 11_000),
-            // window covers the first gap entirely
-            late(1, Lateness::DeadlineMiss, 900, 1_600),
-            // between the gaps: the pipeline's own
-            late(2, Lateness::DeadlineMiss, 2_000, 9_999),
-            // touches the end of the second gap
-            late(3, Lateness::LateStart, 12_000, 12_100),
-            // after everything
-            late(4, Lateness::LateStart, 12_001, 13_000),
-        ];
-        let a = attribute(&late, &[&gaps]);
-        assert_eq!(a.deadline_misses_machine, 2);
-        assert_eq!(a.deadline_misses_pipeline, 1);
-        assert_eq!(a.late_starts_machine, 1);
-        assert_eq!(a.late_starts_pipeline, 1);
-    }
-
-    #[test]
-    fn any_probed_core_can_explain_a_miss_and_no_probe_blames_the_pipeline() {
-        let core0 = [Gap {
-            start_ns: 100,
-            len_ns: 10,
-        }];
-        let core1 = [Gap {
-            start_ns: 5_000,
-            len_ns: 10,
-        }];
-        let late = [late(7, Lateness::DeadlineMiss, 4_990, 5_001)];
-        assert_eq!(
-            attribute(&late, &[&core0, &core1]).deadline_misses_machine,
-            1
-        );
-        assert_eq!(attribute(&late, &[&core0]).deadline_misses_pipeline, 1);
-        assert_eq!(attribute(&late, &[]).deadline_misses_pipeline, 1);
-    }
-
-    #[test]
-    fn attribution_agrees_with_a_linear_scan_on_many_gaps() {
-        // Gaps of 3 units every 10; windows of every length at every offset.
-        let gaps: Vec<Gap> = (0..100)
-            .map(|i| Gap {
-                start_ns: i * 10,
-                len_ns: 3,
-            })
-            .collect();
-        for a in 0..1000u64 {
-            for w in [0, 1, 5, 7, 20] {
-                let b = a + w;
-                let expect = gaps.iter().any(|g| g.start_ns <= b && g.end_ns() >= a);
-                assert_eq!(overlapping(&gaps, a, b), expect, "window [{a}, {b}]");
-            }
-        }
-    }
-
     #[test]
     fn buckets_count_the_gaps_above_each_bound() {
         let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).expect("bounds");
@@ -299,12 +191,5 @@ mod tests {
         }
         let b = bucket_counts(&h);
         assert_eq!(b.map(|x| x.1), [7, 6, 4, 3, 2, 1]);
-    }
-
-    #[test]
-    fn idle_cores_leave_out_the_pipelines_and_need_every_process_pinned() {
-        assert!(idle_cores(&[Some(0), None, Some(0), Some(0)]).is_empty());
-        let idle = idle_cores(&[Some(0), Some(0), Some(0), Some(0)]);
-        assert!(!idle.contains(&0));
     }
 }

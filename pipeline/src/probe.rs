@@ -147,3 +147,15 @@ pub fn idle_cores(placement: &[Option<usize>]) -> Vec<usize> {
         .filter(|c| !placement.contains(&Some(*c)))
         .collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn idle_cores_leave_out_the_pipelines_and_need_every_process_pinned() {
+        assert!(idle_cores(&[Some(0), None, Some(0), Some(0)]).is_empty());
+        let idle = idle_cores(&[Some(0), Some(0), Some(0), Some(0)]);
+        assert!(!idle.contains(&0));
+    }
+}

@@ -277,11 +277,21 @@ mod tests {
             (&["plant.params.massx=1"], "massx"),
             (&["seed=\"x\""], "seed"),
             (&["controller=foo"], "controller"),
+            (&["pipeline.max_miss_rate=1.5"], "pipeline.max_miss_rate"),
+            (&["pipeline.max_miss_rate=-0.1"], "pipeline.max_miss_rate"),
+            (&["pipeline.max_miss_rate=nan"], "pipeline.max_miss_rate"),
         ];
         for (s, field) in cases {
             let e = load(&sets(s)).expect_err("must refuse").to_string();
             assert!(e.contains(field), "{s:?}: `{e}` should name `{field}`");
         }
+    }
+
+    #[test]
+    fn max_miss_rate_defaults_to_one_percent_and_takes_a_fraction() {
+        assert_eq!(load(&sets(&[])).expect("load").pipeline.max_miss_rate, 0.01);
+        let c = load(&sets(&["pipeline.max_miss_rate=0"])).expect("load");
+        assert_eq!(c.pipeline.max_miss_rate, 0.0);
     }
 
     #[test]

@@ -308,6 +308,10 @@ pub struct PipelineConfig {
     pub stall_threshold_us: u64,
     /// Real time: a tick leaving later than this after its deadline is a late start [us].
     pub late_start_us: u64,
+    /// Real time: a run whose deadline misses exceed this fraction of its
+    /// ticks did not hold real time (`launch` says so in one line, and exits
+    /// 3 with `--require-realtime`). 0..=1; default 0.01.
+    pub max_miss_rate: f64,
 }
 
 /// When `launch` runs the machine-stall probe.
@@ -346,6 +350,7 @@ impl Default for PipelineConfig {
             stall_probe_cores: None,
             stall_threshold_us: 10,
             late_start_us: 20,
+            max_miss_rate: 0.01,
         }
     }
 }
@@ -387,6 +392,12 @@ impl PipelineConfig {
         }
         if self.stall_threshold_us == 0 {
             return Err(ConfigError::new("stall_threshold_us", "must be > 0"));
+        }
+        if !(0.0..=1.0).contains(&self.max_miss_rate) {
+            return Err(ConfigError::new(
+                "max_miss_rate",
+                format!("{}: a fraction of the ticks, 0..=1", self.max_miss_rate),
+            ));
         }
         if self.tick_timeout_ms == 0 {
             return Err(ConfigError::new("tick_timeout_ms", "must be > 0"));
