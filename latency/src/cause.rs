@@ -61,6 +61,42 @@ pub enum Cause {
     Unexplained,
 }
 
+impl Cause {
+    /// `stage_overrun compute.controller`, `machine`, `pipeline_core`, `unexplained`.
+    pub fn name(&self) -> String {
+        match self {
+            Cause::StageOverrun(m) => format!("stage_overrun {}", m.name()),
+            Cause::Machine => "machine".into(),
+            Cause::PipelineCore => "pipeline_core".into(),
+            Cause::Unexplained => "unexplained".into(),
+        }
+    }
+}
+
+/// Late ticks listed one by one in `latency.json` (the first ones).
+pub const LISTED_LATE: usize = 200;
+
+/// The first [`LISTED_LATE`] late ticks with their lateness and cause, for `latency.json`.
+pub fn listed(late: &[Late], causes: &[Cause], period_ns: u64) -> serde_json::Value {
+    late.iter()
+        .zip(causes)
+        .take(LISTED_LATE)
+        .map(|(l, c)| {
+            let window = l.to_ns.saturating_sub(l.from_ns);
+            let lateness = match l.kind {
+                Lateness::DeadlineMiss => window.saturating_sub(period_ns),
+                Lateness::LateStart => window,
+            };
+            serde_json::json!({
+                "tick": l.tick,
+                "kind": l.kind,
+                "lateness_us": lateness as f64 / 1000.0,
+                "cause": c.name(),
+            })
+        })
+        .collect()
+}
+
 /// What the attribution needs besides the late ticks.
 #[derive(Debug, Clone)]
 pub struct Rules {
@@ -129,70 +165,92 @@ pub fn attribute(
     pipeline_core: &[Gap],
 ) -> Vec<Cause> {
     let shares = rules.shares();
-    // The last deadline miss so far: (tick, recv_ns, cause).
-    let mut last_miss: Option<(u64, u64, Cause)> = None;
+    // The last deadline miss so far: (tick, recv_ns, what its lateness was made of).
+    let mut last_miss: Option<(u64, u64, Mix)> = None;
     let mut causes = Vec::with_capacity(late.len());
     for l in late {
         let window = l.to_ns.saturating_sub(l.from_ns);
+        let jitter = match l.kind {
+            Lateness::DeadlineMiss => l.timings.get(Metric::StartJitter).unwrap_or(0),
+            Lateness::LateStart => window,
+        };
         let lateness = match l.kind {
             Lateness::DeadlineMiss => window.saturating_sub(rules.period_ns),
             Lateness::LateStart => window,
         };
         let slack = rules.slack(lateness);
-        // The backlog this tick inherited: the previous tick was still in
-        // flight at this tick's deadline.
-        let inherited = last_miss
+        let mut mix = Mix::default();
+        // The backlog this tick inherited (the previous tick was still in
+        // flight at this tick's deadline), made of what the previous one's was.
+        if let Some((_, recv, prev)) = last_miss
+            .as_ref()
             .filter(|(k, recv, _)| *k + 1 == l.tick && *recv > l.from_ns)
-            .map(|(_, recv, c)| (recv - l.from_ns, c));
-        let overrun = match l.kind {
-            Lateness::DeadlineMiss => {
-                chain_overrun(l, &shares, rules.start_allowance_ns, inherited)
+        {
+            let allowance = match l.kind {
+                Lateness::DeadlineMiss => rules.start_allowance_ns,
+                Lateness::LateStart => 0,
+            };
+            let carried = jitter.saturating_sub(allowance).min(recv - l.from_ns);
+            mix.add_scaled(prev, carried);
+        }
+        if l.kind == Lateness::DeadlineMiss {
+            for (m, share) in CHAIN.iter().zip(shares) {
+                let c = l.timings.get(*m).unwrap_or(0);
+                mix.add(Cause::StageOverrun(*m), c.saturating_sub(share));
             }
-            Lateness::LateStart => inherited.map(|(b, c)| (c, b)),
-        };
+        }
         let seen = |gaps: &[Gap]| longest_overlap(gaps, l.from_ns, l.to_ns) + slack >= lateness;
-        let cause = match overrun {
+        let cause = match mix.largest() {
             Some((c, explained)) if explained + slack >= lateness => c,
             _ if machine.iter().any(|g| seen(g)) => Cause::Machine,
             _ if seen(pipeline_core) => Cause::PipelineCore,
             _ => Cause::Unexplained,
         };
         if l.kind == Lateness::DeadlineMiss {
-            last_miss = Some((l.tick, l.to_ns, cause));
+            // What no part explains is this tick's cause's, for the ticks after it.
+            mix.add(cause, lateness.saturating_sub(mix.total()));
+            last_miss = Some((l.tick, l.to_ns, mix));
         }
         causes.push(cause);
     }
     causes
 }
 
-/// The deadline miss `l`'s excess per cause: each chain part's time over
-/// its share, and the start's backlog as the previous tick's cause (the
-/// rest of a late start is the orchestrator's, no stage's). Returns the
-/// cause with the largest excess and that excess [ns].
-fn chain_overrun(
-    l: &Late,
-    shares: &[u64; CHAIN.len()],
-    start_allowance_ns: u64,
-    inherited: Option<(u64, Cause)>,
-) -> Option<(Cause, u64)> {
-    let jitter = l.timings.get(Metric::StartJitter).unwrap_or(0);
-    let mut excess: Vec<(Cause, u64)> = CHAIN
-        .iter()
-        .zip(shares)
-        .map(|(m, s)| {
-            let c = l.timings.get(*m).unwrap_or(0);
-            (Cause::StageOverrun(*m), c.saturating_sub(*s))
-        })
-        .collect();
-    if let Some((backlog, c)) = inherited {
-        // The part of the start beyond its allowance that the backlog explains.
-        let start_excess = jitter.saturating_sub(start_allowance_ns).min(backlog);
-        match excess.iter_mut().find(|(x, _)| *x == c) {
-            Some(e) => e.1 += start_excess,
-            None => excess.push((c, start_excess)),
+/// What a tick's lateness is made of: nanoseconds per cause. A backlog
+/// carried over many ticks keeps its composition, so that one odd tick
+/// does not give its cause to every tick of the backlog after it.
+#[derive(Debug, Clone, Default)]
+struct Mix(Vec<(Cause, u64)>);
+
+impl Mix {
+    fn add(&mut self, c: Cause, ns: u64) {
+        if ns == 0 {
+            return;
+        }
+        match self.0.iter_mut().find(|(x, _)| *x == c) {
+            Some(e) => e.1 += ns,
+            None => self.0.push((c, ns)),
         }
     }
-    excess.into_iter().max_by_key(|(_, e)| *e)
+
+    /// Add `ns` split like `other`.
+    fn add_scaled(&mut self, other: &Mix, ns: u64) {
+        let total = other.total();
+        if total == 0 {
+            return;
+        }
+        for (c, v) in &other.0 {
+            self.add(*c, (*v as u128 * ns as u128 / total as u128) as u64);
+        }
+    }
+
+    fn total(&self) -> u64 {
+        self.0.iter().map(|(_, v)| v).sum()
+    }
+
+    fn largest(&self) -> Option<(Cause, u64)> {
+        self.0.iter().copied().max_by_key(|(_, v)| *v)
+    }
 }
 
 /// Late ticks of one kind, by cause.
@@ -216,7 +274,10 @@ impl CauseCounts {
     }
 
     pub fn total(&self) -> u64 {
-        self.stage_overrun.values().sum::<u64>() + self.machine + self.pipeline_core + self.unexplained
+        self.stage_overrun.values().sum::<u64>()
+            + self.machine
+            + self.pipeline_core
+            + self.unexplained
     }
 
     /// The cause with the most ticks, as `(name, count)`, e.g.
@@ -455,6 +516,31 @@ mod tests {
                 Cause::StageOverrun(Metric::ComputeController)
             ]
         );
+    }
+
+    #[test]
+    fn an_odd_first_tick_does_not_make_the_backlog_after_it_unexplained() {
+        let mut r = rules();
+        r.medians.set(Metric::ComputeController, 5 * MS);
+        // Tick 0 leaves 4 ms late for no reason seen, and every tick's controller takes 5 ms.
+        let mut late = Vec::new();
+        let mut sent = 4 * MS;
+        for k in 0..50u64 {
+            let deadline = k * MS;
+            let jitter = sent - deadline;
+            let mut l = tick(k, deadline, jitter, &[(Metric::ComputeController, 5 * MS)]);
+            sent = l.last().map_or(deadline, |x| x.to_ns) + 2 * US;
+            late.append(&mut l);
+        }
+        let causes = attribute(&late, &r, &[], &[]);
+        // The first ticks' lateness is mostly the odd start; as the
+        // controller's overruns pile up they explain the backlog, and once
+        // the odd 4 ms are within the slack every later tick is its.
+        assert_eq!(causes[0], Cause::Unexplained);
+        let overrun = Cause::StageOverrun(Metric::ComputeController);
+        let first = causes.iter().position(|c| *c == overrun).expect("some");
+        assert!(causes[first..].iter().all(|c| *c == overrun), "{causes:?}");
+        assert!(first < 40, "from late tick {first} on: {causes:?}");
     }
 
     #[test]

@@ -13,10 +13,12 @@
 //! * [`hlog`]: writing the interval log;
 //! * [`stall`]: what the machine-stall probe saw, and the late ticks;
 //! * [`cause`]: one cause per late tick (stage overrun, machine, pipeline core, unexplained);
+//! * [`budget`]: latency budgets (absolute or relative to the run's floor), JUnit and markdown results;
 //! * [`realtime`]: whether a real-time run held real time, in one line;
 //! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share).
 
 pub mod breakdown;
+pub mod budget;
 pub mod cause;
 pub mod hlog;
 pub mod realtime;

@@ -89,7 +89,10 @@ fn explain(name: &str, medians: &TickLatencies, period_ns: u64) -> String {
             .and_then(|m| medians.get(*m));
         return match p50 {
             Some(v) if v > period_ns => format!("{part} p50 {} > period {period}", human_ns(v)),
-            Some(v) => format!("{part} p50 {}, its spikes overrun the period {period}", human_ns(v)),
+            Some(v) => format!(
+                "{part} p50 {}, its spikes overrun the period {period}",
+                human_ns(v)
+            ),
             None => format!("period {period}"),
         };
     }

@@ -123,6 +123,13 @@ impl Recorder {
         }
     }
 
+    /// The run's first tick is due at `start_ns` (a recorder is built
+    /// before, its buffers written, so that building it delays no tick).
+    pub fn set_run_start(&mut self, start_ns: u64) {
+        self.run_start_ns = start_ns;
+        self.interval_start_ns = start_ns;
+    }
+
     /// Real time: tick `k` due at `deadline_ns` left at `sent_ns`; a start
     /// later than `late_start_ns` is kept as a late start.
     pub fn start(&mut self, k: u64, deadline_ns: u64, sent_ns: u64, late_start_ns: u64) {
@@ -254,7 +261,7 @@ impl Recorder {
 }
 
 /// The figures of one histogram [ns].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Summary {
     pub count: u64,
     pub min_ns: u64,

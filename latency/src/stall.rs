@@ -65,6 +65,67 @@ pub struct Stalls {
     pub cores: Vec<CoreStalls>,
 }
 
+/// The gaps of the orchestrator's own spin wait for a deadline (issue 16
+/// item 2): while it waits, the chain is idle, so a gap between two of its
+/// clock reads longer than the threshold is a stall of the pipeline's core.
+/// Kept like a probe's, in a buffer written before the flight.
+#[derive(Debug, Clone, Default)]
+pub struct CoreGaps {
+    /// Gaps over this are stalls [ns] (0: not recording).
+    pub threshold_ns: u64,
+    /// Gaps over the threshold, in time order (at most [`GAP_CAPACITY`]).
+    pub gaps: Vec<Gap>,
+    /// Gaps over the threshold that did not fit into `gaps`.
+    pub dropped: u64,
+    /// Time spent spinning, i.e. watched [ns].
+    pub watched_ns: u64,
+}
+
+impl CoreGaps {
+    /// Ready to record gaps over `threshold_ns` (allocates and writes the buffer).
+    pub fn new(threshold_ns: u64) -> Self {
+        let mut gaps = vec![Gap::default(); GAP_CAPACITY];
+        gaps.clear();
+        CoreGaps {
+            threshold_ns,
+            gaps,
+            dropped: 0,
+            watched_ns: 0,
+        }
+    }
+
+    /// Two consecutive clock reads of the wait loop [ns].
+    #[inline]
+    pub fn observe(&mut self, prev_ns: u64, now_ns: u64) {
+        let len_ns = now_ns.saturating_sub(prev_ns);
+        self.watched_ns += len_ns;
+        if self.threshold_ns == 0 || len_ns <= self.threshold_ns {
+            return;
+        }
+        if self.gaps.len() < GAP_CAPACITY {
+            self.gaps.push(Gap {
+                start_ns: prev_ns,
+                len_ns,
+            });
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    /// The figures for `latency.json`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let over = self.gaps.len() as u64 + self.dropped;
+        serde_json::json!({
+            "threshold_us": self.threshold_ns as f64 / 1000.0,
+            "method": "the gaps between the clock reads of the orchestrator's spin wait for a deadline (the chain is idle then); a stall while a stage computes shows as its compute time instead",
+            "watched_s": self.watched_ns as f64 * 1e-9,
+            "gaps_over_threshold": over,
+            "max_us": self.gaps.iter().map(|g| g.len_ns).max().unwrap_or(0) as f64 / 1000.0,
+            "gaps_not_kept": self.dropped,
+        })
+    }
+}
+
 /// Which kind of lateness a [`Late`] tick is.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -182,6 +243,25 @@ pub fn bucket_counts(h: &Histogram<u64>) -> [(u64, u64); 6] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_wait_keeps_only_the_gaps_over_its_threshold() {
+        let mut g = CoreGaps::new(10_000);
+        for (a, b) in [(0, 500), (500, 20_500), (20_500, 30_500), (30_500, 30_600)] {
+            g.observe(a, b);
+        }
+        assert_eq!(
+            g.gaps,
+            [Gap {
+                start_ns: 500,
+                len_ns: 20_000
+            }]
+        );
+        assert_eq!(g.watched_ns, 30_600);
+        let mut off = CoreGaps::default();
+        off.observe(0, 1_000_000);
+        assert!(off.gaps.is_empty());
+    }
 
     #[test]
     fn buckets_count_the_gaps_above_each_bound() {

@@ -51,6 +51,10 @@ pub enum Cmd {
         /// Output folder for trajectory.csv, metrics.json and the latency report.
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        /// Real time: exit 3 when the run did not hold real time (more than
+        /// `pipeline.max_miss_rate` of the ticks missed their deadline).
+        #[arg(long)]
+        require_realtime: bool,
     },
     /// Measure the lockstep pipeline for several placements and wait strategies, next to a raw ping-pong.
     Bench {
@@ -85,6 +89,8 @@ pub enum Cmd {
         /// Run id (16 hex digits) as written in latency.json.
         run_id: String,
     },
+    /// Check a run's latency against a budget file (exit 1 naming each breached line).
+    CheckLatency(crate::cmd::check_latency::CheckLatencyArgs),
     /// Draw the plots of a results folder written by sim or launch.
     Plot(crate::cmd::plot::PlotArgs),
     /// Fly every controller on one scenario (or all) with the same noise and compare them.

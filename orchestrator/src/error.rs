@@ -10,8 +10,12 @@ use std::path::PathBuf;
 
 /// Exit code for refused input: config, options, output folder.
 pub const EXIT_USAGE: u8 = 2;
-/// Exit code for a run that failed at run time (divergence, stage failure, I/O).
+/// Exit code for a run that failed at run time (divergence, stage failure,
+/// I/O), or a latency budget breached (`check-latency`).
 pub const EXIT_FAILED: u8 = 1;
+/// Exit code for a real-time run that flew every tick but did not hold real
+/// time (`launch --require-realtime`: more than `pipeline.max_miss_rate` missed).
+pub const EXIT_REALTIME: u8 = 3;
 
 /// Why a subcommand did not succeed.
 #[derive(Debug, thiserror::Error)]
@@ -50,6 +54,13 @@ pub enum CliError {
     /// A sweep or merge: refused input or a failure, as [`quad_sweep::SweepError::is_usage`] says.
     #[error(transparent)]
     Sweep(#[from] quad_sweep::SweepError),
+    /// A latency budget file refused (`check-latency --budget`).
+    #[error(transparent)]
+    Budget(#[from] quad_latency::budget::BudgetError),
+    // --- flew, but did not hold real time (exit 3) ---
+    /// `launch --require-realtime`: the `real time not held: ...` line.
+    #[error("{0}")]
+    RealtimeNotHeld(String),
     /// A run that failed for a reason its own layer already described
     /// (e.g. `bench`, `pong`, `check-clean` finding leftovers).
     #[error("{0}")]
@@ -58,14 +69,17 @@ pub enum CliError {
 
 impl CliError {
     /// The process exit code: [`EXIT_USAGE`] for refused input,
-    /// [`EXIT_FAILED`] for a failed run.
+    /// [`EXIT_FAILED`] for a failed run or a breached budget,
+    /// [`EXIT_REALTIME`] for real time not held.
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::Config(_)
             | CliError::Setup(_)
             | CliError::Spec(_)
             | CliError::Usage(_)
-            | CliError::Output { .. } => EXIT_USAGE,
+            | CliError::Output { .. }
+            | CliError::Budget(_) => EXIT_USAGE,
+            CliError::RealtimeNotHeld(_) => EXIT_REALTIME,
             CliError::Sweep(e) if e.is_usage() => EXIT_USAGE,
             CliError::Flight(_)
             | CliError::Pipeline(_)
@@ -104,6 +118,10 @@ mod tests {
         assert_eq!(
             CliError::Pipeline(quad_pipeline::PipelineError::Interrupted { tick: 1 }).exit_code(),
             1
+        );
+        assert_eq!(
+            CliError::RealtimeNotHeld("real time not held".into()).exit_code(),
+            3
         );
     }
 }

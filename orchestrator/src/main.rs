@@ -1,7 +1,8 @@
 //! `orchestrator`: fly the quadrotor in process (`sim`) or as a
 //! multi-process pipeline (`launch`). This file only dispatches the
 //! subcommands and is the one place where an error becomes an exit code
-//! ([`CliError::exit_code`]: 2 for refused input, 1 for a failed run).
+//! ([`CliError::exit_code`]: 2 for refused input, 1 for a failed run or a
+//! breached latency budget, 3 for real time not held under `--require-realtime`).
 
 mod cli;
 mod cmd;
@@ -34,7 +35,8 @@ fn main() -> ExitCode {
             flight,
             pipeline,
             out,
-        } => cmd::launch::launch(&flight, &pipeline, &out),
+            require_realtime,
+        } => cmd::launch::launch(&flight, &pipeline, &out, require_realtime),
         Cmd::Bench {
             flight,
             ticks,
@@ -47,6 +49,7 @@ fn main() -> ExitCode {
             quad_pipeline::bench::pong(&args).map_err(|e| CliError::Failed(format!("pong: {e}")))
         }
         Cmd::CheckClean { run_id } => cmd::check_clean::check_clean(&run_id),
+        Cmd::CheckLatency(a) => cmd::check_latency::check_latency(&a),
         Cmd::Plot(a) => cmd::plot::cli(&a),
         Cmd::Compare(a) => cmd::compare::cli(&a),
         Cmd::WireSchema => cmd::wire_schema::wire_schema(),

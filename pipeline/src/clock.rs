@@ -4,10 +4,12 @@
 use quad_wire::wire;
 
 use quad_flight::config::RtClock;
+use quad_latency::stall::CoreGaps;
 
 /// Sleep until CLOCK_MONOTONIC reaches `deadline_ns`: a timer sleep to
-/// `deadline_ns - spin_ns`, then a busy wait for the rest.
-pub(super) fn sleep_until(deadline_ns: u64, spin_ns: u64) {
+/// `deadline_ns - spin_ns`, then a busy wait for the rest, whose gaps go
+/// into `gaps` (stalls of the orchestrator's core).
+pub(super) fn sleep_until(deadline_ns: u64, spin_ns: u64, gaps: &mut CoreGaps) {
     let wake = deadline_ns.saturating_sub(spin_ns);
     if wire::monotonic_ns() < wake {
         let ts = libc::timespec {
@@ -24,8 +26,12 @@ pub(super) fn sleep_until(deadline_ns: u64, spin_ns: u64) {
             );
         }
     }
-    while wire::monotonic_ns() < deadline_ns {
+    let mut prev = wire::monotonic_ns();
+    while prev < deadline_ns {
         std::hint::spin_loop();
+        let now = wire::monotonic_ns();
+        gaps.observe(prev, now);
+        prev = now;
     }
 }
 
@@ -38,12 +44,14 @@ pub(super) struct Schedule {
     start_ns: u64,
     /// Busy-wait this long before each deadline instead of sleeping [ns].
     spin_ns: u64,
+    /// The gaps of the busy waits.
+    pub(super) gaps: CoreGaps,
 }
 
 impl Schedule {
     /// A schedule at `rate_hz`, waiting per `clock`; the orchestrator's
     /// timer slack goes to 1 ns for precise absolute sleeps.
-    pub(super) fn new(rate_hz: f64, clock: RtClock) -> Self {
+    pub(super) fn new(rate_hz: f64, clock: RtClock, threshold_ns: u64) -> Self {
         // SAFETY: prctl with PR_SET_TIMERSLACK and a plain integer argument.
         unsafe {
             libc::prctl(libc::PR_SET_TIMERSLACK, 1);
@@ -53,6 +61,7 @@ impl Schedule {
             period_ns,
             start_ns: 0,
             spin_ns: clock.spin_ns(period_ns),
+            gaps: CoreGaps::new(threshold_ns),
         }
     }
 
@@ -69,9 +78,9 @@ impl Schedule {
     /// Wait for the deadline of tick `k`, and return it. The chain is idle
     /// then (the previous tick is done), so the final spin costs no stage
     /// any time even when it shares the orchestrator's core.
-    pub(super) fn wait_for(&self, k: u64) -> u64 {
+    pub(super) fn wait_for(&mut self, k: u64) -> u64 {
         let d = self.start_ns.wrapping_add(k * self.period_ns);
-        sleep_until(d, self.spin_ns);
+        sleep_until(d, self.spin_ns, &mut self.gaps);
         d
     }
 }

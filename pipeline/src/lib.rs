@@ -22,6 +22,7 @@
 //! * [`swap`] and [`restart`]: hot swap and the restart policy, between two ticks;
 //! * [`diagnose`]: naming the stage to blame; [`error`]: why a run ended;
 //! * [`probe`]: the machine-stall probe threads (their analysis is `quad_latency::stall`);
+//! * [`floor`]: the run's raw hop, measured before the first tick (relative latency budgets);
 //! * [`report`]: the latency report (`latency.json`, `latency.md`, `latency.hlog`);
 //! * [`bench`]: `orchestrator bench`, the tick time of each placement and wait strategy.
 
@@ -30,6 +31,7 @@ mod children;
 mod clock;
 mod diagnose;
 pub mod error;
+pub mod floor;
 mod ports;
 pub mod probe;
 pub mod report;
@@ -52,7 +54,7 @@ pub use tick::MEMORY_SAMPLE_TICK;
 use crate::probe::StallProbe;
 use children::Children;
 use quad_flight::config::{FlightConfig, StallProbeWhen};
-use quad_latency::stall::Stalls;
+use quad_latency::stall::{CoreGaps, Stalls};
 use quad_latency::Recorder;
 use quad_record::FlightRecord;
 use spawner::Spawner;
@@ -86,6 +88,10 @@ pub struct Outcome {
     /// The scheduling and memory locking every process ran with (read back
     /// from the kernel once the chain was connected; see `pipeline.rt_priority`).
     pub rt: Vec<RtProcess>,
+    /// The gaps of the orchestrator's own spin wait: stalls of the pipeline's core.
+    pub core_gaps: CoreGaps,
+    /// The raw hop measured before the first tick: the run's floor (`None`: not measured).
+    pub floor: Option<floor::Floor>,
 }
 
 /// What one process got of the real-time privileges asked for.
@@ -129,6 +135,8 @@ pub fn launch(
         memory: Vec::new(),
         rt: Vec::new(),
         stalls: None,
+        core_gaps: CoreGaps::default(),
+        floor: None,
     };
     let mask = quad_wire::stage::affinity();
     let sched = quad_wire::rt::Saved::now();

@@ -7,7 +7,8 @@ use serde_json::json;
 
 use crate::{Outcome, PROCESSES};
 use quad_flight::config::FlightConfig;
-use quad_latency::stall::Attribution;
+use quad_latency::cause::{self, LateCauses, Rules};
+use quad_latency::realtime::{self, Verdict};
 use quad_latency::{cpu_description, markdown_table, Metric, Summary};
 
 /// Write the latency report of a pipeline run (`latency.json`,
@@ -53,7 +54,7 @@ fn json_report(
     summaries: &[(Metric, Summary)],
 ) -> std::io::Result<serde_json::Value> {
     let p = &cfg.pipeline;
-    let blame = attribution(o);
+    let judged = judge(cfg, o);
     let mut hist = serde_json::Map::new();
     for (m, s) in summaries {
         hist.insert(
@@ -81,12 +82,14 @@ fn json_report(
         "duplicate_samples": o.latency.duplicate_samples,
         "out_of_order_samples": o.latency.out_of_order_samples,
         "deadline_misses": o.latency.deadline_misses,
-        "deadline_misses_machine": blame.deadline_misses_machine,
-        "deadline_misses_pipeline": blame.deadline_misses_pipeline,
         "late_start_threshold_us": p.late_start_us,
-        "late_starts_machine": blame.late_starts_machine,
-        "late_starts_pipeline": blame.late_starts_pipeline,
+        "late_ticks_by_cause": judged.causes,
+        "late_ticks_first": judged.listed,
         "late_ticks_not_attributed": o.latency.late_not_kept,
+        "pipeline_core_stalls": (o.core_gaps.threshold_ns > 0).then(|| o.core_gaps.to_json()),
+        "max_miss_rate": p.max_miss_rate,
+        "realtime": judged.verdict,
+        "floor": o.floor,
         "machine_stalls": o.stalls.as_ref().map(|s| s.to_json(o.latency.run_start_ns())),
         "tick_breakdown": o.latency.breakdown(),
         "placement": placement,
@@ -192,15 +195,50 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
     md
 }
 
-/// The run's late ticks, split into the machine's and the pipeline's (see [`quad_latency::stall::attribute`]).
-fn attribution(o: &Outcome) -> Attribution {
+/// The causes of a run's late ticks and, in real time, whether it held real time.
+pub struct Judgement {
+    pub causes: LateCauses,
+    /// The first late ticks with their lateness and cause (JSON).
+    pub listed: serde_json::Value,
+    /// Real time only.
+    pub verdict: Option<Verdict>,
+}
+
+/// Find the cause of every late tick of `o` ([`quad_latency::cause::attribute`])
+/// and judge whether a real-time run held real time (`pipeline.max_miss_rate`).
+pub fn judge(cfg: &FlightConfig, o: &Outcome) -> Judgement {
+    let p = &cfg.pipeline;
+    let period_ns = p.rate_hz.map_or(0, |r| (1e9 / r).round() as u64);
+    let medians = o.latency.medians();
+    let rules = Rules {
+        period_ns,
+        start_allowance_ns: p.late_start_us * 1000,
+        medians,
+        slack_ns: p.stall_threshold_us * 1000,
+    };
     let gaps = o.stalls.as_ref().map(|s| s.gap_lists()).unwrap_or_default();
-    quad_latency::stall::attribute(&o.latency.late, &gaps)
+    let causes = cause::attribute(&o.latency.late, &rules, &gaps, &o.core_gaps.gaps);
+    let listed = cause::listed(&o.latency.late, &causes, period_ns);
+    let causes = LateCauses::count(&o.latency.late, &causes);
+    let verdict = p.rate_hz.map(|_| {
+        realtime::verdict(
+            o.rows.len() as u64,
+            o.latency.deadline_misses,
+            p.max_miss_rate,
+            &causes.deadline_misses,
+            &medians,
+            period_ns,
+        )
+    });
+    Judgement {
+        causes,
+        listed,
+        verdict,
+    }
 }
 
 /// The machine-stall section of `latency.md`: the probe's figures and the attribution.
 fn stalls_markdown(cfg: &FlightConfig, o: &Outcome) -> String {
-    let a = attribution(o);
     let mut md = String::from("\n### Machine stalls and who missed the deadlines\n\n");
     match &o.stalls {
         Some(s) => {
@@ -213,23 +251,62 @@ fn stalls_markdown(cfg: &FlightConfig, o: &Outcome) -> String {
             }
         }
         None => md.push_str(
-            "No stall probe ran (no idle core, or `pipeline.stall_probe = \"off\"`): every late tick counts as the pipeline's.\n",
+            "No stall probe ran (no idle core, or `pipeline.stall_probe = \"off\"`): no late tick can be the machine's.\n",
         ),
     }
-    md.push_str(&format!(
-        "\n| late ticks | machine (a stall overlaps the window) | pipeline |\n|---|---:|---:|\n| deadline misses (chain not through within the period) | {} | {} |\n| late starts (tick left > {} us after its deadline) | {} | {} |\n",
-        a.deadline_misses_machine,
-        a.deadline_misses_pipeline,
-        cfg.pipeline.late_start_us,
-        a.late_starts_machine,
-        a.late_starts_pipeline
-    ));
+    md.push_str(&causes_markdown(cfg, &judge(cfg, o)));
     if o.latency.late_not_kept > 0 {
         md.push_str(&format!(
             "\n{} late ticks beyond the first {} were counted, not attributed.\n",
             o.latency.late_not_kept,
             o.latency.late.len()
         ));
+    }
+    md
+}
+
+/// The causes of the late ticks, for `latency.md`: one row per kind, the
+/// stage overruns by part, and the verdict when real time was not held.
+fn causes_markdown(cfg: &FlightConfig, j: &Judgement) -> String {
+    let c = &j.causes;
+    let mut md = format!(
+        "\nCauses of the late ticks (each tick one cause, explained by length: see docs/stall-probe.md):\n\n| late ticks | stage_overrun | machine | pipeline_core | unexplained |\n|---|---:|---:|---:|---:|\n"
+    );
+    for (what, n) in [
+        (
+            "deadline misses (chain not through within the period)".to_string(),
+            &c.deadline_misses,
+        ),
+        (
+            format!(
+                "late starts (tick left > {} us after its deadline)",
+                cfg.pipeline.late_start_us
+            ),
+            &c.late_starts,
+        ),
+    ] {
+        md.push_str(&format!(
+            "| {what} | {} | {} | {} | {} |\n",
+            n.stage_overrun.values().sum::<u64>(),
+            n.machine,
+            n.pipeline_core,
+            n.unexplained
+        ));
+    }
+    if !c.all.stage_overrun.is_empty() {
+        let parts: Vec<String> = c
+            .all
+            .stage_overrun
+            .iter()
+            .map(|(m, n)| format!("{m} {n}"))
+            .collect();
+        md.push_str(&format!(
+            "\nStage overruns by part: {}.\n",
+            parts.join(", ")
+        ));
+    }
+    if let Some(line) = j.verdict.as_ref().and_then(|v| v.line.as_ref()) {
+        md.push_str(&format!("\n**{line}**\n"));
     }
     md
 }

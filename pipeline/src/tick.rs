@@ -94,6 +94,24 @@ fn take_rt_privileges(
     got
 }
 
+/// The run's floor (`pipeline.floor_ms` of raw ping-pong, see
+/// [`super::floor`]) from the orchestrator's pinned thread; a floor that
+/// cannot be measured is a warning.
+fn measure_floor(p: &quad_flight::config::PipelineConfig) -> Option<super::floor::Floor> {
+    if p.floor_ms == 0 {
+        return None;
+    }
+    let waits = p.wait.0;
+    let budget = Duration::from_millis(p.floor_ms);
+    match super::floor::measure(budget, waits[0], p.placement.cores[1], waits[1]) {
+        Ok(f) => Some(f),
+        Err(e) => {
+            eprintln!("orchestrator: warning: no floor measured: {e}");
+            None
+        }
+    }
+}
+
 /// The samples of one completed tick.
 struct TickSamples {
     meas: MeasurementMsg,
@@ -164,6 +182,7 @@ impl<'a> TickLoop<'a> {
         if p.rt_priority.is_some() || p.mlock() {
             out.rt = take_rt_privileges(p, children);
         }
+        out.floor = measure_floor(p);
         eprintln!(
             "orchestrator: run {:016x}: stages connected, flying {} ticks",
             spawner.run_id,
@@ -182,7 +201,9 @@ impl<'a> TickLoop<'a> {
             last: None,
             resend: None,
             fresh: true,
-            schedule: p.rate_hz.map(|r| Schedule::new(r, p.rt_clock)),
+            schedule: p
+                .rate_hz
+                .map(|r| Schedule::new(r, p.rt_clock, p.stall_threshold_us * 1000)),
             connect_timeout,
             tick_timeout: Duration::from_millis(p.tick_timeout_ms),
             late_start_ns: p.late_start_us * 1000,
@@ -196,11 +217,13 @@ impl<'a> TickLoop<'a> {
         progress: &mut dyn FnMut(u64) -> bool,
     ) -> Result<(), PipelineError> {
         let n = self.cfg.ticks();
+        // Built before the first deadline is set: writing its buffers takes milliseconds.
+        self.out.latency = Recorder::new(wire::monotonic_ns());
         let start_ns = wire::monotonic_ns() + self.schedule.as_ref().map_or(0, |s| s.period_ns);
         if let Some(s) = &mut self.schedule {
             s.start_at(start_ns);
         }
-        self.out.latency = Recorder::new(start_ns);
+        self.out.latency.set_run_start(start_ns);
         let loop_start = Instant::now();
         self.out.loop_start = Some(loop_start);
         let mut k: u64 = 0;
@@ -247,11 +270,14 @@ impl<'a> TickLoop<'a> {
     fn finish_loop(&mut self, loop_start: Instant) {
         self.out.loop_s = loop_start.elapsed().as_secs_f64();
         self.out.latency.finish(wire::monotonic_ns());
+        if let Some(s) = &mut self.schedule {
+            self.out.core_gaps = std::mem::take(&mut s.gaps);
+        }
     }
 
     /// Send tick `k` (at its deadline in real time) and collect its samples.
     fn one_tick(&mut self, k: u64) -> Result<TickSamples, PipelineError> {
-        let deadline_ns = self.schedule.as_ref().map(|s| s.wait_for(k));
+        let deadline_ns = self.schedule.as_mut().map(|s| s.wait_for(k));
         let mut tick = TickMsg {
             header: Header::new(
                 who::ORCHESTRATOR,

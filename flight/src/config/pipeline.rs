@@ -312,6 +312,10 @@ pub struct PipelineConfig {
     /// ticks did not hold real time (`launch` says so in one line, and exits
     /// 3 with `--require-realtime`). 0..=1; default 0.01.
     pub max_miss_rate: f64,
+    /// How long the run measures its floor (a raw one-hop ping-pong with
+    /// its placement and wait strategies) before the first tick [ms]; 0:
+    /// not measured (budgets relative to the floor then cannot be checked).
+    pub floor_ms: u64,
 }
 
 /// When `launch` runs the machine-stall probe.
@@ -351,6 +355,7 @@ impl Default for PipelineConfig {
             stall_threshold_us: 10,
             late_start_us: 20,
             max_miss_rate: 0.01,
+            floor_ms: 100,
         }
     }
 }
@@ -397,6 +402,12 @@ impl PipelineConfig {
             return Err(ConfigError::new(
                 "max_miss_rate",
                 format!("{}: a fraction of the ticks, 0..=1", self.max_miss_rate),
+            ));
+        }
+        if self.floor_ms > 10_000 {
+            return Err(ConfigError::new(
+                "floor_ms",
+                format!("{} ms: at most 10 000 (100 is plenty)", self.floor_ms),
             ));
         }
         if self.tick_timeout_ms == 0 {

@@ -11,8 +11,18 @@ use crate::cli::{self, FlightArgs, PipelineArgs};
 use crate::error::CliError;
 use crate::say;
 
-pub fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> Result<(), CliError> {
+pub fn launch(
+    args: &FlightArgs,
+    pargs: &PipelineArgs,
+    out: &Path,
+    require_realtime: bool,
+) -> Result<(), CliError> {
     let cfg = cli::load_config(args, Some(pargs))?;
+    if require_realtime && cfg.pipeline.rate_hz.is_none() {
+        return Err(CliError::Usage(
+            "--require-realtime needs a real-time run (--rate HZ)".into(),
+        ));
+    }
     let cmds = pipeline::stage_commands(&cfg)?;
     pipeline::check_placement(&cfg)?;
     prepare_out(out)?;
@@ -47,8 +57,17 @@ pub fn launch(args: &FlightArgs, pargs: &PipelineArgs, out: &Path) -> Result<(),
         );
         plots(out, &cfg, &fin.plot_rows, true);
     }
-    match outcome.error {
-        Some(e) => Err(e.into()),
+    super::check_latency::append_step_summary(&md);
+    if let Some(e) = outcome.error {
+        return Err(e.into());
+    }
+    let judged = quad_pipeline::report::judge(&cfg, &outcome);
+    match judged.verdict.and_then(|v| v.line) {
+        Some(line) if require_realtime => Err(CliError::RealtimeNotHeld(line)),
+        Some(line) => {
+            eprintln!("orchestrator: {line}");
+            Ok(())
+        }
         None => Ok(()),
     }
 }

@@ -4,6 +4,7 @@
 
 pub mod bench;
 pub mod check_clean;
+pub mod check_latency;
 pub mod compare;
 pub mod launch;
 pub mod plot;

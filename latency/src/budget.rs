@@ -1,0 +1,433 @@
+//! Latency budgets (issue 16 item 4): limits per histogram and percentile,
+//! either absolute [us] or relative to the run's own floor (the raw hop it
+//! measured before its first tick, `floor.raw_hop_p50_ns` in
+//! `latency.json`), checked against a run's `latency.json`. A relative
+//! limit holds on a machine twice as slow as the one it was written on.
+//!
+//! ```toml
+//! [[budget]]
+//! histogram = "tick.end_to_end"
+//! percentile = "p50"
+//! max_floor = 12.0     # at most 12 raw hops
+//!
+//! [[budget]]
+//! histogram = "hop.plant_to_estimator"
+//! percentile = "p99"
+//! max_us = 500.0
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::Summary;
+
+/// A budget file or a run's report that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum BudgetError {
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("budget file {}: {}", path.display(), one_line(&source.to_string()))]
+    Parse {
+        path: PathBuf,
+        #[source]
+        source: toml::de::Error,
+    },
+    #[error("budget file {}: budget {index} ({histogram} {percentile}): {what}", path.display())]
+    Line {
+        path: PathBuf,
+        index: usize,
+        histogram: String,
+        percentile: String,
+        what: &'static str,
+    },
+    #[error("{}: not a latency report: {source}", path.display())]
+    Report {
+        path: PathBuf,
+        #[source]
+        source: serde_json::Error,
+    },
+}
+
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+/// Which figure of a histogram a line limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+pub enum Percentile {
+    #[serde(rename = "p50")]
+    P50,
+    #[serde(rename = "p90")]
+    P90,
+    #[serde(rename = "p99")]
+    P99,
+    #[serde(rename = "p99.9")]
+    P999,
+    #[serde(rename = "max")]
+    Max,
+}
+
+impl Percentile {
+    pub fn name(self) -> &'static str {
+        match self {
+            Percentile::P50 => "p50",
+            Percentile::P90 => "p90",
+            Percentile::P99 => "p99",
+            Percentile::P999 => "p99.9",
+            Percentile::Max => "max",
+        }
+    }
+
+    fn of(self, s: &Summary) -> u64 {
+        match self {
+            Percentile::P50 => s.p50_ns,
+            Percentile::P90 => s.p90_ns,
+            Percentile::P99 => s.p99_ns,
+            Percentile::P999 => s.p999_ns,
+            Percentile::Max => s.max_ns,
+        }
+    }
+}
+
+/// One line of a budget file, as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLine {
+    histogram: String,
+    percentile: Percentile,
+    max_us: Option<f64>,
+    max_floor: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawBudget {
+    budget: Vec<RawLine>,
+}
+
+/// A line's limit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Limit {
+    /// At most this many microseconds.
+    AbsoluteUs(f64),
+    /// At most this many times the run's floor.
+    Floors(f64),
+}
+
+/// One validated budget line.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Line {
+    pub histogram: String,
+    pub percentile: Percentile,
+    pub limit: Limit,
+}
+
+impl Line {
+    /// `tick.end_to_end p50 <= 12 floors`.
+    pub fn name(&self) -> String {
+        let limit = match self.limit {
+            Limit::AbsoluteUs(us) => format!("{us} us"),
+            Limit::Floors(f) => format!("{f} x floor"),
+        };
+        format!("{} {} <= {limit}", self.histogram, self.percentile.name())
+    }
+
+    pub fn is_relative(&self) -> bool {
+        matches!(self.limit, Limit::Floors(_))
+    }
+}
+
+/// A budget file: its lines in order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Budget {
+    pub lines: Vec<Line>,
+}
+
+impl Budget {
+    pub fn load(path: &Path) -> Result<Budget, BudgetError> {
+        let text = std::fs::read_to_string(path).map_err(|source| BudgetError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Budget::parse(&text, path)
+    }
+
+    /// Parse and validate (`path` only names the file in errors).
+    pub fn parse(text: &str, path: &Path) -> Result<Budget, BudgetError> {
+        let raw: RawBudget = toml::from_str(text).map_err(|source| BudgetError::Parse {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let lines = raw
+            .budget
+            .into_iter()
+            .enumerate()
+            .map(|(i, l)| {
+                let refuse = |what| BudgetError::Line {
+                    path: path.to_path_buf(),
+                    index: i + 1,
+                    histogram: l.histogram.clone(),
+                    percentile: l.percentile.name().into(),
+                    what,
+                };
+                let limit = match (l.max_us, l.max_floor) {
+                    (Some(us), None) => Limit::AbsoluteUs(us),
+                    (None, Some(f)) => Limit::Floors(f),
+                    _ => return Err(refuse("needs exactly one of max_us and max_floor")),
+                };
+                let (Limit::AbsoluteUs(v) | Limit::Floors(v)) = limit;
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(refuse("the limit must be a positive number"));
+                }
+                if !crate::Metric::ALL.iter().any(|m| m.name() == l.histogram) {
+                    return Err(refuse(
+                        "no such histogram (see latency.json's `histograms`)",
+                    ));
+                }
+                Ok(Line {
+                    histogram: l.histogram.clone(),
+                    percentile: l.percentile,
+                    limit,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Budget { lines })
+    }
+}
+
+/// What a budget is checked against: a run's histograms and floor.
+#[derive(Debug, Clone, Default, Deserialize)]
+pub struct RunFigures {
+    pub histograms: BTreeMap<String, Summary>,
+    #[serde(default)]
+    pub floor: Option<FloorFigure>,
+}
+
+/// The part of `latency.json`'s `floor` a relative budget uses.
+#[derive(Debug, Clone, Copy, Deserialize)]
+pub struct FloorFigure {
+    pub raw_hop_p50_ns: u64,
+}
+
+impl RunFigures {
+    /// The figures of a run's `latency.json`.
+    pub fn load(path: &Path) -> Result<RunFigures, BudgetError> {
+        let text = std::fs::read_to_string(path).map_err(|source| BudgetError::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        serde_json::from_str(&text).map_err(|source| BudgetError::Report {
+            path: path.to_path_buf(),
+            source,
+        })
+    }
+}
+
+/// How one line fared.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checked {
+    pub line: Line,
+    /// The limit [ns], when it could be computed.
+    pub limit_ns: Option<f64>,
+    /// The run's value [ns], when it has the histogram.
+    pub value_ns: Option<u64>,
+    /// `None`: held; otherwise why not.
+    pub breach: Option<String>,
+}
+
+/// Check every line of `budget` against `run`.
+pub fn check(budget: &Budget, run: &RunFigures) -> Vec<Checked> {
+    budget
+        .lines
+        .iter()
+        .map(|l| {
+            let value_ns = run.histograms.get(&l.histogram).map(|s| l.percentile.of(s));
+            let limit_ns = match l.limit {
+                Limit::AbsoluteUs(us) => Some(us * 1000.0),
+                Limit::Floors(f) => run.floor.map(|fl| f * fl.raw_hop_p50_ns as f64),
+            };
+            let breach = match (value_ns, limit_ns) {
+                (None, _) => Some(format!("the run has no histogram {}", l.histogram)),
+                (_, None) => Some("the run measured no floor (pipeline.floor_ms = 0?)".into()),
+                (Some(v), Some(lim)) if v as f64 > lim => Some(format!(
+                    "{} {} = {:.2} us > {:.2} us{}",
+                    l.histogram,
+                    l.percentile.name(),
+                    v as f64 / 1000.0,
+                    lim / 1000.0,
+                    match (l.limit, run.floor) {
+                        (Limit::Floors(f), Some(fl)) => format!(
+                            " ({f} x floor {:.2} us; {:.1} x floor)",
+                            fl.raw_hop_p50_ns as f64 / 1000.0,
+                            v as f64 / fl.raw_hop_p50_ns.max(1) as f64
+                        ),
+                        _ => String::new(),
+                    }
+                )),
+                _ => None,
+            };
+            Checked {
+                line: l.clone(),
+                limit_ns,
+                value_ns,
+                breach,
+            }
+        })
+        .collect()
+}
+
+/// The results as a markdown table (for stdout and a CI job summary).
+pub fn markdown(results: &[Checked]) -> String {
+    let mut s =
+        String::from("| budget | value [us] | limit [us] | result |\n|---|---:|---:|---|\n");
+    for r in results {
+        let us = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{:.2}", v / 1000.0));
+        s.push_str(&format!(
+            "| {} | {} | {} | {} |\n",
+            r.line.name(),
+            us(r.value_ns.map(|v| v as f64)),
+            us(r.limit_ns),
+            match &r.breach {
+                None => "held".to_string(),
+                Some(b) => format!("BREACHED: {b}"),
+            }
+        ));
+    }
+    s
+}
+
+fn xml_escape(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+        .replace('\'', "&apos;")
+}
+
+/// The results as a JUnit XML report: one test case per budget line.
+pub fn junit(results: &[Checked], suite: &str) -> String {
+    let failures = results.iter().filter(|r| r.breach.is_some()).count();
+    let mut s = format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<testsuites>\n  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"0\" skipped=\"0\">\n",
+        xml_escape(suite),
+        results.len()
+    );
+    for r in results {
+        s.push_str(&format!(
+            "    <testcase classname=\"latency.budget\" name=\"{}\"",
+            xml_escape(&r.line.name())
+        ));
+        match &r.breach {
+            None => s.push_str("/>\n"),
+            Some(b) => s.push_str(&format!(
+                ">\n      <failure message=\"{}\" type=\"budget\">{}</failure>\n    </testcase>\n",
+                xml_escape(b),
+                xml_escape(b)
+            )),
+        }
+    }
+    s.push_str("  </testsuite>\n</testsuites>\n");
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn summary(p50_ns: u64, p99_ns: u64) -> Summary {
+        Summary {
+            count: 100,
+            min_ns: 1,
+            p50_ns,
+            p90_ns: p50_ns,
+            p99_ns,
+            p999_ns: p99_ns,
+            max_ns: p99_ns,
+            mean_ns: p50_ns as f64,
+            stdev_ns: 0.0,
+        }
+    }
+
+    const FILE: &str = r#"
+[[budget]]
+histogram = "tick.end_to_end"
+percentile = "p50"
+max_floor = 10.0
+
+[[budget]]
+histogram = "hop.plant_to_estimator"
+percentile = "p99.9"
+max_us = 50
+"#;
+
+    fn run(e2e_p50: u64, hop_p99: u64, floor: Option<u64>) -> RunFigures {
+        let mut histograms = BTreeMap::new();
+        histograms.insert("tick.end_to_end".into(), summary(e2e_p50, e2e_p50 * 3));
+        histograms.insert("hop.plant_to_estimator".into(), summary(1000, hop_p99));
+        RunFigures {
+            histograms,
+            floor: floor.map(|f| FloorFigure { raw_hop_p50_ns: f }),
+        }
+    }
+
+    #[test]
+    fn a_relative_line_holds_on_a_machine_twice_as_slow() {
+        let b = Budget::parse(FILE, Path::new("b.toml")).expect("parses");
+        assert_eq!(b.lines.len(), 2);
+        assert!(b.lines[0].is_relative());
+        let fast = check(&b, &run(20_000, 40_000, Some(2_500)));
+        assert!(fast.iter().all(|r| r.breach.is_none()), "{fast:?}");
+        // Everything twice as slow: the relative line holds, the absolute one breaks.
+        let slow = check(&b, &run(40_000, 80_000, Some(5_000)));
+        assert_eq!(slow[0].breach, None);
+        let why = slow[1].breach.as_deref().expect("breached");
+        assert!(why.contains("80.00 us > 50.00 us"), "{why}");
+        // A slower run on the same floor breaks the relative line.
+        let worse = check(&b, &run(26_000, 40_000, Some(2_500)));
+        let why = worse[0].breach.as_deref().expect("breached");
+        assert!(why.contains("10.4 x floor"), "{why}");
+    }
+
+    #[test]
+    fn missing_figures_are_breaches_not_passes() {
+        let b = Budget::parse(FILE, Path::new("b.toml")).expect("parses");
+        let r = check(&b, &run(20_000, 40_000, None));
+        assert!(r[0]
+            .breach
+            .as_deref()
+            .expect("no floor")
+            .contains("no floor"));
+        let r = check(&b, &RunFigures::default());
+        assert!(r.iter().all(|c| c.breach.is_some()));
+    }
+
+    #[test]
+    fn bad_lines_are_refused_with_their_number() {
+        for (text, what) in [
+            ("[[budget]]\nhistogram = \"tick.end_to_end\"\npercentile = \"p50\"\n", "exactly one"),
+            ("[[budget]]\nhistogram = \"tick.end_to_end\"\npercentile = \"p50\"\nmax_us = 1\nmax_floor = 2\n", "exactly one"),
+            ("[[budget]]\nhistogram = \"tick.e2e\"\npercentile = \"p50\"\nmax_us = 1\n", "no such histogram"),
+            ("[[budget]]\nhistogram = \"tick.end_to_end\"\npercentile = \"p50\"\nmax_us = -1\n", "positive"),
+            ("[[budget]]\nhistogram = \"tick.end_to_end\"\npercentile = \"p42\"\nmax_us = 1\n", "p42"),
+            ("[[budget]]\nhistogram = \"tick.end_to_end\"\npercentile = \"p50\"\nmax_ns = 1\n", "max_ns"),
+        ] {
+            let e = Budget::parse(text, Path::new("b.toml")).expect_err(text).to_string();
+            assert!(e.contains(what), "{text}: {e}");
+        }
+    }
+
+    #[test]
+    fn junit_has_one_case_per_line_and_escapes() {
+        let b = Budget::parse(FILE, Path::new("b.toml")).expect("parses");
+        let x = junit(&check(&b, &run(20_000, 80_000, Some(2_500))), "a<b");
+        assert_eq!(x.matches("<testcase ").count(), 2);
+        assert_eq!(x.matches("<failure ").count(), 1);
+        assert!(x.contains("name=\"a&lt;b\" tests=\"2\" failures=\"1\""));
+    }
+}

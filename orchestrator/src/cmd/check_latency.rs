@@ -1,0 +1,76 @@
+//! `orchestrator check-latency RUN_DIR --budget FILE.toml [--junit FILE.xml]`:
+//! a run's latency against a budget (exit 0 when every line holds, 1
+//! naming each breach). The checking is `quad_latency::budget`.
+
+use std::path::{Path, PathBuf};
+
+use quad_latency::budget::{self, Budget, RunFigures};
+
+use crate::error::CliError;
+use crate::say;
+
+#[derive(Debug, clap::Args)]
+pub struct CheckLatencyArgs {
+    /// A results folder written by `launch` (holding latency.json).
+    pub run_dir: PathBuf,
+    /// The budget file (TOML, `[[budget]]` lines; see budgets/latency.toml).
+    #[arg(long)]
+    pub budget: PathBuf,
+    /// Also write the results as JUnit XML here (one test case per budget line).
+    #[arg(long)]
+    pub junit: Option<PathBuf>,
+    /// Check only the lines relative to the run's floor (what holds on any machine).
+    #[arg(long)]
+    pub relative_only: bool,
+}
+
+pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
+    let mut b = Budget::load(&a.budget)?;
+    if a.relative_only {
+        b.lines.retain(|l| l.is_relative());
+    }
+    let run = RunFigures::load(&a.run_dir.join("latency.json"))?;
+    let results = budget::check(&b, &run);
+    let table = budget::markdown(&results);
+    say!("{table}");
+    if let Some(path) = &a.junit {
+        let suite = format!("latency budget {}", a.budget.display());
+        std::fs::write(path, budget::junit(&results, &suite)).map_err(CliError::write(path))?;
+    }
+    append_step_summary(&format!(
+        "### Latency budget {} on {}\n\n{table}",
+        a.budget.display(),
+        a.run_dir.display()
+    ));
+    let breaches: Vec<String> = results.iter().filter_map(|r| r.breach.clone()).collect();
+    if breaches.is_empty() {
+        say!("all {} budget lines hold", results.len());
+        return Ok(());
+    }
+    Err(CliError::Failed(format!(
+        "{} of {} latency budget lines breached: {}",
+        breaches.len(),
+        results.len(),
+        breaches.join("; ")
+    )))
+}
+
+/// Append `md` to the CI job summary when `GITHUB_STEP_SUMMARY` names a
+/// file (GitHub Actions); a failure to write it is a warning.
+pub fn append_step_summary(md: &str) {
+    let Some(path) = std::env::var_os("GITHUB_STEP_SUMMARY") else {
+        return;
+    };
+    let path = Path::new(&path);
+    let written = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{md}\n").as_bytes()));
+    if let Err(e) = written {
+        eprintln!(
+            "warning: cannot append to GITHUB_STEP_SUMMARY {}: {e}",
+            path.display()
+        );
+    }
+}
