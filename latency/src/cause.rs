@@ -12,9 +12,9 @@
 //!    one common level so that the shares fill the period exactly (max-min
 //!    fair, "water-filling"). The tick's start gets `start_allowance_ns`
 //!    (the late-start threshold). A tick that left late because the
-//!    previous tick was still in flight carries that backlog as the
-//!    previous tick's cause: a controller that takes 5 ms at 1 kHz makes
-//!    every later tick late, and all of them are its overruns.
+//!    previous tick was still in flight inherits that backlog with its
+//!    composition (ns per cause): a controller that takes 5 ms at 1 kHz
+//!    makes every later tick late, and they are its overruns.
 //! 2. **`machine`**: a stall seen by a probe overlaps the tick's window and
 //!    is at least as long as the lateness, within the slack.
 //! 3. **`pipeline_core`**: the same, for the gaps of the orchestrator's own

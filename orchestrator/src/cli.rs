@@ -475,7 +475,14 @@ mod tests {
     #[test]
     fn every_named_option_has_its_config_field() {
         let cmd = Cli::command();
-        let not_config = ["--config", "--set", "--out", "--no-noise", "--no-mcap"];
+        let not_config = [
+            "--config",
+            "--set",
+            "--out",
+            "--no-noise",
+            "--no-mcap",
+            "--require-realtime",
+        ];
         for sub in ["sim", "launch"] {
             let sc = cmd.find_subcommand(sub).expect("subcommand");
             for a in sc.get_arguments() {

@@ -222,7 +222,7 @@ pub fn judge(cfg: &FlightConfig, o: &Outcome) -> Judgement {
     let causes = LateCauses::count(&o.latency.late, &causes);
     let verdict = p.rate_hz.map(|_| {
         realtime::verdict(
-            o.rows.len() as u64,
+            o.rows.len(),
             o.latency.deadline_misses,
             p.max_miss_rate,
             &causes.deadline_misses,
@@ -269,7 +269,7 @@ fn stalls_markdown(cfg: &FlightConfig, o: &Outcome) -> String {
 /// stage overruns by part, and the verdict when real time was not held.
 fn causes_markdown(cfg: &FlightConfig, j: &Judgement) -> String {
     let c = &j.causes;
-    let mut md = format!(
+    let mut md = String::from(
         "\nCauses of the late ticks (each tick one cause, explained by length: see docs/stall-probe.md):\n\n| late ticks | stage_overrun | machine | pipeline_core | unexplained |\n|---|---:|---:|---:|---:|\n"
     );
     for (what, n) in [

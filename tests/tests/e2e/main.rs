@@ -15,6 +15,7 @@
 mod cli;
 mod compare;
 mod faults;
+mod latency_report;
 mod mcap;
 mod pipeline;
 mod python;
