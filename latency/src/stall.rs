@@ -1,15 +1,14 @@
 //! The machine's own stalls, as data and their analysis: what the probe
 //! threads saw ([`Stalls`], one [`CoreStalls`] per probed core, each gap
 //! with its start [ns, CLOCK_MONOTONIC] and length), their summary for the
-//! report, and the attribution of late ticks ([`attribute`]): a pure
-//! function of the late ticks and the gaps (a late tick is the machine's
-//! when a gap overlaps its window). The probe itself, which pins threads
+//! report, and the late ticks ([`Late`]) whose causes
+//! [`crate::cause::attribute`] finds. The probe itself, which pins threads
 //! and reads the clock, is `quad_pipeline::probe`.
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-use crate::Summary;
+use crate::{Summary, TickLatencies};
 
 /// Gaps kept per probed core (16 bytes each: 4 MB per core). The machine
 /// measured ~330 gaps over 10 us per second, so this holds about 13 minutes
@@ -66,6 +65,67 @@ pub struct Stalls {
     pub cores: Vec<CoreStalls>,
 }
 
+/// The gaps of the orchestrator's own spin wait for a deadline (issue 16
+/// item 2): while it waits, the chain is idle, so a gap between two of its
+/// clock reads longer than the threshold is a stall of the pipeline's core.
+/// Kept like a probe's, in a buffer written before the flight.
+#[derive(Debug, Clone, Default)]
+pub struct CoreGaps {
+    /// Gaps over this are stalls [ns] (0: not recording).
+    pub threshold_ns: u64,
+    /// Gaps over the threshold, in time order (at most [`GAP_CAPACITY`]).
+    pub gaps: Vec<Gap>,
+    /// Gaps over the threshold that did not fit into `gaps`.
+    pub dropped: u64,
+    /// Time spent spinning, i.e. watched [ns].
+    pub watched_ns: u64,
+}
+
+impl CoreGaps {
+    /// Ready to record gaps over `threshold_ns` (allocates and writes the buffer).
+    pub fn new(threshold_ns: u64) -> Self {
+        let mut gaps = vec![Gap::default(); GAP_CAPACITY];
+        gaps.clear();
+        CoreGaps {
+            threshold_ns,
+            gaps,
+            dropped: 0,
+            watched_ns: 0,
+        }
+    }
+
+    /// Two consecutive clock reads of the wait loop [ns].
+    #[inline]
+    pub fn observe(&mut self, prev_ns: u64, now_ns: u64) {
+        let len_ns = now_ns.saturating_sub(prev_ns);
+        self.watched_ns += len_ns;
+        if self.threshold_ns == 0 || len_ns <= self.threshold_ns {
+            return;
+        }
+        if self.gaps.len() < GAP_CAPACITY {
+            self.gaps.push(Gap {
+                start_ns: prev_ns,
+                len_ns,
+            });
+        } else {
+            self.dropped += 1;
+        }
+    }
+
+    /// The figures for `latency.json`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let over = self.gaps.len() as u64 + self.dropped;
+        serde_json::json!({
+            "threshold_us": self.threshold_ns as f64 / 1000.0,
+            "method": "the gaps between the clock reads of the orchestrator's spin wait for a deadline (the chain is idle then); a stall while a stage computes shows as its compute time instead",
+            "watched_s": self.watched_ns as f64 * 1e-9,
+            "gaps_over_threshold": over,
+            "max_us": self.gaps.iter().map(|g| g.len_ns).max().unwrap_or(0) as f64 / 1000.0,
+            "gaps_not_kept": self.dropped,
+        })
+    }
+}
+
 /// Which kind of lateness a [`Late`] tick is.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -85,44 +145,14 @@ pub struct Late {
     pub kind: Lateness,
     pub from_ns: u64,
     pub to_ns: u64,
-}
-
-/// Late ticks, split by who is to blame.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Attribution {
-    pub deadline_misses_machine: u64,
-    pub deadline_misses_pipeline: u64,
-    pub late_starts_machine: u64,
-    pub late_starts_pipeline: u64,
-}
-
-/// Attribute each late tick: the machine's if any of `gaps` (each list in
-/// time order, as a probe records them) overlaps its window, else the
-/// pipeline's. Without gaps (no probe), everything is the pipeline's.
-pub fn attribute(late: &[Late], gaps: &[&[Gap]]) -> Attribution {
-    let mut a = Attribution::default();
-    for l in late {
-        let machine = gaps.iter().any(|g| overlapping(g, l.from_ns, l.to_ns));
-        match (l.kind, machine) {
-            (Lateness::DeadlineMiss, true) => a.deadline_misses_machine += 1,
-            (Lateness::DeadlineMiss, false) => a.deadline_misses_pipeline += 1,
-            (Lateness::LateStart, true) => a.late_starts_machine += 1,
-            (Lateness::LateStart, false) => a.late_starts_pipeline += 1,
-        }
-    }
-    a
-}
-
-/// Does a gap of the time-ordered `gaps` overlap `[a_ns, b_ns]`? Gaps of
-/// one probe do not overlap each other, so their ends are ordered too:
-/// binary search for the first gap ending at or after `a_ns`.
-fn overlapping(gaps: &[Gap], a_ns: u64, b_ns: u64) -> bool {
-    let i = gaps.partition_point(|g| g.end_ns() < a_ns);
-    gaps.get(i).is_some_and(|g| g.overlaps(a_ns, b_ns))
+    /// A deadline miss: what the tick's parts took (for [`crate::cause::attribute`]);
+    /// a late start: empty (the tick's chain had not run yet).
+    #[serde(skip)]
+    pub timings: TickLatencies,
 }
 
 impl Stalls {
-    /// The gap lists of the probed cores, for [`attribute`].
+    /// The gap lists of the probed cores, for [`crate::cause::attribute`].
     pub fn gap_lists(&self) -> Vec<&[Gap]> {
         self.cores.iter().map(|c| c.gaps.as_slice()).collect()
     }
@@ -214,81 +244,23 @@ pub fn bucket_counts(h: &Histogram<u64>) -> [(u64, u64); 6] {
 mod tests {
     use super::*;
 
-    fn late(tick: u64, kind: Lateness, from_ns: u64, to_ns: u64) -> Late {
-        Late {
-            tick,
-            kind,
-            from_ns,
-            to_ns,
+    #[test]
+    fn the_wait_keeps_only_the_gaps_over_its_threshold() {
+        let mut g = CoreGaps::new(10_000);
+        for (a, b) in [(0, 500), (500, 20_500), (20_500, 30_500), (30_500, 30_600)] {
+            g.observe(a, b);
         }
-    }
-
-    #[test]
-    fn a_stall_overlapping_the_window_makes_the_miss_the_machines() {
-        let gaps = [
-            Gap {
-                start_ns: 1_000,
-                len_ns: 500,
-            },
-            Gap {
-                start_ns: 10_000,
-                len_ns: 2_000,
-            },
-        ];
-        let late = [
-            // inside the second gap
-            late(0, Lateness::DeadlineMiss, 10_500, 11_000),
-            // window covers the first gap entirely
-            late(1, Lateness::DeadlineMiss, 900, 1_600),
-            // between the gaps: the pipeline's own
-            late(2, Lateness::DeadlineMiss, 2_000, 9_999),
-            // touches the end of the second gap
-            late(3, Lateness::LateStart, 12_000, 12_100),
-            // after everything
-            late(4, Lateness::LateStart, 12_001, 13_000),
-        ];
-        let a = attribute(&late, &[&gaps]);
-        assert_eq!(a.deadline_misses_machine, 2);
-        assert_eq!(a.deadline_misses_pipeline, 1);
-        assert_eq!(a.late_starts_machine, 1);
-        assert_eq!(a.late_starts_pipeline, 1);
-    }
-
-    #[test]
-    fn any_probed_core_can_explain_a_miss_and_no_probe_blames_the_pipeline() {
-        let core0 = [Gap {
-            start_ns: 100,
-            len_ns: 10,
-        }];
-        let core1 = [Gap {
-            start_ns: 5_000,
-            len_ns: 10,
-        }];
-        let late = [late(7, Lateness::DeadlineMiss, 4_990, 5_001)];
         assert_eq!(
-            attribute(&late, &[&core0, &core1]).deadline_misses_machine,
-            1
+            g.gaps,
+            [Gap {
+                start_ns: 500,
+                len_ns: 20_000
+            }]
         );
-        assert_eq!(attribute(&late, &[&core0]).deadline_misses_pipeline, 1);
-        assert_eq!(attribute(&late, &[]).deadline_misses_pipeline, 1);
-    }
-
-    #[test]
-    fn attribution_agrees_with_a_linear_scan_on_many_gaps() {
-        // Gaps of 3 units every 10; windows of every length at every offset.
-        let gaps: Vec<Gap> = (0..100)
-            .map(|i| Gap {
-                start_ns: i * 10,
-                len_ns: 3,
-            })
-            .collect();
-        for a in 0..1000u64 {
-            for w in [0, 1, 5, 7, 20] {
-                let b = a + w;
-                let expect = gaps.iter().any(|g| g.start_ns <= b && g.end_ns() >= a);
-                assert_eq!(overlapping(&gaps, a, b), expect, "window [{a}, {b}]");
-            }
-        }
+        assert_eq!(g.watched_ns, 30_600);
+        let mut off = CoreGaps::default();
+        off.observe(0, 1_000_000);
+        assert!(off.gaps.is_empty());
     }
 
     #[test]

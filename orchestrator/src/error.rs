@@ -10,8 +10,12 @@ use std::path::PathBuf;
 
 /// Exit code for refused input: config, options, output folder.
 pub const EXIT_USAGE: u8 = 2;
-/// Exit code for a run that failed at run time (divergence, stage failure, I/O).
+/// Exit code for a run that failed at run time (divergence, stage failure,
+/// I/O), or a latency budget breached (`check-latency`).
 pub const EXIT_FAILED: u8 = 1;
+/// Exit code for a real-time run that flew every tick but did not hold real
+/// time (`launch --require-realtime`: more than `pipeline.max_miss_rate` missed).
+pub const EXIT_REALTIME: u8 = 3;
 
 /// Why a subcommand did not succeed.
 #[derive(Debug, thiserror::Error)]
@@ -62,6 +66,13 @@ pub enum CliError {
     /// The hidden `pong` side of bench's raw ping-pong.
     #[error("pong: {0}")]
     Pong(#[source] quad_pipeline::bench::BenchError),
+    /// A latency budget file refused (`check-latency --budget`).
+    #[error(transparent)]
+    Budget(#[from] quad_latency::budget::BudgetError),
+    // --- flew, but did not hold real time (exit 3) ---
+    /// `launch --require-realtime`: the `real time not held: ...` line.
+    #[error("{0}")]
+    RealtimeNotHeld(String),
     /// A run that failed for a reason its own layer already described
     /// (e.g. `check-clean` finding leftovers).
     #[error("{0}")]
@@ -70,14 +81,17 @@ pub enum CliError {
 
 impl CliError {
     /// The process exit code: [`EXIT_USAGE`] for refused input,
-    /// [`EXIT_FAILED`] for a failed run.
+    /// [`EXIT_FAILED`] for a failed run or a breached budget,
+    /// [`EXIT_REALTIME`] for real time not held.
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::Config(_)
             | CliError::Setup(_)
             | CliError::Spec(_)
             | CliError::Usage(_)
-            | CliError::Output { .. } => EXIT_USAGE,
+            | CliError::Output { .. }
+            | CliError::Budget(_) => EXIT_USAGE,
+            CliError::RealtimeNotHeld(_) => EXIT_REALTIME,
             CliError::Sweep(e) if e.is_usage() => EXIT_USAGE,
             CliError::Flight(_)
             | CliError::Pipeline(_)
@@ -125,5 +139,9 @@ mod tests {
         let pong = CliError::Pong(silent());
         assert_eq!(pong.exit_code(), 1);
         assert_eq!(pong.to_string(), "pong: ping went silent for 5 s");
+        assert_eq!(
+            CliError::RealtimeNotHeld("real time not held".into()).exit_code(),
+            3
+        );
     }
 }
