@@ -12,7 +12,7 @@ use hdrhistogram::Histogram;
 use serde::Serialize;
 
 use quad_wire::transport::{self, Node, TransportError, WaitStrategy};
-use quad_wire::wire::{self, stage as who, CommandMsg, Header, RunLimits, TickMsg};
+use quad_wire::wire::{self, who, CommandMsg, Header, RunLimits, TickMsg};
 
 /// Round trips at most (the time budget usually ends the measurement first).
 const MAX_ROUND_TRIPS: u64 = 5000;
@@ -37,7 +37,7 @@ pub enum FloorError {
     #[error("the floor's pong thread {0}")]
     Pong(&'static str),
     #[error("cannot pin the floor's pong thread: {0}")]
-    Pin(String),
+    Pin(#[source] quad_wire::host::PinError),
 }
 
 /// Ping-pong for about `budget` from this thread (already placed where the
@@ -122,7 +122,7 @@ fn pong(
     notify: bool,
 ) -> Result<(), FloorError> {
     if let Some(c) = core {
-        quad_wire::stage::pin_to_core(c).map_err(FloorError::Pin)?;
+        quad_wire::host::pin_to_core(c).map_err(FloorError::Pin)?;
     }
     let node = Node::new(run_id, "floor-pong")?;
     let inbox = node.inbox::<TickMsg>()?;

@@ -7,7 +7,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use quad_wire::stage::{self, Fault, Role, StageError, Step};
-use quad_wire::wire::{stage as who, CommandMsg, EstimateMsg};
+use quad_wire::wire::{who, CommandMsg, EstimateMsg};
 
 struct Slow {
     mass_kg: f64,
