@@ -5,7 +5,7 @@ use std::path::Path;
 
 use serde_json::json;
 
-use crate::{Outcome, PROCESSES};
+use crate::outcome::{Outcome, PROCESSES};
 use quad_flight::config::FlightConfig;
 use quad_latency::cause::{self, LateCauses, Rules};
 use quad_latency::realtime::{self, Verdict};

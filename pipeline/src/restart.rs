@@ -12,7 +12,7 @@ use super::error::PipelineError;
 use super::ports::Ports;
 use super::spawner::wait_connected;
 use super::tick::{Sequences, TickLoop};
-use super::Restart;
+use crate::outcome::Restart;
 use quad_flight::config::FailurePolicy;
 
 impl TickLoop<'_> {

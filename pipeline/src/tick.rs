@@ -19,7 +19,7 @@ use super::error::{PipelineError, StartError};
 use super::ports::{take, Ports};
 use super::spawner::{wait_connected, ControllerPlan, Last, Spawner};
 use super::swap::SwapPlan;
-use super::Outcome;
+use crate::outcome::Outcome;
 use quad_flight::config::{FailurePolicy, FlightConfig};
 use quad_flight::Row;
 use quad_flight::RowSink;
@@ -58,12 +58,12 @@ impl Sequences {
 fn take_rt_privileges(
     p: &quad_flight::config::PipelineConfig,
     children: &Children,
-) -> Vec<super::RtProcess> {
+) -> Vec<crate::outcome::RtProcess> {
     let _ = quad_wire::rt::apply(p.rt_priority, p.mlock());
-    let got: Vec<super::RtProcess> = children
+    let got: Vec<crate::outcome::RtProcess> = children
         .pids()
         .into_iter()
-        .map(|(process, pid)| super::RtProcess {
+        .map(|(process, pid)| crate::outcome::RtProcess {
             process,
             state: quad_wire::rt::state_of(pid),
         })

@@ -1,0 +1,63 @@
+//! What a pipeline run produced ([`Outcome`]): the flight record, the
+//! latency recorder, how it ended, and what the report needs besides.
+
+use std::process::ExitStatus;
+use std::time::Instant;
+
+use quad_latency::stall::{CoreGaps, Stalls};
+use quad_latency::Recorder;
+use quad_record::FlightRecord;
+
+use crate::children::Memory;
+use crate::error::PipelineError;
+use crate::floor;
+
+/// The processes of a pipeline, in the order of [`quad_flight::config::Placement`].
+pub const PROCESSES: [&str; 4] = ["orchestrator", "plant", "estimator", "controller"];
+
+/// Everything a pipeline run produced.
+pub struct Outcome {
+    pub run_id: u64,
+    /// The flight record: every completed tick's row, streamed to disk.
+    pub rows: FlightRecord,
+    pub latency: Recorder,
+    pub error: Option<PipelineError>,
+    /// Wall time of the tick loop [s].
+    pub loop_s: f64,
+    /// CLOCK_MONOTONIC [ns] at which the run's failure was noticed
+    /// (comparable with other processes' clocks: tests measure detection with it).
+    pub error_noticed_ns: Option<u64>,
+    /// When the tick loop started (for `loop_s` when a run ends early).
+    pub(crate) loop_start: Option<Instant>,
+    /// How each stage process ended.
+    pub exits: Vec<(&'static str, Option<ExitStatus>)>,
+    /// Restarts of the stage processes (`on_stage_failure = restart`).
+    pub restarts: Vec<Restart>,
+    /// Resident memory [kB] of each process after the first 1000 ticks and at the end.
+    pub memory: Vec<Memory>,
+    /// What the machine-stall probe saw during the run (`None`: not probed), see [`crate::probe`].
+    pub stalls: Option<Stalls>,
+    /// The scheduling and memory locking every process ran with (read back
+    /// from the kernel once the chain was connected; see `pipeline.rt_priority`).
+    pub rt: Vec<RtProcess>,
+    /// The gaps of the orchestrator's own spin wait: stalls of the pipeline's core.
+    pub core_gaps: CoreGaps,
+    /// The raw hop measured before the first tick: the run's floor (`None`: not measured).
+    pub floor: Option<floor::Floor>,
+}
+
+/// What one process got of the real-time privileges asked for.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RtProcess {
+    pub process: &'static str,
+    #[serde(flatten)]
+    pub state: quad_wire::rt::RtState,
+}
+
+/// One restart, for the latency report.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Restart {
+    pub tick: u64,
+    pub reason: String,
+}
+
