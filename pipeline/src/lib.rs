@@ -41,22 +41,21 @@ mod spawner;
 mod swap;
 mod tick;
 
-use std::process::ExitStatus;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use quad_wire::transport;
 use quad_wire::wire;
 
 pub use children::Memory;
-pub use outcome::{Outcome, Restart, RtProcess, PROCESSES};
 pub use error::{PipelineError, SetupError, StartError};
+pub use outcome::{Outcome, Restart, RtProcess, PROCESSES};
 pub use spawner::{check_placement, stage_commands, StageCommands};
 pub use tick::MEMORY_SAMPLE_TICK;
 
 use crate::probe::StallProbe;
 use children::Children;
 use quad_flight::config::{FlightConfig, StallProbeWhen};
-use quad_latency::stall::{CoreGaps, Stalls};
+use quad_latency::stall::CoreGaps;
 use quad_latency::Recorder;
 use quad_record::FlightRecord;
 use spawner::Spawner;

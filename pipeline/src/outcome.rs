@@ -60,4 +60,3 @@ pub struct Restart {
     pub tick: u64,
     pub reason: String,
 }
-
