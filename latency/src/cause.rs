@@ -28,7 +28,8 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use crate::stall::{Gap, Late, Lateness};
+use crate::recorder::{Late, Lateness};
+use crate::stall::Gap;
 use crate::{Metric, TickLatencies};
 
 /// The parts of a tick's chain, in chain order: their values add up to

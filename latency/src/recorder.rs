@@ -6,7 +6,6 @@ use serde::Serialize;
 
 use super::sequence::Seen;
 use super::Metric;
-use crate::stall::{Late, Lateness};
 
 /// Late ticks kept for the attribution (136 bytes each with their timings:
 /// 4.5 MB, written before the flight); later ones are counted, not kept.
@@ -300,4 +299,29 @@ impl Recorder {
             Seen::OutOfOrder => self.out_of_order_samples += 1,
         }
     }
+}
+
+/// Which kind of lateness a [`Late`] tick is.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Lateness {
+    /// The chain was not through within the period: `recv > deadline + period`.
+    #[default]
+    DeadlineMiss,
+    /// The tick left later than the late-start threshold after its deadline.
+    LateStart,
+}
+
+/// A late tick and its window [ns, CLOCK_MONOTONIC]: from its deadline to
+/// the command's arrival (a miss) or to the tick's departure (a late start).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Late {
+    pub tick: u64,
+    pub kind: Lateness,
+    pub from_ns: u64,
+    pub to_ns: u64,
+    /// A deadline miss: what the tick's parts took (for [`crate::cause::attribute`]);
+    /// a late start: empty (the tick's chain had not run yet).
+    #[serde(skip)]
+    pub timings: TickLatencies,
 }

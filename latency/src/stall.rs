@@ -1,14 +1,14 @@
 //! The machine's own stalls, as data and their analysis: what the probe
 //! threads saw ([`Stalls`], one [`CoreStalls`] per probed core, each gap
 //! with its start [ns, CLOCK_MONOTONIC] and length), their summary for the
-//! report, and the late ticks ([`Late`]) whose causes
-//! [`crate::cause::attribute`] finds. The probe itself, which pins threads
+//! report (the late ticks whose causes [`crate::cause::attribute`] finds
+//! are [`crate::recorder::Late`]). The probe itself, which pins threads
 //! and reads the clock, is `quad_pipeline::probe`.
 
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-use crate::{Summary, TickLatencies};
+use crate::Summary;
 
 /// Gaps kept per probed core (16 bytes each: 4 MB per core). The machine
 /// measured ~330 gaps over 10 us per second, so this holds about 13 minutes
@@ -124,31 +124,6 @@ impl CoreGaps {
             "gaps_not_kept": self.dropped,
         })
     }
-}
-
-/// Which kind of lateness a [`Late`] tick is.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Lateness {
-    /// The chain was not through within the period: `recv > deadline + period`.
-    #[default]
-    DeadlineMiss,
-    /// The tick left later than the late-start threshold after its deadline.
-    LateStart,
-}
-
-/// A late tick and its window [ns, CLOCK_MONOTONIC]: from its deadline to
-/// the command's arrival (a miss) or to the tick's departure (a late start).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
-pub struct Late {
-    pub tick: u64,
-    pub kind: Lateness,
-    pub from_ns: u64,
-    pub to_ns: u64,
-    /// A deadline miss: what the tick's parts took (for [`crate::cause::attribute`]);
-    /// a late start: empty (the tick's chain had not run yet).
-    #[serde(skip)]
-    pub timings: TickLatencies,
 }
 
 impl Stalls {
