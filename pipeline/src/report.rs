@@ -89,7 +89,7 @@ fn json_report(
         "pipeline_core_stalls": (o.core_gaps.threshold_ns > 0).then(|| o.core_gaps.to_json()),
         "max_miss_rate": p.max_miss_rate,
         "realtime": judged.verdict,
-        "floor": o.floor,
+        "floor": floor_json(o),
         "machine_stalls": o.stalls.as_ref().map(|s| s.to_json(o.latency.run_start_ns())),
         "tick_breakdown": o.latency.breakdown(),
         "placement": placement,
@@ -310,3 +310,32 @@ fn causes_markdown(cfg: &FlightConfig, j: &Judgement) -> String {
     }
     md
 }
+
+/// The run's floor as relative budgets use it. A raw hop measured before
+/// the first tick cannot honestly be slower than the run's own fastest hop:
+/// when that measurement was disturbed (seen under load: a 1 ms floor beside
+/// 10 us hops), the fastest hop's p50 bounds it, and `bounded_by_fastest_hop`
+/// says so; `measured_raw_hop_p50_ns` keeps what was measured.
+fn floor_json(o: &Outcome) -> serde_json::Value {
+    let Some(f) = &o.floor else {
+        return serde_json::Value::Null;
+    };
+    let fastest_hop_ns = [
+        Metric::HopOrchestratorToPlant,
+        Metric::HopPlantToEstimator,
+        Metric::HopEstimatorToController,
+        Metric::HopControllerToOrchestrator,
+    ]
+    .iter()
+    .map(|m| o.latency.histogram(*m))
+    .filter(|h| !h.is_empty())
+    .map(|h| h.value_at_quantile(0.5))
+    .min();
+    let p50 = fastest_hop_ns.map_or(f.raw_hop_p50_ns, |h| f.raw_hop_p50_ns.min(h));
+    let mut v = serde_json::to_value(f).unwrap_or(serde_json::Value::Null);
+    v["measured_raw_hop_p50_ns"] = f.raw_hop_p50_ns.into();
+    v["raw_hop_p50_ns"] = p50.into();
+    v["bounded_by_fastest_hop"] = (p50 < f.raw_hop_p50_ns).into();
+    v
+}
+
