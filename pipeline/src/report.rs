@@ -338,4 +338,3 @@ fn floor_json(o: &Outcome) -> serde_json::Value {
     v["bounded_by_fastest_hop"] = (p50 < f.raw_hop_p50_ns).into();
     v
 }
-
