@@ -201,8 +201,10 @@ pub fn attribute(
             }
         }
         let seen = |gaps: &[Gap]| longest_overlap(gaps, l.from_ns, l.to_ns) + slack >= lateness;
+        // Explained when the parts together (the inherited backlog
+        // included) make up the lateness; the cause named is the largest.
         let cause = match mix.largest() {
-            Some((c, explained)) if explained + slack >= lateness => c,
+            Some((c, _)) if mix.total() + slack >= lateness => c,
             _ if machine.iter().any(|g| seen(g)) => Cause::Machine,
             _ if seen(pipeline_core) => Cause::PipelineCore,
             _ => Cause::Unexplained,
