@@ -181,6 +181,7 @@ pub fn attribute(
         };
         let slack = rules.slack(lateness);
         let mut mix = Mix::default();
+        let mut inherited = false;
         // The backlog this tick inherited (the previous tick was still in
         // flight at this tick's deadline), made of what the previous one's was.
         if let Some((_, recv, prev)) = last_miss
@@ -193,6 +194,7 @@ pub fn attribute(
             };
             let carried = jitter.saturating_sub(allowance).min(recv - l.from_ns);
             mix.add_scaled(prev, carried);
+            inherited = carried > 0;
         }
         if l.kind == Lateness::DeadlineMiss {
             for (m, share) in CHAIN.iter().zip(shares) {
@@ -201,10 +203,14 @@ pub fn attribute(
             }
         }
         let seen = |gaps: &[Gap]| longest_overlap(gaps, l.from_ns, l.to_ns) + slack >= lateness;
-        // Explained when the parts together (the inherited backlog
-        // included) make up the lateness; the cause named is the largest.
+        // Explained when one part makes up the lateness or, for a tick that
+        // inherited a backlog, when the backlog and its own parts together
+        // do; the cause named is the largest part.
+        let covered = |one: u64| {
+            one + slack >= lateness || (inherited && mix.total() + slack >= lateness)
+        };
         let cause = match mix.largest() {
-            Some((c, _)) if mix.total() + slack >= lateness => c,
+            Some((c, one)) if covered(one) => c,
             _ if machine.iter().any(|g| seen(g)) => Cause::Machine,
             _ if seen(pipeline_core) => Cause::PipelineCore,
             _ => Cause::Unexplained,
