@@ -206,9 +206,8 @@ pub fn attribute(
         // Explained when one part makes up the lateness or, for a tick that
         // inherited a backlog, when the backlog and its own parts together
         // do; the cause named is the largest part.
-        let covered = |one: u64| {
-            one + slack >= lateness || (inherited && mix.total() + slack >= lateness)
-        };
+        let covered =
+            |one: u64| one + slack >= lateness || (inherited && mix.total() + slack >= lateness);
         let cause = match mix.largest() {
             Some((c, one)) if covered(one) => c,
             _ if machine.iter().any(|g| seen(g)) => Cause::Machine,
