@@ -32,7 +32,7 @@ pub struct Breakdown {
 
 /// The chain's parts, in order: the first ten of [`Metric::ALL`], which lists
 /// them in the order a tick runs through them.
-const CHAIN: &[Metric] = Metric::ALL.split_at(10).0;
+const CHAIN: [Metric; 10] = Metric::CHAIN;
 
 impl Recorder {
     /// The breakdown of this run's ticks; `None` before the first tick.

@@ -32,20 +32,8 @@ use crate::recorder::{Late, Lateness};
 use crate::stall::Gap;
 use crate::{Metric, TickLatencies};
 
-/// The parts of a tick's chain, in chain order: their values add up to
-/// its end-to-end time (see [`crate::breakdown`]).
-pub const CHAIN: [Metric; 10] = [
-    Metric::HopOrchestratorToPlant,
-    Metric::ComputePlant,
-    Metric::OverheadPlant,
-    Metric::HopPlantToEstimator,
-    Metric::ComputeEstimator,
-    Metric::OverheadEstimator,
-    Metric::HopEstimatorToController,
-    Metric::ComputeController,
-    Metric::OverheadController,
-    Metric::HopControllerToOrchestrator,
-];
+/// The parts of a tick's chain (see [`crate::breakdown`]).
+pub const CHAIN: [Metric; 10] = Metric::CHAIN;
 
 /// The fraction of a tick's lateness an explanation may fall short by.
 pub const SLACK_FRACTION: f64 = 0.05;

@@ -55,6 +55,21 @@ pub enum Metric {
 }
 
 impl Metric {
+    /// The parts of a tick's chain, in chain order (the head of
+    /// [`Metric::ALL`]): per tick their values add up to its end-to-end time.
+    pub const CHAIN: [Metric; 10] = match Metric::ALL.first_chunk::<10>() {
+        Some(c) => *c,
+        None => panic!("ALL starts with the chain"),
+    };
+
+    /// The four hops of the chain, in chain order.
+    pub const HOPS: [Metric; 4] = [
+        Metric::HopOrchestratorToPlant,
+        Metric::HopPlantToEstimator,
+        Metric::HopEstimatorToController,
+        Metric::HopControllerToOrchestrator,
+    ];
+
     pub const ALL: [Metric; 13] = [
         Metric::HopOrchestratorToPlant,
         Metric::ComputePlant,

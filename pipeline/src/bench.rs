@@ -256,12 +256,7 @@ fn bench_one(
         .map(|e| e.to_string());
     let q = |m: Metric, at: f64| o.latency.histogram(m).value_at_quantile(at) as f64 / 1000.0;
     let med = |m: Metric| q(m, 0.5);
-    let mut hops = [
-        med(Metric::HopOrchestratorToPlant),
-        med(Metric::HopPlantToEstimator),
-        med(Metric::HopEstimatorToController),
-        med(Metric::HopControllerToOrchestrator),
-    ];
+    let mut hops = Metric::HOPS.map(med);
     hops.sort_by(f64::total_cmp);
     let hop = 0.5 * (hops[1] + hops[2]);
     let e2e = Summary::of(o.latency.histogram(Metric::EndToEnd));

@@ -320,17 +320,12 @@ fn floor_json(o: &Outcome) -> serde_json::Value {
     let Some(f) = &o.floor else {
         return serde_json::Value::Null;
     };
-    let fastest_hop_ns = [
-        Metric::HopOrchestratorToPlant,
-        Metric::HopPlantToEstimator,
-        Metric::HopEstimatorToController,
-        Metric::HopControllerToOrchestrator,
-    ]
-    .iter()
-    .map(|m| o.latency.histogram(*m))
-    .filter(|h| !h.is_empty())
-    .map(|h| h.value_at_quantile(0.5))
-    .min();
+    let fastest_hop_ns = Metric::HOPS
+        .iter()
+        .map(|m| o.latency.histogram(*m))
+        .filter(|h| !h.is_empty())
+        .map(|h| h.value_at_quantile(0.5))
+        .min();
     let p50 = fastest_hop_ns.map_or(f.raw_hop_p50_ns, |h| f.raw_hop_p50_ns.min(h));
     let mut v = serde_json::to_value(f).unwrap_or(serde_json::Value::Null);
     v["measured_raw_hop_p50_ns"] = f.raw_hop_p50_ns.into();
