@@ -106,8 +106,44 @@ pub fn bin(name: &str) -> PathBuf {
     p
 }
 
-/// A fresh, unique folder under the target folder for one test's outputs.
-pub fn out_dir(tag: &str) -> PathBuf {
+/// A test's output folder: removed when the test ends well, kept (and its
+/// path printed) when it panics, so a failure leaves its evidence and a green
+/// suite leaves nothing under the target folder.
+#[derive(Debug)]
+pub struct OutDir(PathBuf);
+
+impl std::ops::Deref for OutDir {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for OutDir {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for OutDir {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.as_os_str()
+    }
+}
+
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("test outputs kept in {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// A fresh, unique folder under the target folder for one test's outputs
+/// (see [`OutDir`]: gone when the test passes).
+pub fn out_dir(tag: &str) -> OutDir {
     static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
     let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let nanos = std::time::SystemTime::now()
@@ -118,7 +154,7 @@ pub fn out_dir(tag: &str) -> PathBuf {
         .join("e2e-out")
         .join(format!("{tag}-{}-{n}-{nanos}", std::process::id()));
     std::fs::create_dir_all(&p).expect("create test output folder");
-    p
+    OutDir(p)
 }
 
 /// Run `cmd`, killing it after `limit`; returns its output.
@@ -549,7 +585,7 @@ pub fn assert_same_trajectory(a: &Path, b: &Path) {
 
 /// A folder of fake `plant` / `estimator` / `controller` executables that
 /// only create `<dir>/marker-<name>` when run (proof that a stage was started).
-pub fn fake_stage_dir(tag: &str, leave_out: Option<&str>) -> PathBuf {
+pub fn fake_stage_dir(tag: &str, leave_out: Option<&str>) -> OutDir {
     use std::os::unix::fs::PermissionsExt;
     let d = out_dir(tag);
     for n in ["plant", "estimator", "controller"] {

@@ -76,7 +76,8 @@ mod tests {
     fn exclusive_waits_for_shared_and_shared_for_exclusive() {
         // A lock file of its own: this test must neither wait for the
         // end-to-end tests running beside it nor hold them up.
-        let path = crate::out_dir("serial-self-test").join("lock");
+        let dir = crate::out_dir("serial-self-test");
+        let path = dir.join("lock");
         let a = lock_file(&path, libc::LOCK_SH);
         let b = lock_file(&path, libc::LOCK_SH); // two shared holders at once
         let got = Arc::new(AtomicBool::new(false));

@@ -51,7 +51,7 @@ fn a_stage_refuses_an_orchestrator_of_another_protocol_with_its_version() {
 /// orchestrator passes, with the exit code of its version. (Without that
 /// argument it would wait for ticks on its own version's services, as a real
 /// v2 stage does, and the run would end in a connect timeout.)
-fn stage_dir_with_newer_plant(tag: &str) -> std::path::PathBuf {
+fn stage_dir_with_newer_plant(tag: &str) -> e2e_tests::OutDir {
     use std::os::unix::fs::PermissionsExt;
     let d = out_dir(tag);
     let v = PROTOCOL_VERSION + 1;
