@@ -61,3 +61,45 @@ impl FromStr for WaitStrategy {
         }
     }
 }
+
+/// Which iceoryx2 event wakes a blocked receiver (`pipeline.event`, the
+/// stages' `--event`). Every process of a run must use the same: a listener
+/// of one never hears a notifier of the other.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Hash)]
+pub enum WakeEvent {
+    /// iceoryx2's default (`ipc::Service`): a unix datagram socket per
+    /// listener, a `sendto` per notification. The only one the iceoryx2
+    /// Python bindings (and so the Python SDK) speak.
+    #[default]
+    Socket,
+    /// A process-shared semaphore in shared memory (iceoryx2-cal's
+    /// `SemaphoreShmCountingBitSet`, a futex on Linux): cheaper wake-ups,
+    /// most of all across cores; only this project's Rust processes speak it.
+    Futex,
+}
+
+impl WakeEvent {
+    /// Both, in the order the bench shows them.
+    pub const ALL: [WakeEvent; 2] = [WakeEvent::Socket, WakeEvent::Futex];
+}
+
+impl fmt::Display for WakeEvent {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            WakeEvent::Socket => "socket",
+            WakeEvent::Futex => "futex",
+        })
+    }
+}
+
+/// `"socket" | "futex"`.
+impl FromStr for WakeEvent {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim() {
+            "socket" => Ok(WakeEvent::Socket),
+            "futex" => Ok(WakeEvent::Futex),
+            other => Err(format!("event {other:?}: expected socket or futex")),
+        }
+    }
+}

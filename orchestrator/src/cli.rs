@@ -15,8 +15,8 @@ use estimator::EstimatorKind;
 use plant::IntegratorKind;
 
 use quad_flight::config::{
-    self, parse_set, FailurePolicy, FlightConfig, LoadError, Named, Overrides, Placement, RtClock,
-    Scenario, SwapConfig, Wait,
+    self, parse_set, CpuBudget, FailurePolicy, FlightConfig, LoadError, Named, Overrides,
+    PlacementChoice, RtClock, Scenario, SwapConfig, Wait,
 };
 
 /// `orchestrator`: fly the quadrotor in process (`sim`) or as a multi-process pipeline (`launch`).
@@ -66,9 +66,12 @@ pub enum Cmd {
         /// Time budget per configuration [s] (pathological ones stop early).
         #[arg(long, default_value_t = 5.0)]
         budget: f64,
-        /// Only these configurations: `PLACEMENT/WAIT`, e.g. `one-core/block` (repeatable).
+        /// Only these configurations: `PLACEMENT/WAIT[/EVENT]`, e.g. `one-core/block/futex` (repeatable).
         #[arg(long = "only")]
         only: Vec<String>,
+        /// Save the rows' figures for `placement = "auto"` on this machine (see `quad_pipeline::shape::cache`).
+        #[arg(long)]
+        save: bool,
         /// Bench this controller program instead of the built-in controller
         /// (e.g. `".venv/bin/python python/examples/nsmc.py"`).
         #[arg(long)]
@@ -336,9 +339,9 @@ impl FlightArgs {
 /// The pipeline's own options of `launch` (and `bench`).
 #[derive(Debug, Clone, Args)]
 pub struct PipelineArgs {
-    /// Cores of orchestrator,plant,estimator,controller: a preset (one-core, orch-alone, alternate, unpinned) or e.g. `0,1,1,1`.
+    /// Cores of orchestrator,plant,estimator,controller: auto (default: the fastest measured), a preset (one-core, orch-alone, alternate, unpinned) or e.g. `0,1,1,1`.
     #[arg(long)]
-    pub placement: Option<Placement>,
+    pub placement: Option<PlacementChoice>,
     /// Wait strategy of every process: block, spin, yield, hybrid or hybrid:<us>; or four, comma-separated.
     #[arg(long)]
     pub wait: Option<Wait>,
@@ -363,6 +366,9 @@ pub struct PipelineArgs {
     /// SCHED_FIFO priority 1-99 for every process, with memory locking (when the machine grants them; a warning otherwise).
     #[arg(long)]
     pub rt_priority: Option<u32>,
+    /// Real time with `--placement auto`: busy (the stages may poll) or idle (they block; default).
+    #[arg(long)]
+    pub cpu_budget: Option<CpuBudget>,
 }
 
 impl PipelineArgs {
@@ -379,7 +385,8 @@ impl PipelineArgs {
             self.on_stage_failure.map(FailurePolicy::from).as_ref(),
         )?;
         n.set_opt("pipeline.rt_clock", self.rt_clock.as_ref())?;
-        n.set_opt("pipeline.rt_priority", self.rt_priority.as_ref())
+        n.set_opt("pipeline.rt_priority", self.rt_priority.as_ref())?;
+        n.set_opt("pipeline.cpu_budget", self.cpu_budget.as_ref())
     }
 }
 
@@ -401,7 +408,7 @@ pub fn load_config(
 
 /// The config field each named option sets (see [`FlightArgs::named`] and
 /// [`PipelineArgs::named`]), so that a refusal by clap names the field too.
-pub const OPTION_FIELDS: [(&str, &str); 19] = [
+pub const OPTION_FIELDS: [(&str, &str); 20] = [
     ("--scenario", "scenario"),
     ("--controller", "controller"),
     ("--observer", "observer"),
@@ -421,6 +428,7 @@ pub const OPTION_FIELDS: [(&str, &str); 19] = [
     ("--on-stage-failure", "pipeline.on_stage_failure"),
     ("--rt-clock", "pipeline.rt_clock"),
     ("--rt-priority", "pipeline.rt_priority"),
+    ("--cpu-budget", "pipeline.cpu_budget"),
 ];
 
 /// A clap error as the one line the user sees (without the usage block and
@@ -443,16 +451,6 @@ pub fn one_line_error(e: &clap::Error) -> String {
         }
     }
     line
-}
-
-/// `bench --only PLACEMENT/WAIT`, e.g. `one-core/block`.
-pub fn parse_bench_only(o: &str) -> Result<(Placement, Wait), String> {
-    let (p, w) = o
-        .split_once('/')
-        .ok_or_else(|| format!("--only `{o}`: expected PLACEMENT/WAIT"))?;
-    let p = p.parse().map_err(|e| format!("--only `{o}`: {e}"))?;
-    let w = w.parse().map_err(|e| format!("--only `{o}`: {e}"))?;
-    Ok((p, w))
 }
 
 #[cfg(test)]
@@ -610,7 +608,7 @@ mod tests {
         };
         let c = load_config(&flight, Some(&pipeline)).expect("loads");
         assert_eq!(
-            c.pipeline.placement.cores,
+            c.pipeline.placement.cores(),
             [Some(0), Some(1), None, Some(1)]
         );
         assert_eq!(c.pipeline.wait.to_string(), "spin,block,block,block");

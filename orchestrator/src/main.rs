@@ -43,8 +43,9 @@ fn main() -> ExitCode {
             budget,
             only,
             controller_cmd,
+            save,
             out,
-        } => cmd::bench::bench(&flight, ticks, budget, &only, controller_cmd, &out),
+        } => cmd::bench::bench(&flight, ticks, budget, &only, controller_cmd, save, &out),
         Cmd::Pong { args } => quad_pipeline::bench::pong(&args).map_err(CliError::Pong),
         Cmd::CheckClean { run_id, orphans } => {
             cmd::check_clean::check_clean(run_id.as_deref(), orphans)

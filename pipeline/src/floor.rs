@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-use quad_wire::transport::{self, Node, TransportError, WaitStrategy};
+use quad_wire::transport::{self, Node, TransportError, WaitStrategy, WakeEvent};
 use quad_wire::wire::{self, who, CommandMsg, Header, RunLimits, TickMsg};
 
 /// Round trips at most (the time budget usually ends the measurement first).
@@ -43,15 +43,16 @@ pub enum FloorError {
 /// Ping-pong for about `budget` from this thread (already placed where the
 /// orchestrator runs, waiting with `ping_wait`) to a thread on `pong_core`
 /// waiting with `pong_wait`, on services of a fresh run id that are gone
-/// when this returns.
+/// when this returns, woken by `event`.
 pub fn measure(
     budget: Duration,
     ping_wait: WaitStrategy,
     pong_core: Option<usize>,
     pong_wait: WaitStrategy,
+    event: WakeEvent,
 ) -> Result<Floor, FloorError> {
     let run_id = transport::unique_run_id();
-    let node = Node::new(run_id, "floor-ping")?;
+    let node = Node::new(run_id, "floor-ping", event)?;
     let _services = node.create_services(&RunLimits::default())?;
     let mut out = node.outbox::<TickMsg>()?;
     out.set_notify(pong_wait.needs_notify());
@@ -59,7 +60,7 @@ pub fn measure(
     let notify_back = ping_wait.needs_notify();
     let pong = std::thread::Builder::new()
         .name("floor-pong".into())
-        .spawn(move || pong(run_id, pong_core, pong_wait, notify_back))
+        .spawn(move || pong(run_id, pong_core, pong_wait, notify_back, event))
         .map_err(|_| FloorError::Pong("cannot start"))?;
     let result = ping(&out, &inbox, run_id, ping_wait, budget);
     let mut stop = Header::new(who::ORCHESTRATOR, run_id, 0, 0.0);
@@ -120,11 +121,12 @@ fn pong(
     core: Option<usize>,
     wait: WaitStrategy,
     notify: bool,
+    event: WakeEvent,
 ) -> Result<(), FloorError> {
     if let Some(c) = core {
         quad_wire::host::pin_to_core(c).map_err(FloorError::Pin)?;
     }
-    let node = Node::new(run_id, "floor-pong")?;
+    let node = Node::new(run_id, "floor-pong", event)?;
     let inbox = node.inbox::<TickMsg>()?;
     let mut out = node.outbox::<CommandMsg>()?;
     out.set_notify(notify);

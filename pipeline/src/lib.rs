@@ -22,6 +22,7 @@
 //! * [`swap`] and [`restart`]: hot swap and the restart policy, between two ticks;
 //! * [`diagnose`]: naming the stage to blame; [`error`]: why a run ended;
 //! * [`probe`]: the machine-stall probe threads (their analysis is `quad_latency::stall`);
+//! * [`shape`]: settling `placement = "auto"` and the wake-up event before the first tick;
 //! * [`floor`]: the run's raw hop, measured before the first tick (relative latency budgets);
 //! * [`report`]: the latency report (`latency.json`, `latency.md`, `latency.hlog`);
 //! * [`bench`]: `orchestrator bench`, the tick time of each placement and wait strategy.
@@ -37,6 +38,7 @@ mod ports;
 pub mod probe;
 pub mod report;
 mod restart;
+pub mod shape;
 mod spawner;
 mod swap;
 mod tick;
@@ -64,6 +66,8 @@ use tick::TickLoop;
 /// Run the flight as a pipeline, recording into `rows`. Never leaves a stage process behind.
 /// `progress(ticks_done)` is called every 64 ticks; returning `false` stops
 /// the run early (it then ends with [`PipelineError::Aborted`]).
+/// With `pipeline.placement = "auto"` the shape is settled first (at most
+/// [`shape::AUTO_BUDGET`] of measurement, see [`shape`]); [`Outcome::settled`] says how.
 pub fn launch(
     cfg: &FlightConfig,
     cmds: &StageCommands,
@@ -73,6 +77,8 @@ pub fn launch(
     let run_id = transport::unique_run_id();
     // Resources of crashed earlier runs must not block this one.
     transport::cleanup_dead_nodes();
+    let (settled_cfg, settled) = shape::settle(cfg);
+    let cfg = &settled_cfg;
     let mut children = Children::new();
     let mut out = Outcome {
         run_id,
@@ -89,6 +95,7 @@ pub fn launch(
         stalls: None,
         core_gaps: CoreGaps::default(),
         floor: None,
+        settled,
     };
     let mask = quad_wire::host::affinity();
     let sched = quad_wire::rt::Saved::now();
@@ -138,7 +145,7 @@ fn start_stall_probe(cfg: &FlightConfig) -> Option<StallProbe> {
     let cores = p
         .stall_probe_cores
         .clone()
-        .unwrap_or_else(|| crate::probe::idle_cores(&p.placement.cores));
+        .unwrap_or_else(|| crate::probe::idle_cores(&p.placement.cores()));
     if cores.is_empty() {
         eprintln!("orchestrator: no stall probe: the placement leaves no core idle (set pipeline.stall_probe_cores to probe a pipeline core; it then competes with the stages)");
         return None;

@@ -44,6 +44,8 @@ pub struct Outcome {
     pub core_gaps: CoreGaps,
     /// The raw hop measured before the first tick: the run's floor (`None`: not measured).
     pub floor: Option<floor::Floor>,
+    /// The shape the run flew (placement, wait, event) and how it was settled.
+    pub settled: crate::shape::Settled,
 }
 
 /// What one process got of the real-time privileges asked for.

@@ -28,8 +28,12 @@ pub(super) struct Ports {
 impl Ports {
     /// Create the run's services with `limits` (exactly the run's processes
     /// may attach), then open the orchestrator's own ports on them.
-    pub(super) fn open(run_id: u64, limits: &RunLimits) -> Result<Self, TransportError> {
-        let node = Node::new(run_id, "orchestrator")?;
+    pub(super) fn open(
+        run_id: u64,
+        limits: &RunLimits,
+        event: transport::WakeEvent,
+    ) -> Result<Self, TransportError> {
+        let node = Node::new(run_id, "orchestrator", event)?;
         let services = node.create_services(limits)?;
         let telemetry = node.outbox()?;
         Ok(Ports {
@@ -97,7 +101,7 @@ impl Ports {
     }
 
     pub(super) fn interrupted(&self) -> bool {
-        self.node.raw().wait(Duration::ZERO).is_err()
+        self.node.terminated()
     }
 
     /// Throw away whatever an earlier chain left in the queues (before a restart).

@@ -64,10 +64,10 @@ fn json_report(
     }
     let placement: serde_json::Map<String, serde_json::Value> = PROCESSES
         .iter()
-        .zip(p.placement.cores.iter())
+        .zip(o.settled.placement.cores.iter())
         .map(|(n, c)| (n.to_string(), json!(c)))
         .collect();
-    Ok(json!({
+    let mut doc = json!({
         "run_id": format!("{:016x}", o.run_id),
         "mode": mode_name(cfg),
         "rate_hz": p.rate_hz,
@@ -93,8 +93,8 @@ fn json_report(
         "machine_stalls": o.stalls.as_ref().map(|s| s.to_json(o.latency.run_start_ns())),
         "tick_breakdown": o.latency.breakdown(),
         "placement": placement,
-        "placement_name": p.placement.to_string(),
-        "wait_strategy": p.wait.to_string(),
+        "placement_name": o.settled.placement.to_string(),
+        "wait_strategy": o.settled.wait.to_string(),
         "rt_clock": p.rt_clock.to_string(),
         "rt_priority_requested": p.rt_priority,
         "mlock_requested": p.mlock(),
@@ -106,7 +106,22 @@ fn json_report(
         "restarts": o.restarts,
         "memory": o.memory,
         "swap": cfg.swap,
-    }))
+    });
+    // Issue 19: the shape as configured and as settled (beside the rest:
+    // one json! of them all exceeds the macro's recursion limit).
+    let extra = [
+        ("placement_setting", json!(p.placement.to_string())),
+        ("event", json!(o.settled.event.to_string())),
+        ("event_reason", json!(o.settled.event_reason)),
+        (
+            "placement_auto",
+            serde_json::to_value(&o.settled.auto).map_err(std::io::Error::other)?,
+        ),
+    ];
+    if let Some(map) = doc.as_object_mut() {
+        map.extend(extra.into_iter().map(|(k, v)| (k.to_string(), v)));
+    }
+    Ok(doc)
 }
 
 /// The real-time clock and privileges of a run, for `latency.md` (empty
@@ -135,6 +150,54 @@ fn rt_lines(cfg: &FlightConfig, o: &Outcome) -> String {
     s
 }
 
+/// The placement as `latency.md` states it: the cores, and how `auto` chose them.
+fn placement_line(s: &crate::shape::Settled) -> String {
+    match &s.auto {
+        None => s.placement.to_string(),
+        Some(a) => format!(
+            "{} (auto, {}; {}, {:.0} ms{})",
+            s.placement,
+            a.goal,
+            a.source,
+            a.took_ms,
+            if a.chosen.is_none() {
+                "; nothing could be measured: the fallback"
+            } else {
+                ""
+            }
+        ),
+    }
+}
+
+/// `auto`'s candidates and their figures (empty for a fixed placement).
+fn auto_table(s: &crate::shape::Settled) -> String {
+    let Some(a) = &s.auto else {
+        return String::new();
+    };
+    let mut t = String::from("The candidates of `placement = \"auto\"` (a round = the chain's four hops without compute; from the cache: bench ticks):\n\n| placement | wait | rounds/s | round p50 | round p99 | rounds | |\n|---|---|---:|---:|---:|---:|---|\n");
+    for (i, m) in a.candidates.iter().enumerate() {
+        let mark = if a.chosen == Some(i) { "chosen" } else { "" };
+        let c = &m.candidate;
+        match &m.figures {
+            Ok(f) => t.push_str(&format!(
+                "| {} | {} | {:.0} | {:.2} | {:.2} | {} | {mark} |\n",
+                c.placement,
+                c.wait,
+                f.per_s,
+                f.p50_ns as f64 / 1e3,
+                f.p99_ns as f64 / 1e3,
+                f.rounds
+            )),
+            Err(e) => t.push_str(&format!(
+                "| {} | {} | - | - | - | - | not measured: {e} |\n",
+                c.placement, c.wait
+            )),
+        }
+    }
+    t.push('\n');
+    t
+}
+
 /// The text of `latency.md`.
 fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summary)]) -> String {
     let p = &cfg.pipeline;
@@ -153,10 +216,12 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         md.push_str(&format!("Run stopped early: {e}\n\n"));
     }
     md.push_str(&format!(
-        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- ticks: {} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n\nAll times in microseconds.\n\n",
+        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- wake-up event: {} ({})\n- ticks: {} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n\nAll times in microseconds.\n\n",
         cpu_description(),
-        p.placement,
-        p.wait,
+        placement_line(&o.settled),
+        o.settled.wait,
+        o.settled.event,
+        o.settled.event_reason,
         o.rows.len(),
         cfg.ticks(),
         o.loop_s,
@@ -167,6 +232,7 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         o.latency.deadline_misses,
     ));
     md.push_str(&rt_lines(cfg, o));
+    md.push_str(&auto_table(&o.settled));
     md.push_str(&markdown_table(summaries));
     if let Some(b) = o.latency.breakdown() {
         md.push_str(&b.markdown());

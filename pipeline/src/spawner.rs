@@ -95,7 +95,7 @@ fn which(prog: &str) -> Option<PathBuf> {
 pub fn check_placement(cfg: &FlightConfig) -> Result<(), SetupError> {
     // SAFETY: sysconf has no preconditions.
     let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(0) as usize;
-    if let Some(c) = cfg.pipeline.placement.max_core() {
+    if let Some(c) = cfg.pipeline.placement.fixed().and_then(|p| p.max_core()) {
         if c >= n {
             return Err(SetupError::NoSuchCore { core: c, cores: n });
         }
@@ -137,10 +137,11 @@ impl Spawner<'_> {
         StageArgs {
             run_id: self.run_id,
             wait: waits[i],
-            core: p.placement.cores[i],
+            core: p.placement.cores()[i],
             notify: waits[(i + 1) % 4].needs_notify(),
             rt_priority: p.rt_priority,
             mlock: p.mlock(),
+            event: self.cfg.wake_event().0,
         }
     }
 

@@ -97,13 +97,15 @@ fn take_rt_privileges(
 /// The run's floor (`pipeline.floor_ms` of raw ping-pong, see
 /// [`super::floor`]) from the orchestrator's pinned thread; a floor that
 /// cannot be measured is a warning.
-fn measure_floor(p: &quad_flight::config::PipelineConfig) -> Option<super::floor::Floor> {
+fn measure_floor(cfg: &FlightConfig) -> Option<super::floor::Floor> {
+    let (p, event) = (&cfg.pipeline, cfg.wake_event().0);
     if p.floor_ms == 0 {
         return None;
     }
     let waits = p.wait.0;
     let budget = Duration::from_millis(p.floor_ms);
-    match super::floor::measure(budget, waits[0], p.placement.cores[1], waits[1]) {
+    let cores = p.placement.cores();
+    match super::floor::measure(budget, waits[0], cores[1], waits[1], event) {
         Ok(f) => Some(f),
         Err(e) => {
             eprintln!("orchestrator: warning: no floor measured: {e}");
@@ -164,7 +166,8 @@ impl<'a> TickLoop<'a> {
             controllers: 1 + usize::from(cfg.swap.is_some()),
             orchestrator_commands: p.on_stage_failure == FailurePolicy::Restart,
         };
-        let mut ports = Ports::open(spawner.run_id, &limits).map_err(StartError::Ports)?;
+        let mut ports =
+            Ports::open(spawner.run_id, &limits, cfg.wake_event().0).map_err(StartError::Ports)?;
         ports.ticks.set_notify(waits[1].needs_notify());
         let plan = ControllerPlan {
             kind: cfg.controller,
@@ -176,13 +179,13 @@ impl<'a> TickLoop<'a> {
         spawner.controller(children, plan, None, None)?;
         let connect_timeout = Duration::from_millis(p.connect_timeout_ms);
         wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
-        if let Some(c) = p.placement.cores[0] {
+        if let Some(c) = p.placement.cores()[0] {
             quad_wire::host::pin_to_core(c).map_err(StartError::Pin)?;
         }
         if p.rt_priority.is_some() || p.mlock() {
             out.rt = take_rt_privileges(p, children);
         }
-        out.floor = measure_floor(p);
+        out.floor = measure_floor(cfg);
         eprintln!(
             "orchestrator: run {:016x}: stages connected, flying {} ticks",
             spawner.run_id,

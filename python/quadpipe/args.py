@@ -3,7 +3,8 @@
 The orchestrator starts ``--controller-cmd "python3 mine.py --kp 30"`` as
 
     python3 mine.py --kp 30 --run-id <16 hex digits> --wait block|spin|yield|hybrid[:us]
-                    [--core N] [--no-notify] [--rt-priority P] [--mlock] [--protocol V]
+                    [--core N] [--no-notify] [--rt-priority P] [--mlock] [--event socket]
+                    [--protocol V]
 
 The SDK takes its own options (:data:`WITH_VALUE` and :data:`FLAGS`, with
 the value that follows an option of :data:`WITH_VALUE`) and leaves every
@@ -22,7 +23,7 @@ from . import wire
 from .errors import StageExit
 
 #: The SDK's options that take a value (the next argument).
-WITH_VALUE = ("--run-id", "--wait", "--core", "--rt-priority", "--protocol")
+WITH_VALUE = ("--run-id", "--wait", "--core", "--rt-priority", "--event", "--protocol")
 #: The SDK's options without a value.
 FLAGS = ("--no-notify", "--mlock")
 #: Spin time of ``--wait hybrid`` without ``:us`` [us] (Rust: the same default).
@@ -112,6 +113,13 @@ def _take_value(a: StageArgs, arg: str, value: str) -> None:
         a.core = int(value)
     elif arg == "--rt-priority":
         a.rt_priority = int(value)
+    elif arg == "--event" and value != "socket":
+        # iceoryx2's Python bindings speak only the default service type (a
+        # socket wakes a listener); the orchestrator passes `--event futex`
+        # only when told to (`pipeline.event = "futex"`), never for `auto`.
+        raise ValueError(
+            f"`{value}`: the Python SDK speaks only the socket event (set pipeline.event = auto or socket)"
+        )
     elif arg == "--protocol":
         theirs = int(value)
         if theirs != wire.PROTOCOL_VERSION:

@@ -4,7 +4,7 @@ This is the Python twin of ``wire/src/stage.rs`` (``stage::serve`` with the
 ``Controller`` role): the orchestrator starts the program as
 
     PROGRAM [USER ARGS] --run-id <16 hex digits> --wait block|spin|yield|hybrid[:us]
-            [--core N] [--no-notify] [--rt-priority P] [--mlock] [--protocol V]
+            [--core N] [--no-notify] [--rt-priority P] [--mlock] [--event socket] [--protocol V]
 
 with the controller's job (JSON) on standard input. The SDK takes its own
 arguments and leaves the user's (:mod:`quadpipe.args`). The program opens

@@ -26,7 +26,7 @@ def test_the_users_arguments_pass_through_in_order() -> None:
 
 
 def test_every_stage_option_is_parsed() -> None:
-    args, mine = parse_args([*STAGE, "--core", "1", "--rt-priority", "40", "--mlock"])
+    args, mine = parse_args([*STAGE, "--core", "1", "--rt-priority", "40", "--mlock", "--event", "socket"])
     assert mine == []
     assert (args.core, args.rt_priority, args.mlock, args.notify) == (1, 40, True, True)
     assert parse_args(["--run-id", "1", "--wait", "hybrid"])[0].spin_s == pytest.approx(50e-6)
@@ -40,6 +40,7 @@ def test_every_stage_option_is_parsed() -> None:
         (["--run-id", "xyz"], "--run-id: invalid literal"),
         (["--run-id", "1", "--wait", "sleepy"], "unknown wait strategy `sleepy`"),
         (["--run-id", "1", "--wait", "hybrid:x"], "--wait: invalid literal"),
+        (["--run-id", "1", "--event", "futex"], "only the socket event"),
     ],
 )
 def test_bad_stage_arguments_are_usage_errors(argv: list[str], message: str) -> None:

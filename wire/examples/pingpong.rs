@@ -23,7 +23,8 @@ use std::time::{Duration, Instant};
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use quad_wire::transport::WaitStrategy;
+// `ipc::Service` with the futex-based semaphore event (the transport's own).
+use quad_wire::transport::{Futex, WaitStrategy};
 use quad_wire::wire::monotonic_ns;
 
 #[repr(C)]
@@ -37,45 +38,6 @@ struct Stamp {
 }
 
 const STOP: u64 = u64::MAX;
-
-/// `ipc::Service` with the futex-based semaphore event instead of the unix
-/// datagram socket (every other type as in iceoryx2-0.10.0/src/service/ipc.rs).
-#[derive(Debug, Clone)]
-struct Futex {}
-
-mod futex_service {
-    use core::fmt::Debug;
-    use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
-    use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
-    use iceoryx2_cal::shm_allocator::bump_allocator::BumpAllocator;
-    use iceoryx2_cal::shm_allocator::pool_allocator::PoolAllocator;
-    use iceoryx2_cal::*;
-
-    impl iceoryx2::service::Service for super::Futex {
-        type StaticStorage = static_storage::recommended::Ipc;
-        type ConfigSerializer = serialize::recommended::Recommended;
-        type PersistentDynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-            dynamic_storage::recommended::PersistentIpc<T>;
-        type Bag = bag::recommended::Recommended;
-        type DynamicStorage<T: Debug + Send + Sync + ZeroCopySend + 'static> =
-            dynamic_storage::recommended::Ipc<T>;
-        type ServiceNameHasher = hash::recommended::Recommended;
-        type SharedMemory = shared_memory::recommended::Ipc<PoolAllocator>;
-        type ResizableSharedMemory = resizable_shared_memory::recommended::Ipc<PoolAllocator>;
-        type Connection = zero_copy_connection::recommended::Ipc;
-        type Event = event::SemaphoreShmCountingBitSet;
-        type Monitoring = monitoring::recommended::Ipc;
-        type Reactor = reactor::recommended::Ipc;
-        type ArcThreadSafetyPolicy<T: Send + Debug + Abandonable> =
-            arc_sync_policy::single_threaded::SingleThreaded<T>;
-        type BlackboardMgmt<KeyType: Send + Sync + Debug + ZeroCopySend + 'static> =
-            dynamic_storage::recommended::Ipc<KeyType>;
-        type BlackboardPayload = shared_memory::recommended::Ipc<BumpAllocator>;
-        type UniqueId = iceoryx2::unique_id_generator::unique_system_id::UniqueSystemId;
-    }
-
-    impl iceoryx2::service::internal::ServiceInternal<super::Futex> for super::Futex {}
-}
 
 struct Ends<S: iceoryx2::service::Service> {
     publisher: iceoryx2::port::publisher::Publisher<S, Stamp, ()>,

@@ -9,7 +9,8 @@ use quad_common::scenario::Scenario;
 use quad_common::ConfigError;
 use serde::{Deserialize, Serialize};
 
-use super::PipelineConfig;
+use super::{EventChoice, PipelineConfig};
+use quad_common::wait::WakeEvent;
 
 /// Everything a flight needs, validated. The pipeline's own options live in
 /// [`PipelineConfig`], which `sim` ignores.
@@ -134,6 +135,26 @@ pub fn default_observer(c: ControllerKind) -> EstimatorKind {
 }
 
 impl FlightConfig {
+    /// The run's wake-up event and why: `pipeline.event` as written, or for
+    /// `auto` the futex event unless a stage is an outside program
+    /// (`pipeline.controller_cmd`, `swap.to_cmd`: possibly Python, whose
+    /// iceoryx2 bindings speak only the socket event).
+    pub fn wake_event(&self) -> (WakeEvent, &'static str) {
+        let outside = self.pipeline.controller_cmd.is_some()
+            || self.swap.as_ref().is_some_and(|s| s.to_cmd.is_some());
+        match (self.pipeline.event, outside) {
+            (EventChoice::Fixed(e), _) => (e, "pipeline.event"),
+            (EventChoice::Auto, true) => (
+                WakeEvent::Socket,
+                "auto: an outside stage (controller_cmd or swap.to_cmd) speaks iceoryx2's default event",
+            ),
+            (EventChoice::Auto, false) => (
+                WakeEvent::Futex,
+                "auto: every stage is one of this project's programs",
+            ),
+        }
+    }
+
     /// The defaults of docs/decisions.md for a scenario: its catalog data
     /// (`quad_common::scenario`, docs/decisions.md SC-A..SC-C) over the default
     /// model, gains and pipeline options.

@@ -5,6 +5,8 @@
 //!   checks across fields;
 //! * [`pipeline`]: the options of `launch` ([`PipelineConfig`], [`Placement`],
 //!   [`Wait`], [`FailurePolicy`]);
+//! * [`shape`]: `pipeline.placement` (`auto` or cores), `pipeline.event`,
+//!   `pipeline.cpu_budget`, as written before `launch` settles them;
 //! * [`load`]: scenario defaults, a TOML file, the named command-line options
 //!   ([`Named`]) and `--set key=value` overrides ([`Overrides`]), merged in that
 //!   order, deserialised once into typed values and validated;
@@ -17,6 +19,7 @@ pub mod error;
 pub mod flight;
 pub mod load;
 pub mod pipeline;
+pub mod shape;
 
 pub use error::LoadError;
 pub use flight::{default_observer, FlightConfig, RecordConfig, SwapConfig};
@@ -25,3 +28,5 @@ pub use pipeline::{
     FailurePolicy, PipelineConfig, Placement, RtClock, StallProbeWhen, Wait, MAX_RATE_HZ,
 };
 pub use quad_common::scenario::Scenario;
+pub use quad_common::wait::WakeEvent;
+pub use shape::{CpuBudget, EventChoice, PlacementChoice};

@@ -9,6 +9,8 @@ use quad_common::wait::WaitStrategy;
 use quad_common::ConfigError;
 use serde::{Deserialize, Serialize};
 
+use super::shape::{CpuBudget, EventChoice, PlacementChoice};
+
 /// What `launch` does when a stage process dies or hangs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -255,8 +257,16 @@ impl From<RtClock> for String {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PipelineConfig {
-    /// Cores of orchestrator, plant, estimator, controller.
-    pub placement: Placement,
+    /// Cores of orchestrator, plant, estimator, controller, or `auto`
+    /// (the default: the fastest shape measured on this machine, see
+    /// `quad_pipeline::shape`).
+    pub placement: PlacementChoice,
+    /// Which iceoryx2 event wakes a blocked receiver: `auto` (futex when
+    /// every stage is this project's program, socket with an outside stage).
+    pub event: EventChoice,
+    /// Real time with `placement = "auto"`: may the stages poll between
+    /// ticks (`busy`) or must they block (`idle`, the default)?
+    pub cpu_budget: CpuBudget,
     /// How every process waits for its next sample. Default `yield` (all on
     /// core 0): medians of 3 interleaved `orchestrator bench` runs on the
     /// 2-vCPU VM gave tick p50 12.6 us / 59 400 ticks/s against 30.9 us /
@@ -333,7 +343,9 @@ pub enum StallProbeWhen {
 impl Default for PipelineConfig {
     fn default() -> Self {
         PipelineConfig {
-            placement: Placement::default(),
+            placement: PlacementChoice::Auto,
+            event: EventChoice::Auto,
+            cpu_budget: CpuBudget::Idle,
             // Lockstep: yield on one core, the fastest with one core busy
             // (README "Measured"). Real time: block unless told otherwise (load.rs).
             wait: Wait::all(WaitStrategy::Yield),

@@ -1,6 +1,6 @@
 //! The command line every stage takes, and the protocol refusal's exit code.
 
-use crate::transport::WaitStrategy;
+use crate::transport::{WaitStrategy, WakeEvent};
 use crate::wire::PROTOCOL_VERSION;
 
 use super::StageError;
@@ -31,10 +31,14 @@ pub struct StageArgs {
     pub rt_priority: Option<u32>,
     /// Lock this process's memory, when permitted.
     pub mlock: bool,
+    /// The run's wake-up event (`--event socket|futex`, default socket: a
+    /// program that does not know the option is only ever started with socket).
+    pub event: WakeEvent,
 }
 
 impl StageArgs {
-    /// Parse `--run-id HEX --wait S [--core N] [--no-notify] [--protocol V]` from
+    /// Parse `--run-id HEX --wait S [--core N] [--no-notify] [--rt-priority P]
+    /// [--mlock] [--event socket|futex] [--protocol V]` from
     /// `args` (without the program name). `--protocol` other than this
     /// process's [`PROTOCOL_VERSION`] is refused with [`StageError::Protocol`];
     /// anything else that is wrong with [`StageError::Args`].
@@ -55,6 +59,7 @@ impl StageArgs {
         let mut notify = true;
         let mut rt_priority = None;
         let mut mlock = false;
+        let mut event = WakeEvent::Socket;
         let mut it = args.into_iter();
         while let Some(a) = it.next() {
             let mut val = |name: &str| {
@@ -86,6 +91,7 @@ impl StageArgs {
                     rt_priority = Some(p);
                 }
                 "--mlock" => mlock = true,
+                "--event" => event = val("--event")?.parse()?,
                 "--protocol" => {
                     let v = val("--protocol")?;
                     let theirs: u32 = v.parse().map_err(|e| format!("--protocol {v}: {e}"))?;
@@ -103,6 +109,7 @@ impl StageArgs {
             notify,
             rt_priority,
             mlock,
+            event,
         })
     }
 
@@ -129,6 +136,12 @@ impl StageArgs {
         }
         if self.mlock {
             v.push("--mlock".into());
+        }
+        // Only when it differs from the default: a stage that does not know
+        // `--event` (the Python SDK) is only ever run with the socket event.
+        if self.event != WakeEvent::Socket {
+            v.push("--event".into());
+            v.push(self.event.to_string());
         }
         v.push("--protocol".into());
         v.push(PROTOCOL_VERSION.to_string());
@@ -161,6 +174,7 @@ mod tests {
             notify: false,
             rt_priority: Some(50),
             mlock: true,
+            event: WakeEvent::Futex,
         };
         assert_eq!(StageArgs::parse(a.to_args()).expect("parse"), a);
         assert!(matches!(
@@ -190,8 +204,10 @@ mod tests {
             notify: true,
             rt_priority: None,
             mlock: false,
+            event: WakeEvent::Socket,
         }
         .to_args();
+        assert!(!args.iter().any(|a| a == "--event"), "socket is not passed");
         let n = args.len();
         assert_eq!(
             args[n - 2..],

@@ -184,7 +184,7 @@ impl Stage {
             host::pin_to_core(c)?;
         }
         let _refused = crate::rt::apply(args.rt_priority, args.mlock);
-        let node = Node::new(args.run_id, name)?;
+        let node = Node::new(args.run_id, name, args.event)?;
         Ok(Self { args, node, parent })
     }
 

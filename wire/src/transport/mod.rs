@@ -1,4 +1,8 @@
-//! Typed helpers over iceoryx2 (ipc::Service) so that stage binaries stay thin.
+//! Typed helpers over iceoryx2 so that stage binaries stay thin, over
+//! either of two service types chosen per run ([`WakeEvent`]):
+//! `ipc::Service` (iceoryx2's default, a unix datagram socket wakes a
+//! blocked receiver; what the Python bindings speak) or [`Futex`] (the same
+//! with a futex-based semaphore; only this project's Rust processes).
 //!
 //! * [`Node`]: one iceoryx2 node per process, named `quadpipe-v1-<run>-<stage>`.
 //! * [`Outbox<T>`]: publisher of one topic + event notifier (wakes blocked receivers).
@@ -27,6 +31,7 @@ use std::time::Duration;
 use iceoryx2::prelude::*;
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::Service;
 
 use crate::wire::{
     self, monotonic_ns, CommandMsg, EstimateMsg, MeasurementMsg, RunLimits, TelemetryMsg, TickMsg,
@@ -34,6 +39,7 @@ use crate::wire::{
 };
 
 mod clean;
+mod futex;
 mod orphans;
 mod ports;
 #[cfg(test)]
@@ -59,9 +65,11 @@ pub const WATCHER_BUFFER: usize = 1024;
 pub const SUBSCRIBER_BORROWED: usize = 2;
 
 type Ipc = ipc::Service;
-type IoxNode = iceoryx2::node::Node<Ipc>;
+type IoxNode<S> = iceoryx2::node::Node<S>;
+type EventFactory<S> = iceoryx2::service::port_factory::event::PortFactory<S>;
 
-pub use quad_common::wait::WaitStrategy;
+pub use futex::Futex;
+pub use quad_common::wait::{WaitStrategy, WakeEvent};
 
 /// Transport failure, always naming the node or service concerned.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -159,45 +167,48 @@ fn open_hint(e: &PublishSubscribeOpenError) -> &'static str {
 /// Dropping this (and every port) removes them.
 pub struct RunServices {
     _held: Vec<Box<dyn std::any::Any>>,
-    _node: Rc<IoxNode>,
+    _node: Box<dyn std::any::Any>,
 }
+
+/// One value per iceoryx2 service type: [`WakeEvent::Socket`] is
+/// `ipc::Service`, [`WakeEvent::Futex`] is [`Futex`].
+pub(super) enum ByEvent<A, B> {
+    Socket(A),
+    Futex(B),
+}
+
+/// `on_event!(value, |x| body)`: `body` for whichever service type `value`
+/// (a [`ByEvent`] or a reference to one) holds, `x` bound to its content.
+macro_rules! on_event {
+    ($v:expr, |$x:ident| $body:expr) => {
+        match $v {
+            $crate::transport::ByEvent::Socket($x) => $body,
+            $crate::transport::ByEvent::Futex($x) => $body,
+        }
+    };
+}
+pub(super) use on_event;
 
 /// One iceoryx2 node per process. Ports created from it keep it alive.
 pub struct Node {
-    node: Rc<IoxNode>,
+    node: ByEvent<Rc<IoxNode<Ipc>>, Rc<IoxNode<Futex>>>,
     run_id: u64,
     name: String,
 }
 
 impl Node {
-    /// Creates the node `quadpipe-v1-<run hex>-<stage_name>` (see [`wire::node_name`]).
+    /// Creates the node `quadpipe-v1-<run hex>-<stage_name>` (see
+    /// [`wire::node_name`]) of the service type that `event` names; every
+    /// process of a run must use the same `event`.
     /// iceoryx2 removes stale resources of dead nodes while creating a node.
-    pub fn new(run_id: u64, stage_name: &str) -> Result<Self, TransportError> {
+    pub fn new(run_id: u64, stage_name: &str, event: WakeEvent) -> Result<Self, TransportError> {
         quiet_iceoryx2_logs();
         let name = wire::node_name(run_id, stage_name);
-        let err = |reason: String| TransportError::Node {
-            node: name.clone(),
-            reason,
+        let node = match event {
+            WakeEvent::Socket => ByEvent::Socket(Rc::new(create_node::<Ipc>(&name)?)),
+            WakeEvent::Futex => ByEvent::Futex(Rc::new(create_node::<Futex>(&name)?)),
         };
-        let node_name =
-            NodeName::new(&name).map_err(|e| err(format!("invalid node name ({e:?})")))?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .create::<Ipc>()
-            .map_err(|e| err(e.to_string()))?;
-        // iceoryx2 installs its SIGINT/SIGTERM handler lazily, at the first
-        // termination check (`Node::wait`). A process that never waited long
-        // enough to check (a yielding stage in lockstep polls only a few times
-        // per sample) was killed by the default action of the parent-death
-        // SIGTERM and left its node behind: install the handler now.
-        if node.wait(Duration::ZERO).is_err() {
-            return Err(err("terminated (SIGINT/SIGTERM) while starting".into()));
-        }
-        Ok(Self {
-            node: Rc::new(node),
-            run_id,
-            name,
-        })
+        Ok(Self { node, run_id, name })
     }
 
     pub fn run_id(&self) -> u64 {
@@ -208,9 +219,18 @@ impl Node {
         &self.name
     }
 
-    /// The underlying iceoryx2 node (for anything these helpers do not cover).
-    pub fn raw(&self) -> &IoxNode {
-        &self.node
+    /// The event this node's ports wake with.
+    pub fn event(&self) -> WakeEvent {
+        match self.node {
+            ByEvent::Socket(_) => WakeEvent::Socket,
+            ByEvent::Futex(_) => WakeEvent::Futex,
+        }
+    }
+
+    /// Whether SIGINT/SIGTERM arrived (iceoryx2's handler; a syscall-free check
+    /// of its flag after the first call).
+    pub fn terminated(&self) -> bool {
+        on_event!(&self.node, |n| n.wait(Duration::ZERO).is_err())
     }
 
     /// Publisher of `T::TOPIC` for this run.
@@ -279,91 +299,120 @@ impl Node {
     /// Create every service of the run with the run's limits (the owner,
     /// the orchestrator, does this once, before it starts the stages).
     pub fn create_services(&self, limits: &RunLimits) -> Result<RunServices, TransportError> {
-        let mut held: Vec<Box<dyn std::any::Any>> = vec![
-            Box::new(self.create_pubsub::<TickMsg>(limits)?),
-            Box::new(self.create_pubsub::<MeasurementMsg>(limits)?),
-            Box::new(self.create_pubsub::<EstimateMsg>(limits)?),
-            Box::new(self.create_pubsub::<CommandMsg>(limits)?),
-            Box::new(self.create_pubsub::<TelemetryMsg>(limits)?),
-        ];
-        for topic in Topic::ALL {
-            held.push(Box::new(self.create_event(topic, limits)?));
-        }
-        Ok(RunServices {
-            _held: held,
-            _node: self.node.clone(),
-        })
+        on_event!(&self.node, |n| Ok(RunServices {
+            _held: create_services_of(n, self.run_id, limits)?,
+            _node: Box::new(n.clone()),
+        }))
     }
+}
 
-    fn create_pubsub<P: WireMsg + ZeroCopySend>(
-        &self,
-        l: &RunLimits,
-    ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
-        let topic = P::TOPIC;
-        let name = wire::service_name(self.run_id, topic);
-        let err = |reason: String| open_error::<P>(&name, reason, "");
-        let sn = iox_service_name(&name).map_err(err)?;
-        self.node
-            .service_builder(&sn)
-            .publish_subscribe::<P>()
-            .history_size(0)
-            .subscriber_max_buffer_size(WATCHER_BUFFER.max(OBSERVER_BUFFER))
-            .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
-            // The chain never loses a sample silently; observers lose their oldest.
-            .enable_safe_overflow(topic.lossy())
-            .max_publishers(topic.max_publishers(l))
-            .max_subscribers(topic.max_subscribers(l))
-            .max_nodes(topic.max_nodes(l))
-            .create()
-            .map_err(|e| err(e.to_string()))
+/// The iceoryx2 node `name` of service type `S`, with its signal handler installed.
+fn create_node<S: Service>(name: &str) -> Result<IoxNode<S>, TransportError> {
+    let err = |reason: String| TransportError::Node {
+        node: name.to_string(),
+        reason,
+    };
+    let node_name = NodeName::new(name).map_err(|e| err(format!("invalid node name ({e:?})")))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .create::<S>()
+        .map_err(|e| err(e.to_string()))?;
+    // iceoryx2 installs its SIGINT/SIGTERM handler lazily, at the first
+    // termination check (`Node::wait`). A process that never waited long
+    // enough to check (a yielding stage in lockstep polls only a few times
+    // per sample) was killed by the default action of the parent-death
+    // SIGTERM and left its node behind: install the handler now.
+    if node.wait(Duration::ZERO).is_err() {
+        return Err(err("terminated (SIGINT/SIGTERM) while starting".into()));
     }
+    Ok(node)
+}
 
-    fn create_event(
-        &self,
-        topic: Topic,
-        l: &RunLimits,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
-        let name = wake_name(&wire::service_name(self.run_id, topic));
-        let err = |reason: String| event_error(&name, reason);
-        let sn = iox_service_name(&name).map_err(err)?;
-        self.node
-            .service_builder(&sn)
-            .event()
-            .max_notifiers(topic.max_publishers(l))
-            .max_listeners(topic.max_subscribers(l))
-            .max_nodes(topic.max_nodes(l))
-            .create()
-            .map_err(|e| err(e.to_string()))
+/// Every pub/sub and event service of run `run_id`, created by `node`.
+fn create_services_of<S: Service + 'static>(
+    node: &IoxNode<S>,
+    run_id: u64,
+    limits: &RunLimits,
+) -> Result<Vec<Box<dyn std::any::Any>>, TransportError> {
+    let mut held: Vec<Box<dyn std::any::Any>> = vec![
+        Box::new(create_pubsub::<S, TickMsg>(node, run_id, limits)?),
+        Box::new(create_pubsub::<S, MeasurementMsg>(node, run_id, limits)?),
+        Box::new(create_pubsub::<S, EstimateMsg>(node, run_id, limits)?),
+        Box::new(create_pubsub::<S, CommandMsg>(node, run_id, limits)?),
+        Box::new(create_pubsub::<S, TelemetryMsg>(node, run_id, limits)?),
+    ];
+    for topic in Topic::ALL {
+        held.push(Box::new(create_event(node, run_id, topic, limits)?));
     }
+    Ok(held)
+}
 
-    /// Opens the pub/sub service `name` (created by the run's owner, see
-    /// [`Node::create_services`]); its limits are the owner's.
-    fn pubsub<P: core::fmt::Debug + ZeroCopySend>(
-        &self,
-        name: &str,
-    ) -> Result<PubSubFactory<Ipc, P, ()>, TransportError> {
-        let sn = iox_service_name(name).map_err(|r| open_error::<P>(name, r, ""))?;
-        self.node
-            .service_builder(&sn)
-            .publish_subscribe::<P>()
-            .open()
-            .map_err(|e| open_error::<P>(name, e.to_string(), open_hint(&e)))
-    }
+fn create_pubsub<S: Service, P: WireMsg + ZeroCopySend>(
+    node: &IoxNode<S>,
+    run_id: u64,
+    l: &RunLimits,
+) -> Result<PubSubFactory<S, P, ()>, TransportError> {
+    let topic = P::TOPIC;
+    let name = wire::service_name(run_id, topic);
+    let err = |reason: String| open_error::<P>(&name, reason, "");
+    let sn = iox_service_name(&name).map_err(err)?;
+    node.service_builder(&sn)
+        .publish_subscribe::<P>()
+        .history_size(0)
+        .subscriber_max_buffer_size(WATCHER_BUFFER.max(OBSERVER_BUFFER))
+        .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
+        // The chain never loses a sample silently; observers lose their oldest.
+        .enable_safe_overflow(topic.lossy())
+        .max_publishers(topic.max_publishers(l))
+        .max_subscribers(topic.max_subscribers(l))
+        .max_nodes(topic.max_nodes(l))
+        .create()
+        .map_err(|e| err(e.to_string()))
+}
 
-    /// Opens the wake-up event service of `service`.
-    fn event(
-        &self,
-        service: &str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, TransportError> {
-        let name = wake_name(service);
-        let err = |reason: String| event_error(&name, reason);
-        let sn = iox_service_name(&name).map_err(err)?;
-        self.node
-            .service_builder(&sn)
-            .event()
-            .open()
-            .map_err(|e| err(e.to_string()))
-    }
+fn create_event<S: Service>(
+    node: &IoxNode<S>,
+    run_id: u64,
+    topic: Topic,
+    l: &RunLimits,
+) -> Result<EventFactory<S>, TransportError> {
+    let name = wake_name(&wire::service_name(run_id, topic));
+    let err = |reason: String| event_error(&name, reason);
+    let sn = iox_service_name(&name).map_err(err)?;
+    node.service_builder(&sn)
+        .event()
+        .max_notifiers(topic.max_publishers(l))
+        .max_listeners(topic.max_subscribers(l))
+        .max_nodes(topic.max_nodes(l))
+        .create()
+        .map_err(|e| err(e.to_string()))
+}
+
+/// Opens the pub/sub service `name` (created by the run's owner, see
+/// [`Node::create_services`]); its limits are the owner's.
+pub(super) fn open_pubsub<S: Service, P: core::fmt::Debug + ZeroCopySend>(
+    node: &IoxNode<S>,
+    name: &str,
+) -> Result<PubSubFactory<S, P, ()>, TransportError> {
+    let sn = iox_service_name(name).map_err(|r| open_error::<P>(name, r, ""))?;
+    node.service_builder(&sn)
+        .publish_subscribe::<P>()
+        .open()
+        .map_err(|e| open_error::<P>(name, e.to_string(), open_hint(&e)))
+}
+
+/// Opens the wake-up event service of `service`.
+pub(super) fn open_event<S: Service>(
+    node: &IoxNode<S>,
+    service: &str,
+) -> Result<EventFactory<S>, TransportError> {
+    let name = wake_name(service);
+    let err = |reason: String| event_error(&name, reason);
+    let sn = iox_service_name(&name).map_err(err)?;
+    node.service_builder(&sn)
+        .event()
+        .open()
+        .map_err(|e| err(e.to_string()))
 }
 
 /// The wake-up event service that goes with pub/sub service `service`.

@@ -11,27 +11,28 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 
-use super::{cleanup_dead_nodes, IoxNode, Ipc, Node, TransportError, WaitStrategy};
+use iceoryx2::service::Service;
+
+use super::{
+    cleanup_dead_nodes, on_event, open_event, open_pubsub, ByEvent, EventFactory, Futex, IoxNode,
+    Ipc, Node, TransportError, WaitStrategy,
+};
 use crate::wire::{monotonic_ns, Topic, WireMsg};
 
-/// Publisher side of one topic.
-pub struct Outbox<T: WireMsg + ZeroCopySend> {
+/// The iceoryx2 ports of an [`Outbox`] of service type `S`.
+struct OutPorts<S: Service, T: WireMsg + ZeroCopySend> {
     // field order = drop order: ports before their services, node last.
-    publisher: Publisher<Ipc, T, ()>,
-    notifier: Notifier<Ipc>,
-    service: PubSubFactory<Ipc, T, ()>,
-    _event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
-    _node: Rc<IoxNode>,
-    name: String,
-    notify: bool,
-    /// Observers' topic: no delivery check (see [`Topic::lossy`]).
-    lossy: bool,
+    publisher: Publisher<S, T, ()>,
+    notifier: Notifier<S>,
+    service: PubSubFactory<S, T, ()>,
+    _event: EventFactory<S>,
+    _node: Rc<IoxNode<S>>,
 }
 
-impl<T: WireMsg + ZeroCopySend> Outbox<T> {
-    pub(super) fn open(node: &Node, name: &str, topic: Topic) -> Result<Self, TransportError> {
-        let service = node.pubsub::<T>(name)?;
-        let event = node.event(name)?;
+impl<S: Service, T: WireMsg + ZeroCopySend> OutPorts<S, T> {
+    fn open(node: &Rc<IoxNode<S>>, name: &str) -> Result<Self, TransportError> {
+        let service = open_pubsub::<S, T>(node, name)?;
+        let event = open_event(node, name)?;
         let port_err = |port: &'static str, reason: String| TransportError::Port {
             service: name.to_string(),
             port,
@@ -52,7 +53,49 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
             notifier,
             service,
             _event: event,
-            _node: node.node.clone(),
+            _node: node.clone(),
+        })
+    }
+
+    fn subscribers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    /// Loan, write, stamp `publish_ns` last, send, notify if asked:
+    /// (subscribers delivered to, `publish_ns`), or what failed.
+    fn publish(&self, value: T, notify: bool) -> Result<(usize, u64), String> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| format!("loan: {e}"))?;
+        let mut sample = sample.write_payload(value);
+        let publish_ns = monotonic_ns();
+        sample.payload_mut().header_mut().publish_ns = publish_ns;
+        let delivered = sample.send().map_err(|e| format!("send: {e}"))?;
+        if notify {
+            self.notifier.notify().map_err(|e| format!("notify: {e}"))?;
+        }
+        Ok((delivered, publish_ns))
+    }
+}
+
+/// Publisher side of one topic.
+pub struct Outbox<T: WireMsg + ZeroCopySend> {
+    ports: ByEvent<OutPorts<Ipc, T>, OutPorts<Futex, T>>,
+    name: String,
+    notify: bool,
+    /// Observers' topic: no delivery check (see [`Topic::lossy`]).
+    lossy: bool,
+}
+
+impl<T: WireMsg + ZeroCopySend> Outbox<T> {
+    pub(super) fn open(node: &Node, name: &str, topic: Topic) -> Result<Self, TransportError> {
+        let ports = match &node.node {
+            ByEvent::Socket(n) => ByEvent::Socket(OutPorts::open(n, name)?),
+            ByEvent::Futex(n) => ByEvent::Futex(OutPorts::open(n, name)?),
+        };
+        Ok(Self {
+            ports,
             name: name.to_string(),
             notify: true,
             lossy: topic.lossy(),
@@ -72,30 +115,18 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
 
     /// Subscribers currently attached to the service.
     pub fn subscribers(&self) -> usize {
-        self.service.dynamic_config().number_of_subscribers()
+        on_event!(&self.ports, |p| p.subscribers())
     }
 
     /// Zero-copy send: loan a slot in shared memory, write `value` into it, stamp
     /// `header.publish_ns` (CLOCK_MONOTONIC) last, publish, notify. Returns the
     /// number of subscribers it was delivered to and the `publish_ns` stamped.
     pub fn send(&self, value: T) -> Result<Sent, TransportError> {
-        let err = |reason: String| TransportError::Send {
-            service: self.name.clone(),
-            reason,
-        };
-        let sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(|e| err(format!("loan: {e}")))?;
-        let mut sample = sample.write_payload(value);
-        let publish_ns = monotonic_ns();
-        sample.payload_mut().header_mut().publish_ns = publish_ns;
-        let delivered = sample.send().map_err(|e| err(format!("send: {e}")))?;
-        if self.notify {
-            self.notifier
-                .notify()
-                .map_err(|e| err(format!("notify: {e}")))?;
-        }
+        let (delivered, publish_ns) = on_event!(&self.ports, |p| p.publish(value, self.notify))
+            .map_err(|reason| TransportError::Send {
+                service: self.name.clone(),
+                reason,
+            })?;
         if !self.lossy && delivered < self.subscribers() {
             // A subscriber did not get it. The stale port of a process that
             // died (iceoryx2 removes a dead node's ports only when asked)
@@ -127,13 +158,96 @@ pub struct Sent {
     pub publish_ns: u64,
 }
 
+/// The iceoryx2 ports of an [`Inbox`] of service type `S`.
+struct InPorts<S: Service, T: WireMsg + ZeroCopySend> {
+    subscriber: Subscriber<S, T, ()>,
+    listener: Option<Listener<S>>,
+    service: PubSubFactory<S, T, ()>,
+    _event: EventFactory<S>,
+    node: Rc<IoxNode<S>>,
+}
+
+impl<S: Service, T: WireMsg + ZeroCopySend> InPorts<S, T> {
+    fn open(
+        node: &Rc<IoxNode<S>>,
+        name: &str,
+        with_listener: bool,
+        buffer: usize,
+    ) -> Result<Self, TransportError> {
+        let service = open_pubsub::<S, T>(node, name)?;
+        let event = open_event(node, name)?;
+        let port_err = |port: &'static str, reason: String| TransportError::Port {
+            service: name.to_string(),
+            port,
+            reason,
+        };
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer)
+            .create()
+            .map_err(|e| port_err("subscriber", e.to_string()))?;
+        let listener = match with_listener {
+            true => Some(
+                event
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| port_err("listener", e.to_string()))?,
+            ),
+            false => None,
+        };
+        Ok(Self {
+            subscriber,
+            listener,
+            service,
+            _event: event,
+            node: node.clone(),
+        })
+    }
+
+    fn try_recv(&self) -> Result<Option<T>, String> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(e.to_string()),
+        }
+    }
+
+    /// Sleep on the listener for at most `slice` (without one: yield the core once).
+    fn wait(&self, slice: Duration) -> Result<(), String> {
+        match &self.listener {
+            Some(listener) => listener
+                .timed_wait(|_| {}, slice)
+                .map(|_| ())
+                .map_err(|e| e.to_string()),
+            None => {
+                std::thread::yield_now();
+                Ok(())
+            }
+        }
+    }
+
+    fn terminated(&self) -> bool {
+        self.node.wait(Duration::ZERO).is_err()
+    }
+
+    /// Takes every notification queued on the listener (without waiting):
+    /// how many times a sender notified it.
+    #[cfg(test)]
+    fn take_wakeups(&self) -> Result<u64, String> {
+        let Some(listener) = &self.listener else {
+            return Ok(0);
+        };
+        let mut n = 0;
+        listener
+            .try_wait(|a| n += a.count)
+            .map_err(|e| e.to_string())?;
+        Ok(n)
+    }
+}
+
 /// Subscriber side of one topic.
 pub struct Inbox<T: WireMsg + ZeroCopySend> {
-    subscriber: Subscriber<Ipc, T, ()>,
-    listener: Option<Listener<Ipc>>,
-    _service: PubSubFactory<Ipc, T, ()>,
-    _event: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
-    node: Rc<IoxNode>,
+    ports: ByEvent<InPorts<Ipc, T>, InPorts<Futex, T>>,
     name: String,
 }
 
@@ -153,34 +267,12 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
         with_listener: bool,
         buffer: usize,
     ) -> Result<Self, TransportError> {
-        let service = node.pubsub::<T>(name)?;
-        let event = node.event(name)?;
-        let port_err = |port: &'static str, reason: String| TransportError::Port {
-            service: name.to_string(),
-            port,
-            reason,
-        };
-        let subscriber = service
-            .subscriber_builder()
-            .buffer_size(buffer)
-            .create()
-            .map_err(|e| port_err("subscriber", e.to_string()))?;
-        let listener = if with_listener {
-            Some(
-                event
-                    .listener_builder()
-                    .create()
-                    .map_err(|e| port_err("listener", e.to_string()))?,
-            )
-        } else {
-            None
+        let ports = match &node.node {
+            ByEvent::Socket(n) => ByEvent::Socket(InPorts::open(n, name, with_listener, buffer)?),
+            ByEvent::Futex(n) => ByEvent::Futex(InPorts::open(n, name, with_listener, buffer)?),
         };
         Ok(Self {
-            subscriber,
-            listener,
-            _service: service,
-            _event: event,
-            node: node.node.clone(),
+            ports,
             name: name.to_string(),
         })
     }
@@ -192,12 +284,18 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
 
     /// Publishers currently attached to the service.
     pub fn publishers(&self) -> usize {
-        self._service.dynamic_config().number_of_publishers()
+        on_event!(&self.ports, |p| p
+            .service
+            .dynamic_config()
+            .number_of_publishers())
     }
 
     /// Subscribers currently attached to the service (this one included).
     pub fn subscribers(&self) -> usize {
-        self._service.dynamic_config().number_of_subscribers()
+        on_event!(&self.ports, |p| p
+            .service
+            .dynamic_config()
+            .number_of_subscribers())
     }
 
     fn err(&self, reason: String) -> TransportError {
@@ -208,16 +306,19 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
     }
 
     fn terminated(&self) -> bool {
-        self.node.wait(Duration::ZERO).is_err()
+        on_event!(&self.ports, |p| p.terminated())
+    }
+
+    /// Takes the notifications queued on the listener: how many senders'
+    /// wake-ups reached it (a test of the event itself, not of the data).
+    #[cfg(test)]
+    pub(super) fn take_wakeups(&self) -> Result<u64, TransportError> {
+        on_event!(&self.ports, |p| p.take_wakeups()).map_err(|e| self.err(e))
     }
 
     /// Takes one sample if one is queued (copied out, slot released at once).
     pub fn try_recv(&self) -> Result<Option<T>, TransportError> {
-        match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
-            Ok(None) => Ok(None),
-            Err(e) => Err(self.err(e.to_string())),
-        }
+        on_event!(&self.ports, |p| p.try_recv()).map_err(|e| self.err(e))
     }
 
     /// Takes the oldest queued sample, waiting per `strategy` until `deadline`
@@ -274,20 +375,14 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
                 Some(d) => (d - now).min(BLOCK_SLICE),
                 None => BLOCK_SLICE,
             };
-            match &self.listener {
-                Some(listener) => match listener.timed_wait(|_| {}, slice) {
-                    Ok(_) => {}
-                    Err(e) => {
-                        if self.terminated() {
-                            return Err(TransportError::Terminated {
-                                service: self.name.clone(),
-                            });
-                        }
-                        return Err(self.err(format!("wait: {e}")));
-                    }
-                },
-                // No listener: poll, giving the core away between polls.
-                None => std::thread::yield_now(),
+            // No listener: poll, giving the core away between polls.
+            if let Err(e) = on_event!(&self.ports, |p| p.wait(slice)) {
+                if self.terminated() {
+                    return Err(TransportError::Terminated {
+                        service: self.name.clone(),
+                    });
+                }
+                return Err(self.err(format!("wait: {e}")));
             }
             // Fast path after a wake-up: the sample is there; check for a
             // termination request (a syscall) only when it is not.

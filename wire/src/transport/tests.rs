@@ -29,9 +29,17 @@ fn wait_strategy_parses() {
 
 #[test]
 fn pubsub_round_trip_and_clean_after_drop() {
+    for event in WakeEvent::ALL {
+        round_trip_and_clean_after_drop(event);
+    }
+}
+
+/// Every wait strategy over `event`'s service type; nothing left after the drop.
+fn round_trip_and_clean_after_drop(event: WakeEvent) {
     let run = run_id();
     {
-        let node = Node::new(run, "test").unwrap();
+        let node = Node::new(run, "test", event).unwrap();
+        assert_eq!(node.event(), event);
         let _services = node.create_services(&RunLimits::default()).unwrap();
         let out = node.outbox::<TickMsg>().unwrap();
         let inbox = node.inbox::<TickMsg>().unwrap();
@@ -78,13 +86,13 @@ fn pubsub_round_trip_and_clean_after_drop() {
 fn services_admit_exactly_the_runs_processes_and_observers_apart() {
     let run = run_id();
     {
-        let owner = Node::new(run, "orchestrator").unwrap();
+        let owner = Node::new(run, "orchestrator", WakeEvent::Socket).unwrap();
         let _services = owner.create_services(&RunLimits::default()).unwrap();
         let ticks = owner.outbox::<TickMsg>().unwrap();
-        let plant = Node::new(run, "plant").unwrap();
+        let plant = Node::new(run, "plant", WakeEvent::Socket).unwrap();
         let _inbox = plant.inbox::<TickMsg>().unwrap();
         // tick: the orchestrator and the plant, nobody else.
-        let foreign = Node::new(run, "foreign").unwrap();
+        let foreign = Node::new(run, "foreign", WakeEvent::Socket).unwrap();
         let e = foreign
             .inbox::<TickMsg>()
             .err()
@@ -116,7 +124,7 @@ fn services_admit_exactly_the_runs_processes_and_observers_apart() {
 fn overflow_is_reported_not_overwritten() {
     let run = run_id();
     {
-        let node = Node::new(run, "test").unwrap();
+        let node = Node::new(run, "test", WakeEvent::Socket).unwrap();
         let _services = node.create_services(&RunLimits::default()).unwrap();
         let out = node.outbox::<CommandMsg>().unwrap();
         let inbox = node.inbox::<CommandMsg>().unwrap();
@@ -163,13 +171,13 @@ struct OldTickMsg {
 fn version_mismatch_is_refused() {
     let run = run_id();
     {
-        let node = Node::new(run, "test").unwrap();
+        let node = Node::new(run, "test", WakeEvent::Socket).unwrap();
         let _services = node.create_services(&RunLimits::default()).unwrap();
         let _current = node.outbox::<TickMsg>().unwrap();
         let name = wire::service_name(run, Topic::Tick);
-        let err = node
-            .pubsub::<OldTickMsg>(&name)
-            .expect_err("must be refused");
+        let err = on_event!(&node.node, |n| open_pubsub::<_, OldTickMsg>(n, &name)
+            .map(|_| ()))
+        .expect_err("must be refused");
         let text = err.to_string();
         eprintln!("version mismatch error: {text}");
         assert!(text.contains("IncompatibleTypes"), "{text}");
@@ -177,5 +185,45 @@ fn version_mismatch_is_refused() {
         assert!(text.contains(&name), "{text}");
     }
     assert!(leftovers(run).is_empty());
+    release_idle_domain();
+}
+
+/// A notification reaches the receiver's listener with either event (the
+/// wake-up a blocked receiver sleeps for), one per sample sent with notify
+/// on and none with notify off: counted on the listener, not timed.
+#[test]
+fn each_notified_sample_reaches_the_listener_with_either_event() {
+    for event in WakeEvent::ALL {
+        let run = run_id();
+        {
+            let owner = Node::new(run, "orchestrator", event).unwrap();
+            let _services = owner.create_services(&RunLimits::default()).unwrap();
+            let mut out = owner.outbox::<TickMsg>().unwrap();
+            let plant = Node::new(run, "plant", event).unwrap();
+            let inbox = plant.inbox::<TickMsg>().unwrap();
+            assert_eq!(inbox.take_wakeups().unwrap(), 0, "{event}: none yet");
+            for tick in 0..3 {
+                out.send(TickMsg {
+                    header: Header::new(wire::who::ORCHESTRATOR, run, tick, 0.0),
+                    ..Default::default()
+                })
+                .unwrap();
+            }
+            assert_eq!(inbox.take_wakeups().unwrap(), 3, "{event}: one per sample");
+            out.set_notify(false);
+            out.send(TickMsg {
+                header: Header::new(wire::who::ORCHESTRATOR, run, 3, 0.0),
+                ..Default::default()
+            })
+            .unwrap();
+            assert_eq!(inbox.take_wakeups().unwrap(), 0, "{event}: notify off");
+            let ticks: Vec<u64> = std::iter::from_fn(|| inbox.try_recv().unwrap())
+                .map(|m| m.header.tick)
+                .collect();
+            assert_eq!(ticks, [0, 1, 2, 3], "{event}");
+        }
+        let left = leftovers(run);
+        assert!(left.is_empty(), "{event}: leftovers after drop: {left:#?}");
+    }
     release_idle_domain();
 }

@@ -16,12 +16,12 @@ use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use quad_wire::stage::{StageArgs, StageError};
-use quad_wire::transport::{self, Node, TransportError, WaitStrategy};
+use quad_wire::transport::{self, Node, TransportError, WakeEvent};
 use quad_wire::wire::{self, who, CommandMsg, Header, TickMsg};
 use serde::Serialize;
 
 use quad_flight::config::StallProbeWhen;
-use quad_flight::config::{FlightConfig, Placement, Wait};
+use quad_flight::config::{EventChoice, FlightConfig, Placement, Wait};
 use quad_latency::stall::Stalls;
 use quad_latency::{Breakdown, Metric, Summary};
 
@@ -64,31 +64,65 @@ pub enum BenchError {
     Pin(String),
     #[error("raw ping-pong: histogram: {0}")]
     Histogram(#[from] hdrhistogram::CreationError),
+    /// `--save`: the cache of `placement = "auto"`.
+    #[error("bench --save: {0}")]
+    Cache(#[from] crate::shape::cache::CacheError),
 }
+
+mod table;
+pub use table::table;
 
 /// How long the raw ping-pong waits for pong to connect [s].
 const CONNECT_S: u64 = 5;
 /// How long pong waits for the next tick of ping [s].
 const PING_SILENT_S: u64 = 5;
 
-/// The placements and wait strategies measured by default.
-pub fn default_matrix() -> Vec<(Placement, Wait)> {
+/// One shape the bench measures: where the processes run, how they wait,
+/// which event wakes them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BenchShape {
+    pub placement: Placement,
+    pub wait: Wait,
+    pub event: WakeEvent,
+}
+
+/// The shapes measured by default: every placement and wait strategy; the
+/// ones that wake receivers (block, hybrid) with each event of `events`,
+/// the polling ones (spin, yield: no wake-ups) with the last of `events`
+/// (pass `[Socket]` alone when a stage is an outside program).
+pub fn default_matrix(events: &[WakeEvent]) -> Vec<BenchShape> {
     let p = |s: &str| s.parse::<Placement>().expect("preset placement");
     let w = |s: &str| s.parse::<Wait>().expect("valid wait");
-    vec![
-        (p("one-core"), w("block")),
-        (p("one-core"), w("hybrid:5")),
-        (p("one-core"), w("spin")),
-        (p("one-core"), w("yield")),
-        (p("orch-alone"), w("block")),
-        (p("orch-alone"), w("spin,block,block,block")),
-        (p("orch-alone"), w("yield")),
-        (p("alternate"), w("block")),
-        (p("alternate"), w("spin")),
-        (p("alternate"), w("yield")),
-        (p("unpinned"), w("block")),
-        (p("unpinned"), w("yield")),
-    ]
+    let pairs = [
+        ("one-core", "block"),
+        ("one-core", "hybrid:5"),
+        ("one-core", "spin"),
+        ("one-core", "yield"),
+        ("orch-alone", "block"),
+        ("orch-alone", "spin,block,block,block"),
+        ("orch-alone", "yield"),
+        ("alternate", "block"),
+        ("alternate", "spin"),
+        ("alternate", "yield"),
+        ("unpinned", "block"),
+        ("unpinned", "yield"),
+    ];
+    let mut out = Vec::new();
+    for (placement, wait) in pairs {
+        let (placement, wait) = (p(placement), w(wait));
+        let wakes = wait.0.iter().any(|s| s.needs_notify());
+        let evs = match (wakes, events.last()) {
+            (true, _) => events,
+            (false, Some(last)) => std::slice::from_ref(last),
+            (false, None) => &[],
+        };
+        out.extend(evs.iter().map(|&event| BenchShape {
+            placement,
+            wait,
+            event,
+        }));
+    }
+    out
 }
 
 /// One row of the bench table.
@@ -96,6 +130,8 @@ pub fn default_matrix() -> Vec<(Placement, Wait)> {
 pub struct BenchRow {
     pub placement: String,
     pub wait: String,
+    /// The wake-up event (`socket`, `futex`).
+    pub event: String,
     pub ticks: u64,
     /// The run hit its time budget before all ticks were done.
     pub truncated: bool,
@@ -121,6 +157,8 @@ pub struct BenchRow {
     pub breakdown: Option<Breakdown>,
     /// The controller stage alone: its compute and its two hops.
     pub controller: ControllerFigures,
+    /// The shape `placement = "auto"` chose in this bench's default launch.
+    pub auto_choice: bool,
 }
 
 /// The controller's share of a row (issue 10: what a Python controller costs).
@@ -187,54 +225,149 @@ fn cpu_seconds() -> f64 {
     total
 }
 
+/// What `run` does besides the matrix.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct BenchOptions {
+    /// Write the matrix rows into the cache `placement = "auto"` reads (`shape::cache`).
+    pub save: bool,
+    /// Also run the default launch (`placement = "auto"`) as the last row.
+    pub default_launch: bool,
+}
+
+/// What the bench found: the matrix rows, then the default launch's.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub rows: Vec<BenchRow>,
+    /// The default launch (`placement = "auto"`): its row and what auto chose.
+    pub default_launch: Option<DefaultLaunch>,
+    /// Where `--save` wrote the rows.
+    pub saved_to: Option<PathBuf>,
+}
+
+/// The default launch beside the best row.
+#[derive(Debug, Clone, Serialize)]
+pub struct DefaultLaunch {
+    pub row: BenchRow,
+    pub settled: crate::shape::Settled,
+    /// Index of the matrix row of the highest ticks/s.
+    pub best_row: Option<usize>,
+    /// The default launch's ticks/s over the best row's.
+    pub of_best: Option<f64>,
+}
+
 /// Run the bench.
 pub fn run(
     base: &FlightConfig,
-    matrix: &[(Placement, Wait)],
-    ticks: u64,
-    budget: Duration,
+    matrix: &[BenchShape],
+    (ticks, budget): (u64, Duration),
+    opts: BenchOptions,
     out: &Path,
     progress: &dyn Fn(u64),
-) -> Result<Vec<BenchRow>, BenchError> {
+) -> Result<BenchReport, BenchError> {
     let cmds = crate::stage_commands(base)?;
     let me = std::env::current_exe().map_err(BenchError::CurrentExe)?;
     let mut rows = Vec::new();
-    for (i, (placement, wait)) in matrix.iter().enumerate() {
-        rows.push(bench_one(
-            base, &cmds, &me, *placement, *wait, ticks, budget,
-        )?);
+    for (i, shape) in matrix.iter().enumerate() {
+        let cfg = row_config(base, shape, ticks);
+        rows.push(bench_one(&cfg, &cmds, &me, ticks, budget)?.0);
         progress(i as u64 + 1);
     }
+    let saved_to = match opts.save {
+        true => Some(crate::shape::cache::save(
+            rows.iter().map(cached).collect(),
+        )?),
+        false => None,
+    };
+    let default_launch = match opts.default_launch {
+        true => Some(default_row(base, &cmds, &me, &mut rows, (ticks, budget))?),
+        false => None,
+    };
+    progress(matrix.len() as u64 + 1);
     transport::release_idle_domain();
+    let report = BenchReport {
+        rows,
+        default_launch,
+        saved_to,
+    };
     let write = |name: &str, text: String| {
         let path = out.join(name);
         std::fs::write(&path, text).map_err(|source| BenchError::Write { path, source })
     };
-    let md = table(&rows);
     write(
         "bench.md",
-        format!("{}\n\n{md}", quad_latency::cpu_description()),
+        format!("{}\n\n{}", quad_latency::cpu_description(), table(&report)),
     )?;
-    write("bench.json", serde_json::to_string_pretty(&rows)?)?;
-    Ok(rows)
+    write("bench.json", serde_json::to_string_pretty(&report)?)?;
+    Ok(report)
 }
 
-/// One row of the bench: a lockstep run of `ticks` (or `budget`) with this
-/// placement and wait, and the raw ping-pong of the same placement.
-fn bench_one(
+/// The default launch's row (the run's config as loaded, in lockstep for
+/// `ticks`: `placement = "auto"` unless the config says otherwise), with
+/// the matrix row it chose marked and the best row named.
+fn default_row(
     base: &FlightConfig,
     cmds: &crate::StageCommands,
     me: &Path,
-    placement: Placement,
-    wait: Wait,
+    rows: &mut [BenchRow],
+    (ticks, budget): (u64, Duration),
+) -> Result<DefaultLaunch, BenchError> {
+    let mut cfg = base.clone();
+    cfg.duration_s = ticks as f64 * cfg.dt_s;
+    cfg.pipeline.rate_hz = None;
+    let (mut row, settled) = bench_one(&cfg, cmds, me, ticks, budget)?;
+    row.placement = format!("default: {}", cfg.pipeline.placement);
+    let (p, w, e) = (
+        settled.placement.to_string(),
+        settled.wait.to_string(),
+        settled.event.to_string(),
+    );
+    for r in rows.iter_mut() {
+        r.auto_choice = r.placement == p && r.wait == w && r.event == e;
+    }
+    let best_row = rows
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.failed.is_none())
+        .max_by(|a, b| a.1.ticks_per_s.total_cmp(&b.1.ticks_per_s))
+        .map(|(i, _)| i);
+    let of_best = best_row.map(|i| row.ticks_per_s / rows[i].ticks_per_s.max(1e-9));
+    row.placement = format!("{} -> {p}", row.placement);
+    Ok(DefaultLaunch {
+        row,
+        settled,
+        best_row,
+        of_best,
+    })
+}
+
+/// A matrix row as the cache keeps it.
+fn cached(r: &BenchRow) -> crate::shape::cache::CachedShape {
+    crate::shape::cache::CachedShape {
+        placement: r.placement.clone(),
+        wait: r.wait.clone(),
+        event: r.event.clone(),
+        figures: crate::shape::cache::CachedFigures {
+            per_s: r.ticks_per_s,
+            p50_ns: (r.tick_p50_us * 1e3) as u64,
+            p99_ns: (r.tick_p99_us * 1e3) as u64,
+            rounds: r.ticks,
+        },
+    }
+}
+
+/// One row of the bench: a lockstep run of `cfg` (`ticks`, or `budget`),
+/// and the raw ping-pong of the shape it flew.
+fn bench_one(
+    cfg: &FlightConfig,
+    cmds: &crate::StageCommands,
+    me: &Path,
     ticks: u64,
     budget: Duration,
-) -> Result<BenchRow, BenchError> {
-    let cfg = row_config(base, placement, wait, ticks);
+) -> Result<(BenchRow, crate::shape::Settled), BenchError> {
     let cpu0 = cpu_seconds();
     let started = Instant::now();
     let o = crate::launch(
-        &cfg,
+        cfg,
         cmds,
         quad_record::FlightRecord::without_file(cfg.dt_s),
         &mut |_| started.elapsed() < budget,
@@ -260,19 +393,17 @@ fn bench_one(
     hops.sort_by(f64::total_cmp);
     let hop = 0.5 * (hops[1] + hops[2]);
     let e2e = Summary::of(o.latency.histogram(Metric::EndToEnd));
-    let raw = raw_hop(
-        me,
-        placement.cores[0],
-        placement.cores[1],
-        wait.0[0],
-        wait.0[1],
-        ticks.min(20_000),
-        budget,
-    )?;
+    let shape = BenchShape {
+        placement: o.settled.placement,
+        wait: o.settled.wait,
+        event: o.settled.event,
+    };
+    let raw = raw_hop(me, &shape, ticks.min(20_000), budget)?;
     let n = o.rows.len();
-    Ok(BenchRow {
-        placement: placement.to_string(),
-        wait: wait.to_string(),
+    let row = BenchRow {
+        placement: shape.placement.to_string(),
+        wait: shape.wait.to_string(),
+        event: shape.event.to_string(),
         ticks: n,
         truncated,
         failed,
@@ -286,17 +417,20 @@ fn bench_one(
         lost_samples: o.latency.lost_samples,
         stalls: o.stalls.as_ref().and_then(RowStalls::of),
         breakdown: o.latency.breakdown(),
-        controller: ControllerFigures::of(&cfg, &o.latency),
-    })
+        controller: ControllerFigures::of(cfg, &o.latency),
+        auto_choice: false,
+    };
+    Ok((row, o.settled))
 }
 
 /// The config of one bench row: `base` with this placement and wait, in
 /// lockstep for `ticks`, the stall probe on unless turned off.
-fn row_config(base: &FlightConfig, placement: Placement, wait: Wait, ticks: u64) -> FlightConfig {
+fn row_config(base: &FlightConfig, shape: &BenchShape, ticks: u64) -> FlightConfig {
     let mut cfg = base.clone();
     cfg.duration_s = ticks as f64 * cfg.dt_s;
-    cfg.pipeline.placement = placement;
-    cfg.pipeline.wait = wait;
+    cfg.pipeline.placement = shape.placement.into();
+    cfg.pipeline.wait = shape.wait;
+    cfg.pipeline.event = EventChoice::Fixed(shape.event);
     cfg.pipeline.rate_hz = None;
     if cfg.pipeline.stall_probe == StallProbeWhen::Auto {
         cfg.pipeline.stall_probe = StallProbeWhen::On;
@@ -324,103 +458,15 @@ impl ControllerFigures {
     }
 }
 
-/// The bench table in markdown.
-pub fn table(rows: &[BenchRow]) -> String {
-    let mut s = String::from(
-        "| placement (o,p,e,c) | wait | ticks | ticks/s | tick p50 [us] | tick p99 [us] | hop p50 [us] | raw hop p50 [us] | hop/raw | CPU [cores] |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|\n",
-    );
-    for r in rows {
-        s.push_str(&format!(
-            "| {} | {} | {}{} | {:.0} | {:.1} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} |\n",
-            r.placement,
-            r.wait,
-            r.ticks,
-            if r.failed.is_some() {
-                " (failed)"
-            } else if r.truncated {
-                " (time budget)"
-            } else {
-                ""
-            },
-            r.ticks_per_s,
-            r.tick_p50_us,
-            r.tick_p99_us,
-            r.hop_p50_us,
-            r.raw_hop_p50_us,
-            r.hop_over_raw,
-            r.cpu_cores
-        ));
-    }
-    s.push_str(&side_tables(rows));
-    s
-}
-
-/// The stall probe's figures and the tick breakdown beside the rows (issue 9 items 3 and 6).
-fn side_tables(rows: &[BenchRow]) -> String {
-    let mut s = String::from(
-        "\nMachine stalls during each row (probe on the cores the placement leaves idle; gaps over the threshold):\n\n| placement | wait | probed cores | stalls/s | > 100 us | max [us] |\n|---|---|---|---:|---:|---:|\n",
-    );
-    for r in rows {
-        match &r.stalls {
-            Some(x) => s.push_str(&format!(
-                "| {} | {} | {} | {:.0} | {} | {:.0} |\n",
-                r.placement, r.wait, x.cores, x.per_s, x.over_100us, x.max_us
-            )),
-            None => s.push_str(&format!(
-                "| {} | {} | not probed (off, or no idle core) | - | - | - |\n",
-                r.placement, r.wait
-            )),
-        }
-    }
-    s.push_str("\nWhere a tick goes (medians [us]; hops + computes + stage overheads = the chain; the orchestrator's share is from a command to the next tick; cycle = 1 / ticks per second):\n\n| placement | wait | 4 hops | 3 computes | 3 overheads | chain (sum) | end to end | orchestrator | cycle |\n|---|---|---:|---:|---:|---:|---:|---:|---:|\n");
-    for r in rows {
-        if let Some(b) = &r.breakdown {
-            s.push_str(&format!(
-                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |\n",
-                r.placement,
-                r.wait,
-                b.hops_us(),
-                b.computes_us(),
-                b.overheads_us(),
-                b.chain_sum_p50_us,
-                b.end_to_end_p50_us,
-                b.between_ticks_p50_us.unwrap_or(0.0),
-                1e6 / r.ticks_per_s.max(1e-9)
-            ));
-        }
-    }
-    s.push_str("\nThe controller stage (p50 / p99 [us]):\n\n| placement | wait | controller | compute | hop estimator -> controller | hop controller -> orchestrator |\n|---|---|---|---:|---:|---:|\n");
-    for r in rows {
-        let c = &r.controller;
-        s.push_str(&format!(
-            "| {} | {} | {} | {:.2} / {:.2} | {:.2} / {:.2} | {:.2} / {:.2} |\n",
-            r.placement,
-            r.wait,
-            c.program,
-            c.compute_p50_us,
-            c.compute_p99_us,
-            c.hop_in_p50_us,
-            c.hop_in_p99_us,
-            c.hop_out_p50_us,
-            c.hop_out_p99_us
-        ));
-    }
-    s
-}
-
-/// Median one-way hop [us] of a ping-pong between this process (on
-/// `ping_core`, waiting with `ping_wait`) and a `pong` child (on `pong_core`).
-fn raw_hop(
-    me: &Path,
-    ping_core: Option<usize>,
-    pong_core: Option<usize>,
-    ping_wait: WaitStrategy,
-    pong_wait: WaitStrategy,
-    n: u64,
-    budget: Duration,
-) -> Result<f64, BenchError> {
+/// Median one-way hop [us] of a ping-pong between this process (on the
+/// orchestrator's core, waiting as it does) and a `pong` child (on the
+/// plant's core, waiting as it does), woken by the shape's event.
+fn raw_hop(me: &Path, shape: &BenchShape, n: u64, budget: Duration) -> Result<f64, BenchError> {
+    let [ping_core, pong_core, ..] = shape.placement.cores;
+    let [ping_wait, pong_wait, ..] = shape.wait.0;
+    let event = shape.event;
     let run_id = transport::unique_run_id();
-    let node = Node::new(run_id, "ping")?;
+    let node = Node::new(run_id, "ping", event)?;
     let _services = node.create_services(&quad_wire::wire::RunLimits::default())?;
     let mut out = node.outbox::<TickMsg>()?;
     out.set_notify(pong_wait.needs_notify());
@@ -432,6 +478,7 @@ fn raw_hop(
         notify: ping_wait.needs_notify(),
         rt_priority: None,
         mlock: false,
+        event,
     };
     let mut child = Command::new(me)
         .arg("pong")
@@ -495,7 +542,7 @@ pub fn pong(args: &[String]) -> Result<(), BenchError> {
     if let Some(c) = a.core {
         quad_wire::host::pin_to_core(c).map_err(|e| BenchError::Pin(e.to_string()))?;
     }
-    let node = Node::new(a.run_id, "pong")?;
+    let node = Node::new(a.run_id, "pong", a.event)?;
     let inbox = node.inbox::<TickMsg>()?;
     let mut out = node.outbox::<CommandMsg>()?;
     out.set_notify(a.notify);

@@ -1,0 +1,176 @@
+//! The figures `orchestrator bench --save` measured on this machine, for
+//! `placement = "auto"` to choose from without measuring: one file
+//! (`shapes.json` in [`dir`]) holding an entry per machine, keyed by CPU
+//! model, online core count and kernel release. A run uses an entry only
+//! when the key matches and it covers every candidate with the run's event;
+//! otherwise it measures.
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+use quad_flight::config::{Placement, Wait, WakeEvent};
+
+use super::{Candidate, Figures, Measured};
+
+/// The file's name in [`dir`].
+pub const FILE: &str = "shapes.json";
+
+/// Which machine figures were measured on.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct MachineKey {
+    pub cpu_model: String,
+    pub cores: usize,
+    pub kernel: String,
+}
+
+impl MachineKey {
+    /// This machine's key (from `/proc/cpuinfo`, `sysconf`, `/proc/sys/kernel/osrelease`).
+    pub fn here() -> Self {
+        let cpu_model = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split(':').nth(1))
+                    .map(|m| m.trim().to_string())
+            })
+            .unwrap_or_else(|| "unknown CPU".into());
+        let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+            .map(|s| s.trim().to_string())
+            .unwrap_or_else(|_| "unknown kernel".into());
+        MachineKey {
+            cpu_model,
+            cores: super::online_cores(),
+            kernel,
+        }
+    }
+}
+
+/// One measured shape as cached (a bench row).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CachedShape {
+    /// As written in the config, e.g. `alternate`.
+    pub placement: String,
+    pub wait: String,
+    pub event: String,
+    #[serde(flatten)]
+    pub figures: CachedFigures,
+}
+
+/// [`Figures`] as stored.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CachedFigures {
+    pub per_s: f64,
+    pub p50_ns: u64,
+    pub p99_ns: u64,
+    pub rounds: u64,
+}
+
+/// One machine's entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Entry {
+    pub machine: MachineKey,
+    /// When it was written [s since the Unix epoch].
+    pub written_unix_s: u64,
+    pub shapes: Vec<CachedShape>,
+}
+
+/// Why the cache could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum CacheError {
+    #[error("no cache folder: set QUADPIPE_CACHE_DIR, XDG_CACHE_HOME or HOME")]
+    NoDir,
+    #[error("writing {}: {source}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("encoding the cache: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+/// The cache folder: `$QUADPIPE_CACHE_DIR`, else `$XDG_CACHE_HOME/quadpipe`,
+/// else `$HOME/.cache/quadpipe`.
+pub fn dir() -> Option<PathBuf> {
+    let var = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    var("QUADPIPE_CACHE_DIR")
+        .or_else(|| var("XDG_CACHE_HOME").map(|d| d.join("quadpipe")))
+        .or_else(|| var("HOME").map(|d| d.join(".cache").join("quadpipe")))
+}
+
+fn read_entries(path: &std::path::Path) -> Vec<Entry> {
+    std::fs::read_to_string(path)
+        .ok()
+        .and_then(|s| serde_json::from_str(&s).ok())
+        .unwrap_or_default()
+}
+
+/// Write (or replace) this machine's entry; returns the file's path.
+pub fn save(shapes: Vec<CachedShape>) -> Result<PathBuf, CacheError> {
+    let dir = dir().ok_or(CacheError::NoDir)?;
+    let path = dir.join(FILE);
+    let machine = MachineKey::here();
+    let mut entries = read_entries(&path);
+    entries.retain(|e| e.machine != machine);
+    entries.push(Entry {
+        machine,
+        written_unix_s: std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs()),
+        shapes,
+    });
+    let text = serde_json::to_string_pretty(&entries)?;
+    std::fs::create_dir_all(&dir)
+        .and_then(|_| std::fs::write(&path, text))
+        .map_err(|source| CacheError::Write {
+            path: path.clone(),
+            source,
+        })?;
+    Ok(path)
+}
+
+/// The figures of every candidate with `event` from this machine's entry,
+/// if the file has one and it covers them all.
+pub fn lookup(cands: &[Candidate], event: WakeEvent) -> Option<(PathBuf, Vec<Measured>)> {
+    let path = dir()?.join(FILE);
+    let machine = MachineKey::here();
+    let entry = read_entries(&path)
+        .into_iter()
+        .find(|e| e.machine == machine)?;
+    let found = covered(&entry.shapes, cands, event)?;
+    Some((path, found))
+}
+
+/// Each candidate's cached figures with `event`, `None` when one is missing.
+pub fn covered(
+    shapes: &[CachedShape],
+    cands: &[Candidate],
+    event: WakeEvent,
+) -> Option<Vec<Measured>> {
+    cands
+        .iter()
+        .map(|c| {
+            shapes.iter().find(|s| same(s, c, event)).map(|s| Measured {
+                candidate: *c,
+                figures: Ok(Figures {
+                    per_s: s.figures.per_s,
+                    p50_ns: s.figures.p50_ns,
+                    p99_ns: s.figures.p99_ns,
+                    rounds: s.figures.rounds,
+                }),
+            })
+        })
+        .collect()
+}
+
+fn same(s: &CachedShape, c: &Candidate, event: WakeEvent) -> bool {
+    s.placement.parse::<Placement>().ok() == Some(c.placement)
+        && s.wait.parse::<Wait>().ok() == Some(c.wait)
+        && s.event.parse::<WakeEvent>().ok() == Some(event)
+}

@@ -1,0 +1,248 @@
+//! Settling the run's shape before the first tick (issue 19): the wake-up
+//! event (`pipeline.event`, see `FlightConfig::wake_event`) and, with
+//! `pipeline.placement = "auto"` (the default), the placement (and in real
+//! time with `--cpu-budget busy` the wait strategy) that is fastest on the
+//! machine the run is on.
+//!
+//! * [`candidates`]: the shapes worth measuring for the mode and the cores;
+//! * [`ring`]: measuring each candidate's raw chain (a token round the four
+//!   roles on the candidate's cores, with its wait strategies and event,
+//!   no stage computing), [`AUTO_BUDGET`] in all;
+//! * [`cache`]: or the figures `orchestrator bench --save` wrote for this
+//!   machine (CPU model, core count, kernel);
+//! * [`choose`]: the pure choice from the figures: lockstep the highest
+//!   rate, real time the lowest tail among what the CPU budget allows.
+//!
+//! Results never depend on the choice: every shape flies the same ticks
+//! (launch == sim, byte for byte); only the time they take differs.
+
+pub mod cache;
+pub mod ring;
+
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+
+use quad_flight::config::{CpuBudget, FlightConfig, Placement, PlacementChoice, Wait, WakeEvent};
+use quad_wire::transport::WaitStrategy;
+
+/// The whole calibration's time budget: measuring every candidate, their
+/// set-up included, before the first tick (the issue allows 300 ms).
+pub const AUTO_BUDGET: Duration = Duration::from_millis(240);
+
+/// One shape `auto` may choose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Candidate {
+    #[serde(serialize_with = "as_text")]
+    pub placement: Placement,
+    #[serde(serialize_with = "as_text")]
+    pub wait: Wait,
+}
+
+fn as_text<T: std::fmt::Display, S: serde::Serializer>(v: &T, s: S) -> Result<S::Ok, S::Error> {
+    s.collect_str(v)
+}
+
+/// What was measured of one candidate: its chain's round trips (all four
+/// hops, no compute) or, from the cache, the bench's lockstep ticks.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Figures {
+    /// Rounds (ticks) per second.
+    pub per_s: f64,
+    /// Median round [ns].
+    pub p50_ns: u64,
+    /// 99th percentile of a round [ns]: the tail.
+    pub p99_ns: u64,
+    /// Rounds measured.
+    pub rounds: u64,
+}
+
+/// A candidate and what was found of it (`Err`: why it could not be measured).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Measured {
+    pub candidate: Candidate,
+    pub figures: Result<Figures, String>,
+}
+
+/// What `choose` optimises.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Goal {
+    /// Lockstep: the highest tick rate.
+    Rate,
+    /// Real time: the lowest tail among the shapes the CPU budget allows.
+    Tail(CpuBudget),
+}
+
+impl std::fmt::Display for Goal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Goal::Rate => f.write_str("lockstep: the highest tick rate"),
+            Goal::Tail(b) => write!(f, "real time: the lowest p99 with cpu budget {b}"),
+        }
+    }
+}
+
+impl Goal {
+    /// The goal of a run of `cfg`.
+    pub fn of(cfg: &FlightConfig) -> Self {
+        match cfg.pipeline.rate_hz {
+            None => Goal::Rate,
+            Some(_) => Goal::Tail(cfg.pipeline.cpu_budget),
+        }
+    }
+}
+
+/// Whether every process of `wait` sleeps between its samples (an idle CPU budget allows only these).
+fn idles(wait: &Wait) -> bool {
+    wait.0.iter().all(|w| w.needs_notify())
+}
+
+/// The candidates for `goal` on a machine of `cores` online cores, the run
+/// waiting with `wait`: one-core always; orch-alone and alternate with two
+/// cores or more; in real time with a busy budget each also yielding.
+pub fn candidates(goal: Goal, cores: usize, wait: Wait) -> Vec<Candidate> {
+    let preset = |n: &str| {
+        Placement::PRESETS
+            .iter()
+            .find(|(name, _)| *name == n)
+            .map(|(_, c)| Placement { cores: *c })
+    };
+    let mut placements: Vec<Placement> = preset("one-core").into_iter().collect();
+    if cores >= 2 {
+        placements.extend(preset("alternate"));
+        placements.extend(preset("orch-alone"));
+    }
+    let mut waits = vec![wait];
+    if goal == Goal::Tail(CpuBudget::Busy) && wait != Wait::all(WaitStrategy::Yield) {
+        waits.push(Wait::all(WaitStrategy::Yield));
+    }
+    placements
+        .iter()
+        .flat_map(|&placement| waits.iter().map(move |&wait| Candidate { placement, wait }))
+        .collect()
+}
+
+/// The index of the best measured candidate for `goal`, `None` when none
+/// was measured. Rate: the most rounds per second (ties: the lower p99).
+/// Tail: the lowest p99 (ties: the lower p50) among the candidates whose
+/// wait the budget allows (`idle`: every process sleeps between samples);
+/// when none is allowed, among all.
+pub fn choose(goal: Goal, measured: &[Measured]) -> Option<usize> {
+    let ok = measured
+        .iter()
+        .enumerate()
+        .filter_map(|(i, m)| m.figures.as_ref().ok().map(|f| (i, m.candidate, *f)));
+    match goal {
+        Goal::Rate => ok
+            .max_by(|a, b| {
+                a.2.per_s
+                    .total_cmp(&b.2.per_s)
+                    .then(b.2.p99_ns.cmp(&a.2.p99_ns))
+            })
+            .map(|(i, ..)| i),
+        Goal::Tail(budget) => {
+            let all: Vec<_> = ok.collect();
+            let allowed: Vec<_> = all
+                .iter()
+                .filter(|(_, c, _)| budget == CpuBudget::Busy || idles(&c.wait))
+                .copied()
+                .collect();
+            let pool = if allowed.is_empty() { all } else { allowed };
+            pool.iter()
+                .min_by_key(|(_, _, f)| (f.p99_ns, f.p50_ns))
+                .map(|(i, ..)| *i)
+        }
+    }
+}
+
+/// How the run's shape was settled, for the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct Settled {
+    #[serde(serialize_with = "as_text")]
+    pub placement: Placement,
+    #[serde(serialize_with = "as_text")]
+    pub wait: Wait,
+    #[serde(serialize_with = "as_text")]
+    pub event: WakeEvent,
+    /// Why this event (`pipeline.event`, or what `auto` saw).
+    pub event_reason: &'static str,
+    /// With `placement = "auto"`: what was measured and chosen.
+    pub auto: Option<AutoChoice>,
+}
+
+/// What `auto` measured (or read) and chose.
+#[derive(Debug, Clone, Serialize)]
+pub struct AutoChoice {
+    #[serde(serialize_with = "as_text")]
+    pub goal: Goal,
+    /// `measured before the first tick` or the cache file's path.
+    pub source: String,
+    /// How long settling took [ms] (measuring, or reading the cache).
+    pub took_ms: f64,
+    pub candidates: Vec<Measured>,
+    /// Index into `candidates`; `None`: nothing could be measured, the fallback (one-core) was taken.
+    pub chosen: Option<usize>,
+}
+
+/// The run's config with its shape settled (placement fixed, wait as
+/// chosen), and how. A fixed placement is kept as it is.
+pub fn settle(cfg: &FlightConfig) -> (FlightConfig, Settled) {
+    let (event, event_reason) = cfg.wake_event();
+    let mut out = cfg.clone();
+    let auto = match cfg.pipeline.placement {
+        PlacementChoice::Fixed(_) => None,
+        PlacementChoice::Auto => {
+            let a = auto_choice(cfg, event);
+            let pick = a
+                .chosen
+                .map(|i| a.candidates[i].candidate)
+                .unwrap_or(Candidate {
+                    placement: Placement::default(),
+                    wait: cfg.pipeline.wait,
+                });
+            out.pipeline.placement = PlacementChoice::Fixed(pick.placement);
+            out.pipeline.wait = pick.wait;
+            Some(a)
+        }
+    };
+    let settled = Settled {
+        placement: out.pipeline.placement.fixed().unwrap_or_default(),
+        wait: out.pipeline.wait,
+        event,
+        event_reason,
+        auto,
+    };
+    (out, settled)
+}
+
+/// Online cores of this machine.
+pub fn online_cores() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize
+}
+
+/// The cache's figures for this machine if they cover the candidates,
+/// else a measurement of each; then the choice.
+fn auto_choice(cfg: &FlightConfig, event: WakeEvent) -> AutoChoice {
+    let started = Instant::now();
+    let goal = Goal::of(cfg);
+    let cands = candidates(goal, online_cores(), cfg.pipeline.wait);
+    let (source, candidates) = match cache::lookup(&cands, event) {
+        Some((path, m)) => (format!("cache {}", path.display()), m),
+        None => (
+            "measured before the first tick".to_string(),
+            ring::measure_all(&cands, event, AUTO_BUDGET),
+        ),
+    };
+    let chosen = choose(goal, &candidates);
+    AutoChoice {
+        goal,
+        source,
+        took_ms: started.elapsed().as_secs_f64() * 1e3,
+        candidates,
+        chosen,
+    }
+}
+
+#[cfg(test)]
+mod tests;
