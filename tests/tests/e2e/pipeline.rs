@@ -174,7 +174,15 @@ fn an_external_controller_binary_can_be_swapped_in() {
     let pd = bin("pd-controller");
     let cmd = pd.to_str().expect("utf8").to_string();
     run("launch", &l, &["--scenario", "A", "--controller-cmd", &cmd]);
-    assert_clean_run(&l, 5000);
+    let j = assert_clean_run(&l, 5000);
+    // An outside stage may be Python: auto keeps iceoryx2's default event.
+    assert_eq!(j["event"], "socket", "{j}");
+    assert!(
+        j["event_reason"]
+            .as_str()
+            .is_some_and(|r| r.contains("outside stage")),
+        "{j}"
+    );
     let m = read_json(&l.join("metrics.json"));
     let phi = m["metrics"]["phi"]["final_error"].as_f64().expect("phi");
     let theta = m["metrics"]["theta"]["final_error"]
@@ -206,4 +214,81 @@ fn latency_markdown_is_a_readable_table() {
         hlog.contains("Tag=tick.end_to_end"),
         "interval log carries tagged intervals"
     );
+}
+
+/// Issue 19: every shape a run may fly (every placement preset, blocking
+/// and yielding, both wake-up events) flies the same ticks as `sim`, loses
+/// no sample and leaves nothing behind.
+#[test]
+fn every_placement_wait_and_event_equals_sim() {
+    let _lock = e2e_tests::serial::shared();
+    let args = ["--scenario", "A", "--seed", "7", "--duration", "0.5"];
+    let s = out_dir("shape-sim");
+    run("sim", &s, &args);
+    for placement in ["one-core", "alternate", "orch-alone", "unpinned"] {
+        for wait in ["yield", "block"] {
+            for event in ["futex", "socket"] {
+                let l = out_dir(&format!("shape-{placement}-{wait}-{event}"));
+                let mut a = args.to_vec();
+                let ev = format!("pipeline.event={event}");
+                a.extend_from_slice(&["--placement", placement, "--wait", wait, "--set", &ev]);
+                run("launch", &l, &a);
+                same_bytes(&s, &l);
+                let j = assert_clean_run(&l, 500);
+                assert_eq!(j["placement_name"], placement, "{j}");
+                assert_eq!(j["wait_strategy"], wait, "{j}");
+                assert_eq!(j["event"], event, "{j}");
+                assert_eq!(j["event_reason"], "pipeline.event", "{j}");
+                assert_eq!(j["placement_auto"], serde_json::Value::Null, "fixed: {j}");
+            }
+        }
+    }
+}
+
+/// The shape `auto` chose (from its candidates' figures) is the one the run
+/// flew, `latency.md` says so, and the run still equals `sim`; in lockstep
+/// and in real time with either CPU budget.
+#[test]
+fn auto_states_its_choice_flies_it_and_equals_sim() {
+    let _lock = e2e_tests::serial::shared();
+    let args = ["--scenario", "A", "--seed", "7", "--duration", "0.5"];
+    let s = out_dir("auto-sim");
+    run("sim", &s, &args);
+    let modes: [(&str, &[&str], &str); 3] = [
+        ("lockstep", &[], "(auto, lockstep: the highest tick rate"),
+        (
+            "rt-idle",
+            &["--rate", "1000"],
+            "(auto, real time: the lowest p99 with cpu budget idle",
+        ),
+        (
+            "rt-busy",
+            &["--rate", "1000", "--cpu-budget", "busy"],
+            "(auto, real time: the lowest p99 with cpu budget busy",
+        ),
+    ];
+    for (tag, extra, goal) in modes {
+        let l = out_dir(&format!("auto-{tag}"));
+        let mut a = args.to_vec();
+        a.extend_from_slice(extra);
+        run("launch", &l, &a);
+        same_bytes(&s, &l);
+        let j = assert_clean_run(&l, 500);
+        assert_eq!(j["placement_setting"], "auto", "{j}");
+        assert_eq!(j["event"], "futex", "every stage is ours: {j}");
+        let auto = &j["placement_auto"];
+        let cands = auto["candidates"].as_array().expect("candidates");
+        assert!(cands.len() >= 3, "two cores or more: {auto}");
+        let chosen = auto["chosen"].as_u64().expect("a choice") as usize;
+        let c = &cands[chosen]["candidate"];
+        assert_eq!(c["placement"], j["placement_name"], "flew the choice: {j}");
+        assert_eq!(c["wait"], j["wait_strategy"], "flew the choice: {j}");
+        if tag == "rt-idle" {
+            assert_eq!(j["wait_strategy"], "block", "idle budget: {j}");
+        }
+        let md = std::fs::read_to_string(l.join("latency.md")).expect("latency.md");
+        assert!(md.contains(goal), "{md}");
+        assert!(md.contains("| chosen |"), "{md}");
+        assert!(md.contains("wake-up event: futex (auto"), "{md}");
+    }
 }
