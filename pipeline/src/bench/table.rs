@@ -75,8 +75,9 @@ fn rows_table(rows: &[BenchRow]) -> String {
     );
     for r in rows {
         s.push_str(&format!(
-            "| {} | {} | {} | {}{} | {:.0} | {:.1} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} |\n",
-            format!("{}{}", r.placement, if r.auto_choice { " *" } else { "" }),
+            "| {}{} | {} | {} | {}{} | {:.0} | {:.1} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} |\n",
+            r.placement,
+            if r.auto_choice { " *" } else { "" },
             r.wait,
             r.event,
             r.ticks,

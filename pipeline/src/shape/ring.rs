@@ -182,7 +182,10 @@ fn head(
         }
         if k >= WARM_UP_ROUNDS {
             measured_from.get_or_insert_with(Instant::now);
-            h.saturating_record(wire::monotonic_ns().saturating_sub(sent.publish_ns).max(1));
+            let round_ns = wire::monotonic_ns().saturating_sub(sent.publish_ns).max(1);
+            if h.record(round_ns).is_err() {
+                break Err(RingError::Thread("took a round over the histogram's 60 s"));
+            }
         }
         k += 1;
     };
