@@ -22,6 +22,9 @@ use super::{Candidate, Figures, Measured};
 
 /// Rounds discarded before measuring (first wake-ups, page faults).
 const WARM_UP_ROUNDS: u64 = 32;
+/// Rounds measured at least, even past the budget (a round takes
+/// microseconds: set-up, not rounds, is what a busy machine makes slow).
+const MIN_ROUNDS: u64 = 256;
 /// How long a role waits for its next sample before it gives up [s].
 const SILENT: Duration = Duration::from_secs(2);
 
@@ -163,9 +166,8 @@ fn head(
     let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
         .map_err(|_| RingError::Thread("histogram"))?;
     let mut k = 0;
-    let mut measured_from = None;
     let result = loop {
-        if Instant::now() >= until && k > WARM_UP_ROUNDS {
+        if k >= WARM_UP_ROUNDS + MIN_ROUNDS && Instant::now() >= until {
             break Ok(());
         }
         let sent = match out.send(TickMsg {
@@ -181,7 +183,6 @@ fn head(
             Err(e) => break Err(e.into()),
         }
         if k >= WARM_UP_ROUNDS {
-            measured_from.get_or_insert_with(Instant::now);
             let round_ns = wire::monotonic_ns().saturating_sub(sent.publish_ns).max(1);
             if h.record(round_ns).is_err() {
                 break Err(RingError::Thread("took a round over the histogram's 60 s"));
@@ -196,9 +197,9 @@ fn head(
         ..Default::default()
     });
     result?;
-    let secs = measured_from.map_or(0.0, |t| t.elapsed().as_secs_f64());
     Ok(Figures {
-        per_s: h.len() as f64 / secs.max(1e-9),
+        // Rounds follow one another without a gap: the rate is 1 / the mean round.
+        per_s: 1e9 / h.mean().max(1.0),
         p50_ns: h.value_at_quantile(0.5),
         p99_ns: h.value_at_quantile(0.99),
         rounds: h.len(),
