@@ -233,53 +233,93 @@ impl RunFigures {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Checked {
     pub line: Line,
-    /// The limit [ns], when it could be computed.
+    /// The limit [ns] in the judged repeat, when it could be computed.
     pub limit_ns: Option<f64>,
-    /// The run's value [ns], when it has the histogram.
+    /// The judged repeat's value [ns], when it has the histogram.
     pub value_ns: Option<u64>,
     /// `None`: held; otherwise why not.
     pub breach: Option<String>,
+    /// How many repeats were checked, and in how many the line held.
+    pub repeats: usize,
+    pub held_in: usize,
 }
 
-/// Check every line of `budget` against `run`.
-pub fn check(budget: &Budget, run: &RunFigures) -> Vec<Checked> {
+/// Check every line of `budget` against `runs`, repeats of the same
+/// configuration (one or more). A noisy machine only ever adds latency, so
+/// a line is judged on its best repeat (the lowest value against its limit):
+/// it is breached only when it breaks in every repeat, which is what a
+/// regression of the pipeline does, and a neighbour's burst does not.
+pub fn check(budget: &Budget, runs: &[RunFigures]) -> Vec<Checked> {
     budget
         .lines
         .iter()
         .map(|l| {
-            let value_ns = run.histograms.get(&l.histogram).map(|s| l.percentile.of(s));
-            let limit_ns = match l.limit {
-                Limit::AbsoluteUs(us) => Some(us * 1000.0),
-                Limit::Floors(f) => run.floor.map(|fl| f * fl.raw_hop_p50_ns as f64),
+            let all: Vec<Checked> = runs.iter().map(|r| check_line(l, r)).collect();
+            let held_in = all.iter().filter(|c| c.breach.is_none()).count();
+            let ratio = |c: &Checked| match (c.value_ns, c.limit_ns) {
+                (Some(v), Some(lim)) if lim > 0.0 => v as f64 / lim,
+                _ => f64::INFINITY,
             };
-            let breach = match (value_ns, limit_ns) {
-                (None, _) => Some(format!("the run has no histogram {}", l.histogram)),
-                (_, None) => Some("the run measured no floor (pipeline.floor_ms = 0?)".into()),
-                (Some(v), Some(lim)) if v as f64 > lim => Some(format!(
-                    "{} {} = {:.2} us > {:.2} us{}",
-                    l.histogram,
-                    l.percentile.name(),
-                    v as f64 / 1000.0,
-                    lim / 1000.0,
-                    match (l.limit, run.floor) {
-                        (Limit::Floors(f), Some(fl)) => format!(
-                            " ({f} x floor {:.2} us; {:.1} x floor)",
-                            fl.raw_hop_p50_ns as f64 / 1000.0,
-                            v as f64 / fl.raw_hop_p50_ns.max(1) as f64
-                        ),
-                        _ => String::new(),
-                    }
-                )),
-                _ => None,
-            };
+            let best = all
+                .into_iter()
+                .min_by(|a, b| ratio(a).total_cmp(&ratio(b)))
+                .unwrap_or_else(|| Checked {
+                    line: l.clone(),
+                    limit_ns: None,
+                    value_ns: None,
+                    breach: Some("no run to check".into()),
+                    repeats: 0,
+                    held_in: 0,
+                });
+            let breach = best.breach.map(|b| match runs.len() {
+                0 | 1 => b,
+                n => format!("{b} (the best of {n} repeats)"),
+            });
             Checked {
-                line: l.clone(),
-                limit_ns,
-                value_ns,
                 breach,
+                repeats: runs.len(),
+                held_in,
+                ..best
             }
         })
         .collect()
+}
+
+/// One line against one run.
+fn check_line(l: &Line, run: &RunFigures) -> Checked {
+    let value_ns = run.histograms.get(&l.histogram).map(|s| l.percentile.of(s));
+    let limit_ns = match l.limit {
+        Limit::AbsoluteUs(us) => Some(us * 1000.0),
+        Limit::Floors(f) => run.floor.map(|fl| f * fl.raw_hop_p50_ns as f64),
+    };
+    let breach = match (value_ns, limit_ns) {
+        (None, _) => Some(format!("the run has no histogram {}", l.histogram)),
+        (_, None) => Some("the run measured no floor (pipeline.floor_ms = 0?)".into()),
+        (Some(v), Some(lim)) if v as f64 > lim => Some(format!(
+            "{} {} = {:.2} us > {:.2} us{}",
+            l.histogram,
+            l.percentile.name(),
+            v as f64 / 1000.0,
+            lim / 1000.0,
+            match (l.limit, run.floor) {
+                (Limit::Floors(f), Some(fl)) => format!(
+                    " ({f} x floor {:.2} us; {:.1} x floor)",
+                    fl.raw_hop_p50_ns as f64 / 1000.0,
+                    v as f64 / fl.raw_hop_p50_ns.max(1) as f64
+                ),
+                _ => String::new(),
+            }
+        )),
+        _ => None,
+    };
+    Checked {
+        line: l.clone(),
+        limit_ns,
+        value_ns,
+        breach,
+        repeats: 1,
+        held_in: 0,
+    }
 }
 
 /// The results as a markdown table (for stdout and a CI job summary).
@@ -293,9 +333,14 @@ pub fn markdown(results: &[Checked]) -> String {
             r.line.name(),
             us(r.value_ns.map(|v| v as f64)),
             us(r.limit_ns),
-            match &r.breach {
-                None => "held".to_string(),
-                Some(b) => format!("BREACHED: {b}"),
+            match (&r.breach, r.repeats) {
+                (None, 0 | 1) => "held".to_string(),
+                (None, n) if r.held_in == n => format!("held in all {n} repeats"),
+                (None, n) => format!(
+                    "held in {} of {n} repeats (the others were slower: a noisy machine)",
+                    r.held_in
+                ),
+                (Some(b), _) => format!("BREACHED: {b}"),
             }
         ));
     }
@@ -324,6 +369,10 @@ pub fn junit(results: &[Checked], suite: &str) -> String {
             xml_escape(&r.line.name())
         ));
         match &r.breach {
+            None if r.repeats > 1 => s.push_str(&format!(
+                ">\n      <system-out>held in {} of {} repeats</system-out>\n    </testcase>\n",
+                r.held_in, r.repeats
+            )),
             None => s.push_str("/>\n"),
             Some(b) => s.push_str(&format!(
                 ">\n      <failure message=\"{}\" type=\"budget\">{}</failure>\n    </testcase>\n",
@@ -381,15 +430,15 @@ max_us = 50
         let b = Budget::parse(FILE, Path::new("b.toml")).expect("parses");
         assert_eq!(b.lines.len(), 2);
         assert!(b.lines[0].is_relative());
-        let fast = check(&b, &run(20_000, 40_000, Some(2_500)));
+        let fast = check(&b, &[run(20_000, 40_000, Some(2_500))]);
         assert!(fast.iter().all(|r| r.breach.is_none()), "{fast:?}");
         // Everything twice as slow: the relative line holds, the absolute one breaks.
-        let slow = check(&b, &run(40_000, 80_000, Some(5_000)));
+        let slow = check(&b, &[run(40_000, 80_000, Some(5_000))]);
         assert_eq!(slow[0].breach, None);
         let why = slow[1].breach.as_deref().expect("breached");
         assert!(why.contains("80.00 us > 50.00 us"), "{why}");
         // A slower run on the same floor breaks the relative line.
-        let worse = check(&b, &run(26_000, 40_000, Some(2_500)));
+        let worse = check(&b, &[run(26_000, 40_000, Some(2_500))]);
         let why = worse[0].breach.as_deref().expect("breached");
         assert!(why.contains("10.4 x floor"), "{why}");
     }
@@ -397,13 +446,13 @@ max_us = 50
     #[test]
     fn missing_figures_are_breaches_not_passes() {
         let b = Budget::parse(FILE, Path::new("b.toml")).expect("parses");
-        let r = check(&b, &run(20_000, 40_000, None));
+        let r = check(&b, &[run(20_000, 40_000, None)]);
         assert!(r[0]
             .breach
             .as_deref()
             .expect("no floor")
             .contains("no floor"));
-        let r = check(&b, &RunFigures::default());
+        let r = check(&b, &[RunFigures::default()]);
         assert!(r.iter().all(|c| c.breach.is_some()));
     }
 
@@ -423,9 +472,35 @@ max_us = 50
     }
 
     #[test]
+    fn a_line_breaks_only_when_every_repeat_breaks_it() {
+        let b = Budget::parse(FILE, Path::new("b.toml")).expect("parses");
+        let quiet = run(20_000, 40_000, Some(2_500));
+        let noisy = run(90_000, 40_000, Some(2_500)); // 36 floors: a burst
+        let r = check(&b, &[noisy.clone(), quiet.clone(), noisy.clone()]);
+        assert_eq!(r[0].breach, None, "{r:?}");
+        assert_eq!((r[0].repeats, r[0].held_in), (3, 1));
+        assert_eq!(r[0].value_ns, Some(20_000), "judged on the best repeat");
+        assert!(markdown(&r).contains("held in 1 of 3 repeats"));
+        // A regression breaks every repeat, and the best one is named.
+        let slow = run(30_000, 40_000, Some(2_500));
+        let r = check(&b, &[noisy.clone(), slow, noisy]);
+        let why = r[0].breach.as_deref().expect("breached in all");
+        assert!(
+            why.contains("30.00 us > 25.00 us") && why.contains("best of 3"),
+            "{why}"
+        );
+        assert_eq!(r[0].held_in, 0);
+        // A repeat with a larger floor is judged against its own floor.
+        let slower_machine = run(45_000, 40_000, Some(5_000));
+        let r = check(&b, &[run(30_000, 40_000, Some(2_500)), slower_machine]);
+        assert_eq!(r[0].breach, None, "{r:?}");
+        assert_eq!(r[0].value_ns, Some(45_000));
+    }
+
+    #[test]
     fn junit_has_one_case_per_line_and_escapes() {
         let b = Budget::parse(FILE, Path::new("b.toml")).expect("parses");
-        let x = junit(&check(&b, &run(20_000, 80_000, Some(2_500))), "a<b");
+        let x = junit(&check(&b, &[run(20_000, 80_000, Some(2_500))]), "a<b");
         assert_eq!(x.matches("<testcase ").count(), 2);
         assert_eq!(x.matches("<failure ").count(), 1);
         assert!(x.contains("name=\"a&lt;b\" tests=\"2\" failures=\"1\""));

@@ -1,6 +1,9 @@
-//! `orchestrator check-latency RUN_DIR --budget FILE.toml [--junit FILE.xml]`:
+//! `orchestrator check-latency RUN_DIR... --budget FILE.toml [--junit FILE.xml]`:
 //! a run's latency against a budget (exit 0 when every line holds, 1
-//! naming each breach). The checking is `quad_latency::budget`.
+//! naming each breach). Several folders are repeats of one configuration:
+//! each line is judged on its best repeat, so that a noisy neighbour's burst
+//! in one of them does not fail the gate. The checking is
+//! `quad_latency::budget`.
 
 use std::path::{Path, PathBuf};
 
@@ -11,8 +14,11 @@ use crate::say;
 
 #[derive(Debug, clap::Args)]
 pub struct CheckLatencyArgs {
-    /// A results folder written by `launch` (holding latency.json).
-    pub run_dir: PathBuf,
+    /// Results folders written by `launch` (each holding latency.json); more
+    /// than one are repeats of the same run, and each line is judged on its
+    /// best repeat.
+    #[arg(required = true, num_args = 1..)]
+    pub run_dirs: Vec<PathBuf>,
     /// The budget file (TOML, `[[budget]]` lines; see budgets/latency.toml).
     #[arg(long)]
     pub budget: PathBuf,
@@ -29,8 +35,12 @@ pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
     if a.relative_only {
         b.lines.retain(|l| l.is_relative());
     }
-    let run = RunFigures::load(&a.run_dir.join("latency.json"))?;
-    let results = budget::check(&b, &run);
+    let runs = a
+        .run_dirs
+        .iter()
+        .map(|d| RunFigures::load(&d.join("latency.json")))
+        .collect::<Result<Vec<_>, _>>()?;
+    let results = budget::check(&b, &runs);
     let table = budget::markdown(&results);
     say!("{table}");
     if let Some(path) = &a.junit {
@@ -40,7 +50,11 @@ pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
     append_step_summary(&format!(
         "### Latency budget {} on {}\n\n{table}",
         a.budget.display(),
-        a.run_dir.display()
+        a.run_dirs
+            .iter()
+            .map(|d| d.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
     ));
     let breaches: Vec<String> = results.iter().filter_map(|r| r.breach.clone()).collect();
     if breaches.is_empty() {

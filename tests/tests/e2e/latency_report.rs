@@ -3,6 +3,7 @@
 //! that holds and one that is breached, with the JUnit file read back by
 //! `junitparser` (PyPI).
 
+use std::path::Path;
 use std::time::Duration;
 
 use e2e_tests::python::run_script;
@@ -144,6 +145,26 @@ fn check_latency_holds_a_budget_and_names_the_breach_of_another() {
     assert_eq!(rel.status.code(), Some(0), "{}", stderr(&rel));
     let s = std::fs::read_to_string(&summary).expect("job summary");
     assert_eq!(s.matches("### Latency budget").count(), 2, "{s}");
+    // Repeats: a copy of the run whose end-to-end median is 4 times as long
+    // (a neighbour's burst) breaks the relative line alone, and holds beside
+    // the real run, which the report says.
+    let noisy = out.join("run-noisy");
+    std::fs::create_dir_all(&noisy).expect("mkdir");
+    let mut l2 = l.clone();
+    l2["histograms"]["tick.end_to_end"]["p50_ns"] = (e2e * 4).into();
+    std::fs::write(noisy.join("latency.json"), l2.to_string()).expect("write");
+    let repeats = |dirs: &[&Path]| {
+        let mut c = std::process::Command::new(bin("orchestrator"));
+        c.arg("check-latency").args(dirs).arg("--relative-only");
+        c.args(["--budget", budget.to_str().expect("utf-8")]);
+        e2e_tests::run_with_limit(c, LIMIT)
+    };
+    let alone = repeats(&[&noisy]);
+    assert_eq!(alone.status.code(), Some(1), "{}", stderr(&alone));
+    let both = repeats(&[&noisy, &run]);
+    assert_eq!(both.status.code(), Some(0), "{}", stderr(&both));
+    let said = e2e_tests::stdout(&both);
+    assert!(said.contains("held in 1 of 2 repeats"), "{said}");
     // A budget naming a histogram that does not exist is refused (exit 2).
     std::fs::write(
         &budget,
