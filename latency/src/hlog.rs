@@ -1,15 +1,101 @@
-//! `latency.hlog`: the run's per-second intervals as an HdrHistogram interval
+//! `latency.hlog`: the run's intervals (a second each, or a twentieth of a
+//! shorter flight's ticks) as an HdrHistogram interval
 //! log (V2 deflate), readable by the standard HdrHistogram tools.
 
 use std::io::{self, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, SystemTime};
 
-use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
+use base64::Engine as _;
+use hdrhistogram::serialization::interval_log::{
+    IntervalLogIterator, IntervalLogWriterBuilder, LogEntry, LogIteratorError, Tag,
+};
 use hdrhistogram::serialization::{Deserializer, V2DeflateSerializer};
 use hdrhistogram::Histogram;
 
 use super::Recorder;
+
+/// An interval log that cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum HlogError {
+    #[error("cannot read {}: {source}", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("{}: bad base64 in an interval: {source}", path.display())]
+    Base64 {
+        path: PathBuf,
+        #[source]
+        source: base64::DecodeError,
+    },
+    #[error("{}: bad histogram: {source}", path.display())]
+    Histogram {
+        path: PathBuf,
+        #[source]
+        source: hdrhistogram::serialization::DeserializeError,
+    },
+    /// A line of the interval log that does not parse (`offset` in bytes).
+    #[error("{}: bad interval log at byte {offset}", path.display())]
+    IntervalLog { path: PathBuf, offset: usize },
+}
+
+/// One interval of an interval log.
+#[derive(Debug, Clone)]
+pub struct LoggedInterval {
+    pub tag: String,
+    /// Start relative to the log's base time [s].
+    pub start_s: f64,
+    pub hist: Histogram<u64>,
+}
+
+/// Hand every interval of an HdrHistogram V2 interval log to `visit`, one
+/// at a time (one histogram in memory, whatever the run's length), read
+/// with the hdrhistogram crate's own log iterator and deserializer.
+pub fn for_each_interval(
+    path: &Path,
+    visit: &mut dyn FnMut(LoggedInterval),
+) -> Result<(), HlogError> {
+    let bytes = std::fs::read(path).map_err(|source| HlogError::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut de = Deserializer::new();
+    for entry in IntervalLogIterator::new(&bytes) {
+        let i = match entry {
+            Ok(LogEntry::Interval(i)) => i,
+            Ok(_) => continue,
+            Err(LogIteratorError::ParseError { offset }) => {
+                return Err(HlogError::IntervalLog {
+                    path: path.to_path_buf(),
+                    offset,
+                })
+            }
+        };
+        let raw = base64::engine::general_purpose::STANDARD
+            .decode(i.encoded_histogram())
+            .map_err(|source| HlogError::Base64 {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        let hist: Histogram<u64> =
+            de.deserialize(&mut &raw[..])
+                .map_err(|source| HlogError::Histogram {
+                    path: path.to_path_buf(),
+                    source,
+                })?;
+        visit(LoggedInterval {
+            tag: i
+                .tag()
+                .map(|t| t.as_str().to_string())
+                .unwrap_or_else(|| "untagged".into()),
+            start_s: i.start_timestamp().as_secs_f64(),
+            hist,
+        });
+    }
+    Ok(())
+}
 
 impl Recorder {
     /// Write the interval log.
@@ -17,7 +103,7 @@ impl Recorder {
         let mut f = io::BufWriter::new(std::fs::File::create(path)?);
         let mut ser = V2DeflateSerializer::new();
         let mut w = IntervalLogWriterBuilder::new()
-            .add_comment("quadpipe latency log: values in ns, one interval per second per tag")
+            .add_comment("quadpipe latency log: values in ns, one interval per second per tag (or per 1/20 of a shorter flight's ticks)")
             .with_start_time(start)
             .with_base_time(start)
             .with_max_value_divisor(1.0)

@@ -10,9 +10,10 @@
 //!
 //! * [`recorder`]: the histograms and the per-second interval log, allocation-free per tick;
 //! * [`sequence`]: lost / duplicate / out-of-order samples from tick numbers;
-//! * [`hlog`]: writing the interval log;
+//! * [`hlog`]: writing and reading the interval log;
 //! * [`stall`]: what the machine-stall probe saw, and the late ticks;
 //! * [`cause`]: one cause per late tick (stage overrun, machine, pipeline core, unexplained);
+//! * [`compare`]: two runs compared, with a bootstrap interval over their logs' intervals;
 //! * [`budget`]: latency budgets (absolute or relative to the run's floor), JUnit and markdown results;
 //! * [`realtime`]: whether a real-time run held real time, in one line;
 //! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share).
@@ -20,6 +21,7 @@
 pub mod breakdown;
 pub mod budget;
 pub mod cause;
+pub mod compare;
 pub mod hlog;
 pub mod realtime;
 pub mod recorder;

@@ -13,9 +13,13 @@ const LATE_CAPACITY: usize = 32_768;
 
 /// Largest value recorded [ns]; larger ones are clamped (60 s).
 const MAX_NS: u64 = 60_000_000_000;
-/// Interval of the interval log [ns]. The total histograms have 3
+/// Longest interval of the interval log [ns]. The total histograms have 3
 /// significant digits, the per-interval ones 2.
 const INTERVAL_NS: u64 = 1_000_000_000;
+/// A flight is cut into at least this many intervals (shorter than a second
+/// when it is short), so that a comparison of two runs can resample them
+/// (`compare-latency`: a bootstrap over intervals needs more than one).
+pub const MIN_INTERVALS: u64 = 20;
 
 fn new_hist() -> Histogram<u64> {
     // 3 significant digits from 1 ns to 60 s: fixed size, recording never allocates.
@@ -82,6 +86,9 @@ pub struct Recorder {
     total: Vec<Histogram<u64>>,
     current: Vec<Histogram<u64>>,
     interval_start_ns: u64,
+    /// Ticks in the current interval, and the most an interval holds.
+    interval_ticks: u64,
+    max_interval_ticks: u64,
     run_start_ns: u64,
     pub(super) intervals: Vec<Interval>,
     /// Samples missing from the tick sequence, per stream.
@@ -109,6 +116,8 @@ impl Recorder {
             total: Metric::ALL.iter().map(|_| new_hist()).collect(),
             current: Metric::ALL.iter().map(|_| new_interval_hist()).collect(),
             interval_start_ns: start_ns,
+            interval_ticks: 0,
+            max_interval_ticks: u64::MAX,
             run_start_ns: start_ns,
             intervals: Vec::with_capacity(4096),
             lost_samples: 0,
@@ -120,6 +129,15 @@ impl Recorder {
             last_recv_ns: None,
             this_tick: TickLatencies::default(),
         }
+    }
+
+    /// A flight of `ticks` ticks: an interval closes after a second or after
+    /// `ticks / MIN_INTERVALS` ticks, whichever comes first, so a short
+    /// flight still has [`MIN_INTERVALS`] intervals (a long one has one a
+    /// second, and its log stays small).
+    pub fn with_flight_ticks(mut self, ticks: u64) -> Self {
+        self.max_interval_ticks = (ticks / MIN_INTERVALS).max(1);
+        self
     }
 
     /// The run's first tick is due at `start_ns` (a recorder is built
@@ -193,10 +211,14 @@ impl Recorder {
         std::mem::take(&mut self.this_tick)
     }
 
-    /// Close the current interval if a second has passed.
+    /// A tick is through: close the current interval if a second has passed
+    /// or it holds its share of the flight's ticks.
     pub fn tick(&mut self, now_ns: u64) {
         self.last_recv_ns = Some(now_ns);
-        if now_ns.saturating_sub(self.interval_start_ns) >= INTERVAL_NS {
+        self.interval_ticks += 1;
+        if now_ns.saturating_sub(self.interval_start_ns) >= INTERVAL_NS
+            || self.interval_ticks >= self.max_interval_ticks
+        {
             self.close_interval(now_ns);
         }
     }
@@ -221,6 +243,7 @@ impl Recorder {
             }
         }
         self.interval_start_ns = now_ns;
+        self.interval_ticks = 0;
     }
 
     /// Close the last interval.

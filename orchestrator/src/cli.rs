@@ -87,16 +87,12 @@ pub enum Cmd {
     /// its run id, no iceoryx2 service, node or file (exit 1 if something is).
     /// With --orphans: list and remove the iceoryx2 node files whose owner
     /// process is dead, whatever their state (exit 0 when none is left).
-    CheckClean {
-        /// Run id (16 hex digits) as written in latency.json.
-        #[arg(required_unless_present = "orphans")]
-        run_id: Option<String>,
-        /// List and remove node files of dead processes (of any run, or none).
-        #[arg(long)]
-        orphans: bool,
-    },
+    CheckClean(crate::cmd::check_clean::CheckCleanArgs),
     /// Check a run's latency against a budget file (exit 1 naming each breached line).
     CheckLatency(crate::cmd::check_latency::CheckLatencyArgs),
+    /// Compare two runs' latency, with a bootstrap interval over their logs
+    /// (verdict faster, slower or same per histogram).
+    CompareLatency(crate::cmd::compare_latency::CompareLatencyArgs),
     /// Draw the plots of a results folder written by sim or launch.
     Plot(crate::cmd::plot::PlotArgs),
     /// Fly every controller on one scenario (or all) with the same noise and compare them.

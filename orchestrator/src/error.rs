@@ -69,6 +69,9 @@ pub enum CliError {
     /// A latency budget file refused (`check-latency --budget`).
     #[error(transparent)]
     Budget(#[from] quad_latency::budget::BudgetError),
+    /// A run's interval log that cannot be read (`compare-latency`).
+    #[error(transparent)]
+    Hlog(#[from] quad_latency::hlog::HlogError),
     // --- flew, but did not hold real time (exit 3) ---
     /// `launch --require-realtime`: the `real time not held: ...` line.
     #[error("{0}")]
@@ -90,7 +93,8 @@ impl CliError {
             | CliError::Spec(_)
             | CliError::Usage(_)
             | CliError::Output { .. }
-            | CliError::Budget(_) => EXIT_USAGE,
+            | CliError::Budget(_)
+            | CliError::Hlog(_) => EXIT_USAGE,
             CliError::RealtimeNotHeld(_) => EXIT_REALTIME,
             CliError::Sweep(e) if e.is_usage() => EXIT_USAGE,
             CliError::Flight(_)

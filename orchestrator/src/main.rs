@@ -46,10 +46,9 @@ fn main() -> ExitCode {
             out,
         } => cmd::bench::bench(&flight, ticks, budget, &only, controller_cmd, &out),
         Cmd::Pong { args } => quad_pipeline::bench::pong(&args).map_err(CliError::Pong),
-        Cmd::CheckClean { run_id, orphans } => {
-            cmd::check_clean::check_clean(run_id.as_deref(), orphans)
-        }
+        Cmd::CheckClean(a) => cmd::check_clean::check_clean(a.run_id.as_deref(), a.orphans),
         Cmd::CheckLatency(a) => cmd::check_latency::check_latency(&a),
+        Cmd::CompareLatency(a) => cmd::compare_latency::compare_latency(&a),
         Cmd::Plot(a) => cmd::plot::cli(&a),
         Cmd::Compare(a) => cmd::compare::cli(&a),
         Cmd::WireSchema => cmd::wire_schema::wire_schema(),

@@ -218,7 +218,7 @@ impl<'a> TickLoop<'a> {
     ) -> Result<(), PipelineError> {
         let n = self.cfg.ticks();
         // Built before the first deadline is set: writing its buffers takes milliseconds.
-        self.out.latency = Recorder::new(wire::monotonic_ns());
+        self.out.latency = Recorder::new(wire::monotonic_ns()).with_flight_ticks(n);
         let start_ns = wire::monotonic_ns() + self.schedule.as_ref().map_or(0, |s| s.period_ns);
         if let Some(s) = &mut self.schedule {
             s.start_at(start_ns);

@@ -8,9 +8,6 @@ use std::path::{Path, PathBuf};
 
 use super::PlotError;
 
-use base64::Engine as _;
-use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry, LogIteratorError};
-use hdrhistogram::serialization::Deserializer;
 use hdrhistogram::Histogram;
 use plotters::coord::ranged1d::{DefaultFormatting, KeyPointHint, Ranged};
 use plotters::coord::Shift;
@@ -18,58 +15,7 @@ use plotters::prelude::*;
 
 use super::draw::{err, write_both, write_figure, Backend, DrawFail, Panel, Series, PALETTE};
 
-/// One interval of the latency log.
-#[derive(Debug, Clone)]
-pub struct LoggedInterval {
-    pub tag: String,
-    /// Start relative to the log's base time [s].
-    pub start_s: f64,
-    pub hist: Histogram<u64>,
-}
-
-/// Hand every interval of an HdrHistogram V2 interval log to `visit`, one
-/// at a time (one histogram in memory, whatever the run's length).
-pub fn for_each_interval(
-    path: &Path,
-    visit: &mut dyn FnMut(LoggedInterval),
-) -> Result<(), PlotError> {
-    let bytes = std::fs::read(path).map_err(PlotError::reading(path))?;
-    let mut de = Deserializer::new();
-    for entry in IntervalLogIterator::new(&bytes) {
-        match entry {
-            Ok(LogEntry::Interval(i)) => {
-                let raw = base64::engine::general_purpose::STANDARD
-                    .decode(i.encoded_histogram())
-                    .map_err(|source| PlotError::Base64 {
-                        path: path.to_path_buf(),
-                        source,
-                    })?;
-                let hist: Histogram<u64> =
-                    de.deserialize(&mut &raw[..])
-                        .map_err(|source| PlotError::Histogram {
-                            path: path.to_path_buf(),
-                            source,
-                        })?;
-                visit(LoggedInterval {
-                    tag: i
-                        .tag()
-                        .map(|t| t.as_str().to_string())
-                        .unwrap_or_else(|| "untagged".into()),
-                    start_s: i.start_timestamp().as_secs_f64(),
-                    hist,
-                });
-            }
-            Ok(_) => {}
-            Err(LogIteratorError::ParseError { offset }) => {
-                return Err(PlotError::IntervalLog {
-                    path: path.to_path_buf(),
-                    offset,
-                })
-            }
-        }
-    }
-    Ok(())
-}
+pub use quad_latency::hlog::{for_each_interval, LoggedInterval};
 
 /// Tick start jitter of one logged interval [µs].
 #[derive(Debug, Clone, Copy)]
@@ -320,7 +266,7 @@ pub fn write_latency_plots(dir: &Path) -> Result<Vec<PathBuf>, PlotError> {
             dashed: false,
         };
         let panel = Panel::new(
-            "tick start jitter per 1 s interval",
+            "tick start jitter per interval of the log",
             "run time [s] (interval start)",
             "start jitter [µs]",
             vec![

@@ -53,21 +53,9 @@ pub enum PlotError {
         #[source]
         source: std::io::Error,
     },
-    #[error("{}: bad base64 histogram: {source}", path.display())]
-    Base64 {
-        path: PathBuf,
-        #[source]
-        source: base64::DecodeError,
-    },
-    #[error("{}: bad histogram: {source}", path.display())]
-    Histogram {
-        path: PathBuf,
-        #[source]
-        source: hdrhistogram::serialization::DeserializeError,
-    },
-    /// A line of the interval log that does not parse (`offset` in bytes).
-    #[error("{}: bad interval log at byte {offset}", path.display())]
-    IntervalLog { path: PathBuf, offset: usize },
+    /// The interval log (`latency.hlog`) cannot be read.
+    #[error(transparent)]
+    Hlog(#[from] quad_latency::hlog::HlogError),
     /// `trajectory.csv` with a header and no row.
     #[error("{} has no rows", .0.display())]
     NoRows(PathBuf),

@@ -177,7 +177,7 @@ fn errors_name_the_file_and_keep_their_source() {
     std::fs::write(&hlog, "this is not an interval log\n").expect("write");
     let e = plot::for_each_interval(&hlog, &mut |_| {}).expect_err("bad log");
     assert!(
-        matches!(&e, plot::PlotError::IntervalLog { path, .. } if *path == hlog),
+        matches!(&e, quad_latency::hlog::HlogError::IntervalLog { path, .. } if *path == hlog),
         "{e:?}"
     );
     let _ = std::fs::remove_dir_all(&dir);

@@ -5,6 +5,16 @@
 use crate::error::CliError;
 use crate::say;
 
+#[derive(Debug, clap::Args)]
+pub struct CheckCleanArgs {
+    /// Run id (16 hex digits) as written in latency.json.
+    #[arg(required_unless_present = "orphans")]
+    pub run_id: Option<String>,
+    /// List and remove node files of dead processes (of any run, or none).
+    #[arg(long)]
+    pub orphans: bool,
+}
+
 pub fn check_clean(run_id: Option<&str>, orphans: bool) -> Result<(), CliError> {
     if orphans {
         check_orphans()?;

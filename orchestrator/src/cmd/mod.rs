@@ -6,6 +6,7 @@ pub mod bench;
 pub mod check_clean;
 pub mod check_latency;
 pub mod compare;
+pub mod compare_latency;
 pub mod launch;
 pub mod plot;
 pub mod sim;

@@ -188,3 +188,85 @@ fn check_latency_holds_a_budget_and_names_the_breach_of_another() {
     assert!(matches!(o.status.code(), Some(0 | 1)), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(out);
 }
+
+/// A lockstep flight of the slow controller with `spin_us` of added compute
+/// per step (and no sleep), its results in `dir`.
+fn fly_spinning(dir: &Path, spin_us: u32) {
+    let mut c = std::process::Command::new(bin("orchestrator"));
+    c.args(["launch", "--scenario", "A", "--duration", "3"])
+        .args(["--tick-timeout-ms", "10000"])
+        .arg("--controller-cmd")
+        .arg(bin("slow-controller"))
+        .arg("--out")
+        .arg(dir)
+        .env("SLOW_CONTROLLER_US", "0")
+        .env("SLOW_CONTROLLER_SPIN_US", spin_us.to_string());
+    let o = e2e_tests::run_with_limit(c, LIMIT);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+fn compare_latency(base: &str, new: &str, json: &Path, fail_pct: &str) -> std::process::Output {
+    orchestrator(
+        &[
+            "compare-latency",
+            base,
+            new,
+            "--fail-on-regression",
+            fail_pct,
+            "--json",
+            json.to_str().expect("utf-8"),
+        ],
+        LIMIT,
+    )
+}
+
+/// The verdict of one histogram in a `compare-latency --json` file.
+fn verdict(json: &Path, histogram: &str) -> String {
+    let rows = read_json(json);
+    let row = rows
+        .as_array()
+        .expect("an array of rows")
+        .iter()
+        .find(|r| r["histogram"] == histogram)
+        .unwrap_or_else(|| panic!("no {histogram} in {rows}"));
+    row["verdict"].as_str().expect("a verdict").to_string()
+}
+
+#[test]
+fn compare_latency_reads_the_same_build_as_same_and_50_us_of_compute_as_slower() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("compare-latency");
+    let run = |name: &str| out.join(name).to_str().expect("utf-8").to_string();
+    // Interleaved, so that the machine's drift falls on both sides alike.
+    for i in 1..=2 {
+        fly_spinning(Path::new(&run(&format!("base{i}"))), 0);
+        fly_spinning(Path::new(&run(&format!("again{i}"))), 0);
+        fly_spinning(Path::new(&run(&format!("slowed{i}"))), 50);
+    }
+    let base = format!("{},{}", run("base1"), run("base2"));
+    let again = format!("{},{}", run("again1"), run("again2"));
+    let slowed = format!("{},{}", run("slowed1"), run("slowed2"));
+
+    let same_json = out.join("same.json");
+    let same = compare_latency(&base, &again, &same_json, "50");
+    let said = e2e_tests::stdout(&same);
+    assert_eq!(same.status.code(), Some(0), "{said}\n{}", stderr(&same));
+    assert!(said.contains("2 and 2 repeats"), "{said}");
+    assert!(said.contains("no regression beyond 50 %"), "{said}");
+    for h in ["tick.end_to_end", "compute.controller"] {
+        let v = verdict(&same_json, h);
+        assert!(v != "unknown" && v != "slower", "{h}: {v}\n{said}");
+    }
+
+    let slow_json = out.join("slowed.json");
+    let slow = compare_latency(&base, &slowed, &slow_json, "20");
+    assert_eq!(slow.status.code(), Some(1), "{}", e2e_tests::stdout(&slow));
+    let err = stderr(&slow);
+    assert!(
+        err.contains("slower by more than 20 % beyond the noise"),
+        "{err}"
+    );
+    assert!(err.contains("compute.controller p50 x"), "{err}");
+    assert_eq!(verdict(&slow_json, "compute.controller"), "slower");
+    assert_eq!(verdict(&slow_json, "tick.end_to_end"), "slower");
+}

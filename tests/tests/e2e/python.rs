@@ -503,3 +503,52 @@ if __name__ == "__main__":
     let rep = read_json(&out.join("latency.json"));
     assert_gone(rep["run_id"].as_str().expect("run id"));
 }
+
+/// Issue 16: a Python controller that sleeps 5 ms in `step` at 1 kHz: its
+/// late ticks are the controller's compute (`stage_overrun
+/// compute.controller`), the run ends with `real time not held` and
+/// `--require-realtime` makes that exit 3.
+#[test]
+fn a_slow_python_controller_is_named_as_the_cause_of_its_late_ticks() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("py-slow");
+    let body = r#"
+import time
+
+class Slow(Pd):
+    def step(self, est, ref):
+        time.sleep(0.005)
+        return super().step(est, ref)
+
+if __name__ == "__main__":
+    run(Slow)
+"#;
+    let cmd = controller_script(&out, body, "");
+    let mut a = vec![
+        "--scenario",
+        "A",
+        "--duration",
+        "0.5",
+        "--rate",
+        "1000",
+        "--require-realtime",
+        "--controller-cmd",
+        &cmd,
+    ];
+    a.extend_from_slice(&PATIENT);
+    let mut l = Launched::start("launch", &out, &a, &[]);
+    let st = l.wait_exit(LIMIT).expect("the run ends");
+    let err = l.stderr();
+    assert_eq!(st.code(), Some(3), "{err}");
+    assert!(err.contains("error: real time not held: "), "{err}");
+    assert!(err.contains("stage_overrun compute.controller"), "{err}");
+    let rep = read_json(&out.join("latency.json"));
+    let misses = rep["deadline_misses"].as_u64().expect("misses");
+    assert!(misses >= 400, "a 5 ms controller at 1 kHz misses: {misses}");
+    let c = &rep["late_ticks_by_cause"]["deadline_misses"];
+    let by_it = c["stage_overrun"]["compute.controller"]
+        .as_u64()
+        .unwrap_or(0);
+    assert!(by_it * 100 >= misses * 95, "{by_it} of {misses}: {c}");
+    assert_gone(rep["run_id"].as_str().expect("run id"));
+}
