@@ -109,6 +109,8 @@ pub enum Cmd {
     Sweep(crate::cmd::sweep::SweepArgs),
     /// Merge the shards of a sweep into what one unsharded sweep writes.
     Merge(crate::cmd::sweep::MergeArgs),
+    /// Which shards of a sweep folder are done, partial or missing (exit 1 unless all are done).
+    SweepStatus(crate::cmd::sweep::StatusArgs),
 }
 
 /// `--controller`, `--to`: the built-in control laws.

@@ -73,6 +73,10 @@ pub enum CliError {
     /// `launch --require-realtime`: the `real time not held: ...` line.
     #[error("{0}")]
     RealtimeNotHeld(String),
+    /// A sweep stopped by SIGINT or SIGTERM after writing what was done
+    /// (exit 128 + `signal`: 130, 143).
+    #[error("{msg}")]
+    Interrupted { signal: i32, msg: String },
     /// A run that failed for a reason its own layer already described
     /// (e.g. `check-clean` finding leftovers).
     #[error("{0}")]
@@ -92,6 +96,7 @@ impl CliError {
             | CliError::Output { .. }
             | CliError::Budget(_) => EXIT_USAGE,
             CliError::RealtimeNotHeld(_) => EXIT_REALTIME,
+            CliError::Interrupted { signal, .. } => (128 + (*signal).clamp(1, 127)) as u8,
             CliError::Sweep(e) if e.is_usage() => EXIT_USAGE,
             CliError::Flight(_)
             | CliError::Pipeline(_)

@@ -2,13 +2,15 @@
 //! multi-process pipeline (`launch`). This file only dispatches the
 //! subcommands and is the one place where an error becomes an exit code
 //! ([`CliError::exit_code`]: 2 for refused input, 1 for a failed run or a
-//! breached latency budget, 3 for real time not held under `--require-realtime`).
+//! breached latency budget, 3 for real time not held under `--require-realtime`, 130/143 for a
+//! sweep stopped by SIGINT/SIGTERM).
 
 mod cli;
 mod cmd;
 mod error;
 mod progress;
 mod say;
+mod signals;
 
 use std::process::ExitCode;
 
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
         Cmd::WireSchema => cmd::wire_schema::wire_schema(),
         Cmd::Sweep(a) => cmd::sweep::sweep(&a),
         Cmd::Merge(a) => cmd::sweep::merge(&a),
+        Cmd::SweepStatus(a) => cmd::sweep::status(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

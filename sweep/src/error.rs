@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use crate::merge::MergeError;
+use crate::parts::PartsError;
 use crate::shard::ShardError;
 use crate::spec::SpecError;
 use crate::table::TableError;
@@ -20,6 +21,9 @@ pub enum SweepError {
     /// The shards given to `merge` are not the shards of one sweep.
     #[error(transparent)]
     Merge(#[from] MergeError),
+    /// A shard's parts on disk: another sweep there, or parts that do not add up (refused), or I/O.
+    #[error(transparent)]
+    Parts(#[from] PartsError),
     /// Writing `runs.parquet` (the error names it).
     #[error(transparent)]
     Table(#[from] TableError),
@@ -39,10 +43,11 @@ pub enum SweepError {
 impl SweepError {
     /// Refused input (spec, shard options, shards that do not belong together).
     pub fn is_usage(&self) -> bool {
-        matches!(
-            self,
-            SweepError::Spec(_) | SweepError::Shard(_) | SweepError::Merge(_)
-        )
+        match self {
+            SweepError::Spec(_) | SweepError::Shard(_) | SweepError::Merge(_) => true,
+            SweepError::Parts(e) => e.is_usage(),
+            _ => false,
+        }
     }
 
     /// Wrap an I/O error of writing `path`.

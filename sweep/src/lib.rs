@@ -8,6 +8,8 @@
 //! * [`row`], [`table`]: the rows and `runs.parquet`;
 //! * [`summary`]: `summary.md` (the figures are `quad_plot::sweep`);
 //! * [`merge`]: checking and reading the shards of one sweep;
+//! * [`parts`]: a shard in progress on disk (flushed every few seconds, resumed);
+//! * [`status`]: which shards of a sweep folder are done, partial or missing;
 //! * [`error`]: the errors, [`SweepError`] (with [`shard::ShardError`], [`table::TableError`], [`merge::MergeError`]).
 //!
 //! An unsharded sweep writes `DIR/{runs.parquet, sweep.json, summary.md,
@@ -18,10 +20,12 @@
 pub mod draw;
 pub mod error;
 pub mod merge;
+pub mod parts;
 pub mod row;
 pub mod run;
 pub mod shard;
 pub mod spec;
+pub mod status;
 pub mod summary;
 pub mod table;
 
@@ -37,11 +41,17 @@ use spec::{Spec, SpecError};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepInfo {
     pub spec_hash: String,
+    /// The tool and its build ([`table::tool_version`]): shards of two
+    /// builds do not merge.
     pub version: String,
     pub shard_index: u64,
     pub shard_count: u64,
     /// The spec as flown (TOML), so that `merge` can summarise without it.
     pub spec_toml: String,
+    /// The sweep's id (`--sweep-id`), when given: `merge --sweep-id` takes
+    /// only the shards that carry it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep_id: Option<String>,
 }
 
 /// Read a spec, with `runs` (the `--runs` option) applied; returns it and its TOML text.
@@ -88,7 +98,8 @@ pub struct Written {
     pub summary: Option<(PathBuf, String)>,
 }
 
-/// Write `runs.parquet` and `sweep.json`, and for a whole sweep `summary.md`.
+/// Write `runs.parquet`, then `sweep.json` (the mark of a finished shard),
+/// each atomically, and for a whole sweep `summary.md`.
 pub fn write_tables(
     dir: &Path,
     spec: &Spec,
@@ -96,10 +107,15 @@ pub fn write_tables(
     rows: &[RunRow],
 ) -> Result<Written, SweepError> {
     let parquet = dir.join("runs.parquet");
-    table::write(&parquet, spec, rows)?;
+    let tmp = parts::tmp_beside(&parquet);
+    table::write(&tmp, spec, rows)?;
+    std::fs::File::open(&tmp)
+        .and_then(|f| f.sync_all())
+        .and_then(|()| std::fs::rename(&tmp, &parquet))
+        .map_err(SweepError::write(&parquet))?;
     let js = dir.join("sweep.json");
     let text = serde_json::to_string_pretty(info).map_err(SweepError::Json)?;
-    std::fs::write(&js, text + "\n").map_err(SweepError::write(&js))?;
+    parts::write_atomic(&js, (text + "\n").as_bytes()).map_err(SweepError::write(&js))?;
     let summary = if info.shard_count > 1 {
         None
     } else {

@@ -1,5 +1,6 @@
 //! `merge`: the shard folders of one sweep, checked to belong together
-//! (same spec hash and tool version, each shard exactly once), read back
+//! (same spec hash, build and sweep id, each shard exactly once; a
+//! sweep folder with a shard not done is refused, naming them), read back
 //! and put in the order the unsharded sweep writes.
 
 use std::path::{Path, PathBuf};
@@ -54,6 +55,21 @@ pub enum MergeError {
         count: u64,
         times: usize,
     },
+    /// Some shards of the sweep folder are not done (a task failed, or runs still).
+    #[error("merge: {}: {count} shards, not done: {not_done} (see `orchestrator sweep-status`)", dir.display())]
+    Incomplete {
+        dir: PathBuf,
+        count: u64,
+        not_done: String,
+    },
+    #[error("merge: {0}")]
+    Status(#[from] crate::status::StatusError),
+    #[error("merge: {} has sweep id {theirs:?}, expected {ours:?}: a shard of another sweep", dir.display())]
+    SweepId {
+        dir: PathBuf,
+        theirs: Option<String>,
+        ours: String,
+    },
     #[error("merge: spec in sweep.json: {0}")]
     Spec(#[source] SpecError),
     #[error("merge: the spec in sweep.json does not match its hash (written by another version?)")]
@@ -73,11 +89,25 @@ pub struct Merged {
 
 /// Find, check and read the shards named by `dirs` (shard folders, or
 /// folders holding `shard-*` folders).
-pub fn merge(dirs: &[PathBuf]) -> Result<Merged, MergeError> {
+///
+/// With `sweep_id`, every shard must carry that id (`sweep --sweep-id`).
+pub fn merge(dirs: &[PathBuf], sweep_id: Option<&str>) -> Result<Merged, MergeError> {
     let found: Vec<(PathBuf, SweepInfo)> = shard_dirs(dirs)?
         .into_iter()
         .map(|d| read_info(&d).map(|i| (d, i)))
         .collect::<Result<_, _>>()?;
+    if let Some(id) = sweep_id {
+        if let Some((d, i)) = found
+            .iter()
+            .find(|(_, i)| i.sweep_id.as_deref() != Some(id))
+        {
+            return Err(MergeError::SweepId {
+                dir: d.clone(),
+                theirs: i.sweep_id.clone(),
+                ours: id.to_string(),
+            });
+        }
+    }
     check_shards(&found)?;
     let first = found[0].1.clone();
     let t: toml::Table = first.spec_toml.parse().map_err(|e: toml::de::Error| {
@@ -94,12 +124,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Merged, MergeError> {
     for (d, _) in &found {
         rows.extend(table::read(&d.join("runs.parquet"), &spec)?);
     }
-    let pos = |r: &RunRow| {
-        let s = spec.scenarios.iter().position(|s| *s == r.scenario);
-        let v = spec.variants.iter().position(|v| v.name == r.law);
-        (r.run, s.unwrap_or(usize::MAX), v.unwrap_or(usize::MAX))
-    };
-    rows.sort_by_key(pos);
+    crate::row::sort_rows(&spec, &mut rows);
     Ok(Merged {
         spec,
         info: SweepInfo {
@@ -120,6 +145,15 @@ fn shard_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, MergeError> {
         if d.join("sweep.json").is_file() {
             out.push(d.clone());
             continue;
+        }
+        if let Ok(st) = crate::status::status(d) {
+            if !st.complete() {
+                return Err(MergeError::Incomplete {
+                    dir: d.clone(),
+                    count: st.count,
+                    not_done: st.not_done(),
+                });
+            }
         }
         let mut subs: Vec<PathBuf> = std::fs::read_dir(d)
             .map_err(|source| MergeError::Read {
@@ -155,17 +189,19 @@ fn read_info(dir: &Path) -> Result<SweepInfo, MergeError> {
 fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), MergeError> {
     let (d0, first) = &found[0];
     for (d, i) in found {
+        let id = |i: &SweepInfo| i.sweep_id.clone().unwrap_or_else(|| "(none)".into());
         for (what, a, b) in [
-            ("spec hash", &i.spec_hash, &first.spec_hash),
-            ("tool version", &i.version, &first.version),
+            ("spec hash", i.spec_hash.clone(), first.spec_hash.clone()),
+            ("build", i.version.clone(), first.version.clone()),
+            ("sweep id", id(i), id(first)),
         ] {
             if a != b {
                 return Err(MergeError::Mismatch {
                     dir: d.clone(),
                     first_dir: d0.clone(),
                     what,
-                    this: a.clone(),
-                    first: b.clone(),
+                    this: a,
+                    first: b,
                 });
             }
         }

@@ -128,3 +128,13 @@ impl RunRow {
         }
     }
 }
+
+/// Put `rows` in the order an unsharded sweep writes them: by run index,
+/// then scenario, then controller (spec order).
+pub fn sort_rows(spec: &crate::spec::Spec, rows: &mut [RunRow]) {
+    rows.sort_by_key(|r| {
+        let s = spec.scenarios.iter().position(|s| *s == r.scenario);
+        let v = spec.variants.iter().position(|v| v.name == r.law);
+        (r.run, s.unwrap_or(usize::MAX), v.unwrap_or(usize::MAX))
+    });
+}

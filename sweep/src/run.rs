@@ -5,7 +5,7 @@
 //! multi-process pipeline (`--pipeline`). A diverging flight is a row
 //! with `failed`, its tick and time, never an error of the sweep.
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, Ordering};
 
 use rayon::prelude::*;
 
@@ -252,43 +252,74 @@ pub enum Mode<'a> {
     _Lifetime(std::marker::PhantomData<&'a ()>),
 }
 
-/// The number of flights [`fly`] flies for `shard`.
-pub fn flights(plan: &Plan, shard: Shard) -> u64 {
-    let runs = (0..plan.spec.runs).filter(|&r| shard.owns(r)).count() as u64;
-    runs * (plan.bases.len() * plan.spec.variants.len()) as u64
+/// The runs `shard` owns, in index order.
+pub fn shard_runs(plan: &Plan, shard: Shard) -> Vec<u64> {
+    (0..plan.spec.runs).filter(|&r| shard.owns(r)).collect()
 }
 
-/// Fly every run of `shard`; rows ordered by run index, then scenario,
-/// then controller (spec order). `progress` is told the number of flights
-/// done after each run (from any worker thread).
-pub fn fly(
+/// The number of flights (rows) of one run: scenarios × controllers.
+pub fn flights_per_run(plan: &Plan) -> u64 {
+    (plan.bases.len() * plan.spec.variants.len()) as u64
+}
+
+/// Fly the runs `runs`, handing each finished run's rows (scenario, then
+/// controller, in spec order) to `sink` on the calling thread, in the
+/// order the runs finish. No new run starts once `stop` is set (the runs
+/// in flight finish and reach `sink`); `fly_each` then returns `Ok`, and
+/// the caller tells an interrupted sweep from a whole one by `stop`. An
+/// error of `sink` stops the flights too and is returned.
+pub fn fly_each(
     plan: &Plan,
-    shard: Shard,
+    runs: &[u64],
     mode: &Mode<'_>,
-    progress: &(dyn Fn(u64) + Sync),
-) -> Result<Vec<RunRow>, SweepError> {
-    let runs: Vec<u64> = (0..plan.spec.runs).filter(|&r| shard.owns(r)).collect();
-    let per_run = (plan.bases.len() * plan.spec.variants.len()) as u64;
-    let done = AtomicU64::new(0);
-    let one = |r: u64| -> Vec<RunRow> {
-        let rows = fly_run(plan, r, mode);
-        progress(done.fetch_add(per_run, Ordering::Relaxed) + per_run);
-        rows
-    };
-    let rows: Vec<Vec<RunRow>> = match mode {
+    stop: &AtomicBool,
+    sink: &mut dyn FnMut(Vec<RunRow>) -> Result<(), SweepError>,
+) -> Result<(), SweepError> {
+    let halt = AtomicBool::new(false);
+    let halted = || stop.load(Ordering::Relaxed) || halt.load(Ordering::Relaxed);
+    match mode {
         Mode::InProcess { threads } => {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads.unwrap_or(0))
                 .build()
                 .map_err(SweepError::Fly)?;
-            pool.install(|| runs.par_iter().map(|&r| one(r)).collect())
+            let (tx, rx) = std::sync::mpsc::channel::<Vec<RunRow>>();
+            std::thread::scope(|s| {
+                s.spawn(|| {
+                    pool.install(|| {
+                        runs.par_iter().for_each_with(tx, |tx, &r| {
+                            if !halted() {
+                                // The receiver outlives the workers.
+                                let _ = tx.send(fly_run(plan, r, mode));
+                            }
+                        })
+                    })
+                });
+                let mut res = Ok(());
+                for rows in rx {
+                    if res.is_ok() {
+                        res = sink(rows);
+                        if res.is_err() {
+                            halt.store(true, Ordering::Relaxed);
+                        }
+                    }
+                }
+                res
+            })
         }
         #[cfg(feature = "pipeline")]
-        Mode::Pipeline(_) => runs.iter().map(|&r| one(r)).collect(),
+        Mode::Pipeline(_) => {
+            for &r in runs {
+                if halted() {
+                    break;
+                }
+                sink(fly_run(plan, r, mode))?;
+            }
+            Ok(())
+        }
         #[cfg(not(feature = "pipeline"))]
-        Mode::_Lifetime(_) => Vec::new(),
-    };
-    Ok(rows.into_iter().flatten().collect())
+        Mode::_Lifetime(_) => Ok(()),
+    }
 }
 
 /// Every scenario and controller of run `r`.

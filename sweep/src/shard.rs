@@ -4,7 +4,7 @@
 //!
 //! | scheduler | index | count |
 //! |---|---|---|
-//! | Slurm job array | `SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN` | `SLURM_ARRAY_TASK_COUNT` |
+//! | Slurm job array | `(SLURM_ARRAY_TASK_ID - SLURM_ARRAY_TASK_MIN) / SLURM_ARRAY_TASK_STEP` | `SLURM_ARRAY_TASK_COUNT` |
 //! | Kubernetes Indexed Job | `JOB_COMPLETION_INDEX` | `--shards N` (the Job's `completions`) |
 //! | HyperQueue task array | `HQ_TASK_ID` | `--shards N` |
 //! | AWS Batch array job | `AWS_BATCH_JOB_ARRAY_INDEX` | `AWS_BATCH_JOB_ARRAY_SIZE`, else `--shards N` |
@@ -81,6 +81,10 @@ pub enum ShardError {
     NeedShards(&'static str),
     #[error("SLURM_ARRAY_TASK_ID is below SLURM_ARRAY_TASK_MIN")]
     SlurmBelowMin,
+    /// An array that is not `MIN-MAX:STEP` (e.g. `--array=1,2,7`): its
+    /// task ids do not number the shards.
+    #[error("SLURM_ARRAY_TASK_ID={id} is not SLURM_ARRAY_TASK_MIN={min} plus a multiple of SLURM_ARRAY_TASK_STEP={step}: use --array=MIN-MAX[:STEP]")]
+    SlurmStep { id: u64, min: u64, step: u64 },
     #[error(
         "--shards {0} without a scheduler index (SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX, HQ_TASK_ID, AWS_BATCH_JOB_ARRAY_INDEX): use --shard I/N"
     )]
@@ -143,8 +147,13 @@ pub fn resolve(
     let need = ShardError::NeedShards;
     let (index, count, source) = if let Some(id) = var(env, "SLURM_ARRAY_TASK_ID")? {
         let min = var(env, "SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+        let step = var(env, "SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
         let count = var(env, "SLURM_ARRAY_TASK_COUNT")?.or(shards);
-        let idx = id.checked_sub(min).ok_or(ShardError::SlurmBelowMin)?;
+        let off = id.checked_sub(min).ok_or(ShardError::SlurmBelowMin)?;
+        if off % step != 0 {
+            return Err(ShardError::SlurmStep { id, min, step });
+        }
+        let idx = off / step;
         (
             idx,
             count.ok_or(need("SLURM_ARRAY_TASK_ID"))?,
@@ -215,6 +224,33 @@ mod tests {
             ("SLURM_ARRAY_TASK_COUNT", "5"),
         ]);
         assert_eq!(resolve(None, None, &slurm), Ok(shard(3, 5, Source::Slurm)));
+        // --array=0-4:2: tasks 0, 2, 4 are shards 0, 1, 2 of 3.
+        for (id, index) in [("0", 0), ("2", 1), ("4", 2)] {
+            let stepped = env(&[
+                ("SLURM_ARRAY_TASK_ID", id),
+                ("SLURM_ARRAY_TASK_MIN", "0"),
+                ("SLURM_ARRAY_TASK_STEP", "2"),
+                ("SLURM_ARRAY_TASK_COUNT", "3"),
+            ]);
+            assert_eq!(
+                resolve(None, None, &stepped),
+                Ok(shard(index, 3, Source::Slurm))
+            );
+        }
+        let list = env(&[
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_MIN", "0"),
+            ("SLURM_ARRAY_TASK_STEP", "2"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ]);
+        assert_eq!(
+            resolve(None, None, &list),
+            Err(ShardError::SlurmStep {
+                id: 3,
+                min: 0,
+                step: 2
+            })
+        );
         let k8s = env(&[("JOB_COMPLETION_INDEX", "2")]);
         assert_eq!(
             resolve(None, Some(4), &k8s),

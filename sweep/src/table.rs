@@ -36,7 +36,7 @@ use crate::spec::Spec;
 
 /// Metadata key of the spec hash.
 pub const META_SPEC_HASH: &str = "quadpipe.spec_hash";
-/// Metadata key of the tool version.
+/// Metadata key of the tool version and build ([`tool_version`]).
 pub const META_VERSION: &str = "quadpipe.version";
 
 /// Why `runs.parquet` could not be written or read; every variant names
@@ -91,9 +91,30 @@ impl TableError {
     }
 }
 
-/// The version written into every result: the crate version.
+/// The version written into every result: the crate version and the
+/// build, a hash of the running binary (FNV-1a 64 of its bytes), e.g.
+/// `orchestrator 0.1.0 (build 0123456789abcdef)`. Two builds of one crate
+/// version differ here, so their shards do not merge. Computed once.
 pub fn tool_version() -> String {
-    format!("orchestrator {}", env!("CARGO_PKG_VERSION"))
+    static V: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    V.get_or_init(|| {
+        let build = std::env::current_exe()
+            .and_then(std::fs::read)
+            .map(|b| format!("{:016x}", fnv1a(&b)))
+            .unwrap_or_else(|e| format!("unknown: the binary cannot be read: {e}"));
+        format!("orchestrator {} (build {build})", env!("CARGO_PKG_VERSION"))
+    })
+    .clone()
+}
+
+/// FNV-1a, 64 bits.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
 }
 
 fn schema(spec: &Spec) -> Schema {
@@ -210,6 +231,8 @@ pub fn write(path: &Path, spec: &Spec, rows: &[RunRow]) -> Result<(), TableError
 pub struct FileMeta {
     pub spec_hash: Option<String>,
     pub version: Option<String>,
+    /// Rows in the file.
+    pub rows: u64,
 }
 
 /// The metadata of `path`.
@@ -225,6 +248,7 @@ pub fn read_meta(path: &Path) -> Result<FileMeta, TableError> {
     Ok(FileMeta {
         spec_hash: get(META_SPEC_HASH),
         version: get(META_VERSION),
+        rows: b.metadata().file_metadata().num_rows().max(0) as u64,
     })
 }
 

@@ -1,17 +1,20 @@
-//! `orchestrator sweep SPEC --out DIR` and `orchestrator merge DIR... --out DIR`:
-//! the command-line side of `quad_sweep` (its options, the progress bar,
-//! what is printed, the figures of `quad_plot::sweep`).
+//! `orchestrator sweep SPEC --out DIR`, `orchestrator merge DIR... --out DIR`
+//! and `orchestrator sweep-status DIR`: the command-line side of
+//! `quad_sweep` (its options, the progress, signals, what is printed, the
+//! figures of `quad_plot::sweep`).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
+use quad_sweep::parts::Parts;
 use quad_sweep::row::RunRow;
 use quad_sweep::spec::Spec;
-use quad_sweep::{draw, run, shard, SweepInfo};
+use quad_sweep::{draw, run, shard, SweepError, SweepInfo};
 
 use crate::error::CliError;
 use crate::progress::Progress;
-use crate::say;
+use crate::{say, signals};
 
 /// `orchestrator sweep`.
 #[derive(Debug, Clone, clap::Args)]
@@ -40,6 +43,28 @@ pub struct SweepArgs {
     /// Skip the figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// Finish the sweep already in --out: fly only the runs not yet on disk
+    /// (a fresh sweep when there is none).
+    #[arg(long)]
+    pub resume: bool,
+    /// Write the finished runs to disk (DIR/parts/) at most this often [s].
+    #[arg(long, value_name = "SECONDS", default_value = "5", value_parser = positive_seconds)]
+    pub flush_every: f64,
+    /// Without a terminal, print one progress line this often [s].
+    #[arg(long, value_name = "SECONDS", default_value = "10", value_parser = positive_seconds)]
+    pub progress_every: f64,
+    /// An id for this sweep, written in sweep.json; `merge --sweep-id` takes only shards that carry it.
+    #[arg(long, value_name = "ID")]
+    pub sweep_id: Option<String>,
+}
+
+/// A number of seconds above zero (`--flush-every`, `--progress-every`).
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(x) if x > 0.0 && x.is_finite() => Ok(x),
+        Ok(_) => Err("must be a number of seconds above 0".into()),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 /// `--jobs N`: a number of worker threads, at least one.
@@ -63,14 +88,25 @@ pub struct MergeArgs {
     /// Skip the figures.
     #[arg(long)]
     pub no_plots: bool,
+    /// Merge only shards whose sweep.json carries this id (`sweep --sweep-id`).
+    #[arg(long, value_name = "ID")]
+    pub sweep_id: Option<String>,
 }
 
-/// `orchestrator sweep SPEC --out DIR`.
+/// `orchestrator sweep-status`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StatusArgs {
+    /// A sweep's --out folder (its shard-* folders).
+    pub dir: PathBuf,
+}
+
+/// `orchestrator sweep SPEC --out DIR`: fly the shard's runs (those not
+/// on disk yet with `--resume`), writing them to `DIR/parts/` as they end;
+/// stopped by SIGINT/SIGTERM, it writes what is done and exits 130/143.
 pub fn sweep(a: &SweepArgs) -> Result<(), CliError> {
     let (spec, spec_toml) = quad_sweep::read_spec(&a.spec, a.runs)?;
     let env: HashMap<String, String> = std::env::vars().collect();
-    let sh =
-        shard::resolve(a.shard.as_deref(), a.shards, &env).map_err(quad_sweep::SweepError::from)?;
+    let sh = shard::resolve(a.shard.as_deref(), a.shards, &env).map_err(SweepError::from)?;
     eprintln!(
         "sweep: shard {}/{} from {}",
         sh.index,
@@ -97,37 +133,93 @@ pub fn sweep(a: &SweepArgs) -> Result<(), CliError> {
     if plots {
         quad_plot::ensure_font().map_err(|e| CliError::Usage(e.to_string()))?;
     }
-    let mode = match &cmds {
-        Some(c) => run::Mode::Pipeline(c),
-        None => run::Mode::InProcess { threads: a.jobs },
-    };
-    let started = std::time::Instant::now();
-    let bar = Progress::with_rate(run::flights(&plan, sh), "sweep");
-    let rows = run::fly(&plan, sh, &mode, &|done| bar.set(done))?;
-    bar.finish();
-    let secs = started.elapsed().as_secs_f64();
-    let threads = match mode {
-        run::Mode::InProcess { threads } => threads.unwrap_or_else(rayon::current_num_threads),
-        run::Mode::Pipeline(_) => 1,
-    };
-    say!(
-        "{} flights in {secs:.2} s: {:.1} flights/s ({threads} worker threads, {})",
-        rows.len(),
-        rows.len() as f64 / secs.max(1e-9),
-        if a.pipeline {
-            "pipeline"
-        } else {
-            "in process, metrics only"
-        }
-    );
     let info = SweepInfo {
         spec_hash: plan.spec.hash(),
         version: quad_sweep::table::tool_version(),
         shard_index: sh.index,
         shard_count: sh.count,
         spec_toml,
+        sweep_id: a.sweep_id.clone(),
     };
-    write_results(&dir, &plan.spec, &info, &rows, plots)
+    let every = Duration::from_secs_f64(a.flush_every);
+    let (mut parts, done) =
+        Parts::open(&dir, &plan.spec, &info, a.resume, every).map_err(SweepError::from)?;
+    let todo: Vec<u64> = run::shard_runs(&plan, sh)
+        .into_iter()
+        .filter(|r| !done.contains(r))
+        .collect();
+    if !done.is_empty() {
+        eprintln!(
+            "sweep: --resume: {} runs on disk in {}, {} to fly",
+            done.len(),
+            dir.display(),
+            todo.len()
+        );
+    }
+    let mode = match &cmds {
+        Some(c) => run::Mode::Pipeline(c),
+        None => run::Mode::InProcess { threads: a.jobs },
+    };
+    signals::catch_stop().map_err(|e| CliError::Failed(format!("catching SIGINT/SIGTERM: {e}")))?;
+    fly_todo(&plan, &todo, &mode, &mut parts, done.len() as u64, a)?;
+    if let Some(sig) = signals::caught() {
+        parts.flush().map_err(SweepError::from)?;
+        return Err(CliError::Interrupted {
+            signal: sig,
+            msg: format!(
+                "stopped by signal {sig}: the finished runs are in {}; `sweep ... --resume` flies the rest",
+                dir.join(quad_sweep::parts::PARTS).display()
+            ),
+        });
+    }
+    let rows = parts.rows().map_err(SweepError::from)?;
+    write_results(&dir, &plan.spec, &info, &rows, plots)?;
+    parts.remove().map_err(SweepError::from)?;
+    Ok(())
+}
+
+/// Fly `todo` into `parts` with the progress bar (`before` runs were on
+/// disk already), then print the throughput.
+fn fly_todo(
+    plan: &run::Plan,
+    todo: &[u64],
+    mode: &run::Mode<'_>,
+    parts: &mut Parts,
+    before: u64,
+    a: &SweepArgs,
+) -> Result<(), CliError> {
+    let per_run = run::flights_per_run(plan);
+    let shard_total = (todo.len() as u64 + before) * per_run;
+    let bar = Progress::with_rate(
+        shard_total,
+        "sweep",
+        Duration::from_secs_f64(a.progress_every),
+    );
+    let mut flown = before * per_run;
+    bar.set(flown);
+    let started = std::time::Instant::now();
+    run::fly_each(plan, todo, mode, &signals::STOP, &mut |rows| {
+        flown += rows.len() as u64;
+        bar.set(flown);
+        parts.push(rows).map_err(SweepError::from)
+    })?;
+    bar.finish();
+    let secs = started.elapsed().as_secs_f64();
+    let n = flown - before * per_run;
+    let threads = match mode {
+        run::Mode::InProcess { threads } => threads.unwrap_or_else(rayon::current_num_threads),
+        run::Mode::Pipeline(_) => 1,
+    };
+    say!(
+        "{n} flights in {secs:.2} s: {:.1} flights/s ({threads} worker threads, {})",
+        n as f64 / secs.max(1e-9),
+        if a.pipeline {
+            "pipeline"
+        } else {
+            "in process, metrics only"
+        }
+    );
+    Ok(())
 }
 
 /// Write the tables (and for a whole sweep `summary.md`, printed), then the figures if `plots`.
@@ -161,9 +253,15 @@ fn write_results(
     Ok(())
 }
 
-/// `orchestrator merge DIR... --out DIR`.
+/// `orchestrator merge DIR... --out DIR`: checks the shards and what the
+/// figures need (the font) before it writes anything.
 pub fn merge(a: &MergeArgs) -> Result<(), CliError> {
-    let m = quad_sweep::merge::merge(&a.dirs).map_err(quad_sweep::SweepError::from)?;
+    let m = quad_sweep::merge::merge(&a.dirs, a.sweep_id.as_deref()).map_err(SweepError::from)?;
+    if !a.no_plots {
+        quad_plot::ensure_font().map_err(|e| {
+            CliError::Usage(format!("{e} (or merge with --no-plots); nothing written"))
+        })?;
+    }
     std::fs::create_dir_all(&a.out).map_err(|source| CliError::Output {
         path: a.out.clone(),
         what: "cannot create folder",
@@ -171,4 +269,27 @@ pub fn merge(a: &MergeArgs) -> Result<(), CliError> {
     })?;
     eprintln!("merge: {} shards, {} rows", m.shards, m.rows.len());
     write_results(&a.out, &m.spec, &m.info, &m.rows, !a.no_plots)
+}
+
+/// `orchestrator sweep-status DIR`: one line per shard (done, partial with
+/// its runs on disk, missing); exit 0 when every shard is done, 1 otherwise.
+pub fn status(a: &StatusArgs) -> Result<(), CliError> {
+    let st = quad_sweep::status::status(&a.dir).map_err(|e| CliError::Usage(e.to_string()))?;
+    for l in st.lines() {
+        say!("{l}");
+    }
+    if st.complete() {
+        say!(
+            "all {} shards done: `orchestrator merge {}` merges them",
+            st.count,
+            a.dir.display()
+        );
+        Ok(())
+    } else {
+        Err(CliError::Failed(format!(
+            "{}: not done: {}",
+            a.dir.display(),
+            st.not_done()
+        )))
+    }
 }
