@@ -2,6 +2,7 @@
 //! merge of their shards (`orchestrator merge DIR... --out DIR`).
 //!
 //! * [`spec`]: the spec file, checked field by field (exit 2 naming the field);
+//! * [`build`]: the build that wrote a result (crate version and binary's build id);
 //! * [`draw`]: run `i`'s values from (base seed, `i`) alone, as `--set` text;
 //! * [`run`]: the flights (rayon in process, or the pipeline), metrics only;
 //! * [`shard`]: `--shard I/N` or the scheduler's array index;
@@ -17,6 +18,7 @@
 //! sweep.json}`, and `merge` turns the shards into exactly the files of the
 //! unsharded sweep.
 
+pub mod build;
 pub mod draw;
 pub mod error;
 pub mod merge;

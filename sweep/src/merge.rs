@@ -56,14 +56,10 @@ pub enum MergeError {
         times: usize,
     },
     /// Some shards of the sweep folder are not done (a task failed, or runs still).
-    #[error("merge: {}: {count} shards, not done: {not_done} (see `orchestrator sweep-status`)", dir.display())]
-    Incomplete {
-        dir: PathBuf,
-        count: u64,
-        not_done: String,
-    },
-    #[error("merge: {0}")]
-    Status(#[from] crate::status::StatusError),
+    #[error(
+        "merge: a sweep of {count} shards, not done: {not_done} (see `orchestrator sweep-status`)"
+    )]
+    Incomplete { count: u64, not_done: String },
     #[error("merge: {} has sweep id {theirs:?}, expected {ours:?}: a shard of another sweep", dir.display())]
     SweepId {
         dir: PathBuf,
@@ -108,7 +104,7 @@ pub fn merge(dirs: &[PathBuf], sweep_id: Option<&str>) -> Result<Merged, MergeEr
             });
         }
     }
-    check_shards(&found)?;
+    check_shards(&found, dirs)?;
     let first = found[0].1.clone();
     let t: toml::Table = first.spec_toml.parse().map_err(|e: toml::de::Error| {
         MergeError::Spec(SpecError::Parse {
@@ -146,15 +142,6 @@ fn shard_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, MergeError> {
             out.push(d.clone());
             continue;
         }
-        if let Ok(st) = crate::status::status(d) {
-            if !st.complete() {
-                return Err(MergeError::Incomplete {
-                    dir: d.clone(),
-                    count: st.count,
-                    not_done: st.not_done(),
-                });
-            }
-        }
         let mut subs: Vec<PathBuf> = std::fs::read_dir(d)
             .map_err(|source| MergeError::Read {
                 path: d.clone(),
@@ -168,7 +155,14 @@ fn shard_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, MergeError> {
             })
             .collect();
         if subs.is_empty() {
-            return Err(MergeError::NoShards(d.clone()));
+            // Shards started but none done: name them.
+            return Err(match crate::status::status(d) {
+                Ok(st) if !st.complete() => MergeError::Incomplete {
+                    count: st.count,
+                    not_done: st.not_done(),
+                },
+                _ => MergeError::NoShards(d.clone()),
+            });
         }
         subs.sort();
         out.append(&mut subs);
@@ -186,7 +180,9 @@ fn read_info(dir: &Path) -> Result<SweepInfo, MergeError> {
 }
 
 /// Check that the shards are all the shards of one sweep, each once.
-fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), MergeError> {
+/// A shard not found is reported with every other one not found, each
+/// `partial` when one of `dirs` holds it unfinished, else `missing`.
+fn check_shards(found: &[(PathBuf, SweepInfo)], dirs: &[PathBuf]) -> Result<(), MergeError> {
     let (d0, first) = &found[0];
     for (d, i) in found {
         let id = |i: &SweepInfo| i.sweep_id.clone().unwrap_or_else(|| "(none)".into());
@@ -221,15 +217,45 @@ fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), MergeError> {
         }
     }
     let n = first.shard_count;
+    let mut missing = Vec::new();
     for k in 0..n {
         let times = found.iter().filter(|(_, i)| i.shard_index == k).count();
-        if times != 1 {
-            return Err(MergeError::Shard {
-                index: k,
-                count: n,
-                times,
-            });
+        match times {
+            1 => {}
+            0 => missing.push(k),
+            _ => {
+                return Err(MergeError::Shard {
+                    index: k,
+                    count: n,
+                    times,
+                })
+            }
         }
     }
-    Ok(())
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let partial: Vec<u64> = dirs
+        .iter()
+        .filter_map(|d| crate::status::status(d).ok())
+        .filter(|st| st.count == n)
+        .flat_map(|st| st.shards)
+        .filter(|(_, s)| matches!(s, crate::status::ShardState::Partial { .. }))
+        .map(|(i, _)| i)
+        .collect();
+    let not_done: Vec<String> = missing
+        .iter()
+        .map(|k| {
+            let how = if partial.contains(k) {
+                "partial"
+            } else {
+                "missing"
+            };
+            format!("{k} ({how})")
+        })
+        .collect();
+    Err(MergeError::Incomplete {
+        count: n,
+        not_done: not_done.join(", "),
+    })
 }

@@ -91,31 +91,7 @@ impl TableError {
     }
 }
 
-/// The version written into every result: the crate version and the
-/// build, a hash of the running binary (FNV-1a 64 of its bytes), e.g.
-/// `orchestrator 0.1.0 (build 0123456789abcdef)`. Two builds of one crate
-/// version differ here, so their shards do not merge. Computed once.
-pub fn tool_version() -> String {
-    static V: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-    V.get_or_init(|| {
-        let build = std::env::current_exe()
-            .and_then(std::fs::read)
-            .map(|b| format!("{:016x}", fnv1a(&b)))
-            .unwrap_or_else(|e| format!("unknown: the binary cannot be read: {e}"));
-        format!("orchestrator {} (build {build})", env!("CARGO_PKG_VERSION"))
-    })
-    .clone()
-}
-
-/// FNV-1a, 64 bits.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
+pub use crate::build::tool_version;
 
 fn schema(spec: &Spec) -> Schema {
     let mut f = vec![

@@ -22,3 +22,4 @@ mod python;
 mod soak;
 mod stage_shell;
 mod sweep;
+mod sweep_resume;

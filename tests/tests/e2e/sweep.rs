@@ -442,7 +442,7 @@ fn bad_specs_and_mismatched_shards_are_refused_with_exit_2() {
     );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("shard 1/2 given 0 times"),
+        stderr(&o).contains("not done: 1 (missing)"),
         "{}",
         stderr(&o)
     );
@@ -468,9 +468,11 @@ fn jobs_0_is_refused_with_exit_2() {
 }
 
 /// `deploy/slurm/sweep.sbatch` with a stand-in `sbatch` that records its
-/// arguments: the submitter asks for the array and a merge job after it;
-/// the array tasks (run here one after another with the variables Slurm
-/// sets) and the merge job's command give the unsharded sweep's rows.
+/// arguments: the submitter asks for the array and a merge job after it
+/// (`afterany`); the array tasks of a stepped array (`--array=0-4:2`, run
+/// here one after another with the variables Slurm sets) and the merge
+/// job's command give the unsharded sweep's rows. (CI also submits it to a
+/// real one-node Slurm: `.ci/run`.)
 #[test]
 fn the_slurm_script_submits_an_array_and_a_dependent_merge_that_works() {
     let _lock = e2e_tests::serial::shared();
@@ -523,7 +525,7 @@ fn the_slurm_script_submits_an_array_and_a_dependent_merge_that_works() {
         "{text}"
     );
     assert!(
-        calls[1].contains(&"--dependency=afterok:100"),
+        calls[1].contains(&"--dependency=afterany:100"),
         "merge after the array: {text}"
     );
     let wrap = calls[1]
@@ -531,13 +533,21 @@ fn the_slurm_script_submits_an_array_and_a_dependent_merge_that_works() {
         .find_map(|a| a.strip_prefix("--wrap="))
         .expect("--wrap");
     assert!(wrap.contains(" merge "), "{wrap}");
-    for i in 0..3 {
+    let sweep_id = stdout(&o)
+        .split("sweep id ")
+        .nth(1)
+        .map(|w| w.trim().to_string())
+        .expect("the submitter prints the sweep id");
+    for i in [0, 2, 4] {
         let id = i.to_string();
         ok(
             &run(&[
                 ("SLURM_ARRAY_TASK_ID", &id),
+                ("SLURM_ARRAY_TASK_MIN", "0"),
+                ("SLURM_ARRAY_TASK_STEP", "2"),
                 ("SLURM_ARRAY_TASK_COUNT", "3"),
                 ("SLURM_CPUS_PER_TASK", "1"),
+                ("SWEEP_ID", &sweep_id),
             ]),
             "array task",
         );
