@@ -61,6 +61,8 @@ SlurmctldHost=$host
 SlurmctldPort=$CTLD_PORT
 SlurmdPort=$SLURMD_PORT
 AuthType=auth/munge
+# A requeued job waits this long before it starts again (default 120 s).
+AuthInfo=cred_expire=${QUADPIPE_SLURM_CRED_EXPIRE:-10}
 SlurmUser=root
 SlurmdUser=root
 StateSaveLocation=$DIR/ctld

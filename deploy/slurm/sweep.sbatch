@@ -61,9 +61,13 @@ fi
 
 # One array task: the shard comes from the Slurm variables (the sweep says so on stderr).
 read -r -a sweep_extra <<<"${SWEEP_ARGS:-}"
-stopping=
-forward() { stopping=1; kill -TERM "$child" 2>/dev/null || true; }
-trap forward USR1 TERM
+# USR1 (the time limit is near): stop the sweep and requeue this task.
+# TERM (preemption, `scontrol requeue`, scancel): stop the sweep; Slurm
+# itself requeues the task or not.
+requeue=
+stop() { kill -TERM "$child" 2>/dev/null || true; }
+trap 'requeue=1; stop' USR1
+trap stop TERM
 "$ORCH" sweep "$SPEC" --out "$OUT" --jobs "${SLURM_CPUS_PER_TASK:-1}" --no-plots \
     --resume --sweep-id "${SWEEP_ID:-none}" "${sweep_extra[@]}" &
 child=$!
@@ -74,9 +78,9 @@ while :; do
     kill -0 "$child" 2>/dev/null || break # `wait` returns early when a trapped signal arrives
 done
 set -e
-if [[ -n "$stopping" && ( $rc -eq 143 || $rc -eq 130 ) ]]; then
+if [[ -n "$requeue" && ( $rc -eq 143 || $rc -eq 130 ) ]]; then
     task="${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}"
-    echo "sweep task ${task}: stopped by the scheduler with its finished runs on disk: requeued (restart ${SLURM_RESTART_COUNT:-0})"
+    echo "sweep task ${task}: stopped before the time limit with its finished runs on disk: requeued (restart ${SLURM_RESTART_COUNT:-0})"
     scontrol requeue "$task"
 fi
 exit "$rc"
