@@ -243,8 +243,10 @@ fn sigterm_and_sigint_write_what_is_done_and_exit_143_and_130() {
 }
 
 /// A sweep folder with a shard done, one partial and one missing:
-/// `sweep-status` lists them, `merge` refuses naming both (non-zero), and
-/// shards of another sweep id are refused by `merge --sweep-id`.
+/// `sweep-status` lists them, `merge` refuses naming both (non-zero),
+/// `merge --wait` names the missing one once it has waited, shards of
+/// another sweep id are refused by `merge --sweep-id`, and of another spec
+/// by `merge --spec`.
 #[test]
 fn sweep_status_and_merge_name_the_partial_and_missing_shards() {
     let _lock = e2e_tests::serial::shared();
@@ -307,6 +309,26 @@ fn sweep_status_and_merge_name_the_partial_and_missing_shards() {
         ),
         "resume shard 1",
     );
+    // Shard 2 not flown yet: `merge --wait` waits a little, then names it.
+    let o = orchestrator(
+        &[
+            "merge",
+            s(&res),
+            "--out",
+            s(&merged),
+            "--no-plots",
+            "--wait",
+            "0.5",
+        ],
+        LIMIT,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("not done: 2 (missing)"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!merged.exists(), "nothing written");
     shard(2, "two");
     let o = orchestrator(
         &[
@@ -329,6 +351,28 @@ fn sweep_status_and_merge_name_the_partial_and_missing_shards() {
     shard(2, "one");
     let o = orchestrator(&["sweep-status", s(&res)], LIMIT);
     ok(&o, "all done");
+    // `--spec`: the shards' spec hash must be that spec's (with its --runs).
+    let other = out.join("other");
+    let o = orchestrator(
+        &[
+            "merge",
+            s(&res),
+            "--out",
+            s(&other),
+            "--no-plots",
+            "--spec",
+            s(&spec),
+            "--runs",
+            "10",
+        ],
+        LIMIT,
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("shards of another spec") && !other.exists(),
+        "{}",
+        stderr(&o)
+    );
     ok(
         &orchestrator(
             &[
@@ -339,6 +383,10 @@ fn sweep_status_and_merge_name_the_partial_and_missing_shards() {
                 "--no-plots",
                 "--sweep-id",
                 "one",
+                "--spec",
+                s(&spec),
+                "--wait",
+                "60",
             ],
             LIMIT,
         ),
