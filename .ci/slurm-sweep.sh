@@ -11,7 +11,8 @@
 # (`--resume`: it flies only the missing runs), and the merged
 # runs.parquet must still equal the unsharded one. Prints the sbatch ids
 # and the jobs' states (sacct, from the job-completion file, and
-# scontrol). Waits at most SLURM_CI_DEADLINE_S seconds (default 900),
+# scontrol). Then a second sweep with a task cancelled before it ran: its
+# merge must fail naming that shard. Waits at most SLURM_CI_DEADLINE_S seconds (default 900),
 # then cancels everything and fails. The cluster is always brought down.
 #
 #   .ci/slurm-sweep.sh [ORCHESTRATOR]    # default target/release/orchestrator
@@ -102,4 +103,35 @@ for f in runs.parquet summary.md; do
     say "FAIL: the merged $f differs from the unsharded sweep's"; fail=1
   fi
 done
+
+# A task that never runs (cancelled while pending): the merge still starts
+# (afterany), fails, and names the shard.
+out2=$work/cancelled
+sub=$(cd "$work" && ORCHESTRATOR=$orch SBATCH_ARGS="--cpus-per-task=1 --array=0-2" \
+  SWEEP_ARGS="--runs 6" bash "$repo/deploy/slurm/sweep.sbatch" "$spec" "$out2")
+array2=$(sed -n 's/^submitted sweep array \([0-9]*\) and merge job \([0-9]*\).*/\1/p' <<<"$sub")
+merge2=$(sed -n 's/^submitted sweep array \([0-9]*\) and merge job \([0-9]*\).*/\2/p' <<<"$sub")
+scancel "${array2}_2"
+say "sbatch ids: array $array2, merge $merge2; \$ scancel ${array2}_2"
+while [ -n "$(squeue -h -j "$array2,$merge2" -o %i 2>/dev/null)" ]; do
+  late && give_up "the jobs did not end"
+  sleep 1
+done
+mstate=$(state "$merge2" JobState)
+mlog=$work/quadpipe-merge-$merge2.out
+if [ "$mstate" = FAILED ] && grep -Eq 'not done: 2 \((missing|partial)\)' "$mlog"; then
+  say "ok: merge job $merge2 $mstate: $(grep -m1 'not done' "$mlog")"
+else
+  say "FAIL: merge job $merge2 $mstate, expected FAILED naming shard 2:"; cat "$mlog" || true; fail=1
+fi
+
+# A job asking for more CPUs than the node has pends, and says why.
+cpus=$(sinfo -h -o %c | head -1)
+if big=$(sbatch --parsable --cpus-per-task=$((cpus + 1)) --wrap=true 2>&1); then
+  sleep 2
+  say "a job asking for $((cpus + 1)) CPUs on this ${cpus}-CPU node: $(squeue -h -j "$big" -o '%T, reason %r')"
+  scancel "$big"
+else
+  say "a job asking for $((cpus + 1)) CPUs on this ${cpus}-CPU node: refused: $big"
+fi
 [ "$fail" -eq 0 ] || { tail -n 30 "$work"/quadpipe-*.out || true; exit 1; }
