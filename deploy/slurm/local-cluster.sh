@@ -57,7 +57,8 @@ write_conf() {
   cat >"$CONF" <<EOF
 # Written by deploy/slurm/local-cluster.sh: a one-node cluster for CI.
 ClusterName=quadpipe
-SlurmctldHost=$host
+# Over the loopback: the host name need not resolve.
+SlurmctldHost=$host(127.0.0.1)
 SlurmctldPort=$CTLD_PORT
 SlurmdPort=$SLURMD_PORT
 AuthType=auth/munge
@@ -84,7 +85,7 @@ AccountingStorageType=accounting_storage/none
 JobAcctGatherType=jobacct_gather/none
 JobCompType=jobcomp/filetxt
 JobCompLoc=$DIR/jobcomp.txt
-$node State=UNKNOWN
+$node NodeAddr=127.0.0.1 State=UNKNOWN
 PartitionName=ci Nodes=$host Default=YES MaxTime=INFINITE State=UP
 EOF
 }
