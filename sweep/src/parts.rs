@@ -141,6 +141,11 @@ impl Parts {
     ) -> Result<(Parts, BTreeSet<u64>), PartsError> {
         let dir = shard_dir.join(PARTS);
         let finished = shard_dir.join("sweep.json");
+        if dir.is_dir() && !dir.join(PARTS_INFO).is_file() && !has_parts(&dir)? {
+            // Stopped before its description was written: nothing was flown
+            // (parts come after it), only a temporary file may be there.
+            std::fs::remove_dir_all(&dir).map_err(PartsError::io("removing", &dir))?;
+        }
         let mut p = Parts {
             dir: dir.clone(),
             spec: spec.clone(),
@@ -284,6 +289,19 @@ impl Parts {
     pub fn remove(self) -> Result<(), PartsError> {
         std::fs::remove_dir_all(&self.dir).map_err(PartsError::io("removing", &self.dir))
     }
+}
+
+/// Whether `dir` holds a part file.
+fn has_parts(dir: &Path) -> Result<bool, PartsError> {
+    let rd = std::fs::read_dir(dir).map_err(PartsError::io("reading", dir))?;
+    for e in rd {
+        let e = e.map_err(PartsError::io("reading", dir))?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if name.starts_with("part-") && name.ends_with(".parquet") {
+            return Ok(true);
+        }
+    }
+    Ok(false)
 }
 
 fn remove_if_there(path: &Path) -> Result<(), PartsError> {

@@ -11,13 +11,13 @@ use e2e_tests::{bin, orchestrator, out_dir, run_with_limit, stderr, stdout};
 
 const LIMIT: Duration = Duration::from_secs(600);
 
-/// 160 runs of scenario A (0.5 s, 500 ticks) with two controllers, one
+/// 1200 runs of scenario A (1 s, 1000 ticks) with two controllers, one
 /// drawn parameter: long enough to be killed many times, short to fly.
 const SPEC: &str = r#"
-runs = 160
+runs = 1200
 seed = 11
 scenarios = ["A"]
-set = { duration_s = 0.5 }
+set = { duration_s = 1.0 }
 [[controllers]]
 controller = "nsmc"
 observer = "smo"
@@ -219,7 +219,7 @@ fn sigterm_and_sigint_write_what_is_done_and_exit_143_and_130() {
         let st = orchestrator(&["sweep-status", s(&dir)], LIMIT);
         assert_eq!(st.status.code(), Some(1), "{}", stderr(&st));
         assert!(
-            stdout(&st).contains("shard 0/1: partial (") && stdout(&st).contains("of 160 runs"),
+            stdout(&st).contains("shard 0/1: partial (") && stdout(&st).contains("of 1200 runs"),
             "{}",
             stdout(&st)
         );
@@ -252,7 +252,7 @@ fn sweep_status_and_merge_name_the_partial_and_missing_shards() {
     let _lock = e2e_tests::serial::shared();
     let out = out_dir("sweep-status");
     let spec = out.join("spec.toml");
-    std::fs::write(&spec, SPEC.replace("runs = 160", "runs = 9")).expect("spec");
+    std::fs::write(&spec, SPEC.replace("runs = 1200", "runs = 9")).expect("spec");
     let res = out.join("res");
     let shard = |i: u32, id: &str| -> PathBuf {
         let o = run_with_limit(
@@ -391,5 +391,34 @@ fn sweep_status_and_merge_name_the_partial_and_missing_shards() {
             LIMIT,
         ),
         "merge",
+    );
+}
+
+/// A sweep SIGKILLed after it made `parts/` but before its description
+/// was renamed in place (only `parts/.info.json.tmp` there; seen at a
+/// random kill point): `--resume` starts afresh and writes the
+/// uninterrupted bytes.
+#[test]
+fn a_sweep_killed_before_its_description_was_in_place_resumes() {
+    let _lock = e2e_tests::serial::shared();
+    let out = out_dir("sweep-resume-early-kill");
+    let spec = out.join("spec.toml");
+    std::fs::write(&spec, SPEC.replace("runs = 1200", "runs = 9")).expect("spec");
+    let whole = out.join("whole");
+    ok(
+        &run_with_limit(sweep_cmd(&spec, &whole, &[]), LIMIT),
+        "uninterrupted sweep",
+    );
+    let killed = out.join("killed");
+    std::fs::create_dir_all(killed.join("parts")).expect("parts");
+    std::fs::write(killed.join("parts/.info.json.tmp"), "{\"spec_ha").expect("tmp");
+    ok(
+        &run_with_limit(sweep_cmd(&spec, &killed, &["--resume"]), LIMIT),
+        "--resume",
+    );
+    assert!(
+        std::fs::read(killed.join("runs.parquet")).expect("resumed")
+            == std::fs::read(whole.join("runs.parquet")).expect("whole"),
+        "resumed runs.parquet is the uninterrupted one"
     );
 }
