@@ -141,6 +141,11 @@ impl Parts {
     ) -> Result<(Parts, BTreeSet<u64>), PartsError> {
         let dir = shard_dir.join(PARTS);
         let finished = shard_dir.join("sweep.json");
+        let old = tmp_beside(&dir);
+        if old.is_dir() {
+            // Parts of a finished shard, killed while they were removed.
+            std::fs::remove_dir_all(&old).map_err(PartsError::io("removing", &old))?;
+        }
         if dir.is_dir() && !dir.join(PARTS_INFO).is_file() && !has_parts(&dir)? {
             // Stopped before its description was written: nothing was flown
             // (parts come after it), only a temporary file may be there.
@@ -286,8 +291,12 @@ impl Parts {
     }
 
     /// Remove `parts/`, once `runs.parquet` and `sweep.json` are written.
+    /// Renamed out of the way first, so that a process killed while it
+    /// removes never leaves a `parts/` that has lost its description.
     pub fn remove(self) -> Result<(), PartsError> {
-        std::fs::remove_dir_all(&self.dir).map_err(PartsError::io("removing", &self.dir))
+        let old = tmp_beside(&self.dir);
+        std::fs::rename(&self.dir, &old).map_err(PartsError::io("renaming", &self.dir))?;
+        std::fs::remove_dir_all(&old).map_err(PartsError::io("removing", &old))
     }
 }
 
