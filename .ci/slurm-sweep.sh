@@ -7,13 +7,15 @@
 # One submission: a stepped array (--array=0-4:2, shards 0, 1, 2 of 3)
 # and the merge job that depends on it (afterany). While array task 0
 # runs, `scontrol requeue` stops it (SIGTERM: the sweep writes its
-# finished runs and exits 143); Slurm starts it again, the task resumes
-# (`--resume`: it flies only the missing runs), and the merged
+# finished runs and exits 143) and Slurm starts it again; task 2 gets the
+# time limit's warning (USR1) and requeues itself. Both resume
+# (`--resume`: they fly only the missing runs), and the merged
 # runs.parquet must still equal the unsharded one. Prints the sbatch ids
 # and the jobs' states (sacct, from the job-completion file, and
 # scontrol). Then a second sweep with a task cancelled before it ran: its
-# merge must fail naming that shard. Waits at most SLURM_CI_DEADLINE_S seconds (default 900),
-# then cancels everything and fails. The cluster is always brought down.
+# merge must fail naming that shard. Waits at most SLURM_CI_DEADLINE_S
+# seconds (default 900), then cancels everything and fails. The cluster
+# is always brought down.
 #
 #   .ci/slurm-sweep.sh [ORCHESTRATOR]    # default target/release/orchestrator
 set -euo pipefail
@@ -22,7 +24,7 @@ repo=$PWD
 orch=$(realpath "${1:-target/release/orchestrator}")
 deadline_s=${SLURM_CI_DEADLINE_S:-900}
 spec=$repo/sweeps/robustness.toml
-runs=${SLURM_CI_RUNS:-60}
+runs=${SLURM_CI_RUNS:-90}
 cluster=$repo/deploy/slurm/local-cluster.sh
 work=$(mktemp -d /tmp/ci-slurm.XXXXXX)
 
@@ -72,6 +74,17 @@ done
 say "\$ scontrol requeue ${array}_0   (running, $(ls "$parts0" | grep -c '^part-') part(s) on disk)"
 scontrol requeue "${array}_0"
 
+# The time limit's warning (--signal=B:USR1@120), sent by hand to task 2
+# (shard 1): the script stops the sweep and requeues its own task.
+parts1=$out/shard-0001-of-0003/parts
+until [ "$(squeue -h -j "${array}_2" -o %T 2>/dev/null)" = RUNNING ] && compgen -G "$parts1/part-*.parquet" >/dev/null; do
+  late && give_up "array task ${array}_2 never ran with a part on disk"
+  [ -f "$out/shard-0001-of-0003/sweep.json" ] && { say "FAIL: task 2 ended before it could be signalled (raise SLURM_CI_RUNS)"; exit 1; }
+  sleep 0.2
+done
+say "\$ scancel --batch --signal=USR1 ${array}_2   (as Slurm does 120 s before the time limit)"
+scancel --batch --signal=USR1 "${array}_2"
+
 while [ -n "$(squeue -h -j "$array,$merge" -o %i 2>/dev/null)" ]; do
   late && give_up "the jobs did not end"
   sleep 1
@@ -91,10 +104,16 @@ state() { scontrol show job "$1" -o | tr ' ' '\n' | sed -n "s/^$2=//p" | sort -u
 restarts=$(scontrol show job "${array}_0" -o | tr ' ' '\n' | sed -n 's/^Restarts=//p')
 [ "${restarts:-0}" -ge 1 ] || { say "FAIL: task ${array}_0 was not requeued (Restarts=${restarts:-?})"; fail=1; }
 log0=$(ls "$work"/quadpipe-sweep-"${array}"_0.out)
-if grep -q 'runs on disk' "$log0"; then
-  say "ok: task ${array}_0 was requeued (Restarts=$restarts) and resumed: $(grep -m1 'runs on disk' "$log0")"
+if grep -q -- '--resume: [0-9]* runs on disk in' "$log0"; then
+  say "ok: task ${array}_0 was requeued (Restarts=$restarts) and resumed: $(grep -m1 -- '--resume: [0-9]* runs on disk in' "$log0")"
 else
   say "FAIL: task ${array}_0 did not resume from its parts"; cat "$log0"; fail=1
+fi
+log2=$(ls "$work"/quadpipe-sweep-"${array}"_2.out)
+if grep -q 'stopped before the time limit' "$log2" && grep -q -- '--resume: [0-9]* runs on disk in' "$log2"; then
+  say "ok: task ${array}_2 requeued itself on USR1 and resumed: $(grep -m1 -- '--resume: [0-9]* runs on disk in' "$log2")"
+else
+  say "FAIL: task ${array}_2 did not requeue itself on USR1 and resume"; cat "$log2"; fail=1
 fi
 for f in runs.parquet summary.md; do
   if cmp -s "$work/whole/$f" "$out/merged/$f"; then
