@@ -36,7 +36,7 @@ use crate::spec::Spec;
 
 /// Metadata key of the spec hash.
 pub const META_SPEC_HASH: &str = "quadpipe.spec_hash";
-/// Metadata key of the tool version.
+/// Metadata key of the tool version and build ([`tool_version`]).
 pub const META_VERSION: &str = "quadpipe.version";
 
 /// Why `runs.parquet` could not be written or read; every variant names
@@ -91,10 +91,7 @@ impl TableError {
     }
 }
 
-/// The version written into every result: the crate version.
-pub fn tool_version() -> String {
-    format!("orchestrator {}", env!("CARGO_PKG_VERSION"))
-}
+pub use crate::build::tool_version;
 
 fn schema(spec: &Spec) -> Schema {
     let mut f = vec![
@@ -210,6 +207,8 @@ pub fn write(path: &Path, spec: &Spec, rows: &[RunRow]) -> Result<(), TableError
 pub struct FileMeta {
     pub spec_hash: Option<String>,
     pub version: Option<String>,
+    /// Rows in the file.
+    pub rows: u64,
 }
 
 /// The metadata of `path`.
@@ -225,6 +224,7 @@ pub fn read_meta(path: &Path) -> Result<FileMeta, TableError> {
     Ok(FileMeta {
         spec_hash: get(META_SPEC_HASH),
         version: get(META_VERSION),
+        rows: b.metadata().file_metadata().num_rows().max(0) as u64,
     })
 }
 
