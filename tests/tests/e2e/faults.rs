@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use e2e_tests::{
     alive, assert_continuous, assert_same_trajectory, bin, fake_stage_dir, leftovers, markers,
-    out_dir, read_json, run_processes, signal, wait_for, Launched,
+    out_dir, read_json, run_processes, signal, wait_for, Launched, OutDir,
 };
 
 /// Upper bound for any single run of these tests (they normally take well under a second or two).
@@ -106,8 +106,9 @@ fn assert_incomplete_report(out: &Path, rows: u64) -> serde_json::Value {
     l
 }
 
-/// Start a long flight and wait until its three stages run and it has flown a little.
-fn start_long(tag: &str, extra: &[&str]) -> (Launched, String) {
+/// Start a long flight and wait until its three stages run and it has flown
+/// a little; with its output folder (removed when dropped: keep it to the end).
+fn start_long(tag: &str, extra: &[&str]) -> (Launched, String, OutDir) {
     let out = out_dir(tag);
     let mut args = LONG.to_vec();
     args.extend_from_slice(extra);
@@ -125,7 +126,7 @@ fn start_long(tag: &str, extra: &[&str]) -> (Launched, String) {
         .run_id
         .clone()
         .expect("run id from the stages' command lines");
-    (l, run_id)
+    (l, run_id, out)
 }
 
 // ---------------------------------------------------------------------------
@@ -137,7 +138,7 @@ fn stage_killed(stage: &str, extra: &[&str]) {
 
 /// Kill the stage process named `process`, which the orchestrator calls `stage`.
 fn stage_killed_as(process: &str, stage: &str, extra: &[&str]) {
-    let (mut l, run_id) = start_long(&format!("kill-{process}"), extra);
+    let (mut l, run_id, _out) = start_long(&format!("kill-{process}"), extra);
     let victim = l.stage(process);
     let t0 = Instant::now();
     let killed_ns = quad_wire::wire::monotonic_ns();
@@ -260,7 +261,7 @@ fn catches(pid: u32, sig: i32) -> bool {
 }
 
 fn orchestrator_killed(tag: &str, extra: &[&str]) {
-    let (mut l, run_id) = start_long(tag, extra);
+    let (mut l, run_id, _out) = start_long(tag, extra);
     let stages = l.stages();
     assert_eq!(stages.len(), 3, "{stages:?}");
     for p in &stages {
@@ -298,7 +299,7 @@ fn orchestrator_killed(tag: &str, extra: &[&str]) {
 }
 
 fn interrupted_by(sig: i32) {
-    let (mut l, run_id) = start_long(&format!("sig{sig}"), &[]);
+    let (mut l, run_id, _out) = start_long(&format!("sig{sig}"), &[]);
     let t0 = Instant::now();
     assert!(signal(l.pid(), sig));
     let st = l
@@ -345,7 +346,7 @@ fn sigterm_stops_the_orchestrator_gracefully() {
 #[test]
 fn a_stopped_estimator_misses_the_tick_deadline() {
     let _lock = e2e_tests::serial::exclusive();
-    let (mut l, run_id) = start_long("hang", &["--tick-timeout-ms", "100"]);
+    let (mut l, run_id, _out) = start_long("hang", &["--tick-timeout-ms", "100"]);
     let victim = l.stage("estimator");
     let t0 = Instant::now();
     assert!(signal(victim.pid, libc::SIGSTOP));
@@ -602,7 +603,8 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
     let no_estimator = fake_stage_dir("fake-no-est", None);
     std::fs::remove_file(no_estimator.join("estimator")).expect("leave the estimator out");
     let empty = out_dir("empty-stage-dir");
-    let file = out_dir("out-under-file").join("a-file");
+    let under = out_dir("out-under-file");
+    let file = under.join("a-file");
     std::fs::write(&file, "not a folder").expect("regular file");
     let unwritable = file.join("out");
     let (f, ne, e, uw) = (s(&fake), s(&no_estimator), s(&empty), s(&unwritable));

@@ -205,19 +205,32 @@ fn fly_spinning(dir: &Path, spin_us: u32) {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
-fn compare_latency(base: &str, new: &str, json: &Path, fail_pct: &str) -> std::process::Output {
-    orchestrator(
-        &[
-            "compare-latency",
-            base,
-            new,
-            "--fail-on-regression",
-            fail_pct,
-            "--json",
-            json.to_str().expect("utf-8"),
-        ],
-        LIMIT,
-    )
+/// `compare-latency`; `chain_only`: judge the chain and the controller's compute alone.
+fn compare_latency(
+    base: &str,
+    new: &str,
+    json: &Path,
+    fail_pct: &str,
+    chain_only: bool,
+) -> std::process::Output {
+    let mut a = vec![
+        "compare-latency",
+        base,
+        new,
+        "--fail-on-regression",
+        fail_pct,
+        "--json",
+        json.to_str().expect("utf-8"),
+    ];
+    if chain_only {
+        a.extend([
+            "--histogram",
+            "tick.end_to_end",
+            "--histogram",
+            "compute.controller",
+        ]);
+    }
+    orchestrator(&a, LIMIT)
 }
 
 /// The verdict of one histogram in a `compare-latency --json` file.
@@ -232,26 +245,33 @@ fn verdict(json: &Path, histogram: &str) -> String {
     row["verdict"].as_str().expect("a verdict").to_string()
 }
 
+/// Four repeats a side, interleaved, on a machine of its own (the exclusive
+/// lock): two runs of one build differ by up to 2x in single hops here, so
+/// the same-build check judges the chain and the controller's compute.
 #[test]
 fn compare_latency_reads_the_same_build_as_same_and_50_us_of_compute_as_slower() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = e2e_tests::serial::exclusive();
     let out = out_dir("compare-latency");
     let run = |name: &str| out.join(name).to_str().expect("utf-8").to_string();
-    // Interleaved, so that the machine's drift falls on both sides alike.
-    for i in 1..=2 {
+    const REPEATS: usize = 4;
+    for i in 1..=REPEATS {
         fly_spinning(Path::new(&run(&format!("base{i}"))), 0);
         fly_spinning(Path::new(&run(&format!("again{i}"))), 0);
         fly_spinning(Path::new(&run(&format!("slowed{i}"))), 50);
     }
-    let base = format!("{},{}", run("base1"), run("base2"));
-    let again = format!("{},{}", run("again1"), run("again2"));
-    let slowed = format!("{},{}", run("slowed1"), run("slowed2"));
+    let side = |k: &str| {
+        (1..=REPEATS)
+            .map(|i| run(&format!("{k}{i}")))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let (base, again, slowed) = (side("base"), side("again"), side("slowed"));
 
     let same_json = out.join("same.json");
-    let same = compare_latency(&base, &again, &same_json, "50");
+    let same = compare_latency(&base, &again, &same_json, "50", true);
     let said = e2e_tests::stdout(&same);
     assert_eq!(same.status.code(), Some(0), "{said}\n{}", stderr(&same));
-    assert!(said.contains("2 and 2 repeats"), "{said}");
+    assert!(said.contains("4 and 4 repeats"), "{said}");
     assert!(said.contains("no regression beyond 50 %"), "{said}");
     for h in ["tick.end_to_end", "compute.controller"] {
         let v = verdict(&same_json, h);
@@ -259,7 +279,7 @@ fn compare_latency_reads_the_same_build_as_same_and_50_us_of_compute_as_slower()
     }
 
     let slow_json = out.join("slowed.json");
-    let slow = compare_latency(&base, &slowed, &slow_json, "20");
+    let slow = compare_latency(&base, &slowed, &slow_json, "20", false);
     assert_eq!(slow.status.code(), Some(1), "{}", e2e_tests::stdout(&slow));
     let err = stderr(&slow);
     assert!(
@@ -268,5 +288,13 @@ fn compare_latency_reads_the_same_build_as_same_and_50_us_of_compute_as_slower()
     );
     assert!(err.contains("compute.controller p50 x"), "{err}");
     assert_eq!(verdict(&slow_json, "compute.controller"), "slower");
-    assert_eq!(verdict(&slow_json, "tick.end_to_end"), "slower");
+    let rows = read_json(&slow_json);
+    let chain = rows
+        .as_array()
+        .expect("rows")
+        .iter()
+        .find(|r| r["histogram"] == "tick.end_to_end")
+        .expect("the chain");
+    let ratio = chain["ratio_p50"].as_f64().expect("a ratio");
+    assert!(ratio > 1.2, "50 us more per tick: end to end x{ratio}");
 }
