@@ -76,6 +76,9 @@ fn json_report(
         "error_noticed_monotonic_ns": o.error_noticed_ns,
         "ticks_planned": cfg.ticks(),
         "ticks_completed": o.rows.len(),
+        // Pushes of the tick thread that found the recorder's queue full and
+        // waited for it (quad_record::sink): the record's cost to the flight.
+        "record_waits": o.rows.record_waits(),
         "loop_wall_s": o.loop_s,
         "ticks_per_s": ticks_per_s(o),
         "lost_samples": o.latency.lost_samples,
@@ -153,7 +156,7 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         md.push_str(&format!("Run stopped early: {e}\n\n"));
     }
     md.push_str(&format!(
-        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- ticks: {} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n\nAll times in microseconds.\n\n",
+        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- ticks: {} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n- record waits (tick thread waited for the recorder's queue): {}\n\nAll times in microseconds.\n\n",
         cpu_description(),
         p.placement,
         p.wait,
@@ -165,6 +168,7 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         o.latency.duplicate_samples,
         o.latency.out_of_order_samples,
         o.latency.deadline_misses,
+        o.rows.record_waits(),
     ));
     md.push_str(&rt_lines(cfg, o));
     md.push_str(&markdown_table(summaries));

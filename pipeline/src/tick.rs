@@ -176,6 +176,14 @@ impl<'a> TickLoop<'a> {
         spawner.controller(children, plan, None, None)?;
         let connect_timeout = Duration::from_millis(p.connect_timeout_ms);
         wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
+        // The recorder starts unpinned and SCHED_OTHER, before the orchestrator
+        // pins itself and turns real-time: on the first idle core, if any.
+        let idle = crate::probe::idle_cores(&p.placement.cores)
+            .first()
+            .copied();
+        if let Err(e) = out.rows.start(idle) {
+            eprintln!("orchestrator: cannot start the recorder thread: {e}");
+        }
         if let Some(c) = p.placement.cores[0] {
             quad_wire::host::pin_to_core(c).map_err(StartError::Pin)?;
         }

@@ -5,15 +5,18 @@
 //!
 //! * [`csv`]: the file format, its writer and a typed streaming reader;
 //! * [`sink`]: [`FlightRecord`], the one sink `sim` and `launch` both record
-//!   through (so equal rows give byte-identical files);
+//!   through (so equal rows give byte-identical files): the tick thread hands
+//!   each row to a recorder thread, which writes everything;
 //! * [`decimate`]: the bounded series of rows the figures are drawn from;
-//! * [`mcap`]: `flight.mcap`, every stream as JSON messages for Foxglove;
+//! * [`mcap`]: `flight.mcap`, every stream as protobuf in zstd chunks, for Foxglove;
+//! * [`proto`]: the explicit, versioned `quadpipe.v1` protobuf schema;
 //! * [`outputs`]: finishing a run's files (`metrics.json`).
 
 pub mod csv;
 pub mod decimate;
 pub mod mcap;
 pub mod outputs;
+pub mod proto;
 pub mod sink;
 
 pub use csv::{format_row, header, read_rows, RowReader};
@@ -21,4 +24,4 @@ pub use decimate::Decimated;
 pub use mcap::{McapLog, Streams};
 pub use outputs::{write_flight, write_flight_rows};
 pub use quad_flight::RowSink;
-pub use sink::{Finished, FlightRecord};
+pub use sink::{reference_path, Finished, FlightRecord};

@@ -1,23 +1,26 @@
-//! `flight.mcap`: the flight as an MCAP log that Foxglove (and every MCAP
-//! reader) opens with no setup. One channel per stream, one JSON message
-//! per tick on each, stamped with the simulated time `t_k` [ns] as log and
-//! publish time; every channel has a JSON Schema (schema encoding
-//! `jsonschema`), derived from the message types below with `schemars`.
+//! `flight.mcap`: the flight as an MCAP log in the field's own encoding,
+//! written with Foxglove's SDK (`foxglove` crate): protobuf messages in
+//! zstd-compressed chunks, stamped with the simulated time `t_k` [ns] as log
+//! and publish time. Foxglove opens it with no setup.
 //!
 //! | topic | schema | what |
 //! |---|---|---|
 //! | `/pose` | `foxglove.PoseInFrame` | true pose in frame `world` (3-D panel) |
 //! | `/tf` | `foxglove.FrameTransform` | `world` -> `body`, the same pose as a frame |
 //! | `/reference_pose` | `foxglove.PoseInFrame` | reference position, level attitude |
-//! | `/state` | `quadpipe.TrueState` | true state `x_k` (eq 3) |
-//! | `/measurement` | `quadpipe.Measurement` | what the plant measured |
-//! | `/estimate` | `quadpipe.Estimate` | the observer's estimate (eq 7, 8) |
-//! | `/command` | `quadpipe.Command` | `u_k`, `Omega` (eq 2), desired angles (eq 20), sliding variables |
-//! | `/reference` | `quadpipe.Reference` | position reference and its derivatives |
-//! | `/timing` | `quadpipe.TickTiming` | `launch` only: the tick's hop and compute times [ns] |
+//! | `/trajectory` | `foxglove.SceneUpdate` | the reference path as a 3-D line, once at t = 0 |
+//! | `/state` | `quadpipe.v1.TrueState` | true state `x_k` (eq 3) |
+//! | `/measurement` | `quadpipe.v1.Measurement` | what the plant measured |
+//! | `/estimate` | `quadpipe.v1.Estimate` | the observer's estimate (eq 7, 8) |
+//! | `/command` | `quadpipe.v1.Command` | `u_k`, `Omega` (eq 2), desired angles (eq 20), sliding variables |
+//! | `/reference` | `quadpipe.v1.Reference` | position reference and its derivatives |
+//! | `/timing` | `quadpipe.v1.TickTiming` | `launch` only: the tick's hop and compute times [ns] |
 //!
+//! The `foxglove.*` schemas are the SDK's own descriptors; the
+//! `quadpipe.v1.*` ones are [`crate::proto`]'s explicit, versioned schema.
 //! Every channel but `/timing` holds values of the deterministic flight, so
-//! `sim` and `launch` write the same messages on them.
+//! `sim` and `launch` write the same messages on them, and the same flight
+//! gives the same file.
 //!
 //! Orientation: the state's Euler angles are Z-Y-X (yaw `psi`, pitch
 //! `theta`, roll `phi`), body to world with `z` up: the body's thrust axis in
@@ -25,42 +28,36 @@
 //! column of `Rz(psi) Ry(theta) Rx(phi)`; the quaternion is
 //! `q = qz(psi) qy(theta) qx(phi)` ([`quaternion_zyx`]).
 //!
-//! Crate features: `mcap` with `default-features = false`, so no
-//! compression. Its default features build zstd and lz4 from C sources
-//! (`zstd-sys`, `lz4-sys`; the `lz4` feature of mcap 0.26 is the C binding,
-//! not a pure-Rust codec): a C toolchain and a slower build for every user,
-//! and compressing costs time on the recording thread between ticks. The
-//! file is uncompressed (about 2.6 kB per tick); `mcap compress` or
-//! Foxglove's own tools compress it afterwards when it is to be kept.
+//! Where it runs: on the recorder thread ([`crate::sink`]), never the tick
+//! thread; zstd compresses as the chunk fills, on that thread
+//! (`compression_threads(0)`: no worker threads of its own). Each logger is
+//! its own Foxglove [`Context`], so two flights in one process never mix.
 //!
-//! Memory: chunks of 8 MiB are written straight to the file as they fill
-//! (the writer seeks back to patch each chunk's header); what stays in
-//! memory is one chunk's message index and one index entry per chunk
-//! ([`CHUNK_BYTES`]: about 0.25 MB per million ticks, 3.1 GB of log).
+//! Memory: one open chunk (compressed as it is written) and, for the summary
+//! written at the end, one index entry per finished chunk ([`CHUNK_BYTES`]).
 
-use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{self, BufWriter, Write};
+use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 
-use mcap::records::MessageHeader;
-use mcap::{WriteOptions, Writer};
+use foxglove::schemas::{
+    line_primitive, Color, FrameTransform, LinePrimitive, Point3, Pose, PoseInFrame, Quaternion,
+    SceneEntity, SceneUpdate, Timestamp, Vector3,
+};
+use foxglove::{
+    Channel, Context, McapCompression, McapWriteOptions, McapWriterHandle, PartialMetadata,
+    RawChannel, Schema,
+};
 use quad_common::idx;
-use schemars::JsonSchema;
-use serde::Serialize;
 
+use crate::proto::{self, MessageDef};
 use quad_flight::Row;
 use quad_latency::{Metric, TickLatencies};
 
-/// Target size of one chunk [bytes]. The writer keeps the open chunk's
-/// message index (16 B per message) and, for the summary written at the end,
-/// one index entry per finished chunk (~0.6 kB with its allocations).
-/// Measured, orchestrator of `launch --scenario B --duration 1000` (3.1 GB of
-/// log): RSS 15.4 MB at tick 1000, 16.3 MB once the first chunk is through,
-/// 16.9 MB after a million ticks (without the log: 15.2 and 15.7 MB). With
-/// 1 MiB chunks it grew 1.9 MB over the same flight. Foxglove and the MCAP
-/// readers load one chunk at a time, so 8 MiB is no burden to them.
-const CHUNK_BYTES: u64 = 8 << 20;
+/// Target size of one chunk, before compression [bytes]. Foxglove and the
+/// MCAP readers load one chunk at a time; larger chunks compress better.
+const CHUNK_BYTES: u64 = 4 << 20;
 
 /// Which streams a log has: `sim` has no tick timing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -69,185 +66,6 @@ pub enum Streams {
     Flight,
     /// And the per-tick hop and compute times (`launch`).
     FlightAndTiming,
-}
-
-/// `foxglove.Time`: seconds and nanoseconds.
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "time")]
-struct Time {
-    sec: u32,
-    nsec: u32,
-}
-
-/// `foxglove.Vector3` [m].
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "foxglove.Vector3")]
-struct Vector3 {
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-/// `foxglove.Quaternion` (unit, `w` the scalar part).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, JsonSchema)]
-#[schemars(title = "foxglove.Quaternion")]
-pub struct Quaternion {
-    pub x: f64,
-    pub y: f64,
-    pub z: f64,
-    pub w: f64,
-}
-
-/// `foxglove.Pose`: position and orientation.
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "foxglove.Pose")]
-struct Pose {
-    position: Vector3,
-    orientation: Quaternion,
-}
-
-/// A timestamped pose in a named frame (Foxglove's well-known `foxglove.PoseInFrame`).
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "foxglove.PoseInFrame")]
-struct PoseInFrame {
-    timestamp: Time,
-    frame_id: &'static str,
-    pose: Pose,
-}
-
-/// The pose of a child frame in its parent (Foxglove's well-known `foxglove.FrameTransform`).
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "foxglove.FrameTransform")]
-struct FrameTransform {
-    timestamp: Time,
-    parent_frame_id: &'static str,
-    child_frame_id: &'static str,
-    translation: Vector3,
-    rotation: Quaternion,
-}
-
-/// True state `x_k` of eq (3): Euler angles Z-Y-X [rad], rates [rad/s], position [m], velocity [m/s].
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "quadpipe.TrueState")]
-struct TrueState {
-    tick: u64,
-    phi_rad: f64,
-    phidot_rad_s: f64,
-    theta_rad: f64,
-    thetadot_rad_s: f64,
-    psi_rad: f64,
-    psidot_rad_s: f64,
-    z_m: f64,
-    zdot_m_s: f64,
-    x_m: f64,
-    xdot_m_s: f64,
-    y_m: f64,
-    ydot_m_s: f64,
-}
-
-/// What the plant measured (docs/decisions.md §2, N2): noisy angles, gyro rates, position, velocity.
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "quadpipe.Measurement")]
-struct MeasurementMsg {
-    tick: u64,
-    phi_rad: f64,
-    theta_rad: f64,
-    psi_rad: f64,
-    gyro_phidot_rad_s: f64,
-    gyro_thetadot_rad_s: f64,
-    gyro_psidot_rad_s: f64,
-    x_m: f64,
-    y_m: f64,
-    z_m: f64,
-    xdot_m_s: f64,
-    ydot_m_s: f64,
-    zdot_m_s: f64,
-}
-
-/// The observer's estimate (eq 7, 8): angles, rates, the law's angle derivative `v1`, the model's acceleration correction, position, velocity.
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "quadpipe.Estimate")]
-struct EstimateMsg {
-    tick: u64,
-    phi_rad: f64,
-    theta_rad: f64,
-    psi_rad: f64,
-    phidot_rad_s: f64,
-    thetadot_rad_s: f64,
-    psidot_rad_s: f64,
-    angle_dot_phi_rad_s: f64,
-    angle_dot_theta_rad_s: f64,
-    angle_dot_psi_rad_s: f64,
-    accel_corr_phi_rad_s2: f64,
-    accel_corr_theta_rad_s2: f64,
-    accel_corr_psi_rad_s2: f64,
-    x_m: f64,
-    y_m: f64,
-    z_m: f64,
-    xdot_m_s: f64,
-    ydot_m_s: f64,
-    zdot_m_s: f64,
-}
-
-/// The command `u_k` [N] (u3: yaw input, torque `l u3`, docs/decisions.md P5), the residual rotor speed `Omega` (eq 2) [rad/s], the desired angles of eq (20) [rad] and the sliding variables per channel (0 for PID).
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "quadpipe.Command")]
-struct CommandMsg {
-    tick: u64,
-    #[serde(rename = "u1_N")]
-    u1_n: f64,
-    #[serde(rename = "u2_N")]
-    u2_n: f64,
-    #[serde(rename = "u3_N")]
-    u3_n: f64,
-    #[serde(rename = "u4_N")]
-    u4_n: f64,
-    omega_rad_s: f64,
-    phi_d_rad: f64,
-    theta_d_rad: f64,
-    psi_d_rad: f64,
-    s_phi: f64,
-    s_theta: f64,
-    s_psi: f64,
-    s_z: f64,
-    s_x: f64,
-    s_y: f64,
-}
-
-/// The position reference at `t_k`: position [m], velocity [m/s], acceleration [m/s^2].
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "quadpipe.Reference")]
-struct ReferenceMsg {
-    tick: u64,
-    x_m: f64,
-    y_m: f64,
-    z_m: f64,
-    xdot_m_s: f64,
-    ydot_m_s: f64,
-    zdot_m_s: f64,
-    xddot_m_s2: f64,
-    yddot_m_s2: f64,
-    zddot_m_s2: f64,
-}
-
-/// One tick of `launch` on the wall clock [ns, CLOCK_MONOTONIC differences]: each hop (receiver's recv stamp minus sender's publish stamp), each stage's compute time, tick sent to command received, and in real time the start jitter (tick sent minus its deadline; absent in lockstep). Values are clamped to 1 ns .. 60 s as in the latency histograms; 0 means not measured (never for a completed tick).
-#[derive(Serialize, JsonSchema)]
-#[schemars(title = "quadpipe.TickTiming")]
-struct TickTiming {
-    tick: u64,
-    hop_orchestrator_to_plant_ns: u64,
-    compute_plant_ns: u64,
-    hop_plant_to_estimator_ns: u64,
-    compute_estimator_ns: u64,
-    hop_estimator_to_controller_ns: u64,
-    compute_controller_ns: u64,
-    hop_controller_to_orchestrator_ns: u64,
-    end_to_end_ns: u64,
-    // Declared as a plain integer that may be missing (not `["integer", "null"]`,
-    // which not every JSON Schema reader of the field takes).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(with = "u64")]
-    start_jitter_ns: Option<u64>,
 }
 
 /// Unit quaternion of the Z-Y-X Euler angles `(phi, theta, psi)` [rad]:
@@ -269,117 +87,174 @@ fn nanos(t_s: f64) -> u64 {
     (t_s * 1e9).round() as u64
 }
 
-fn time(t_ns: u64) -> Time {
-    Time {
-        sec: (t_ns / 1_000_000_000) as u32,
-        nsec: (t_ns % 1_000_000_000) as u32,
+fn stamp(t_ns: u64) -> Option<Timestamp> {
+    Some(Timestamp::new(
+        (t_ns / 1_000_000_000) as u32,
+        (t_ns % 1_000_000_000) as u32,
+    ))
+}
+
+fn vector(p: [f64; 3]) -> Option<Vector3> {
+    Some(Vector3 {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    })
+}
+
+/// The file under the MCAP writer: keeps the first write error, which the
+/// SDK only logs, for [`McapLog::finish`] to report.
+struct Watched {
+    file: BufWriter<File>,
+    error: Arc<Mutex<Option<io::Error>>>,
+}
+
+impl Watched {
+    fn keep<T>(&self, r: io::Result<T>) -> io::Result<T> {
+        if let Err(e) = &r {
+            if let Ok(mut first) = self.error.lock() {
+                first.get_or_insert_with(|| io::Error::new(e.kind(), e.to_string()));
+            }
+        }
+        r
     }
 }
 
-/// The JSON Schema of `T`, every subschema inlined (Foxglove resolves no `$ref`).
-fn schema_of<T: JsonSchema>() -> Vec<u8> {
-    let g = schemars::generate::SchemaSettings::draft2020_12()
-        .with(|s| s.inline_subschemas = true)
-        .into_generator();
-    // A schema is a JSON value: serialising it cannot fail.
-    serde_json::to_vec(&g.into_root_schema_for::<T>()).unwrap_or_default()
+impl Write for Watched {
+    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
+        let r = self.file.write(buf);
+        self.keep(r)
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        let r = self.file.flush();
+        self.keep(r)
+    }
 }
 
-/// Channel ids of the log, in the order they are added.
-struct Channels {
-    pose: u16,
-    tf: u16,
-    reference_pose: u16,
-    state: u16,
-    meas: u16,
-    est: u16,
-    cmd: u16,
-    reference: u16,
-    timing: Option<u16>,
+impl Seek for Watched {
+    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
+        let r = self.file.seek(pos);
+        self.keep(r)
+    }
 }
 
-/// Add a `jsonschema` schema of `T` and a `json` channel on `topic` using it.
-fn channel<T: JsonSchema>(
-    w: &mut Writer<BufWriter<File>>,
+/// The `quadpipe.v1` channels.
+struct Quad {
+    state: Arc<RawChannel>,
+    meas: Arc<RawChannel>,
+    est: Arc<RawChannel>,
+    cmd: Arc<RawChannel>,
+    reference: Arc<RawChannel>,
+    timing: Option<Arc<RawChannel>>,
+}
+
+fn quad_channel(
+    ctx: &Arc<Context>,
     topic: &str,
-    name: &str,
-) -> mcap::McapResult<u16> {
-    let schema = w.add_schema(name, "jsonschema", &schema_of::<T>())?;
-    w.add_channel(schema, topic, "json", &BTreeMap::new())
+    def: &MessageDef,
+    descriptors: &[u8],
+) -> io::Result<Arc<RawChannel>> {
+    ctx.channel_builder(topic)
+        .message_encoding("protobuf")
+        .schema(Schema::new(
+            def.full_name(),
+            "protobuf",
+            descriptors.to_vec(),
+        ))
+        .build_raw()
+        .map_err(io::Error::other)
 }
 
-impl Channels {
-    fn add(w: &mut Writer<BufWriter<File>>, streams: Streams) -> mcap::McapResult<Self> {
-        Ok(Channels {
-            pose: channel::<PoseInFrame>(w, "/pose", "foxglove.PoseInFrame")?,
-            tf: channel::<FrameTransform>(w, "/tf", "foxglove.FrameTransform")?,
-            reference_pose: channel::<PoseInFrame>(w, "/reference_pose", "foxglove.PoseInFrame")?,
-            state: channel::<TrueState>(w, "/state", "quadpipe.TrueState")?,
-            meas: channel::<MeasurementMsg>(w, "/measurement", "quadpipe.Measurement")?,
-            est: channel::<EstimateMsg>(w, "/estimate", "quadpipe.Estimate")?,
-            cmd: channel::<CommandMsg>(w, "/command", "quadpipe.Command")?,
-            reference: channel::<ReferenceMsg>(w, "/reference", "quadpipe.Reference")?,
+impl Quad {
+    fn add(ctx: &Arc<Context>, streams: Streams) -> io::Result<Self> {
+        let d = proto::descriptor_set();
+        Ok(Quad {
+            state: quad_channel(ctx, "/state", &proto::TRUE_STATE, &d)?,
+            meas: quad_channel(ctx, "/measurement", &proto::MEASUREMENT, &d)?,
+            est: quad_channel(ctx, "/estimate", &proto::ESTIMATE, &d)?,
+            cmd: quad_channel(ctx, "/command", &proto::COMMAND, &d)?,
+            reference: quad_channel(ctx, "/reference", &proto::REFERENCE, &d)?,
             timing: match streams {
                 Streams::Flight => None,
                 Streams::FlightAndTiming => {
-                    Some(channel::<TickTiming>(w, "/timing", "quadpipe.TickTiming")?)
+                    Some(quad_channel(ctx, "/timing", &proto::TICK_TIMING, &d)?)
                 }
             },
         })
     }
 }
 
-/// `flight.mcap`, written while the flight runs.
+/// `flight.mcap`, written while the flight runs (on the recorder thread).
 pub struct McapLog {
+    /// The log's own Foxglove context: its channels log only while it lives.
+    _ctx: Arc<Context>,
     /// `None` once finished.
-    writer: Option<Writer<BufWriter<File>>>,
+    writer: Option<McapWriterHandle<Watched>>,
+    error: Arc<Mutex<Option<io::Error>>>,
     path: PathBuf,
-    ch: Channels,
-    /// One message's JSON, reused.
+    pose: Channel<PoseInFrame>,
+    tf: Channel<FrameTransform>,
+    reference_pose: Channel<PoseInFrame>,
+    quad: Quad,
+    /// One message's bytes, reused.
     buf: Vec<u8>,
-    /// The first write error; later messages are not written, [`McapLog::finish`] reports it.
-    error: Option<mcap::McapError>,
+    /// Its values, reused.
+    values: Vec<f64>,
+    /// Messages logged while the file was open.
+    messages: u64,
 }
 
 impl McapLog {
-    /// Create `path` and declare its channels.
-    pub fn create(path: &Path, streams: Streams) -> io::Result<Self> {
-        let f = File::create(path)?;
-        let opts = WriteOptions::new()
-            .compression(None)
+    /// Create `path`, declare its channels and log the reference path
+    /// `path_m` (points in `world` [m]) on `/trajectory` at t = 0.
+    pub fn create(path: &Path, streams: Streams, path_m: &[[f64; 3]]) -> io::Result<Self> {
+        let error = Arc::new(Mutex::new(None));
+        let file = Watched {
+            file: BufWriter::with_capacity(1 << 16, File::create(path)?),
+            error: error.clone(),
+        };
+        let ctx = Context::new();
+        let opts = McapWriteOptions::new()
+            .compression(Some(McapCompression::Zstd))
+            .compression_threads(0)
             .chunk_size(Some(CHUNK_BYTES))
-            .profile("")
-            .library(concat!("quadpipe ", env!("CARGO_PKG_VERSION")));
-        let mut writer = opts
-            .create(BufWriter::with_capacity(1 << 16, f))
+            .profile("");
+        let writer = ctx
+            .mcap_writer_with_options(opts)
+            .create(file)
             .map_err(io::Error::other)?;
-        let ch = Channels::add(&mut writer, streams).map_err(io::Error::other)?;
-        Ok(McapLog {
+        let log = McapLog {
+            _ctx: ctx.clone(),
             writer: Some(writer),
+            error,
             path: path.to_path_buf(),
-            ch,
-            buf: Vec::with_capacity(1024),
-            error: None,
-        })
+            pose: ctx.channel_builder("/pose").build(),
+            tf: ctx.channel_builder("/tf").build(),
+            reference_pose: ctx.channel_builder("/reference_pose").build(),
+            quad: Quad::add(&ctx, streams)?,
+            buf: Vec::with_capacity(256),
+            values: Vec::with_capacity(32),
+            messages: 0,
+        };
+        let trajectory = ctx.channel_builder("/trajectory").build::<SceneUpdate>();
+        trajectory.log_with_time(&reference_line(path_m), 0u64);
+        Ok(log)
     }
 
-    /// Write `msg` on `channel` at `t_ns` (log and publish time).
-    fn put<T: Serialize>(&mut self, channel: u16, tick: u64, t_ns: u64, msg: &T) {
-        let (Some(w), None) = (&mut self.writer, &self.error) else {
-            return;
-        };
-        self.buf.clear();
-        // Serialising plain numbers into a Vec cannot fail (a non-finite value becomes `null`).
-        let _ = serde_json::to_writer(&mut self.buf, msg);
-        let header = MessageHeader {
-            channel_id: channel,
-            sequence: tick as u32,
-            log_time: t_ns,
-            publish_time: t_ns,
-        };
-        if let Err(e) = w.write_to_known_channel(&header, &self.buf) {
-            self.error = Some(e);
-        }
+    /// Messages written so far (the `/trajectory` line not counted).
+    pub fn messages(&self) -> u64 {
+        self.messages
+    }
+
+    fn raw(&mut self, channel: &RawChannel, t_ns: u64) {
+        channel.log_with_meta(&self.buf, PartialMetadata::with_log_time(t_ns));
+        self.messages += 1;
+    }
+
+    fn quad(&mut self, which: fn(&Quad) -> &Arc<RawChannel>, def: &MessageDef, r: &Row, t: u64) {
+        def.encode_f64(r.tick, &self.values, &mut self.buf);
+        let ch = which(&self.quad).clone();
+        self.raw(&ch, t);
     }
 
     /// Write the messages of one tick's row on every flight channel.
@@ -387,69 +262,66 @@ impl McapLog {
         let t = nanos(r.t_s);
         let x = &r.truth;
         let q = quaternion_zyx(x[idx::PHI], x[idx::THETA], x[idx::PSI]);
-        let at = || Vector3 {
-            x: x[idx::X],
-            y: x[idx::Y],
-            z: x[idx::Z],
-        };
+        let at = vector([x[idx::X], x[idx::Y], x[idx::Z]]);
         let pose = PoseInFrame {
-            timestamp: time(t),
-            frame_id: "world",
-            pose: Pose {
-                position: at(),
-                orientation: q,
-            },
+            timestamp: stamp(t),
+            frame_id: "world".into(),
+            pose: Some(Pose {
+                position: at,
+                orientation: Some(q),
+            }),
         };
-        self.put(self.ch.pose, r.tick, t, &pose);
+        self.pose.log_with_time(&pose, t);
         let tf = FrameTransform {
-            timestamp: time(t),
-            parent_frame_id: "world",
-            child_frame_id: "body",
-            translation: at(),
-            rotation: q,
+            timestamp: stamp(t),
+            parent_frame_id: "world".into(),
+            child_frame_id: "body".into(),
+            translation: at,
+            rotation: Some(q),
         };
-        self.put(self.ch.tf, r.tick, t, &tf);
-        let [rx, ry, rz] = r.reference.pos;
+        self.tf.log_with_time(&tf, t);
         let reference_pose = PoseInFrame {
-            timestamp: time(t),
-            frame_id: "world",
-            pose: Pose {
-                position: Vector3 {
-                    x: rx,
-                    y: ry,
-                    z: rz,
-                },
-                orientation: quaternion_zyx(0.0, 0.0, 0.0),
-            },
+            timestamp: stamp(t),
+            frame_id: "world".into(),
+            pose: Some(Pose {
+                position: vector(r.reference.pos),
+                orientation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
+            }),
         };
-        self.put(self.ch.reference_pose, r.tick, t, &reference_pose);
-        self.put(self.ch.state, r.tick, t, &true_state(r));
-        self.put(self.ch.meas, r.tick, t, &measurement(r));
-        self.put(self.ch.est, r.tick, t, &estimate(r));
-        self.put(self.ch.cmd, r.tick, t, &command(r));
-        self.put(self.ch.reference, r.tick, t, &reference(r));
+        self.reference_pose.log_with_time(&reference_pose, t);
+        self.messages += 3;
+        let mut put = |which, def: &MessageDef, values: &dyn Fn(&mut Vec<f64>)| {
+            self.values.clear();
+            values(&mut self.values);
+            self.quad(which, def, r, t);
+        };
+        put(|q| &q.state, &proto::TRUE_STATE, &|v| true_state(r, v));
+        put(|q| &q.meas, &proto::MEASUREMENT, &|v| measurement(r, v));
+        put(|q| &q.est, &proto::ESTIMATE, &|v| estimate(r, v));
+        put(|q| &q.cmd, &proto::COMMAND, &|v| command(r, v));
+        put(|q| &q.reference, &proto::REFERENCE, &|v| reference(r, v));
     }
 
     /// Write tick `tick`'s hop and compute times (`launch`); a log without
     /// the timing channel ignores them.
     pub fn push_latencies(&mut self, tick: u64, t_s: f64, l: &TickLatencies) {
-        let Some(channel) = self.ch.timing else {
+        let Some(channel) = self.quad.timing.clone() else {
             return;
         };
         let ns = |m| l.get(m).unwrap_or(0);
-        let msg = TickTiming {
-            tick,
-            hop_orchestrator_to_plant_ns: ns(Metric::HopOrchestratorToPlant),
-            compute_plant_ns: ns(Metric::ComputePlant),
-            hop_plant_to_estimator_ns: ns(Metric::HopPlantToEstimator),
-            compute_estimator_ns: ns(Metric::ComputeEstimator),
-            hop_estimator_to_controller_ns: ns(Metric::HopEstimatorToController),
-            compute_controller_ns: ns(Metric::ComputeController),
-            hop_controller_to_orchestrator_ns: ns(Metric::HopControllerToOrchestrator),
-            end_to_end_ns: ns(Metric::EndToEnd),
-            start_jitter_ns: l.get(Metric::StartJitter),
-        };
-        self.put(channel, tick, nanos(t_s), &msg);
+        let values = [
+            ns(Metric::HopOrchestratorToPlant),
+            ns(Metric::ComputePlant),
+            ns(Metric::HopPlantToEstimator),
+            ns(Metric::ComputeEstimator),
+            ns(Metric::HopEstimatorToController),
+            ns(Metric::ComputeController),
+            ns(Metric::HopControllerToOrchestrator),
+            ns(Metric::EndToEnd),
+            ns(Metric::StartJitter),
+        ];
+        proto::TICK_TIMING.encode_u64(tick, &values, &mut self.buf);
+        self.raw(&channel, nanos(t_s));
     }
 
     /// Close the last chunk, write the summary (indexes, statistics) and
@@ -458,114 +330,112 @@ impl McapLog {
     pub fn finish(&mut self) -> io::Result<()> {
         let path = self.path.display();
         let err = |e: &dyn std::fmt::Display| io::Error::other(format!("writing {path}: {e}"));
-        let Some(mut w) = self.writer.take() else {
+        let Some(w) = self.writer.take() else {
             return Ok(());
         };
-        if let Some(e) = self.error.take() {
-            return Err(err(&e));
+        let mut file = w.close().map_err(|e| err(&e))?;
+        file.flush().map_err(|e| err(&e))?;
+        let first = self.error.lock().ok().and_then(|mut e| e.take());
+        match first {
+            Some(e) => Err(err(&e)),
+            None => Ok(()),
         }
-        w.finish().map_err(|e| err(&e))?;
-        w.into_inner().flush().map_err(|e| err(&e))
     }
 }
 
-fn true_state(r: &Row) -> TrueState {
+/// The reference path as one `LINE_STRIP` entity in `world`, kept for the
+/// whole log (no lifetime).
+fn reference_line(path_m: &[[f64; 3]]) -> SceneUpdate {
+    let line = LinePrimitive {
+        r#type: line_primitive::Type::LineStrip as i32,
+        pose: Some(Pose {
+            position: vector([0.0; 3]),
+            orientation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
+        }),
+        thickness: 2.0,
+        scale_invariant: true,
+        points: path_m
+            .iter()
+            .map(|p| Point3 {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            })
+            .collect(),
+        color: Some(Color {
+            r: 0.2,
+            g: 0.6,
+            b: 1.0,
+            a: 1.0,
+        }),
+        ..Default::default()
+    };
+    SceneUpdate {
+        entities: vec![SceneEntity {
+            timestamp: stamp(0),
+            frame_id: "world".into(),
+            id: "reference_path".into(),
+            lines: vec![line],
+            ..Default::default()
+        }],
+        ..Default::default()
+    }
+}
+
+fn true_state(r: &Row, v: &mut Vec<f64>) {
     let x = &r.truth;
-    TrueState {
-        tick: r.tick,
-        phi_rad: x[idx::PHI],
-        phidot_rad_s: x[idx::PHIDOT],
-        theta_rad: x[idx::THETA],
-        thetadot_rad_s: x[idx::THETADOT],
-        psi_rad: x[idx::PSI],
-        psidot_rad_s: x[idx::PSIDOT],
-        z_m: x[idx::Z],
-        zdot_m_s: x[idx::ZDOT],
-        x_m: x[idx::X],
-        xdot_m_s: x[idx::XDOT],
-        y_m: x[idx::Y],
-        ydot_m_s: x[idx::YDOT],
-    }
+    v.extend(
+        [
+            idx::PHI,
+            idx::PHIDOT,
+            idx::THETA,
+            idx::THETADOT,
+            idx::PSI,
+            idx::PSIDOT,
+            idx::Z,
+            idx::ZDOT,
+            idx::X,
+            idx::XDOT,
+            idx::Y,
+            idx::YDOT,
+        ]
+        .map(|i| x[i]),
+    );
 }
 
-fn measurement(r: &Row) -> MeasurementMsg {
+fn measurement(r: &Row, v: &mut Vec<f64>) {
     let m = &r.meas;
-    MeasurementMsg {
-        tick: r.tick,
-        phi_rad: m.angles[0],
-        theta_rad: m.angles[1],
-        psi_rad: m.angles[2],
-        gyro_phidot_rad_s: m.gyro[0],
-        gyro_thetadot_rad_s: m.gyro[1],
-        gyro_psidot_rad_s: m.gyro[2],
-        x_m: m.pos[0],
-        y_m: m.pos[1],
-        z_m: m.pos[2],
-        xdot_m_s: m.vel[0],
-        ydot_m_s: m.vel[1],
-        zdot_m_s: m.vel[2],
+    for part in [&m.angles, &m.gyro, &m.pos, &m.vel] {
+        v.extend_from_slice(part);
     }
 }
 
-fn estimate(r: &Row) -> EstimateMsg {
+fn estimate(r: &Row, v: &mut Vec<f64>) {
     let e = &r.est;
-    EstimateMsg {
-        tick: r.tick,
-        phi_rad: e.angles[0],
-        theta_rad: e.angles[1],
-        psi_rad: e.angles[2],
-        phidot_rad_s: e.rates[0],
-        thetadot_rad_s: e.rates[1],
-        psidot_rad_s: e.rates[2],
-        angle_dot_phi_rad_s: e.angle_dot[0],
-        angle_dot_theta_rad_s: e.angle_dot[1],
-        angle_dot_psi_rad_s: e.angle_dot[2],
-        accel_corr_phi_rad_s2: e.accel_corr[0],
-        accel_corr_theta_rad_s2: e.accel_corr[1],
-        accel_corr_psi_rad_s2: e.accel_corr[2],
-        x_m: e.pos[0],
-        y_m: e.pos[1],
-        z_m: e.pos[2],
-        xdot_m_s: e.vel[0],
-        ydot_m_s: e.vel[1],
-        zdot_m_s: e.vel[2],
+    for part in [
+        &e.angles,
+        &e.rates,
+        &e.angle_dot,
+        &e.accel_corr,
+        &e.pos,
+        &e.vel,
+    ] {
+        v.extend_from_slice(part);
     }
 }
 
-fn command(r: &Row) -> CommandMsg {
+fn command(r: &Row, v: &mut Vec<f64>) {
     let c = &r.cmd;
-    CommandMsg {
-        tick: r.tick,
-        u1_n: c.u[0],
-        u2_n: c.u[1],
-        u3_n: c.u[2],
-        u4_n: c.u[3],
-        omega_rad_s: r.omega,
-        phi_d_rad: c.angle_ref[0],
-        theta_d_rad: c.angle_ref[1],
-        psi_d_rad: c.angle_ref[2],
-        s_phi: c.sliding[0],
-        s_theta: c.sliding[1],
-        s_psi: c.sliding[2],
-        s_z: c.sliding[3],
-        s_x: c.sliding[4],
-        s_y: c.sliding[5],
-    }
+    v.extend_from_slice(&c.u);
+    v.push(r.omega);
+    v.extend_from_slice(&c.angle_ref);
+    v.extend_from_slice(&c.sliding);
 }
 
-fn reference(r: &Row) -> ReferenceMsg {
+fn reference(r: &Row, v: &mut Vec<f64>) {
     let p = &r.reference;
-    ReferenceMsg {
-        tick: r.tick,
-        x_m: p.pos[0],
-        y_m: p.pos[1],
-        z_m: p.pos[2],
-        xdot_m_s: p.vel[0],
-        ydot_m_s: p.vel[1],
-        zdot_m_s: p.vel[2],
-        xddot_m_s2: p.acc[0],
-        yddot_m_s2: p.acc[1],
-        zddot_m_s2: p.acc[2],
+    for part in [&p.pos, &p.vel, &p.acc] {
+        v.extend_from_slice(part);
     }
 }
 
@@ -608,56 +478,5 @@ mod tests {
             let yaw = rotate(quaternion_zyx(0.0, 0.0, psi), [1.0, 0.0, 0.0]);
             assert!((yaw[0] - cpsi).abs() < 1e-12 && (yaw[1] - spsi).abs() < 1e-12);
         }
-    }
-
-    #[test]
-    fn every_schema_names_exactly_the_fields_its_messages_have() {
-        let row = Row::zeroed();
-        let check = |schema: Vec<u8>, msg: serde_json::Value| {
-            let s: serde_json::Value = serde_json::from_slice(&schema).expect("schema json");
-            let mut props: Vec<&String> = s["properties"]
-                .as_object()
-                .expect("properties")
-                .keys()
-                .collect();
-            let mut keys: Vec<&String> = msg.as_object().expect("object").keys().collect();
-            props.sort();
-            keys.sort();
-            assert_eq!(props, keys, "schema {}", s["title"]);
-        };
-        let v = |m: Result<serde_json::Value, _>| m.expect("to json");
-        use serde_json::to_value;
-        check(schema_of::<TrueState>(), v(to_value(true_state(&row))));
-        check(
-            schema_of::<MeasurementMsg>(),
-            v(to_value(measurement(&row))),
-        );
-        check(schema_of::<EstimateMsg>(), v(to_value(estimate(&row))));
-        check(schema_of::<CommandMsg>(), v(to_value(command(&row))));
-        check(schema_of::<ReferenceMsg>(), v(to_value(reference(&row))));
-        let timing: serde_json::Value =
-            serde_json::from_slice(&schema_of::<TickTiming>()).expect("json");
-        let required = timing["required"].as_array().expect("required");
-        assert!(!required.contains(&"start_jitter_ns".into()), "{timing}");
-        assert!(required.contains(&"end_to_end_ns".into()), "{timing}");
-        for schema in [
-            schema_of::<PoseInFrame>(),
-            schema_of::<FrameTransform>(),
-            schema_of::<TickTiming>(),
-            schema_of::<CommandMsg>(),
-        ] {
-            let text = String::from_utf8(schema).expect("utf8");
-            assert!(
-                !text.contains("\"type\":[") && !text.contains("$ref"),
-                "one plain type per field, nothing to resolve: {text}"
-            );
-        }
-        let s: serde_json::Value =
-            serde_json::from_slice(&schema_of::<PoseInFrame>()).expect("json");
-        assert_eq!(s["title"], "foxglove.PoseInFrame");
-        assert_eq!(
-            s["properties"]["pose"]["properties"]["orientation"]["title"], "foxglove.Quaternion",
-            "nested types are inlined, with their Foxglove names: {s}"
-        );
     }
 }

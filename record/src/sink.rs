@@ -1,32 +1,47 @@
-//! [`FlightRecord`]: where `sim` and `launch` put each tick's row. The row
-//! goes to `trajectory.csv` at once (through a 1 MiB buffer), into the
-//! incremental metrics ([`quad_flight::metrics::Accumulator`]) and into the
-//! bounded plot series ([`Decimated`]); nothing grows with the flight.
+//! [`FlightRecord`]: where `sim` and `launch` put each tick's row. The tick
+//! thread only hands the row, as plain data, to the **recorder thread**
+//! through a bounded lock-free single-producer queue (`rtrb`, [`QUEUE_LEN`]
+//! entries); the recorder formats `trajectory.csv` (1 MiB buffer), writes
+//! `flight.mcap` ([`super::mcap`]), and keeps the incremental metrics
+//! ([`quad_flight::metrics::Accumulator`]) and the bounded plot series
+//! ([`Decimated`]). Nothing grows with the flight: the queue is fixed, the
+//! files are streamed.
 //!
-//! Writer: a buffered writer on the recording thread, between ticks (the
-//! row is formatted into a reused line; a `write` of 1 MiB every ~1300 rows). A
-//! writer thread with a bounded queue of 4096 rows was measured against it
-//! (issue 8; `launch --scenario B --rate 1000 --duration 20` start jitter,
-//! `launch --scenario B` lockstep, two runs each on a loaded 2-core machine):
-//! tick-start jitter p99 4.4-4.7 ms either way (the machine's load, not the
-//! record), lockstep 21.6-21.8 k ticks/s inline against 20.3-21.0 k with the
-//! thread, which competes with the stages for the cores. So: inline.
+//! Lossless: when the queue is full the tick thread waits for room (a short
+//! spin, then 20 us sleeps) and counts the push as a *record wait*
+//! ([`FlightRecord::record_waits`], `record_waits` in `latency.json`); a row
+//! is never dropped. The recorder sleeps 1 ms when the queue is empty, so the
+//! tick thread makes no system call for the record.
 //!
-//! `flight.mcap` ([`super::mcap`], [`FlightRecord::with_mcap`]) is written
-//! the same way: each row's messages go into the open 8 MiB chunk on the
-//! recording thread, and `launch` adds each tick's hop and compute times
-//! ([`FlightRecord::push_latencies`]).
+//! Where the recorder runs: started by [`FlightRecord::start`] (`launch`:
+//! pinned to the core the placement leaves idle, before the orchestrator
+//! pins itself) or at the first row (`sim`), always `SCHED_OTHER` at nice
+//! [`RECORDER_NICE`], below the tick thread.
+//!
+//! The same record, the same bytes: `sim` and `launch` push the same rows
+//! through the same code, so equal rows give byte-identical files.
 
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
+use std::thread::JoinHandle;
+use std::time::Duration;
 
 use super::csv::{format_row, header};
 use super::mcap::{McapLog, Streams};
 use super::Decimated;
+use quad_flight::config::FlightConfig;
 use quad_flight::metrics::{Accumulator, Metrics};
 use quad_flight::Row;
 use quad_flight::RowSink;
 use quad_latency::TickLatencies;
+
+/// Entries the queue holds (a row and, in `launch`, its latencies per tick:
+/// about 2000 ticks, 1.2 MB).
+pub const QUEUE_LEN: usize = 4096;
+/// The recorder thread's nice value (the tick thread's is 0, or it is real-time).
+pub const RECORDER_NICE: i32 = 10;
+/// Points of the reference path drawn on `/trajectory` at most.
+const PATH_POINTS: usize = 4000;
 
 /// What a finished record gives back.
 #[derive(Debug, Clone)]
@@ -38,14 +53,33 @@ pub struct Finished {
     pub plot_rows: Vec<Row>,
 }
 
-/// The streaming flight record of one run.
-pub struct FlightRecord {
-    core: Core,
-    len: u64,
-    finished: bool,
+/// What the tick thread hands over: plain data, no allocation (boxing the
+/// row, as clippy suggests for the size difference, would allocate per tick).
+#[derive(Clone, Copy)]
+#[allow(clippy::large_enum_variant)]
+enum Entry {
+    Row(Row),
+    Latencies(u64, TickLatencies),
 }
 
-/// File, metrics and plot rows: where the rows end up.
+/// The record before its thread runs, and the thread once it does.
+enum State {
+    Ready(Box<Core>),
+    Running {
+        queue: rtrb::Producer<Entry>,
+        thread: JoinHandle<io::Result<Finished>>,
+    },
+    Done,
+}
+
+/// The streaming flight record of one run (the tick thread's handle).
+pub struct FlightRecord {
+    state: State,
+    len: u64,
+    waits: u64,
+}
+
+/// File, log, metrics and plot rows: where the rows end up (the recorder thread's side).
 struct Core {
     /// `trajectory.csv` and the path it was opened at; `None`: rows are not written.
     file: Option<(io::BufWriter<std::fs::File>, PathBuf)>,
@@ -56,12 +90,24 @@ struct Core {
     mcap: Option<McapLog>,
     /// Control period [s] (the time of a tick's latencies).
     dt_s: f64,
+    ticks: u64,
     /// The first write error; later rows are not written, [`FlightRecord::finish`] reports it.
     error: Option<io::Error>,
 }
 
 impl Core {
-    fn push(&mut self, r: &Row) {
+    fn push(&mut self, e: &Entry) {
+        match e {
+            Entry::Row(r) => self.push_row(r),
+            Entry::Latencies(tick, l) => {
+                if let Some(m) = &mut self.mcap {
+                    m.push_latencies(*tick, quad_common::tick_time(*tick, self.dt_s), l);
+                }
+            }
+        }
+    }
+
+    fn push_row(&mut self, r: &Row) {
         if let (Some((w, _)), None) = (&mut self.file, &self.error) {
             self.line.clear();
             format_row(r, &mut self.line);
@@ -74,7 +120,87 @@ impl Core {
         }
         self.metrics.push(r);
         self.plot.push(r);
+        self.ticks += 1;
     }
+
+    /// Flush the files and compute the metrics.
+    fn finish(mut self) -> io::Result<Finished> {
+        let mcap = self.mcap.as_mut().map_or(Ok(()), McapLog::finish);
+        if let Some((w, path)) = &mut self.file {
+            if self.error.is_none() {
+                if let Err(e) = w.flush() {
+                    self.error = Some(e);
+                }
+            }
+            if let Some(e) = self.error.take() {
+                return Err(io::Error::new(
+                    e.kind(),
+                    format!("writing {}: {e}", path.display()),
+                ));
+            }
+        }
+        mcap?;
+        Ok(Finished {
+            ticks: self.ticks,
+            metrics: self.metrics.finish(),
+            plot_rows: self.plot.into_rows(),
+        })
+    }
+}
+
+/// The recorder thread: drain the queue until the tick thread's handle is
+/// gone, then finish the files.
+fn record(
+    mut core: Box<Core>,
+    mut queue: rtrb::Consumer<Entry>,
+    core_id: Option<usize>,
+) -> io::Result<Finished> {
+    lower_priority(core_id);
+    loop {
+        let mut any = false;
+        while let Ok(e) = queue.pop() {
+            core.push(&e);
+            any = true;
+        }
+        if !any {
+            if queue.is_abandoned() && queue.is_empty() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    }
+    core.finish()
+}
+
+/// Make the calling thread `SCHED_OTHER` at [`RECORDER_NICE`], on `core`
+/// if given. Refusals are ignored: the record is correct anywhere, only slower.
+fn lower_priority(core: Option<usize>) {
+    // SAFETY: plain system calls on the calling thread with valid arguments;
+    // the cpu_set_t is zeroed and `c` is checked against its size.
+    unsafe {
+        let param = libc::sched_param { sched_priority: 0 };
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+        libc::setpriority(
+            libc::PRIO_PROCESS,
+            libc::gettid() as libc::id_t,
+            RECORDER_NICE,
+        );
+        if let Some(c) = core.filter(|c| *c < libc::CPU_SETSIZE as usize) {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            libc::CPU_SET(c, &mut set);
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+        }
+    }
+}
+
+/// The reference path of `cfg` as points [m], at most [`PATH_POINTS`],
+/// evenly spaced in time over the flight (both ends included).
+pub fn reference_path(cfg: &FlightConfig) -> Vec<[f64; 3]> {
+    let duration_s = cfg.ticks() as f64 * cfg.dt_s;
+    let n = ((duration_s * 20.0).ceil() as usize).clamp(1, PATH_POINTS - 1);
+    (0..=n)
+        .map(|i| cfg.reference.eval(duration_s * i as f64 / n as f64).pos)
+        .collect()
 }
 
 impl FlightRecord {
@@ -84,7 +210,9 @@ impl FlightRecord {
         let mut w = io::BufWriter::with_capacity(1 << 20, f);
         writeln!(w, "{}", header().join(","))?;
         let mut r = Self::without_file(dt_s);
-        r.core.file = Some((w, path.to_path_buf()));
+        if let State::Ready(core) = &mut r.state {
+            core.file = Some((w, path.to_path_buf()));
+        }
         Ok(r)
     }
 
@@ -92,33 +220,94 @@ impl FlightRecord {
     /// (the bench's runs).
     pub fn without_file(dt_s: f64) -> Self {
         FlightRecord {
-            core: Core {
+            state: State::Ready(Box::new(Core {
                 file: None,
                 line: String::with_capacity(1024),
                 metrics: Accumulator::new(dt_s),
                 plot: Decimated::new(),
                 mcap: None,
                 dt_s,
+                ticks: 0,
                 error: None,
-            },
+            })),
             len: 0,
-            finished: false,
+            waits: 0,
         }
     }
 
-    /// Also write `path` (`flight.mcap`) with `streams`, while the flight
-    /// runs. The error does not repeat the path (the caller names it).
-    pub fn with_mcap(mut self, path: &Path, streams: Streams) -> io::Result<Self> {
-        self.core.mcap = Some(McapLog::create(path, streams)?);
+    /// Also write `path` (`flight.mcap`) with `streams` while the flight
+    /// runs, with `cfg`'s reference path on `/trajectory`. The error does not
+    /// repeat the path (the caller names it). Before [`FlightRecord::start`] only.
+    pub fn with_mcap(
+        mut self,
+        path: &Path,
+        streams: Streams,
+        cfg: &FlightConfig,
+    ) -> io::Result<Self> {
+        if let State::Ready(core) = &mut self.state {
+            core.mcap = Some(McapLog::create(path, streams, &reference_path(cfg))?);
+        }
         Ok(self)
+    }
+
+    /// Start the recorder thread, pinned to `core` if given (nothing if it
+    /// runs already). The thread inherits the caller's CPU mask otherwise,
+    /// so start it before the caller pins itself.
+    pub fn start(&mut self, core: Option<usize>) -> io::Result<()> {
+        let State::Ready(_) = self.state else {
+            return Ok(());
+        };
+        let State::Ready(rec) = std::mem::replace(&mut self.state, State::Done) else {
+            return Ok(());
+        };
+        let (queue, rx) = rtrb::RingBuffer::new(QUEUE_LEN);
+        let thread = std::thread::Builder::new()
+            .name("recorder".into())
+            .spawn(move || record(rec, rx, core))?;
+        self.state = State::Running { queue, thread };
+        Ok(())
+    }
+
+    /// Hand `e` to the recorder, waiting for room if the queue is full.
+    fn send(&mut self, e: Entry) {
+        if let State::Ready(_) = self.state {
+            if let Err(err) = self.start(None) {
+                // No thread: the state is gone, the error shows at finish.
+                eprintln!("orchestrator: cannot start the recorder thread: {err}");
+                return;
+            }
+        }
+        let State::Running { queue, thread } = &mut self.state else {
+            return;
+        };
+        let mut e = e;
+        let mut waited = false;
+        let mut spins = 0u32;
+        loop {
+            match queue.push(e) {
+                Ok(()) => break,
+                Err(rtrb::PushError::Full(back)) => {
+                    if thread.is_finished() {
+                        return; // the recorder died; finish reports it
+                    }
+                    e = back;
+                    waited = true;
+                    spins += 1;
+                    if spins < 64 {
+                        std::hint::spin_loop();
+                    } else {
+                        std::thread::sleep(Duration::from_micros(20));
+                    }
+                }
+            }
+        }
+        self.waits += u64::from(waited);
     }
 
     /// Record tick `tick`'s hop and compute times (`launch`: into
     /// `flight.mcap`'s timing channel; nothing without one).
     pub fn push_latencies(&mut self, tick: u64, l: TickLatencies) {
-        if let (Some(m), false) = (&mut self.core.mcap, self.finished) {
-            m.push_latencies(tick, quad_common::tick_time(tick, self.core.dt_s), &l);
-        }
+        self.send(Entry::Latencies(tick, l));
     }
 
     /// Rows recorded so far.
@@ -130,41 +319,35 @@ impl FlightRecord {
         self.len == 0
     }
 
-    /// Flush the files and compute the metrics. Rows pushed after this are ignored.
+    /// Pushes that found the queue full and waited for the recorder.
+    pub fn record_waits(&self) -> u64 {
+        self.waits
+    }
+
+    /// Let the recorder drain the queue, flush the files and compute the
+    /// metrics. Rows pushed after this are ignored; a second call is an error.
     pub fn finish(&mut self) -> io::Result<Finished> {
-        self.finished = true;
-        let core = &mut self.core;
-        let mcap = core.mcap.as_mut().map_or(Ok(()), McapLog::finish);
-        if let Some((w, path)) = &mut core.file {
-            if core.error.is_none() {
-                if let Err(e) = w.flush() {
-                    core.error = Some(e);
-                }
+        match std::mem::replace(&mut self.state, State::Done) {
+            State::Ready(core) => core.finish(),
+            State::Running { queue, thread } => {
+                drop(queue);
+                thread
+                    .join()
+                    .map_err(|_| io::Error::other("the recorder thread panicked"))?
             }
-            if let Some(e) = core.error.take() {
-                return Err(io::Error::new(
-                    e.kind(),
-                    format!("writing {}: {e}", path.display()),
-                ));
-            }
+            State::Done => Err(io::Error::other("the flight record was already finished")),
         }
-        mcap?;
-        Ok(Finished {
-            ticks: self.len,
-            metrics: core.metrics.finish(),
-            plot_rows: std::mem::take(&mut core.plot).into_rows(),
-        })
     }
 }
 
 impl RowSink for FlightRecord {
-    /// Append the row to the file, the metrics and the plot series. A write
-    /// error is kept for [`FlightRecord::finish`] (the flight itself goes on).
+    /// Hand the row to the recorder (file, log, metrics, plot series). A
+    /// write error is kept for [`FlightRecord::finish`] (the flight itself goes on).
     fn push(&mut self, r: Row) {
-        if self.finished {
+        if let State::Done = self.state {
             return;
         }
-        self.core.push(&r);
+        self.send(Entry::Row(r));
         self.len += 1;
     }
 }

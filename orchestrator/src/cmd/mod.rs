@@ -50,7 +50,7 @@ pub fn create_record(
     }
     let path = out.join("flight.mcap");
     record
-        .with_mcap(&path, streams)
+        .with_mcap(&path, streams, cfg)
         .map_err(CliError::write(path))
 }
 

@@ -21,7 +21,6 @@ pub fn sim(args: &FlightArgs, out: &Path) -> Result<(), CliError> {
     let mut record = create_record(out, &cfg, Streams::Flight)?;
     let started = std::time::Instant::now();
     let err = quad_flight::fly(&cfg, &mut record);
-    let elapsed = started.elapsed();
     let fin = quad_record::write_flight(
         out,
         &cfg,
@@ -30,6 +29,8 @@ pub fn sim(args: &FlightArgs, out: &Path) -> Result<(), CliError> {
         "sim",
     )
     .map_err(CliError::write(out))?;
+    // The flight and its record: until the recorder has written the last row.
+    let elapsed = started.elapsed();
     if fin.ticks > 0 {
         say!(
             "scenario {} controller {} observer {:?} seed {}: {} ticks in {:.3} s",

@@ -1,7 +1,7 @@
-//! `flight.mcap`, read back with the PyPI `mcap` reader (`mcap_read.py`
-//! beside this file): channels, schemas, message counts, log times, values
-//! against `trajectory.csv`, and the same flight messages from `sim` and
-//! `launch`.
+//! `flight.mcap`, read back with the PyPI `mcap` reader and its protobuf
+//! decoder (`mcap_read.py` beside this file): channels, schemas, message
+//! counts, log times, values against `trajectory.csv`, and the same flight
+//! messages from `sim` and `launch`.
 
 use std::path::Path;
 use std::time::Duration;
@@ -18,11 +18,11 @@ const FLIGHT_CHANNELS: [(&str, &str); 8] = [
     ("/pose", "foxglove.PoseInFrame"),
     ("/tf", "foxglove.FrameTransform"),
     ("/reference_pose", "foxglove.PoseInFrame"),
-    ("/state", "quadpipe.TrueState"),
-    ("/measurement", "quadpipe.Measurement"),
-    ("/estimate", "quadpipe.Estimate"),
-    ("/command", "quadpipe.Command"),
-    ("/reference", "quadpipe.Reference"),
+    ("/state", "quadpipe.v1.TrueState"),
+    ("/measurement", "quadpipe.v1.Measurement"),
+    ("/estimate", "quadpipe.v1.Estimate"),
+    ("/command", "quadpipe.v1.Command"),
+    ("/reference", "quadpipe.v1.Reference"),
 ];
 
 fn fly(cmd: &str, out: &Path, args: &[&str]) {
@@ -48,13 +48,16 @@ fn read_back(dirs: &[&Path]) -> serde_json::Value {
 }
 
 /// One run's report: the channels `want`, one message per tick on each,
-/// JSON with JSON Schemas, log times `0 .. (ticks - 1) dt`, every compared
-/// value equal to trajectory.csv's.
+/// and the reference path once; protobuf in zstd chunks, log times
+/// `0 .. (ticks - 1) dt`, every compared value equal to trajectory.csv's.
 fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u64) {
     assert_eq!(r["problem_count"], 0, "problems: {}", r["problems"]);
     assert_eq!(r["csv_rows"].as_u64(), Some(ticks));
     let counts = r["counts"].as_object().expect("counts");
-    assert_eq!(counts.len(), want.len(), "channels: {counts:?}");
+    assert_eq!(counts.len(), want.len() + 1, "channels: {counts:?}");
+    assert_eq!(r["counts"]["/trajectory"].as_u64(), Some(1), "{counts:?}");
+    assert_eq!(r["schemas"]["/trajectory"], "foxglove.SceneUpdate");
+    assert!(r["trajectory_points"].as_u64().is_some_and(|n| n > 2));
     for (topic, schema) in want {
         assert_eq!(
             r["counts"][topic].as_u64(),
@@ -63,11 +66,16 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
         );
         assert_eq!(r["schemas"][topic], *schema, "schema of {topic}");
     }
-    assert_eq!(r["schema_encodings"], serde_json::json!(["jsonschema"]));
-    assert_eq!(r["message_encodings"], serde_json::json!(["json"]));
+    assert_eq!(r["schema_encodings"], serde_json::json!(["protobuf"]));
+    assert_eq!(r["message_encodings"], serde_json::json!(["protobuf"]));
+    assert_eq!(r["compressions"], serde_json::json!(["zstd"]));
+    // The target: at most 800 bytes per tick, summary and path included.
+    let per_tick = r["bytes"].as_u64().expect("bytes") as f64 / ticks as f64;
+    assert!(per_tick <= 800.0, "{per_tick:.0} bytes per tick");
     assert_eq!(r["start_ns"].as_u64(), Some(0));
     assert_eq!(r["end_ns"].as_u64(), Some((ticks - 1) * dt_ns));
-    // ~2.8 kB per tick in 8 MiB chunks: more than one chunk, so the file is chunked as it is written.
+    // ~1.1 kB per tick before compression in 4 MiB chunks: more than one
+    // chunk, so the file is chunked as it is written.
     assert!(
         r["chunks"].as_u64().is_some_and(|c| c > 1),
         "{}",
@@ -104,7 +112,7 @@ fn flight_mcap_reads_back_with_the_mcap_reader_and_agrees_with_the_trajectory() 
     let runs = report["runs"].as_array().expect("runs");
     assert_run(&runs[0], &FLIGHT_CHANNELS, ticks, dt_ns);
     let mut with_timing = FLIGHT_CHANNELS.to_vec();
-    with_timing.push(("/timing", "quadpipe.TickTiming"));
+    with_timing.push(("/timing", "quadpipe.v1.TickTiming"));
     assert_run(&runs[1], &with_timing, ticks, dt_ns);
     assert_eq!(
         runs[1]["timing_with_start_jitter"], 0,

@@ -1,5 +1,6 @@
-"""Read flight.mcap files back with the PyPI `mcap` reader and report what
-they hold, as one JSON document on stdout (the Rust test asserts on it).
+"""Read flight.mcap files back with the PyPI `mcap` reader and its protobuf
+decoder (`mcap-protobuf-support`) and report what they hold, as one JSON
+document on stdout (the Rust test asserts on it).
 
 Usage: python mcap_read.py RUN_DIR [RUN_DIR ...]
 Each RUN_DIR holds flight.mcap and trajectory.csv of one run.
@@ -8,9 +9,11 @@ Each RUN_DIR holds flight.mcap and trajectory.csv of one run.
 import csv
 import json
 import math
+import os
 import sys
 
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
 # (topic, message field, trajectory.csv column): compared exactly, every tick.
 AGAINST_CSV = [
@@ -42,6 +45,19 @@ def field(msg, path):
     return msg
 
 
+def to_dict(msg):
+    """A decoded protobuf message as plain values, every field (zeros included)."""
+    out = {}
+    for f in msg.DESCRIPTOR.fields:
+        v = getattr(msg, f.name)
+        if f.type == f.TYPE_MESSAGE:
+            v = [to_dict(x) for x in v] if f.label == f.LABEL_REPEATED else to_dict(v)
+        elif f.label == f.LABEL_REPEATED:
+            v = list(v)
+        out[f.name] = v
+    return out
+
+
 def check_pose(msg, row, problems):
     """/pose and /tf: position = true (x, y, z); a unit quaternion whose
     thrust axis is eq (4)'s (ux, uy, cos phi cos theta)."""
@@ -62,18 +78,16 @@ def check_pose(msg, row, problems):
 
 
 def check_timing(msg, problems):
-    hops = [k for k in msg if k.endswith("_ns")]
+    # start_jitter_ns is 0 (not measured) in lockstep.
+    hops = [k for k in msg if k.endswith("_ns") and k != "start_jitter_ns"]
     if any(not isinstance(msg[k], int) or msg[k] <= 0 for k in hops):
         problems.append(f"tick {msg['tick']}: timing values not positive integers: {msg}")
     elif msg["end_to_end_ns"] < max(msg["hop_orchestrator_to_plant_ns"], msg["hop_controller_to_orchestrator_ns"]):
         problems.append(f"tick {msg['tick']}: a hop is longer than the whole tick: {msg}")
 
 
-def check_message(topic, schema, msg, tick, rows, problems, compared):
-    """One decoded message of tick `tick` against its schema and trajectory.csv."""
-    props = set(schema["properties"])
-    if not set(msg) <= props or not set(schema.get("required", [])) <= set(msg):
-        problems.append(f"{topic}: fields {sorted(msg)} do not fit the schema {sorted(props)}")
+def check_message(topic, msg, tick, rows, problems, compared):
+    """One decoded message of tick `tick` against trajectory.csv."""
     if topic == "/timing":
         check_timing(msg, problems)
         return
@@ -92,41 +106,45 @@ def read(run_dir):
     rows = trajectory(f"{run_dir}/trajectory.csv")
     tick_at = {round(float(r["t"]) * 1e9): k for k, r in rows.items()}
     with open(f"{run_dir}/flight.mcap", "rb") as f:
-        reader = make_reader(f)
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
         header = reader.get_header()
         summary = reader.get_summary()
         stats = summary.statistics
         channels = summary.channels.values()
         schemas = {c.topic: summary.schemas[c.schema_id] for c in channels}
-        decoded_schemas = {t: json.loads(s.data) for t, s in schemas.items()}
         problems, compared, by_topic = [], {}, {}
         with_jitter = 0
         last_log_time = -1
         # File order (not the index's): log times never go back.
-        for schema, channel, m in reader.iter_messages(log_time_order=False):
+        path_points = 0
+        for schema, channel, m, decoded in reader.iter_decoded_messages(log_time_order=False):
             topic = channel.topic
-            msg = json.loads(m.data)
+            msg = to_dict(decoded)
+            if topic == "/trajectory":
+                # The reference path, once at t = 0.
+                path_points += sum(len(line["points"]) for e in msg["entities"] for line in e["lines"])
+                continue
             if "timestamp" in msg:
                 # Foxglove's own types carry no tick: find it by the log time, check the stamp.
                 ts = msg["timestamp"]
                 tick = tick_at.get(m.log_time, -1)
-                if ts["sec"] * 10**9 + ts["nsec"] != m.log_time:
+                if ts["seconds"] * 10**9 + ts["nanos"] != m.log_time:
                     problems.append(f"{topic}: timestamp {ts} is not the log time {m.log_time}")
             else:
                 tick = msg["tick"]
             if tick not in rows:
                 problems.append(f"{topic}: message at {m.log_time} ns of no tick of trajectory.csv")
                 continue
-            check_message(topic, decoded_schemas[topic], msg, tick, rows, problems, compared)
+            check_message(topic, msg, tick, rows, problems, compared)
             want_ns = round(float(rows[tick]["t"]) * 1e9)
-            if (m.log_time, m.publish_time, m.sequence) != (want_ns, want_ns, tick):
-                problems.append(f"{topic} tick {tick}: log/publish time, sequence {m.log_time}/{m.publish_time}/{m.sequence}, t = {want_ns} ns")
+            if (m.log_time, m.publish_time) != (want_ns, want_ns):
+                problems.append(f"{topic} tick {tick}: log/publish time {m.log_time}/{m.publish_time}, t = {want_ns} ns")
             if m.log_time < last_log_time:
                 problems.append(f"{topic} tick {tick}: log time goes back")
             last_log_time = m.log_time
-            with_jitter += "start_jitter_ns" in msg
+            with_jitter += msg.get("start_jitter_ns", 0) > 0
             if topic != "/timing":
-                by_topic.setdefault(topic, []).append((m.log_time, m.data.decode()))
+                by_topic.setdefault(topic, []).append((m.log_time, m.data.hex()))
     return {
         "profile": header.profile,
         "library": header.library,
@@ -138,6 +156,9 @@ def read(run_dir):
         "schema_encodings": sorted({s.encoding for s in schemas.values()}),
         "message_encodings": sorted({c.message_encoding for c in channels}),
         "csv_rows": len(rows),
+        "bytes": os.path.getsize(f"{run_dir}/flight.mcap"),
+        "compressions": sorted({c.compression for c in summary.chunk_indexes}),
+        "trajectory_points": path_points,
         "compared": compared,
         "timing_with_start_jitter": with_jitter,
         "problems": problems[:20],
