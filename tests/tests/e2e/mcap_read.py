@@ -50,9 +50,11 @@ def to_dict(msg):
     out = {}
     for f in msg.DESCRIPTOR.fields:
         v = getattr(msg, f.name)
+        # protobuf >= 5 has `is_repeated` (and 7 no `label` any more).
+        repeated = f.is_repeated if hasattr(f, "is_repeated") else f.label == f.LABEL_REPEATED
         if f.type == f.TYPE_MESSAGE:
-            v = [to_dict(x) for x in v] if f.label == f.LABEL_REPEATED else to_dict(v)
-        elif f.label == f.LABEL_REPEATED:
+            v = [to_dict(x) for x in v] if repeated else to_dict(v)
+        elif repeated:
             v = list(v)
         out[f.name] = v
     return out
