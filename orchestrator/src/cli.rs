@@ -1,11 +1,9 @@
-//! The command line: every subcommand and its flight and pipeline options.
-//!
-//! Two steps, as in ripgrep: clap checks what the user typed into typed
-//! values (value enums for the laws, estimators, integrators and failure
-//! policies; `FromStr` parsers for scenario, placement and wait strategy),
-//! then [`load_config`] turns them into config layers, the named options as
-//! typed values ([`Named`], serialised with serde) and `--set` as
-//! `KEY=VALUE` text, and loads the one validated [`FlightConfig`].
+//! The command line: every subcommand and its flight and pipeline options. Two steps, as
+//! in ripgrep: clap checks what the user typed into typed values (value enums for the laws,
+//! estimators, integrators and failure policies; `FromStr` parsers for scenario, placement
+//! and wait strategy), then [`load_config`] turns them into config layers, the named
+//! options as typed values ([`Named`], serialised with serde) and `--set` as `KEY=VALUE`
+//! text, and loads the one validated [`FlightConfig`].
 
 use std::path::PathBuf;
 
@@ -38,6 +36,8 @@ pub enum Cmd {
     Sim {
         #[command(flatten)]
         flight: FlightArgs,
+        #[command(flatten)]
+        live: crate::cmd::live::LiveArgs,
         /// Output folder for trajectory.csv and metrics.json.
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -47,12 +47,13 @@ pub enum Cmd {
         #[command(flatten)]
         flight: FlightArgs,
         #[command(flatten)]
+        live: crate::cmd::live::LiveArgs,
+        #[command(flatten)]
         pipeline: PipelineArgs,
         /// Output folder for trajectory.csv, metrics.json and the latency report.
         #[arg(long, default_value = "out")]
         out: PathBuf,
-        /// Real time: exit 3 when the run did not hold real time (more than
-        /// `pipeline.max_miss_rate` of the ticks missed their deadline).
+        /// Real time: exit 3 when more than `pipeline.max_miss_rate` of the ticks missed their deadline.
         #[arg(long)]
         require_realtime: bool,
     },
@@ -69,8 +70,7 @@ pub enum Cmd {
         /// Only these configurations: `PLACEMENT/WAIT`, e.g. `one-core/block` (repeatable).
         #[arg(long = "only")]
         only: Vec<String>,
-        /// Bench this controller program instead of the built-in controller
-        /// (e.g. `".venv/bin/python python/examples/nsmc.py"`).
+        /// Bench this controller program (e.g. `".venv/bin/python python/examples/nsmc.py"`).
         #[arg(long)]
         controller_cmd: Option<String>,
         /// Folder for bench.md and bench.json.
@@ -83,10 +83,9 @@ pub enum Cmd {
         #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
         args: Vec<String>,
     },
-    /// Check that nothing of a finished run is left: no process mentioning
-    /// its run id, no iceoryx2 service, node or file (exit 1 if something is).
-    /// With --orphans: list and remove the iceoryx2 node files whose owner
-    /// process is dead, whatever their state (exit 0 when none is left).
+    /// Check that nothing of a finished run is left: no process mentioning its run id, no iceoryx2
+    /// service, node or file (exit 1 if something is). With --orphans: list and remove the iceoryx2
+    /// node files whose owner process is dead, whatever their state (exit 0 when none is left).
     CheckClean {
         /// Run id (16 hex digits) as written in latency.json.
         #[arg(required_unless_present = "orphans")]
@@ -494,7 +493,10 @@ mod tests {
             for a in sc.get_arguments() {
                 let Some(long) = a.get_long() else { continue };
                 let option = format!("--{long}");
-                if not_config.contains(&option.as_str()) || long == "help" {
+                if not_config.contains(&option.as_str())
+                    || long == "help"
+                    || long.starts_with("live")
+                {
                     continue;
                 }
                 assert!(

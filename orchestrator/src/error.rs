@@ -31,6 +31,9 @@ pub enum CliError {
     /// Command-line usage (clap's message, or an option refused by its meaning).
     #[error("{0}")]
     Usage(String),
+    /// The live view refused its options or could not start.
+    #[error(transparent)]
+    Live(#[from] quad_record::live::LiveError),
     #[error("--out {}: {what}: {source}", path.display())]
     Output {
         path: PathBuf,
@@ -90,6 +93,7 @@ impl CliError {
             | CliError::Spec(_)
             | CliError::Usage(_)
             | CliError::Output { .. }
+            | CliError::Live(_)
             | CliError::Budget(_) => EXIT_USAGE,
             CliError::RealtimeNotHeld(_) => EXIT_REALTIME,
             CliError::Sweep(e) if e.is_usage() => EXIT_USAGE,

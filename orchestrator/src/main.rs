@@ -30,13 +30,14 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.cmd {
-        Cmd::Sim { flight, out } => cmd::sim::sim(&flight, &out),
+        Cmd::Sim { flight, live, out } => cmd::sim::sim(&flight, &live, &out),
         Cmd::Launch {
             flight,
+            live,
             pipeline,
             out,
             require_realtime,
-        } => cmd::launch::launch(&flight, &pipeline, &out, require_realtime),
+        } => cmd::launch::launch(&flight, &live, &pipeline, &out, require_realtime),
         Cmd::Bench {
             flight,
             ticks,

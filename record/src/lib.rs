@@ -8,12 +8,16 @@
 //!   through (so equal rows give byte-identical files): the tick thread hands
 //!   each row to a recorder thread, which writes everything;
 //! * [`decimate`]: the bounded series of rows the figures are drawn from;
+//! * [`channels`]: the flight's Foxglove channels, shared by the file and the live view;
 //! * [`mcap`]: `flight.mcap`, every stream as protobuf in zstd chunks, for Foxglove;
+//! * [`live`]: the live view, the same channels served over Foxglove's WebSocket protocol;
 //! * [`proto`]: the explicit, versioned `quadpipe.v1` protobuf schema;
 //! * [`outputs`]: finishing a run's files (`metrics.json`).
 
+pub mod channels;
 pub mod csv;
 pub mod decimate;
+pub mod live;
 pub mod mcap;
 pub mod outputs;
 pub mod proto;

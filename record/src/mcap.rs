@@ -1,32 +1,20 @@
 //! `flight.mcap`: the flight as an MCAP log in the field's own encoding,
 //! written with Foxglove's SDK (`foxglove` crate): protobuf messages in
 //! zstd-compressed chunks, stamped with the simulated time `t_k` [ns] as log
-//! and publish time. Foxglove opens it with no setup.
+//! and publish time. Foxglove opens it with no setup. The channels and their
+//! schemas are [`crate::channels`]'; the reference path is logged once on
+//! `/trajectory` at t = 0.
 //!
-//! | topic | schema | what |
-//! |---|---|---|
-//! | `/pose` | `foxglove.PoseInFrame` | true pose in frame `world` (3-D panel) |
-//! | `/tf` | `foxglove.FrameTransform` | `world` -> `body`, the same pose as a frame |
-//! | `/reference_pose` | `foxglove.PoseInFrame` | reference position, level attitude |
-//! | `/trajectory` | `foxglove.SceneUpdate` | the reference path as a 3-D line, once at t = 0 |
-//! | `/state` | `quadpipe.v1.TrueState` | true state `x_k` (eq 3) |
-//! | `/measurement` | `quadpipe.v1.Measurement` | what the plant measured |
-//! | `/estimate` | `quadpipe.v1.Estimate` | the observer's estimate (eq 7, 8) |
-//! | `/command` | `quadpipe.v1.Command` | `u_k`, `Omega` (eq 2), desired angles (eq 20), sliding variables |
-//! | `/reference` | `quadpipe.v1.Reference` | position reference and its derivatives |
-//! | `/timing` | `quadpipe.v1.TickTiming` | `launch` only: the tick's hop and compute times [ns] |
-//!
-//! The `foxglove.*` schemas are the SDK's own descriptors; the
-//! `quadpipe.v1.*` ones are [`crate::proto`]'s explicit, versioned schema.
 //! Every channel but `/timing` holds values of the deterministic flight, so
 //! `sim` and `launch` write the same messages on them, and the same flight
 //! gives the same file.
 //!
-//! Orientation: the state's Euler angles are Z-Y-X (yaw `psi`, pitch
-//! `theta`, roll `phi`), body to world with `z` up: the body's thrust axis in
-//! the world is eq (4)'s `(ux, uy, cos phi cos theta)`, which is the third
-//! column of `Rz(psi) Ry(theta) Rx(phi)`; the quaternion is
-//! `q = qz(psi) qy(theta) qx(phi)` ([`quaternion_zyx`]).
+//! Why the SDK and not the `mcap` crate alone: it brings the `foxglove.*`
+//! protobuf schemas (the same descriptors the app knows), one set of
+//! channels for the file and the live WebSocket view, and the same zstd
+//! writer underneath (it is built on the `mcap` crate). Measured on main's
+//! content (issue 17): the SDK's protobuf in zstd chunks 709 B/tick, the
+//! project's own messages in zstd chunks 919 B/tick, JSON uncompressed 3204.
 //!
 //! Where it runs: on the recorder thread ([`crate::sink`]), never the tick
 //! thread; zstd compresses as the chunk fills, on that thread
@@ -41,66 +29,16 @@ use std::io::{self, BufWriter, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 
-use foxglove::schemas::{
-    line_primitive, Color, FrameTransform, LinePrimitive, Point3, Pose, PoseInFrame, Quaternion,
-    SceneEntity, SceneUpdate, Timestamp, Vector3,
-};
-use foxglove::{
-    Channel, Context, McapCompression, McapWriteOptions, McapWriterHandle, PartialMetadata,
-    RawChannel, Schema,
-};
-use quad_common::idx;
+use foxglove::{Context, McapCompression, McapWriteOptions, McapWriterHandle};
 
-use crate::proto::{self, MessageDef};
+pub use crate::channels::{quaternion_zyx, Streams};
+use crate::channels::{reference_line, FlightChannels};
 use quad_flight::Row;
-use quad_latency::{Metric, TickLatencies};
+use quad_latency::TickLatencies;
 
 /// Target size of one chunk, before compression [bytes]. Foxglove and the
 /// MCAP readers load one chunk at a time; larger chunks compress better.
-const CHUNK_BYTES: u64 = 4 << 20;
-
-/// Which streams a log has: `sim` has no tick timing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Streams {
-    /// The flight's values only (`sim`).
-    Flight,
-    /// And the per-tick hop and compute times (`launch`).
-    FlightAndTiming,
-}
-
-/// Unit quaternion of the Z-Y-X Euler angles `(phi, theta, psi)` [rad]:
-/// `qz(psi) qy(theta) qx(phi)`, the rotation body -> world of eq (4).
-pub fn quaternion_zyx(phi: f64, theta: f64, psi: f64) -> Quaternion {
-    let (sr, cr) = (0.5 * phi).sin_cos();
-    let (sp, cp) = (0.5 * theta).sin_cos();
-    let (sy, cy) = (0.5 * psi).sin_cos();
-    Quaternion {
-        w: cr * cp * cy + sr * sp * sy,
-        x: sr * cp * cy - cr * sp * sy,
-        y: cr * sp * cy + sr * cp * sy,
-        z: cr * cp * sy - sr * sp * cy,
-    }
-}
-
-/// Simulated time `t` [s] as MCAP nanoseconds (rounded; `t >= 0`).
-fn nanos(t_s: f64) -> u64 {
-    (t_s * 1e9).round() as u64
-}
-
-fn stamp(t_ns: u64) -> Option<Timestamp> {
-    Some(Timestamp::new(
-        (t_ns / 1_000_000_000) as u32,
-        (t_ns % 1_000_000_000) as u32,
-    ))
-}
-
-fn vector(p: [f64; 3]) -> Option<Vector3> {
-    Some(Vector3 {
-        x: p[0],
-        y: p[1],
-        z: p[2],
-    })
-}
+const CHUNK_BYTES: u64 = 2 << 20;
 
 /// The file under the MCAP writer: keeps the first write error, which the
 /// SDK only logs, for [`McapLog::finish`] to report.
@@ -138,52 +76,6 @@ impl Seek for Watched {
     }
 }
 
-/// The `quadpipe.v1` channels.
-struct Quad {
-    state: Arc<RawChannel>,
-    meas: Arc<RawChannel>,
-    est: Arc<RawChannel>,
-    cmd: Arc<RawChannel>,
-    reference: Arc<RawChannel>,
-    timing: Option<Arc<RawChannel>>,
-}
-
-fn quad_channel(
-    ctx: &Arc<Context>,
-    topic: &str,
-    def: &MessageDef,
-    descriptors: &[u8],
-) -> io::Result<Arc<RawChannel>> {
-    ctx.channel_builder(topic)
-        .message_encoding("protobuf")
-        .schema(Schema::new(
-            def.full_name(),
-            "protobuf",
-            descriptors.to_vec(),
-        ))
-        .build_raw()
-        .map_err(io::Error::other)
-}
-
-impl Quad {
-    fn add(ctx: &Arc<Context>, streams: Streams) -> io::Result<Self> {
-        let d = proto::descriptor_set();
-        Ok(Quad {
-            state: quad_channel(ctx, "/state", &proto::TRUE_STATE, &d)?,
-            meas: quad_channel(ctx, "/measurement", &proto::MEASUREMENT, &d)?,
-            est: quad_channel(ctx, "/estimate", &proto::ESTIMATE, &d)?,
-            cmd: quad_channel(ctx, "/command", &proto::COMMAND, &d)?,
-            reference: quad_channel(ctx, "/reference", &proto::REFERENCE, &d)?,
-            timing: match streams {
-                Streams::Flight => None,
-                Streams::FlightAndTiming => {
-                    Some(quad_channel(ctx, "/timing", &proto::TICK_TIMING, &d)?)
-                }
-            },
-        })
-    }
-}
-
 /// `flight.mcap`, written while the flight runs (on the recorder thread).
 pub struct McapLog {
     /// The log's own Foxglove context: its channels log only while it lives.
@@ -192,14 +84,7 @@ pub struct McapLog {
     writer: Option<McapWriterHandle<Watched>>,
     error: Arc<Mutex<Option<io::Error>>>,
     path: PathBuf,
-    pose: Channel<PoseInFrame>,
-    tf: Channel<FrameTransform>,
-    reference_pose: Channel<PoseInFrame>,
-    quad: Quad,
-    /// One message's bytes, reused.
-    buf: Vec<u8>,
-    /// Its values, reused.
-    values: Vec<f64>,
+    channels: FlightChannels,
     /// Messages logged while the file was open.
     messages: u64,
 }
@@ -223,22 +108,16 @@ impl McapLog {
             .mcap_writer_with_options(opts)
             .create(file)
             .map_err(io::Error::other)?;
-        let log = McapLog {
-            _ctx: ctx.clone(),
+        let channels = FlightChannels::new(&ctx, streams)?;
+        channels.log_path(&reference_line(path_m), 0);
+        Ok(McapLog {
+            _ctx: ctx,
             writer: Some(writer),
             error,
             path: path.to_path_buf(),
-            pose: ctx.channel_builder("/pose").build(),
-            tf: ctx.channel_builder("/tf").build(),
-            reference_pose: ctx.channel_builder("/reference_pose").build(),
-            quad: Quad::add(&ctx, streams)?,
-            buf: Vec::with_capacity(256),
-            values: Vec::with_capacity(32),
+            channels,
             messages: 0,
-        };
-        let trajectory = ctx.channel_builder("/trajectory").build::<SceneUpdate>();
-        trajectory.log_with_time(&reference_line(path_m), 0u64);
-        Ok(log)
+        })
     }
 
     /// Messages written so far (the `/trajectory` line not counted).
@@ -246,82 +125,15 @@ impl McapLog {
         self.messages
     }
 
-    fn raw(&mut self, channel: &RawChannel, t_ns: u64) {
-        channel.log_with_meta(&self.buf, PartialMetadata::with_log_time(t_ns));
-        self.messages += 1;
-    }
-
-    fn quad(&mut self, which: fn(&Quad) -> &Arc<RawChannel>, def: &MessageDef, r: &Row, t: u64) {
-        def.encode_f64(r.tick, &self.values, &mut self.buf);
-        let ch = which(&self.quad).clone();
-        self.raw(&ch, t);
-    }
-
     /// Write the messages of one tick's row on every flight channel.
     pub fn push(&mut self, r: &Row) {
-        let t = nanos(r.t_s);
-        let x = &r.truth;
-        let q = quaternion_zyx(x[idx::PHI], x[idx::THETA], x[idx::PSI]);
-        let at = vector([x[idx::X], x[idx::Y], x[idx::Z]]);
-        let pose = PoseInFrame {
-            timestamp: stamp(t),
-            frame_id: "world".into(),
-            pose: Some(Pose {
-                position: at,
-                orientation: Some(q),
-            }),
-        };
-        self.pose.log_with_time(&pose, t);
-        let tf = FrameTransform {
-            timestamp: stamp(t),
-            parent_frame_id: "world".into(),
-            child_frame_id: "body".into(),
-            translation: at,
-            rotation: Some(q),
-        };
-        self.tf.log_with_time(&tf, t);
-        let reference_pose = PoseInFrame {
-            timestamp: stamp(t),
-            frame_id: "world".into(),
-            pose: Some(Pose {
-                position: vector(r.reference.pos),
-                orientation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
-            }),
-        };
-        self.reference_pose.log_with_time(&reference_pose, t);
-        self.messages += 3;
-        let mut put = |which, def: &MessageDef, values: &dyn Fn(&mut Vec<f64>)| {
-            self.values.clear();
-            values(&mut self.values);
-            self.quad(which, def, r, t);
-        };
-        put(|q| &q.state, &proto::TRUE_STATE, &|v| true_state(r, v));
-        put(|q| &q.meas, &proto::MEASUREMENT, &|v| measurement(r, v));
-        put(|q| &q.est, &proto::ESTIMATE, &|v| estimate(r, v));
-        put(|q| &q.cmd, &proto::COMMAND, &|v| command(r, v));
-        put(|q| &q.reference, &proto::REFERENCE, &|v| reference(r, v));
+        self.messages += self.channels.log_row(r);
     }
 
     /// Write tick `tick`'s hop and compute times (`launch`); a log without
     /// the timing channel ignores them.
     pub fn push_latencies(&mut self, tick: u64, t_s: f64, l: &TickLatencies) {
-        let Some(channel) = self.quad.timing.clone() else {
-            return;
-        };
-        let ns = |m| l.get(m).unwrap_or(0);
-        let values = [
-            ns(Metric::HopOrchestratorToPlant),
-            ns(Metric::ComputePlant),
-            ns(Metric::HopPlantToEstimator),
-            ns(Metric::ComputeEstimator),
-            ns(Metric::HopEstimatorToController),
-            ns(Metric::ComputeController),
-            ns(Metric::HopControllerToOrchestrator),
-            ns(Metric::EndToEnd),
-            ns(Metric::StartJitter),
-        ];
-        proto::TICK_TIMING.encode_u64(tick, &values, &mut self.buf);
-        self.raw(&channel, nanos(t_s));
+        self.messages += self.channels.log_latencies(tick, t_s, l);
     }
 
     /// Close the last chunk, write the summary (indexes, statistics) and
@@ -339,144 +151,6 @@ impl McapLog {
         match first {
             Some(e) => Err(err(&e)),
             None => Ok(()),
-        }
-    }
-}
-
-/// The reference path as one `LINE_STRIP` entity in `world`, kept for the
-/// whole log (no lifetime).
-fn reference_line(path_m: &[[f64; 3]]) -> SceneUpdate {
-    let line = LinePrimitive {
-        r#type: line_primitive::Type::LineStrip as i32,
-        pose: Some(Pose {
-            position: vector([0.0; 3]),
-            orientation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
-        }),
-        thickness: 2.0,
-        scale_invariant: true,
-        points: path_m
-            .iter()
-            .map(|p| Point3 {
-                x: p[0],
-                y: p[1],
-                z: p[2],
-            })
-            .collect(),
-        color: Some(Color {
-            r: 0.2,
-            g: 0.6,
-            b: 1.0,
-            a: 1.0,
-        }),
-        ..Default::default()
-    };
-    SceneUpdate {
-        entities: vec![SceneEntity {
-            timestamp: stamp(0),
-            frame_id: "world".into(),
-            id: "reference_path".into(),
-            lines: vec![line],
-            ..Default::default()
-        }],
-        ..Default::default()
-    }
-}
-
-fn true_state(r: &Row, v: &mut Vec<f64>) {
-    let x = &r.truth;
-    v.extend(
-        [
-            idx::PHI,
-            idx::PHIDOT,
-            idx::THETA,
-            idx::THETADOT,
-            idx::PSI,
-            idx::PSIDOT,
-            idx::Z,
-            idx::ZDOT,
-            idx::X,
-            idx::XDOT,
-            idx::Y,
-            idx::YDOT,
-        ]
-        .map(|i| x[i]),
-    );
-}
-
-fn measurement(r: &Row, v: &mut Vec<f64>) {
-    let m = &r.meas;
-    for part in [&m.angles, &m.gyro, &m.pos, &m.vel] {
-        v.extend_from_slice(part);
-    }
-}
-
-fn estimate(r: &Row, v: &mut Vec<f64>) {
-    let e = &r.est;
-    for part in [
-        &e.angles,
-        &e.rates,
-        &e.angle_dot,
-        &e.accel_corr,
-        &e.pos,
-        &e.vel,
-    ] {
-        v.extend_from_slice(part);
-    }
-}
-
-fn command(r: &Row, v: &mut Vec<f64>) {
-    let c = &r.cmd;
-    v.extend_from_slice(&c.u);
-    v.push(r.omega);
-    v.extend_from_slice(&c.angle_ref);
-    v.extend_from_slice(&c.sliding);
-}
-
-fn reference(r: &Row, v: &mut Vec<f64>) {
-    let p = &r.reference;
-    for part in [&p.pos, &p.vel, &p.acc] {
-        v.extend_from_slice(part);
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Rotate `v` by the unit quaternion `q` (`q v q*`).
-    fn rotate(q: Quaternion, v: [f64; 3]) -> [f64; 3] {
-        let u = [q.x, q.y, q.z];
-        let cross = |a: [f64; 3], b: [f64; 3]| {
-            [
-                a[1] * b[2] - a[2] * b[1],
-                a[2] * b[0] - a[0] * b[2],
-                a[0] * b[1] - a[1] * b[0],
-            ]
-        };
-        let t = cross(u, v).map(|c| 2.0 * c);
-        let ut = cross(u, t);
-        [0, 1, 2].map(|i| v[i] + q.w * t[i] + ut[i])
-    }
-
-    #[test]
-    fn the_pose_quaternion_turns_the_body_thrust_axis_into_eq_4s_direction() {
-        for (phi, theta, psi) in [(0.3, -0.2, 1.1), (-0.7, 0.4, -2.5), (0.0, 0.0, 0.9)] {
-            let q = quaternion_zyx(phi, theta, psi);
-            let norm = (q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z).sqrt();
-            assert!((norm - 1.0).abs() < 1e-12, "not a unit quaternion: {q:?}");
-            let (sphi, cphi) = f64::sin_cos(phi);
-            let (sth, cth) = f64::sin_cos(theta);
-            let (spsi, cpsi) = f64::sin_cos(psi);
-            // Eq (4): the thrust direction in the world.
-            let ux = cphi * sth * cpsi + sphi * spsi;
-            let uy = cphi * sth * spsi - sphi * cpsi;
-            let got = rotate(q, [0.0, 0.0, 1.0]);
-            for (g, want) in got.iter().zip([ux, uy, cphi * cth]) {
-                assert!((g - want).abs() < 1e-12, "{got:?} against eq (4)");
-            }
-            // Yaw alone turns the body x axis by psi about z.
-            let yaw = rotate(quaternion_zyx(0.0, 0.0, psi), [1.0, 0.0, 0.0]);
-            assert!((yaw[0] - cpsi).abs() < 1e-12 && (yaw[1] - spsi).abs() < 1e-12);
         }
     }
 }

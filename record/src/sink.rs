@@ -27,6 +27,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use super::csv::{format_row, header};
+use super::live::LiveView;
 use super::mcap::{McapLog, Streams};
 use super::Decimated;
 use quad_flight::config::FlightConfig;
@@ -77,6 +78,9 @@ pub struct FlightRecord {
     state: State,
     len: u64,
     waits: u64,
+    /// Whether a log or a live view has a `/timing` channel (the tick's
+    /// latencies are not handed over otherwise).
+    timing: bool,
 }
 
 /// File, log, metrics and plot rows: where the rows end up (the recorder thread's side).
@@ -88,6 +92,8 @@ struct Core {
     plot: Decimated,
     /// `flight.mcap`, when asked for.
     mcap: Option<McapLog>,
+    /// The live view, when asked for.
+    live: Option<LiveView>,
     /// Control period [s] (the time of a tick's latencies).
     dt_s: f64,
     ticks: u64,
@@ -100,8 +106,12 @@ impl Core {
         match e {
             Entry::Row(r) => self.push_row(r),
             Entry::Latencies(tick, l) => {
+                let t_s = quad_common::tick_time(*tick, self.dt_s);
                 if let Some(m) = &mut self.mcap {
-                    m.push_latencies(*tick, quad_common::tick_time(*tick, self.dt_s), l);
+                    m.push_latencies(*tick, t_s, l);
+                }
+                if let Some(v) = &mut self.live {
+                    v.push_latencies(*tick, t_s, l);
                 }
             }
         }
@@ -118,6 +128,9 @@ impl Core {
         if let Some(m) = &mut self.mcap {
             m.push(r);
         }
+        if let Some(v) = &mut self.live {
+            v.push(r);
+        }
         self.metrics.push(r);
         self.plot.push(r);
         self.ticks += 1;
@@ -126,6 +139,9 @@ impl Core {
     /// Flush the files and compute the metrics.
     fn finish(mut self) -> io::Result<Finished> {
         let mcap = self.mcap.as_mut().map_or(Ok(()), McapLog::finish);
+        if let Some(v) = &mut self.live {
+            v.finish();
+        }
         if let Some((w, path)) = &mut self.file {
             if self.error.is_none() {
                 if let Err(e) = w.flush() {
@@ -174,7 +190,7 @@ fn record(
 
 /// Make the calling thread `SCHED_OTHER` at [`RECORDER_NICE`], on `core`
 /// if given. Refusals are ignored: the record is correct anywhere, only slower.
-fn lower_priority(core: Option<usize>) {
+pub(crate) fn lower_priority(core: Option<usize>) {
     // SAFETY: plain system calls on the calling thread with valid arguments;
     // the cpu_set_t is zeroed and `c` is checked against its size.
     unsafe {
@@ -226,12 +242,14 @@ impl FlightRecord {
                 metrics: Accumulator::new(dt_s),
                 plot: Decimated::new(),
                 mcap: None,
+                live: None,
                 dt_s,
                 ticks: 0,
                 error: None,
             })),
             len: 0,
             waits: 0,
+            timing: false,
         }
     }
 
@@ -246,8 +264,19 @@ impl FlightRecord {
     ) -> io::Result<Self> {
         if let State::Ready(core) = &mut self.state {
             core.mcap = Some(McapLog::create(path, streams, &reference_path(cfg))?);
+            self.timing |= streams == Streams::FlightAndTiming;
         }
         Ok(self)
+    }
+
+    /// Also serve the flight on `view` while it runs. Before
+    /// [`FlightRecord::start`] only.
+    pub fn with_live(mut self, view: LiveView) -> Self {
+        if let State::Ready(core) = &mut self.state {
+            self.timing |= view.has_timing();
+            core.live = Some(view);
+        }
+        self
     }
 
     /// Start the recorder thread, pinned to `core` if given (nothing if it
@@ -307,7 +336,9 @@ impl FlightRecord {
     /// Record tick `tick`'s hop and compute times (`launch`: into
     /// `flight.mcap`'s timing channel; nothing without one).
     pub fn push_latencies(&mut self, tick: u64, l: TickLatencies) {
-        self.send(Entry::Latencies(tick, l));
+        if self.timing {
+            self.send(Entry::Latencies(tick, l));
+        }
     }
 
     /// Rows recorded so far.

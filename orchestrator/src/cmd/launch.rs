@@ -6,6 +6,7 @@ use quad_flight::metrics::{self, Task};
 use quad_pipeline as pipeline;
 use quad_record::Streams;
 
+use super::live::LiveArgs;
 use super::{create_record, plots, prepare_out};
 use crate::cli::{self, FlightArgs, PipelineArgs};
 use crate::error::CliError;
@@ -13,6 +14,7 @@ use crate::say;
 
 pub fn launch(
     args: &FlightArgs,
+    live: &LiveArgs,
     pargs: &PipelineArgs,
     out: &Path,
     require_realtime: bool,
@@ -27,6 +29,7 @@ pub fn launch(
     pipeline::check_placement(&cfg)?;
     prepare_out(out)?;
     let record = create_record(out, &cfg, Streams::FlightAndTiming)?;
+    let record = super::live::attach(record, live, &cfg, Streams::FlightAndTiming)?;
     let started = std::time::SystemTime::now();
     let bar = crate::progress::Progress::new(cfg.ticks(), "launch");
     let mut outcome = pipeline::launch(&cfg, &cmds, record, &mut |k| {

@@ -7,6 +7,7 @@ pub mod check_clean;
 pub mod check_latency;
 pub mod compare;
 pub mod launch;
+pub mod live;
 pub mod plot;
 pub mod sim;
 pub mod sweep;

@@ -1,0 +1,412 @@
+//! The flight's channels on a Foxglove [`Context`]: what `flight.mcap`
+//! ([`crate::mcap`]) and the live view ([`crate::live`]) both publish, built
+//! and filled by the same code so the file and the live view hold the same
+//! messages.
+//!
+//! | topic | schema | what |
+//! |---|---|---|
+//! | `/pose` | `foxglove.PoseInFrame` | true pose in frame `world` (3-D panel) |
+//! | `/tf` | `foxglove.FrameTransform` | `world` -> `body`, the same pose as a frame |
+//! | `/reference_pose` | `foxglove.PoseInFrame` | reference position, level attitude |
+//! | `/trajectory` | `foxglove.SceneUpdate` | the reference path as a 3-D line |
+//! | `/state` | `quadpipe.v1.TrueState` | true state `x_k` (eq 3) |
+//! | `/measurement` | `quadpipe.v1.Measurement` | what the plant measured |
+//! | `/estimate` | `quadpipe.v1.Estimate` | the observer's estimate (eq 7, 8) |
+//! | `/command` | `quadpipe.v1.Command` | `u_k`, `Omega` (eq 2), desired angles (eq 20), sliding variables |
+//! | `/reference` | `quadpipe.v1.Reference` | position reference and its derivatives |
+//! | `/timing` | `quadpipe.v1.TickTiming` | `launch` only: the tick's hop and compute times [ns] |
+//!
+//! The `foxglove.*` schemas are the SDK's own descriptors; the
+//! `quadpipe.v1.*` ones are [`crate::proto`]'s explicit, versioned schema.
+//! Every message is stamped with the simulated time `t_k` [ns].
+//!
+//! Orientation: the state's Euler angles are Z-Y-X (yaw `psi`, pitch
+//! `theta`, roll `phi`), body to world with `z` up: the body's thrust axis in
+//! the world is eq (4)'s `(ux, uy, cos phi cos theta)`, which is the third
+//! column of `Rz(psi) Ry(theta) Rx(phi)`; the quaternion is
+//! `q = qz(psi) qy(theta) qx(phi)` ([`quaternion_zyx`]).
+
+use std::io;
+use std::sync::Arc;
+
+use foxglove::schemas::{
+    line_primitive, Color, FrameTransform, LinePrimitive, Point3, Pose, PoseInFrame, Quaternion,
+    SceneEntity, SceneUpdate, Timestamp, Vector3,
+};
+use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema};
+use quad_common::idx;
+
+use crate::proto::{self, MessageDef};
+use quad_flight::Row;
+use quad_latency::{Metric, TickLatencies};
+
+/// Which streams a log has: `sim` has no tick timing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Streams {
+    /// The flight's values only (`sim`).
+    Flight,
+    /// And the per-tick hop and compute times (`launch`).
+    FlightAndTiming,
+}
+
+/// Unit quaternion of the Z-Y-X Euler angles `(phi, theta, psi)` [rad]:
+/// `qz(psi) qy(theta) qx(phi)`, the rotation body -> world of eq (4).
+pub fn quaternion_zyx(phi: f64, theta: f64, psi: f64) -> Quaternion {
+    let (sr, cr) = (0.5 * phi).sin_cos();
+    let (sp, cp) = (0.5 * theta).sin_cos();
+    let (sy, cy) = (0.5 * psi).sin_cos();
+    Quaternion {
+        w: cr * cp * cy + sr * sp * sy,
+        x: sr * cp * cy - cr * sp * sy,
+        y: cr * sp * cy + sr * cp * sy,
+        z: cr * cp * sy - sr * sp * cy,
+    }
+}
+
+/// Simulated time `t` [s] as MCAP nanoseconds (rounded; `t >= 0`).
+pub(crate) fn nanos(t_s: f64) -> u64 {
+    (t_s * 1e9).round() as u64
+}
+
+fn stamp(t_ns: u64) -> Option<Timestamp> {
+    Some(Timestamp::new(
+        (t_ns / 1_000_000_000) as u32,
+        (t_ns % 1_000_000_000) as u32,
+    ))
+}
+
+fn vector(p: [f64; 3]) -> Option<Vector3> {
+    Some(Vector3 {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+    })
+}
+
+/// The `quadpipe.v1` channels.
+struct Quad {
+    state: Arc<RawChannel>,
+    meas: Arc<RawChannel>,
+    est: Arc<RawChannel>,
+    cmd: Arc<RawChannel>,
+    reference: Arc<RawChannel>,
+    timing: Option<Arc<RawChannel>>,
+}
+
+fn quad_channel(
+    ctx: &Arc<Context>,
+    topic: &str,
+    def: &MessageDef,
+    descriptors: &[u8],
+) -> io::Result<Arc<RawChannel>> {
+    ctx.channel_builder(topic)
+        .message_encoding("protobuf")
+        .schema(Schema::new(
+            def.full_name(),
+            "protobuf",
+            descriptors.to_vec(),
+        ))
+        .build_raw()
+        .map_err(io::Error::other)
+}
+
+impl Quad {
+    fn add(ctx: &Arc<Context>, streams: Streams) -> io::Result<Self> {
+        let d = proto::descriptor_set();
+        Ok(Quad {
+            state: quad_channel(ctx, "/state", &proto::TRUE_STATE, &d)?,
+            meas: quad_channel(ctx, "/measurement", &proto::MEASUREMENT, &d)?,
+            est: quad_channel(ctx, "/estimate", &proto::ESTIMATE, &d)?,
+            cmd: quad_channel(ctx, "/command", &proto::COMMAND, &d)?,
+            reference: quad_channel(ctx, "/reference", &proto::REFERENCE, &d)?,
+            timing: match streams {
+                Streams::Flight => None,
+                Streams::FlightAndTiming => {
+                    Some(quad_channel(ctx, "/timing", &proto::TICK_TIMING, &d)?)
+                }
+            },
+        })
+    }
+}
+
+/// Every channel of the flight on one context, and the buffers to fill them.
+pub struct FlightChannels {
+    pose: Channel<PoseInFrame>,
+    tf: Channel<FrameTransform>,
+    reference_pose: Channel<PoseInFrame>,
+    trajectory: Channel<SceneUpdate>,
+    quad: Quad,
+    /// One message's bytes, reused.
+    buf: Vec<u8>,
+    /// Its values, reused.
+    values: Vec<f64>,
+}
+
+impl FlightChannels {
+    /// Declare the channels of `streams` on `ctx`.
+    pub fn new(ctx: &Arc<Context>, streams: Streams) -> io::Result<Self> {
+        Ok(FlightChannels {
+            pose: ctx.channel_builder("/pose").build(),
+            tf: ctx.channel_builder("/tf").build(),
+            reference_pose: ctx.channel_builder("/reference_pose").build(),
+            trajectory: ctx.channel_builder("/trajectory").build(),
+            quad: Quad::add(ctx, streams)?,
+            buf: Vec::with_capacity(256),
+            values: Vec::with_capacity(32),
+        })
+    }
+
+    /// Log `line` (the reference path, [`reference_line`]) on `/trajectory` at `t_ns`.
+    pub fn log_path(&self, line: &SceneUpdate, t_ns: u64) {
+        self.trajectory.log_with_time(line, t_ns);
+    }
+
+    fn quad(&mut self, which: fn(&Quad) -> &Arc<RawChannel>, def: &MessageDef, r: &Row, t: u64) {
+        let ch = which(&self.quad);
+        if ch.has_sinks() {
+            def.encode_f64(r.tick, &self.values, &mut self.buf);
+            ch.log_with_meta(&self.buf, PartialMetadata::with_log_time(t));
+        }
+    }
+
+    /// Log the messages of one tick's row on every flight channel; how many.
+    pub fn log_row(&mut self, r: &Row) -> u64 {
+        let t = nanos(r.t_s);
+        let x = &r.truth;
+        let q = quaternion_zyx(x[idx::PHI], x[idx::THETA], x[idx::PSI]);
+        let at = vector([x[idx::X], x[idx::Y], x[idx::Z]]);
+        let pose = PoseInFrame {
+            timestamp: stamp(t),
+            frame_id: "world".into(),
+            pose: Some(Pose {
+                position: at,
+                orientation: Some(q),
+            }),
+        };
+        self.pose.log_with_time(&pose, t);
+        let tf = FrameTransform {
+            timestamp: stamp(t),
+            parent_frame_id: "world".into(),
+            child_frame_id: "body".into(),
+            translation: at,
+            rotation: Some(q),
+        };
+        self.tf.log_with_time(&tf, t);
+        let reference_pose = PoseInFrame {
+            timestamp: stamp(t),
+            frame_id: "world".into(),
+            pose: Some(Pose {
+                position: vector(r.reference.pos),
+                orientation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
+            }),
+        };
+        self.reference_pose.log_with_time(&reference_pose, t);
+        let mut put = |which, def: &MessageDef, values: &dyn Fn(&mut Vec<f64>)| {
+            self.values.clear();
+            values(&mut self.values);
+            self.quad(which, def, r, t);
+        };
+        put(|q| &q.state, &proto::TRUE_STATE, &|v| true_state(r, v));
+        put(|q| &q.meas, &proto::MEASUREMENT, &|v| measurement(r, v));
+        put(|q| &q.est, &proto::ESTIMATE, &|v| estimate(r, v));
+        put(|q| &q.cmd, &proto::COMMAND, &|v| command(r, v));
+        put(|q| &q.reference, &proto::REFERENCE, &|v| reference(r, v));
+        8
+    }
+
+    /// Log tick `tick`'s hop and compute times at `t_s` [s] (`launch`);
+    /// channels without `/timing` ignore them. How many messages: 0 or 1.
+    pub fn log_latencies(&mut self, tick: u64, t_s: f64, l: &TickLatencies) -> u64 {
+        let Some(channel) = &self.quad.timing else {
+            return 0;
+        };
+        let ns = |m| l.get(m).unwrap_or(0);
+        let values = [
+            ns(Metric::HopOrchestratorToPlant),
+            ns(Metric::ComputePlant),
+            ns(Metric::HopPlantToEstimator),
+            ns(Metric::ComputeEstimator),
+            ns(Metric::HopEstimatorToController),
+            ns(Metric::ComputeController),
+            ns(Metric::HopControllerToOrchestrator),
+            ns(Metric::EndToEnd),
+            ns(Metric::StartJitter),
+        ];
+        proto::TICK_TIMING.encode_u64(tick, &values, &mut self.buf);
+        channel.log_with_meta(&self.buf, PartialMetadata::with_log_time(nanos(t_s)));
+        1
+    }
+}
+
+/// The reference path as one `LINE_STRIP` entity in `world`, kept for the
+/// whole log (no lifetime).
+pub fn reference_line(path_m: &[[f64; 3]]) -> SceneUpdate {
+    let line = LinePrimitive {
+        r#type: line_primitive::Type::LineStrip as i32,
+        pose: Some(Pose {
+            position: vector([0.0; 3]),
+            orientation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
+        }),
+        thickness: 2.0,
+        scale_invariant: true,
+        points: path_m
+            .iter()
+            .map(|p| Point3 {
+                x: p[0],
+                y: p[1],
+                z: p[2],
+            })
+            .collect(),
+        color: Some(Color {
+            r: 0.2,
+            g: 0.6,
+            b: 1.0,
+            a: 1.0,
+        }),
+        ..Default::default()
+    };
+    SceneUpdate {
+        entities: vec![SceneEntity {
+            timestamp: stamp(0),
+            frame_id: "world".into(),
+            id: "reference_path".into(),
+            lines: vec![line],
+            ..Default::default()
+        }],
+        ..Default::default()
+    }
+}
+
+fn true_state(r: &Row, v: &mut Vec<f64>) {
+    let x = &r.truth;
+    v.extend(
+        [
+            idx::PHI,
+            idx::PHIDOT,
+            idx::THETA,
+            idx::THETADOT,
+            idx::PSI,
+            idx::PSIDOT,
+            idx::Z,
+            idx::ZDOT,
+            idx::X,
+            idx::XDOT,
+            idx::Y,
+            idx::YDOT,
+        ]
+        .map(|i| x[i]),
+    );
+}
+
+fn measurement(r: &Row, v: &mut Vec<f64>) {
+    let m = &r.meas;
+    for part in [&m.angles, &m.gyro, &m.pos, &m.vel] {
+        v.extend_from_slice(part);
+    }
+}
+
+fn estimate(r: &Row, v: &mut Vec<f64>) {
+    let e = &r.est;
+    for part in [
+        &e.angles,
+        &e.rates,
+        &e.angle_dot,
+        &e.accel_corr,
+        &e.pos,
+        &e.vel,
+    ] {
+        v.extend_from_slice(part);
+    }
+}
+
+fn command(r: &Row, v: &mut Vec<f64>) {
+    let c = &r.cmd;
+    v.extend_from_slice(&c.u);
+    v.push(r.omega);
+    v.extend_from_slice(&c.angle_ref);
+    v.extend_from_slice(&c.sliding);
+}
+
+fn reference(r: &Row, v: &mut Vec<f64>) {
+    let p = &r.reference;
+    for part in [&p.pos, &p.vel, &p.acc] {
+        v.extend_from_slice(part);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_path_of_the_foxglove_layout_names_a_field_of_its_channel() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/foxglove/layout.json");
+        let text = std::fs::read_to_string(file).expect("docs/foxglove/layout.json");
+        let layout: serde_json::Value = serde_json::from_str(&text).expect("json");
+        let quad = [
+            ("/state", &proto::TRUE_STATE),
+            ("/measurement", &proto::MEASUREMENT),
+            ("/estimate", &proto::ESTIMATE),
+            ("/command", &proto::COMMAND),
+            ("/reference", &proto::REFERENCE),
+            ("/timing", &proto::TICK_TIMING),
+        ];
+        let panels = layout["configById"].as_object().expect("panels");
+        let mut paths = 0;
+        for (id, panel) in panels {
+            for p in panel["paths"].as_array().into_iter().flatten() {
+                let v = p["value"].as_str().expect("a message path");
+                let (topic, field) = v.split_once('.').expect("/topic.field");
+                let (_, def) = quad
+                    .iter()
+                    .find(|(t, _)| *t == topic)
+                    .unwrap_or_else(|| panic!("{id}: {topic} is no quadpipe.v1 channel"));
+                assert!(def.fields.contains(&field), "{id}: {v}: {} has no {field}", def.full_name());
+                paths += 1;
+            }
+        }
+        assert!(paths >= 20, "{paths} plotted paths");
+        let scene = panels["3D!quadpipe"]["topics"].as_object().expect("3D topics");
+        for topic in scene.keys() {
+            let known = ["/pose", "/tf", "/reference_pose", "/trajectory"];
+            assert!(known.contains(&topic.as_str()), "3D panel: no channel {topic}");
+        }
+    }
+
+    /// Rotate `v` by the unit quaternion `q` (`q v q*`).
+    fn rotate(q: Quaternion, v: [f64; 3]) -> [f64; 3] {
+        let u = [q.x, q.y, q.z];
+        let cross = |a: [f64; 3], b: [f64; 3]| {
+            [
+                a[1] * b[2] - a[2] * b[1],
+                a[2] * b[0] - a[0] * b[2],
+                a[0] * b[1] - a[1] * b[0],
+            ]
+        };
+        let t = cross(u, v).map(|c| 2.0 * c);
+        let ut = cross(u, t);
+        [0, 1, 2].map(|i| v[i] + q.w * t[i] + ut[i])
+    }
+
+    #[test]
+    fn the_pose_quaternion_turns_the_body_thrust_axis_into_eq_4s_direction() {
+        for (phi, theta, psi) in [(0.3, -0.2, 1.1), (-0.7, 0.4, -2.5), (0.0, 0.0, 0.9)] {
+            let q = quaternion_zyx(phi, theta, psi);
+            let norm = (q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z).sqrt();
+            assert!((norm - 1.0).abs() < 1e-12, "not a unit quaternion: {q:?}");
+            let (sphi, cphi) = f64::sin_cos(phi);
+            let (sth, cth) = f64::sin_cos(theta);
+            let (spsi, cpsi) = f64::sin_cos(psi);
+            // Eq (4): the thrust direction in the world.
+            let ux = cphi * sth * cpsi + sphi * spsi;
+            let uy = cphi * sth * spsi - sphi * cpsi;
+            let got = rotate(q, [0.0, 0.0, 1.0]);
+            for (g, want) in got.iter().zip([ux, uy, cphi * cth]) {
+                assert!((g - want).abs() < 1e-12, "{got:?} against eq (4)");
+            }
+            // Yaw alone turns the body x axis by psi about z.
+            let yaw = rotate(quaternion_zyx(0.0, 0.0, psi), [1.0, 0.0, 0.0]);
+            assert!((yaw[0] - cpsi).abs() < 1e-12 && (yaw[1] - spsi).abs() < 1e-12);
+        }
+    }
+}
