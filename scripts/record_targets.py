@@ -14,6 +14,11 @@ write. It prints one table:
   a command and the next tick (latency.json `tick_breakdown.between_ticks_p50_us`)
   with the log over without (target <= 1.2), ticks/s and `record_waits`.
 
+Not measured here (run by hand, see the README's Foxglove section): real-time
+misses with the log, without it and with a live client, e.g.
+`launch --scenario B --rate 1000 --duration 10` with and without `--no-mcap`,
+and with `--live 127.0.0.1:0` and a client connected that never reads.
+
 Runs with and without the log are interleaved so that a change of the
 machine's load hits both alike. Every output folder is removed afterwards.
 """

@@ -2,7 +2,8 @@
 //! thread only hands the row, as plain data, to the **recorder thread**
 //! through a bounded lock-free single-producer queue (`rtrb`, [`QUEUE_LEN`]
 //! entries); the recorder formats `trajectory.csv` (1 MiB buffer), writes
-//! `flight.mcap` ([`super::mcap`]), and keeps the incremental metrics
+//! `flight.mcap` ([`super::mcap`]), serves the live view ([`super::live`]),
+//! and keeps the incremental metrics
 //! ([`quad_flight::metrics::Accumulator`]) and the bounded plot series
 //! ([`Decimated`]). Nothing grows with the flight: the queue is fixed, the
 //! files are streamed.
