@@ -37,7 +37,7 @@ pub enum Cmd {
         #[command(flatten)]
         flight: FlightArgs,
         #[command(flatten)]
-        live: crate::cmd::live::LiveArgs,
+        live: Box<crate::cmd::live::LiveArgs>,
         /// Output folder for trajectory.csv and metrics.json.
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -47,7 +47,7 @@ pub enum Cmd {
         #[command(flatten)]
         flight: FlightArgs,
         #[command(flatten)]
-        live: crate::cmd::live::LiveArgs,
+        live: Box<crate::cmd::live::LiveArgs>,
         #[command(flatten)]
         pipeline: PipelineArgs,
         /// Output folder for trajectory.csv, metrics.json and the latency report.

@@ -361,15 +361,24 @@ mod tests {
                     .iter()
                     .find(|(t, _)| *t == topic)
                     .unwrap_or_else(|| panic!("{id}: {topic} is no quadpipe.v1 channel"));
-                assert!(def.fields.contains(&field), "{id}: {v}: {} has no {field}", def.full_name());
+                assert!(
+                    def.fields.contains(&field),
+                    "{id}: {v}: {} has no {field}",
+                    def.full_name()
+                );
                 paths += 1;
             }
         }
         assert!(paths >= 20, "{paths} plotted paths");
-        let scene = panels["3D!quadpipe"]["topics"].as_object().expect("3D topics");
+        let scene = panels["3D!quadpipe"]["topics"]
+            .as_object()
+            .expect("3D topics");
         for topic in scene.keys() {
             let known = ["/pose", "/tf", "/reference_pose", "/trajectory"];
-            assert!(known.contains(&topic.as_str()), "3D panel: no channel {topic}");
+            assert!(
+                known.contains(&topic.as_str()),
+                "3D panel: no channel {topic}"
+            );
         }
     }
 

@@ -192,14 +192,14 @@ impl LiveView {
 
     /// Serve `r` if its tick is one of the view's.
     pub fn push(&mut self, r: &Row) {
-        if r.tick % self.stride != 0 {
+        if !r.tick.is_multiple_of(self.stride) {
             return;
         }
         let t = nanos(r.t_s);
         if let Some(s) = &self.server {
             s.broadcast_time(t);
         }
-        if self.served % PATH_EVERY == 0 {
+        if self.served.is_multiple_of(PATH_EVERY) {
             self.channels.log_path(&self.path, t);
         }
         self.channels.log_row(r);
@@ -208,7 +208,7 @@ impl LiveView {
 
     /// Serve tick `tick`'s hop and compute times if it is one of the view's.
     pub fn push_latencies(&mut self, tick: u64, t_s: f64, l: &TickLatencies) {
-        if tick % self.stride == 0 {
+        if tick.is_multiple_of(self.stride) {
             self.channels.log_latencies(tick, t_s, l);
         }
     }
