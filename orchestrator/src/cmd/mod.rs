@@ -8,6 +8,7 @@ pub mod check_latency;
 pub mod compare;
 pub mod compare_latency;
 pub mod launch;
+pub mod live;
 pub mod plot;
 pub mod sim;
 pub mod sweep;
@@ -51,7 +52,7 @@ pub fn create_record(
     }
     let path = out.join("flight.mcap");
     record
-        .with_mcap(&path, streams)
+        .with_mcap(&path, streams, cfg)
         .map_err(CliError::write(path))
 }
 
