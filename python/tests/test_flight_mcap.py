@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import subprocess
 import tempfile
 from collections.abc import Iterator
@@ -24,7 +23,6 @@ import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-ROOT = Path(__file__).resolve().parents[2]
 TICKS = 2000
 #: The issue's target for the whole log [bytes per tick].
 MAX_BYTES_PER_TICK = 800
@@ -65,21 +63,12 @@ COLUMNS = {
 }
 
 
-def orchestrator() -> Path:
-    """The release orchestrator (fails, saying how to build it, when there is none)."""
-    given = os.environ.get("QUADPIPE_ORCHESTRATOR")
-    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    path = Path(given) if given else target / "release" / "orchestrator"
-    assert path.exists(), f"no orchestrator at {path}: run `cargo build --release --workspace` first"
-    return path
-
-
 @pytest.fixture(scope="module")
-def flight() -> Iterator[Path]:
+def flight(orchestrator: Path) -> Iterator[Path]:
     """A 2 s ``sim`` flight of scenario A in a folder removed afterwards."""
     with tempfile.TemporaryDirectory(prefix="quadpipe-mcap-") as d:
         args = ["sim", "--scenario", "A", "--seed", "7", "--duration", "2", "--out", d]
-        done = subprocess.run([str(orchestrator()), *args], capture_output=True, text=True, check=False)
+        done = subprocess.run([str(orchestrator), *args], capture_output=True, text=True, check=False)
         assert done.returncode == 0, done.stderr
         yield Path(d)
 

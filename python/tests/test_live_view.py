@@ -17,7 +17,6 @@ import base64
 import csv
 import json
 import math
-import os
 import re
 import struct
 import subprocess
@@ -32,7 +31,6 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 from websockets.typing import Subprotocol
 
-ROOT = Path(__file__).resolve().parents[2]
 TICKS = 3000
 #: ``--live-rate`` 100 Hz over ``dt = 1 ms``: one tick in ten is served.
 STRIDE = 10
@@ -43,15 +41,6 @@ LAST_NS = (TICKS - STRIDE) * DT_NS
 RECV_TIMEOUT_S = 60.0
 #: Foxglove's binary opcodes (server to client).
 MESSAGE_DATA, TIME = 1, 2
-
-
-def orchestrator() -> Path:
-    """The release orchestrator (fails, saying how to build it, when there is none)."""
-    given = os.environ.get("QUADPIPE_ORCHESTRATOR")
-    target = Path(os.environ.get("CARGO_TARGET_DIR", ROOT / "target"))
-    path = Path(given) if given else target / "release" / "orchestrator"
-    assert path.exists(), f"no orchestrator at {path}: run `cargo build --release --workspace` first"
-    return path
 
 
 def decoder(channel: dict[str, Any]) -> Callable[[bytes], Any]:
@@ -78,7 +67,8 @@ def watch(uri: str) -> tuple[list[tuple[int, Any]], list[int], dict[str, Any]]:
         pose = channels["/pose"]
         decode = decoder(pose)
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": pose["id"]}]}))
-        while not poses or poses[-1][0] < LAST_NS:
+        # Until the last served tick's pose and time message are both in (they come in either order).
+        while not poses or poses[-1][0] < LAST_NS or not times or times[-1] < LAST_NS:
             try:
                 msg = ws.recv(timeout=RECV_TIMEOUT_S)
             except ConnectionClosed:
@@ -94,12 +84,12 @@ def watch(uri: str) -> tuple[list[tuple[int, Any]], list[int], dict[str, Any]]:
     return poses, times, pose
 
 
-def test_a_foxglove_client_sees_every_served_pose_equal_to_its_row() -> None:
+def test_a_foxglove_client_sees_every_served_pose_equal_to_its_row(orchestrator: Path) -> None:
     with tempfile.TemporaryDirectory(prefix="quadpipe-live-") as d:
         args = ["sim", "--scenario", "A", "--seed", "7", "--duration", "3", "--out", d]
         live = ["--live", "127.0.0.1:0", "--live-wait"]
         proc = subprocess.Popen(
-            [str(orchestrator()), *args, *live], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+            [str(orchestrator), *args, *live], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
         )
         try:
             assert proc.stderr is not None
