@@ -31,6 +31,9 @@ pub enum CliError {
     /// Command-line usage (clap's message, or an option refused by its meaning).
     #[error("{0}")]
     Usage(String),
+    /// The live view refused its options or could not start.
+    #[error(transparent)]
+    Live(#[from] quad_record::live::LiveError),
     #[error("--out {}: {what}: {source}", path.display())]
     Output {
         path: PathBuf,
@@ -69,10 +72,17 @@ pub enum CliError {
     /// A latency budget file refused (`check-latency --budget`).
     #[error(transparent)]
     Budget(#[from] quad_latency::budget::BudgetError),
+    /// A run's interval log that cannot be read (`compare-latency`).
+    #[error(transparent)]
+    Hlog(#[from] quad_latency::hlog::HlogError),
     // --- flew, but did not hold real time (exit 3) ---
     /// `launch --require-realtime`: the `real time not held: ...` line.
     #[error("{0}")]
     RealtimeNotHeld(String),
+    /// A sweep stopped by SIGINT or SIGTERM after writing what was done
+    /// (exit 128 + `signal`: 130, 143).
+    #[error("{msg}")]
+    Interrupted { signal: i32, msg: String },
     /// A run that failed for a reason its own layer already described
     /// (e.g. `check-clean` finding leftovers).
     #[error("{0}")]
@@ -90,8 +100,11 @@ impl CliError {
             | CliError::Spec(_)
             | CliError::Usage(_)
             | CliError::Output { .. }
-            | CliError::Budget(_) => EXIT_USAGE,
+            | CliError::Live(_)
+            | CliError::Budget(_)
+            | CliError::Hlog(_) => EXIT_USAGE,
             CliError::RealtimeNotHeld(_) => EXIT_REALTIME,
+            CliError::Interrupted { signal, .. } => (128 + (*signal).clamp(1, 127)) as u8,
             CliError::Sweep(e) if e.is_usage() => EXIT_USAGE,
             CliError::Flight(_)
             | CliError::Pipeline(_)

@@ -2,13 +2,15 @@
 //! multi-process pipeline (`launch`). This file only dispatches the
 //! subcommands and is the one place where an error becomes an exit code
 //! ([`CliError::exit_code`]: 2 for refused input, 1 for a failed run or a
-//! breached latency budget, 3 for real time not held under `--require-realtime`).
+//! breached latency budget, 3 for real time not held under `--require-realtime`, 130/143 for a
+//! sweep stopped by SIGINT/SIGTERM).
 
 mod cli;
 mod cmd;
 mod error;
 mod progress;
 mod say;
+mod signals;
 
 use std::process::ExitCode;
 
@@ -30,13 +32,14 @@ fn main() -> ExitCode {
         }
     };
     let result = match cli.cmd {
-        Cmd::Sim { flight, out } => cmd::sim::sim(&flight, &out),
+        Cmd::Sim { flight, live, out } => cmd::sim::sim(&flight, &live, &out),
         Cmd::Launch {
             flight,
+            live,
             pipeline,
             out,
             require_realtime,
-        } => cmd::launch::launch(&flight, &pipeline, &out, require_realtime),
+        } => cmd::launch::launch(&flight, &live, &pipeline, &out, require_realtime),
         Cmd::Bench {
             flight,
             ticks,
@@ -47,15 +50,15 @@ fn main() -> ExitCode {
             out,
         } => cmd::bench::bench(&flight, ticks, budget, &only, controller_cmd, save, &out),
         Cmd::Pong { args } => quad_pipeline::bench::pong(&args).map_err(CliError::Pong),
-        Cmd::CheckClean { run_id, orphans } => {
-            cmd::check_clean::check_clean(run_id.as_deref(), orphans)
-        }
+        Cmd::CheckClean(a) => cmd::check_clean::check_clean(a.run_id.as_deref(), a.orphans),
         Cmd::CheckLatency(a) => cmd::check_latency::check_latency(&a),
+        Cmd::CompareLatency(a) => cmd::compare_latency::compare_latency(&a),
         Cmd::Plot(a) => cmd::plot::cli(&a),
         Cmd::Compare(a) => cmd::compare::cli(&a),
         Cmd::WireSchema => cmd::wire_schema::wire_schema(),
         Cmd::Sweep(a) => cmd::sweep::sweep(&a),
         Cmd::Merge(a) => cmd::sweep::merge(&a),
+        Cmd::SweepStatus(a) => cmd::sweep::status(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

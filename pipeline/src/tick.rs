@@ -179,6 +179,14 @@ impl<'a> TickLoop<'a> {
         spawner.controller(children, plan, None, None)?;
         let connect_timeout = Duration::from_millis(p.connect_timeout_ms);
         wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
+        // The recorder starts unpinned and SCHED_OTHER, before the orchestrator
+        // pins itself and turns real-time: on the first idle core, if any.
+        let idle = crate::probe::idle_cores(&p.placement.cores())
+            .first()
+            .copied();
+        if let Err(e) = out.rows.start(idle) {
+            eprintln!("orchestrator: cannot start the recorder thread: {e}");
+        }
         if let Some(c) = p.placement.cores()[0] {
             quad_wire::host::pin_to_core(c).map_err(StartError::Pin)?;
         }
@@ -221,7 +229,7 @@ impl<'a> TickLoop<'a> {
     ) -> Result<(), PipelineError> {
         let n = self.cfg.ticks();
         // Built before the first deadline is set: writing its buffers takes milliseconds.
-        self.out.latency = Recorder::new(wire::monotonic_ns());
+        self.out.latency = Recorder::new(wire::monotonic_ns()).with_flight_ticks(n);
         let start_ns = wire::monotonic_ns() + self.schedule.as_ref().map_or(0, |s| s.period_ns);
         if let Some(s) = &mut self.schedule {
             s.start_at(start_ns);
@@ -238,7 +246,11 @@ impl<'a> TickLoop<'a> {
                     self.restart(k, e)?;
                     continue;
                 }
-                Err(e) => return Err(e),
+                Err(e) => {
+                    // Noticed now: what follows (stopping threads, the record) is not detection.
+                    self.out.error_noticed_ns = Some(wire::monotonic_ns());
+                    return Err(e);
+                }
             };
             self.complete(k, samples);
             k += 1;

@@ -1,5 +1,6 @@
 //! `merge`: the shard folders of one sweep, checked to belong together
-//! (same spec hash and tool version, each shard exactly once), read back
+//! (same spec hash, build and sweep id, each shard exactly once; a
+//! sweep folder with a shard not done is refused, naming them), read back
 //! and put in the order the unsharded sweep writes.
 
 use std::path::{Path, PathBuf};
@@ -54,6 +55,17 @@ pub enum MergeError {
         count: u64,
         times: usize,
     },
+    /// Some shards of the sweep folder are not done (a task failed, or runs still).
+    #[error(
+        "merge: a sweep of {count} shards, not done: {not_done} (see `orchestrator sweep-status`)"
+    )]
+    Incomplete { count: u64, not_done: String },
+    #[error("merge: {} has sweep id {theirs:?}, expected {ours:?}: a shard of another sweep", dir.display())]
+    SweepId {
+        dir: PathBuf,
+        theirs: Option<String>,
+        ours: String,
+    },
     #[error("merge: spec in sweep.json: {0}")]
     Spec(#[source] SpecError),
     #[error("merge: the spec in sweep.json does not match its hash (written by another version?)")]
@@ -73,12 +85,26 @@ pub struct Merged {
 
 /// Find, check and read the shards named by `dirs` (shard folders, or
 /// folders holding `shard-*` folders).
-pub fn merge(dirs: &[PathBuf]) -> Result<Merged, MergeError> {
+///
+/// With `sweep_id`, every shard must carry that id (`sweep --sweep-id`).
+pub fn merge(dirs: &[PathBuf], sweep_id: Option<&str>) -> Result<Merged, MergeError> {
     let found: Vec<(PathBuf, SweepInfo)> = shard_dirs(dirs)?
         .into_iter()
         .map(|d| read_info(&d).map(|i| (d, i)))
         .collect::<Result<_, _>>()?;
-    check_shards(&found)?;
+    if let Some(id) = sweep_id {
+        if let Some((d, i)) = found
+            .iter()
+            .find(|(_, i)| i.sweep_id.as_deref() != Some(id))
+        {
+            return Err(MergeError::SweepId {
+                dir: d.clone(),
+                theirs: i.sweep_id.clone(),
+                ours: id.to_string(),
+            });
+        }
+    }
+    check_shards(&found, dirs)?;
     let first = found[0].1.clone();
     let t: toml::Table = first.spec_toml.parse().map_err(|e: toml::de::Error| {
         MergeError::Spec(SpecError::Parse {
@@ -94,12 +120,7 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Merged, MergeError> {
     for (d, _) in &found {
         rows.extend(table::read(&d.join("runs.parquet"), &spec)?);
     }
-    let pos = |r: &RunRow| {
-        let s = spec.scenarios.iter().position(|s| *s == r.scenario);
-        let v = spec.variants.iter().position(|v| v.name == r.law);
-        (r.run, s.unwrap_or(usize::MAX), v.unwrap_or(usize::MAX))
-    };
-    rows.sort_by_key(pos);
+    crate::row::sort_rows(&spec, &mut rows);
     Ok(Merged {
         spec,
         info: SweepInfo {
@@ -134,7 +155,14 @@ fn shard_dirs(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, MergeError> {
             })
             .collect();
         if subs.is_empty() {
-            return Err(MergeError::NoShards(d.clone()));
+            // Shards started but none done: name them.
+            return Err(match crate::status::status(d) {
+                Ok(st) if !st.complete() => MergeError::Incomplete {
+                    count: st.count,
+                    not_done: st.not_done(),
+                },
+                _ => MergeError::NoShards(d.clone()),
+            });
         }
         subs.sort();
         out.append(&mut subs);
@@ -152,20 +180,24 @@ fn read_info(dir: &Path) -> Result<SweepInfo, MergeError> {
 }
 
 /// Check that the shards are all the shards of one sweep, each once.
-fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), MergeError> {
+/// A shard not found is reported with every other one not found, each
+/// `partial` when one of `dirs` holds it unfinished, else `missing`.
+fn check_shards(found: &[(PathBuf, SweepInfo)], dirs: &[PathBuf]) -> Result<(), MergeError> {
     let (d0, first) = &found[0];
     for (d, i) in found {
+        let id = |i: &SweepInfo| i.sweep_id.clone().unwrap_or_else(|| "(none)".into());
         for (what, a, b) in [
-            ("spec hash", &i.spec_hash, &first.spec_hash),
-            ("tool version", &i.version, &first.version),
+            ("spec hash", i.spec_hash.clone(), first.spec_hash.clone()),
+            ("build", i.version.clone(), first.version.clone()),
+            ("sweep id", id(i), id(first)),
         ] {
             if a != b {
                 return Err(MergeError::Mismatch {
                     dir: d.clone(),
                     first_dir: d0.clone(),
                     what,
-                    this: a.clone(),
-                    first: b.clone(),
+                    this: a,
+                    first: b,
                 });
             }
         }
@@ -185,15 +217,45 @@ fn check_shards(found: &[(PathBuf, SweepInfo)]) -> Result<(), MergeError> {
         }
     }
     let n = first.shard_count;
+    let mut missing = Vec::new();
     for k in 0..n {
         let times = found.iter().filter(|(_, i)| i.shard_index == k).count();
-        if times != 1 {
-            return Err(MergeError::Shard {
-                index: k,
-                count: n,
-                times,
-            });
+        match times {
+            1 => {}
+            0 => missing.push(k),
+            _ => {
+                return Err(MergeError::Shard {
+                    index: k,
+                    count: n,
+                    times,
+                })
+            }
         }
     }
-    Ok(())
+    if missing.is_empty() {
+        return Ok(());
+    }
+    let partial: Vec<u64> = dirs
+        .iter()
+        .filter_map(|d| crate::status::status(d).ok())
+        .filter(|st| st.count == n)
+        .flat_map(|st| st.shards)
+        .filter(|(_, s)| matches!(s, crate::status::ShardState::Partial { .. }))
+        .map(|(i, _)| i)
+        .collect();
+    let not_done: Vec<String> = missing
+        .iter()
+        .map(|k| {
+            let how = if partial.contains(k) {
+                "partial"
+            } else {
+                "missing"
+            };
+            format!("{k} ({how})")
+        })
+        .collect();
+    Err(MergeError::Incomplete {
+        count: n,
+        not_done: not_done.join(", "),
+    })
 }

@@ -6,7 +6,9 @@ pub mod bench;
 pub mod check_clean;
 pub mod check_latency;
 pub mod compare;
+pub mod compare_latency;
 pub mod launch;
+pub mod live;
 pub mod plot;
 pub mod sim;
 pub mod sweep;
@@ -50,7 +52,7 @@ pub fn create_record(
     }
     let path = out.join("flight.mcap");
     record
-        .with_mcap(&path, streams)
+        .with_mcap(&path, streams, cfg)
         .map_err(CliError::write(path))
 }
 

@@ -3,6 +3,7 @@
 //! that holds and one that is breached, with the JUnit file read back by
 //! `junitparser` (PyPI).
 
+use std::path::Path;
 use std::time::Duration;
 
 use e2e_tests::python::run_script;
@@ -144,6 +145,26 @@ fn check_latency_holds_a_budget_and_names_the_breach_of_another() {
     assert_eq!(rel.status.code(), Some(0), "{}", stderr(&rel));
     let s = std::fs::read_to_string(&summary).expect("job summary");
     assert_eq!(s.matches("### Latency budget").count(), 2, "{s}");
+    // Repeats: a copy of the run whose end-to-end median is 4 times as long
+    // (a neighbour's burst) breaks the relative line alone, and holds beside
+    // the real run, which the report says.
+    let noisy = out.join("run-noisy");
+    std::fs::create_dir_all(&noisy).expect("mkdir");
+    let mut l2 = l.clone();
+    l2["histograms"]["tick.end_to_end"]["p50_ns"] = (e2e * 4).into();
+    std::fs::write(noisy.join("latency.json"), l2.to_string()).expect("write");
+    let repeats = |dirs: &[&Path]| {
+        let mut c = std::process::Command::new(bin("orchestrator"));
+        c.arg("check-latency").args(dirs).arg("--relative-only");
+        c.args(["--budget", budget.to_str().expect("utf-8")]);
+        e2e_tests::run_with_limit(c, LIMIT)
+    };
+    let alone = repeats(&[&noisy]);
+    assert_eq!(alone.status.code(), Some(1), "{}", stderr(&alone));
+    let both = repeats(&[&noisy, &run]);
+    assert_eq!(both.status.code(), Some(0), "{}", stderr(&both));
+    let said = e2e_tests::stdout(&both);
+    assert!(said.contains("held in 1 of 2 repeats"), "{said}");
     // A budget naming a histogram that does not exist is refused (exit 2).
     std::fs::write(
         &budget,
@@ -166,4 +187,114 @@ fn check_latency_holds_a_budget_and_names_the_breach_of_another() {
     );
     assert!(matches!(o.status.code(), Some(0 | 1)), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(out);
+}
+
+/// A lockstep flight of the slow controller with `spin_us` of added compute
+/// per step (and no sleep), its results in `dir`.
+fn fly_spinning(dir: &Path, spin_us: u32) {
+    let mut c = std::process::Command::new(bin("orchestrator"));
+    c.args(["launch", "--scenario", "A", "--duration", "3"])
+        .args(["--tick-timeout-ms", "10000"])
+        .arg("--controller-cmd")
+        .arg(bin("slow-controller"))
+        .arg("--out")
+        .arg(dir)
+        .env("SLOW_CONTROLLER_US", "0")
+        .env("SLOW_CONTROLLER_SPIN_US", spin_us.to_string());
+    let o = e2e_tests::run_with_limit(c, LIMIT);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
+
+/// `compare-latency`; `chain_only`: judge the chain and the controller's compute alone.
+fn compare_latency(
+    base: &str,
+    new: &str,
+    json: &Path,
+    fail_pct: &str,
+    chain_only: bool,
+) -> std::process::Output {
+    let mut a = vec![
+        "compare-latency",
+        base,
+        new,
+        "--fail-on-regression",
+        fail_pct,
+        "--json",
+        json.to_str().expect("utf-8"),
+    ];
+    if chain_only {
+        a.extend([
+            "--histogram",
+            "tick.end_to_end",
+            "--histogram",
+            "compute.controller",
+        ]);
+    }
+    orchestrator(&a, LIMIT)
+}
+
+/// The verdict of one histogram in a `compare-latency --json` file.
+fn verdict(json: &Path, histogram: &str) -> String {
+    let rows = read_json(json);
+    let row = rows
+        .as_array()
+        .expect("an array of rows")
+        .iter()
+        .find(|r| r["histogram"] == histogram)
+        .unwrap_or_else(|| panic!("no {histogram} in {rows}"));
+    row["verdict"].as_str().expect("a verdict").to_string()
+}
+
+/// Four repeats a side, interleaved, on a machine of its own (the exclusive
+/// lock): two runs of one build differ by up to 2x in single hops here, so
+/// the same-build check judges the chain and the controller's compute.
+#[test]
+fn compare_latency_reads_the_same_build_as_same_and_50_us_of_compute_as_slower() {
+    let _lock = e2e_tests::serial::exclusive();
+    let out = out_dir("compare-latency");
+    let run = |name: &str| out.join(name).to_str().expect("utf-8").to_string();
+    const REPEATS: usize = 4;
+    for i in 1..=REPEATS {
+        fly_spinning(Path::new(&run(&format!("base{i}"))), 0);
+        fly_spinning(Path::new(&run(&format!("again{i}"))), 0);
+        fly_spinning(Path::new(&run(&format!("slowed{i}"))), 50);
+    }
+    let side = |k: &str| {
+        (1..=REPEATS)
+            .map(|i| run(&format!("{k}{i}")))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let (base, again, slowed) = (side("base"), side("again"), side("slowed"));
+
+    let same_json = out.join("same.json");
+    let same = compare_latency(&base, &again, &same_json, "50", true);
+    let said = e2e_tests::stdout(&same);
+    assert_eq!(same.status.code(), Some(0), "{said}\n{}", stderr(&same));
+    assert!(said.contains("4 and 4 repeats"), "{said}");
+    assert!(said.contains("no regression beyond 50 %"), "{said}");
+    for h in ["tick.end_to_end", "compute.controller"] {
+        let v = verdict(&same_json, h);
+        assert!(v != "unknown" && v != "slower", "{h}: {v}\n{said}");
+    }
+
+    let slow_json = out.join("slowed.json");
+    let slow = compare_latency(&base, &slowed, &slow_json, "20", false);
+    assert_eq!(slow.status.code(), Some(1), "{}", e2e_tests::stdout(&slow));
+    let err = stderr(&slow);
+    assert!(
+        err.contains("slower by more than 20 % beyond the noise"),
+        "{err}"
+    );
+    assert!(err.contains("compute.controller p50 x"), "{err}");
+    assert_eq!(verdict(&slow_json, "compute.controller"), "slower");
+    let rows = read_json(&slow_json);
+    let chain = rows
+        .as_array()
+        .expect("rows")
+        .iter()
+        .find(|r| r["histogram"] == "tick.end_to_end")
+        .expect("the chain");
+    let ratio = chain["ratio_p50"].as_f64().expect("a ratio");
+    assert!(ratio > 1.2, "50 us more per tick: end to end x{ratio}");
 }
