@@ -107,7 +107,7 @@ pub fn launch(
     quad_wire::host::set_affinity(&mask);
     sched.restore();
     if let Err(e) = result {
-        out.error_noticed_ns = Some(wire::monotonic_ns());
+        out.error_noticed_ns.get_or_insert_with(wire::monotonic_ns);
         out.error = Some(e);
         match out.loop_start {
             Some(t) if out.loop_s == 0.0 => out.loop_s = t.elapsed().as_secs_f64(),

@@ -24,8 +24,10 @@ pub struct Outcome {
     pub error: Option<PipelineError>,
     /// Wall time of the tick loop [s].
     pub loop_s: f64,
-    /// CLOCK_MONOTONIC [ns] at which the run's failure was noticed
-    /// (comparable with other processes' clocks: tests measure detection with it).
+    /// CLOCK_MONOTONIC [ns] at which the run's failure was noticed: when the
+    /// tick loop met it (a dead or silent stage), before anything is stopped
+    /// or written (comparable with other processes' clocks: tests measure
+    /// detection with it).
     pub error_noticed_ns: Option<u64>,
     /// When the tick loop started (for `loop_s` when a run ends early).
     pub(crate) loop_start: Option<Instant>,

@@ -27,8 +27,9 @@ use quad_flight::config::{CpuBudget, FlightConfig, Placement, PlacementChoice, W
 use quad_wire::transport::WaitStrategy;
 
 /// The whole calibration's time budget: measuring every candidate, their
-/// set-up included, before the first tick (the issue allows 300 ms).
-pub const AUTO_BUDGET: Duration = Duration::from_millis(240);
+/// set-up included, before the first tick (the issue allows 300 ms; a
+/// quiet machine takes about 15 ms more than this, a loaded one more).
+pub const AUTO_BUDGET: Duration = Duration::from_millis(200);
 
 /// One shape `auto` may choose.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -47,7 +48,7 @@ fn as_text<T: std::fmt::Display, S: serde::Serializer>(v: &T, s: S) -> Result<S:
 /// hops, no compute) or, from the cache, the bench's lockstep ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Figures {
-    /// Rounds (ticks) per second.
+    /// Rounds per second: 1 / the median round (from the cache: the bench's ticks/s).
     pub per_s: f64,
     /// Median round [ns].
     pub p50_ns: u64,

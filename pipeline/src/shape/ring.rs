@@ -1,19 +1,24 @@
-//! Measuring a candidate shape: a token goes round the chain's four roles
+//! Measuring the candidate shapes: a token goes round the chain's four roles
 //! (orchestrator -> plant -> estimator -> controller -> orchestrator) over
-//! the run's own services, each role a thread pinned where the candidate
-//! puts its process, waiting with its strategy, woken by the run's event,
-//! computing nothing. A round is the chain's raw cost (four hops; a
+//! the run's own kind of services, each role a thread pinned where the
+//! candidate puts its process, waiting with its strategy, woken by the run's
+//! event, computing nothing. A round is the chain's raw cost (four hops; a
 //! lockstep tick is this plus the stages' computes). Threads, not
 //! processes: nothing is spawned, and the machine's scheduler treats them
 //! the same (`sched_yield` hands the core round-robin among all of them).
+//!
+//! The services and the four threads are set up once and serve every
+//! candidate in turn (each re-pins itself and takes the candidate's wait):
+//! creating iceoryx2 services is what takes milliseconds, not the rounds.
 
-use std::sync::mpsc;
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::ZeroCopySend;
 
-use quad_wire::transport::{self, Node, TransportError, WaitStrategy, WakeEvent};
+use quad_wire::transport::{self, Inbox, Node, Outbox, TransportError, WaitStrategy, WakeEvent};
 use quad_wire::wire::{
     self, who, CommandMsg, EstimateMsg, Header, MeasurementMsg, RunLimits, TickMsg, WireMsg,
 };
@@ -25,216 +30,303 @@ const WARM_UP_ROUNDS: u64 = 32;
 /// Rounds measured at least, even past the budget (a round takes
 /// microseconds: set-up, not rounds, is what a busy machine makes slow).
 const MIN_ROUNDS: u64 = 256;
-/// How long a role waits for its next sample before it gives up [s].
+/// How long a role waits for its next sample or order before it gives up [s].
 const SILENT: Duration = Duration::from_secs(2);
+/// The tick number of the token that ends a candidate's rounds.
+const END: u64 = u64::MAX;
 
 /// Why a candidate could not be measured.
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum RingError {
-    #[error(transparent)]
-    Transport(#[from] TransportError),
+    #[error("{0}")]
+    Transport(String),
     #[error("cannot pin a ring thread: {0}")]
-    Pin(#[from] quad_wire::host::PinError),
+    Pin(String),
     #[error("a ring thread {0}")]
     Thread(&'static str),
 }
 
-/// Every candidate measured in turn, `budget` shared equally among them.
+impl From<TransportError> for RingError {
+    fn from(e: TransportError) -> Self {
+        RingError::Transport(e.to_string())
+    }
+}
+
+/// Every candidate measured in turn on one ring, `budget` in all (set-up
+/// included), each candidate an equal share of what is left.
 pub fn measure_all(cands: &[Candidate], event: WakeEvent, budget: Duration) -> Vec<Measured> {
-    let each = budget / cands.len().max(1) as u32;
-    cands
-        .iter()
-        .map(|&candidate| Measured {
-            candidate,
-            figures: measure(candidate, event, each).map_err(|e| e.to_string()),
-        })
-        .collect()
-}
-
-/// The rounds of one candidate for about `budget`, set-up included.
-pub fn measure(c: Candidate, event: WakeEvent, budget: Duration) -> Result<Figures, RingError> {
-    let until = Instant::now() + budget;
-    let run_id = transport::unique_run_id();
-    let cores = c.placement.cores;
-    let waits = c.wait.0;
-    let notify = move |to: usize| waits[to % 4].needs_notify();
-    let (ready_tx, ready_rx) = mpsc::channel::<()>();
-    let (conn_tx, conn_rx) = mpsc::channel::<()>();
-    let ends = Ends {
-        ready: ready_tx,
-        connected: conn_rx,
-    };
-    let head = std::thread::Builder::new()
-        .name("auto-orchestrator".into())
-        .spawn({
-            let n = notify(1);
-            move || head(run_id, cores[0], waits[0], n, event, ends, until)
-        })
-        .map_err(|_| RingError::Thread("cannot start"))?;
-    // The services exist once the head says so (or it failed: then it hung up).
-    let ready = ready_rx.recv_timeout(SILENT).is_ok();
-    let mut relays = Vec::new();
-    if ready {
-        let spawn = |name: &str, f: Box<dyn FnOnce() -> Result<(), RingError> + Send>| {
-            std::thread::Builder::new()
-                .name(name.into())
-                .spawn(f)
-                .map_err(|_| RingError::Thread("cannot start"))
+    let started = Instant::now();
+    let mut ring = Ring::start(event);
+    let mut out = Vec::with_capacity(cands.len());
+    for (i, &candidate) in cands.iter().enumerate() {
+        let left = budget.saturating_sub(started.elapsed());
+        let each = left / (cands.len() - i) as u32;
+        let figures = match &mut ring {
+            Ok(r) => r.measure(candidate, each),
+            Err(e) => Err(e.clone()),
         };
-        let (w, n) = (waits, [notify(2), notify(3), notify(4)]);
-        let [c1, c2, c3] = [conn_tx.clone(), conn_tx.clone(), conn_tx];
-        relays.push(spawn(
-            "auto-plant",
-            Box::new(move || {
-                relay::<TickMsg, MeasurementMsg>(
-                    run_id,
-                    ("auto-plant", c1),
-                    cores[1],
-                    w[1],
-                    n[0],
-                    event,
-                )
-            }),
-        )?);
-        relays.push(spawn(
-            "auto-estimator",
-            Box::new(move || {
-                relay::<MeasurementMsg, EstimateMsg>(
-                    run_id,
-                    ("auto-estimator", c2),
-                    cores[2],
-                    w[2],
-                    n[1],
-                    event,
-                )
-            }),
-        )?);
-        relays.push(spawn(
-            "auto-controller",
-            Box::new(move || {
-                relay::<EstimateMsg, CommandMsg>(
-                    run_id,
-                    ("auto-controller", c3),
-                    cores[3],
-                    w[3],
-                    n[2],
-                    event,
-                )
-            }),
-        )?);
+        if figures.is_err() {
+            // A broken ring (a thread gave up) is rebuilt for the next candidate.
+            ring = Ring::start(event);
+        }
+        out.push(Measured {
+            candidate,
+            figures: figures.map_err(|e| e.to_string()),
+        });
     }
-    let figures = head.join().map_err(|_| RingError::Thread("panicked"))?;
-    for r in relays {
-        r.join().map_err(|_| RingError::Thread("panicked"))??;
-    }
-    figures
+    out
 }
 
-/// The head's two channels: it says when the services exist, and hears
-/// each relay say that its ports are open.
-struct Ends {
-    ready: mpsc::Sender<()>,
-    connected: mpsc::Receiver<()>,
-}
-
-/// The orchestrator's role: create the services, wait for the three relays,
-/// then send a tick and wait for its command, round after round, until
-/// `until`; then STOP.
-fn head(
-    run_id: u64,
+/// What a role is told for one candidate.
+#[derive(Debug, Clone, Copy)]
+struct Order {
     core: Option<usize>,
     wait: WaitStrategy,
+    /// Whether its sends wake the next role (which blocks).
     notify: bool,
-    event: WakeEvent,
-    ends: Ends,
+    /// The head only: measure until then (and at least `MIN_ROUNDS`).
     until: Instant,
-) -> Result<Figures, RingError> {
-    if let Some(c) = core {
-        quad_wire::host::pin_to_core(c)?;
+}
+
+/// One role's thread, its orders and its answers (a relay answers `None`
+/// once set for an order; the head answers with the figures).
+struct Role {
+    orders: Sender<Order>,
+    answers: Receiver<Result<Option<Figures>, RingError>>,
+    thread: JoinHandle<()>,
+}
+
+impl Role {
+    fn spawn<F>(name: &str, body: F) -> Result<Self, RingError>
+    where
+        F: FnOnce(Receiver<Order>, &Sender<Result<Option<Figures>, RingError>>) + Send + 'static,
+    {
+        let (orders, order_rx) = mpsc::channel();
+        let (answer_tx, answers) = mpsc::channel();
+        let thread = std::thread::Builder::new()
+            .name(name.into())
+            .spawn(move || body(order_rx, &answer_tx))
+            .map_err(|_| RingError::Thread("cannot start"))?;
+        Ok(Role {
+            orders,
+            answers,
+            thread,
+        })
     }
-    let node = Node::new(run_id, "auto-orchestrator", event)?;
-    let _services = node.create_services(&RunLimits::default())?;
-    let mut out = node.outbox::<TickMsg>()?;
-    out.set_notify(notify);
-    let inbox = node.inbox::<CommandMsg>()?;
-    let _ = ends.ready.send(());
-    for _ in 0..3 {
-        ends.connected
+
+    fn answer(&self) -> Result<Option<Figures>, RingError> {
+        self.answers
             .recv_timeout(SILENT)
-            .map_err(|_| RingError::Thread("did not connect"))?;
+            .unwrap_or(Err(RingError::Thread("did not answer")))
     }
-    let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
-        .map_err(|_| RingError::Thread("histogram"))?;
-    let mut k = 0;
-    let result = loop {
-        if k >= WARM_UP_ROUNDS + MIN_ROUNDS && Instant::now() >= until {
-            break Ok(());
+}
+
+/// The four roles on one run's services. Dropping it ends the threads.
+struct Ring {
+    /// Orchestrator, plant, estimator, controller.
+    roles: Vec<Role>,
+}
+
+impl Ring {
+    /// Creates the services (the head) and opens every role's ports.
+    fn start(event: WakeEvent) -> Result<Self, RingError> {
+        let run_id = transport::unique_run_id();
+        let head = Role::spawn("auto-orchestrator", move |o, a| {
+            head(run_id, event, o, a);
+        })?;
+        head.answer()?;
+        let mut roles = vec![head];
+        roles.push(Role::spawn("auto-plant", move |o, a| {
+            relay::<TickMsg, MeasurementMsg>(run_id, "auto-plant", event, o, a);
+        })?);
+        roles.push(Role::spawn("auto-estimator", move |o, a| {
+            relay::<MeasurementMsg, EstimateMsg>(run_id, "auto-estimator", event, o, a);
+        })?);
+        roles.push(Role::spawn("auto-controller", move |o, a| {
+            relay::<EstimateMsg, CommandMsg>(run_id, "auto-controller", event, o, a);
+        })?);
+        for r in &roles[1..] {
+            r.answer()?;
         }
-        let sent = match out.send(TickMsg {
-            header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0),
-            ..Default::default()
-        }) {
-            Ok(s) => s,
-            Err(e) => break Err(e.into()),
+        Ok(Ring { roles })
+    }
+
+    /// One candidate's rounds for about `budget`: the relays are set first,
+    /// then the head goes round.
+    fn measure(&mut self, c: Candidate, budget: Duration) -> Result<Figures, RingError> {
+        let until = Instant::now() + budget;
+        let waits = c.wait.0;
+        let order = |i: usize| Order {
+            core: c.placement.cores[i],
+            wait: waits[i],
+            notify: waits[(i + 1) % 4].needs_notify(),
+            until,
         };
-        match inbox.recv(wait, Some(Instant::now() + SILENT)) {
-            Ok(Some(_)) => {}
-            Ok(None) => break Err(RingError::Thread("went silent")),
-            Err(e) => break Err(e.into()),
-        }
-        if k >= WARM_UP_ROUNDS {
-            let round_ns = wire::monotonic_ns().saturating_sub(sent.publish_ns).max(1);
-            if h.record(round_ns).is_err() {
-                break Err(RingError::Thread("took a round over the histogram's 60 s"));
+        for i in (0..4).rev() {
+            let role = &self.roles[i];
+            role.orders
+                .send(order(i))
+                .map_err(|_| RingError::Thread("hung up"))?;
+            if i > 0 {
+                role.answer()?;
             }
         }
-        k += 1;
+        self.roles[0]
+            .answer()?
+            .ok_or(RingError::Thread("measured nothing"))
+    }
+}
+
+impl Drop for Ring {
+    fn drop(&mut self) {
+        // Closing the order channels ends each thread's loop.
+        for r in std::mem::take(&mut self.roles) {
+            drop(r.orders);
+            let _ = r.thread.join();
+        }
+    }
+}
+
+fn pin(core: Option<usize>) -> Result<(), RingError> {
+    match core {
+        Some(c) => quad_wire::host::pin_to_core(c).map_err(|e| RingError::Pin(e.to_string())),
+        None => Ok(()),
+    }
+}
+
+/// The orchestrator's role: create the services, then for each order send a
+/// tick and wait for its command, round after round, then the END token.
+fn head(
+    run_id: u64,
+    event: WakeEvent,
+    orders: Receiver<Order>,
+    answers: &Sender<Result<Option<Figures>, RingError>>,
+) {
+    let set_up = || -> Result<_, RingError> {
+        let node = Node::new(run_id, "auto-orchestrator", event)?;
+        let services = node.create_services(&RunLimits::default())?;
+        let out = node.outbox::<TickMsg>()?;
+        let inbox = node.inbox::<CommandMsg>()?;
+        Ok((node, services, out, inbox))
     };
-    let mut stop = Header::new(who::ORCHESTRATOR, run_id, k, 0.0);
-    stop.flags = wire::flags::STOP;
-    let _ = out.send(TickMsg {
-        header: stop,
+    let (_node, _services, mut out, inbox) = match set_up() {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = answers.send(Err(e));
+            return;
+        }
+    };
+    let _ = answers.send(Ok(None));
+    while let Ok(o) = orders.recv() {
+        let r = pin(o.core).and_then(|()| {
+            out.set_notify(o.notify);
+            rounds(run_id, &out, &inbox, o)
+        });
+        if answers.send(r.map(Some)).is_err() {
+            return;
+        }
+    }
+}
+
+/// The head's rounds for one order, closed by the END token coming back.
+fn rounds(
+    run_id: u64,
+    out: &Outbox<TickMsg>,
+    inbox: &Inbox<CommandMsg>,
+    o: Order,
+) -> Result<Figures, RingError> {
+    let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
+        .map_err(|_| RingError::Thread("histogram"))?;
+    let tick = |k: u64| TickMsg {
+        header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0),
         ..Default::default()
-    });
-    result?;
+    };
+    let mut k = 0;
+    while k < WARM_UP_ROUNDS + MIN_ROUNDS || Instant::now() < o.until {
+        let sent = out.send(tick(k))?;
+        inbox
+            .recv(o.wait, Some(Instant::now() + SILENT))?
+            .ok_or(RingError::Thread("went silent"))?;
+        if k >= WARM_UP_ROUNDS {
+            let round_ns = wire::monotonic_ns().saturating_sub(sent.publish_ns).max(1);
+            h.record(round_ns)
+                .map_err(|_| RingError::Thread("took a round over the histogram's 60 s"))?;
+        }
+        k += 1;
+    }
+    out.send(tick(END))?;
+    loop {
+        let back = inbox
+            .recv(o.wait, Some(Instant::now() + SILENT))?
+            .ok_or(RingError::Thread("lost the end token"))?;
+        if back.header.tick == END {
+            break;
+        }
+    }
     Ok(Figures {
-        // Rounds follow one another without a gap: the rate is 1 / the mean round.
-        per_s: 1e9 / h.mean().max(1.0),
+        // Rounds follow one another without a gap: the rate is 1 / the
+        // median round (the mean would be the machine's: a few stalls of a
+        // millisecond among rounds of microseconds, which hit every shape alike).
+        per_s: 1e9 / (h.value_at_quantile(0.5).max(1) as f64),
         p50_ns: h.value_at_quantile(0.5),
         p99_ns: h.value_at_quantile(0.99),
         rounds: h.len(),
     })
 }
 
-/// A stage's role: pass every sample of `I` on as an `O` of the same tick, until STOP.
+/// A stage's role: for each order, pass every sample of `I` on as an `O` of
+/// the same tick until the END token (passed on too).
 fn relay<I, O>(
     run_id: u64,
-    (name, connected): (&str, mpsc::Sender<()>),
-    core: Option<usize>,
-    wait: WaitStrategy,
-    notify: bool,
+    name: &str,
     event: WakeEvent,
-) -> Result<(), RingError>
+    orders: Receiver<Order>,
+    answers: &Sender<Result<Option<Figures>, RingError>>,
+) where
+    I: WireMsg + ZeroCopySend,
+    O: WireMsg + ZeroCopySend + Default,
+{
+    let set_up = || -> Result<_, RingError> {
+        let node = Node::new(run_id, name, event)?;
+        let inbox = node.inbox::<I>()?;
+        let out = node.outbox::<O>()?;
+        Ok((node, inbox, out))
+    };
+    let (_node, inbox, mut out) = match set_up() {
+        Ok(p) => p,
+        Err(e) => {
+            let _ = answers.send(Err(e));
+            return;
+        }
+    };
+    let _ = answers.send(Ok(None));
+    while let Ok(o) = orders.recv() {
+        out.set_notify(o.notify);
+        let set = pin(o.core);
+        let failed = set.is_err();
+        if answers.send(set.map(|()| None)).is_err() || failed {
+            return;
+        }
+        if pass_on(&inbox, &out, o.wait).is_err() {
+            return;
+        }
+    }
+}
+
+/// Passes samples on until the END token has gone by.
+fn pass_on<I, O>(inbox: &Inbox<I>, out: &Outbox<O>, wait: WaitStrategy) -> Result<(), RingError>
 where
     I: WireMsg + ZeroCopySend,
     O: WireMsg + ZeroCopySend + Default,
 {
-    if let Some(c) = core {
-        quad_wire::host::pin_to_core(c)?;
-    }
-    let node = Node::new(run_id, name, event)?;
-    let inbox = node.inbox::<I>()?;
-    let mut out = node.outbox::<O>()?;
-    out.set_notify(notify);
-    let _ = connected.send(());
     loop {
-        let Some(v) = inbox.recv(wait, Some(Instant::now() + SILENT))? else {
-            return Err(RingError::Thread("heard nothing"));
-        };
+        let v = inbox
+            .recv(wait, Some(Instant::now() + SILENT))?
+            .ok_or(RingError::Thread("heard nothing"))?;
         let mut o = O::default();
         *o.header_mut() = *v.header();
         out.send(o)?;
-        if v.is_stop() {
+        if v.header().tick == END {
             return Ok(());
         }
     }
