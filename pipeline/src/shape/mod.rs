@@ -98,9 +98,21 @@ fn idles(wait: &Wait) -> bool {
     wait.0.iter().all(|w| w.needs_notify())
 }
 
+/// The orchestrator spinning alone on its core, the stages blocking on the
+/// other: in lockstep on some machines the fastest of all (41 149 against
+/// 28 954 ticks/s for alternate / yield in one bench on the AMD EPYC VM).
+const SPIN_BLOCK: Wait = Wait([
+    WaitStrategy::Spin,
+    WaitStrategy::Block,
+    WaitStrategy::Block,
+    WaitStrategy::Block,
+]);
+
 /// The candidates for `goal` on a machine of `cores` online cores, the run
 /// waiting with `wait`: one-core always; orch-alone and alternate with two
-/// cores or more; in real time with a busy budget each also yielding.
+/// cores or more; in real time with a busy budget each also yielding; in
+/// lockstep with the default wait (`yield`) and two cores or more also
+/// orch-alone with [`SPIN_BLOCK`].
 pub fn candidates(goal: Goal, cores: usize, wait: Wait) -> Vec<Candidate> {
     let preset = |n: &str| {
         Placement::PRESETS
@@ -117,10 +129,17 @@ pub fn candidates(goal: Goal, cores: usize, wait: Wait) -> Vec<Candidate> {
     if goal == Goal::Tail(CpuBudget::Busy) && wait != Wait::all(WaitStrategy::Yield) {
         waits.push(Wait::all(WaitStrategy::Yield));
     }
-    placements
+    let mut all: Vec<Candidate> = placements
         .iter()
         .flat_map(|&placement| waits.iter().map(move |&wait| Candidate { placement, wait }))
-        .collect()
+        .collect();
+    if goal == Goal::Rate && cores >= 2 && wait == Wait::all(WaitStrategy::Yield) {
+        all.extend(preset("orch-alone").map(|placement| Candidate {
+            placement,
+            wait: SPIN_BLOCK,
+        }));
+    }
+    all
 }
 
 /// The index of the best measured candidate for `goal`, `None` when none

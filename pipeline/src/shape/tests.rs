@@ -93,9 +93,12 @@ fn candidates_follow_the_cores_and_the_budget() {
         vec![
             cand("one-core", "yield"),
             cand("alternate", "yield"),
-            cand("orch-alone", "yield")
+            cand("orch-alone", "yield"),
+            cand("orch-alone", "spin,block,block,block")
         ]
     );
+    // A wait the user chose is kept: no spin-and-block candidate.
+    assert_eq!(candidates(Goal::Rate, 2, block_all).len(), 3);
     assert_eq!(
         candidates(Goal::Tail(CpuBudget::Idle), 8, block_all).len(),
         3
