@@ -4,9 +4,11 @@
 //! pipeline beside a busy test was seen to notice a dead stage only after
 //! 0.5 s.
 //!
-//! The rule is a readers-writer lock on one file in the target folder,
-//! taken with `flock(2)`, so it holds across threads (`cargo test`) and
-//! across processes (`cargo nextest`, one process per test) alike:
+//! The rule is a readers-writer lock on one file of the machine (in its
+//! temporary folder, not the target folder: two checkouts testing at once
+//! share the cores too), taken with `flock(2)`, so it holds across threads
+//! (`cargo test`) and across processes (`cargo nextest`, one process per
+//! test, or another checkout's suite) alike:
 //! [`shared`] for ordinary tests, [`exclusive`] for timing-sensitive ones.
 //! The kernel drops the lock when the holder exits, even when it panics or
 //! is killed, so a failed test never blocks the others.
@@ -22,7 +24,7 @@ pub struct Guard {
 }
 
 fn lock_path() -> PathBuf {
-    crate::bin_dir().join("e2e-tests.lock")
+    std::env::temp_dir().join("quadpipe-e2e-tests.lock")
 }
 
 fn lock(kind: libc::c_int) -> Guard {
