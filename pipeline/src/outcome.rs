@@ -24,8 +24,10 @@ pub struct Outcome {
     pub error: Option<PipelineError>,
     /// Wall time of the tick loop [s].
     pub loop_s: f64,
-    /// CLOCK_MONOTONIC [ns] at which the run's failure was noticed
-    /// (comparable with other processes' clocks: tests measure detection with it).
+    /// CLOCK_MONOTONIC [ns] at which the run's failure was noticed: when the
+    /// tick loop met it (a dead or silent stage), before anything is stopped
+    /// or written (comparable with other processes' clocks: tests measure
+    /// detection with it).
     pub error_noticed_ns: Option<u64>,
     /// When the tick loop started (for `loop_s` when a run ends early).
     pub(crate) loop_start: Option<Instant>,
@@ -44,6 +46,8 @@ pub struct Outcome {
     pub core_gaps: CoreGaps,
     /// The raw hop measured before the first tick: the run's floor (`None`: not measured).
     pub floor: Option<floor::Floor>,
+    /// The shape the run flew (placement, wait, event) and how it was settled.
+    pub settled: crate::shape::Settled,
 }
 
 /// What one process got of the real-time privileges asked for.

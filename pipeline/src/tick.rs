@@ -97,13 +97,15 @@ fn take_rt_privileges(
 /// The run's floor (`pipeline.floor_ms` of raw ping-pong, see
 /// [`super::floor`]) from the orchestrator's pinned thread; a floor that
 /// cannot be measured is a warning.
-fn measure_floor(p: &quad_flight::config::PipelineConfig) -> Option<super::floor::Floor> {
+fn measure_floor(cfg: &FlightConfig) -> Option<super::floor::Floor> {
+    let (p, event) = (&cfg.pipeline, cfg.wake_event().0);
     if p.floor_ms == 0 {
         return None;
     }
     let waits = p.wait.0;
     let budget = Duration::from_millis(p.floor_ms);
-    match super::floor::measure(budget, waits[0], p.placement.cores[1], waits[1]) {
+    let cores = p.placement.cores();
+    match super::floor::measure(budget, waits[0], cores[1], waits[1], event) {
         Ok(f) => Some(f),
         Err(e) => {
             eprintln!("orchestrator: warning: no floor measured: {e}");
@@ -164,7 +166,8 @@ impl<'a> TickLoop<'a> {
             controllers: 1 + usize::from(cfg.swap.is_some()),
             orchestrator_commands: p.on_stage_failure == FailurePolicy::Restart,
         };
-        let mut ports = Ports::open(spawner.run_id, &limits).map_err(StartError::Ports)?;
+        let mut ports =
+            Ports::open(spawner.run_id, &limits, cfg.wake_event().0).map_err(StartError::Ports)?;
         ports.ticks.set_notify(waits[1].needs_notify());
         let plan = ControllerPlan {
             kind: cfg.controller,
@@ -178,19 +181,19 @@ impl<'a> TickLoop<'a> {
         wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
         // The recorder starts unpinned and SCHED_OTHER, before the orchestrator
         // pins itself and turns real-time: on the first idle core, if any.
-        let idle = crate::probe::idle_cores(&p.placement.cores)
+        let idle = crate::probe::idle_cores(&p.placement.cores())
             .first()
             .copied();
         if let Err(e) = out.rows.start(idle) {
             eprintln!("orchestrator: cannot start the recorder thread: {e}");
         }
-        if let Some(c) = p.placement.cores[0] {
+        if let Some(c) = p.placement.cores()[0] {
             quad_wire::host::pin_to_core(c).map_err(StartError::Pin)?;
         }
         if p.rt_priority.is_some() || p.mlock() {
             out.rt = take_rt_privileges(p, children);
         }
-        out.floor = measure_floor(p);
+        out.floor = measure_floor(cfg);
         eprintln!(
             "orchestrator: run {:016x}: stages connected, flying {} ticks",
             spawner.run_id,
@@ -243,7 +246,11 @@ impl<'a> TickLoop<'a> {
                     self.restart(k, e)?;
                     continue;
                 }
-                Err(e) => return Err(e),
+                Err(e) => {
+                    // Noticed now: what follows (stopping threads, the record) is not detection.
+                    self.out.error_noticed_ns = Some(wire::monotonic_ns());
+                    return Err(e);
+                }
             };
             self.complete(k, samples);
             k += 1;

@@ -230,6 +230,25 @@ fn killed_controller_under_yield_stops_the_run_within_a_second() {
     stage_killed("controller", &["--wait", "yield"]);
 }
 
+/// Issue 19: a killed stage is noticed within 100 ms whatever shape the run
+/// flies: either wake-up event, blocking or yielding, each placement `auto`
+/// may choose (the defaults above fly `auto` with the futex event).
+#[test]
+fn a_killed_stage_is_noticed_under_every_event_and_placement() {
+    let _lock = e2e_tests::serial::exclusive();
+    for (stage, placement, wait, event) in [
+        ("controller", "one-core", "block", "socket"),
+        ("estimator", "alternate", "block", "futex"),
+        ("controller", "alternate", "yield", "socket"),
+        ("estimator", "orch-alone", "yield", "futex"),
+        ("plant", "orch-alone", "block", "futex"),
+    ] {
+        let ev = format!("pipeline.event={event}");
+        let extra = ["--placement", placement, "--wait", wait, "--set", &ev];
+        stage_killed(stage, &extra);
+    }
+}
+
 // ---------------------------------------------------------------------------
 // 2. The orchestrator is killed or interrupted.
 
@@ -671,6 +690,26 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
             "swap to unknown law",
             &["--swap-controller-at", "1", "--to", "lqr"],
             &["lqr"],
+        ),
+        (
+            "unknown placement",
+            &["--placement", "fastest"],
+            &["placement", "fastest", "auto"],
+        ),
+        (
+            "unknown event",
+            &["--set", "pipeline.event=pipe"],
+            &["pipeline.event", "pipe"],
+        ),
+        (
+            "unknown cpu budget",
+            &["--cpu-budget", "lazy"],
+            &["cpu_budget", "lazy"],
+        ),
+        (
+            "unknown placement in the config",
+            &["--set", "pipeline.placement=fastest"],
+            &["pipeline.placement", "fastest"],
         ),
     ];
     let mut failures = Vec::new();
