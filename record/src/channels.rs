@@ -1,7 +1,7 @@
-//! The flight's channels on a Foxglove [`Context`]: what `flight.mcap`
-//! ([`crate::mcap`]) and the live view ([`crate::live`]) both publish, built
-//! and filled by the same code so the file and the live view hold the same
-//! messages.
+//! The flight's channels ([`Topic`]) and their messages' bytes
+//! ([`Encoder`]): what `flight.mcap` ([`crate::mcap`]) and the live view
+//! ([`crate::live`]) both publish, encoded by the same code so the file and
+//! the live view hold the same messages.
 //!
 //! | topic | schema | what |
 //! |---|---|---|
@@ -26,14 +26,11 @@
 //! column of `Rz(psi) Ry(theta) Rx(phi)`; the quaternion is
 //! `q = qz(psi) qy(theta) qx(phi)` ([`quaternion_zyx`]).
 
-use std::io;
-use std::sync::Arc;
-
 use foxglove::schemas::{
     line_primitive, Color, FrameTransform, LinePrimitive, Point3, Pose, PoseInFrame, Quaternion,
     SceneEntity, SceneUpdate, Timestamp, Vector3,
 };
-use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema};
+use foxglove::{Encode, Schema};
 use quad_common::idx;
 
 use crate::proto::{self, MessageDef};
@@ -47,6 +44,87 @@ pub enum Streams {
     Flight,
     /// And the per-tick hop and compute times (`launch`).
     FlightAndTiming,
+}
+
+/// One channel of the flight (the table above), in the order the file declares them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic {
+    Pose,
+    Tf,
+    ReferencePose,
+    Trajectory,
+    State,
+    Measurement,
+    Estimate,
+    Command,
+    Reference,
+    Timing,
+}
+
+impl Topic {
+    /// Every topic, [`Topic::index`] order.
+    pub const ALL: [Topic; 10] = [
+        Topic::Pose,
+        Topic::Tf,
+        Topic::ReferencePose,
+        Topic::Trajectory,
+        Topic::State,
+        Topic::Measurement,
+        Topic::Estimate,
+        Topic::Command,
+        Topic::Reference,
+        Topic::Timing,
+    ];
+
+    /// The topics of `streams`.
+    pub fn of(streams: Streams) -> impl Iterator<Item = Topic> {
+        Self::ALL
+            .into_iter()
+            .filter(move |t| *t != Topic::Timing || streams == Streams::FlightAndTiming)
+    }
+
+    /// Its place in [`Topic::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Topic::Pose => "/pose",
+            Topic::Tf => "/tf",
+            Topic::ReferencePose => "/reference_pose",
+            Topic::Trajectory => "/trajectory",
+            Topic::State => "/state",
+            Topic::Measurement => "/measurement",
+            Topic::Estimate => "/estimate",
+            Topic::Command => "/command",
+            Topic::Reference => "/reference",
+            Topic::Timing => "/timing",
+        }
+    }
+
+    /// Its protobuf schema: the SDK's own descriptor for `foxglove.*`,
+    /// [`proto::descriptor_set`] (`descriptors`) for `quadpipe.v1.*`.
+    pub fn schema(self, descriptors: &[u8]) -> Option<Schema> {
+        let quad = |def: &MessageDef| {
+            Some(Schema::new(
+                def.full_name(),
+                "protobuf",
+                descriptors.to_vec(),
+            ))
+        };
+        match self {
+            Topic::Pose | Topic::ReferencePose => PoseInFrame::get_schema(),
+            Topic::Tf => FrameTransform::get_schema(),
+            Topic::Trajectory => SceneUpdate::get_schema(),
+            Topic::State => quad(&proto::TRUE_STATE),
+            Topic::Measurement => quad(&proto::MEASUREMENT),
+            Topic::Estimate => quad(&proto::ESTIMATE),
+            Topic::Command => quad(&proto::COMMAND),
+            Topic::Reference => quad(&proto::REFERENCE),
+            Topic::Timing => quad(&proto::TICK_TIMING),
+        }
+    }
 }
 
 /// Unit quaternion of the Z-Y-X Euler angles `(phi, theta, psi)` [rad]:
@@ -83,143 +161,111 @@ fn vector(p: [f64; 3]) -> Option<Vector3> {
     })
 }
 
-/// The `quadpipe.v1` channels.
-struct Quad {
-    state: Arc<RawChannel>,
-    meas: Arc<RawChannel>,
-    est: Arc<RawChannel>,
-    cmd: Arc<RawChannel>,
-    reference: Arc<RawChannel>,
-    timing: Option<Arc<RawChannel>>,
-}
-
-fn quad_channel(
-    ctx: &Arc<Context>,
-    topic: &str,
-    def: &MessageDef,
-    descriptors: &[u8],
-) -> io::Result<Arc<RawChannel>> {
-    ctx.channel_builder(topic)
-        .message_encoding("protobuf")
-        .schema(Schema::new(
-            def.full_name(),
-            "protobuf",
-            descriptors.to_vec(),
-        ))
-        .build_raw()
-        .map_err(io::Error::other)
-}
-
-impl Quad {
-    fn add(ctx: &Arc<Context>, streams: Streams) -> io::Result<Self> {
-        let d = proto::descriptor_set();
-        Ok(Quad {
-            state: quad_channel(ctx, "/state", &proto::TRUE_STATE, &d)?,
-            meas: quad_channel(ctx, "/measurement", &proto::MEASUREMENT, &d)?,
-            est: quad_channel(ctx, "/estimate", &proto::ESTIMATE, &d)?,
-            cmd: quad_channel(ctx, "/command", &proto::COMMAND, &d)?,
-            reference: quad_channel(ctx, "/reference", &proto::REFERENCE, &d)?,
-            timing: match streams {
-                Streams::Flight => None,
-                Streams::FlightAndTiming => {
-                    Some(quad_channel(ctx, "/timing", &proto::TICK_TIMING, &d)?)
-                }
-            },
-        })
-    }
-}
-
-/// Every channel of the flight on one context, and the buffers to fill them.
-pub struct FlightChannels {
-    pose: Channel<PoseInFrame>,
-    tf: Channel<FrameTransform>,
-    reference_pose: Channel<PoseInFrame>,
-    trajectory: Channel<SceneUpdate>,
-    quad: Quad,
+/// Encodes a tick's messages, allocation-free: the `foxglove.*` messages
+/// are kept (their frame names allocated once) and only their numbers set;
+/// every message is encoded into one reused buffer and handed on at once.
+pub struct Encoder {
+    pose: PoseInFrame,
+    tf: FrameTransform,
+    reference_pose: PoseInFrame,
     /// One message's bytes, reused.
     buf: Vec<u8>,
     /// Its values, reused.
     values: Vec<f64>,
 }
 
-impl FlightChannels {
-    /// Declare the channels of `streams` on `ctx`.
-    pub fn new(ctx: &Arc<Context>, streams: Streams) -> io::Result<Self> {
-        Ok(FlightChannels {
-            pose: ctx.channel_builder("/pose").build(),
-            tf: ctx.channel_builder("/tf").build(),
-            reference_pose: ctx.channel_builder("/reference_pose").build(),
-            trajectory: ctx.channel_builder("/trajectory").build(),
-            quad: Quad::add(ctx, streams)?,
-            buf: Vec::with_capacity(256),
+impl Default for Encoder {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Encode `m` into `buf` (cleared first) and hand it to `out` as `topic`.
+fn emit<M: Encode>(buf: &mut Vec<u8>, topic: Topic, m: &M, out: &mut impl FnMut(Topic, &[u8])) {
+    buf.clear();
+    // A Vec grows as needed: encoding into it cannot fail.
+    let _ = m.encode(buf);
+    out(topic, buf);
+}
+
+fn pose_in(frame: &str) -> PoseInFrame {
+    PoseInFrame {
+        timestamp: stamp(0),
+        frame_id: frame.into(),
+        pose: Some(Pose {
+            position: vector([0.0; 3]),
+            orientation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
+        }),
+    }
+}
+
+impl Encoder {
+    pub fn new() -> Self {
+        Encoder {
+            pose: pose_in("world"),
+            tf: FrameTransform {
+                timestamp: stamp(0),
+                parent_frame_id: "world".into(),
+                child_frame_id: "body".into(),
+                translation: vector([0.0; 3]),
+                rotation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
+            },
+            reference_pose: pose_in("world"),
+            buf: Vec::with_capacity(1024),
             values: Vec::with_capacity(32),
-        })
-    }
-
-    /// Log `line` (the reference path, [`reference_line`]) on `/trajectory` at `t_ns`.
-    pub fn log_path(&self, line: &SceneUpdate, t_ns: u64) {
-        self.trajectory.log_with_time(line, t_ns);
-    }
-
-    fn quad(&mut self, which: fn(&Quad) -> &Arc<RawChannel>, def: &MessageDef, r: &Row, t: u64) {
-        let ch = which(&self.quad);
-        if ch.has_sinks() {
-            def.encode_f64(r.tick, &self.values, &mut self.buf);
-            ch.log_with_meta(&self.buf, PartialMetadata::with_log_time(t));
         }
     }
 
-    /// Log the messages of one tick's row on every flight channel; how many.
-    pub fn log_row(&mut self, r: &Row) -> u64 {
-        let t = nanos(r.t_s);
-        let x = &r.truth;
-        let q = quaternion_zyx(x[idx::PHI], x[idx::THETA], x[idx::PSI]);
-        let at = vector([x[idx::X], x[idx::Y], x[idx::Z]]);
-        let pose = PoseInFrame {
-            timestamp: stamp(t),
-            frame_id: "world".into(),
-            pose: Some(Pose {
-                position: at,
-                orientation: Some(q),
-            }),
-        };
-        self.pose.log_with_time(&pose, t);
-        let tf = FrameTransform {
-            timestamp: stamp(t),
-            parent_frame_id: "world".into(),
-            child_frame_id: "body".into(),
-            translation: at,
-            rotation: Some(q),
-        };
-        self.tf.log_with_time(&tf, t);
-        let reference_pose = PoseInFrame {
-            timestamp: stamp(t),
-            frame_id: "world".into(),
-            pose: Some(Pose {
-                position: vector(r.reference.pos),
-                orientation: Some(quaternion_zyx(0.0, 0.0, 0.0)),
-            }),
-        };
-        self.reference_pose.log_with_time(&reference_pose, t);
-        let mut put = |which, def: &MessageDef, values: &dyn Fn(&mut Vec<f64>)| {
-            self.values.clear();
-            values(&mut self.values);
-            self.quad(which, def, r, t);
-        };
-        put(|q| &q.state, &proto::TRUE_STATE, &|v| true_state(r, v));
-        put(|q| &q.meas, &proto::MEASUREMENT, &|v| measurement(r, v));
-        put(|q| &q.est, &proto::ESTIMATE, &|v| estimate(r, v));
-        put(|q| &q.cmd, &proto::COMMAND, &|v| command(r, v));
-        put(|q| &q.reference, &proto::REFERENCE, &|v| reference(r, v));
-        8
+    /// `line` (the reference path, [`reference_line`]) encoded for `/trajectory`.
+    pub fn path(&mut self, line: &SceneUpdate, out: &mut impl FnMut(Topic, &[u8])) {
+        emit(&mut self.buf, Topic::Trajectory, line, out);
     }
 
-    /// Log tick `tick`'s hop and compute times at `t_s` [s] (`launch`);
-    /// channels without `/timing` ignore them. How many messages: 0 or 1.
-    pub fn log_latencies(&mut self, tick: u64, t_s: f64, l: &TickLatencies) -> u64 {
-        let Some(channel) = &self.quad.timing else {
-            return 0;
-        };
+    fn quad(
+        &mut self,
+        topic: Topic,
+        def: &MessageDef,
+        r: &Row,
+        fill: fn(&Row, &mut Vec<f64>),
+        out: &mut impl FnMut(Topic, &[u8]),
+    ) {
+        self.values.clear();
+        fill(r, &mut self.values);
+        def.encode_f64(r.tick, &self.values, &mut self.buf);
+        out(topic, &self.buf);
+    }
+
+    /// Encode the 8 messages of one tick's row, handing each to `out`, all at `t_k`.
+    pub fn row(&mut self, r: &Row, out: &mut impl FnMut(Topic, &[u8])) {
+        let t = stamp(nanos(r.t_s));
+        let x = &r.truth;
+        let q = Some(quaternion_zyx(x[idx::PHI], x[idx::THETA], x[idx::PSI]));
+        let at = vector([x[idx::X], x[idx::Y], x[idx::Z]]);
+        let m = &mut self.pose;
+        m.timestamp = t;
+        m.pose = Some(Pose {
+            position: at,
+            orientation: q,
+        });
+        emit(&mut self.buf, Topic::Pose, m, out);
+        let m = &mut self.tf;
+        (m.timestamp, m.translation, m.rotation) = (t, at, q);
+        emit(&mut self.buf, Topic::Tf, m, out);
+        let m = &mut self.reference_pose;
+        m.timestamp = t;
+        if let Some(p) = &mut m.pose {
+            p.position = vector(r.reference.pos);
+        }
+        emit(&mut self.buf, Topic::ReferencePose, m, out);
+        self.quad(Topic::State, &proto::TRUE_STATE, r, true_state, out);
+        self.quad(Topic::Measurement, &proto::MEASUREMENT, r, measurement, out);
+        self.quad(Topic::Estimate, &proto::ESTIMATE, r, estimate, out);
+        self.quad(Topic::Command, &proto::COMMAND, r, command, out);
+        self.quad(Topic::Reference, &proto::REFERENCE, r, reference, out);
+    }
+
+    /// Encode tick `tick`'s hop and compute times for `/timing` (`launch`).
+    pub fn latencies(&mut self, tick: u64, l: &TickLatencies, out: &mut impl FnMut(Topic, &[u8])) {
         let ns = |m| l.get(m).unwrap_or(0);
         let values = [
             ns(Metric::HopOrchestratorToPlant),
@@ -233,8 +279,7 @@ impl FlightChannels {
             ns(Metric::StartJitter),
         ];
         proto::TICK_TIMING.encode_u64(tick, &values, &mut self.buf);
-        channel.log_with_meta(&self.buf, PartialMetadata::with_log_time(nanos(t_s)));
-        1
+        out(Topic::Timing, &self.buf);
     }
 }
 

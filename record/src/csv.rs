@@ -1,8 +1,8 @@
 //! `trajectory.csv`: one row per tick, and its typed streaming reader.
 //! `sim` and `launch` both write through [`format_row`] (from
 //! [`super::FlightRecord`]), so equal rows give byte-identical files. Floats
-//! are written in Rust's shortest round-trip form, so the file holds the
-//! exact bits and [`RowReader`] gets them back.
+//! are written in their shortest round-trip form (`zmij`), so the file holds
+//! the exact bits and [`RowReader`] gets them back.
 
 use std::io::{self, BufRead};
 use std::path::Path;
@@ -40,36 +40,31 @@ pub fn header() -> Vec<String> {
 }
 
 /// Append one row's fields to `out` (no allocation beyond `out`'s growth).
+/// Floats in their shortest round-trip form (`zmij`, the formatter
+/// `serde_json` uses, much faster than `std::fmt`'s); NaN and the
+/// infinities as `std::fmt` writes them.
 pub fn format_row(r: &Row, out: &mut String) {
-    use std::fmt::Write as _;
-    fn push(out: &mut String, v: f64) {
-        let _ = write!(out, ",{v}");
-    }
-    let _ = write!(out, "{}", r.tick);
-    let out = &mut *out;
-    push(out, r.t_s);
-    for v in r.truth.iter() {
-        push(out, *v);
-    }
-    for v in r.est.angles.iter().chain(r.est.rates.iter()) {
-        push(out, *v);
-    }
-    for v in r.meas.angles {
-        push(out, v);
-    }
-    for v in r.cmd.u {
-        push(out, v);
-    }
-    push(out, r.omega);
-    for v in r.reference.pos {
-        push(out, v);
-    }
-    for v in r.cmd.angle_ref {
-        push(out, v);
-    }
-    for v in r.cmd.sliding {
-        push(out, v);
-    }
+    out.push_str(itoa::Buffer::new().format(r.tick));
+    let mut f = zmij::Buffer::new();
+    let mut push = |v: f64| {
+        out.push(',');
+        out.push_str(f.format(v));
+    };
+    push(r.t_s);
+    r.truth.iter().for_each(|v| push(*v));
+    r.est
+        .angles
+        .iter()
+        .chain(&r.est.rates)
+        .for_each(|v| push(*v));
+    r.meas.angles.iter().chain(&r.cmd.u).for_each(|v| push(*v));
+    push(r.omega);
+    r.reference
+        .pos
+        .iter()
+        .chain(&r.cmd.angle_ref)
+        .for_each(|v| push(*v));
+    r.cmd.sliding.iter().for_each(|v| push(*v));
     out.push('\n');
 }
 
@@ -223,6 +218,31 @@ mod tests {
             (b.cmd.angle_ref, b.cmd.sliding),
             (r.cmd.angle_ref, r.cmd.sliding)
         );
+    }
+
+    #[test]
+    fn every_float_reads_back_with_its_bits() {
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        let mut specials = vec![0.0, -0.0, 1.0, -1.0, 0.1, 1e-7, 1e16, 123456789.0];
+        specials.extend([f64::MIN_POSITIVE, f64::MAX, f64::MIN, f64::EPSILON, 5e-324]);
+        specials.extend([f64::INFINITY, f64::NEG_INFINITY]);
+        let mut r = Row::zeroed();
+        for i in 0..200_000 {
+            // xorshift64 over raw bit patterns: every exponent, subnormals too.
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let v = specials.get(i).copied().unwrap_or(f64::from_bits(x));
+            r.truth[i % 12] = v;
+            let mut line = String::new();
+            format_row(&r, &mut line);
+            let field = line.trim_end().split(',').nth(2 + i % 12).expect("field");
+            let back: f64 = field.parse().expect("parses");
+            assert!(
+                back.to_bits() == v.to_bits() || (v.is_nan() && back.is_nan()),
+                "{v:e} written as {field}"
+            );
+        }
     }
 
     #[test]

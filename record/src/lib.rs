@@ -10,6 +10,7 @@
 //! * [`decimate`]: the bounded series of rows the figures are drawn from;
 //! * [`channels`]: the flight's Foxglove channels, shared by the file and the live view;
 //! * [`mcap`]: `flight.mcap`, every stream as protobuf in zstd chunks, for Foxglove;
+//! * [`mcap_file`]: the small MCAP writer under it;
 //! * [`live`]: the live view, the same channels served over Foxglove's WebSocket protocol;
 //! * [`proto`]: the explicit, versioned `quadpipe.v1` protobuf schema;
 //! * [`outputs`]: finishing a run's files (`metrics.json`).
@@ -19,6 +20,7 @@ pub mod csv;
 pub mod decimate;
 pub mod live;
 pub mod mcap;
+pub mod mcap_file;
 pub mod outputs;
 pub mod proto;
 pub mod sink;

@@ -27,9 +27,9 @@ use std::time::{Duration, Instant};
 
 use foxglove::schemas::SceneUpdate;
 use foxglove::websocket::{Capability, ChannelView, Client, ServerListener};
-use foxglove::{Context, WebSocketServer, WebSocketServerHandle};
+use foxglove::{Context, PartialMetadata, RawChannel, WebSocketServer, WebSocketServerHandle};
 
-use crate::channels::{nanos, reference_line, FlightChannels, Streams};
+use crate::channels::{nanos, reference_line, Encoder, Streams, Topic};
 use quad_flight::Row;
 use quad_latency::TickLatencies;
 
@@ -93,11 +93,40 @@ pub fn stride(rate_hz: f64, dt_s: f64) -> u64 {
     (1.0 / (rate_hz * dt_s)).round().max(1.0) as u64
 }
 
+/// The view's channels on its own context, one per [`Topic`] it serves.
+struct Channels([Option<Arc<RawChannel>>; Topic::ALL.len()]);
+
+impl Channels {
+    fn new(ctx: &Arc<Context>, streams: Streams) -> std::io::Result<Self> {
+        let descriptors = crate::proto::descriptor_set();
+        let mut all: [Option<Arc<RawChannel>>; Topic::ALL.len()] = Default::default();
+        for topic in Topic::of(streams) {
+            let ch = ctx
+                .channel_builder(topic.name())
+                .message_encoding("protobuf")
+                .schema(topic.schema(&descriptors))
+                .build_raw()
+                .map_err(std::io::Error::other)?;
+            all[topic.index()] = Some(ch);
+        }
+        Ok(Channels(all))
+    }
+
+    fn log(&self, topic: Topic, t_ns: u64, data: &[u8]) {
+        if let Some(ch) = &self.0[topic.index()] {
+            if ch.has_sinks() {
+                ch.log_with_meta(data, PartialMetadata::with_log_time(t_ns));
+            }
+        }
+    }
+}
+
 /// A running live view (its server, runtime and channels).
 pub struct LiveView {
     /// The view's own context: its channels reach only its server.
     _ctx: Arc<Context>,
-    channels: FlightChannels,
+    channels: Channels,
+    encoder: Encoder,
     server: Option<WebSocketServerHandle>,
     runtime: Option<tokio::runtime::Runtime>,
     subscribed: Arc<Subscribed>,
@@ -131,7 +160,7 @@ impl LiveView {
             .build()
             .map_err(LiveError::Runtime)?;
         let ctx = Context::new();
-        let channels = FlightChannels::new(&ctx, streams).map_err(LiveError::Channels)?;
+        let channels = Channels::new(&ctx, streams).map_err(LiveError::Channels)?;
         let subscribed = Arc::new(Subscribed::default());
         let server = WebSocketServer::new()
             .name("quadpipe")
@@ -150,6 +179,7 @@ impl LiveView {
         Ok(LiveView {
             _ctx: ctx,
             channels,
+            encoder: Encoder::new(),
             server: Some(server),
             runtime: Some(runtime),
             subscribed,
@@ -199,17 +229,22 @@ impl LiveView {
         if let Some(s) = &self.server {
             s.broadcast_time(t);
         }
+        let ch = &self.channels;
+        let mut log = |topic, data: &[u8]| ch.log(topic, t, data);
         if self.served.is_multiple_of(PATH_EVERY) {
-            self.channels.log_path(&self.path, t);
+            self.encoder.path(&self.path, &mut log);
         }
-        self.channels.log_row(r);
+        self.encoder.row(r, &mut log);
         self.served += 1;
     }
 
     /// Serve tick `tick`'s hop and compute times if it is one of the view's.
     pub fn push_latencies(&mut self, tick: u64, t_s: f64, l: &TickLatencies) {
         if tick.is_multiple_of(self.stride) {
-            self.channels.log_latencies(tick, t_s, l);
+            let ch = &self.channels;
+            let t = nanos(t_s);
+            self.encoder
+                .latencies(tick, l, &mut |topic, data| ch.log(topic, t, data));
         }
     }
 

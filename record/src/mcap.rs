@@ -1,139 +1,161 @@
 //! `flight.mcap`: the flight as an MCAP log in the field's own encoding,
-//! written with Foxglove's SDK (`foxglove` crate): protobuf messages in
-//! zstd-compressed chunks, stamped with the simulated time `t_k` [ns] as log
-//! and publish time. Foxglove opens it with no setup. The channels and their
-//! schemas are [`crate::channels`]'; the reference path is logged once on
-//! `/trajectory` at t = 0.
+//! written with the `mcap` crate: protobuf messages in zstd-compressed
+//! chunks, stamped with the simulated time `t_k` [ns] as log and publish
+//! time. Foxglove opens it with no setup. The channels, their schemas and
+//! the messages' bytes are [`crate::channels`]' (the live view serves the
+//! same bytes); the reference path is logged once on `/trajectory` at t = 0.
 //!
 //! Every channel but `/timing` holds values of the deterministic flight, so
 //! `sim` and `launch` write the same messages on them, and the same flight
 //! gives the same file.
 //!
-//! Why the SDK and not the `mcap` crate alone: it brings the `foxglove.*`
-//! protobuf schemas (the same descriptors the app knows), one set of
-//! channels for the file and the live WebSocket view, and the same zstd
-//! writer underneath (it is built on the `mcap` crate). Measured on main's
-//! content (issue 17): the SDK's protobuf in zstd chunks 709 B/tick, the
-//! project's own messages in zstd chunks 919 B/tick, JSON uncompressed 3204.
+//! Why the `mcap` crate and not Foxglove's SDK (`foxglove` crate, which is
+//! built on it and still serves the live view): the SDK's per-message path
+//! (channel and sink lookups, a mutex, its own buffers) and its zstd level 3
+//! made the recorder thread several times slower than the flight loop. Here
+//! each message goes from one reused buffer straight to the writer, and zstd
+//! runs at [`ZSTD_LEVEL`] 1 (as small a file as level 3 on these values, in
+//! about half the time). Measured side by side: `cargo run --release -p
+//! quad-record --example log_backends` (the README's flight-log table).
 //!
 //! Where it runs: on the recorder thread ([`crate::sink`]), never the tick
-//! thread; zstd compresses as the chunk fills, on that thread
-//! (`compression_threads(0)`: no worker threads of its own). Each logger is
-//! its own Foxglove [`Context`], so two flights in one process never mix.
+//! thread; zstd compresses as the chunk fills, on that thread (no worker
+//! threads of its own).
 //!
 //! Memory: one open chunk (compressed as it is written) and, for the summary
 //! written at the end, one index entry per finished chunk ([`CHUNK_BYTES`]).
 
+#[cfg(test)]
+use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{self, BufWriter, Seek, SeekFrom, Write};
+use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
 
-use foxglove::{Context, McapCompression, McapWriteOptions, McapWriterHandle};
-
+use crate::channels::{nanos, reference_line, Encoder, Topic};
 pub use crate::channels::{quaternion_zyx, Streams};
-use crate::channels::{reference_line, FlightChannels};
+use crate::mcap_file::Writer;
 use quad_flight::Row;
 use quad_latency::TickLatencies;
 
 /// Target size of one chunk, before compression [bytes]. Foxglove and the
 /// MCAP readers load one chunk at a time; larger chunks compress better.
-const CHUNK_BYTES: u64 = 2 << 20;
+pub const CHUNK_BYTES: usize = 1 << 20;
+/// The chunks' zstd level.
+pub const ZSTD_LEVEL: i32 = 1;
 
-/// The file under the MCAP writer: keeps the first write error, which the
-/// SDK only logs, for [`McapLog::finish`] to report.
-struct Watched {
-    file: BufWriter<File>,
-    error: Arc<Mutex<Option<io::Error>>>,
+/// The MCAP writer and what a message needs besides its bytes.
+struct Channels {
+    writer: Writer<BufWriter<File>>,
+    /// The MCAP channel id of each [`Topic`] (by [`Topic::index`]), if the log has it.
+    ids: [Option<u16>; Topic::ALL.len()],
+    /// The last sequence number written on each (from 1, as the SDK counts).
+    seq: [u32; Topic::ALL.len()],
+    /// The first write error; nothing is written after it.
+    error: Option<io::Error>,
+    messages: u64,
 }
 
-impl Watched {
-    fn keep<T>(&self, r: io::Result<T>) -> io::Result<T> {
-        if let Err(e) = &r {
-            if let Ok(mut first) = self.error.lock() {
-                first.get_or_insert_with(|| io::Error::new(e.kind(), e.to_string()));
-            }
+impl Channels {
+    fn write(&mut self, topic: Topic, t_ns: u64, data: &[u8]) {
+        let i = topic.index();
+        let (Some(channel_id), None) = (self.ids[i], &self.error) else {
+            return;
+        };
+        self.seq[i] += 1;
+        match self.writer.write(channel_id, self.seq[i], t_ns, data) {
+            Ok(()) => self.messages += 1,
+            Err(e) => self.error = Some(e),
         }
-        r
-    }
-}
-
-impl Write for Watched {
-    fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-        let r = self.file.write(buf);
-        self.keep(r)
-    }
-    fn flush(&mut self) -> io::Result<()> {
-        let r = self.file.flush();
-        self.keep(r)
-    }
-}
-
-impl Seek for Watched {
-    fn seek(&mut self, pos: SeekFrom) -> io::Result<u64> {
-        let r = self.file.seek(pos);
-        self.keep(r)
     }
 }
 
 /// `flight.mcap`, written while the flight runs (on the recorder thread).
 pub struct McapLog {
-    /// The log's own Foxglove context: its channels log only while it lives.
-    _ctx: Arc<Context>,
     /// `None` once finished.
-    writer: Option<McapWriterHandle<Watched>>,
-    error: Arc<Mutex<Option<io::Error>>>,
+    channels: Option<Channels>,
+    encoder: Encoder,
     path: PathBuf,
-    channels: FlightChannels,
-    /// Messages logged while the file was open.
-    messages: u64,
 }
 
 impl McapLog {
     /// Create `path`, declare its channels and log the reference path
     /// `path_m` (points in `world` [m]) on `/trajectory` at t = 0.
     pub fn create(path: &Path, streams: Streams, path_m: &[[f64; 3]]) -> io::Result<Self> {
-        let error = Arc::new(Mutex::new(None));
-        let file = Watched {
-            file: BufWriter::with_capacity(1 << 16, File::create(path)?),
-            error: error.clone(),
-        };
-        let ctx = Context::new();
-        let opts = McapWriteOptions::new()
-            .compression(Some(McapCompression::Zstd))
-            .compression_threads(0)
-            .chunk_size(Some(CHUNK_BYTES))
-            .profile("");
-        let writer = ctx
-            .mcap_writer_with_options(opts)
-            .create(file)
-            .map_err(io::Error::other)?;
-        let channels = FlightChannels::new(&ctx, streams)?;
-        channels.log_path(&reference_line(path_m), 0);
-        Ok(McapLog {
-            _ctx: ctx,
-            writer: Some(writer),
-            error,
+        Self::with_level(path, streams, path_m, ZSTD_LEVEL, CHUNK_BYTES)
+    }
+
+    /// [`McapLog::create`] with chunks of `chunk_bytes` at zstd level
+    /// `level` (0: zstd's default, 3; negative: its fast levels).
+    pub fn with_level(
+        path: &Path,
+        streams: Streams,
+        path_m: &[[f64; 3]],
+        level: i32,
+        chunk_bytes: usize,
+    ) -> io::Result<Self> {
+        let library = concat!("quadpipe ", env!("CARGO_PKG_VERSION"));
+        let file = BufWriter::with_capacity(1 << 16, File::create(path)?);
+        let mut writer = Writer::new(file, library, level, chunk_bytes)?;
+        let descriptors = crate::proto::descriptor_set();
+        let mut ids = [None; Topic::ALL.len()];
+        let mut schemas: Vec<(String, u16)> = Vec::new();
+        for topic in Topic::of(streams) {
+            let schema_id = match topic.schema(&descriptors) {
+                // One schema record per schema (/pose and /reference_pose share one).
+                Some(s) => match schemas.iter().find(|(name, _)| *name == s.name) {
+                    Some((_, id)) => *id,
+                    None => {
+                        let id = writer.add_schema(&s.name, &s.encoding, &s.data)?;
+                        schemas.push((s.name, id));
+                        id
+                    }
+                },
+                None => 0,
+            };
+            ids[topic.index()] = Some(writer.add_channel(schema_id, topic.name(), "protobuf")?);
+        }
+        let mut log = McapLog {
+            channels: Some(Channels {
+                writer,
+                ids,
+                seq: [0; Topic::ALL.len()],
+                error: None,
+                messages: 0,
+            }),
+            encoder: Encoder::new(),
             path: path.to_path_buf(),
-            channels,
-            messages: 0,
-        })
+        };
+        let line = reference_line(path_m);
+        if let Some(c) = &mut log.channels {
+            log.encoder
+                .path(&line, &mut |topic, data| c.write(topic, 0, data));
+            c.messages = 0;
+        }
+        Ok(log)
     }
 
     /// Messages written so far (the `/trajectory` line not counted).
     pub fn messages(&self) -> u64 {
-        self.messages
+        self.channels.as_ref().map_or(0, |c| c.messages)
     }
 
     /// Write the messages of one tick's row on every flight channel.
     pub fn push(&mut self, r: &Row) {
-        self.messages += self.channels.log_row(r);
+        if let Some(c) = &mut self.channels {
+            let t = nanos(r.t_s);
+            self.encoder
+                .row(r, &mut |topic, data| c.write(topic, t, data));
+        }
     }
 
-    /// Write tick `tick`'s hop and compute times (`launch`); a log without
-    /// the timing channel ignores them.
+    /// Write tick `tick`'s hop and compute times at `t_s` [s] (`launch`); a
+    /// log without the timing channel ignores them.
     pub fn push_latencies(&mut self, tick: u64, t_s: f64, l: &TickLatencies) {
-        self.messages += self.channels.log_latencies(tick, t_s, l);
+        if let Some(c) = &mut self.channels {
+            let t = nanos(t_s);
+            self.encoder
+                .latencies(tick, l, &mut |topic, data| c.write(topic, t, data));
+        }
     }
 
     /// Close the last chunk, write the summary (indexes, statistics) and
@@ -142,15 +164,99 @@ impl McapLog {
     pub fn finish(&mut self) -> io::Result<()> {
         let path = self.path.display();
         let err = |e: &dyn std::fmt::Display| io::Error::other(format!("writing {path}: {e}"));
-        let Some(w) = self.writer.take() else {
+        let Some(mut c) = self.channels.take() else {
             return Ok(());
         };
-        let mut file = w.close().map_err(|e| err(&e))?;
-        file.flush().map_err(|e| err(&e))?;
-        let first = self.error.lock().ok().and_then(|mut e| e.take());
-        match first {
-            Some(e) => Err(err(&e)),
-            None => Ok(()),
+        if let Some(e) = c.error.take() {
+            return Err(err(&e));
         }
+        c.writer.finish().map(drop).map_err(|e| err(&e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use quad_flight::config::{self, parse_set, Overrides, Scenario};
+    use quad_latency::Metric;
+
+    /// A log written here reads back, CRCs checked, with the `mcap` crate's
+    /// reader: the same bytes, topics, schemas, sequences and times as the
+    /// encoder gives, every message once, and a summary that indexes them.
+    #[test]
+    fn the_log_reads_back_with_the_mcap_crate_message_for_message() {
+        let o = Overrides {
+            scenario: Some(Scenario::C),
+            config_file: None,
+            sets: vec![parse_set("duration_s=3").expect("set")],
+        };
+        let cfg = config::load(&o).expect("config");
+        let (rows, err) = quad_flight::run(&cfg);
+        assert!(err.is_none());
+        let dir = std::env::temp_dir().join(format!("record-mcap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let path = dir.join("flight.mcap");
+        let path_m = crate::reference_path(&cfg);
+        // Small chunks: many of them, and messages of one tick across two.
+        let mut log = McapLog::with_level(&path, Streams::FlightAndTiming, &path_m, 1, 20_000)
+            .expect("create");
+        let mut want: Vec<(&str, u64, Vec<u8>)> = Vec::new();
+        let mut enc = Encoder::new();
+        enc.path(&reference_line(&path_m), &mut |t, d| {
+            want.push((t.name(), 0, d.to_vec()))
+        });
+        let mut l = TickLatencies::default();
+        for r in &rows {
+            log.push(r);
+            l.set(Metric::EndToEnd, 1000 + r.tick);
+            log.push_latencies(r.tick, r.t_s, &l);
+            let t = nanos(r.t_s);
+            enc.row(r, &mut |topic, d| want.push((topic.name(), t, d.to_vec())));
+            enc.latencies(r.tick, &l, &mut |topic, d| {
+                want.push((topic.name(), t, d.to_vec()))
+            });
+        }
+        assert_eq!(log.messages(), rows.len() as u64 * 9);
+        log.finish().expect("finish");
+        let bytes = std::fs::read(&path).expect("read");
+        let opts = mcap::read::Options::ValidateChunkCrcs.into();
+        let mut seq: BTreeMap<String, u32> = BTreeMap::new();
+        let mut got = 0;
+        for (m, w) in mcap::MessageStream::new_with_options(&bytes, opts)
+            .expect("stream")
+            .zip(&want)
+        {
+            let m = m.expect("a message");
+            assert_eq!((m.channel.topic.as_str(), m.log_time), (w.0, w.1));
+            assert_eq!((m.publish_time, &m.data[..]), (w.1, &w.2[..]));
+            let s = seq.entry(m.channel.topic.clone()).or_insert(0);
+            *s += 1;
+            assert_eq!(m.sequence, *s, "{}", w.0);
+            let schema = m.channel.schema.as_ref().expect("a schema");
+            assert_eq!(schema.encoding, "protobuf");
+            assert_eq!(m.channel.message_encoding, "protobuf");
+            got += 1;
+        }
+        assert_eq!(got, want.len());
+        let s = mcap::Summary::read(&bytes)
+            .expect("summary")
+            .expect("has one");
+        let stats = s.stats.clone().expect("statistics");
+        assert_eq!(stats.message_count, want.len() as u64);
+        assert_eq!((stats.channel_count, stats.schema_count), (10, 9));
+        assert_eq!(stats.chunk_count as usize, s.chunk_indexes.len());
+        assert!(
+            s.chunk_indexes.len() > 10,
+            "{} chunks",
+            s.chunk_indexes.len()
+        );
+        let mut indexed = 0;
+        for ci in &s.chunk_indexes {
+            indexed += s.stream_chunk(&bytes, ci).expect("chunk").count();
+            let mi = s.read_message_indexes(&bytes, ci).expect("message indexes");
+            assert!(!mi.is_empty());
+        }
+        assert_eq!(indexed, want.len());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

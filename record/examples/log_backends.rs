@@ -1,0 +1,224 @@
+//! The flight log's writers measured side by side on one flight (issue 17
+//! item 2): the recorder thread's CPU time per tick and the file's bytes per
+//! tick for the same messages ([`quad_record::channels::Encoder`]'s bytes)
+//! written by
+//!
+//! * Foxglove's SDK (`foxglove` crate, what `flight.mcap` was written with
+//!   before): raw channels on a context with an MCAP sink, zstd level 3
+//!   (its default) and 1;
+//! * the `mcap` crate's writer, zstd level 1;
+//! * quadpipe's own writer ([`quad_record::mcap_file`], what `flight.mcap`
+//!   is written with now), zstd levels 1 and -1;
+//!
+//! and `trajectory.csv`'s row formatting with `std::fmt` (before) and
+//! `zmij` (now).
+//!
+//!     cargo run --release -p quad-record --example log_backends [-- RUNS [SECONDS]]
+//!
+//! Scenario B, 30 s (30 000 ticks) by default; the best of RUNS (3) runs.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::io::{BufWriter, Write as _};
+use std::path::Path;
+use std::sync::Arc;
+
+use foxglove::{Context, McapCompression, McapWriteOptions, PartialMetadata, RawChannel};
+use quad_flight::config::{self, parse_set, Overrides, Scenario};
+use quad_flight::Row;
+use quad_record::channels::{Encoder, Streams, Topic};
+use quad_record::{reference_path, McapLog};
+
+/// CPU time of the calling thread [s].
+fn thread_cpu_s() -> f64 {
+    let mut t = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid clock id and a valid pointer to a timespec.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+fn nanos(t_s: f64) -> u64 {
+    (t_s * 1e9).round() as u64
+}
+
+/// Foxglove's SDK: the same bytes logged on raw channels of a context whose sink is the file.
+fn sdk(rows: &[Row], file: &Path, level: u32) {
+    let ctx = Context::new();
+    let opts = McapWriteOptions::new()
+        .compression(Some(McapCompression::Zstd))
+        .compression_level(level)
+        .compression_threads(0)
+        .chunk_size(Some(2 << 20))
+        .profile("");
+    let w = BufWriter::with_capacity(1 << 16, std::fs::File::create(file).expect("create"));
+    let writer = ctx
+        .mcap_writer_with_options(opts)
+        .create(w)
+        .expect("sdk writer");
+    let d = quad_record::proto::descriptor_set();
+    let channels: Vec<Arc<RawChannel>> = Topic::of(Streams::Flight)
+        .map(|t| {
+            ctx.channel_builder(t.name())
+                .message_encoding("protobuf")
+                .schema(t.schema(&d))
+                .build_raw()
+                .expect("channel")
+        })
+        .collect();
+    let mut enc = Encoder::new();
+    for r in rows {
+        let t = nanos(r.t_s);
+        enc.row(r, &mut |topic, data| {
+            channels[topic.index()].log_with_meta(data, PartialMetadata::with_log_time(t));
+        });
+    }
+    writer.close().expect("close").flush().expect("flush");
+}
+
+/// The `mcap` crate's writer.
+fn mcap_crate(rows: &[Row], file: &Path, level: u32) {
+    let opts = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_level(level)
+        .compression_threads(0)
+        .chunk_size(Some(1 << 20))
+        .profile("");
+    let w = BufWriter::with_capacity(1 << 16, std::fs::File::create(file).expect("create"));
+    let mut w = opts.create(w).expect("mcap writer");
+    let d = quad_record::proto::descriptor_set();
+    let mut ids = [0u16; Topic::ALL.len()];
+    for t in Topic::of(Streams::Flight) {
+        let s = t.schema(&d).expect("schema");
+        let schema = w.add_schema(&s.name, &s.encoding, &s.data).expect("schema");
+        ids[t.index()] = w
+            .add_channel(schema, t.name(), "protobuf", &BTreeMap::new())
+            .expect("channel");
+    }
+    let mut seq = [0u32; Topic::ALL.len()];
+    let mut enc = Encoder::new();
+    for r in rows {
+        let t = nanos(r.t_s);
+        enc.row(r, &mut |topic, data| {
+            let i = topic.index();
+            seq[i] += 1;
+            let header = mcap::records::MessageHeader {
+                channel_id: ids[i],
+                sequence: seq[i],
+                log_time: t,
+                publish_time: t,
+            };
+            w.write_to_known_channel(&header, data).expect("write");
+        });
+    }
+    w.finish().expect("finish");
+}
+
+/// quadpipe's writer, as `flight.mcap` is written.
+fn own(rows: &[Row], file: &Path, level: i32, path_m: &[[f64; 3]]) {
+    let chunk = quad_record::mcap::CHUNK_BYTES;
+    let mut log = McapLog::with_level(file, Streams::Flight, path_m, level, chunk).expect("log");
+    for r in rows {
+        log.push(r);
+    }
+    log.finish().expect("finish");
+}
+
+/// `trajectory.csv`'s rows as `std::fmt` wrote them before.
+fn csv_std(rows: &[Row], file: &Path) {
+    let mut w = BufWriter::with_capacity(1 << 20, std::fs::File::create(file).expect("create"));
+    let mut line = String::new();
+    for r in rows {
+        line.clear();
+        let _ = write!(line, "{},{}", r.tick, r.t_s);
+        let fields = r.truth.iter().chain(&r.est.angles).chain(&r.est.rates);
+        let fields = fields.chain(&r.meas.angles).chain(&r.cmd.u);
+        let fields = fields.chain([&r.omega]).chain(&r.reference.pos);
+        for v in fields.chain(&r.cmd.angle_ref).chain(&r.cmd.sliding) {
+            let _ = write!(line, ",{v}");
+        }
+        line.push('\n');
+        w.write_all(line.as_bytes()).expect("write");
+    }
+    w.flush().expect("flush");
+}
+
+/// `trajectory.csv`'s rows as they are written now.
+fn csv_zmij(rows: &[Row], file: &Path) {
+    let mut w = BufWriter::with_capacity(1 << 20, std::fs::File::create(file).expect("create"));
+    let mut line = String::new();
+    for r in rows {
+        line.clear();
+        quad_record::format_row(r, &mut line);
+        w.write_all(line.as_bytes()).expect("write");
+    }
+    w.flush().expect("flush");
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let runs: usize = args
+        .next()
+        .map_or(3, |a| a.parse().expect("RUNS: a number"));
+    let secs: f64 = args
+        .next()
+        .map_or(30.0, |a| a.parse().expect("SECONDS: a number"));
+    let o = Overrides {
+        scenario: Some(Scenario::B),
+        config_file: None,
+        sets: vec![parse_set(&format!("duration_s={secs}")).expect("set")],
+    };
+    let cfg = config::load(&o).expect("config");
+    let t0 = thread_cpu_s();
+    let (rows, err) = quad_flight::run(&cfg);
+    let flight_s = thread_cpu_s() - t0;
+    assert!(err.is_none(), "the flight failed: {err:?}");
+    let path_m = reference_path(&cfg);
+    let dir = std::env::temp_dir().join(format!("log-backends-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("out");
+    type Case<'a> = (&'a str, Box<dyn Fn(&Path) + 'a>);
+    let cases: Vec<Case> = vec![
+        (
+            "Foxglove SDK, zstd 3 (before)",
+            Box::new(|f| sdk(&rows, f, 3)),
+        ),
+        ("Foxglove SDK, zstd 1", Box::new(|f| sdk(&rows, f, 1))),
+        ("mcap crate, zstd 1", Box::new(|f| mcap_crate(&rows, f, 1))),
+        (
+            "own writer, zstd 1 (now)",
+            Box::new(|f| own(&rows, f, 1, &path_m)),
+        ),
+        (
+            "own writer, zstd -1",
+            Box::new(|f| own(&rows, f, -1, &path_m)),
+        ),
+        ("csv, std::fmt (before)", Box::new(|f| csv_std(&rows, f))),
+        ("csv, zmij (now)", Box::new(|f| csv_zmij(&rows, f))),
+    ];
+    let ticks = rows.len() as f64;
+    println!(
+        "{} ticks, best of {runs} runs; the flight itself (into memory): {:.2} us/tick",
+        rows.len(),
+        flight_s / rows.len() as f64 * 1e6
+    );
+    println!("| writer | CPU us/tick | bytes/tick |");
+    println!("|---|---:|---:|");
+    for (name, case) in &cases {
+        let mut best = f64::INFINITY;
+        for _ in 0..runs {
+            let t0 = thread_cpu_s();
+            case(&file);
+            best = best.min(thread_cpu_s() - t0);
+        }
+        let bytes = std::fs::metadata(&file).map_or(0, |m| m.len()) as f64;
+        println!(
+            "| {name} | {:.2} | {:.0} |",
+            best / ticks * 1e6,
+            bytes / ticks
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
