@@ -13,9 +13,10 @@
 //! and `trajectory.csv`'s row formatting with `std::fmt` (before) and
 //! `zmij` (now).
 //!
-//!     cargo run --release -p quad-record --example log_backends [-- RUNS [SECONDS]]
+//!     cargo run --release -p quad-record --example log_backends [-- RUNS [SECONDS [NAME]]]
 //!
-//! Scenario B, 30 s (30 000 ticks) by default; the best of RUNS (3) runs.
+//! Scenario B, 30 s (30 000 ticks) by default; the best of RUNS (3) runs;
+//! only the writers whose name contains NAME if given.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -29,15 +30,36 @@ use quad_flight::Row;
 use quad_record::channels::{Encoder, Streams, Topic};
 use quad_record::{reference_path, McapLog};
 
-/// CPU time of the calling thread [s].
-fn thread_cpu_s() -> f64 {
+/// One writer to measure.
+enum Case {
+    /// Foxglove's SDK at this zstd level.
+    Sdk(u32),
+    /// The `mcap` crate's writer at this zstd level.
+    Crate(u32),
+    /// quadpipe's writer at this zstd level, with chunks of this many bytes.
+    Own(i32, usize),
+    CsvStd,
+    CsvZmij,
+}
+
+/// CPU time [s] of `clock`: the calling thread's or the process's.
+fn cpu_s(clock: libc::clockid_t) -> f64 {
     let mut t = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
     // SAFETY: a valid clock id and a valid pointer to a timespec.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut t) };
+    unsafe { libc::clock_gettime(clock, &mut t) };
     t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+}
+
+fn thread_cpu_s() -> f64 {
+    cpu_s(libc::CLOCK_THREAD_CPUTIME_ID)
+}
+
+/// All threads' (the writer's own threads too).
+fn process_cpu_s() -> f64 {
+    cpu_s(libc::CLOCK_PROCESS_CPUTIME_ID)
 }
 
 fn nanos(t_s: f64) -> u64 {
@@ -117,8 +139,7 @@ fn mcap_crate(rows: &[Row], file: &Path, level: u32) {
 }
 
 /// quadpipe's writer, as `flight.mcap` is written.
-fn own(rows: &[Row], file: &Path, level: i32, path_m: &[[f64; 3]]) {
-    let chunk = quad_record::mcap::CHUNK_BYTES;
+fn own(rows: &[Row], file: &Path, level: i32, path_m: &[[f64; 3]], chunk: usize) {
     let mut log = McapLog::with_level(file, Streams::Flight, path_m, level, chunk).expect("log");
     for r in rows {
         log.push(r);
@@ -165,6 +186,7 @@ fn main() {
     let secs: f64 = args
         .next()
         .map_or(30.0, |a| a.parse().expect("SECONDS: a number"));
+    let only = args.next().unwrap_or_default();
     let o = Overrides {
         scenario: Some(Scenario::B),
         config_file: None,
@@ -179,24 +201,25 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("log-backends-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let file = dir.join("out");
-    type Case<'a> = (&'a str, Box<dyn Fn(&Path) + 'a>);
-    let cases: Vec<Case> = vec![
+    let chunk = quad_record::mcap::CHUNK_BYTES;
+    let cases = [
+        ("Foxglove SDK, zstd 3 (before)", Case::Sdk(3)),
+        ("Foxglove SDK, zstd 1", Case::Sdk(1)),
+        ("mcap crate, zstd 1", Case::Crate(1)),
+        ("own writer, zstd 1", Case::Own(1, chunk)),
+        ("own writer, zstd -1", Case::Own(-1, chunk)),
+        ("own writer, zstd -2", Case::Own(-2, chunk)),
+        ("own writer, zstd -3", Case::Own(-3, chunk)),
         (
-            "Foxglove SDK, zstd 3 (before)",
-            Box::new(|f| sdk(&rows, f, 3)),
-        ),
-        ("Foxglove SDK, zstd 1", Box::new(|f| sdk(&rows, f, 1))),
-        ("mcap crate, zstd 1", Box::new(|f| mcap_crate(&rows, f, 1))),
-        (
-            "own writer, zstd 1 (now)",
-            Box::new(|f| own(&rows, f, 1, &path_m)),
+            "own writer, zstd 1, 256 KiB chunks",
+            Case::Own(1, 256 << 10),
         ),
         (
-            "own writer, zstd -1",
-            Box::new(|f| own(&rows, f, -1, &path_m)),
+            "own writer, zstd -1, 256 KiB chunks",
+            Case::Own(-1, 256 << 10),
         ),
-        ("csv, std::fmt (before)", Box::new(|f| csv_std(&rows, f))),
-        ("csv, zmij (now)", Box::new(|f| csv_zmij(&rows, f))),
+        ("csv, std::fmt (before)", Case::CsvStd),
+        ("csv, zmij (now)", Case::CsvZmij),
     ];
     let ticks = rows.len() as f64;
     println!(
@@ -204,19 +227,27 @@ fn main() {
         rows.len(),
         flight_s / rows.len() as f64 * 1e6
     );
-    println!("| writer | CPU us/tick | bytes/tick |");
-    println!("|---|---:|---:|");
-    for (name, case) in &cases {
-        let mut best = f64::INFINITY;
+    println!("| writer | CPU us/tick, calling thread | all threads | bytes/tick |");
+    println!("|---|---:|---:|---:|");
+    for (name, case) in cases.iter().filter(|(n, _)| n.contains(&only)) {
+        let (mut best, mut best_all) = (f64::INFINITY, f64::INFINITY);
         for _ in 0..runs {
-            let t0 = thread_cpu_s();
-            case(&file);
+            let (t0, p0) = (thread_cpu_s(), process_cpu_s());
+            match case {
+                Case::Sdk(level) => sdk(&rows, &file, *level),
+                Case::Crate(level) => mcap_crate(&rows, &file, *level),
+                Case::Own(level, chunk) => own(&rows, &file, *level, &path_m, *chunk),
+                Case::CsvStd => csv_std(&rows, &file),
+                Case::CsvZmij => csv_zmij(&rows, &file),
+            }
             best = best.min(thread_cpu_s() - t0);
+            best_all = best_all.min(process_cpu_s() - p0);
         }
         let bytes = std::fs::metadata(&file).map_or(0, |m| m.len()) as f64;
         println!(
-            "| {name} | {:.2} | {:.0} |",
+            "| {name} | {:.2} | {:.2} | {:.0} |",
             best / ticks * 1e6,
+            best_all / ticks * 1e6,
             bytes / ticks
         );
     }

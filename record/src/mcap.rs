@@ -1,5 +1,5 @@
 //! `flight.mcap`: the flight as an MCAP log in the field's own encoding,
-//! written with the `mcap` crate: protobuf messages in zstd-compressed
+//! written by [`crate::mcap_file`]: protobuf messages in zstd-compressed
 //! chunks, stamped with the simulated time `t_k` [ns] as log and publish
 //! time. Foxglove opens it with no setup. The channels, their schemas and
 //! the messages' bytes are [`crate::channels`]' (the live view serves the
@@ -9,21 +9,27 @@
 //! `sim` and `launch` write the same messages on them, and the same flight
 //! gives the same file.
 //!
-//! Why the `mcap` crate and not Foxglove's SDK (`foxglove` crate, which is
-//! built on it and still serves the live view): the SDK's per-message path
-//! (channel and sink lookups, a mutex, its own buffers) and its zstd level 3
-//! made the recorder thread several times slower than the flight loop. Here
-//! each message goes from one reused buffer straight to the writer, and zstd
-//! runs at [`ZSTD_LEVEL`] 1 (as small a file as level 3 on these values, in
-//! about half the time). Measured side by side: `cargo run --release -p
-//! quad-record --example log_backends` (the README's flight-log table).
+//! Why neither Foxglove's SDK (`foxglove` crate, which still serves the
+//! live view) nor the `mcap` crate's writer it is built on: measured side by
+//! side on the same messages (`cargo run --release -p quad-record --example
+//! log_backends`, the README's flight-log table), the SDK cost 21 us of CPU
+//! per tick at its zstd level 3 (13 at level 1: channel and sink lookups, a
+//! mutex, its own buffers per message), the `mcap` crate 13 at level 1 (each
+//! record in several small writes through a streaming zstd encoder, each
+//! message booked in maps), while the flight loop itself takes about 3 us.
+//! [`crate::mcap_file`] appends each message to the open chunk (one copy)
+//! and compresses whole chunks on a thread of its own: about 1.5 us per tick
+//! on the recorder thread and 4 on the compressing one, at zstd level
+//! [`ZSTD_LEVEL`] -1 (726 B/tick against 706 at levels 1 and 3, for about a
+//! fifth less CPU than level 1).
 //!
 //! Where it runs: on the recorder thread ([`crate::sink`]), never the tick
-//! thread; zstd compresses as the chunk fills, on that thread (no worker
-//! threads of its own).
+//! thread, and its compressing thread (started by the recorder thread, so
+//! with its priority and CPUs).
 //!
-//! Memory: one open chunk (compressed as it is written) and, for the summary
-//! written at the end, one index entry per finished chunk ([`CHUNK_BYTES`]).
+//! Memory: at most three chunks of [`CHUNK_BYTES`] (one filling, one
+//! queued, one being compressed) and, for the summary written at the end,
+//! one index entry per finished chunk.
 
 #[cfg(test)]
 use std::collections::BTreeMap;
@@ -40,8 +46,8 @@ use quad_latency::TickLatencies;
 /// Target size of one chunk, before compression [bytes]. Foxglove and the
 /// MCAP readers load one chunk at a time; larger chunks compress better.
 pub const CHUNK_BYTES: usize = 1 << 20;
-/// The chunks' zstd level.
-pub const ZSTD_LEVEL: i32 = 1;
+/// The chunks' zstd level (negative: zstd's fast levels).
+pub const ZSTD_LEVEL: i32 = -1;
 
 /// The MCAP writer and what a message needs besides its bytes.
 struct Channels {

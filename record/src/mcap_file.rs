@@ -7,16 +7,21 @@
 //! its message index records; data end (with the data section's CRC); the
 //! summary (schemas, channels, statistics, chunk indexes) and its offsets;
 //! footer (with the summary's CRC); magic. Each chunk holds about
-//! `chunk_bytes` of records and is compressed whole, in one zstd call, when
-//! it is full (no per-message stream calls); its records' CRC is written too.
+//! `chunk_bytes` of records and is compressed whole, in one zstd call, on
+//! the writer's own thread while the next chunk fills; its records' CRC is
+//! written too. The bytes do not depend on the thread: the same messages
+//! give the same file.
 //!
 //! Why not the `mcap` crate's writer: it writes each record in several
 //! small writes through a streaming zstd encoder (one stream call each,
 //! about half of its time per message in the profile) and books each
-//! message in maps. Both readers we test against (the `mcap` crate's and
-//! the PyPI `mcap` package) read these files, CRCs checked.
+//! message in maps, all on the caller's thread. Both readers we test
+//! against (the `mcap` crate's and the PyPI `mcap` package) read these
+//! files, CRCs checked.
 
 use std::io::{self, Write};
+use std::sync::mpsc::{channel, sync_channel, Receiver, Sender, SyncSender};
+use std::thread::JoinHandle;
 
 /// The file's first and last 8 bytes.
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
@@ -97,8 +102,42 @@ struct ChunkIndex {
     uncompressed: u64,
 }
 
-/// Writes an MCAP file to `out`, front to back (no seeking).
-pub struct Writer<W: Write> {
+/// One chunk's message records as they are appended, with their index.
+struct Chunk {
+    records: Vec<u8>,
+    /// Per channel (by id): (log time, offset in `records`) of its messages.
+    index: Vec<Vec<(u64, u64)>>,
+    /// First and last log time.
+    time: Option<(u64, u64)>,
+}
+
+impl Chunk {
+    fn new(bytes: usize, channels: usize) -> Self {
+        Chunk {
+            records: Vec::with_capacity(bytes + (64 << 10)),
+            index: vec![Vec::new(); channels + 1],
+            time: None,
+        }
+    }
+
+    fn push(&mut self, channel: u16, sequence: u32, log_ns: u64, data: &[u8]) {
+        let (a, b) = self.time.unwrap_or((log_ns, log_ns));
+        self.time = Some((a.min(log_ns), b.max(log_ns)));
+        self.index[usize::from(channel)].push((log_ns, self.records.len() as u64));
+        let b = &mut self.records;
+        b.push(op::MESSAGE);
+        u64le(b, 2 + 4 + 8 + 8 + data.len() as u64);
+        u16le(b, channel);
+        u32le(b, sequence);
+        u64le(b, log_ns);
+        u64le(b, log_ns);
+        b.extend_from_slice(data);
+    }
+}
+
+/// The file side: compresses finished chunks, writes them and keeps what
+/// the summary says.
+struct File<W: Write> {
     out: W,
     /// Bytes written so far.
     pos: u64,
@@ -106,12 +145,6 @@ pub struct Writer<W: Write> {
     data_crc: crc32fast::Hasher,
     schemas: Vec<Schema>,
     channels: Vec<Channel>,
-    /// The open chunk's records, and its first and last log time.
-    chunk: Vec<u8>,
-    chunk_time: Option<(u64, u64)>,
-    chunk_bytes: usize,
-    /// Per channel (by id): (log time, offset in the chunk) of the open chunk's messages.
-    index: Vec<Vec<(u64, u64)>>,
     chunk_indexes: Vec<ChunkIndex>,
     /// Messages per channel (by id), and all.
     counts: Vec<u64>,
@@ -123,22 +156,40 @@ pub struct Writer<W: Write> {
     scratch: Vec<u8>,
 }
 
-impl<W: Write> Writer<W> {
+/// The compressing thread: finished chunks in, emptied chunks back.
+struct Compressor<W: Write> {
+    chunks: SyncSender<Chunk>,
+    emptied: Receiver<Chunk>,
+    thread: JoinHandle<io::Result<File<W>>>,
+}
+
+/// Writes an MCAP file to `out`, front to back (no seeking). Messages are
+/// appended to the open chunk; a full chunk is handed to a compressing
+/// thread (started at the first full chunk, so it inherits the caller's
+/// priority and CPUs), which compresses and writes it while the next one
+/// fills: the caller only copies messages.
+pub struct Writer<W: Write + Send + 'static> {
+    /// The file, while no thread has it.
+    file: Option<File<W>>,
+    compressor: Option<Compressor<W>>,
+    chunk: Chunk,
+    chunk_bytes: usize,
+    /// The first error of the compressing thread, kept for [`Writer::finish`].
+    error: Option<io::Error>,
+}
+
+impl<W: Write + Send + 'static> Writer<W> {
     /// Start the file (magic and header) with chunks of about `chunk_bytes`
     /// compressed at zstd level `level` (negative: zstd's fast levels).
     pub fn new(out: W, library: &str, level: i32, chunk_bytes: usize) -> io::Result<Self> {
-        let mut w = Writer {
+        let mut f = File {
             out,
             pos: 0,
             data_crc: crc32fast::Hasher::new(),
             schemas: Vec::new(),
             channels: Vec::new(),
-            chunk: Vec::with_capacity(chunk_bytes + (64 << 10)),
-            chunk_time: None,
-            chunk_bytes,
-            index: Vec::new(),
             chunk_indexes: Vec::new(),
-            counts: Vec::new(),
+            counts: vec![0],
             messages: 0,
             time: None,
             zstd: zstd::bulk::Compressor::new(level)?,
@@ -147,81 +198,54 @@ impl<W: Write> Writer<W> {
             )),
             scratch: Vec::with_capacity(4096),
         };
-        w.put_data(MAGIC)?;
-        let mut b = std::mem::take(&mut w.scratch);
-        b.clear();
-        record(&mut b, op::HEADER, |b| {
+        f.put_data(MAGIC)?;
+        f.put_record(op::HEADER, |b| {
             bytes32(b, b"");
             bytes32(b, library.as_bytes());
-        });
-        w.put_data(&b)?;
-        w.scratch = b;
-        Ok(w)
+        })?;
+        Ok(Writer {
+            file: Some(f),
+            compressor: None,
+            chunk: Chunk::new(chunk_bytes, 0),
+            chunk_bytes,
+            error: None,
+        })
     }
 
-    /// Write `bytes` in the data section.
-    fn put_data(&mut self, bytes: &[u8]) -> io::Result<()> {
-        self.out.write_all(bytes)?;
-        self.data_crc.update(bytes);
-        self.pos += bytes.len() as u64;
-        Ok(())
-    }
-
-    fn schema_record(b: &mut Vec<u8>, s: &Schema) {
-        record(b, op::SCHEMA, |b| {
-            u16le(b, s.id);
-            bytes32(b, s.name.as_bytes());
-            bytes32(b, s.encoding.as_bytes());
-            bytes32(b, &s.data);
-        });
-    }
-
-    fn channel_record(b: &mut Vec<u8>, c: &Channel) {
-        record(b, op::CHANNEL, |b| {
-            u16le(b, c.id);
-            u16le(b, c.schema_id);
-            bytes32(b, c.topic.as_bytes());
-            bytes32(b, c.encoding.as_bytes());
-            array32(b, |_| {}); // no metadata
-        });
+    fn declaring(&mut self) -> io::Result<&mut File<W>> {
+        self.file
+            .as_mut()
+            .ok_or_else(|| io::Error::other("schemas and channels come before the first message"))
     }
 
     /// Declare a schema (before the first message); its id, from 1.
     pub fn add_schema(&mut self, name: &str, encoding: &str, data: &[u8]) -> io::Result<u16> {
+        let f = self.declaring()?;
         let s = Schema {
-            id: self.schemas.len() as u16 + 1,
+            id: f.schemas.len() as u16 + 1,
             name: name.into(),
             encoding: encoding.into(),
             data: data.into(),
         };
-        let mut b = std::mem::take(&mut self.scratch);
-        b.clear();
-        Self::schema_record(&mut b, &s);
-        let r = self.put_data(&b);
-        self.scratch = b;
-        let id = s.id;
-        self.schemas.push(s);
-        r.map(|()| id)
+        f.put_record(op::SCHEMA, |b| schema_record(b, &s))?;
+        f.schemas.push(s);
+        Ok(f.schemas.len() as u16)
     }
 
     /// Declare a channel of `schema_id` (before the first message); its id, from 1.
     pub fn add_channel(&mut self, schema_id: u16, topic: &str, encoding: &str) -> io::Result<u16> {
+        let f = self.declaring()?;
         let c = Channel {
-            id: self.channels.len() as u16 + 1,
+            id: f.channels.len() as u16 + 1,
             schema_id,
             topic: topic.into(),
             encoding: encoding.into(),
         };
-        let mut b = std::mem::take(&mut self.scratch);
-        b.clear();
-        Self::channel_record(&mut b, &c);
-        let r = self.put_data(&b);
-        self.scratch = b;
-        let id = c.id;
-        self.channels.push(c);
-        self.index.resize(self.channels.len() + 1, Vec::new());
-        self.counts.resize(self.channels.len() + 1, 0);
-        r.map(|()| id)
+        f.put_record(op::CHANNEL, |b| channel_record(b, &c))?;
+        f.channels.push(c);
+        f.counts.push(0);
+        self.chunk.index.push(Vec::new());
+        Ok(self.chunk.index.len() as u16 - 1)
     }
 
     /// Write one message on `channel` (an id [`Writer::add_channel`] gave).
@@ -232,48 +256,160 @@ impl<W: Write> Writer<W> {
         log_ns: u64,
         data: &[u8],
     ) -> io::Result<()> {
-        let c = usize::from(channel);
-        if c == 0 || c >= self.index.len() {
+        if channel == 0 || usize::from(channel) >= self.chunk.index.len() {
             return Err(io::Error::other(format!("no channel {channel}")));
         }
-        let widen = |t: Option<(u64, u64)>| {
-            Some(t.map_or((log_ns, log_ns), |(a, b)| (a.min(log_ns), b.max(log_ns))))
-        };
-        self.chunk_time = widen(self.chunk_time);
-        self.time = widen(self.time);
-        self.index[c].push((log_ns, self.chunk.len() as u64));
-        let b = &mut self.chunk;
-        b.push(op::MESSAGE);
-        u64le(b, 2 + 4 + 8 + 8 + data.len() as u64);
-        u16le(b, channel);
-        u32le(b, sequence);
-        u64le(b, log_ns);
-        u64le(b, log_ns);
-        b.extend_from_slice(data);
-        self.counts[c] += 1;
-        self.messages += 1;
-        if self.chunk.len() >= self.chunk_bytes {
-            self.close_chunk()?;
+        self.chunk.push(channel, sequence, log_ns, data);
+        if self.chunk.records.len() >= self.chunk_bytes {
+            self.ship()?;
         }
         Ok(())
     }
 
-    /// Compress and write the open chunk and its message indexes (nothing if empty).
-    fn close_chunk(&mut self) -> io::Result<()> {
-        let Some((start_ns, end_ns)) = self.chunk_time.take() else {
+    /// Hand the open chunk to the compressing thread (started if need be)
+    /// and carry on with an emptied one.
+    fn ship(&mut self) -> io::Result<()> {
+        if let Some(e) = self.error.take() {
+            let kept = io::Error::new(e.kind(), e.to_string());
+            self.error = Some(e);
+            return Err(kept);
+        }
+        if self.compressor.is_none() {
+            let Some(file) = self.file.take() else {
+                return Err(io::Error::other("the MCAP file is gone"));
+            };
+            let (chunks, todo) = sync_channel::<Chunk>(1);
+            let (done, emptied) = channel();
+            let thread = std::thread::Builder::new()
+                .name("mcap-zstd".into())
+                .spawn(move || compress(file, todo, done))?;
+            self.compressor = Some(Compressor {
+                chunks,
+                emptied,
+                thread,
+            });
+        }
+        let Some(c) = &self.compressor else {
+            return Ok(());
+        };
+        let next = c
+            .emptied
+            .try_recv()
+            .unwrap_or_else(|_| Chunk::new(self.chunk_bytes, self.chunk.index.len() - 1));
+        let full = std::mem::replace(&mut self.chunk, next);
+        if c.chunks.send(full).is_err() {
+            // The thread stopped on an error: join it to keep the error.
+            if let Some(c) = self.compressor.take() {
+                self.error = Some(
+                    join(c.thread)
+                        .err()
+                        .unwrap_or_else(|| io::Error::other("the MCAP thread stopped")),
+                );
+            }
+            return Err(io::Error::other("the MCAP thread stopped"));
+        }
+        Ok(())
+    }
+
+    /// Close the last chunk, write the data end, the summary and the
+    /// footer; hand back the output (flushed).
+    pub fn finish(mut self) -> io::Result<W> {
+        if let Some(e) = self.error.take() {
+            return Err(e);
+        }
+        let last = std::mem::replace(&mut self.chunk, Chunk::new(0, 0));
+        let f = match self.compressor.take() {
+            Some(c) => {
+                let sent = c.chunks.send(last);
+                drop(c.chunks);
+                let f = join(c.thread)?;
+                sent.map_err(|_| io::Error::other("the MCAP thread stopped"))?;
+                f
+            }
+            None => {
+                let mut f = self
+                    .file
+                    .take()
+                    .ok_or_else(|| io::Error::other("finished twice"))?;
+                let mut last = last;
+                f.write_chunk(&mut last)?;
+                f
+            }
+        };
+        f.finish()
+    }
+}
+
+fn join<W: Write>(t: JoinHandle<io::Result<File<W>>>) -> io::Result<File<W>> {
+    t.join()
+        .map_err(|_| io::Error::other("the MCAP thread panicked"))?
+}
+
+/// The compressing thread's loop: every chunk is written in order.
+fn compress<W: Write>(
+    mut f: File<W>,
+    todo: Receiver<Chunk>,
+    done: Sender<Chunk>,
+) -> io::Result<File<W>> {
+    crate::sink::lower_priority(None);
+    for mut c in todo {
+        f.write_chunk(&mut c)?;
+        let _ = done.send(c);
+    }
+    Ok(f)
+}
+
+fn schema_record(b: &mut Vec<u8>, s: &Schema) {
+    u16le(b, s.id);
+    bytes32(b, s.name.as_bytes());
+    bytes32(b, s.encoding.as_bytes());
+    bytes32(b, &s.data);
+}
+
+fn channel_record(b: &mut Vec<u8>, c: &Channel) {
+    u16le(b, c.id);
+    u16le(b, c.schema_id);
+    bytes32(b, c.topic.as_bytes());
+    bytes32(b, c.encoding.as_bytes());
+    array32(b, |_| {}); // no metadata
+}
+
+impl<W: Write> File<W> {
+    /// Write `bytes` in the data section.
+    fn put_data(&mut self, bytes: &[u8]) -> io::Result<()> {
+        self.out.write_all(bytes)?;
+        self.data_crc.update(bytes);
+        self.pos += bytes.len() as u64;
+        Ok(())
+    }
+
+    /// Write one record in the data section.
+    fn put_record(&mut self, opcode: u8, content: impl FnOnce(&mut Vec<u8>)) -> io::Result<()> {
+        let mut b = std::mem::take(&mut self.scratch);
+        b.clear();
+        record(&mut b, opcode, content);
+        let r = self.put_data(&b);
+        self.scratch = b;
+        r
+    }
+
+    /// Compress and write chunk `c` and its message indexes (nothing if
+    /// empty); `c` is left empty.
+    fn write_chunk(&mut self, c: &mut Chunk) -> io::Result<()> {
+        let Some((start_ns, end_ns)) = c.time.take() else {
             return Ok(());
         };
         self.compressed.clear();
         self.zstd
-            .compress_to_buffer(&self.chunk, &mut self.compressed)?;
+            .compress_to_buffer(&c.records, &mut self.compressed)?;
         let mut b = std::mem::take(&mut self.scratch);
         b.clear();
-        let (chunk, compressed) = (&self.chunk, &self.compressed);
+        let compressed = &self.compressed;
         record(&mut b, op::CHUNK, |b| {
             u64le(b, start_ns);
             u64le(b, end_ns);
-            u64le(b, chunk.len() as u64);
-            u32le(b, crc32fast::hash(chunk));
+            u64le(b, c.records.len() as u64);
+            u32le(b, crc32fast::hash(&c.records));
             bytes32(b, b"zstd");
             u64le(b, compressed.len() as u64);
         });
@@ -282,22 +418,19 @@ impl<W: Write> Writer<W> {
         b[1..9].copy_from_slice(&len.to_le_bytes());
         let offset = self.pos;
         let length = (b.len() + compressed.len()) as u64;
-        let r = self.put_data(&b).and_then(|()| {
-            let c = std::mem::take(&mut self.compressed);
-            let r = self.put_data(&c);
-            self.compressed = c;
-            r
-        });
         // The message indexes, one record per channel with messages in the chunk.
-        b.clear();
         let mut message_indexes = Vec::new();
-        for (id, entries) in self
+        let indexes_at = b.len();
+        for (id, entries) in c
             .index
             .iter_mut()
             .enumerate()
             .filter(|(_, e)| !e.is_empty())
         {
-            message_indexes.push((id as u16, offset + length + b.len() as u64));
+            let at = offset + length + (b.len() - indexes_at) as u64;
+            message_indexes.push((id as u16, at));
+            self.counts[id] += entries.len() as u64;
+            self.messages += entries.len() as u64;
             record(&mut b, op::MESSAGE_INDEX, |b| {
                 u16le(b, id as u16);
                 array32(b, |b| {
@@ -308,30 +441,32 @@ impl<W: Write> Writer<W> {
                 });
             });
         }
-        let r = r.and_then(|()| self.put_data(&b));
+        let (a, z) = self.time.unwrap_or((start_ns, end_ns));
+        self.time = Some((a.min(start_ns), z.max(end_ns)));
         self.chunk_indexes.push(ChunkIndex {
             start_ns,
             end_ns,
             offset,
             length,
             message_indexes,
-            message_index_length: b.len() as u64,
-            compressed: self.compressed.len() as u64,
-            uncompressed: self.chunk.len() as u64,
+            message_index_length: (b.len() - indexes_at) as u64,
+            compressed: compressed.len() as u64,
+            uncompressed: c.records.len() as u64,
         });
+        c.records.clear();
+        let c = std::mem::take(&mut self.compressed);
+        let r = (self.put_data(&b[..indexes_at]))
+            .and_then(|()| self.put_data(&c))
+            .and_then(|()| self.put_data(&b[indexes_at..]));
+        self.compressed = c;
         self.scratch = b;
-        self.chunk.clear();
         r
     }
 
-    /// Close the last chunk, write the data end, the summary and the
-    /// footer; hand back the output (flushed).
-    pub fn finish(mut self) -> io::Result<W> {
-        self.close_chunk()?;
-        let mut b = Vec::new();
+    /// Write the data end, the summary and the footer; the output, flushed.
+    fn finish(mut self) -> io::Result<W> {
         let crc = self.data_crc.clone().finalize();
-        record(&mut b, op::DATA_END, |b| u32le(b, crc));
-        self.put_data(&b)?;
+        self.put_record(op::DATA_END, |b| u32le(b, crc))?;
         let summary_start = self.pos;
         let s = self.summary(summary_start);
         self.out.write_all(&s)?;
@@ -339,7 +474,6 @@ impl<W: Write> Writer<W> {
         self.out.flush()?;
         Ok(self.out)
     }
-
     /// The summary section, its offsets and the footer, for a summary at `start`.
     fn summary(&self, start: u64) -> Vec<u8> {
         let mut b = Vec::new();
@@ -350,14 +484,14 @@ impl<W: Write> Writer<W> {
             }
         };
         let from = b.len();
-        self.schemas
-            .iter()
-            .for_each(|s| Self::schema_record(&mut b, s));
+        for s in &self.schemas {
+            record(&mut b, op::SCHEMA, |b| schema_record(b, s));
+        }
         group(&mut b, op::SCHEMA, from);
         let from = b.len();
-        self.channels
-            .iter()
-            .for_each(|c| Self::channel_record(&mut b, c));
+        for c in &self.channels {
+            record(&mut b, op::CHANNEL, |b| channel_record(b, c));
+        }
         group(&mut b, op::CHANNEL, from);
         let from = b.len();
         self.statistics(&mut b);
