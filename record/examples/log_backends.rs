@@ -8,7 +8,8 @@
 //!   (its default) and 1;
 //! * the `mcap` crate's writer, zstd level 1;
 //! * quadpipe's own writer ([`quad_record::mcap_file`], what `flight.mcap`
-//!   is written with now), zstd levels 1 and -1;
+//!   is written with now, at zstd level -1), zstd levels 1 to -3 and two
+//!   chunk sizes;
 //!
 //! and `trajectory.csv`'s row formatting with `std::fmt` (before) and
 //! `zmij` (now).
@@ -207,7 +208,7 @@ fn main() {
         ("Foxglove SDK, zstd 1", Case::Sdk(1)),
         ("mcap crate, zstd 1", Case::Crate(1)),
         ("own writer, zstd 1", Case::Own(1, chunk)),
-        ("own writer, zstd -1", Case::Own(-1, chunk)),
+        ("own writer, zstd -1 (now)", Case::Own(-1, chunk)),
         ("own writer, zstd -2", Case::Own(-2, chunk)),
         ("own writer, zstd -3", Case::Own(-3, chunk)),
         (

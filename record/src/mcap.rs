@@ -12,16 +12,17 @@
 //! Why neither Foxglove's SDK (`foxglove` crate, which still serves the
 //! live view) nor the `mcap` crate's writer it is built on: measured side by
 //! side on the same messages (`cargo run --release -p quad-record --example
-//! log_backends`, the README's flight-log table), the SDK cost 21 us of CPU
-//! per tick at its zstd level 3 (13 at level 1: channel and sink lookups, a
-//! mutex, its own buffers per message), the `mcap` crate 13 at level 1 (each
-//! record in several small writes through a streaming zstd encoder, each
-//! message booked in maps), while the flight loop itself takes about 3 us.
+//! log_backends`, the README's flight-log table, on a shared machine), the
+//! SDK cost 15-25 us of CPU per tick at its zstd level 3 (about a third less
+//! at level 1: channel and sink lookups, a mutex, its own buffers per
+//! message), the `mcap` crate 8-14 at level 1 (each record in several small
+//! writes through a streaming zstd encoder, each message booked in maps),
+//! all on the recorder thread, while the flight loop itself takes 2-3 us.
 //! [`crate::mcap_file`] appends each message to the open chunk (one copy)
 //! and compresses whole chunks on a thread of its own: about 1.5 us per tick
 //! on the recorder thread and 4 on the compressing one, at zstd level
-//! [`ZSTD_LEVEL`] -1 (726 B/tick against 706 at levels 1 and 3, for about a
-//! fifth less CPU than level 1).
+//! [`ZSTD_LEVEL`] -1 (726 B/tick against 706 at levels 1 and 3, for 10-20 %
+//! less CPU than level 1).
 //!
 //! Where it runs: on the recorder thread ([`crate::sink`]), never the tick
 //! thread, and its compressing thread (started by the recorder thread, so
