@@ -91,6 +91,11 @@ impl ChannelGains {
         (1.0 / self.lambda).atan()
     }
 
+    /// `(sin theta_s, cos theta_s)` of [`ChannelGains::theta_s`].
+    pub fn theta_s_sin_cos(&self) -> (f64, f64) {
+        self.theta_s().sin_cos()
+    }
+
     /// Stability number of the eq (11) surface, `k = q a cos(theta_s)/4` (docs/decisions.md S2).
     pub fn k(&self) -> f64 {
         self.q * self.a * self.theta_s().cos() / 4.0
@@ -157,8 +162,22 @@ pub enum Surface {
 ///   `e2'_cmd = [R - (lambda h' - 1/lambda) v1]/(1 + h')` (`h' >= 0`).
 #[inline]
 pub fn sliding_law(g: &ChannelGains, surface: Surface, e1: f64, e2: f64, v1: f64) -> (f64, f64) {
+    sliding_law_with(g, g.theta_s_sin_cos(), surface, e1, e2, v1)
+}
+
+/// [`sliding_law`] with `(sin theta_s, cos theta_s)` given (a controller
+/// computes them once per channel, [`ChannelGains::theta_s_sin_cos`]: the
+/// same bits as computing them in every call).
+#[inline]
+pub fn sliding_law_with(
+    g: &ChannelGains,
+    (ss, cs): (f64, f64),
+    surface: Surface,
+    e1: f64,
+    e2: f64,
+    v1: f64,
+) -> (f64, f64) {
     let lambda = g.lambda;
-    let (ss, cs) = g.theta_s().sin_cos();
     let sigma = e2 + lambda * e1;
     let p = e2 - e1 / lambda;
     let reach = |s: f64| -g.mu_a * sat(s / g.beta) - g.mu_b * s;

@@ -16,7 +16,9 @@ pub mod law;
 pub use quad_common::reference;
 
 pub use config::{ControllerConfig, ControllerKind, PidConfig, SmcConfig};
-pub use law::{desired_angles, sat, sliding_law, wrap_pi, ChannelGains, Surface};
+pub use law::{
+    desired_angles, sat, sliding_law, sliding_law_with, wrap_pi, ChannelGains, Surface,
+};
 pub use reference::Trajectory;
 
 use law::clip;
@@ -53,6 +55,8 @@ pub struct Controller {
     coeffs: Coeffs,
     /// `(phi, theta, psi, z, x, y)`, with `q = 0` already applied for SMC.
     gains: [ChannelGains; 6],
+    /// `(sin theta_s, cos theta_s)` of each channel's `gains` (eq 11, 12).
+    trig: [(f64, f64); 6],
     surface: Surface,
     pid: PidConfig,
     sin_tilt: f64,
@@ -92,6 +96,7 @@ impl Controller {
             params: *params,
             coeffs: params.coeffs(),
             gains,
+            trig: gains.map(|g| g.theta_s_sin_cos()),
             surface,
             pid: cfg.pid,
             sin_tilt: tilt_deg.to_radians().sin(),
@@ -171,21 +176,22 @@ impl Controller {
     ///   `u3 = (e2'_cmd - c5 x2h x4h - accel_corr3)/c8`, `Omega` of the previous tick's `u`.
     fn step_smc(&mut self, est: &Estimate, r: &Reference) -> Command {
         let g = &self.gains;
+        let tr = self.trig;
         let s = self.surface;
         let mut sliding = [0.0; 6];
 
         // Altitude (channel 3).
         let ez1 = est.pos[2] - r.pos[2];
         let ez2 = est.vel[2] - r.vel[2];
-        let (az, sz) = sliding_law(&g[3], s, ez1, ez2, ez2);
+        let (az, sz) = sliding_law_with(&g[3], tr[3], s, ez1, ez2, ez2);
         sliding[3] = sz;
         let u4 = self.thrust(r.acc[2] + az, &est.angles);
 
         // Position (channels 4, 5).
         let ex2 = est.vel[0] - r.vel[0];
-        let (ax, sx) = sliding_law(&g[4], s, est.pos[0] - r.pos[0], ex2, ex2);
+        let (ax, sx) = sliding_law_with(&g[4], tr[4], s, est.pos[0] - r.pos[0], ex2, ex2);
         let ey2 = est.vel[1] - r.vel[1];
-        let (ay, sy) = sliding_law(&g[5], s, est.pos[1] - r.pos[1], ey2, ey2);
+        let (ay, sy) = sliding_law_with(&g[5], tr[5], s, est.pos[1] - r.pos[1], ey2, ey2);
         sliding[4] = sx;
         sliding[5] = sy;
         let [phi_d, theta_d] = self.tilt_commands(r.acc[0] + ax, r.acc[1] + ay, u4, est.angles[2]);
@@ -198,7 +204,8 @@ impl Controller {
             if j == 2 {
                 e1 = wrap_pi(e1);
             }
-            let (a, sj) = sliding_law(&g[j], s, e1, est.rates[j], est.angle_dot[j]);
+            let (a, sj) =
+                sliding_law_with(&g[j], tr[j], s, e1, est.rates[j], est.angle_dot[j]);
             acc[j] = a;
             sliding[j] = sj;
         }

@@ -315,12 +315,21 @@ impl Estimator {
     /// `w' = z_c`, with `f` = [`Coeffs::angular_accel`] (eq 5 without
     /// disturbance) and `Omega = residual_omega(u)` (eq 2).
     /// No-op for FD and Gyro, and before the first `correct`.
-    #[allow(clippy::needless_range_loop)]
     pub fn propagate(&mut self, u: [f64; 4]) {
         if self.kind != EstimatorKind::Smo || !self.state.initialized {
             return;
         }
-        let omega = residual_omega(u, &self.params);
+        self.propagate_with_omega(u, residual_omega(u, &self.params));
+    }
+
+    /// [`Estimator::propagate`] with `omega = residual_omega(u, params)` of
+    /// this estimator's params already computed by the caller (the in-process
+    /// flight has it from the controller): the same bits.
+    #[allow(clippy::needless_range_loop)]
+    pub fn propagate_with_omega(&mut self, u: [f64; 4], omega: f64) {
+        if self.kind != EstimatorKind::Smo || !self.state.initialized {
+            return;
+        }
         let st = &mut self.state;
         let acc = self.coeffs.angular_accel(st.rates, u, omega);
         let dt = self.dt_s;

@@ -18,7 +18,7 @@ use controller::reference::Trajectory;
 use controller::Controller;
 use estimator::Estimator;
 use plant::{Plant, PlantError};
-use quad_common::{mixing, tick_time, Command, Estimate, Measurement, Reference, State};
+use quad_common::{tick_time, Command, Estimate, Measurement, Reference, State};
 
 use crate::config::FlightConfig;
 
@@ -92,7 +92,6 @@ pub struct Flight {
     pub estimator: Estimator,
     pub controller: Controller,
     pub reference: Trajectory,
-    params: quad_common::QuadParams,
     dt_s: f64,
     tick: u64,
     /// Hot swap: at this tick, the law changes to this controller.
@@ -107,7 +106,6 @@ impl Flight {
             estimator: Estimator::new(cfg.observer_kind(), &cfg.estimator, &params, cfg.dt_s),
             controller: Controller::new(cfg.controller, &cfg.control, &params, cfg.dt_s),
             reference: cfg.reference.clone(),
-            params,
             dt_s: cfg.dt_s,
             tick: 0,
             // An external law (`to_cmd`) cannot fly in process; `sim` refuses such a config.
@@ -143,8 +141,10 @@ impl Flight {
             }
         }
         let cmd = self.controller.step(&est, &reference);
-        self.estimator.propagate(cmd.u);
-        let omega = mixing::residual_omega(cmd.u, &self.params);
+        // `Omega(u_k)` with the nominal params (eq 2), as the controller keeps it for
+        // the next tick: the bits of `quad_common::mixing::residual_omega(cmd.u, &params)`.
+        let omega = self.controller.snapshot().prev_omega;
+        self.estimator.propagate_with_omega(cmd.u, omega);
         let row = Row {
             tick: k,
             t_s,

@@ -331,8 +331,14 @@ impl ChannelAcc {
             }
             self.stack.push((self.n, a, f64::NAN));
         }
-        self.ring[self.ring_next] = a;
-        self.ring_next = (self.ring_next + 1) % self.ring.len();
+        // A compare, not `% len` (no integer division per channel and tick).
+        if let Some(slot) = self.ring.get_mut(self.ring_next) {
+            *slot = a;
+        }
+        self.ring_next += 1;
+        if self.ring_next >= self.ring.len() {
+            self.ring_next = 0;
+        }
         self.n += 1;
     }
 

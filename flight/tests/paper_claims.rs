@@ -175,8 +175,11 @@ fn paper_literal_rotor_inertia_diverges() {
             rows.len(),
             lm.phi.final_error
         );
+        // "Does not level out": the corrected Jr ends within 0.001 rad on every seed
+        // 1-30; the literal one 0.03-0.18 rad, depending on the noise realisation
+        // (docs/decisions.md P3), so 0.1 rad failed on a third of the seeds.
         assert!(
-            blew_up || lm.phi.final_error > 0.1,
+            blew_up || lm.phi.final_error > 0.02,
             "{c} with literal Jr should fail (diverge, or not level out)"
         );
         let (_, err, m) = fly(&cfg(Scenario::A, &[&ctl]));

@@ -33,9 +33,11 @@ pub fn derivative(x: &State, u: &[f64; 4], omega: f64, d: &[f64; 6], c: &Coeffs)
     let rates = [x[PHIDOT], x[THETADOT], x[PSIDOT]];
     // Eq (5), angular part (P1, P2, P5 inside the coefficients).
     let ang = c.angular_accel(rates, *u, omega);
-    let (sphi, cphi) = phi.sin_cos();
-    let (sth, cth) = theta.sin_cos();
-    let (spsi, cpsi) = psi.sin_cos();
+    // The `libm` crate's sin and cos (docs/decisions.md I1): about twice the
+    // speed of the platform's here, the same bits on every machine.
+    let (sphi, cphi) = libm::sincos(phi);
+    let (sth, cth) = libm::sincos(theta);
+    let (spsi, cpsi) = libm::sincos(psi);
     // Eq (4).
     let ux = cphi * sth * cpsi + sphi * spsi;
     let uy = cphi * sth * spsi - sphi * cpsi;
