@@ -2,6 +2,59 @@
 
 use quad_common::{idx::*, Coeffs, State};
 
+use crate::trig;
+
+/// `(sin, cos)` of the angles `(phi, theta, psi)` of a state, for eq (4), (5).
+pub type AngleTrig = [(f64, f64); 3];
+
+/// sin and cos of the state's three angles: [`crate::trig::sin_cos`], the
+/// bits of the `libm` crate's (docs/decisions.md I1).
+#[inline]
+pub fn angle_trig(x: &State) -> AngleTrig {
+    [
+        trig::sin_cos(x[PHI]),
+        trig::sin_cos(x[THETA]),
+        trig::sin_cos(x[PSI]),
+    ]
+}
+
+/// A one-entry cache of [`angle_trig`], keyed by the angles' bits: the last
+/// Dormand-Prince stage of a tick is at the state the next tick starts from,
+/// so the first stage of the next tick reuses its sin and cos (the same bits
+/// as computing them again).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrigMemo {
+    key: [u64; 3],
+    trig: AngleTrig,
+}
+
+impl TrigMemo {
+    /// The memo filled with the angles of `x`.
+    pub fn new(x: &State) -> Self {
+        TrigMemo {
+            key: Self::key(x),
+            trig: angle_trig(x),
+        }
+    }
+
+    fn key(x: &State) -> [u64; 3] {
+        [x[PHI].to_bits(), x[THETA].to_bits(), x[PSI].to_bits()]
+    }
+
+    /// `angle_trig(x)`, computed only when the angles differ from the last call's.
+    #[inline]
+    pub fn get(&mut self, x: &State) -> AngleTrig {
+        let key = Self::key(x);
+        if key != self.key {
+            *self = TrigMemo {
+                key,
+                trig: angle_trig(x),
+            };
+        }
+        self.trig
+    }
+}
+
 /// Time derivative of the state of eq (3), i.e. eq (5) with docs/decisions.md P1-P5.
 ///
 /// * `x`: state `[phi, phidot, theta, thetadot, psi, psidot, z, zdot, X, Xdot, Y, Ydot]`
@@ -27,17 +80,27 @@ use quad_common::{idx::*, Coeffs, State};
 ///   `uy = cos phi sin theta sin psi - sin phi cos psi`.
 ///
 /// Pure and allocation free.
+///
+/// The sines and cosines are [`angle_trig`]'s (docs/decisions.md I1).
 #[inline]
 pub fn derivative(x: &State, u: &[f64; 4], omega: f64, d: &[f64; 6], c: &Coeffs) -> State {
-    let (phi, theta, psi) = (x[PHI], x[THETA], x[PSI]);
+    derivative_with_trig(x, &angle_trig(x), u, omega, d, c)
+}
+
+/// [`derivative`] with `trig = angle_trig(x)` given (e.g. from a [`TrigMemo`]).
+#[inline]
+pub fn derivative_with_trig(
+    x: &State,
+    trig: &AngleTrig,
+    u: &[f64; 4],
+    omega: f64,
+    d: &[f64; 6],
+    c: &Coeffs,
+) -> State {
     let rates = [x[PHIDOT], x[THETADOT], x[PSIDOT]];
     // Eq (5), angular part (P1, P2, P5 inside the coefficients).
     let ang = c.angular_accel(rates, *u, omega);
-    // The `libm` crate's sin and cos (docs/decisions.md I1): about twice the
-    // speed of the platform's here, the same bits on every machine.
-    let (sphi, cphi) = libm::sincos(phi);
-    let (sth, cth) = libm::sincos(theta);
-    let (spsi, cpsi) = libm::sincos(psi);
+    let [(sphi, cphi), (sth, cth), (spsi, cpsi)] = *trig;
     // Eq (4).
     let ux = cphi * sth * cpsi + sphi * spsi;
     let uy = cphi * sth * spsi - sphi * cpsi;

@@ -4,6 +4,7 @@
 //! * [`dynamics::derivative`]: eq (5) with P1-P5.
 //! * [`integrate`]: one fixed RK4 step or adaptive Dormand-Prince 5(4) per tick.
 //! * [`noise`]: seeded disturbance and measurement noise on independent streams.
+//! * [`trig`]: the sin and cos of eq (4), (5) (the `libm` crate's bits, I1).
 //! * [`Plant`]: the three tied together, one control tick at a time.
 //!
 //! Nothing here allocates, reads a clock, or touches global state while
@@ -17,6 +18,7 @@ pub mod integrate;
 pub mod job;
 pub mod mismatch;
 pub mod noise;
+pub mod trig;
 
 use std::fmt;
 
@@ -155,6 +157,8 @@ pub struct Plant {
     dt_s: f64,
     x: State,
     ticks: u64,
+    /// sin and cos of the last right-hand side's angles (a pure cache).
+    trig: dynamics::TrigMemo,
 }
 
 impl Plant {
@@ -172,6 +176,7 @@ impl Plant {
             dt_s,
             x: State::from_column_slice(&cfg.initial_state),
             ticks: 0,
+            trig: dynamics::TrigMemo::new(&State::from_column_slice(&cfg.initial_state)),
         }
     }
 
@@ -212,7 +217,8 @@ impl Plant {
         let omega = mixing::residual_omega(u, &self.params);
         let d = self.noise.disturbance();
         let c = self.coeffs;
-        let f = |x: &State| dynamics::derivative(x, &u, omega, &d, &c);
+        let memo = &mut self.trig;
+        let f = |x: &State| dynamics::derivative_with_trig(x, &memo.get(x), &u, omega, &d, &c);
         let t_end = (self.ticks + 1) as f64 * self.dt_s;
         let (x_new, stats) = match self.integrator.kind {
             IntegratorKind::Rk4 => (
