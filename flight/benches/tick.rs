@@ -1,39 +1,60 @@
 //! Criterion benchmark of the whole in-process tick (plant + estimator +
 //! controller), with RK4 and with Dormand-Prince, on scenario B.
 //! Target (issue 2): RK4 tick median <= 2 us, Dormand-Prince <= 5 us.
+//!
+//! `tick/a_*`: the four flights of `sweeps/throughput-a.toml` (scenario A,
+//! Dormand-Prince, each law with its observer), whose mean is the per-tick
+//! cost of the sweep's throughput target (issue 18,
+//! `scripts/sweep_throughput.py`).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use quad_flight::config::{self, parse_set, Overrides, Scenario};
 use quad_flight::Flight;
 
-fn flight(integrator: &str, controller: &str) -> Flight {
+fn flight(scenario: Scenario, integrator: &str, controller: &str, observer: Option<&str>) -> Flight {
+    let mut sets = vec![
+        parse_set(&format!("plant.integrator.kind={integrator}")).expect("set"),
+        parse_set(&format!("controller={controller}")).expect("set"),
+        // a long flight so the bench never runs past its end
+        parse_set("duration_s=1e5").expect("set"),
+    ];
+    if let Some(o) = observer {
+        sets.push(parse_set(&format!("observer={o}")).expect("set"));
+    }
     let o = Overrides {
-        scenario: Some(Scenario::B),
+        scenario: Some(scenario),
         config_file: None,
-        sets: vec![
-            parse_set(&format!("plant.integrator.kind={integrator}")).expect("set"),
-            parse_set(&format!("controller={controller}")).expect("set"),
-            // a long flight so the bench never runs past its end
-            parse_set("duration_s=1e5").expect("set"),
-        ],
+        sets,
     };
     Flight::new(&config::load(&o).expect("config"))
 }
 
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("tick");
-    for (integ, ctl) in [
+    // (name, flight, restart tick)
+    let mut cases: Vec<(String, Flight, u64)> = [
         ("rk4", "nsmc"),
         ("dopri5", "nsmc"),
         ("rk4", "smc"),
         ("rk4", "pid"),
-    ] {
-        let base = flight(integ, ctl);
-        g.bench_function(format!("{ctl}_{integ}"), |b| {
+    ]
+    .into_iter()
+    .map(|(integ, ctl)| {
+        let f = flight(Scenario::B, integ, ctl, None);
+        (format!("{ctl}_{integ}"), f, 60_000)
+    })
+    .collect();
+    for (ctl, obs) in [("nsmc", "smo"), ("smc", "fd"), ("smc", "gyro"), ("pid", "gyro")] {
+        let f = flight(Scenario::A, "dopri5", ctl, Some(obs));
+        // restarted at the sweep's flight length (5 s, 5 000 ticks)
+        cases.push((format!("a_{ctl}_{obs}"), f, 5_000));
+    }
+    for (name, base, restart) in cases {
+        g.bench_function(name, |b| {
             // restart from the initial state periodically so the flight stays on the scenario
             let mut f = base.clone();
             b.iter(|| {
-                if f.tick() >= 60_000 {
+                if f.tick() >= restart {
                     f = base.clone();
                 }
                 std::hint::black_box(f.step().expect("tick"))
