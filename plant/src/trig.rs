@@ -12,6 +12,9 @@
 //! > Permission to use, copy, modify, and distribute this software is freely
 //! > granted, provided that this notice is preserved.
 
+// The literals of k_sin.c and k_cos.c as written there (and in the `libm` crate).
+#![allow(clippy::excessive_precision)]
+
 const S1: f64 = -1.666_666_666_666_663_243_48e-1;
 const S2: f64 = 8.333_333_333_322_489_461_24e-3;
 const S3: f64 = -1.984_126_982_985_794_931_34e-4;
@@ -87,8 +90,8 @@ mod tests {
             -2.0e-8,
             std::f64::consts::FRAC_PI_4,
             -std::f64::consts::FRAC_PI_4,
-            0.7853981,
-            0.78539817,
+            f64::from_bits(0x3fe9_21fb_0000_0000),
+            f64::from_bits(0x3fe9_21fc_0000_0000),
             1.0,
             -3.0,
             100.0,
