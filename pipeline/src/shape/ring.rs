@@ -27,9 +27,13 @@ use super::{Candidate, Figures, Measured};
 
 /// Rounds discarded before measuring (first wake-ups, page faults).
 const WARM_UP_ROUNDS: u64 = 32;
-/// Rounds measured at least, even past the budget (a round takes
-/// microseconds: set-up, not rounds, is what a busy machine makes slow).
+/// Rounds measured at least, past a candidate's share of the budget but not
+/// past twice that share (a round takes microseconds; on a core shared with
+/// programs that never sleep a yielding round took milliseconds, and 288 of
+/// them for each of four candidates took 10-13 s).
 const MIN_ROUNDS: u64 = 256;
+/// How far past its share a candidate may go for its `MIN_ROUNDS`, in shares.
+const OVERRUN_SHARES: u32 = 1;
 /// How long a role waits for its next sample or order before it gives up [s].
 const SILENT: Duration = Duration::from_secs(2);
 /// The tick number of the token that ends a candidate's rounds.
@@ -84,8 +88,12 @@ struct Order {
     wait: WaitStrategy,
     /// Whether its sends wake the next role (which blocks).
     notify: bool,
-    /// The head only: measure until then (and at least `MIN_ROUNDS`).
+    /// The head only: measure until then (and at least `MIN_ROUNDS`)...
     until: Instant,
+    /// ...but never past this.
+    hard_until: Instant,
+    /// Rounds count once `WARM_UP_ROUNDS` are done or this has passed.
+    warm_until: Instant,
 }
 
 /// One role's thread, its orders and its answers (a relay answers `None`
@@ -155,12 +163,16 @@ impl Ring {
     /// then the head goes round.
     fn measure(&mut self, c: Candidate, budget: Duration) -> Result<Figures, RingError> {
         let until = Instant::now() + budget;
+        let hard_until = until + budget * OVERRUN_SHARES;
+        let warm_until = Instant::now() + budget / 4;
         let waits = c.wait.0;
         let order = |i: usize| Order {
             core: c.placement.cores[i],
             wait: waits[i],
             notify: waits[(i + 1) % 4].needs_notify(),
             until,
+            hard_until,
+            warm_until,
         };
         for i in (0..4).rev() {
             let role = &self.roles[i];
@@ -242,12 +254,17 @@ fn rounds(
         ..Default::default()
     };
     let mut k = 0;
-    while k < WARM_UP_ROUNDS + MIN_ROUNDS || Instant::now() < o.until {
+    loop {
+        let now = Instant::now();
+        let more = now < o.until || (k < WARM_UP_ROUNDS + MIN_ROUNDS && now < o.hard_until);
+        if !more {
+            break;
+        }
         let sent = out.send(tick(k))?;
         inbox
             .recv(o.wait, Some(Instant::now() + SILENT))?
             .ok_or(RingError::Thread("went silent"))?;
-        if k >= WARM_UP_ROUNDS {
+        if k >= WARM_UP_ROUNDS || now >= o.warm_until {
             let round_ns = wire::monotonic_ns().saturating_sub(sent.publish_ns).max(1);
             h.record(round_ns)
                 .map_err(|_| RingError::Thread("took a round over the histogram's 60 s"))?;
@@ -262,6 +279,9 @@ fn rounds(
         if back.header.tick == END {
             break;
         }
+    }
+    if h.is_empty() {
+        return Err(RingError::Thread("measured no round past the warm-up in its time"));
     }
     Ok(Figures {
         // Rounds follow one another without a gap: the rate is 1 / the
