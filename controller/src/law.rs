@@ -186,9 +186,13 @@ pub fn sliding_law_with(
             // Eq (11): h(p) = (q cos theta_s/2) tanh(a p/2).
             let half_height = 0.5 * g.q * cs;
             let slope = 0.25 * g.q * cs * g.a; // h' = slope (1 - tanh^2)
-            // With q = 0 (SMC) h vanishes whatever t is: no tanh then (the same
-            // command, but for the sign of an exactly zero sigma).
-            let t = if g.q == 0.0 { 0.0 } else { (0.5 * g.a * p).tanh() };
+                                               // With q = 0 (SMC) h vanishes whatever t is: no tanh then (the same
+                                               // command, but for the sign of an exactly zero sigma).
+            let t = if g.q == 0.0 {
+                0.0
+            } else {
+                (0.5 * g.a * p).tanh()
+            };
             let hp = slope * (1.0 - t * t);
             let sighat = sigma - half_height * t;
             let cmd = (reach(sighat) - (lambda + hp / lambda) * v1) / (1.0 - hp);

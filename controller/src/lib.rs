@@ -16,9 +16,7 @@ pub mod law;
 pub use quad_common::reference;
 
 pub use config::{ControllerConfig, ControllerKind, PidConfig, SmcConfig};
-pub use law::{
-    desired_angles, sat, sliding_law, sliding_law_with, wrap_pi, ChannelGains, Surface,
-};
+pub use law::{desired_angles, sat, sliding_law, sliding_law_with, wrap_pi, ChannelGains, Surface};
 pub use reference::Trajectory;
 
 use law::clip;
@@ -204,8 +202,7 @@ impl Controller {
             if j == 2 {
                 e1 = wrap_pi(e1);
             }
-            let (a, sj) =
-                sliding_law_with(&g[j], tr[j], s, e1, est.rates[j], est.angle_dot[j]);
+            let (a, sj) = sliding_law_with(&g[j], tr[j], s, e1, est.rates[j], est.angle_dot[j]);
             acc[j] = a;
             sliding[j] = sj;
         }

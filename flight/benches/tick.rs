@@ -11,7 +11,12 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use quad_flight::config::{self, parse_set, Overrides, Scenario};
 use quad_flight::Flight;
 
-fn flight(scenario: Scenario, integrator: &str, controller: &str, observer: Option<&str>) -> Flight {
+fn flight(
+    scenario: Scenario,
+    integrator: &str,
+    controller: &str,
+    observer: Option<&str>,
+) -> Flight {
     let mut sets = vec![
         parse_set(&format!("plant.integrator.kind={integrator}")).expect("set"),
         parse_set(&format!("controller={controller}")).expect("set"),
@@ -44,7 +49,12 @@ fn bench(c: &mut Criterion) {
         (format!("{ctl}_{integ}"), f, 60_000)
     })
     .collect();
-    for (ctl, obs) in [("nsmc", "smo"), ("smc", "fd"), ("smc", "gyro"), ("pid", "gyro")] {
+    for (ctl, obs) in [
+        ("nsmc", "smo"),
+        ("smc", "fd"),
+        ("smc", "gyro"),
+        ("pid", "gyro"),
+    ] {
         let f = flight(Scenario::A, "dopri5", ctl, Some(obs));
         // restarted at the sweep's flight length (5 s, 5 000 ticks)
         cases.push((format!("a_{ctl}_{obs}"), f, 5_000));

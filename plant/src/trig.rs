@@ -114,8 +114,12 @@ mod tests {
             same(-x);
         }
         for i in -2000..2000 {
-            same(f64::from_bits(std::f64::consts::FRAC_PI_4.to_bits().wrapping_add_signed(i)));
-            same(f64::from_bits(0x3e46_a09e_0000_0000_u64.wrapping_add_signed(i)));
+            same(f64::from_bits(
+                std::f64::consts::FRAC_PI_4.to_bits().wrapping_add_signed(i),
+            ));
+            same(f64::from_bits(
+                0x3e46_a09e_0000_0000_u64.wrapping_add_signed(i),
+            ));
         }
     }
 }
