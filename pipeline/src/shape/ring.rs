@@ -199,6 +199,16 @@ impl Drop for Ring {
     }
 }
 
+/// Tells the coordinator whether a role's set-up worked; its ports if so.
+fn announce<T>(
+    set_up: Result<T, RingError>,
+    answers: &Sender<Result<Option<Figures>, RingError>>,
+) -> Option<T> {
+    let answer = set_up.as_ref().map(|_| None).map_err(Clone::clone);
+    let _ = answers.send(answer);
+    set_up.ok()
+}
+
 fn pin(core: Option<usize>) -> Result<(), RingError> {
     match core {
         Some(c) => quad_wire::host::pin_to_core(c).map_err(|e| RingError::Pin(e.to_string())),
@@ -221,14 +231,9 @@ fn head(
         let inbox = node.inbox::<CommandMsg>()?;
         Ok((node, services, out, inbox))
     };
-    let (_node, _services, mut out, inbox) = match set_up() {
-        Ok(p) => p,
-        Err(e) => {
-            let _ = answers.send(Err(e));
-            return;
-        }
+    let Some((_node, _services, mut out, inbox)) = announce(set_up(), answers) else {
+        return;
     };
-    let _ = answers.send(Ok(None));
     while let Ok(o) = orders.recv() {
         let r = pin(o.core).and_then(|()| {
             out.set_notify(o.notify);
@@ -281,7 +286,9 @@ fn rounds(
         }
     }
     if h.is_empty() {
-        return Err(RingError::Thread("measured no round past the warm-up in its time"));
+        return Err(RingError::Thread(
+            "measured no round past the warm-up in its time",
+        ));
     }
     Ok(Figures {
         // Rounds follow one another without a gap: the rate is 1 / the
@@ -312,14 +319,9 @@ fn relay<I, O>(
         let out = node.outbox::<O>()?;
         Ok((node, inbox, out))
     };
-    let (_node, inbox, mut out) = match set_up() {
-        Ok(p) => p,
-        Err(e) => {
-            let _ = answers.send(Err(e));
-            return;
-        }
+    let Some((_node, inbox, mut out)) = announce(set_up(), answers) else {
+        return;
     };
-    let _ = answers.send(Ok(None));
     while let Ok(o) = orders.recv() {
         out.set_notify(o.notify);
         let set = pin(o.core);
