@@ -112,9 +112,9 @@ impl Metric {
     }
 }
 
-/// The machine's CPU, from `/proc/cpuinfo`, and its core count.
-pub fn cpu_description() -> String {
-    let model = std::fs::read_to_string("/proc/cpuinfo")
+/// The machine's CPU model, from `/proc/cpuinfo` (`unknown CPU` without one).
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
             s.lines()
@@ -122,7 +122,12 @@ pub fn cpu_description() -> String {
                 .and_then(|l| l.split(':').nth(1))
                 .map(|m| m.trim().to_string())
         })
-        .unwrap_or_else(|| "unknown CPU".into());
+        .unwrap_or_else(|| "unknown CPU".into())
+}
+
+/// The machine's CPU, from `/proc/cpuinfo`, and its core count.
+pub fn cpu_description() -> String {
+    let model = cpu_model();
     // Online CPUs of the machine (not the affinity mask of this pinned process).
     // SAFETY: sysconf has no preconditions.
     let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };

@@ -27,15 +27,7 @@ pub struct MachineKey {
 impl MachineKey {
     /// This machine's key (from `/proc/cpuinfo`, `sysconf`, `/proc/sys/kernel/osrelease`).
     pub fn here() -> Self {
-        let cpu_model = std::fs::read_to_string("/proc/cpuinfo")
-            .ok()
-            .and_then(|s| {
-                s.lines()
-                    .find(|l| l.starts_with("model name"))
-                    .and_then(|l| l.split(':').nth(1))
-                    .map(|m| m.trim().to_string())
-            })
-            .unwrap_or_else(|| "unknown CPU".into());
+        let cpu_model = quad_latency::cpu_model();
         let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
             .map(|s| s.trim().to_string())
             .unwrap_or_else(|_| "unknown kernel".into());
