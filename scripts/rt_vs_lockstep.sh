@@ -1,6 +1,8 @@
 #!/bin/sh
 # Issue 19 target: real-time 1 kHz end-to-end p50 against lockstep p50, side by side, interleaved.
 # Usage: scripts/rt_vs_lockstep.sh target/release/orchestrator OUTDIR [REPEATS]
+# Modes: lockstep (the default), rt-idle (the real-time default: wait ahead), rt-block
+# (--wait block: every process sleeps until woken), rt-busy (--cpu-budget busy).
 # Prints a table of tick.end_to_end p50 per mode and the ratios to lockstep. Run it on a quiet machine.
 B=$1; O=$2; N=${3:-3}
 mkdir -p "$O"
@@ -8,6 +10,7 @@ i=1
 while [ $i -le $N ]; do
   "$B" launch --scenario A --duration 5 --out "$O/lockstep-$i" > /dev/null 2>&1 || echo "lockstep $i failed"
   "$B" launch --scenario A --duration 5 --rate 1000 --out "$O/rt-idle-$i" > /dev/null 2>&1 || echo "rt-idle $i failed"
+  "$B" launch --scenario A --duration 5 --rate 1000 --wait block --out "$O/rt-block-$i" > /dev/null 2>&1 || echo "rt-block $i failed"
   "$B" launch --scenario A --duration 5 --rate 1000 --cpu-budget busy --out "$O/rt-busy-$i" > /dev/null 2>&1 || echo "rt-busy $i failed"
   i=$((i+1))
 done

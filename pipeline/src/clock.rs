@@ -7,8 +7,8 @@ use quad_flight::config::RtClock;
 use quad_latency::stall::CoreGaps;
 
 /// Sleep until CLOCK_MONOTONIC reaches `deadline_ns`: a timer sleep to
-/// `deadline_ns - spin_ns`, then a busy wait for the rest, whose gaps go
-/// into `gaps` (stalls of the orchestrator's core).
+/// `deadline_ns - spin_ns`, then a busy wait (yielding) for the rest, whose
+/// gaps go into `gaps` (stalls of the orchestrator's core).
 pub(super) fn sleep_until(deadline_ns: u64, spin_ns: u64, gaps: &mut CoreGaps) {
     let wake = deadline_ns.saturating_sub(spin_ns);
     if wire::monotonic_ns() < wake {
@@ -28,11 +28,44 @@ pub(super) fn sleep_until(deadline_ns: u64, spin_ns: u64, gaps: &mut CoreGaps) {
     }
     let mut prev = wire::monotonic_ns();
     while prev < deadline_ns {
-        std::hint::spin_loop();
+        // Yield, not a bare spin: a stage sharing this core that waits
+        // `ahead` polls for its sample before the deadline and must get the
+        // core; alone on the core this returns at once.
+        // SAFETY: sched_yield has no preconditions.
+        unsafe { libc::sched_yield() };
         let now = wire::monotonic_ns();
         gaps.observe(prev, now);
         prev = now;
     }
+}
+
+/// How late this thread's absolute timer sleeps of `sleep_ns` end: `n`
+/// sleeps one after the other, their overshoots [ns] sorted (timer slack
+/// set to 1 ns first). On a VM an idle vCPU is halted, so this is what a
+/// process pays to be woken by a timer on this machine.
+pub(crate) fn timer_overshoots(n: usize, sleep_ns: u64) -> Vec<u64> {
+    quad_wire::rt::precise_timers();
+    let mut out: Vec<u64> = (0..n)
+        .map(|_| {
+            let due = wire::monotonic_ns() + sleep_ns;
+            let ts = libc::timespec {
+                tv_sec: (due / 1_000_000_000) as libc::time_t,
+                tv_nsec: (due % 1_000_000_000) as libc::c_long,
+            };
+            // SAFETY: valid timespec; absolute sleep on CLOCK_MONOTONIC.
+            unsafe {
+                libc::clock_nanosleep(
+                    libc::CLOCK_MONOTONIC,
+                    libc::TIMER_ABSTIME,
+                    &ts,
+                    std::ptr::null_mut(),
+                );
+            }
+            wire::monotonic_ns().saturating_sub(due)
+        })
+        .collect();
+    out.sort_unstable();
+    out
 }
 
 /// The absolute deadlines of a real-time run: tick `k` is due at
@@ -52,10 +85,7 @@ impl Schedule {
     /// A schedule at `rate_hz`, waiting per `clock`; the orchestrator's
     /// timer slack goes to 1 ns for precise absolute sleeps.
     pub(super) fn new(rate_hz: f64, clock: RtClock, threshold_ns: u64) -> Self {
-        // SAFETY: prctl with PR_SET_TIMERSLACK and a plain integer argument.
-        unsafe {
-            libc::prctl(libc::PR_SET_TIMERSLACK, 1);
-        }
+        quad_wire::rt::precise_timers();
         let period_ns = (1e9 / rate_hz).round() as u64;
         Schedule {
             period_ns,

@@ -120,6 +120,10 @@ fn json_report(
             "placement_auto",
             serde_json::to_value(&o.settled.auto).map_err(std::io::Error::other)?,
         ),
+        (
+            "ahead",
+            serde_json::to_value(o.settled.ahead).map_err(std::io::Error::other)?,
+        ),
     ];
     if let Some(map) = doc.as_object_mut() {
         map.extend(extra.into_iter().map(|(k, v)| (k.to_string(), v)));
@@ -134,6 +138,12 @@ fn rt_lines(cfg: &FlightConfig, o: &Outcome) -> String {
     let mut s = String::new();
     if p.rate_hz.is_some() {
         s.push_str(&format!("- real-time clock: {}\n", p.rt_clock));
+    }
+    if let Some(a) = &o.settled.ahead {
+        s.push_str(&format!(
+            "- `ahead` waits: awake {} us before each sample is due (period {} us; {}; timer overshoot p50 {:.1} us, p90 {:.1} us)\n",
+            a.lead_us, a.period_us, a.source, a.wake_p50_us, a.wake_p90_us
+        ));
     }
     if !o.rt.is_empty() {
         let got: Vec<String> =

@@ -97,7 +97,8 @@ impl<S: iceoryx2::service::Service> Ends<S> {
     /// Returns the sample and the receive time.
     fn recv(&self, strategy: WaitStrategy, deadline: Instant) -> Option<(Stamp, u64)> {
         let spin_until = match strategy {
-            WaitStrategy::Block => Instant::now(),
+            // Back-to-back ping-pong: an `ahead` receiver never reaches its window.
+            WaitStrategy::Block | WaitStrategy::Ahead { .. } => Instant::now(),
             WaitStrategy::Spin | WaitStrategy::Yield => deadline,
             WaitStrategy::Hybrid { spin_ns } => Instant::now() + Duration::from_nanos(spin_ns),
         };

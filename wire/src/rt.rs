@@ -13,6 +13,17 @@
 
 use serde::Serialize;
 
+/// Sets the calling thread's timer slack to 1 ns (`PR_SET_TIMERSLACK`; the
+/// default 50 us would let a timed wait end that much after its time), for
+/// processes whose timed waits must end on time: a real-time orchestrator,
+/// a stage waiting [`crate::transport::WaitStrategy::Ahead`].
+pub fn precise_timers() {
+    // SAFETY: prctl with PR_SET_TIMERSLACK and a plain integer argument.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1);
+    }
+}
+
 /// What [`apply`] could not get.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct Refused {

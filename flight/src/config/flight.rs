@@ -135,14 +135,20 @@ pub fn default_observer(c: ControllerKind) -> EstimatorKind {
 }
 
 impl FlightConfig {
+    /// Whether a stage is an outside program (`pipeline.controller_cmd`,
+    /// `swap.to_cmd`: possibly Python), which speaks only iceoryx2's default
+    /// event and the waits every SDK knows (not `ahead`).
+    pub fn has_outside_stage(&self) -> bool {
+        self.pipeline.controller_cmd.is_some()
+            || self.swap.as_ref().is_some_and(|s| s.to_cmd.is_some())
+    }
+
     /// The run's wake-up event and why: `pipeline.event` as written, or for
     /// `auto` the futex event unless a stage is an outside program
     /// (`pipeline.controller_cmd`, `swap.to_cmd`: possibly Python, whose
     /// iceoryx2 bindings speak only the socket event).
     pub fn wake_event(&self) -> (WakeEvent, &'static str) {
-        let outside = self.pipeline.controller_cmd.is_some()
-            || self.swap.as_ref().is_some_and(|s| s.to_cmd.is_some());
-        match (self.pipeline.event, outside) {
+        match (self.pipeline.event, self.has_outside_stage()) {
             (EventChoice::Fixed(e), _) => (e, "pipeline.event"),
             (EventChoice::Auto, true) => (
                 WakeEvent::Socket,

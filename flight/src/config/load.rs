@@ -131,11 +131,17 @@ pub fn load_with(o: &Overrides, named: &Named) -> Result<FlightConfig, LoadError
     );
     let mut cfg: FlightConfig = from_table(merged)?;
     if !wait_given && cfg.pipeline.rate_hz.is_some() {
-        // Real time: the stages block between ticks unless told otherwise. The
-        // lockstep default (yield) keeps a core busy for the whole run; at a
-        // fixed rate that buys nothing between ticks and, on this VM, yielding
-        // stages ended real-time runs on the tick timeout during machine stalls.
-        cfg.pipeline.wait = Wait::all(WaitStrategy::Block);
+        // Real time: the processes sleep between ticks unless told otherwise.
+        // The lockstep default (yield) keeps a core busy for the whole run; at
+        // a fixed rate that buys nothing between ticks and, on this VM,
+        // yielding stages ended real-time runs on the tick timeout during
+        // machine stalls. `ahead` sleeps too, but wakes shortly before each
+        // sample is due and polls for it, so that a hop is not a wake-up from
+        // idle (issue 19: 13 us against 4.5 us a hop on the AMD EPYC VM).
+        cfg.pipeline.wait = Wait::all(WaitStrategy::Ahead {
+            lead_ns: 0,
+            period_ns: 0,
+        });
     }
     cfg.validate()?;
     Ok(cfg)

@@ -270,7 +270,9 @@ pub struct PipelineConfig {
     /// How every process waits for its next sample. Default `yield` (all on
     /// core 0): medians of 3 interleaved `orchestrator bench` runs on the
     /// 2-vCPU VM gave tick p50 12.6 us / 59 400 ticks/s against 30.9 us /
-    /// 20 800 for `block` (README, "Measured").
+    /// 20 800 for `block` (README, "Measured"). In real time the default is
+    /// `ahead` (each process sleeps until shortly before its next sample is
+    /// due, then polls: docs/decisions.md P-AHEAD); `ahead` needs `rate_hz`.
     pub wait: Wait,
     /// Real-time tick rate [Hz]; absent: lockstep (next tick as soon as the last command arrives).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -392,6 +394,16 @@ impl PipelineConfig {
                     format!("{r} Hz (period {:.1} us) is faster than the chain can run; at most {MAX_RATE_HZ} Hz, or leave it out for lockstep", 1e6 / r),
                 ));
             }
+        }
+        if self.rate_hz.is_none() && self.wait.0.iter().any(|w| w.is_ahead()) {
+            return Err(ConfigError::new(
+                "wait",
+                format!(
+                    "`{}`: `ahead` waits for the next tick of a real-time run; it needs \
+                     rate_hz (in lockstep the next sample follows at once: use yield or block)",
+                    self.wait
+                ),
+            ));
         }
         if let Some(us) = self.rt_spin_us {
             return Err(ConfigError::new(

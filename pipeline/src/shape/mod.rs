@@ -188,6 +188,79 @@ pub struct Settled {
     pub event_reason: &'static str,
     /// With `placement = "auto"`: what was measured and chosen.
     pub auto: Option<AutoChoice>,
+    /// With an `ahead` wait: its lead and what it was settled from.
+    pub ahead: Option<AheadLead>,
+}
+
+/// How an `ahead` wait's lead was settled (docs/decisions.md P-AHEAD).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct AheadLead {
+    /// The lead every `ahead` process wakes with before its sample is due [us].
+    pub lead_us: u64,
+    /// The period the samples are due at [us].
+    pub period_us: f64,
+    /// `pipeline.wait` (`ahead:<us>`), or measured: the timer sleeps' overshoot.
+    pub source: &'static str,
+    /// Median and 90th percentile of the measured overshoots [us] (0 when given).
+    pub wake_p50_us: f64,
+    pub wake_p90_us: f64,
+}
+
+/// Timer sleeps measured for an `ahead` lead, and their length [ns].
+const LEAD_SAMPLES: usize = 40;
+const LEAD_SLEEP_NS: u64 = 200_000;
+/// The lead: this many times the 90th-percentile timer overshoot, plus
+/// [`LEAD_MARGIN_NS`], within [`LEAD_MIN_NS`] and a quarter of the period.
+const LEAD_P90_TIMES: u64 = 2;
+const LEAD_MARGIN_NS: u64 = 10_000;
+const LEAD_MIN_NS: u64 = 20_000;
+
+/// Settles every `ahead` wait of `cfg` (period from the rate; a lead not
+/// given is measured from this machine's timer wake-ups: 40 sleeps of
+/// 200 us, about 9 ms); the controller's becomes `block` when the
+/// controller is an outside program (it may not know `ahead`).
+fn settle_ahead(cfg: &mut FlightConfig) -> Option<AheadLead> {
+    let rate = cfg.pipeline.rate_hz?;
+    let period_ns = (1e9 / rate).round() as u64;
+    let given = cfg.pipeline.wait.0.iter().find_map(|w| match *w {
+        WaitStrategy::Ahead { lead_ns, .. } => Some(lead_ns),
+        _ => None,
+    })?;
+    let lead = if given > 0 {
+        AheadLead {
+            lead_us: given / 1000,
+            period_us: period_ns as f64 / 1e3,
+            source: "pipeline.wait",
+            wake_p50_us: 0.0,
+            wake_p90_us: 0.0,
+        }
+    } else {
+        let o = super::clock::timer_overshoots(LEAD_SAMPLES, LEAD_SLEEP_NS);
+        let (p50, p90) = (o[o.len() / 2], o[o.len() * 9 / 10]);
+        let ns = (LEAD_P90_TIMES * p90 + LEAD_MARGIN_NS)
+            .clamp(LEAD_MIN_NS, (period_ns / 4).max(LEAD_MIN_NS));
+        AheadLead {
+            lead_us: ns.div_ceil(1000),
+            period_us: period_ns as f64 / 1e3,
+            source: "measured: twice the 90th percentile of 40 timer sleeps' overshoot, plus 10 us",
+            wake_p50_us: p50 as f64 / 1e3,
+            wake_p90_us: p90 as f64 / 1e3,
+        }
+    };
+    let outside = cfg.has_outside_stage();
+    for (i, w) in cfg.pipeline.wait.0.iter_mut().enumerate() {
+        if w.is_ahead() {
+            *w = if i == 3 && outside {
+                WaitStrategy::Block
+            } else {
+                WaitStrategy::Ahead {
+                    lead_ns: lead.lead_us * 1000,
+                    period_ns,
+                }
+            };
+        }
+    }
+    Some(lead)
 }
 
 /// What `auto` measured (or read) and chose.
@@ -225,12 +298,14 @@ pub fn settle(cfg: &FlightConfig) -> (FlightConfig, Settled) {
             Some(a)
         }
     };
+    let ahead = settle_ahead(&mut out);
     let settled = Settled {
         placement: out.pipeline.placement.fixed().unwrap_or_default(),
         wait: out.pipeline.wait,
         event,
         event_reason,
         auto,
+        ahead,
     };
     (out, settled)
 }

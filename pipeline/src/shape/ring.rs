@@ -34,6 +34,18 @@ const WARM_UP_ROUNDS: u64 = 32;
 const MIN_ROUNDS: u64 = 256;
 /// How far past its share a candidate may go for its `MIN_ROUNDS`, in shares.
 const OVERRUN_SHARES: u32 = 1;
+/// The wait a ring role measures a candidate's `w` with: `ahead` as `yield`.
+/// The ring's rounds follow each other at once, so an `ahead` receiver
+/// would never reach its window and would block; in a real-time run it
+/// polls with `sched_yield` when its sample comes, which `yield` measures.
+fn measured_as(w: WaitStrategy) -> WaitStrategy {
+    if w.is_ahead() {
+        WaitStrategy::Yield
+    } else {
+        w
+    }
+}
+
 /// How long a role waits for its next sample or order before it gives up [s].
 const SILENT: Duration = Duration::from_secs(2);
 /// The tick number of the token that ends a candidate's rounds.
@@ -168,7 +180,7 @@ impl Ring {
         let waits = c.wait.0;
         let order = |i: usize| Order {
             core: c.placement.cores[i],
-            wait: waits[i],
+            wait: measured_as(waits[i]),
             notify: waits[(i + 1) % 4].needs_notify(),
             until,
             hard_until,

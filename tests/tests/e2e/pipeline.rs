@@ -282,9 +282,25 @@ fn auto_states_its_choice_flies_it_and_equals_sim() {
         let chosen = auto["chosen"].as_u64().expect("a choice") as usize;
         let c = &cands[chosen]["candidate"];
         assert_eq!(c["placement"], j["placement_name"], "flew the choice: {j}");
-        assert_eq!(c["wait"], j["wait_strategy"], "flew the choice: {j}");
+        let flown = j["wait_strategy"].as_str().expect("wait");
         if tag == "rt-idle" {
-            assert_eq!(j["wait_strategy"], "block", "idle budget: {j}");
+            // The real-time default: `ahead`, its lead and period settled.
+            assert_eq!(c["wait"], "ahead", "idle budget: {j}");
+            assert!(
+                flown.starts_with("ahead:") && flown.ends_with("@1000000ns"),
+                "{j}"
+            );
+            let lead = j["ahead"]["lead_us"].as_u64().expect("the lead");
+            assert!(
+                (20..=250).contains(&lead),
+                "between its floor and a quarter period: {j}"
+            );
+            assert!(std::fs::read_to_string(l.join("latency.md"))
+                .unwrap()
+                .contains("`ahead` waits: awake"));
+        } else {
+            assert_eq!(c["wait"], flown, "flew the choice: {j}");
+            assert_eq!(j["ahead"], serde_json::Value::Null, "{j}");
         }
         let md = std::fs::read_to_string(l.join("latency.md")).expect("latency.md");
         assert!(md.contains(goal), "{md}");

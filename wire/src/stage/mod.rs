@@ -184,6 +184,9 @@ impl Stage {
             host::pin_to_core(c)?;
         }
         let _refused = crate::rt::apply(args.rt_priority, args.mlock);
+        if args.wait.is_ahead() {
+            crate::rt::precise_timers();
+        }
         let node = Node::new(args.run_id, name, args.event)?;
         Ok(Self { args, node, parent })
     }

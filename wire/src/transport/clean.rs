@@ -7,7 +7,7 @@ use std::time::Duration;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
-use super::{quiet_iceoryx2_logs, Ipc};
+use super::{quiet_iceoryx2_logs, Futex, Ipc};
 use crate::wire;
 
 /// Removes the stale resources of every dead iceoryx2 node on this machine
@@ -37,10 +37,66 @@ pub fn cleanup_dead_nodes() -> usize {
     }
     // What iceoryx2 gave up on (e.g. a stage killed during start-up) and
     // whose owner is gone can never be finished: remove its files.
-    cleaned
-        + super::remove_orphan_nodes(super::OrphanScope::Broken)
-            .removed
-            .len()
+    cleaned += super::remove_orphan_nodes(super::OrphanScope::Broken)
+        .removed
+        .len();
+    cleaned + remove_dead_listener_events::<Ipc>() + remove_dead_listener_events::<Futex>()
+}
+
+/// The creating pids of every wake-up event of service type `S` on this machine.
+#[cfg(test)]
+pub(super) fn listener_event_pids<S: iceoryx2::service::Service>() -> Vec<u32> {
+    use iceoryx2_cal::named_concept::{NamedConceptConfiguration, NamedConceptMgmt};
+    let config = Config::global_config();
+    let cfg = <<S::Event as NamedConceptMgmt>::Configuration>::default()
+        .prefix(&config.global.prefix)
+        .suffix(&config.global.service.event_connection_suffix)
+        .path_hint(config.global.root_path());
+    <S::Event as NamedConceptMgmt>::list_cfg(&cfg)
+        .unwrap_or_default()
+        .iter()
+        .filter_map(|n| std::str::from_utf8(n.as_bytes()).ok()?.parse::<u128>().ok())
+        .map(pid_of_system_id)
+        .collect()
+}
+
+/// The creating process of an iceoryx2 `UniqueSystemId` (node, port and
+/// listener ids): bits 64..96 (the id is `seconds, nanoseconds, pid, counter`).
+pub(super) fn pid_of_system_id(id: u128) -> u32 {
+    (id >> 64) as u32
+}
+
+/// Removes every wake-up event of service type `S` whose listener's process
+/// is gone: what iceoryx2's clean-up of a dead node leaves when it runs with
+/// the other service type. A dead listener's event is removed through the
+/// cleaning node's own type (`remove_connection_of_listener::<S>`), so a
+/// dead futex-event node cleaned by a socket-event process (iceoryx2 cleans
+/// dead nodes whenever a node is created) left its semaphore segments
+/// (`/dev/shm/iox2_<listener id>.event{,_mgmt}`) for ever, and the other way
+/// round its unix socket. An event is named after its listener's id, which
+/// carries the creating pid; one whose pid is alive (or reused) is kept.
+/// Returns how many were removed.
+pub fn remove_dead_listener_events<S: iceoryx2::service::Service>() -> usize {
+    use iceoryx2_cal::named_concept::{NamedConceptConfiguration, NamedConceptMgmt};
+    let config = Config::global_config();
+    let cfg = <<S::Event as NamedConceptMgmt>::Configuration>::default()
+        .prefix(&config.global.prefix)
+        .suffix(&config.global.service.event_connection_suffix)
+        .path_hint(config.global.root_path());
+    let Ok(names) = <S::Event as NamedConceptMgmt>::list_cfg(&cfg) else {
+        return 0;
+    };
+    names
+        .iter()
+        .filter(|n| {
+            std::str::from_utf8(n.as_bytes())
+                .ok()
+                .and_then(|t| t.parse::<u128>().ok())
+                .is_some_and(|id| !crate::host::process_alive(pid_of_system_id(id)))
+        })
+        // SAFETY: the event's listener process is gone, so nobody uses it.
+        .filter(|n| unsafe { <S::Event as NamedConceptMgmt>::remove_cfg(n, &cfg) }.unwrap_or(false))
+        .count()
 }
 
 /// How old an empty, unreadable dynamic segment must be to count as abandoned.
@@ -124,7 +180,7 @@ pub fn half_created_nodes() -> Vec<HalfCreatedNode> {
         if !dir.is_dir() || monitor_complete(&node_dir.join(format!("{prefix}{id}.node_monitor"))) {
             continue;
         }
-        let pid = (id >> 64) as u32;
+        let pid = pid_of_system_id(id);
         v.push(HalfCreatedNode {
             id,
             pid,

@@ -249,6 +249,29 @@ impl<S: Service, T: WireMsg + ZeroCopySend> InPorts<S, T> {
 pub struct Inbox<T: WireMsg + ZeroCopySend> {
     ports: ByEvent<InPorts<Ipc, T>, InPorts<Futex, T>>,
     name: String,
+    /// `publish_ns` of the last sample [`Inbox::recv`] returned (0: none yet),
+    /// the phase a [`WaitStrategy::Ahead`] wait follows.
+    last_publish_ns: std::cell::Cell<u64>,
+}
+
+/// A [`WaitStrategy::Ahead`] receiver's polling window, in ns from `now_ns`
+/// (0: already open): from `lead_ns` before the next sample is due (one
+/// `period_ns` after the last one's publish stamp `last_publish_ns`) to
+/// `2 lead_ns` after it. `None` (block) without a previous sample or
+/// with the wait not settled.
+pub(crate) fn ahead_window(
+    last_publish_ns: u64,
+    now_ns: u64,
+    lead_ns: u64,
+    period_ns: u64,
+) -> Option<(u64, u64)> {
+    if last_publish_ns == 0 || lead_ns == 0 || period_ns == 0 {
+        return None;
+    }
+    let due = last_publish_ns + period_ns;
+    let from = due.saturating_sub(lead_ns).saturating_sub(now_ns);
+    let until = (due + 2 * lead_ns).saturating_sub(now_ns);
+    Some((from, until))
 }
 
 /// Longest single sleep while blocking without deadline, so that SIGINT/SIGTERM
@@ -274,6 +297,7 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
         Ok(Self {
             ports,
             name: name.to_string(),
+            last_publish_ns: std::cell::Cell::new(0),
         })
     }
 
@@ -328,13 +352,47 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
         strategy: WaitStrategy,
         deadline: Option<Instant>,
     ) -> Result<Option<T>, TransportError> {
-        let start = Instant::now();
-        let spin_until = match strategy {
+        let got = self.recv_inner(strategy, deadline)?;
+        if let Some(v) = &got {
+            self.last_publish_ns.set(v.header().publish_ns);
+        }
+        Ok(got)
+    }
+
+    /// When [`Inbox::recv`] polls instead of blocking, from `start`: `None`
+    /// never, `(from, None)` from `from` on, `(from, Some(until))` in between.
+    fn poll_window(
+        &self,
+        strategy: WaitStrategy,
+        start: Instant,
+    ) -> Option<(Instant, Option<Instant>)> {
+        match strategy {
             WaitStrategy::Block => None,
-            WaitStrategy::Spin | WaitStrategy::Yield => Some(None), // forever
-            WaitStrategy::Hybrid { spin_ns } => Some(Some(start + Duration::from_nanos(spin_ns))),
-        };
-        let yielding = strategy == WaitStrategy::Yield;
+            WaitStrategy::Spin | WaitStrategy::Yield => Some((start, None)),
+            WaitStrategy::Hybrid { spin_ns } => {
+                Some((start, Some(start + Duration::from_nanos(spin_ns))))
+            }
+            WaitStrategy::Ahead { lead_ns, period_ns } => {
+                let (from, until) = ahead_window(
+                    self.last_publish_ns.get(),
+                    monotonic_ns(),
+                    lead_ns,
+                    period_ns,
+                )?;
+                let at = |ns: u64| start + Duration::from_nanos(ns);
+                Some((at(from), Some(at(until))))
+            }
+        }
+    }
+
+    fn recv_inner(
+        &self,
+        strategy: WaitStrategy,
+        deadline: Option<Instant>,
+    ) -> Result<Option<T>, TransportError> {
+        let start = Instant::now();
+        let window = self.poll_window(strategy, start);
+        let yielding = matches!(strategy, WaitStrategy::Yield | WaitStrategy::Ahead { .. });
         let check_every = if yielding {
             YIELD_CHECK_EVERY
         } else {
@@ -349,11 +407,8 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
             if deadline.is_some_and(|d| now >= d) {
                 return Ok(None);
             }
-            let spinning = match spin_until {
-                None => false,
-                Some(None) => true,
-                Some(Some(until)) => now < until,
-            };
+            let spinning =
+                window.is_some_and(|(from, until)| now >= from && until.is_none_or(|u| now < u));
             if spinning {
                 spins = spins.wrapping_add(1);
                 if spins.is_multiple_of(check_every) && self.terminated() {
@@ -369,12 +424,17 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
                 }
                 continue;
             }
+            // Before an `ahead` window: block until it opens at the latest.
+            let wake = window.map(|(from, _)| from).filter(|&f| f > now);
             // Block. A notification sent after our empty receive() is latched by
             // the event, so the wake-up cannot be lost; spurious wake-ups just loop.
-            let slice = match deadline {
+            let mut slice = match deadline {
                 Some(d) => (d - now).min(BLOCK_SLICE),
                 None => BLOCK_SLICE,
             };
+            if let Some(w) = wake {
+                slice = slice.min(w - now);
+            }
             // No listener: poll, giving the core away between polls.
             if let Err(e) = on_event!(&self.ports, |p| p.wait(slice)) {
                 if self.terminated() {

@@ -49,6 +49,10 @@ fn round_trip_and_clean_after_drop(event: WakeEvent) {
             WaitStrategy::Spin,
             WaitStrategy::Yield,
             WaitStrategy::Hybrid { spin_ns: 1000 },
+            WaitStrategy::Ahead {
+                lead_ns: 50_000,
+                period_ns: 1_000_000,
+            },
         ] {
             for tick in 0..20u64 {
                 let msg = TickMsg {
@@ -226,4 +230,131 @@ fn each_notified_sample_reaches_the_listener_with_either_event() {
         assert!(left.is_empty(), "{event}: leftovers after drop: {left:#?}");
     }
     release_idle_domain();
+}
+
+#[test]
+fn the_ahead_window_follows_the_upstream_phase() {
+    use super::ports::ahead_window;
+    let (lead, period) = (100_000, 1_000_000);
+    // Not settled, or no sample yet: block.
+    assert_eq!(ahead_window(0, 5, lead, period), None);
+    assert_eq!(ahead_window(1_000, 5, 0, period), None);
+    assert_eq!(ahead_window(1_000, 5, lead, 0), None);
+    // Right after the last sample (published at 10 ms): the window opens
+    // 0.9 ms later and closes 1.2 ms later.
+    let last = 10_000_000;
+    assert_eq!(
+        ahead_window(last, last, lead, period),
+        Some((900_000, 1_200_000))
+    );
+    // A receiver that took its sample late (0.5 ms after its publish) still
+    // wakes for the next one's due time, not one period after its own lateness.
+    assert_eq!(
+        ahead_window(last, last + 500_000, lead, period),
+        Some((400_000, 700_000))
+    );
+    // Inside the window: open; past it: both 0 (block).
+    assert_eq!(
+        ahead_window(last, last + 950_000, lead, period),
+        Some((0, 250_000))
+    );
+    assert_eq!(
+        ahead_window(last, last + 2_000_000, lead, period),
+        Some((0, 0))
+    );
+}
+
+#[test]
+fn an_ahead_wait_wakes_for_a_sample_that_comes_before_its_window() {
+    for event in WakeEvent::ALL {
+        let run = run_id();
+        let node = Node::new(run, "test", event).unwrap();
+        let _services = node.create_services(&RunLimits::default()).unwrap();
+        let inbox = node.inbox::<TickMsg>().unwrap();
+        let sender = std::thread::spawn(move || {
+            let node = Node::new(run, "sender", event).unwrap();
+            let out = node.outbox::<TickMsg>().unwrap();
+            while out.subscribers() == 0 {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            for tick in 0..2u64 {
+                let msg = TickMsg {
+                    header: Header::new(wire::who::ORCHESTRATOR, run, tick, 0.0),
+                    ..Default::default()
+                };
+                out.send(msg).unwrap();
+                std::thread::sleep(Duration::from_millis(30));
+            }
+        });
+        // Due one minute after the first sample: the second, 30 ms after
+        // the first, must end the wait (the event wakes the block phase)
+        // long before the window or the 10 s deadline.
+        let ahead = WaitStrategy::Ahead {
+            lead_ns: 1_000_000,
+            period_ns: 60_000_000_000,
+        };
+        let limit = Some(Instant::now() + Duration::from_secs(10));
+        let first = inbox.recv(ahead, limit).unwrap().expect("first sample");
+        let t0 = Instant::now();
+        let second = inbox.recv(ahead, limit).unwrap().expect("second sample");
+        assert_eq!((first.header.tick, second.header.tick), (0, 1), "{event}");
+        assert!(
+            t0.elapsed() < Duration::from_secs(5),
+            "{event}: {:?}",
+            t0.elapsed()
+        );
+        sender.join().unwrap();
+    }
+}
+
+/// The run id (hex) the child half of
+/// [`a_dead_futex_listener_is_removed_by_the_clean_up`] creates its node in.
+const DEAD_LISTENER_RUN: &str = "QUADPIPE_TEST_DEAD_LISTENER_RUN";
+
+/// Not a test: the child process of
+/// [`a_dead_futex_listener_is_removed_by_the_clean_up`], run by it with
+/// `--ignored`. A futex-event node with a listener, then `_exit` (as a
+/// SIGKILL would end it: nothing dropped, everything left behind).
+#[test]
+#[ignore = "the child half of a_dead_futex_listener_is_removed_by_the_clean_up"]
+fn child_leaves_a_futex_listener_behind() {
+    let run = std::env::var(DEAD_LISTENER_RUN).expect("run by its parent test");
+    let run = u64::from_str_radix(&run, 16).expect("hex run id");
+    let node = Node::new(run, "dying", WakeEvent::Futex).unwrap();
+    let _services = node.create_services(&RunLimits::default()).unwrap();
+    let _inbox = node.inbox::<TickMsg>().unwrap();
+    // SAFETY: ends the process at once, as a kill would.
+    unsafe { libc::_exit(0) };
+}
+
+/// A process of a futex-event run killed with its listener open leaves the
+/// listener's semaphore segments; iceoryx2 removes a dead node's listener
+/// events only with the cleaning node's own service type, so the clean-up
+/// must remove them by the dead pid (seen: 17 `iox2_*.event_mgmt` left in
+/// /dev/shm by futex runs that failed under contention).
+#[test]
+fn a_dead_futex_listener_is_removed_by_the_clean_up() {
+    let run = run_id();
+    let exe = std::env::current_exe().expect("the test binary");
+    let mut child = std::process::Command::new(exe)
+        .args([
+            "--ignored",
+            "--exact",
+            "transport::tests::child_leaves_a_futex_listener_behind",
+        ])
+        .env(DEAD_LISTENER_RUN, format!("{run:x}"))
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn the child");
+    let pid = child.id();
+    assert!(child.wait().expect("child status").success());
+    let pids = super::clean::listener_event_pids::<Futex>;
+    assert!(
+        pids().contains(&pid),
+        "the dead child's listener event exists"
+    );
+    cleanup_dead_nodes();
+    assert!(!pids().contains(&pid), "its listener event is removed");
+    let left = leftovers(run);
+    assert!(left.is_empty(), "leftovers of the dead run: {left:#?}");
 }
