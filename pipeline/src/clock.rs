@@ -9,7 +9,7 @@ use quad_latency::stall::CoreGaps;
 /// Sleep until CLOCK_MONOTONIC reaches `deadline_ns`: a timer sleep to
 /// `deadline_ns - spin_ns`, then a busy wait (yielding) for the rest, whose
 /// gaps go into `gaps` (stalls of the orchestrator's core).
-pub(super) fn sleep_until(deadline_ns: u64, spin_ns: u64, gaps: &mut CoreGaps) {
+pub(crate) fn sleep_until(deadline_ns: u64, spin_ns: u64, gaps: &mut CoreGaps) {
     let wake = deadline_ns.saturating_sub(spin_ns);
     if wire::monotonic_ns() < wake {
         let ts = libc::timespec {

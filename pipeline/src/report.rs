@@ -187,22 +187,23 @@ fn auto_table(s: &crate::shape::Settled) -> String {
     let Some(a) = &s.auto else {
         return String::new();
     };
-    let mut t = String::from("The candidates of `placement = \"auto\"` (a round = the chain's four hops without compute; from the cache: bench ticks):\n\n| placement | wait | rounds/s | round p50 | round p99 | rounds | |\n|---|---|---:|---:|---:|---:|---|\n");
+    let mut t = String::from("The candidates of `placement = \"auto\"` (a round = the chain's four hops without compute, back to back in lockstep, at the run's deadlines in real time; from the cache: bench ticks):\n\n| placement | wait | rounds/s | round p50 | round p90 | round p99 | rounds | |\n|---|---|---:|---:|---:|---:|---:|---|\n");
     for (i, m) in a.candidates.iter().enumerate() {
         let mark = if a.chosen == Some(i) { "chosen" } else { "" };
         let c = &m.candidate;
         match &m.figures {
             Ok(f) => t.push_str(&format!(
-                "| {} | {} | {:.0} | {:.2} | {:.2} | {} | {mark} |\n",
+                "| {} | {} | {:.0} | {:.2} | {:.2} | {:.2} | {} | {mark} |\n",
                 c.placement,
                 c.wait,
                 f.per_s,
                 f.p50_ns as f64 / 1e3,
+                f.p90_ns as f64 / 1e3,
                 f.p99_ns as f64 / 1e3,
                 f.rounds
             )),
             Err(e) => t.push_str(&format!(
-                "| {} | {} | - | - | - | - | not measured: {e} |\n",
+                "| {} | {} | - | - | - | - | - | not measured: {e} |\n",
                 c.placement, c.wait
             )),
         }

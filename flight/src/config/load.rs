@@ -307,4 +307,23 @@ mod tests {
             Scenario::A
         );
     }
+
+    #[test]
+    fn real_time_waits_ahead_unless_told_and_lockstep_refuses_ahead() {
+        let rt = load(&sets(&["pipeline.rate_hz=1000"])).expect("load");
+        assert!(
+            rt.pipeline.wait.0.iter().all(|w| w.is_ahead()),
+            "{}",
+            rt.pipeline.wait
+        );
+        let told =
+            load(&sets(&["pipeline.rate_hz=1000", "pipeline.wait=\"block\""])).expect("load");
+        assert_eq!(told.pipeline.wait, Wait::all(WaitStrategy::Block));
+        let lockstep = load(&sets(&[])).expect("load");
+        assert_eq!(lockstep.pipeline.wait, Wait::all(WaitStrategy::Yield));
+        let e = load(&sets(&["pipeline.wait=\"ahead\""]))
+            .expect_err("refused")
+            .to_string();
+        assert!(e.contains("pipeline.wait") && e.contains("rate_hz"), "{e}");
+    }
 }

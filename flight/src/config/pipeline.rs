@@ -265,14 +265,16 @@ pub struct PipelineConfig {
     /// every stage is this project's program, socket with an outside stage).
     pub event: EventChoice,
     /// Real time with `placement = "auto"`: may the stages poll between
-    /// ticks (`busy`) or must they block (`idle`, the default)?
+    /// ticks (`busy`: `yield` shapes are candidates too) or must they sleep
+    /// (`idle`, the default: `block`, or `ahead`, which polls only in a
+    /// window of a few lead lengths around each sample's due time)?
     pub cpu_budget: CpuBudget,
     /// How every process waits for its next sample. Default `yield` (all on
     /// core 0): medians of 3 interleaved `orchestrator bench` runs on the
     /// 2-vCPU VM gave tick p50 12.6 us / 59 400 ticks/s against 30.9 us /
     /// 20 800 for `block` (README, "Measured"). In real time the default is
     /// `ahead` (each process sleeps until shortly before its next sample is
-    /// due, then polls: docs/decisions.md P-AHEAD); `ahead` needs `rate_hz`.
+    /// due, then polls: docs/iceoryx2.md, "The `ahead` wait"); `ahead` needs `rate_hz`.
     pub wait: Wait,
     /// Real-time tick rate [Hz]; absent: lockstep (next tick as soon as the last command arrives).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -349,7 +351,7 @@ impl Default for PipelineConfig {
             event: EventChoice::Auto,
             cpu_budget: CpuBudget::Idle,
             // Lockstep: yield on one core, the fastest with one core busy
-            // (README "Measured"). Real time: block unless told otherwise (load.rs).
+            // (README "Measured"). Real time: ahead unless told otherwise (load.rs).
             wait: Wait::all(WaitStrategy::Yield),
             rate_hz: None,
             connect_timeout_ms: 5000,

@@ -153,6 +153,8 @@ pub fn covered(
                 figures: Ok(Figures {
                     per_s: s.figures.per_s,
                     p50_ns: s.figures.p50_ns,
+                    // The bench keeps no p90 (only lockstep reads the cache).
+                    p90_ns: s.figures.p99_ns,
                     p99_ns: s.figures.p99_ns,
                     rounds: s.figures.rounds,
                 }),

@@ -7,9 +7,11 @@
 //! * [`candidates`]: the shapes worth measuring for the mode and the cores;
 //! * [`ring`]: measuring each candidate's raw chain (a token round the four
 //!   roles on the candidate's cores, with its wait strategies and event,
-//!   no stage computing), [`AUTO_BUDGET`] in all;
-//! * [`cache`]: or the figures `orchestrator bench --save` wrote for this
-//!   machine (CPU model, core count, kernel);
+//!   no stage computing), [`AUTO_BUDGET`] in all; in real time at the run's
+//!   own rate ([`ring::Pace`]), with its `ahead` waits settled first
+//!   ([`AheadLead`]: the lead from the machine's timer overshoot);
+//! * [`cache`]: or, in lockstep, the figures `orchestrator bench --save`
+//!   wrote for this machine (CPU model, core count, kernel);
 //! * [`choose`]: the pure choice from the figures: lockstep the highest
 //!   rate, real time the lowest tail among what the CPU budget allows.
 //!
@@ -52,10 +54,30 @@ pub struct Figures {
     pub per_s: f64,
     /// Median round [ns].
     pub p50_ns: u64,
-    /// 99th percentile of a round [ns]: the tail.
+    /// 90th percentile of a round [ns].
+    pub p90_ns: u64,
+    /// 99th percentile of a round [ns].
     pub p99_ns: u64,
     /// Rounds measured.
     pub rounds: u64,
+}
+
+/// Rounds from which the p99 tells the tail; below, the p90 does.
+pub const P99_ROUNDS: u64 = 500;
+
+impl Figures {
+    /// The tail real time is judged by [ns]: the p99 of [`P99_ROUNDS`] rounds
+    /// or more, else the p90. The p99 of the 40 or so rounds a real-time
+    /// candidate has at 1 kHz is its largest round or two: one machine stall
+    /// in a candidate's 70 ms decided the choice (one-core chosen at a round
+    /// p99 of 33 us against alternate's 76, flying 45-90 us against 19-30).
+    pub fn tail_ns(&self) -> u64 {
+        if self.rounds >= P99_ROUNDS {
+            self.p99_ns
+        } else {
+            self.p90_ns
+        }
+    }
 }
 
 /// A candidate and what was found of it (`Err`: why it could not be measured).
@@ -78,7 +100,7 @@ impl std::fmt::Display for Goal {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Goal::Rate => f.write_str("lockstep: the highest tick rate"),
-            Goal::Tail(b) => write!(f, "real time: the lowest p99 with cpu budget {b}"),
+            Goal::Tail(b) => write!(f, "real time: the lowest tail (p99, or p90 of under {P99_ROUNDS} rounds) with cpu budget {b}"),
         }
     }
 }
@@ -144,7 +166,7 @@ pub fn candidates(goal: Goal, cores: usize, wait: Wait) -> Vec<Candidate> {
 
 /// The index of the best measured candidate for `goal`, `None` when none
 /// was measured. Rate: the most rounds per second (ties: the lower p99).
-/// Tail: the lowest p99 (ties: the lower p50) among the candidates whose
+/// Tail: the lowest [`Figures::tail_ns`] (ties: the lower p50) among the candidates whose
 /// wait the budget allows (`idle`: every process sleeps between samples);
 /// when none is allowed, among all.
 pub fn choose(goal: Goal, measured: &[Measured]) -> Option<usize> {
@@ -169,7 +191,7 @@ pub fn choose(goal: Goal, measured: &[Measured]) -> Option<usize> {
                 .collect();
             let pool = if allowed.is_empty() { all } else { allowed };
             pool.iter()
-                .min_by_key(|(_, _, f)| (f.p99_ns, f.p50_ns))
+                .min_by_key(|(_, _, f)| (f.tail_ns(), f.p50_ns))
                 .map(|(i, ..)| *i)
         }
     }
@@ -192,7 +214,7 @@ pub struct Settled {
     pub ahead: Option<AheadLead>,
 }
 
-/// How an `ahead` wait's lead was settled (docs/decisions.md P-AHEAD).
+/// How an `ahead` wait's lead was settled (docs/iceoryx2.md, "The `ahead` wait").
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct AheadLead {
     /// The lead every `ahead` process wakes with before its sample is due [us].
@@ -282,23 +304,24 @@ pub struct AutoChoice {
 pub fn settle(cfg: &FlightConfig) -> (FlightConfig, Settled) {
     let (event, event_reason) = cfg.wake_event();
     let mut out = cfg.clone();
+    // `ahead` first: the candidates are measured with the waits the run flies.
+    let ahead = settle_ahead(&mut out);
     let auto = match cfg.pipeline.placement {
         PlacementChoice::Fixed(_) => None,
         PlacementChoice::Auto => {
-            let a = auto_choice(cfg, event);
+            let a = auto_choice(&out, event);
             let pick = a
                 .chosen
                 .map(|i| a.candidates[i].candidate)
                 .unwrap_or(Candidate {
                     placement: Placement::default(),
-                    wait: cfg.pipeline.wait,
+                    wait: out.pipeline.wait,
                 });
             out.pipeline.placement = PlacementChoice::Fixed(pick.placement);
             out.pipeline.wait = pick.wait;
             Some(a)
         }
     };
-    let ahead = settle_ahead(&mut out);
     let settled = Settled {
         placement: out.pipeline.placement.fixed().unwrap_or_default(),
         wait: out.pipeline.wait,
@@ -316,17 +339,32 @@ pub fn online_cores() -> usize {
     unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize
 }
 
+/// A real-time run's pacing (its candidates are measured at its deadlines).
+fn pace_of(cfg: &FlightConfig) -> Option<ring::Pace> {
+    let period_ns = (1e9 / cfg.pipeline.rate_hz?).round() as u64;
+    Some(ring::Pace {
+        period_ns,
+        spin_ns: cfg.pipeline.rt_clock.spin_ns(period_ns),
+    })
+}
+
 /// The cache's figures for this machine if they cover the candidates,
 /// else a measurement of each; then the choice.
 fn auto_choice(cfg: &FlightConfig, event: WakeEvent) -> AutoChoice {
     let started = Instant::now();
     let goal = Goal::of(cfg);
     let cands = candidates(goal, online_cores(), cfg.pipeline.wait);
-    let (source, candidates) = match cache::lookup(&cands, event) {
+    // The cache holds `bench`'s back-to-back figures: lockstep's. A real-time
+    // run's candidates are measured at its own pace.
+    let cached = match goal {
+        Goal::Rate => cache::lookup(&cands, event),
+        Goal::Tail(_) => None,
+    };
+    let (source, candidates) = match cached {
         Some((path, m)) => (format!("cache {}", path.display()), m),
         None => (
             "measured before the first tick".to_string(),
-            ring::measure_all(&cands, event, AUTO_BUDGET),
+            ring::measure_all(&cands, event, AUTO_BUDGET, pace_of(cfg)),
         ),
     };
     let chosen = choose(goal, &candidates);

@@ -34,18 +34,6 @@ const WARM_UP_ROUNDS: u64 = 32;
 const MIN_ROUNDS: u64 = 256;
 /// How far past its share a candidate may go for its `MIN_ROUNDS`, in shares.
 const OVERRUN_SHARES: u32 = 1;
-/// The wait a ring role measures a candidate's `w` with: `ahead` as `yield`.
-/// The ring's rounds follow each other at once, so an `ahead` receiver
-/// would never reach its window and would block; in a real-time run it
-/// polls with `sched_yield` when its sample comes, which `yield` measures.
-fn measured_as(w: WaitStrategy) -> WaitStrategy {
-    if w.is_ahead() {
-        WaitStrategy::Yield
-    } else {
-        w
-    }
-}
-
 /// How long a role waits for its next sample or order before it gives up [s].
 const SILENT: Duration = Duration::from_secs(2);
 /// The tick number of the token that ends a candidate's rounds.
@@ -70,7 +58,12 @@ impl From<TransportError> for RingError {
 
 /// Every candidate measured in turn on one ring, `budget` in all (set-up
 /// included), each candidate an equal share of what is left.
-pub fn measure_all(cands: &[Candidate], event: WakeEvent, budget: Duration) -> Vec<Measured> {
+pub fn measure_all(
+    cands: &[Candidate],
+    event: WakeEvent,
+    budget: Duration,
+    pace: Option<Pace>,
+) -> Vec<Measured> {
     let started = Instant::now();
     let mut ring = Ring::start(event);
     let mut out = Vec::with_capacity(cands.len());
@@ -78,7 +71,7 @@ pub fn measure_all(cands: &[Candidate], event: WakeEvent, budget: Duration) -> V
         let left = budget.saturating_sub(started.elapsed());
         let each = left / (cands.len() - i) as u32;
         let figures = match &mut ring {
-            Ok(r) => r.measure(candidate, each),
+            Ok(r) => r.measure(candidate, each, pace),
             Err(e) => Err(e.clone()),
         };
         if figures.is_err() {
@@ -91,6 +84,18 @@ pub fn measure_all(cands: &[Candidate], event: WakeEvent, budget: Duration) -> V
         });
     }
     out
+}
+
+/// A real-time run's pacing, which its candidates are measured at: the head
+/// starts round `k` at the `k`-th deadline, waiting as the run's clock does,
+/// so that each role sleeps between rounds as the run's processes do (an
+/// idle core is halted on a VM, and waking it is what a real-time hop costs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Pace {
+    /// The run's tick period [ns].
+    pub period_ns: u64,
+    /// How long before each deadline the run's clock spins instead of sleeping [ns].
+    pub spin_ns: u64,
 }
 
 /// What a role is told for one candidate.
@@ -106,6 +111,8 @@ struct Order {
     hard_until: Instant,
     /// Rounds count once `WARM_UP_ROUNDS` are done or this has passed.
     warm_until: Instant,
+    /// The head only: rounds at the run's deadlines, or back to back.
+    pace: Option<Pace>,
 }
 
 /// One role's thread, its orders and its answers (a relay answers `None`
@@ -173,18 +180,29 @@ impl Ring {
 
     /// One candidate's rounds for about `budget`: the relays are set first,
     /// then the head goes round.
-    fn measure(&mut self, c: Candidate, budget: Duration) -> Result<Figures, RingError> {
+    fn measure(
+        &mut self,
+        c: Candidate,
+        budget: Duration,
+        pace: Option<Pace>,
+    ) -> Result<Figures, RingError> {
         let until = Instant::now() + budget;
-        let hard_until = until + budget * OVERRUN_SHARES;
+        // Paced rounds take a period each: `MIN_ROUNDS` would take most of
+        // the budget, so a paced candidate keeps to its share.
+        let hard_until = match pace {
+            Some(_) => until,
+            None => until + budget * OVERRUN_SHARES,
+        };
         let warm_until = Instant::now() + budget / 4;
         let waits = c.wait.0;
         let order = |i: usize| Order {
             core: c.placement.cores[i],
-            wait: measured_as(waits[i]),
+            wait: waits[i],
             notify: waits[(i + 1) % 4].needs_notify(),
             until,
             hard_until,
             warm_until,
+            pace,
         };
         for i in (0..4).rev() {
             let role = &self.roles[i];
@@ -271,11 +289,17 @@ fn rounds(
         ..Default::default()
     };
     let mut k = 0;
+    let start_ns = wire::monotonic_ns();
+    let mut gaps = quad_latency::stall::CoreGaps::new(u64::MAX / 2);
     loop {
         let now = Instant::now();
         let more = now < o.until || (k < WARM_UP_ROUNDS + MIN_ROUNDS && now < o.hard_until);
         if !more {
             break;
+        }
+        if let Some(p) = o.pace {
+            let due = start_ns + (k + 1) * p.period_ns;
+            crate::clock::sleep_until(due, p.spin_ns, &mut gaps);
         }
         let sent = out.send(tick(k))?;
         inbox
@@ -303,11 +327,13 @@ fn rounds(
         ));
     }
     Ok(Figures {
-        // Rounds follow one another without a gap: the rate is 1 / the
+        // Rounds follow one another without a gap (or paced: then this is
+        // the rate the shape could reach, not the run's): the rate is 1 / the
         // median round (the mean would be the machine's: a few stalls of a
         // millisecond among rounds of microseconds, which hit every shape alike).
         per_s: 1e9 / (h.value_at_quantile(0.5).max(1) as f64),
         p50_ns: h.value_at_quantile(0.5),
+        p90_ns: h.value_at_quantile(0.9),
         p99_ns: h.value_at_quantile(0.99),
         rounds: h.len(),
     })

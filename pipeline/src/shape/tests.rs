@@ -13,6 +13,7 @@ fn fig(per_s: f64, p50_us: u64, p99_us: u64) -> Result<Figures, String> {
     Ok(Figures {
         per_s,
         p50_ns: p50_us * 1000,
+        p90_ns: p50_us * 1000,
         p99_ns: p99_us * 1000,
         rounds: 1000,
     })
@@ -79,6 +80,41 @@ fn real_time_takes_the_lowest_tail_the_budget_allows() {
         m("alternate", "block", fig(1.0, 40, 100)),
     ];
     assert_eq!(choose(Goal::Tail(CpuBudget::Idle), &tie), Some(1));
+}
+
+/// Real-time candidates measured at the run's rate have some 40 rounds: their
+/// p99 is one stall; the p90 decides.
+#[test]
+fn a_few_paced_rounds_are_judged_by_their_p90() {
+    let few = |p50_us: u64, p90_us: u64, p99_us: u64| {
+        Ok(Figures {
+            per_s: 1e6 / p50_us as f64,
+            p50_ns: p50_us * 1000,
+            p90_ns: p90_us * 1000,
+            p99_ns: p99_us * 1000,
+            rounds: 40,
+        })
+    };
+    let ms = [
+        m("one-core", "block", few(42, 48, 50)),
+        m("alternate", "block", few(22, 25, 95)),
+    ];
+    assert_eq!(choose(Goal::Tail(CpuBudget::Idle), &ms), Some(1));
+    let many = |f: Result<Figures, String>| {
+        f.map(|f| Figures {
+            rounds: P99_ROUNDS,
+            ..f
+        })
+    };
+    let ms = [
+        m("one-core", "block", many(few(42, 48, 50))),
+        m("alternate", "block", many(few(22, 25, 95))),
+    ];
+    assert_eq!(
+        choose(Goal::Tail(CpuBudget::Idle), &ms),
+        Some(0),
+        "enough rounds: the p99"
+    );
 }
 
 #[test]

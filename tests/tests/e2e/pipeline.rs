@@ -259,12 +259,12 @@ fn auto_states_its_choice_flies_it_and_equals_sim() {
         (
             "rt-idle",
             &["--rate", "1000"],
-            "(auto, real time: the lowest p99 with cpu budget idle",
+            "(auto, real time: the lowest tail (p99, or p90 of under 500 rounds) with cpu budget idle",
         ),
         (
             "rt-busy",
             &["--rate", "1000", "--cpu-budget", "busy"],
-            "(auto, real time: the lowest p99 with cpu budget busy",
+            "(auto, real time: the lowest tail (p99, or p90 of under 500 rounds) with cpu budget busy",
         ),
     ];
     for (tag, extra, goal) in modes {
