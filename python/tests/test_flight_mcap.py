@@ -27,7 +27,13 @@ TICKS = 2000
 #: The issue's target for the whole log [bytes per tick].
 MAX_BYTES_PER_TICK = 800
 
-#: Per-tick channels and their schemas.
+#: The 3-D view's channels: written every SCENE_EVERY-th tick (100 Hz of
+#: simulated time at dt = 1 ms; the values they show are on /state and
+#: /reference at every tick).
+SCENE = ("/pose", "/tf", "/reference_pose")
+SCENE_EVERY = 10
+
+#: The flight's channels and their schemas.
 SCHEMAS = {
     "/pose": "foxglove.PoseInFrame",
     "/tf": "foxglove.FrameTransform",
@@ -144,9 +150,11 @@ def test_every_message_decodes_and_equals_the_trajectory(flight: Path) -> None:
                 continue
             assert schema.name == SCHEMAS[channel.topic], channel.topic
             tick = tick_at[message.log_time]
+            if channel.topic in SCENE:
+                assert tick % SCENE_EVERY == 0, (channel.topic, tick)
             check(channel.topic, decoded, table[tick], message.log_time)
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
-    assert counts == dict.fromkeys(SCHEMAS, TICKS)
+    assert counts == {t: TICKS // SCENE_EVERY if t in SCENE else TICKS for t in SCHEMAS}
     # The reference path: one LINE_STRIP from the reference at t = 0.
     assert len(lines) == 1
     (entity,) = lines[0].entities

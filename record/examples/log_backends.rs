@@ -37,8 +37,9 @@ enum Case {
     Sdk(u32),
     /// The `mcap` crate's writer at this zstd level.
     Crate(u32),
-    /// quadpipe's writer at this zstd level, with chunks of this many bytes.
-    Own(i32, usize),
+    /// quadpipe's writer at this zstd level, with chunks of this many
+    /// bytes, the 3-D channels every this many ticks.
+    Own(i32, usize, u64),
     CsvStd,
     CsvZmij,
 }
@@ -94,7 +95,7 @@ fn sdk(rows: &[Row], file: &Path, level: u32) {
     let mut enc = Encoder::new();
     for r in rows {
         let t = nanos(r.t_s);
-        enc.row(r, &mut |topic, data| {
+        enc.row(r, true, &mut |topic, data| {
             channels[topic.index()].log_with_meta(data, PartialMetadata::with_log_time(t));
         });
     }
@@ -124,7 +125,7 @@ fn mcap_crate(rows: &[Row], file: &Path, level: u32) {
     let mut enc = Encoder::new();
     for r in rows {
         let t = nanos(r.t_s);
-        enc.row(r, &mut |topic, data| {
+        enc.row(r, true, &mut |topic, data| {
             let i = topic.index();
             seq[i] += 1;
             let header = mcap::records::MessageHeader {
@@ -140,8 +141,10 @@ fn mcap_crate(rows: &[Row], file: &Path, level: u32) {
 }
 
 /// quadpipe's writer, as `flight.mcap` is written.
-fn own(rows: &[Row], file: &Path, level: i32, path_m: &[[f64; 3]], chunk: usize) {
-    let mut log = McapLog::with_level(file, Streams::Flight, path_m, level, chunk).expect("log");
+fn own(rows: &[Row], file: &Path, level: i32, path_m: &[[f64; 3]], chunk: usize, scene: u64) {
+    let mut log = McapLog::with_level(file, Streams::Flight, path_m, level, chunk)
+        .expect("log")
+        .with_scene_stride(scene);
     for r in rows {
         log.push(r);
     }
@@ -202,22 +205,42 @@ fn main() {
     let dir = std::env::temp_dir().join(format!("log-backends-{}", std::process::id()));
     std::fs::create_dir_all(&dir).expect("dir");
     let file = dir.join("out");
-    let chunk = quad_record::mcap::CHUNK_BYTES;
+    const MIB: usize = 1 << 20;
+    const KIB256: usize = 256 << 10;
     let cases = [
         ("Foxglove SDK, zstd 3 (before)", Case::Sdk(3)),
         ("Foxglove SDK, zstd 1", Case::Sdk(1)),
         ("mcap crate, zstd 1", Case::Crate(1)),
-        ("own writer, zstd 1", Case::Own(1, chunk)),
-        ("own writer, zstd -1 (now)", Case::Own(-1, chunk)),
-        ("own writer, zstd -2", Case::Own(-2, chunk)),
-        ("own writer, zstd -3", Case::Own(-3, chunk)),
+        ("own writer, zstd 1", Case::Own(1, MIB, 1)),
+        ("own writer, zstd -1 (before)", Case::Own(-1, MIB, 1)),
+        ("own writer, zstd -2", Case::Own(-2, MIB, 1)),
+        ("own writer, zstd -3", Case::Own(-3, MIB, 1)),
         (
             "own writer, zstd 1, 256 KiB chunks",
-            Case::Own(1, 256 << 10),
+            Case::Own(1, KIB256, 1),
         ),
         (
             "own writer, zstd -1, 256 KiB chunks",
-            Case::Own(-1, 256 << 10),
+            Case::Own(-1, KIB256, 1),
+        ),
+        ("own, 3-D 1/10, zstd -1", Case::Own(-1, MIB, 10)),
+        ("own, 3-D 1/10, zstd -3", Case::Own(-3, MIB, 10)),
+        ("own, 3-D 1/10, zstd -5", Case::Own(-5, MIB, 10)),
+        ("own, 3-D 1/10, zstd -1, 256 KiB", Case::Own(-1, KIB256, 10)),
+        ("own, 3-D 1/10, zstd -3, 256 KiB", Case::Own(-3, KIB256, 10)),
+        ("own, 3-D 1/10, zstd -5, 256 KiB", Case::Own(-5, KIB256, 10)),
+        ("own, 3-D 1/10, zstd -7, 256 KiB", Case::Own(-7, KIB256, 10)),
+        (
+            "own, 3-D 1/10, zstd -3, 128 KiB",
+            Case::Own(-3, 128 << 10, 10),
+        ),
+        (
+            "own, 3-D 1/10, zstd -5, 128 KiB",
+            Case::Own(-5, 128 << 10, 10),
+        ),
+        (
+            "own, 3-D 1/10, zstd -3, 64 KiB",
+            Case::Own(-3, 64 << 10, 10),
         ),
         ("csv, std::fmt (before)", Case::CsvStd),
         ("csv, zmij (now)", Case::CsvZmij),
@@ -237,7 +260,9 @@ fn main() {
             match case {
                 Case::Sdk(level) => sdk(&rows, &file, *level),
                 Case::Crate(level) => mcap_crate(&rows, &file, *level),
-                Case::Own(level, chunk) => own(&rows, &file, *level, &path_m, *chunk),
+                Case::Own(level, chunk, scene) => {
+                    own(&rows, &file, *level, &path_m, *chunk, *scene)
+                }
                 Case::CsvStd => csv_std(&rows, &file),
                 Case::CsvZmij => csv_zmij(&rows, &file),
             }

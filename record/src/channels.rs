@@ -83,6 +83,10 @@ impl Topic {
             .filter(move |t| *t != Topic::Timing || streams == Streams::FlightAndTiming)
     }
 
+    /// The channels of the 3-D view (Foxglove's own types, values the
+    /// `quadpipe.v1` channels hold too): decimated in `flight.mcap`.
+    pub const SCENE: [Topic; 3] = [Topic::Pose, Topic::Tf, Topic::ReferencePose];
+
     /// Its place in [`Topic::ALL`].
     pub fn index(self) -> usize {
         self as usize
@@ -235,8 +239,23 @@ impl Encoder {
         out(topic, &self.buf);
     }
 
-    /// Encode the 8 messages of one tick's row, handing each to `out`, all at `t_k`.
-    pub fn row(&mut self, r: &Row, out: &mut impl FnMut(Topic, &[u8])) {
+    /// Encode the messages of one tick's row, handing each to `out`, all
+    /// at `t_k`: the five `quadpipe.v1` ones always, the three of the 3-D
+    /// view ([`Topic::SCENE`]) only if `scene` (`flight.mcap` writes those
+    /// at [`crate::mcap::SCENE_RATE_HZ`], the live view on every tick it serves).
+    pub fn row(&mut self, r: &Row, scene: bool, out: &mut impl FnMut(Topic, &[u8])) {
+        if scene {
+            self.scene(r, out);
+        }
+        self.quad(Topic::State, &proto::TRUE_STATE, r, true_state, out);
+        self.quad(Topic::Measurement, &proto::MEASUREMENT, r, measurement, out);
+        self.quad(Topic::Estimate, &proto::ESTIMATE, r, estimate, out);
+        self.quad(Topic::Command, &proto::COMMAND, r, command, out);
+        self.quad(Topic::Reference, &proto::REFERENCE, r, reference, out);
+    }
+
+    /// `/pose`, `/tf` and `/reference_pose` of row `r`.
+    fn scene(&mut self, r: &Row, out: &mut impl FnMut(Topic, &[u8])) {
         let t = stamp(nanos(r.t_s));
         let x = &r.truth;
         let q = Some(quaternion_zyx(x[idx::PHI], x[idx::THETA], x[idx::PSI]));
@@ -257,11 +276,6 @@ impl Encoder {
             p.position = vector(r.reference.pos);
         }
         emit(&mut self.buf, Topic::ReferencePose, m, out);
-        self.quad(Topic::State, &proto::TRUE_STATE, r, true_state, out);
-        self.quad(Topic::Measurement, &proto::MEASUREMENT, r, measurement, out);
-        self.quad(Topic::Estimate, &proto::ESTIMATE, r, estimate, out);
-        self.quad(Topic::Command, &proto::COMMAND, r, command, out);
-        self.quad(Topic::Reference, &proto::REFERENCE, r, reference, out);
     }
 
     /// Encode tick `tick`'s hop and compute times for `/timing` (`launch`).

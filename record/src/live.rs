@@ -234,7 +234,7 @@ impl LiveView {
         if self.served.is_multiple_of(PATH_EVERY) {
             self.encoder.path(&self.path, &mut log);
         }
-        self.encoder.row(r, &mut log);
+        self.encoder.row(r, true, &mut log);
         self.served += 1;
     }
 

@@ -46,9 +46,15 @@ use quad_latency::TickLatencies;
 
 /// Target size of one chunk, before compression [bytes]. Foxglove and the
 /// MCAP readers load one chunk at a time; larger chunks compress better.
-pub const CHUNK_BYTES: usize = 1 << 20;
+pub const CHUNK_BYTES: usize = 256 << 10;
 /// The chunks' zstd level (negative: zstd's fast levels).
-pub const ZSTD_LEVEL: i32 = -1;
+pub const ZSTD_LEVEL: i32 = -8;
+/// `/pose`, `/tf` and `/reference_pose` ([`Topic::SCENE`], the 3-D view's
+/// channels) are written for the ticks at this rate of simulated time [Hz]
+/// (every 10th tick at `dt = 1 ms`; every tick if `dt` is longer), the
+/// live view's default rate: what the 3-D panel draws, while the values
+/// they show are on `/state` and `/reference` at every tick.
+pub const SCENE_RATE_HZ: f64 = 100.0;
 
 /// The MCAP writer and what a message needs besides its bytes.
 struct Channels {
@@ -81,18 +87,29 @@ pub struct McapLog {
     /// `None` once finished.
     channels: Option<Channels>,
     encoder: Encoder,
+    /// The 3-D channels are written every `scene_stride`-th tick.
+    scene_stride: u64,
     path: PathBuf,
 }
 
 impl McapLog {
-    /// Create `path`, declare its channels and log the reference path
-    /// `path_m` (points in `world` [m]) on `/trajectory` at t = 0.
-    pub fn create(path: &Path, streams: Streams, path_m: &[[f64; 3]]) -> io::Result<Self> {
-        Self::with_level(path, streams, path_m, ZSTD_LEVEL, CHUNK_BYTES)
+    /// Create `path` for a flight of control period `dt_s` [s], declare its
+    /// channels and log the reference path `path_m` (points in `world` [m])
+    /// on `/trajectory` at t = 0.
+    pub fn create(
+        path: &Path,
+        streams: Streams,
+        path_m: &[[f64; 3]],
+        dt_s: f64,
+    ) -> io::Result<Self> {
+        let mut log = Self::with_level(path, streams, path_m, ZSTD_LEVEL, CHUNK_BYTES)?;
+        log.scene_stride = crate::live::stride(SCENE_RATE_HZ, dt_s);
+        Ok(log)
     }
 
     /// [`McapLog::create`] with chunks of `chunk_bytes` at zstd level
-    /// `level` (0: zstd's default, 3; negative: its fast levels).
+    /// `level` (0: zstd's default, 3; negative: its fast levels), the 3-D
+    /// channels on every tick (see [`McapLog::with_scene_stride`]).
     pub fn with_level(
         path: &Path,
         streams: Streams,
@@ -130,6 +147,7 @@ impl McapLog {
                 messages: 0,
             }),
             encoder: Encoder::new(),
+            scene_stride: 1,
             path: path.to_path_buf(),
         };
         let line = reference_line(path_m);
@@ -141,17 +159,25 @@ impl McapLog {
         Ok(log)
     }
 
+    /// Write the 3-D channels every `stride`-th tick (from tick 0).
+    pub fn with_scene_stride(mut self, stride: u64) -> Self {
+        self.scene_stride = stride.max(1);
+        self
+    }
+
     /// Messages written so far (the `/trajectory` line not counted).
     pub fn messages(&self) -> u64 {
         self.channels.as_ref().map_or(0, |c| c.messages)
     }
 
-    /// Write the messages of one tick's row on every flight channel.
+    /// Write the messages of one tick's row on every flight channel (the
+    /// 3-D ones if the tick is one of theirs).
     pub fn push(&mut self, r: &Row) {
         if let Some(c) = &mut self.channels {
             let t = nanos(r.t_s);
+            let scene = r.tick.is_multiple_of(self.scene_stride);
             self.encoder
-                .row(r, &mut |topic, data| c.write(topic, t, data));
+                .row(r, scene, &mut |topic, data| c.write(topic, t, data));
         }
     }
 
@@ -206,7 +232,8 @@ mod tests {
         let path_m = crate::reference_path(&cfg);
         // Small chunks: many of them, and messages of one tick across two.
         let mut log = McapLog::with_level(&path, Streams::FlightAndTiming, &path_m, 1, 20_000)
-            .expect("create");
+            .expect("create")
+            .with_scene_stride(10);
         let mut want: Vec<(&str, u64, Vec<u8>)> = Vec::new();
         let mut enc = Encoder::new();
         enc.path(&reference_line(&path_m), &mut |t, d| {
@@ -218,12 +245,17 @@ mod tests {
             l.set(Metric::EndToEnd, 1000 + r.tick);
             log.push_latencies(r.tick, r.t_s, &l);
             let t = nanos(r.t_s);
-            enc.row(r, &mut |topic, d| want.push((topic.name(), t, d.to_vec())));
+            let scene = r.tick % 10 == 0;
+            enc.row(r, scene, &mut |topic, d| {
+                want.push((topic.name(), t, d.to_vec()))
+            });
             enc.latencies(r.tick, &l, &mut |topic, d| {
                 want.push((topic.name(), t, d.to_vec()))
             });
         }
-        assert_eq!(log.messages(), rows.len() as u64 * 9);
+        // 3000 ticks: six messages each, and the three 3-D ones on 300.
+        assert_eq!(log.messages(), rows.len() as u64 * 6 + 300 * 3);
+        assert_eq!(want.len() as u64, log.messages() + 1);
         log.finish().expect("finish");
         let bytes = std::fs::read(&path).expect("read");
         let opts = mcap::read::Options::ValidateChunkCrcs.into();

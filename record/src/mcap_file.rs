@@ -26,6 +26,9 @@ use std::thread::JoinHandle;
 /// The file's first and last 8 bytes.
 const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
+/// Bytes of a message record before its data.
+const MESSAGE_HEADER: usize = 1 + 8 + 2 + 4 + 8 + 8;
+
 /// Record opcodes.
 mod op {
     pub const HEADER: u8 = 0x01;
@@ -124,14 +127,18 @@ impl Chunk {
         let (a, b) = self.time.unwrap_or((log_ns, log_ns));
         self.time = Some((a.min(log_ns), b.max(log_ns)));
         self.index[usize::from(channel)].push((log_ns, self.records.len() as u64));
-        let b = &mut self.records;
-        b.push(op::MESSAGE);
-        u64le(b, 2 + 4 + 8 + 8 + data.len() as u64);
-        u16le(b, channel);
-        u32le(b, sequence);
-        u64le(b, log_ns);
-        u64le(b, log_ns);
-        b.extend_from_slice(data);
+        // The record's header in one copy: opcode, length, channel,
+        // sequence, log and publish time.
+        let mut h = [0u8; MESSAGE_HEADER];
+        h[0] = op::MESSAGE;
+        h[1..9].copy_from_slice(&((MESSAGE_HEADER - 9 + data.len()) as u64).to_le_bytes());
+        h[9..11].copy_from_slice(&channel.to_le_bytes());
+        h[11..15].copy_from_slice(&sequence.to_le_bytes());
+        h[15..23].copy_from_slice(&log_ns.to_le_bytes());
+        h[23..31].copy_from_slice(&log_ns.to_le_bytes());
+        self.records.reserve(MESSAGE_HEADER + data.len());
+        self.records.extend_from_slice(&h);
+        self.records.extend_from_slice(data);
     }
 }
 

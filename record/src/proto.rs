@@ -56,9 +56,10 @@ impl MessageDef {
     pub fn encode_f64(&self, tick: u64, values: &[f64], buf: &mut Vec<u8>) {
         debug_assert_eq!((self.kind, values.len()), (Kind::F64, self.fields.len()));
         encode_tick(tick, buf);
+        buf.reserve(values.len() * 10);
         for (i, v) in values.iter().take(self.fields.len()).enumerate() {
             if v.to_bits() != 0 {
-                encode_key(i as u32 + 2, WireType::SixtyFourBit, buf);
+                fixed64_key(i as u32 + 2, buf);
                 buf.extend_from_slice(&v.to_le_bytes());
             }
         }
@@ -97,6 +98,21 @@ impl MessageDef {
             field: fields,
             ..Default::default()
         }
+    }
+}
+
+/// The key of a 64-bit field (wire type 1) `number`, as
+/// [`encode_key`] writes it, without its general varint loop: one byte
+/// for fields 1-15, two up to 2047 (what the encoder's profile showed as
+/// a third of its time).
+fn fixed64_key(number: u32, buf: &mut Vec<u8>) {
+    let key = (number << 3) | WireType::SixtyFourBit as u32;
+    if key < 0x80 {
+        buf.push(key as u8);
+    } else if key < 0x4000 {
+        buf.extend_from_slice(&[(key as u8) | 0x80, (key >> 7) as u8]);
+    } else {
+        encode_key(number, WireType::SixtyFourBit, buf);
     }
 }
 
@@ -284,6 +300,16 @@ mod tests {
         assert_eq!(p.o, f64::MIN_POSITIVE);
         // tick (2 B), three doubles (1 + 8, 1 + 8, 2 + 8): zeros cost nothing.
         assert_eq!(buf.len(), 2 + 9 + 9 + 10);
+    }
+
+    #[test]
+    fn the_short_key_is_prosts() {
+        for number in [1, 2, 15, 16, 19, 2047, 2048, 100_000] {
+            let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+            fixed64_key(number, &mut ours);
+            encode_key(number, WireType::SixtyFourBit, &mut theirs);
+            assert_eq!(ours, theirs, "field {number}");
+        }
     }
 
     #[test]

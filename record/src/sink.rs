@@ -9,10 +9,12 @@
 //! files are streamed.
 //!
 //! Lossless: when the queue is full the tick thread waits for room (a short
-//! spin, then 20 us sleeps) and counts the push as a *record wait*
+//! spin, then 50 us sleeps until [`REFILL`] entries are free) and counts
+//! the push as a *record wait*
 //! ([`FlightRecord::record_waits`], `record_waits` in `latency.json`); a row
 //! is never dropped. The recorder sleeps 1 ms when the queue is empty, so the
-//! tick thread makes no system call for the record.
+//! tick thread makes no system call for the record (but for the wake-up at
+//! [`FlightRecord::finish`], which does not wait out the sleep).
 //!
 //! Where the recorder runs: started by [`FlightRecord::start`] (`launch`:
 //! pinned to the core the placement leaves idle, before the orchestrator
@@ -40,6 +42,10 @@ use quad_latency::TickLatencies;
 /// Entries the queue holds (a row and, in `launch`, its latencies per tick:
 /// about 2000 ticks, 1.2 MB).
 pub const QUEUE_LEN: usize = 4096;
+/// Free entries a tick thread that found the queue full waits for (after
+/// a short spin), so that it sleeps a few times per refill rather than once
+/// per row (about a millisecond of the recorder's work).
+const REFILL: usize = QUEUE_LEN / 16;
 /// The recorder thread's nice value (the tick thread's is 0, or it is real-time).
 pub const RECORDER_NICE: i32 = 10;
 /// Points of the reference path drawn on `/trajectory` at most.
@@ -183,7 +189,8 @@ fn record(
             if queue.is_abandoned() && queue.is_empty() {
                 break;
             }
-            std::thread::sleep(Duration::from_millis(1));
+            // Woken at once by [`FlightRecord::finish`].
+            std::thread::park_timeout(Duration::from_millis(1));
         }
     }
     core.finish()
@@ -264,7 +271,12 @@ impl FlightRecord {
         cfg: &FlightConfig,
     ) -> io::Result<Self> {
         if let State::Ready(core) = &mut self.state {
-            core.mcap = Some(McapLog::create(path, streams, &reference_path(cfg))?);
+            core.mcap = Some(McapLog::create(
+                path,
+                streams,
+                &reference_path(cfg),
+                cfg.dt_s,
+            )?);
             self.timing |= streams == Streams::FlightAndTiming;
         }
         Ok(self)
@@ -326,7 +338,12 @@ impl FlightRecord {
                     if spins < 64 {
                         std::hint::spin_loop();
                     } else {
-                        std::thread::sleep(Duration::from_micros(20));
+                        // Sleep until the recorder has made room for
+                        // [`REFILL`] rows, not for one: a wake-up per row
+                        // cost the other threads a context switch each.
+                        while queue.slots() < REFILL && !thread.is_finished() {
+                            std::thread::sleep(Duration::from_micros(50));
+                        }
                     }
                 }
             }
@@ -363,6 +380,7 @@ impl FlightRecord {
             State::Ready(core) => core.finish(),
             State::Running { queue, thread } => {
                 drop(queue);
+                thread.thread().unpark();
                 thread
                     .join()
                     .map_err(|_| io::Error::other("the recorder thread panicked"))?

@@ -47,8 +47,13 @@ fn read_back(dirs: &[&Path]) -> serde_json::Value {
     serde_json::from_slice(&o.stdout).expect("the reader prints JSON")
 }
 
-/// One run's report: the channels `want`, one message per tick on each,
-/// and the reference path once; protobuf in zstd chunks, log times
+/// The 3-D view's channels, written on every 10th tick (100 Hz of
+/// simulated time at dt = 1 ms; `quad_record::mcap::SCENE_RATE_HZ`).
+const SCENE: [&str; 3] = ["/pose", "/tf", "/reference_pose"];
+const SCENE_EVERY: u64 = 10;
+
+/// One run's report: the channels `want`, one message per tick on each
+/// (per 10th tick on [`SCENE`]'s), and the reference path once; protobuf in zstd chunks, log times
 /// `0 .. (ticks - 1) dt`, every compared value equal to trajectory.csv's.
 fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u64) {
     assert_eq!(r["problem_count"], 0, "problems: {}", r["problems"]);
@@ -58,10 +63,17 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
     assert_eq!(r["counts"]["/trajectory"].as_u64(), Some(1), "{counts:?}");
     assert_eq!(r["schemas"]["/trajectory"], "foxglove.SceneUpdate");
     assert!(r["trajectory_points"].as_u64().is_some_and(|n| n > 2));
+    let of = |topic: &str| {
+        if SCENE.contains(&topic) {
+            ticks.div_ceil(SCENE_EVERY)
+        } else {
+            ticks
+        }
+    };
     for (topic, schema) in want {
         assert_eq!(
             r["counts"][topic].as_u64(),
-            Some(ticks),
+            Some(of(topic)),
             "{topic}: {counts:?}"
         );
         assert_eq!(r["schemas"][topic], *schema, "schema of {topic}");
@@ -74,7 +86,7 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
     assert!(per_tick <= 800.0, "{per_tick:.0} bytes per tick");
     assert_eq!(r["start_ns"].as_u64(), Some(0));
     assert_eq!(r["end_ns"].as_u64(), Some((ticks - 1) * dt_ns));
-    // ~1.1 kB per tick before compression in 4 MiB chunks: more than one
+    // ~0.8 kB per tick before compression in 256 KiB chunks: more than one
     // chunk, so the file is chunked as it is written.
     assert!(
         r["chunks"].as_u64().is_some_and(|c| c > 1),
@@ -90,8 +102,10 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
         "/reference",
     ] {
         assert!(
-            r["compared"][topic].as_u64().is_some_and(|n| n >= ticks),
-            "{topic}: every tick compared with trajectory.csv: {}",
+            r["compared"][topic]
+                .as_u64()
+                .is_some_and(|n| n >= of(topic)),
+            "{topic}: every message compared with trajectory.csv: {}",
             r["compared"]
         );
     }
