@@ -182,32 +182,11 @@ fn csv_zmij(rows: &[Row], file: &Path) {
     w.flush().expect("flush");
 }
 
-fn main() {
-    let mut args = std::env::args().skip(1);
-    let runs: usize = args
-        .next()
-        .map_or(3, |a| a.parse().expect("RUNS: a number"));
-    let secs: f64 = args
-        .next()
-        .map_or(30.0, |a| a.parse().expect("SECONDS: a number"));
-    let only = args.next().unwrap_or_default();
-    let o = Overrides {
-        scenario: Some(Scenario::B),
-        config_file: None,
-        sets: vec![parse_set(&format!("duration_s={secs}")).expect("set")],
-    };
-    let cfg = config::load(&o).expect("config");
-    let t0 = thread_cpu_s();
-    let (rows, err) = quad_flight::run(&cfg);
-    let flight_s = thread_cpu_s() - t0;
-    assert!(err.is_none(), "the flight failed: {err:?}");
-    let path_m = reference_path(&cfg);
-    let dir = std::env::temp_dir().join(format!("log-backends-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).expect("dir");
-    let file = dir.join("out");
+/// The writers measured, by name.
+fn cases() -> Vec<(&'static str, Case)> {
     const MIB: usize = 1 << 20;
     const KIB256: usize = 256 << 10;
-    let cases = [
+    vec![
         ("Foxglove SDK, zstd 3 (before)", Case::Sdk(3)),
         ("Foxglove SDK, zstd 1", Case::Sdk(1)),
         ("mcap crate, zstd 1", Case::Crate(1)),
@@ -244,7 +223,33 @@ fn main() {
         ),
         ("csv, std::fmt (before)", Case::CsvStd),
         ("csv, zmij (now)", Case::CsvZmij),
-    ];
+    ]
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let runs: usize = args
+        .next()
+        .map_or(3, |a| a.parse().expect("RUNS: a number"));
+    let secs: f64 = args
+        .next()
+        .map_or(30.0, |a| a.parse().expect("SECONDS: a number"));
+    let only = args.next().unwrap_or_default();
+    let o = Overrides {
+        scenario: Some(Scenario::B),
+        config_file: None,
+        sets: vec![parse_set(&format!("duration_s={secs}")).expect("set")],
+    };
+    let cfg = config::load(&o).expect("config");
+    let t0 = thread_cpu_s();
+    let (rows, err) = quad_flight::run(&cfg);
+    let flight_s = thread_cpu_s() - t0;
+    assert!(err.is_none(), "the flight failed: {err:?}");
+    let path_m = reference_path(&cfg);
+    let dir = std::env::temp_dir().join(format!("log-backends-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let file = dir.join("out");
+    let cases = cases();
     let ticks = rows.len() as f64;
     println!(
         "{} ticks, best of {runs} runs; the flight itself (into memory): {:.2} us/tick",

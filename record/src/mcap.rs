@@ -19,10 +19,16 @@
 //! writes through a streaming zstd encoder, each message booked in maps),
 //! all on the recorder thread, while the flight loop itself takes 2-3 us.
 //! [`crate::mcap_file`] appends each message to the open chunk (one copy)
-//! and compresses whole chunks on a thread of its own: about 1.5 us per tick
-//! on the recorder thread and 4 on the compressing one, at zstd level
-//! [`ZSTD_LEVEL`] -1 (726 B/tick against 706 at levels 1 and 3, for 10-20 %
-//! less CPU than level 1).
+//! and compresses whole chunks on a thread of its own.
+//!
+//! What it costs (instructions per tick of scenario B under callgrind, the
+//! README's *Cutting the log's CPU*): the 3-D channels ([`Topic::SCENE`])
+//! at [`SCENE_RATE_HZ`] rather than every tick, 3.7 k on the recorder
+//! thread (9.0 k before) and 8.8 k on the compressing one (26 k before) at
+//! zstd level [`ZSTD_LEVEL`] -8 in chunks of [`CHUNK_BYTES`]; 693 B/tick in
+//! `sim`, 751 in `launch` (with `/timing`). zstd's fast levels are not
+//! monotonic on these records (random mantissas of doubles among
+//! repeated headers): -6 and -7 give larger files than -8 for more CPU.
 //!
 //! Where it runs: on the recorder thread ([`crate::sink`]), never the tick
 //! thread, and its compressing thread (started by the recorder thread, so
