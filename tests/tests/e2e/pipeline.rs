@@ -283,9 +283,10 @@ fn auto_states_its_choice_flies_it_and_equals_sim() {
         let c = &cands[chosen]["candidate"];
         assert_eq!(c["placement"], j["placement_name"], "flew the choice: {j}");
         let flown = j["wait_strategy"].as_str().expect("wait");
+        assert_eq!(c["wait"], flown, "flew the choice: {j}");
         if tag == "rt-idle" {
-            // The real-time default: `ahead`, its lead and period settled.
-            assert_eq!(c["wait"], "ahead", "idle budget: {j}");
+            // The real-time default: `ahead`, its lead and period settled
+            // before the candidates were measured with it.
             assert!(
                 flown.starts_with("ahead:") && flown.ends_with("@1000000ns"),
                 "{j}"
@@ -295,11 +296,10 @@ fn auto_states_its_choice_flies_it_and_equals_sim() {
                 (20..=250).contains(&lead),
                 "between its floor and a quarter period: {j}"
             );
-            assert!(std::fs::read_to_string(l.join("latency.md"))
-                .unwrap()
-                .contains("`ahead` waits: awake"));
-        } else {
-            assert_eq!(c["wait"], flown, "flew the choice: {j}");
+            let md = std::fs::read_to_string(l.join("latency.md")).expect("latency.md");
+            assert!(md.contains("`ahead` waits: awake"), "{md}");
+        }
+        if tag == "lockstep" {
             assert_eq!(j["ahead"], serde_json::Value::Null, "{j}");
         }
         let md = std::fs::read_to_string(l.join("latency.md")).expect("latency.md");
