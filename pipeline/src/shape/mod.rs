@@ -133,8 +133,8 @@ const SPIN_BLOCK: Wait = Wait([
 /// The candidates for `goal` on a machine of `cores` online cores, the run
 /// waiting with `wait`: one-core always; orch-alone and alternate with two
 /// cores or more; in real time with a busy budget each also yielding; in
-/// lockstep with the default wait (`yield`) and two cores or more also
-/// orch-alone with [`SPIN_BLOCK`].
+/// lockstep with the default wait (`yield`) each also blocking, and with two
+/// cores or more also orch-alone with [`SPIN_BLOCK`].
 pub fn candidates(goal: Goal, cores: usize, wait: Wait) -> Vec<Candidate> {
     let preset = |n: &str| {
         Placement::PRESETS
@@ -150,6 +150,13 @@ pub fn candidates(goal: Goal, cores: usize, wait: Wait) -> Vec<Candidate> {
     let mut waits = vec![wait];
     if goal == Goal::Tail(CpuBudget::Busy) && wait != Wait::all(WaitStrategy::Yield) {
         waits.push(Wait::all(WaitStrategy::Yield));
+    }
+    // Lockstep with the default wait: blocking too. With the futex event a
+    // blocked chain on one core is a directed hand-off (each process wakes
+    // the next), and in one bench it was the best row (58 086 against
+    // 55 044 ticks/s for orch-alone / yield, AMD EPYC VM, 2026-12-22).
+    if goal == Goal::Rate && wait == Wait::all(WaitStrategy::Yield) {
+        waits.push(Wait::all(WaitStrategy::Block));
     }
     let mut all: Vec<Candidate> = placements
         .iter()

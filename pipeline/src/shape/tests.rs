@@ -122,14 +122,20 @@ fn candidates_follow_the_cores_and_the_budget() {
     let yield_all = Wait::all(WaitStrategy::Yield);
     let block_all = Wait::all(WaitStrategy::Block);
     let one = candidates(Goal::Rate, 1, yield_all);
-    assert_eq!(one, vec![cand("one-core", "yield")]);
+    assert_eq!(
+        one,
+        vec![cand("one-core", "yield"), cand("one-core", "block")]
+    );
     let two = candidates(Goal::Rate, 2, yield_all);
     assert_eq!(
         two,
         vec![
             cand("one-core", "yield"),
+            cand("one-core", "block"),
             cand("alternate", "yield"),
+            cand("alternate", "block"),
             cand("orch-alone", "yield"),
+            cand("orch-alone", "block"),
             cand("orch-alone", "spin,block,block,block")
         ]
     );
