@@ -6,9 +6,15 @@
 //! Dormand-Prince, each law with its observer), whose mean is the per-tick
 //! cost of the sweep's throughput target (issue 18,
 //! `scripts/sweep_throughput.py`).
+//!
+//! `tick/a_*_metrics`: the same four flights with what the sweep's
+//! metrics-only sink adds a tick (the row handed to the incremental
+//! metrics [`Accumulator`], a new accumulator and its `finish` every flight
+//! of 5 000 ticks): a sweep flight's whole per-tick work.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use quad_flight::config::{self, parse_set, Overrides, Scenario};
+use quad_flight::metrics::Accumulator;
 use quad_flight::Flight;
 
 fn flight(
@@ -68,6 +74,27 @@ fn bench(c: &mut Criterion) {
                     f = base.clone();
                 }
                 std::hint::black_box(f.step().expect("tick"))
+            })
+        });
+    }
+    for (ctl, obs) in [
+        ("nsmc", "smo"),
+        ("smc", "fd"),
+        ("smc", "gyro"),
+        ("pid", "gyro"),
+    ] {
+        let base = flight(Scenario::A, "dopri5", ctl, Some(obs));
+        g.bench_function(format!("a_{ctl}_{obs}_metrics"), |b| {
+            let dt_s = base.plant.dt_s();
+            let mut f = base.clone();
+            let mut acc = Accumulator::new(dt_s);
+            b.iter(|| {
+                if f.tick() >= 5_000 {
+                    std::hint::black_box(acc.finish());
+                    f = base.clone();
+                    acc = Accumulator::new(dt_s);
+                }
+                acc.push(&f.step().expect("tick"));
             })
         });
     }

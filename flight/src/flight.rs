@@ -25,14 +25,16 @@ use crate::config::FlightConfig;
 /// Anything a flight can record its rows into (the streaming flight record
 /// of `quad-record`, a metrics-only sink in the sweep, a vector in tests).
 pub trait RowSink {
-    /// Record the next row (tick numbers increase by one).
-    fn push(&mut self, r: Row);
+    /// Record the next row (tick numbers increase by one). By reference: a
+    /// row is about 540 bytes, and a sink that only reads it (the sweep's
+    /// metrics) need not copy it.
+    fn push(&mut self, r: &Row);
 }
 
 /// Whole flights in memory: for tests and short flights only.
 impl RowSink for Vec<Row> {
-    fn push(&mut self, r: Row) {
-        Vec::push(self, r);
+    fn push(&mut self, r: &Row) {
+        Vec::push(self, *r);
     }
 }
 
@@ -145,7 +147,9 @@ impl Flight {
         // the next tick: the bits of `quad_common::mixing::residual_omega(cmd.u, &params)`.
         let omega = self.controller.snapshot().prev_omega;
         self.estimator.propagate_with_omega(cmd.u, omega);
-        let row = Row {
+        let advanced = self.plant.advance(cmd.u);
+        // The row is built where it is returned (no copy of it on the good path).
+        let row = || Row {
             tick: k,
             t_s,
             truth,
@@ -155,16 +159,18 @@ impl Flight {
             omega,
             reference,
         };
-        self.plant
-            .advance(cmd.u)
-            .map_err(|cause: PlantError| FlightError {
+        match advanced {
+            Ok(_) => {
+                self.tick += 1;
+                Ok(row())
+            }
+            Err(cause) => Err(FlightError {
                 tick: k + 1,
                 t_s: tick_time(k + 1, self.dt_s),
                 cause,
-                row: Some(Box::new(row)),
-            })?;
-        self.tick += 1;
-        Ok(row)
+                row: Some(Box::new(row())),
+            }),
+        }
     }
 }
 
@@ -176,10 +182,10 @@ pub fn fly(cfg: &FlightConfig, record: &mut impl RowSink) -> Option<FlightError>
     let mut f = Flight::new(cfg);
     for _ in 0..cfg.ticks() {
         match f.step() {
-            Ok(r) => record.push(r),
+            Ok(ref r) => record.push(r),
             Err(mut e) => {
                 if let Some(r) = e.row.take() {
-                    record.push(*r);
+                    record.push(&r);
                 }
                 return Some(e);
             }

@@ -248,159 +248,93 @@ pub fn table(m: &Metrics, task: Task) -> String {
     s
 }
 
-/// Running state of one channel (see [`Accumulator`]).
+/// Suffix maxima of `|e|` of one channel above its current band:
+/// `(index, |e|, t of the next row)`, `|e|` strictly decreasing from bottom
+/// to top (see [`Accumulator`]). The band only grows (the scale is a running
+/// max), so what falls below it can never be the last excursion and is
+/// pruned; the stack stays small (`O(log n)` for noisy errors; at worst as
+/// long as a strictly decreasing run of errors above the band).
 #[derive(Debug, Clone)]
-struct ChannelAcc {
-    n: u64,
-    y0: f64,
-    r0: f64,
-    r_end: f64,
-    rmin: f64,
-    rmax: f64,
-    ymin: f64,
-    ymax: f64,
-    sum_sq: f64,
-    max_abs: f64,
-    /// Suffix maxima of `|e|` above the current band: `(index, |e|, t of the
-    /// next row)`, `|e|` strictly decreasing from bottom to top. The band
-    /// only grows (the scale is a running max), so what falls below it can
-    /// never be the last excursion and is pruned; the stack stays small
-    /// (`O(log n)` for noisy errors; at worst as long as a strictly
-    /// decreasing run of errors above the band).
+struct SettleStack {
     stack: Vec<(u64, f64, f64)>,
-    /// `|e|` of the last `ring.len()` rows; `ring_next` is the oldest.
-    ring: Vec<f64>,
-    ring_next: usize,
+    /// The largest band the stack was pruned at: every entry lies above it,
+    /// so a tick whose band is not larger has nothing to prune.
+    pruned: f64,
 }
 
-impl ChannelAcc {
-    fn new(window: usize) -> Self {
-        ChannelAcc {
-            n: 0,
-            y0: 0.0,
-            r0: 0.0,
-            r_end: 0.0,
-            rmin: f64::INFINITY,
-            rmax: f64::NEG_INFINITY,
-            ymin: f64::INFINITY,
-            ymax: f64::NEG_INFINITY,
-            sum_sq: 0.0,
-            max_abs: 0.0,
+impl SettleStack {
+    fn new() -> Self {
+        SettleStack {
             stack: Vec::with_capacity(64),
-            ring: vec![0.0; window.max(1)],
-            ring_next: 0,
+            pruned: f64::NEG_INFINITY,
         }
     }
 
-    fn scale(&self) -> f64 {
-        (self.y0 - self.r0).abs().max(self.rmax - self.rmin)
-    }
-
-    fn push(&mut self, y: f64, yr: f64, t_s: f64) {
-        let e = y - yr;
-        if self.n == 0 {
-            self.y0 = y;
-            self.r0 = yr;
-        }
+    /// Row `n` with `|e| = a` at time `t_s`, against the band `0.02 scale`.
+    #[inline]
+    fn push(&mut self, n: u64, a: f64, t_s: f64, scale: f64) {
         if let Some(top) = self.stack.last_mut() {
-            if top.0 + 1 == self.n {
+            if top.0 + 1 == n {
                 top.2 = t_s;
             }
         }
-        self.r_end = yr;
-        self.rmin = self.rmin.min(yr);
-        self.rmax = self.rmax.max(yr);
-        self.ymin = self.ymin.min(y);
-        self.ymax = self.ymax.max(y);
-        self.sum_sq += e * e;
-        let a = e.abs();
-        self.max_abs = self.max_abs.max(a);
         // A NaN band compares false with everything: keep every candidate then.
-        let band = 0.02 * self.scale();
+        let band = 0.02 * scale;
         let band = if band.is_nan() {
             f64::NEG_INFINITY
         } else {
             band
         };
-        while self.stack.last().is_some_and(|top| top.1 <= band) {
-            self.stack.pop();
+        if band > self.pruned {
+            while self.stack.last().is_some_and(|top| top.1 <= band) {
+                self.stack.pop();
+            }
+            self.pruned = band;
         }
         if a > band {
             while self.stack.last().is_some_and(|top| top.1 <= a) {
                 self.stack.pop();
             }
-            self.stack.push((self.n, a, f64::NAN));
-        }
-        // A compare, not `% len` (no integer division per channel and tick).
-        if let Some(slot) = self.ring.get_mut(self.ring_next) {
-            *slot = a;
-        }
-        self.ring_next += 1;
-        if self.ring_next >= self.ring.len() {
-            self.ring_next = 0;
-        }
-        self.n += 1;
-    }
-
-    /// The metrics of the rows so far, bit-identical to [`channel_metrics`].
-    fn finish(&self, dt_s: f64) -> ChannelMetrics {
-        let n = self.n;
-        if n == 0 {
-            return channel_metrics(&[], 0, dt_s);
-        }
-        let scale = self.scale();
-        let settling_time_s = if scale < MIN_SCALE {
-            None
-        } else {
-            let band = 0.02 * scale;
-            let last = self.stack.iter().rev().find(|c| c.1 > band);
-            match last {
-                _ if band.is_nan() => Some(0.0),
-                None => Some(0.0),
-                Some(c) if c.0 + 1 >= n => None,
-                Some(c) => Some(c.2),
-            }
-        };
-        let step = self.r_end - self.y0;
-        let overshoot_pct = if step.abs() < MIN_SCALE {
-            None
-        } else {
-            let dir = step.signum();
-            // Rounding is monotone: max (y - r) dir is (max y - r) for dir > 0, (min y - r) dir else.
-            let y = if dir > 0.0 { self.ymax } else { self.ymin };
-            let worst = 0.0f64.max((y - self.r_end) * dir);
-            Some(100.0 * worst / step.abs())
-        };
-        let rms_error = (self.sum_sq / n as f64).sqrt();
-        let n_us = n as usize;
-        let tail = ((1.0 / dt_s).round() as usize)
-            .min((n_us / 10).max(1))
-            .max(1);
-        let w = self.ring.len();
-        // The last `tail` values, oldest first (tail <= w and tail <= n).
-        let sum = (0..tail)
-            .map(|i| self.ring[(self.ring_next + w - tail + i) % w])
-            .sum::<f64>();
-        ChannelMetrics {
-            settling_time_s,
-            overshoot_pct,
-            rms_error,
-            final_error: sum / tail as f64,
-            max_error: self.max_abs,
+            self.stack.push((n, a, f64::NAN));
         }
     }
 }
 
+/// Value and reference of the six channels of a row ([`channel`] of each).
+#[inline(always)]
+fn channels6(r: &Row) -> ([f64; 6], [f64; 6]) {
+    let (x, a, p) = (&r.truth, &r.cmd.angle_ref, &r.reference.pos);
+    (
+        [x[idx::PHI], x[idx::THETA], x[idx::PSI], x[idx::Z], x[idx::X], x[idx::Y]],
+        [a[0], a[1], a[2], p[2], p[0], p[1]],
+    )
+}
+
 /// The metrics of a flight computed while its rows stream in: constant
-/// memory (a ring of one second of errors per channel and a small stack),
-/// exactly the bits of [`compute`] on the same rows.
+/// memory (a ring of one second of errors and a small stack per channel),
+/// exactly the bits of [`compute`] on the same rows (each channel's sums in
+/// the same order). The running figures are kept channel by channel in
+/// arrays (one loop over the six channels a row) and the ring holds the six
+/// `|e|` of a row side by side (one 48-byte write a row).
 #[derive(Debug, Clone)]
 pub struct Accumulator {
     dt_s: f64,
-    channels: [ChannelAcc; 6],
+    n: u64,
+    y0: [f64; 6],
+    r0: [f64; 6],
+    r_end: [f64; 6],
+    rmin: [f64; 6],
+    rmax: [f64; 6],
+    ymin: [f64; 6],
+    ymax: [f64; 6],
+    sum_sq: [f64; 6],
+    max_abs: [f64; 6],
+    stacks: [SettleStack; 6],
+    /// `|e|` of the last `ring.len()` rows; `ring_next` is the oldest.
+    ring: Vec<[f64; 6]>,
+    ring_next: usize,
     tv: [f64; 4],
     prev_u: Option<[f64; 4]>,
-    n: u64,
 }
 
 impl Accumulator {
@@ -408,18 +342,61 @@ impl Accumulator {
         let window = (1.0 / dt_s).round() as usize;
         Accumulator {
             dt_s,
-            channels: std::array::from_fn(|_| ChannelAcc::new(window)),
+            n: 0,
+            y0: [0.0; 6],
+            r0: [0.0; 6],
+            r_end: [0.0; 6],
+            rmin: [f64::INFINITY; 6],
+            rmax: [f64::NEG_INFINITY; 6],
+            ymin: [f64::INFINITY; 6],
+            ymax: [f64::NEG_INFINITY; 6],
+            sum_sq: [0.0; 6],
+            max_abs: [0.0; 6],
+            stacks: std::array::from_fn(|_| SettleStack::new()),
+            ring: vec![[0.0; 6]; window.max(1)],
+            ring_next: 0,
             tv: [0.0; 4],
             prev_u: None,
-            n: 0,
         }
     }
 
+    /// Channel `c`'s scale: `max(|e(0)|, range of the reference)`.
+    #[inline(always)]
+    fn scale(&self, c: usize) -> f64 {
+        (self.y0[c] - self.r0[c]).abs().max(self.rmax[c] - self.rmin[c])
+    }
+
     /// Take the next row.
+    #[inline]
     pub fn push(&mut self, r: &Row) {
-        for (c, acc) in self.channels.iter_mut().enumerate() {
-            let (y, yr) = channel(r, c);
-            acc.push(y, yr, r.t_s);
+        let (y, yr) = channels6(r);
+        if self.n == 0 {
+            self.y0 = y;
+            self.r0 = yr;
+        }
+        let mut a = [0.0; 6];
+        for c in 0..6 {
+            let e = y[c] - yr[c];
+            self.r_end[c] = yr[c];
+            self.rmin[c] = self.rmin[c].min(yr[c]);
+            self.rmax[c] = self.rmax[c].max(yr[c]);
+            self.ymin[c] = self.ymin[c].min(y[c]);
+            self.ymax[c] = self.ymax[c].max(y[c]);
+            self.sum_sq[c] += e * e;
+            a[c] = e.abs();
+            self.max_abs[c] = self.max_abs[c].max(a[c]);
+        }
+        for (c, &ac) in a.iter().enumerate() {
+            let scale = self.scale(c);
+            self.stacks[c].push(self.n, ac, r.t_s, scale);
+        }
+        // A compare, not `% len` (no integer division a row).
+        if let Some(slot) = self.ring.get_mut(self.ring_next) {
+            *slot = a;
+        }
+        self.ring_next += 1;
+        if self.ring_next >= self.ring.len() {
+            self.ring_next = 0;
         }
         if let Some(p) = self.prev_u {
             for (i, t) in self.tv.iter_mut().enumerate() {
@@ -430,12 +407,59 @@ impl Accumulator {
         self.n += 1;
     }
 
+    /// Channel `c`'s metrics of the rows so far, bit-identical to [`channel_metrics`].
+    fn finish_channel(&self, c: usize) -> ChannelMetrics {
+        let n = self.n;
+        if n == 0 {
+            return channel_metrics(&[], 0, self.dt_s);
+        }
+        let scale = self.scale(c);
+        let settling_time_s = if scale < MIN_SCALE {
+            None
+        } else {
+            let band = 0.02 * scale;
+            let last = self.stacks[c].stack.iter().rev().find(|s| s.1 > band);
+            match last {
+                _ if band.is_nan() => Some(0.0),
+                None => Some(0.0),
+                Some(s) if s.0 + 1 >= n => None,
+                Some(s) => Some(s.2),
+            }
+        };
+        let step = self.r_end[c] - self.y0[c];
+        let overshoot_pct = if step.abs() < MIN_SCALE {
+            None
+        } else {
+            let dir = step.signum();
+            // Rounding is monotone: max (y - r) dir is (max y - r) for dir > 0, (min y - r) dir else.
+            let y = if dir > 0.0 { self.ymax[c] } else { self.ymin[c] };
+            let worst = 0.0f64.max((y - self.r_end[c]) * dir);
+            Some(100.0 * worst / step.abs())
+        };
+        let rms_error = (self.sum_sq[c] / n as f64).sqrt();
+        let n_us = n as usize;
+        let tail = ((1.0 / self.dt_s).round() as usize)
+            .min((n_us / 10).max(1))
+            .max(1);
+        let w = self.ring.len();
+        // The last `tail` values, oldest first (tail <= w and tail <= n).
+        let sum = (0..tail)
+            .map(|i| self.ring[(self.ring_next + w - tail + i) % w][c])
+            .sum::<f64>();
+        ChannelMetrics {
+            settling_time_s,
+            overshoot_pct,
+            rms_error,
+            final_error: sum / tail as f64,
+            max_error: self.max_abs[c],
+        }
+    }
+
     /// The metrics of the rows so far.
     pub fn finish(&self) -> Metrics {
         let duration = (self.n as f64 * self.dt_s).max(self.dt_s);
         let tv = self.tv.map(|t| t / duration);
-        let [phi, theta, psi, z, x, y] =
-            std::array::from_fn(|c| self.channels[c].finish(self.dt_s));
+        let [phi, theta, psi, z, x, y] = std::array::from_fn(|c| self.finish_channel(c));
         Metrics {
             phi,
             theta,

@@ -460,7 +460,7 @@ impl<'a> TickLoop<'a> {
             reference: self.cfg.reference.eval(t_s),
         };
         self.ports.publish_telemetry(&row);
-        self.out.rows.push(row);
+        self.out.rows.push(&row);
         self.last = Some(Last {
             meas: s.meas,
             est: s.est,

@@ -50,7 +50,7 @@ pub fn write_flight_rows(
 ) -> std::io::Result<Finished> {
     let mut record = FlightRecord::create(&out.join("trajectory.csv"), cfg.dt_s)?;
     for r in rows {
-        record.push(*r);
+        record.push(r);
     }
     write_flight(out, cfg, &mut record, error, mode)
 }

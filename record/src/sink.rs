@@ -375,11 +375,11 @@ impl FlightRecord {
 impl RowSink for FlightRecord {
     /// Hand the row to the recorder (file, log, metrics, plot series). A
     /// write error is kept for [`FlightRecord::finish`] (the flight itself goes on).
-    fn push(&mut self, r: Row) {
+    fn push(&mut self, r: &Row) {
         if let State::Done = self.state {
             return;
         }
-        self.send(Entry::Row(r));
+        self.send(Entry::Row(*r));
         self.len += 1;
     }
 }
@@ -404,7 +404,7 @@ mod tests {
         let path = dir.join("trajectory.csv");
         let mut rec = FlightRecord::create(&path, cfg.dt_s).expect("create");
         for r in &rows {
-            rec.push(*r);
+            rec.push(r);
         }
         let fin = rec.finish().expect("finish");
         assert_eq!(fin.ticks, rows.len() as u64);

@@ -36,8 +36,9 @@ impl MetricsOnly {
 }
 
 impl RowSink for MetricsOnly {
-    fn push(&mut self, r: Row) {
-        self.acc.push(&r);
+    #[inline]
+    fn push(&mut self, r: &Row) {
+        self.acc.push(r);
     }
 }
 
