@@ -305,7 +305,14 @@ impl SettleStack {
 fn channels6(r: &Row) -> ([f64; 6], [f64; 6]) {
     let (x, a, p) = (&r.truth, &r.cmd.angle_ref, &r.reference.pos);
     (
-        [x[idx::PHI], x[idx::THETA], x[idx::PSI], x[idx::Z], x[idx::X], x[idx::Y]],
+        [
+            x[idx::PHI],
+            x[idx::THETA],
+            x[idx::PSI],
+            x[idx::Z],
+            x[idx::X],
+            x[idx::Y],
+        ],
         [a[0], a[1], a[2], p[2], p[0], p[1]],
     )
 }
@@ -363,7 +370,9 @@ impl Accumulator {
     /// Channel `c`'s scale: `max(|e(0)|, range of the reference)`.
     #[inline(always)]
     fn scale(&self, c: usize) -> f64 {
-        (self.y0[c] - self.r0[c]).abs().max(self.rmax[c] - self.rmin[c])
+        (self.y0[c] - self.r0[c])
+            .abs()
+            .max(self.rmax[c] - self.rmin[c])
     }
 
     /// Take the next row.
@@ -432,7 +441,11 @@ impl Accumulator {
         } else {
             let dir = step.signum();
             // Rounding is monotone: max (y - r) dir is (max y - r) for dir > 0, (min y - r) dir else.
-            let y = if dir > 0.0 { self.ymax[c] } else { self.ymin[c] };
+            let y = if dir > 0.0 {
+                self.ymax[c]
+            } else {
+                self.ymin[c]
+            };
             let worst = 0.0f64.max((y - self.r_end[c]) * dir);
             Some(100.0 * worst / step.abs())
         };
