@@ -30,6 +30,8 @@ pub struct Cli {
 }
 
 /// The subcommands; their doc comments are the help text.
+// One value, parsed once per process: the variants' sizes do not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 pub enum Cmd {
     /// Fly in one process with the stage libraries (deterministic reference run).

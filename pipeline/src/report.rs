@@ -116,19 +116,18 @@ fn json_report(
         ("placement_setting", json!(p.placement.to_string())),
         ("event", json!(o.settled.event.to_string())),
         ("event_reason", json!(o.settled.event_reason)),
-        (
-            "placement_auto",
-            serde_json::to_value(&o.settled.auto).map_err(std::io::Error::other)?,
-        ),
-        (
-            "ahead",
-            serde_json::to_value(o.settled.ahead).map_err(std::io::Error::other)?,
-        ),
+        ("placement_auto", value(&o.settled.auto)?),
+        ("ahead", value(&o.settled.ahead)?),
     ];
     if let Some(map) = doc.as_object_mut() {
         map.extend(extra.into_iter().map(|(k, v)| (k.to_string(), v)));
     }
     Ok(doc)
+}
+
+/// `v` as JSON, an I/O error if it cannot be.
+fn value<T: serde::Serialize>(v: &T) -> std::io::Result<serde_json::Value> {
+    serde_json::to_value(v).map_err(std::io::Error::other)
 }
 
 /// The real-time clock and privileges of a run, for `latency.md` (empty
