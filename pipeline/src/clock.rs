@@ -6,25 +6,31 @@ use quad_wire::wire;
 use quad_flight::config::RtClock;
 use quad_latency::stall::CoreGaps;
 
+/// An absolute timer sleep until CLOCK_MONOTONIC reaches `t_ns` (a signal
+/// may end it early).
+fn sleep_to(t_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: valid timespec; absolute sleep on CLOCK_MONOTONIC; EINTR just ends the sleep early.
+    unsafe {
+        libc::clock_nanosleep(
+            libc::CLOCK_MONOTONIC,
+            libc::TIMER_ABSTIME,
+            &ts,
+            std::ptr::null_mut(),
+        );
+    }
+}
+
 /// Sleep until CLOCK_MONOTONIC reaches `deadline_ns`: a timer sleep to
 /// `deadline_ns - spin_ns`, then a busy wait (yielding) for the rest, whose
 /// gaps go into `gaps` (stalls of the orchestrator's core).
 pub(crate) fn sleep_until(deadline_ns: u64, spin_ns: u64, gaps: &mut CoreGaps) {
     let wake = deadline_ns.saturating_sub(spin_ns);
     if wire::monotonic_ns() < wake {
-        let ts = libc::timespec {
-            tv_sec: (wake / 1_000_000_000) as libc::time_t,
-            tv_nsec: (wake % 1_000_000_000) as libc::c_long,
-        };
-        // SAFETY: valid timespec; absolute sleep on CLOCK_MONOTONIC; EINTR just ends the sleep early.
-        unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            );
-        }
+        sleep_to(wake);
     }
     let mut prev = wire::monotonic_ns();
     while prev < deadline_ns {
@@ -48,19 +54,7 @@ pub(crate) fn timer_overshoots(n: usize, sleep_ns: u64) -> Vec<u64> {
     let mut out: Vec<u64> = (0..n)
         .map(|_| {
             let due = wire::monotonic_ns() + sleep_ns;
-            let ts = libc::timespec {
-                tv_sec: (due / 1_000_000_000) as libc::time_t,
-                tv_nsec: (due % 1_000_000_000) as libc::c_long,
-            };
-            // SAFETY: valid timespec; absolute sleep on CLOCK_MONOTONIC.
-            unsafe {
-                libc::clock_nanosleep(
-                    libc::CLOCK_MONOTONIC,
-                    libc::TIMER_ABSTIME,
-                    &ts,
-                    std::ptr::null_mut(),
-                );
-            }
+            sleep_to(due);
             wire::monotonic_ns().saturating_sub(due)
         })
         .collect();

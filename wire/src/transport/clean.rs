@@ -46,18 +46,30 @@ pub fn cleanup_dead_nodes() -> usize {
 /// The creating pids of every wake-up event of service type `S` on this machine.
 #[cfg(test)]
 pub(super) fn listener_event_pids<S: iceoryx2::service::Service>() -> Vec<u32> {
-    use iceoryx2_cal::named_concept::{NamedConceptConfiguration, NamedConceptMgmt};
-    let config = Config::global_config();
-    let cfg = <<S::Event as NamedConceptMgmt>::Configuration>::default()
-        .prefix(&config.global.prefix)
-        .suffix(&config.global.service.event_connection_suffix)
-        .path_hint(config.global.root_path());
-    <S::Event as NamedConceptMgmt>::list_cfg(&cfg)
+    use iceoryx2_cal::named_concept::NamedConceptMgmt;
+    <S::Event as NamedConceptMgmt>::list_cfg(&event_cfg::<S>())
         .unwrap_or_default()
         .iter()
-        .filter_map(|n| std::str::from_utf8(n.as_bytes()).ok()?.parse::<u128>().ok())
-        .map(pid_of_system_id)
+        .filter_map(|n| listener_pid(n.as_bytes()))
         .collect()
+}
+
+/// Where and how iceoryx2 names the wake-up events of service type `S`
+/// (its own `event_config`, which is crate-private).
+fn event_cfg<S: iceoryx2::service::Service>(
+) -> <S::Event as iceoryx2_cal::named_concept::NamedConceptMgmt>::Configuration {
+    use iceoryx2_cal::named_concept::{NamedConceptConfiguration, NamedConceptMgmt};
+    let config = Config::global_config();
+    <<S::Event as NamedConceptMgmt>::Configuration>::default()
+        .prefix(&config.global.prefix)
+        .suffix(&config.global.service.event_connection_suffix)
+        .path_hint(config.global.root_path())
+}
+
+/// The creating pid of the listener an event is named after (its id in decimal).
+fn listener_pid(name: &[u8]) -> Option<u32> {
+    let id = std::str::from_utf8(name).ok()?.parse::<u128>().ok()?;
+    Some(pid_of_system_id(id))
 }
 
 /// The creating process of an iceoryx2 `UniqueSystemId` (node, port and
@@ -77,23 +89,14 @@ pub(super) fn pid_of_system_id(id: u128) -> u32 {
 /// carries the creating pid; one whose pid is alive (or reused) is kept.
 /// Returns how many were removed.
 pub fn remove_dead_listener_events<S: iceoryx2::service::Service>() -> usize {
-    use iceoryx2_cal::named_concept::{NamedConceptConfiguration, NamedConceptMgmt};
-    let config = Config::global_config();
-    let cfg = <<S::Event as NamedConceptMgmt>::Configuration>::default()
-        .prefix(&config.global.prefix)
-        .suffix(&config.global.service.event_connection_suffix)
-        .path_hint(config.global.root_path());
+    use iceoryx2_cal::named_concept::NamedConceptMgmt;
+    let cfg = event_cfg::<S>();
     let Ok(names) = <S::Event as NamedConceptMgmt>::list_cfg(&cfg) else {
         return 0;
     };
     names
         .iter()
-        .filter(|n| {
-            std::str::from_utf8(n.as_bytes())
-                .ok()
-                .and_then(|t| t.parse::<u128>().ok())
-                .is_some_and(|id| !crate::host::process_alive(pid_of_system_id(id)))
-        })
+        .filter(|n| listener_pid(n.as_bytes()).is_some_and(|pid| !crate::host::process_alive(pid)))
         // SAFETY: the event's listener process is gone, so nobody uses it.
         .filter(|n| unsafe { <S::Event as NamedConceptMgmt>::remove_cfg(n, &cfg) }.unwrap_or(false))
         .count()
