@@ -11,6 +11,7 @@
 //! * [`channels`]: the flight's Foxglove channels, shared by the file and the live view;
 //! * [`mcap`]: `flight.mcap`, every stream as protobuf in zstd chunks, for Foxglove;
 //! * [`mcap_file`]: the small MCAP writer under it;
+//! * `handoff`: the bounded queue between the record's threads;
 //! * [`live`]: the live view, the same channels served over Foxglove's WebSocket protocol;
 //! * [`proto`]: the explicit, versioned `quadpipe.v1` protobuf schema;
 //! * [`outputs`]: finishing a run's files (`metrics.json`).
@@ -18,6 +19,7 @@
 pub mod channels;
 pub mod csv;
 pub mod decimate;
+mod handoff;
 pub mod live;
 pub mod mcap;
 pub mod mcap_file;

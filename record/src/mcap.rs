@@ -55,6 +55,13 @@ use quad_latency::TickLatencies;
 pub const CHUNK_BYTES: usize = 256 << 10;
 /// The chunks' zstd level (negative: zstd's fast levels).
 pub const ZSTD_LEVEL: i32 = -8;
+/// zstd's hash table at [`ZSTD_LEVEL`]: `2^11` entries, and matches of at
+/// least [`ZSTD_MIN_MATCH`] bytes (`Writer::narrow_search`). Measured on
+/// scenario B's chunks (README, *The flight record*): about a fifth less
+/// compression time than the level's own search, for 0.7 % more bytes.
+pub const ZSTD_HASH_LOG: u32 = 11;
+/// See [`ZSTD_HASH_LOG`].
+pub const ZSTD_MIN_MATCH: u32 = 5;
 /// `/pose`, `/tf` and `/reference_pose` ([`Topic::SCENE`], the 3-D view's
 /// channels) are written for the ticks at this rate of simulated time [Hz]
 /// (every 10th tick at `dt = 1 ms`; every tick if `dt` is longer), the
@@ -110,6 +117,9 @@ impl McapLog {
     ) -> io::Result<Self> {
         let mut log = Self::with_level(path, streams, path_m, ZSTD_LEVEL, CHUNK_BYTES)?;
         log.scene_stride = crate::live::stride(SCENE_RATE_HZ, dt_s);
+        if let Some(c) = &mut log.channels {
+            c.writer.narrow_search(ZSTD_HASH_LOG, ZSTD_MIN_MATCH)?;
+        }
         Ok(log)
     }
 

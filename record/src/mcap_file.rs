@@ -273,6 +273,20 @@ impl<W: Write + Send + 'static> Writer<W> {
         Ok(())
     }
 
+    /// Narrow zstd's match search for the chunks still to come: a hash
+    /// table of `2^hash_log` entries and matches of at least `min_match`
+    /// bytes (zstd's `ZSTD_c_hashLog`, `ZSTD_c_minMatch`). Records of
+    /// doubles have few long matches (headers, keys) among random
+    /// mantissas, where a shorter search finds the same ones for less.
+    pub fn narrow_search(&mut self, hash_log: u32, min_match: u32) -> io::Result<()> {
+        use zstd::zstd_safe::CParameter;
+        let Some(f) = &mut self.file else {
+            return Err(io::Error::other("the chunks are being compressed already"));
+        };
+        f.zstd.set_parameter(CParameter::HashLog(hash_log))?;
+        f.zstd.set_parameter(CParameter::MinMatch(min_match))
+    }
+
     /// Hand the open chunk to the compressing thread (started if need be)
     /// and carry on with an emptied one.
     fn ship(&mut self) -> io::Result<()> {

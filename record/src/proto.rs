@@ -56,13 +56,22 @@ impl MessageDef {
     pub fn encode_f64(&self, tick: u64, values: &[f64], buf: &mut Vec<u8>) {
         debug_assert_eq!((self.kind, values.len()), (Kind::F64, self.fields.len()));
         encode_tick(tick, buf);
-        buf.reserve(values.len() * 10);
-        for (i, v) in values.iter().take(self.fields.len()).enumerate() {
-            if v.to_bits() != 0 {
-                fixed64_key(i as u32 + 2, buf);
-                buf.extend_from_slice(&v.to_le_bytes());
+        // Written in place into room made once (a key of at most 2 bytes,
+        // field numbers below 2048, and 8), then cut to what was written.
+        let values = &values[..values.len().min(self.fields.len())];
+        let start = buf.len();
+        buf.resize(start + values.len() * 10, 0);
+        let out = &mut buf[start..];
+        let mut at = 0;
+        for (i, v) in values.iter().enumerate() {
+            let bits = v.to_bits();
+            if bits != 0 {
+                at += fixed64_key(i as u32 + 2, &mut out[at..]);
+                out[at..at + 8].copy_from_slice(&bits.to_le_bytes());
+                at += 8;
             }
         }
+        buf.truncate(start + at);
     }
 
     /// [`MessageDef::encode_f64`] for a message of `uint64` values.
@@ -105,14 +114,18 @@ impl MessageDef {
 /// [`encode_key`] writes it, without its general varint loop: one byte
 /// for fields 1-15, two up to 2047 (what the encoder's profile showed as
 /// a third of its time).
-fn fixed64_key(number: u32, buf: &mut Vec<u8>) {
+/// The key of a `double` field `number` (`< 2048`) at the start of `out`
+/// (at least 2 bytes); the bytes it took.
+fn fixed64_key(number: u32, out: &mut [u8]) -> usize {
+    debug_assert!(number < 2048);
     let key = (number << 3) | WireType::SixtyFourBit as u32;
     if key < 0x80 {
-        buf.push(key as u8);
-    } else if key < 0x4000 {
-        buf.extend_from_slice(&[(key as u8) | 0x80, (key >> 7) as u8]);
+        out[0] = key as u8;
+        1
     } else {
-        encode_key(number, WireType::SixtyFourBit, buf);
+        out[0] = (key as u8) | 0x80;
+        out[1] = (key >> 7) as u8;
+        2
     }
 }
 
@@ -304,12 +317,15 @@ mod tests {
 
     #[test]
     fn the_short_key_is_prosts() {
-        for number in [1, 2, 15, 16, 19, 2047, 2048, 100_000] {
-            let (mut ours, mut theirs) = (Vec::new(), Vec::new());
-            fixed64_key(number, &mut ours);
+        for number in [1, 2, 15, 16, 19, 1000, 2047] {
+            let mut ours = [0u8; 2];
+            let n = fixed64_key(number, &mut ours);
+            let mut theirs = Vec::new();
             encode_key(number, WireType::SixtyFourBit, &mut theirs);
-            assert_eq!(ours, theirs, "field {number}");
+            assert_eq!(&ours[..n], &theirs[..], "field {number}");
         }
+        // Every message's field numbers are in the range of the short key.
+        assert!(ALL.iter().all(|m| m.fields.len() + 1 < 2048));
     }
 
     #[test]

@@ -1,25 +1,36 @@
 //! [`FlightRecord`]: where `sim` and `launch` put each tick's row. The tick
 //! thread only hands the row, as plain data, to the **recorder thread**
-//! through a bounded lock-free single-producer queue (`rtrb`, [`QUEUE_LEN`]
-//! entries); the recorder formats `trajectory.csv` (1 MiB buffer), writes
-//! `flight.mcap` ([`super::mcap`]), serves the live view ([`super::live`]),
-//! and keeps the incremental metrics
-//! ([`quad_flight::metrics::Accumulator`]) and the bounded plot series
-//! ([`Decimated`]). Nothing grows with the flight: the queue is fixed, the
-//! files are streamed.
+//! through a bounded lock-free single-producer queue ([`crate::handoff`],
+//! [`QUEUE_LEN`] entries); the recorder formats `trajectory.csv` (1 MiB
+//! buffer), serves the live view ([`super::live`]), keeps the incremental
+//! metrics ([`quad_flight::metrics::Accumulator`]) and the bounded plot
+//! series ([`Decimated`]), and hands each row on, through a second such
+//! queue, to the **log thread**, which encodes `flight.mcap`
+//! ([`super::mcap`]; its chunks are compressed on a third thread). Nothing
+//! grows with the flight: the queues are fixed, the files are streamed.
+//!
+//! Why the log has a thread of its own: the CSV's formatting and the log's
+//! encoding and compression are each about as much work as the flight's
+//! step, so on one thread the log made the recorder the slowest stage;
+//! apart, the work spreads over both cores (README, *The flight record*).
 //!
 //! Lossless: when the queue is full the tick thread waits for room (a short
-//! spin, then 50 us sleeps until [`REFILL`] entries are free) and counts
-//! the push as a *record wait*
+//! spin, then it parks until the recorder has freed [`REFILL`] entries and
+//! wakes it) and counts the push as a *record wait*
 //! ([`FlightRecord::record_waits`], `record_waits` in `latency.json`); a row
-//! is never dropped. The recorder sleeps 1 ms when the queue is empty, so the
-//! tick thread makes no system call for the record (but for the wake-up at
+//! is never dropped. The recorder waits for the log thread the same way. A
+//! consumer sleeps 1 ms when its queue is empty, so the tick thread makes no
+//! system call for the record while there is room (but for the wake-up at
 //! [`FlightRecord::finish`], which does not wait out the sleep).
 //!
 //! Where the recorder runs: started by [`FlightRecord::start`] (`launch`:
 //! pinned to the core the placement leaves idle, before the orchestrator
-//! pins itself) or at the first row (`sim`), always `SCHED_OTHER` at nice
-//! [`RECORDER_NICE`], below the tick thread.
+//! pins itself, `SCHED_OTHER` at nice [`RECORDER_NICE`], below the tick
+//! thread) or at the first row (`sim`, `compare`: no real-time tick to
+//! protect, so at the caller's priority, where the scheduler shares both
+//! cores fairly; at nice 10 the recorder lost its core to each wake-up of
+//! the tick thread). The log thread and the compressing thread are started
+//! by the recorder, so they inherit its priority and CPU mask.
 //!
 //! The same record, the same bytes: `sim` and `launch` push the same rows
 //! through the same code, so equal rows give byte-identical files.
@@ -30,6 +41,7 @@ use std::thread::JoinHandle;
 use std::time::Duration;
 
 use super::csv::{format_row, header};
+use super::handoff::{self, Receiver, Sender};
 use super::live::LiveView;
 use super::mcap::{McapLog, Streams};
 use super::Decimated;
@@ -43,9 +55,15 @@ use quad_latency::TickLatencies;
 /// about 2000 ticks, 1.2 MB).
 pub const QUEUE_LEN: usize = 4096;
 /// Free entries a tick thread that found the queue full waits for (after
-/// a short spin), so that it sleeps a few times per refill rather than once
-/// per row (about a millisecond of the recorder's work).
+/// a short spin), so that it wakes once per refill rather than once per row
+/// (about a millisecond of the recorder's work).
 const REFILL: usize = QUEUE_LEN / 16;
+/// How long the recorder sleeps when its queue is empty.
+const IDLE: Duration = Duration::from_millis(1);
+/// How long the log thread sleeps when its queue is empty: longer, since
+/// its queue holds seconds of rows at 1 kHz, so that in real time it wakes
+/// a fifth as often.
+const LOG_IDLE: Duration = Duration::from_millis(5);
 /// The recorder thread's nice value (the tick thread's is 0, or it is real-time).
 pub const RECORDER_NICE: i32 = 10;
 /// Points of the reference path drawn on `/trajectory` at most.
@@ -74,7 +92,7 @@ enum Entry {
 enum State {
     Ready(Box<Core>),
     Running {
-        queue: rtrb::Producer<Entry>,
+        queue: Sender<Entry>,
         thread: JoinHandle<io::Result<Finished>>,
     },
     Done,
@@ -97,8 +115,11 @@ struct Core {
     line: String,
     metrics: Accumulator,
     plot: Decimated,
-    /// `flight.mcap`, when asked for.
+    /// `flight.mcap`, when asked for: here until the recorder starts, then
+    /// on the log thread.
     mcap: Option<McapLog>,
+    /// The log thread, or why it could not start (reported at the end).
+    log: Option<io::Result<LogThread>>,
     /// The live view, when asked for.
     live: Option<LiveView>,
     /// Control period [s] (the time of a tick's latencies).
@@ -114,7 +135,9 @@ impl Core {
             Entry::Row(r) => self.push_row(r),
             Entry::Latencies(tick, l) => {
                 let t_s = quad_common::tick_time(*tick, self.dt_s);
-                if let Some(m) = &mut self.mcap {
+                if let Some(Ok(t)) = &mut self.log {
+                    t.send(*e);
+                } else if let Some(m) = &mut self.mcap {
                     m.push_latencies(*tick, t_s, l);
                 }
                 if let Some(v) = &mut self.live {
@@ -132,7 +155,9 @@ impl Core {
                 self.error = Some(e);
             }
         }
-        if let Some(m) = &mut self.mcap {
+        if let Some(Ok(t)) = &mut self.log {
+            t.send(Entry::Row(*r));
+        } else if let Some(m) = &mut self.mcap {
             m.push(r);
         }
         if let Some(v) = &mut self.live {
@@ -145,7 +170,15 @@ impl Core {
 
     /// Flush the files and compute the metrics.
     fn finish(mut self) -> io::Result<Finished> {
-        let mcap = self.mcap.as_mut().map_or(Ok(()), McapLog::finish);
+        let mcap = match (self.log.take(), &mut self.mcap) {
+            (Some(Ok(t)), _) => t.finish(),
+            (Some(Err(e)), _) => Err(io::Error::new(
+                e.kind(),
+                format!("cannot start the thread of flight.mcap: {e}"),
+            )),
+            (None, Some(m)) => m.finish(),
+            (None, None) => Ok(()),
+        };
         if let Some(v) = &mut self.live {
             v.finish();
         }
@@ -171,26 +204,77 @@ impl Core {
     }
 }
 
+/// `flight.mcap` on a thread of its own, fed by the recorder.
+struct LogThread {
+    queue: Sender<Entry>,
+    thread: JoinHandle<io::Result<()>>,
+}
+
+impl LogThread {
+    /// Start the log thread on `log` (from the recorder thread: it inherits
+    /// the recorder's priority and CPUs).
+    fn start(log: McapLog, dt_s: f64) -> io::Result<Self> {
+        let (queue, rx) = handoff::channel(QUEUE_LEN, REFILL);
+        let thread = std::thread::Builder::new()
+            .name("mcap-log".into())
+            .spawn(move || write_log(log, rx, dt_s))?;
+        Ok(LogThread { queue, thread })
+    }
+
+    /// Hand `e` on, waiting for room (the log thread stopping on an error
+    /// ends the waiting; [`LogThread::finish`] reports the error).
+    fn send(&mut self, e: Entry) {
+        let thread = &self.thread;
+        let _ = self.queue.push(e, || thread.is_finished());
+    }
+
+    /// Let the log thread write what is queued and finish the file.
+    fn finish(self) -> io::Result<()> {
+        let LogThread { queue, thread } = self;
+        drop(queue);
+        thread.thread().unpark();
+        thread
+            .join()
+            .map_err(|_| io::Error::other("the log thread panicked"))?
+    }
+}
+
+/// The log thread: write every entry into `log` until the recorder's
+/// handle is gone, then finish the file.
+fn write_log(mut log: McapLog, mut queue: Receiver<Entry>, dt_s: f64) -> io::Result<()> {
+    loop {
+        match queue.pop() {
+            Some(Entry::Row(r)) => log.push(&r),
+            Some(Entry::Latencies(tick, l)) => {
+                log.push_latencies(tick, quad_common::tick_time(tick, dt_s), &l);
+            }
+            None if queue.is_done() => return log.finish(),
+            // Woken at once by [`LogThread::finish`].
+            None => std::thread::park_timeout(LOG_IDLE),
+        }
+    }
+}
+
 /// The recorder thread: drain the queue until the tick thread's handle is
-/// gone, then finish the files.
+/// gone, then finish the files. `place`: `Some(core)` lowers its priority
+/// (and pins it to `core` if given), `None` keeps the caller's.
 fn record(
     mut core: Box<Core>,
-    mut queue: rtrb::Consumer<Entry>,
-    core_id: Option<usize>,
+    mut queue: Receiver<Entry>,
+    place: Option<Option<usize>>,
 ) -> io::Result<Finished> {
-    lower_priority(core_id);
+    if let Some(core_id) = place {
+        lower_priority(core_id);
+    }
+    if let Some(log) = core.mcap.take() {
+        core.log = Some(LogThread::start(log, core.dt_s));
+    }
     loop {
-        let mut any = false;
-        while let Ok(e) = queue.pop() {
-            core.push(&e);
-            any = true;
-        }
-        if !any {
-            if queue.is_abandoned() && queue.is_empty() {
-                break;
-            }
+        match queue.pop() {
+            Some(e) => core.push(&e),
+            None if queue.is_done() => break,
             // Woken at once by [`FlightRecord::finish`].
-            std::thread::park_timeout(Duration::from_millis(1));
+            None => std::thread::park_timeout(IDLE),
         }
     }
     core.finish()
@@ -250,6 +334,7 @@ impl FlightRecord {
                 metrics: Accumulator::new(dt_s),
                 plot: Decimated::new(),
                 mcap: None,
+                log: None,
                 live: None,
                 dt_s,
                 ticks: 0,
@@ -292,20 +377,27 @@ impl FlightRecord {
         self
     }
 
-    /// Start the recorder thread, pinned to `core` if given (nothing if it
-    /// runs already). The thread inherits the caller's CPU mask otherwise,
-    /// so start it before the caller pins itself.
+    /// Start the recorder thread below the calling (tick) thread, at nice
+    /// [`RECORDER_NICE`], pinned to `core` if given (nothing if it runs
+    /// already): `launch`. The thread inherits the caller's CPU mask
+    /// otherwise, so start it before the caller pins itself.
     pub fn start(&mut self, core: Option<usize>) -> io::Result<()> {
+        self.spawn(Some(core))
+    }
+
+    /// Start the recorder thread; `place` as [`record`]'s (`None`: the
+    /// first row of `sim` starts it at the caller's priority and CPUs).
+    fn spawn(&mut self, place: Option<Option<usize>>) -> io::Result<()> {
         let State::Ready(_) = self.state else {
             return Ok(());
         };
         let State::Ready(rec) = std::mem::replace(&mut self.state, State::Done) else {
             return Ok(());
         };
-        let (queue, rx) = rtrb::RingBuffer::new(QUEUE_LEN);
+        let (queue, rx) = handoff::channel(QUEUE_LEN, REFILL);
         let thread = std::thread::Builder::new()
             .name("recorder".into())
-            .spawn(move || record(rec, rx, core))?;
+            .spawn(move || record(rec, rx, place))?;
         self.state = State::Running { queue, thread };
         Ok(())
     }
@@ -313,7 +405,7 @@ impl FlightRecord {
     /// Hand `e` to the recorder, waiting for room if the queue is full.
     fn send(&mut self, e: Entry) {
         if let State::Ready(_) = self.state {
-            if let Err(err) = self.start(None) {
+            if let Err(err) = self.spawn(None) {
                 // No thread: the state is gone, the error shows at finish.
                 eprintln!("orchestrator: cannot start the recorder thread: {err}");
                 return;
@@ -322,33 +414,10 @@ impl FlightRecord {
         let State::Running { queue, thread } = &mut self.state else {
             return;
         };
-        let mut e = e;
-        let mut waited = false;
-        let mut spins = 0u32;
-        loop {
-            match queue.push(e) {
-                Ok(()) => break,
-                Err(rtrb::PushError::Full(back)) => {
-                    if thread.is_finished() {
-                        return; // the recorder died; finish reports it
-                    }
-                    e = back;
-                    waited = true;
-                    spins += 1;
-                    if spins < 64 {
-                        std::hint::spin_loop();
-                    } else {
-                        // Sleep until the recorder has made room for
-                        // [`REFILL`] rows, not for one: a wake-up per row
-                        // cost the other threads a context switch each.
-                        while queue.slots() < REFILL && !thread.is_finished() {
-                            std::thread::sleep(Duration::from_micros(50));
-                        }
-                    }
-                }
-            }
+        // A recorder that died drops the row; finish reports it.
+        if let Ok(waited) = queue.push(e, || thread.is_finished()) {
+            self.waits += u64::from(waited);
         }
-        self.waits += u64::from(waited);
     }
 
     /// Record tick `tick`'s hop and compute times (`launch`: into

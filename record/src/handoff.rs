@@ -1,0 +1,182 @@
+//! The record's hand-off between two of its threads: a bounded lock-free
+//! single-producer single-consumer queue (`rtrb`) whose producer, when it
+//! finds the queue full, parks until the consumer has freed `refill`
+//! entries and wakes it.
+//!
+//! One wake-up per refill, and none at all while there is room: the
+//! producer makes no system call for the hand-off until the queue is full.
+//! Polling with short sleeps instead (what the tick thread did before) woke
+//! the producer every 50 us on the consumer's core, and at a lower nice
+//! value the consumer lost the core each time: in `sim` the recorder ran
+//! about half of the flight's wall time.
+//!
+//! A consumer that finds the queue empty parks itself (its own time-out);
+//! its owner unparks it at the end ([`std::thread::Thread::unpark`]).
+
+use std::sync::atomic::{fence, AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::Thread;
+use std::time::Duration;
+
+/// Busy polls of a full queue before the producer parks.
+const SPINS: u32 = 64;
+/// Longest park of a full producer: a wake-up lost to a race costs at most this.
+const PARK: Duration = Duration::from_millis(1);
+
+/// What the two sides share: whether the producer waits, and which thread it is.
+struct Room {
+    waiting: AtomicBool,
+    producer: Mutex<Option<Thread>>,
+    capacity: usize,
+    refill: usize,
+}
+
+/// The producing side.
+pub(crate) struct Sender<T> {
+    queue: rtrb::Producer<T>,
+    room: Arc<Room>,
+}
+
+/// The consuming side.
+pub(crate) struct Receiver<T> {
+    queue: rtrb::Consumer<T>,
+    room: Arc<Room>,
+}
+
+/// A queue of `capacity` entries whose full producer waits for `refill`
+/// free ones (`1 ..= capacity`).
+pub(crate) fn channel<T>(capacity: usize, refill: usize) -> (Sender<T>, Receiver<T>) {
+    let (tx, rx) = rtrb::RingBuffer::new(capacity);
+    let room = Arc::new(Room {
+        waiting: AtomicBool::new(false),
+        producer: Mutex::new(None),
+        capacity,
+        refill: refill.clamp(1, capacity),
+    });
+    let theirs = Arc::clone(&room);
+    (
+        Sender { queue: tx, room },
+        Receiver {
+            queue: rx,
+            room: theirs,
+        },
+    )
+}
+
+impl<T> Sender<T> {
+    /// Hand `v` over. A full queue is polled [`SPINS`] times, then the
+    /// calling thread parks until `refill` entries are free. `Ok(true)`: it
+    /// had to wait; `Err(v)`: `gone()` said the consumer has stopped.
+    pub(crate) fn push(&mut self, v: T, gone: impl Fn() -> bool) -> Result<bool, T> {
+        let mut v = match self.queue.push(v) {
+            Ok(()) => return Ok(false),
+            Err(rtrb::PushError::Full(back)) => back,
+        };
+        let mut spins = 0u32;
+        loop {
+            if gone() {
+                return Err(v);
+            }
+            if spins < SPINS {
+                spins += 1;
+                std::hint::spin_loop();
+            } else {
+                self.park();
+            }
+            v = match self.queue.push(v) {
+                Ok(()) => return Ok(true),
+                Err(rtrb::PushError::Full(back)) => back,
+            };
+        }
+    }
+
+    /// Park until the consumer has made room for `refill` entries (or for
+    /// [`PARK`] at most), after telling it who waits.
+    fn park(&self) {
+        let room = &self.room;
+        *room.producer.lock().unwrap_or_else(PoisonError::into_inner) =
+            Some(std::thread::current());
+        room.waiting.store(true, Ordering::SeqCst);
+        // Pairs with the fence in `Receiver::pop`: either the consumer sees
+        // the flag, or this sees the room it made.
+        fence(Ordering::SeqCst);
+        if self.queue.slots() < room.refill {
+            std::thread::park_timeout(PARK);
+        }
+        room.waiting.store(false, Ordering::SeqCst);
+    }
+}
+
+impl<T> Receiver<T> {
+    /// The next entry, if any; wakes a waiting producer once `refill`
+    /// entries are free.
+    pub(crate) fn pop(&mut self) -> Option<T> {
+        let v = self.queue.pop().ok()?;
+        let room = &self.room;
+        fence(Ordering::SeqCst);
+        if room.waiting.load(Ordering::Relaxed)
+            && room.capacity - self.queue.slots() >= room.refill
+            && room.waiting.swap(false, Ordering::SeqCst)
+        {
+            if let Some(t) = room
+                .producer
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .as_ref()
+            {
+                t.unpark();
+            }
+        }
+        Some(v)
+    }
+
+    /// Whether the producer is gone and every entry was taken.
+    pub(crate) fn is_done(&self) -> bool {
+        self.queue.is_abandoned() && self.queue.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A slow consumer and a fast producer: every value arrives, in order,
+    /// and the producer reports that it waited.
+    #[test]
+    fn a_full_queue_makes_the_producer_wait_and_loses_nothing() {
+        let (mut tx, mut rx) = channel::<u64>(16, 4);
+        let consumer = std::thread::spawn(move || {
+            let mut got = Vec::new();
+            loop {
+                match rx.pop() {
+                    Some(v) => {
+                        got.push(v);
+                        std::thread::sleep(Duration::from_micros(20));
+                    }
+                    None if rx.is_done() => return got,
+                    None => std::thread::park_timeout(Duration::from_millis(1)),
+                }
+            }
+        });
+        let mut waits = 0;
+        for v in 0..500u64 {
+            if tx.push(v, || false).expect("consumer alive") {
+                waits += 1;
+            }
+        }
+        drop(tx);
+        let got = consumer.join().expect("consumer");
+        assert_eq!(got, (0..500).collect::<Vec<_>>());
+        assert!(waits > 0, "a 16-entry queue never filled");
+    }
+
+    /// A consumer that stops leaves the producer with its value, not stuck.
+    #[test]
+    fn a_gone_consumer_gives_the_value_back() {
+        let (mut tx, rx) = channel::<u8>(2, 1);
+        tx.push(1, || false).expect("room");
+        tx.push(2, || false).expect("room");
+        drop(rx);
+        assert_eq!(tx.push(3, || true), Err(3));
+    }
+}
