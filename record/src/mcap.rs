@@ -23,16 +23,18 @@
 //!
 //! What it costs (instructions per tick of scenario B under callgrind, the
 //! README's *Cutting the log's CPU*): the 3-D channels ([`Topic::SCENE`])
-//! at [`SCENE_RATE_HZ`] rather than every tick, 3.7 k on the recorder
-//! thread (9.0 k before) and 8.8 k on the compressing one (26 k before) at
+//! at [`SCENE_RATE_HZ`] rather than every tick, 3.7 k for the encoding
+//! (9.0 k before) and 8.8 k on the compressing thread (26 k before) at
 //! zstd level [`ZSTD_LEVEL`] -8 in chunks of [`CHUNK_BYTES`]; 693 B/tick in
 //! `sim`, 751 in `launch` (with `/timing`). zstd's fast levels are not
 //! monotonic on these records (random mantissas of doubles among
 //! repeated headers): -6 and -7 give larger files than -8 for more CPU.
 //!
-//! Where it runs: on the recorder thread ([`crate::sink`]), never the tick
-//! thread, and its compressing thread (started by the recorder thread, so
-//! with its priority and CPUs).
+//! Where it runs: on the log thread ([`crate::sink`]: the recorder hands it
+//! each row), never the tick thread, and its compressing thread; both are
+//! started by the recorder thread, so with its priority and CPUs. A
+//! [`McapLog`] that no recorder thread took (a record finished before its
+//! first row) is written where it is finished.
 //!
 //! Memory: at most three chunks of [`CHUNK_BYTES`] (one filling, one
 //! queued, one being compressed) and, for the summary written at the end,
@@ -95,7 +97,7 @@ impl Channels {
     }
 }
 
-/// `flight.mcap`, written while the flight runs (on the recorder thread).
+/// `flight.mcap`, written while the flight runs (on the log thread).
 pub struct McapLog {
     /// `None` once finished.
     channels: Option<Channels>,
