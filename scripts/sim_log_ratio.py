@@ -35,7 +35,9 @@ def flight_loop_s(binary: str, log: bool, out: Path) -> float:
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     m = TIME_RE.search(done.stdout + done.stderr)
     if done.returncode != 0 or m is None:
-        raise SystemExit(f"{' '.join(cmd)} failed (rc {done.returncode}):\n{done.stderr}")
+        raise SystemExit(
+            f"{' '.join(cmd)} failed (rc {done.returncode}):\n{done.stderr}"
+        )
     return float(m.group(1))
 
 
@@ -55,14 +57,18 @@ def main() -> None:
                 with_log[b].append(t_log)
                 without[b].append(t_no)
                 pairs[b].append(t_log / t_no)
-    print(f"| binary | with the log [s] | without [s] | ratio of medians | median of the {a.rounds} "
-          "paired ratios (min-max) |")
+    print(
+        f"| binary | with the log [s] | without [s] | ratio of medians | median of the {a.rounds} "
+        "paired ratios (min-max) |"
+    )
     print("|---|---:|---:|---:|---:|")
     for b in a.bins:
         lg, no = statistics.median(with_log[b]), statistics.median(without[b])
         pr = pairs[b]
-        print(f"| {b} | {lg:.3f} | {no:.3f} | {lg / no:.2f} | {statistics.median(pr):.2f} "
-              f"({min(pr):.2f}-{max(pr):.2f}) |")
+        print(
+            f"| {b} | {lg:.3f} | {no:.3f} | {lg / no:.2f} | {statistics.median(pr):.2f} "
+            f"({min(pr):.2f}-{max(pr):.2f}) |"
+        )
 
 
 if __name__ == "__main__":
