@@ -21,6 +21,7 @@ pub fn mix(omega_sq: [f64; 4], p: &QuadParams) -> [f64; 4] {
 
 /// Inverse of eq (2) (docs/decisions.md R1): squared rotor speeds `Oi^2` [rad^2/s^2] from `u`, each
 /// clipped at zero (a rotor cannot produce negative thrust).
+#[inline]
 pub fn omega_squared(u: [f64; 4], p: &QuadParams) -> [f64; 4] {
     let t = p.thrust_factor_ns2;
     let d = p.drag_factor();
@@ -41,6 +42,7 @@ pub fn omega_squared(u: [f64; 4], p: &QuadParams) -> [f64; 4] {
 
 /// Residual rotor speed `Omega = O2 + O4 - O1 - O3` [rad/s] of eq (2) for
 /// inputs `u` (docs/decisions.md R1).
+#[inline]
 pub fn residual_omega(u: [f64; 4], p: &QuadParams) -> f64 {
     let sq = omega_squared(u, p);
     sq[1].sqrt() + sq[3].sqrt() - sq[0].sqrt() - sq[2].sqrt()

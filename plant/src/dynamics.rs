@@ -7,15 +7,11 @@ use crate::trig;
 /// `(sin, cos)` of the angles `(phi, theta, psi)` of a state, for eq (4), (5).
 pub type AngleTrig = [(f64, f64); 3];
 
-/// sin and cos of the state's three angles: [`crate::trig::sin_cos`], the
+/// sin and cos of the state's three angles: [`crate::trig::sin_cos3`], the
 /// bits of the `libm` crate's (docs/decisions.md I1).
 #[inline]
 pub fn angle_trig(x: &State) -> AngleTrig {
-    [
-        trig::sin_cos(x[PHI]),
-        trig::sin_cos(x[THETA]),
-        trig::sin_cos(x[PSI]),
-    ]
+    trig::sin_cos3([x[PHI], x[THETA], x[PSI]])
 }
 
 /// A one-entry cache of [`angle_trig`], keyed by the angles' bits: the last

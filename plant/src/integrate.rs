@@ -161,6 +161,12 @@ const FAC_MAX: f64 = 5.0;
 /// One Dormand-Prince trial step of length `h` from `x` with `k1 = f(x)`.
 /// Returns the fifth-order solution, the error estimate (5th minus 4th) and
 /// `k7 = f(x_new)` (first stage of the next step: FSAL).
+///
+/// Each stage's argument is one loop over the components, no vector
+/// temporaries (issue 18: the sweep's per-tick cost). Per component the
+/// operations and their order are those of the vector expressions they
+/// replace, `x + (k1 a1 + k2 a2 + ...) h` summed left to right, so the bits
+/// are the same (Rust never contracts `a * b + c` into an FMA).
 #[inline]
 fn dopri5_trial<const N: usize, F>(
     f: &mut F,
@@ -171,14 +177,44 @@ fn dopri5_trial<const N: usize, F>(
 where
     F: FnMut(&SVector<f64, N>) -> SVector<f64, N>,
 {
-    let k2 = f(&(x + k1 * (h * A21)));
-    let k3 = f(&(x + (k1 * A31 + k2 * A32) * h));
-    let k4 = f(&(x + (k1 * A41 + k2 * A42 + k3 * A43) * h));
-    let k5 = f(&(x + (k1 * A51 + k2 * A52 + k3 * A53 + k4 * A54) * h));
-    let k6 = f(&(x + (k1 * A61 + k2 * A62 + k3 * A63 + k4 * A64 + k5 * A65) * h));
-    let y = x + (k1 * B1 + k3 * B3 + k4 * B4 + k5 * B5 + k6 * B6) * h;
+    let mut s = SVector::<f64, N>::zeros();
+    let h21 = h * A21;
+    for i in 0..N {
+        s[i] = x[i] + k1[i] * h21;
+    }
+    let k2 = f(&s);
+    for i in 0..N {
+        s[i] = x[i] + (k1[i] * A31 + k2[i] * A32) * h;
+    }
+    let k3 = f(&s);
+    for i in 0..N {
+        s[i] = x[i] + (k1[i] * A41 + k2[i] * A42 + k3[i] * A43) * h;
+    }
+    let k4 = f(&s);
+    for i in 0..N {
+        s[i] = x[i] + (k1[i] * A51 + k2[i] * A52 + k3[i] * A53 + k4[i] * A54) * h;
+    }
+    let k5 = f(&s);
+    for i in 0..N {
+        s[i] = x[i]
+            + (k1[i] * A61 + k2[i] * A62 + k3[i] * A63 + k4[i] * A64 + k5[i] * A65) * h;
+    }
+    let k6 = f(&s);
+    let mut y = SVector::<f64, N>::zeros();
+    for i in 0..N {
+        y[i] = x[i] + (k1[i] * B1 + k3[i] * B3 + k4[i] * B4 + k5[i] * B5 + k6[i] * B6) * h;
+    }
     let k7 = f(&y);
-    let err = (k1 * E1 + k3 * E3 + k4 * E4 + k5 * E5 + k6 * E6 + k7 * E7) * h;
+    let mut err = SVector::<f64, N>::zeros();
+    for i in 0..N {
+        err[i] = (k1[i] * E1
+            + k3[i] * E3
+            + k4[i] * E4
+            + k5[i] * E5
+            + k6[i] * E6
+            + k7[i] * E7)
+            * h;
+    }
     (y, err, k7)
 }
 

@@ -15,6 +15,8 @@
 // The literals of k_sin.c and k_cos.c as written there (and in the `libm` crate).
 #![allow(clippy::excessive_precision)]
 
+use wide::f64x4;
+
 const S1: f64 = -1.666_666_666_666_663_243_48e-1;
 const S2: f64 = 8.333_333_333_322_489_461_24e-3;
 const S3: f64 = -1.984_126_982_985_794_931_34e-4;
@@ -64,12 +66,52 @@ pub fn sin_cos(x: f64) -> (f64, f64) {
     libm::sincos(x)
 }
 
+/// The high word of `|x|`, as `sin_cos` tests it.
+#[inline(always)]
+fn high_abs(x: f64) -> u32 {
+    ((x.to_bits() >> 32) as u32) & 0x7fff_ffff
+}
+
+/// `[sin_cos(a[0]), sin_cos(a[1]), sin_cos(a[2])]`, the same bits: when all
+/// three take the kernels' path (`2^-27 sqrt(2) <= |a| <= pi/4`, every tick
+/// of a flight but the first few), `k_sin` and `k_cos` run on the three
+/// angles at once in `wide`'s four-lane vectors (the third angle twice; SSE2:
+/// two lanes an instruction), each lane with `k_sin`'s and `k_cos`'s
+/// operations in their order: IEEE products and sums, lane by lane, so the
+/// same bits (issue 18: the plant's right-hand side was a quarter of a
+/// sweep's time, its scalar sin and cos the larger part of it).
+#[inline(always)]
+pub fn sin_cos3(a: [f64; 3]) -> [(f64, f64); 3] {
+    let kernel = |x: f64| (0x3e46_a09e..=0x3fe9_21fb).contains(&high_abs(x));
+    if !(kernel(a[0]) && kernel(a[1]) && kernel(a[2])) {
+        return a.map(sin_cos);
+    }
+    let x = f64x4::from([a[0], a[1], a[2], a[2]]);
+    let z = x * x;
+    let w = z * z;
+    // k_sin
+    let r = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+    let v = z * x;
+    let sn = (x + v * (S1 + z * r)).to_array();
+    // k_cos
+    let r = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+    let hz = 0.5 * z;
+    let w = 1.0 - hz;
+    let cs = (w + (((1.0 - w) - hz) + (z * r - x * 0.0))).to_array();
+    [(sn[0], cs[0]), (sn[1], cs[1]), (sn[2], cs[2])]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn same(x: f64) {
         let (s, c) = sin_cos(x);
+        for a in [[x, 0.5, -0.3], [0.1, x, 0.7], [-0.2, 0.4, x], [x, x, x]] {
+            let got = sin_cos3(a).map(|(s, c)| (s.to_bits(), c.to_bits()));
+            let want = a.map(|v| libm::sincos(v)).map(|(s, c)| (s.to_bits(), c.to_bits()));
+            assert_eq!(got, want, "sin_cos3 {a:?}");
+        }
         let (ls, lc) = libm::sincos(x);
         assert_eq!(
             (s.to_bits(), c.to_bits()),
