@@ -245,6 +245,10 @@ fn error_norm<const N: usize>(
 /// `h * clamp(0.9 err^(-1/5), 0.2, 5)` (upper factor 1 right after a
 /// rejection); the last substep is clipped to land on `dt` exactly. `cfg.kind`
 /// is ignored. Returns the state at the end of the tick and the substep counts.
+///
+/// `#[inline(always)]`: inlined into [`crate::Plant::advance`]'s AVX2 build
+/// its stages run in 256-bit registers (issue 18).
+#[inline(always)]
 pub fn dopri5_step<const N: usize, F>(
     mut f: F,
     x: &SVector<f64, N>,

@@ -146,6 +146,51 @@ pub struct PlantSnapshot {
     pub noise: NoiseSnapshot,
 }
 
+/// The body of [`Plant::advance`], expanded once for the baseline CPU and
+/// once in an AVX2 function: a macro, not a function, so that the
+/// right-hand side's closure is defined inside each (a closure inherits its
+/// function's target features; issue 18).
+macro_rules! advance_body {
+    ($plant:ident, $u:ident) => {{
+        let omega = mixing::residual_omega($u, &$plant.params);
+        let d = $plant.noise.disturbance();
+        let c = $plant.coeffs;
+        let memo = &mut $plant.trig;
+        let f = |x: &State| dynamics::derivative_with_trig(x, &memo.get(x), &$u, omega, &d, &c);
+        let t_end = ($plant.ticks + 1) as f64 * $plant.dt_s;
+        let (x_new, stats) = match $plant.integrator.kind {
+            IntegratorKind::Rk4 => (
+                integrate::rk4_step(f, &$plant.x, $plant.dt_s),
+                StepStats {
+                    accepted: 1,
+                    rejected: 0,
+                },
+            ),
+            IntegratorKind::Dopri5 => {
+                match integrate::dopri5_step(f, &$plant.x, $plant.dt_s, &$plant.integrator) {
+                    Ok(r) => r,
+                    Err(IntegrateError::NonFinite { .. }) => {
+                        return Err(PlantError::Diverged {
+                            t_s: t_end,
+                            what: "state (non-finite during integration)",
+                            value: f64::NAN,
+                        })
+                    }
+                    Err(source) => return Err(PlantError::Integrator { t_s: t_end, source }),
+                }
+            }
+        };
+        check_bounds(&x_new, t_end)?;
+        $plant.x = x_new;
+        $plant.ticks += 1;
+        Ok(StepInfo {
+            disturbance: d,
+            omega,
+            stats,
+        })
+    }};
+}
+
 /// The simulated quadrotor, advanced one control tick at a time with
 /// `u`, `Omega` and the disturbance held over the tick.
 #[derive(Debug, Clone)]
@@ -214,42 +259,29 @@ impl Plant {
     /// non-finite component, `|angle| > 100 rad`, `|rate| > 1e4 rad/s`,
     /// `|position| > 1e5 m` or `|velocity| > 1e4 m/s`.
     pub fn advance(&mut self, u: [f64; 4]) -> Result<StepInfo, PlantError> {
-        let omega = mixing::residual_omega(u, &self.params);
-        let d = self.noise.disturbance();
-        let c = self.coeffs;
-        let memo = &mut self.trig;
-        let f = |x: &State| dynamics::derivative_with_trig(x, &memo.get(x), &u, omega, &d, &c);
-        let t_end = (self.ticks + 1) as f64 * self.dt_s;
-        let (x_new, stats) = match self.integrator.kind {
-            IntegratorKind::Rk4 => (
-                integrate::rk4_step(f, &self.x, self.dt_s),
-                StepStats {
-                    accepted: 1,
-                    rejected: 0,
-                },
-            ),
-            IntegratorKind::Dopri5 => {
-                match integrate::dopri5_step(f, &self.x, self.dt_s, &self.integrator) {
-                    Ok(r) => r,
-                    Err(IntegrateError::NonFinite { .. }) => {
-                        return Err(PlantError::Diverged {
-                            t_s: t_end,
-                            what: "state (non-finite during integration)",
-                            value: f64::NAN,
-                        })
-                    }
-                    Err(source) => return Err(PlantError::Integrator { t_s: t_end, source }),
-                }
-            }
-        };
-        check_bounds(&x_new, t_end)?;
-        self.x = x_new;
-        self.ticks += 1;
-        Ok(StepInfo {
-            disturbance: d,
-            omega,
-            stats,
-        })
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `advance_avx2` only needs the CPU to have AVX and AVX2,
+            // which it was just asked (the check is cached by std).
+            return unsafe { self.advance_avx2(u) };
+        }
+        self.advance_impl(u)
+    }
+
+    /// [`Plant::advance`] compiled for AVX2 (issue 18: the sweep's per-tick
+    /// cost): the Dormand-Prince stages and the right-hand side in 256-bit
+    /// registers. The same operations in the same order, and Rust never
+    /// contracts `a * b + c` into an FMA (nor is FMA enabled), so the same
+    /// bits as the baseline build: only the instructions differ.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2")]
+    fn advance_avx2(&mut self, u: [f64; 4]) -> Result<StepInfo, PlantError> {
+        advance_body!(self, u)
+    }
+
+    /// [`Plant::advance`] for any CPU.
+    fn advance_impl(&mut self, u: [f64; 4]) -> Result<StepInfo, PlantError> {
+        advance_body!(self, u)
     }
 
     /// State, time and RNG positions.
