@@ -378,6 +378,26 @@ impl Accumulator {
     /// Take the next row.
     #[inline]
     pub fn push(&mut self, r: &Row) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `push_avx2` only needs the CPU to have AVX and AVX2,
+            // which it was just asked (the check is cached by std).
+            return unsafe { self.push_avx2(r) };
+        }
+        self.push_impl(r)
+    }
+
+    /// [`Accumulator::push`] compiled for AVX2 (issue 18, as
+    /// `plant::Plant::advance`): the same operations, the same bits.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2")]
+    fn push_avx2(&mut self, r: &Row) {
+        self.push_impl(r)
+    }
+
+    /// The body of [`Accumulator::push`].
+    #[inline(always)]
+    fn push_impl(&mut self, r: &Row) {
         let (y, yr) = channels6(r);
         if self.n == 0 {
             self.y0 = y;

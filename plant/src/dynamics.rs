@@ -14,43 +14,6 @@ pub fn angle_trig(x: &State) -> AngleTrig {
     trig::sin_cos3([x[PHI], x[THETA], x[PSI]])
 }
 
-/// A one-entry cache of [`angle_trig`], keyed by the angles' bits: the last
-/// Dormand-Prince stage of a tick is at the state the next tick starts from,
-/// so the first stage of the next tick reuses its sin and cos (the same bits
-/// as computing them again).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct TrigMemo {
-    key: [u64; 3],
-    trig: AngleTrig,
-}
-
-impl TrigMemo {
-    /// The memo filled with the angles of `x`.
-    pub fn new(x: &State) -> Self {
-        TrigMemo {
-            key: Self::key(x),
-            trig: angle_trig(x),
-        }
-    }
-
-    fn key(x: &State) -> [u64; 3] {
-        [x[PHI].to_bits(), x[THETA].to_bits(), x[PSI].to_bits()]
-    }
-
-    /// `angle_trig(x)`, computed only when the angles differ from the last call's.
-    #[inline]
-    pub fn get(&mut self, x: &State) -> AngleTrig {
-        let key = Self::key(x);
-        if key != self.key {
-            *self = TrigMemo {
-                key,
-                trig: angle_trig(x),
-            };
-        }
-        self.trig
-    }
-}
-
 /// Time derivative of the state of eq (3), i.e. eq (5) with docs/decisions.md P1-P5.
 ///
 /// * `x`: state `[phi, phidot, theta, thetadot, psi, psidot, z, zdot, X, Xdot, Y, Ydot]`
@@ -83,7 +46,7 @@ pub fn derivative(x: &State, u: &[f64; 4], omega: f64, d: &[f64; 6], c: &Coeffs)
     derivative_with_trig(x, &angle_trig(x), u, omega, d, c)
 }
 
-/// [`derivative`] with `trig = angle_trig(x)` given (e.g. from a [`TrigMemo`]).
+/// [`derivative`] with `trig = angle_trig(x)` given.
 #[inline]
 pub fn derivative_with_trig(
     x: &State,

@@ -155,8 +155,11 @@ macro_rules! advance_body {
         let omega = mixing::residual_omega($u, &$plant.params);
         let d = $plant.noise.disturbance();
         let c = $plant.coeffs;
-        let memo = &mut $plant.trig;
-        let f = |x: &State| dynamics::derivative_with_trig(x, &memo.get(x), &$u, omega, &d, &c);
+        // No cache of the first stage's sin and cos (the last stage of the
+        // tick before computed them at the same angles): with the kernels
+        // vectorised, computing them again costs less than keeping and
+        // comparing a cache (issue 18, callgrind). The same bits either way.
+        let f = |x: &State| dynamics::derivative(x, &$u, omega, &d, &c);
         let t_end = ($plant.ticks + 1) as f64 * $plant.dt_s;
         let (x_new, stats) = match $plant.integrator.kind {
             IntegratorKind::Rk4 => (
@@ -202,8 +205,6 @@ pub struct Plant {
     dt_s: f64,
     x: State,
     ticks: u64,
-    /// sin and cos of the last right-hand side's angles (a pure cache).
-    trig: dynamics::TrigMemo,
 }
 
 impl Plant {
@@ -221,7 +222,6 @@ impl Plant {
             dt_s,
             x: State::from_column_slice(&cfg.initial_state),
             ticks: 0,
-            trig: dynamics::TrigMemo::new(&State::from_column_slice(&cfg.initial_state)),
         }
     }
 
