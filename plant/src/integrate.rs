@@ -196,8 +196,7 @@ where
     }
     let k5 = f(&s);
     for i in 0..N {
-        s[i] = x[i]
-            + (k1[i] * A61 + k2[i] * A62 + k3[i] * A63 + k4[i] * A64 + k5[i] * A65) * h;
+        s[i] = x[i] + (k1[i] * A61 + k2[i] * A62 + k3[i] * A63 + k4[i] * A64 + k5[i] * A65) * h;
     }
     let k6 = f(&s);
     let mut y = SVector::<f64, N>::zeros();
@@ -207,13 +206,7 @@ where
     let k7 = f(&y);
     let mut err = SVector::<f64, N>::zeros();
     for i in 0..N {
-        err[i] = (k1[i] * E1
-            + k3[i] * E3
-            + k4[i] * E4
-            + k5[i] * E5
-            + k6[i] * E6
-            + k7[i] * E7)
-            * h;
+        err[i] = (k1[i] * E1 + k3[i] * E3 + k4[i] * E4 + k5[i] * E5 + k6[i] * E6 + k7[i] * E7) * h;
     }
     (y, err, k7)
 }
