@@ -109,9 +109,7 @@ mod tests {
         let (s, c) = sin_cos(x);
         for a in [[x, 0.5, -0.3], [0.1, x, 0.7], [-0.2, 0.4, x], [x, x, x]] {
             let got = sin_cos3(a).map(|(s, c)| (s.to_bits(), c.to_bits()));
-            let want = a
-                .map(|v| libm::sincos(v))
-                .map(|(s, c)| (s.to_bits(), c.to_bits()));
+            let want = a.map(libm::sincos).map(|(s, c)| (s.to_bits(), c.to_bits()));
             assert_eq!(got, want, "sin_cos3 {a:?}");
         }
         let (ls, lc) = libm::sincos(x);
