@@ -208,3 +208,34 @@ fn config_validation_prefixes_sections() {
     c.initial_state[7] = f64::NAN;
     assert_eq!(c.validate().unwrap_err().field, "initial_state[7]");
 }
+
+/// The AVX2 build of `advance` (chosen at run time) gives the baseline
+/// build's bits, tick by tick: from a tilt beyond `pi/4` (the `libm`
+/// fallback of `sin_cos3`) through small angles (its vector path), with
+/// both integrators. On a CPU without AVX2 only the baseline runs anyway.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn the_avx2_build_of_advance_gives_the_baseline_bits() {
+    if !std::arch::is_x86_feature_detected!("avx2") {
+        return;
+    }
+    for kind in [IntegratorKind::Dopri5, IntegratorKind::Rk4] {
+        let mut cfg = tilted();
+        cfg.initial_state[PHI] = 50f64.to_radians();
+        cfg.integrator.kind = kind;
+        let mut base = Plant::new(&cfg, 11, 1e-3);
+        let mut avx = base.clone();
+        let p = base.params;
+        for k in 0..3000 {
+            let u = pd(&base.x, &p);
+            let a = base.advance_impl(u);
+            // SAFETY: this CPU has AVX2 (checked above).
+            let b = unsafe { avx.advance_avx2(u) };
+            assert_eq!(a, b, "{kind:?} tick {k}");
+            let bits = |x: &State| x.map(f64::to_bits);
+            assert_eq!(bits(&base.x), bits(&avx.x), "{kind:?} tick {k}");
+        }
+        // Both paths of sin_cos3 were flown: the tilt came below pi/4.
+        assert!(base.x[PHI].abs() < 0.5, "{kind:?}: phi {}", base.x[PHI]);
+    }
+}
