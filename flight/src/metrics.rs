@@ -626,4 +626,24 @@ mod tests {
             m.chattering_per_s[0] + m.chattering_per_s[1]
         );
     }
+
+    /// The AVX2 build of `push` (chosen at run time) gives the baseline
+    /// build's bits (on a CPU without AVX2 only the baseline runs anyway).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_build_of_push_gives_the_baseline_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        for s in [Scenario::A, Scenario::B, Scenario::C] {
+            let (rows, dt_s) = rows(s, &[]);
+            let (mut base, mut avx) = (Accumulator::new(dt_s), Accumulator::new(dt_s));
+            for r in &rows {
+                base.push_impl(r);
+                // SAFETY: this CPU has AVX2 (checked above).
+                unsafe { avx.push_avx2(r) };
+            }
+            assert_same_bits(&base.finish(), &avx.finish(), &format!("{s:?}"));
+        }
+    }
 }
