@@ -378,6 +378,26 @@ impl Accumulator {
     /// Take the next row.
     #[inline]
     pub fn push(&mut self, r: &Row) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: `push_avx2` only needs the CPU to have AVX and AVX2,
+            // which it was just asked (the check is cached by std).
+            return unsafe { self.push_avx2(r) };
+        }
+        self.push_impl(r)
+    }
+
+    /// [`Accumulator::push`] compiled for AVX2 (issue 18, as
+    /// `plant::Plant::advance`): the same operations, the same bits.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx,avx2")]
+    fn push_avx2(&mut self, r: &Row) {
+        self.push_impl(r)
+    }
+
+    /// The body of [`Accumulator::push`].
+    #[inline(always)]
+    fn push_impl(&mut self, r: &Row) {
         let (y, yr) = channels6(r);
         if self.n == 0 {
             self.y0 = y;
@@ -605,5 +625,25 @@ mod tests {
             m.chattering_u1_u2_per_s,
             m.chattering_per_s[0] + m.chattering_per_s[1]
         );
+    }
+
+    /// The AVX2 build of `push` (chosen at run time) gives the baseline
+    /// build's bits (on a CPU without AVX2 only the baseline runs anyway).
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx2_build_of_push_gives_the_baseline_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        for s in [Scenario::A, Scenario::B, Scenario::C] {
+            let (rows, dt_s) = rows(s, &[]);
+            let (mut base, mut avx) = (Accumulator::new(dt_s), Accumulator::new(dt_s));
+            for r in &rows {
+                base.push_impl(r);
+                // SAFETY: this CPU has AVX2 (checked above).
+                unsafe { avx.push_avx2(r) };
+            }
+            assert_same_bits(&base.finish(), &avx.finish(), &format!("{s:?}"));
+        }
     }
 }
