@@ -10,8 +10,11 @@
 //! value the consumer lost the core each time: in `sim` the recorder ran
 //! about half of the flight's wall time.
 //!
-//! A consumer that finds the queue empty parks itself (its own time-out);
-//! its owner unparks it at the end ([`std::thread::Thread::unpark`]).
+//! A consumer that finds the queue empty parks itself for at most its own
+//! time-out ([`Receiver::idle`]); the producer wakes it early once `wake`
+//! entries wait (and its owner at the end, [`std::thread::Thread::unpark`]),
+//! so that a sleeping consumer never leaves a long backlog to the end of the
+//! flight, when it would be work nothing else overlaps.
 
 use std::sync::atomic::{fence, AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
@@ -23,12 +26,22 @@ const SPINS: u32 = 64;
 /// Longest park of a full producer: a wake-up lost to a race costs at most this.
 const PARK: Duration = Duration::from_millis(1);
 
-/// What the two sides share: whether the producer waits, and which thread it is.
+/// What the two sides share: whether either waits, and which threads they are.
 struct Room {
     waiting: AtomicBool,
     producer: Mutex<Option<Thread>>,
+    sleeping: AtomicBool,
+    consumer: Mutex<Option<Thread>>,
     capacity: usize,
     refill: usize,
+    wake: usize,
+}
+
+/// Unpark the thread in `slot`, if any.
+fn unpark(slot: &Mutex<Option<Thread>>) {
+    if let Some(t) = slot.lock().unwrap_or_else(PoisonError::into_inner).as_ref() {
+        t.unpark();
+    }
 }
 
 /// The producing side.
@@ -44,14 +57,18 @@ pub(crate) struct Receiver<T> {
 }
 
 /// A queue of `capacity` entries whose full producer waits for `refill`
-/// free ones (`1 ..= capacity`).
-pub(crate) fn channel<T>(capacity: usize, refill: usize) -> (Sender<T>, Receiver<T>) {
+/// free ones, and whose sleeping consumer is woken once `wake` entries wait
+/// (both `1 ..= capacity`).
+pub(crate) fn channel<T>(capacity: usize, refill: usize, wake: usize) -> (Sender<T>, Receiver<T>) {
     let (tx, rx) = rtrb::RingBuffer::new(capacity);
     let room = Arc::new(Room {
         waiting: AtomicBool::new(false),
         producer: Mutex::new(None),
+        sleeping: AtomicBool::new(false),
+        consumer: Mutex::new(None),
         capacity,
         refill: refill.clamp(1, capacity),
+        wake: wake.clamp(1, capacity),
     });
     let theirs = Arc::clone(&room);
     (
@@ -69,7 +86,10 @@ impl<T> Sender<T> {
     /// had to wait; `Err(v)`: `gone()` said the consumer has stopped.
     pub(crate) fn push(&mut self, v: T, gone: impl Fn() -> bool) -> Result<bool, T> {
         let mut v = match self.queue.push(v) {
-            Ok(()) => return Ok(false),
+            Ok(()) => {
+                self.wake_consumer();
+                return Ok(false);
+            }
             Err(rtrb::PushError::Full(back)) => back,
         };
         let mut spins = 0u32;
@@ -87,6 +107,20 @@ impl<T> Sender<T> {
                 Ok(()) => return Ok(true),
                 Err(rtrb::PushError::Full(back)) => back,
             };
+        }
+    }
+
+    /// Wake a sleeping consumer once `wake` entries wait for it (one
+    /// relaxed load otherwise: no fence on the producer's path, so a wake-up
+    /// lost to a race costs at most the consumer's own time-out).
+    #[inline]
+    fn wake_consumer(&self) {
+        let room = &self.room;
+        if room.sleeping.load(Ordering::Relaxed)
+            && room.capacity - self.queue.slots() >= room.wake
+            && room.sleeping.swap(false, Ordering::SeqCst)
+        {
+            unpark(&room.consumer);
         }
     }
 
@@ -118,16 +152,22 @@ impl<T> Receiver<T> {
             && room.capacity - self.queue.slots() >= room.refill
             && room.waiting.swap(false, Ordering::SeqCst)
         {
-            if let Some(t) = room
-                .producer
-                .lock()
-                .unwrap_or_else(PoisonError::into_inner)
-                .as_ref()
-            {
-                t.unpark();
-            }
+            unpark(&room.producer);
         }
         Some(v)
+    }
+
+    /// Sleep for at most `timeout`, or until the producer has queued `wake`
+    /// entries (or its owner unparks the thread).
+    pub(crate) fn idle(&self, timeout: Duration) {
+        let room = &self.room;
+        *room.consumer.lock().unwrap_or_else(PoisonError::into_inner) =
+            Some(std::thread::current());
+        room.sleeping.store(true, Ordering::SeqCst);
+        if self.queue.slots() < room.wake {
+            std::thread::park_timeout(timeout);
+        }
+        room.sleeping.store(false, Ordering::SeqCst);
     }
 
     /// Whether the producer is gone and every entry was taken.
@@ -144,7 +184,7 @@ mod tests {
     /// and the producer reports that it waited.
     #[test]
     fn a_full_queue_makes_the_producer_wait_and_loses_nothing() {
-        let (mut tx, mut rx) = channel::<u64>(16, 4);
+        let (mut tx, mut rx) = channel::<u64>(16, 4, 4);
         let consumer = std::thread::spawn(move || {
             let mut got = Vec::new();
             loop {
@@ -154,7 +194,7 @@ mod tests {
                         std::thread::sleep(Duration::from_micros(20));
                     }
                     None if rx.is_done() => return got,
-                    None => std::thread::park_timeout(Duration::from_millis(1)),
+                    None => rx.idle(Duration::from_millis(1)),
                 }
             }
         });
@@ -173,7 +213,7 @@ mod tests {
     /// A consumer that stops leaves the producer with its value, not stuck.
     #[test]
     fn a_gone_consumer_gives_the_value_back() {
-        let (mut tx, rx) = channel::<u8>(2, 1);
+        let (mut tx, rx) = channel::<u8>(2, 1, 2);
         tx.push(1, || false).expect("room");
         tx.push(2, || false).expect("room");
         drop(rx);

@@ -214,7 +214,7 @@ impl LogThread {
     /// Start the log thread on `log` (from the recorder thread: it inherits
     /// the recorder's priority and CPUs).
     fn start(log: McapLog, dt_s: f64) -> io::Result<Self> {
-        let (queue, rx) = handoff::channel(QUEUE_LEN, REFILL);
+        let (queue, rx) = handoff::channel(QUEUE_LEN, REFILL, REFILL);
         let thread = std::thread::Builder::new()
             .name("mcap-log".into())
             .spawn(move || write_log(log, rx, dt_s))?;
@@ -249,8 +249,8 @@ fn write_log(mut log: McapLog, mut queue: Receiver<Entry>, dt_s: f64) -> io::Res
                 log.push_latencies(tick, quad_common::tick_time(tick, dt_s), &l);
             }
             None if queue.is_done() => return log.finish(),
-            // Woken at once by [`LogThread::finish`].
-            None => std::thread::park_timeout(LOG_IDLE),
+            // Woken early by the recorder, and at once by [`LogThread::finish`].
+            None => queue.idle(LOG_IDLE),
         }
     }
 }
@@ -274,7 +274,7 @@ fn record(
             Some(e) => core.push(&e),
             None if queue.is_done() => break,
             // Woken at once by [`FlightRecord::finish`].
-            None => std::thread::park_timeout(IDLE),
+            None => queue.idle(IDLE),
         }
     }
     core.finish()
@@ -394,7 +394,9 @@ impl FlightRecord {
         let State::Ready(rec) = std::mem::replace(&mut self.state, State::Done) else {
             return Ok(());
         };
-        let (queue, rx) = handoff::channel(QUEUE_LEN, REFILL);
+        // No early wake-up of the recorder: the tick thread makes no system
+        // call for the record while there is room.
+        let (queue, rx) = handoff::channel(QUEUE_LEN, REFILL, QUEUE_LEN);
         let thread = std::thread::Builder::new()
             .name("recorder".into())
             .spawn(move || record(rec, rx, place))?;
