@@ -59,7 +59,7 @@ pub const CHUNK_BYTES: usize = 256 << 10;
 pub const ZSTD_LEVEL: i32 = -8;
 /// zstd's hash table at [`ZSTD_LEVEL`]: `2^11` entries, and matches of at
 /// least [`ZSTD_MIN_MATCH`] bytes (`Writer::narrow_search`). Measured on
-/// scenario B's chunks (README, *The flight record*): about a fifth less
+/// scenario B's chunks (README, *Scheduling the record*): about a fifth less
 /// compression time than the level's own search, for 0.7 % more bytes.
 pub const ZSTD_HASH_LOG: u32 = 11;
 /// See [`ZSTD_HASH_LOG`].
