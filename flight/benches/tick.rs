@@ -40,6 +40,16 @@ fn flight(
     Flight::new(&config::load(&o).expect("config"))
 }
 
+/// The four (controller, observer) flights of `sweeps/throughput-a.toml`.
+const SWEEP_FLIGHTS: [(&str, &str); 4] = [
+    ("nsmc", "smo"),
+    ("smc", "fd"),
+    ("smc", "gyro"),
+    ("pid", "gyro"),
+];
+/// Its flights' length: scenario A, 5 s at 1 kHz.
+const SWEEP_TICKS: u64 = 5_000;
+
 fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("tick");
     // (name, flight, restart tick)
@@ -55,15 +65,10 @@ fn bench(c: &mut Criterion) {
         (format!("{ctl}_{integ}"), f, 60_000)
     })
     .collect();
-    for (ctl, obs) in [
-        ("nsmc", "smo"),
-        ("smc", "fd"),
-        ("smc", "gyro"),
-        ("pid", "gyro"),
-    ] {
+    for (ctl, obs) in SWEEP_FLIGHTS {
         let f = flight(Scenario::A, "dopri5", ctl, Some(obs));
-        // restarted at the sweep's flight length (5 s, 5 000 ticks)
-        cases.push((format!("a_{ctl}_{obs}"), f, 5_000));
+        // restarted at the sweep's flight length
+        cases.push((format!("a_{ctl}_{obs}"), f, SWEEP_TICKS));
     }
     for (name, base, restart) in cases {
         g.bench_function(name, |b| {
@@ -77,19 +82,14 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
-    for (ctl, obs) in [
-        ("nsmc", "smo"),
-        ("smc", "fd"),
-        ("smc", "gyro"),
-        ("pid", "gyro"),
-    ] {
+    for (ctl, obs) in SWEEP_FLIGHTS {
         let base = flight(Scenario::A, "dopri5", ctl, Some(obs));
         g.bench_function(format!("a_{ctl}_{obs}_metrics"), |b| {
             let dt_s = base.plant.dt_s();
             let mut f = base.clone();
             let mut acc = Accumulator::new(dt_s);
             b.iter(|| {
-                if f.tick() >= 5_000 {
+                if f.tick() >= SWEEP_TICKS {
                     std::hint::black_box(acc.finish());
                     f = base.clone();
                     acc = Accumulator::new(dt_s);

@@ -131,17 +131,17 @@ struct Core {
 
 impl Core {
     fn push(&mut self, e: &Entry) {
+        // `flight.mcap`: on the log thread, or here if it is not running.
+        match (&mut self.log, &mut self.mcap) {
+            (Some(Ok(t)), _) => t.send(*e),
+            (_, Some(m)) => log_entry(m, e, self.dt_s),
+            _ => {}
+        }
         match e {
             Entry::Row(r) => self.push_row(r),
             Entry::Latencies(tick, l) => {
-                let t_s = quad_common::tick_time(*tick, self.dt_s);
-                if let Some(Ok(t)) = &mut self.log {
-                    t.send(*e);
-                } else if let Some(m) = &mut self.mcap {
-                    m.push_latencies(*tick, t_s, l);
-                }
                 if let Some(v) = &mut self.live {
-                    v.push_latencies(*tick, t_s, l);
+                    v.push_latencies(*tick, quad_common::tick_time(*tick, self.dt_s), l);
                 }
             }
         }
@@ -154,11 +154,6 @@ impl Core {
             if let Err(e) = w.write_all(self.line.as_bytes()) {
                 self.error = Some(e);
             }
-        }
-        if let Some(Ok(t)) = &mut self.log {
-            t.send(Entry::Row(*r));
-        } else if let Some(m) = &mut self.mcap {
-            m.push(r);
         }
         if let Some(v) = &mut self.live {
             v.push(r);
@@ -239,15 +234,22 @@ impl LogThread {
     }
 }
 
+/// Write `e` into `log` (a tick's latencies at the tick's time, control period `dt_s` [s]).
+fn log_entry(log: &mut McapLog, e: &Entry, dt_s: f64) {
+    match e {
+        Entry::Row(r) => log.push(r),
+        Entry::Latencies(tick, l) => {
+            log.push_latencies(*tick, quad_common::tick_time(*tick, dt_s), l)
+        }
+    }
+}
+
 /// The log thread: write every entry into `log` until the recorder's
 /// handle is gone, then finish the file.
 fn write_log(mut log: McapLog, mut queue: Receiver<Entry>, dt_s: f64) -> io::Result<()> {
     loop {
         match queue.pop() {
-            Some(Entry::Row(r)) => log.push(&r),
-            Some(Entry::Latencies(tick, l)) => {
-                log.push_latencies(tick, quad_common::tick_time(tick, dt_s), &l);
-            }
+            Some(e) => log_entry(&mut log, &e, dt_s),
             None if queue.is_done() => return log.finish(),
             // Woken early by the recorder, and at once by [`LogThread::finish`].
             None => queue.idle(LOG_IDLE),
