@@ -174,8 +174,44 @@ pub struct Encoder {
     reference_pose: PoseInFrame,
     /// One message's bytes, reused.
     buf: Vec<u8>,
-    /// Its values, reused.
-    values: Vec<f64>,
+}
+
+/// Where [`Encoder::row_into`] writes a tick's messages: `fill` writes a
+/// message's bytes at the start of the slice it is given (at least
+/// `max_len` long) and returns how many it wrote. `flight.mcap` gives it
+/// room in its open chunk, so a message is encoded in place, never copied.
+pub trait MessageOut {
+    fn put(&mut self, topic: Topic, max_len: usize, fill: impl FnOnce(&mut [u8]) -> usize);
+
+    /// A message already encoded.
+    fn put_bytes(&mut self, topic: Topic, data: &[u8]) {
+        self.put(topic, data.len(), |out| {
+            out[..data.len()].copy_from_slice(data);
+            data.len()
+        });
+    }
+}
+
+/// The [`MessageOut`] of a closure given each message's bytes (the live
+/// view, the tests): a message is encoded on the stack, then handed on.
+struct ToClosure<'a, F>(&'a mut F);
+
+impl<F: FnMut(Topic, &[u8])> MessageOut for ToClosure<'_, F> {
+    fn put(&mut self, topic: Topic, max_len: usize, fill: impl FnOnce(&mut [u8]) -> usize) {
+        let mut small = [0u8; 256];
+        if max_len <= small.len() {
+            let n = fill(&mut small).min(max_len);
+            (self.0)(topic, &small[..n]);
+        } else {
+            let mut big = vec![0u8; max_len];
+            let n = fill(&mut big).min(max_len);
+            (self.0)(topic, &big[..n]);
+        }
+    }
+
+    fn put_bytes(&mut self, topic: Topic, data: &[u8]) {
+        (self.0)(topic, data);
+    }
 }
 
 impl Default for Encoder {
@@ -185,11 +221,24 @@ impl Default for Encoder {
 }
 
 /// Encode `m` into `buf` (cleared first) and hand it to `out` as `topic`.
-fn emit<M: Encode>(buf: &mut Vec<u8>, topic: Topic, m: &M, out: &mut impl FnMut(Topic, &[u8])) {
+fn emit<M: Encode>(buf: &mut Vec<u8>, topic: Topic, m: &M, out: &mut impl MessageOut) {
     buf.clear();
     // A Vec grows as needed: encoding into it cannot fail.
     let _ = m.encode(buf);
-    out(topic, buf);
+    out.put_bytes(topic, buf);
+}
+
+/// A `quadpipe.v1` message of `values` (`def`'s fields, in order) at `tick`, encoded in place.
+fn quad<const N: usize>(
+    out: &mut impl MessageOut,
+    topic: Topic,
+    def: &MessageDef,
+    tick: u64,
+    values: [f64; N],
+) {
+    out.put(topic, proto::f64_message_len(N), |b| {
+        def.encode_f64_into(tick, &values, b)
+    });
 }
 
 fn pose_in(frame: &str) -> PoseInFrame {
@@ -216,27 +265,12 @@ impl Encoder {
             },
             reference_pose: pose_in("world"),
             buf: Vec::with_capacity(1024),
-            values: Vec::with_capacity(32),
         }
     }
 
     /// `line` (the reference path, [`reference_line`]) encoded for `/trajectory`.
     pub fn path(&mut self, line: &SceneUpdate, out: &mut impl FnMut(Topic, &[u8])) {
-        emit(&mut self.buf, Topic::Trajectory, line, out);
-    }
-
-    fn quad(
-        &mut self,
-        topic: Topic,
-        def: &MessageDef,
-        r: &Row,
-        fill: fn(&Row, &mut Vec<f64>),
-        out: &mut impl FnMut(Topic, &[u8]),
-    ) {
-        self.values.clear();
-        fill(r, &mut self.values);
-        def.encode_f64(r.tick, &self.values, &mut self.buf);
-        out(topic, &self.buf);
+        emit(&mut self.buf, Topic::Trajectory, line, &mut ToClosure(out));
     }
 
     /// Encode the messages of one tick's row, handing each to `out`, all
@@ -244,18 +278,30 @@ impl Encoder {
     /// view ([`Topic::SCENE`]) only if `scene` (`flight.mcap` writes those
     /// at [`crate::mcap::SCENE_RATE_HZ`], the live view on every tick it serves).
     pub fn row(&mut self, r: &Row, scene: bool, out: &mut impl FnMut(Topic, &[u8])) {
+        self.row_into(r, scene, &mut ToClosure(out));
+    }
+
+    /// [`Encoder::row`] into a [`MessageOut`].
+    pub fn row_into(&mut self, r: &Row, scene: bool, out: &mut impl MessageOut) {
         if scene {
             self.scene(r, out);
         }
-        self.quad(Topic::State, &proto::TRUE_STATE, r, true_state, out);
-        self.quad(Topic::Measurement, &proto::MEASUREMENT, r, measurement, out);
-        self.quad(Topic::Estimate, &proto::ESTIMATE, r, estimate, out);
-        self.quad(Topic::Command, &proto::COMMAND, r, command, out);
-        self.quad(Topic::Reference, &proto::REFERENCE, r, reference, out);
+        let t = r.tick;
+        quad(out, Topic::State, &proto::TRUE_STATE, t, true_state(r));
+        quad(
+            out,
+            Topic::Measurement,
+            &proto::MEASUREMENT,
+            t,
+            measurement(r),
+        );
+        quad(out, Topic::Estimate, &proto::ESTIMATE, t, estimate(r));
+        quad(out, Topic::Command, &proto::COMMAND, t, command(r));
+        quad(out, Topic::Reference, &proto::REFERENCE, t, reference(r));
     }
 
     /// `/pose`, `/tf` and `/reference_pose` of row `r`.
-    fn scene(&mut self, r: &Row, out: &mut impl FnMut(Topic, &[u8])) {
+    fn scene(&mut self, r: &Row, out: &mut impl MessageOut) {
         let t = stamp(nanos(r.t_s));
         let x = &r.truth;
         let q = Some(quaternion_zyx(x[idx::PHI], x[idx::THETA], x[idx::PSI]));
@@ -336,61 +382,62 @@ pub fn reference_line(path_m: &[[f64; 3]]) -> SceneUpdate {
     }
 }
 
-fn true_state(r: &Row, v: &mut Vec<f64>) {
-    let x = &r.truth;
-    v.extend(
-        [
-            idx::PHI,
-            idx::PHIDOT,
-            idx::THETA,
-            idx::THETADOT,
-            idx::PSI,
-            idx::PSIDOT,
-            idx::Z,
-            idx::ZDOT,
-            idx::X,
-            idx::XDOT,
-            idx::Y,
-            idx::YDOT,
-        ]
-        .map(|i| x[i]),
-    );
-}
-
-fn measurement(r: &Row, v: &mut Vec<f64>) {
-    let m = &r.meas;
-    for part in [&m.angles, &m.gyro, &m.pos, &m.vel] {
-        v.extend_from_slice(part);
+/// `parts` one after the other (their lengths add up to `N`).
+fn concat<const N: usize>(parts: &[&[f64]]) -> [f64; N] {
+    let mut v = [0.0; N];
+    let mut at = 0;
+    for p in parts {
+        v[at..at + p.len()].copy_from_slice(p);
+        at += p.len();
     }
+    debug_assert_eq!(at, N);
+    v
 }
 
-fn estimate(r: &Row, v: &mut Vec<f64>) {
+fn true_state(r: &Row) -> [f64; 12] {
+    let x = &r.truth;
+    [
+        idx::PHI,
+        idx::PHIDOT,
+        idx::THETA,
+        idx::THETADOT,
+        idx::PSI,
+        idx::PSIDOT,
+        idx::Z,
+        idx::ZDOT,
+        idx::X,
+        idx::XDOT,
+        idx::Y,
+        idx::YDOT,
+    ]
+    .map(|i| x[i])
+}
+
+fn measurement(r: &Row) -> [f64; 12] {
+    let m = &r.meas;
+    concat(&[&m.angles, &m.gyro, &m.pos, &m.vel])
+}
+
+fn estimate(r: &Row) -> [f64; 18] {
     let e = &r.est;
-    for part in [
+    concat(&[
         &e.angles,
         &e.rates,
         &e.angle_dot,
         &e.accel_corr,
         &e.pos,
         &e.vel,
-    ] {
-        v.extend_from_slice(part);
-    }
+    ])
 }
 
-fn command(r: &Row, v: &mut Vec<f64>) {
+fn command(r: &Row) -> [f64; 14] {
     let c = &r.cmd;
-    v.extend_from_slice(&c.u);
-    v.push(r.omega);
-    v.extend_from_slice(&c.angle_ref);
-    v.extend_from_slice(&c.sliding);
+    concat(&[&c.u, &[r.omega], &c.angle_ref, &c.sliding])
 }
 
-fn reference(r: &Row, v: &mut Vec<f64>) {
+fn reference(r: &Row) -> [f64; 9] {
     let p = &r.reference;
-    for part in [&p.pos, &p.vel, &p.acc] {
-        v.extend_from_slice(part);
-    }
+    concat(&[&p.pos, &p.vel, &p.acc])
 }
 
 #[cfg(test)]

@@ -142,10 +142,25 @@ impl<T> Sender<T> {
 }
 
 impl<T> Receiver<T> {
-    /// The next entry, if any; wakes a waiting producer once `refill`
-    /// entries are free.
-    pub(crate) fn pop(&mut self) -> Option<T> {
-        let v = self.queue.pop().ok()?;
+    /// Hand at most `max` of the waiting entries, in order, to `f` where
+    /// they lie in the queue (no copy), then free their slots, and wake a
+    /// waiting producer once `refill` entries are free; how many there were.
+    pub(crate) fn drain_with(&mut self, max: usize, mut f: impl FnMut(&T)) -> usize {
+        let n = self.queue.slots().min(max);
+        let Ok(chunk) = self.queue.read_chunk(n) else {
+            return 0;
+        };
+        let (a, b) = chunk.as_slices();
+        a.iter().chain(b).for_each(&mut f);
+        chunk.commit_all();
+        if n > 0 {
+            self.wake_producer();
+        }
+        n
+    }
+
+    /// Wake a waiting producer once `refill` entries are free.
+    fn wake_producer(&self) {
         let room = &self.room;
         fence(Ordering::SeqCst);
         if room.waiting.load(Ordering::Relaxed)
@@ -154,7 +169,6 @@ impl<T> Receiver<T> {
         {
             unpark(&room.producer);
         }
-        Some(v)
     }
 
     /// Sleep for at most `timeout`, or until the producer has queued `wake`
@@ -181,20 +195,24 @@ mod tests {
     use super::*;
 
     /// A slow consumer and a fast producer: every value arrives, in order,
-    /// and the producer reports that it waited.
+    /// and the producer reports that it waited; taken one or a few at a
+    /// time, in place (across the ring's wrap).
     #[test]
     fn a_full_queue_makes_the_producer_wait_and_loses_nothing() {
+        for batch in [1, 3] {
+            full_queue_with(batch);
+        }
+    }
+
+    fn full_queue_with(batch: usize) {
         let (mut tx, mut rx) = channel::<u64>(16, 4, 4);
         let consumer = std::thread::spawn(move || {
             let mut got = Vec::new();
             loop {
-                match rx.pop() {
-                    Some(v) => {
-                        got.push(v);
-                        std::thread::sleep(Duration::from_micros(20));
-                    }
-                    None if rx.is_done() => return got,
-                    None => rx.idle(Duration::from_millis(1)),
+                match rx.drain_with(batch, |v| got.push(*v)) {
+                    0 if rx.is_done() => return got,
+                    0 => rx.idle(Duration::from_millis(1)),
+                    _ => std::thread::sleep(Duration::from_micros(20)),
                 }
             }
         });
@@ -206,8 +224,11 @@ mod tests {
         }
         drop(tx);
         let got = consumer.join().expect("consumer");
-        assert_eq!(got, (0..500).collect::<Vec<_>>());
-        assert!(waits > 0, "a 16-entry queue never filled");
+        assert_eq!(got, (0..500).collect::<Vec<_>>(), "{batch} at a time");
+        assert!(
+            waits > 0,
+            "a 16-entry queue never filled ({batch} at a time)"
+        );
     }
 
     /// A consumer that stops leaves the producer with its value, not stuck.

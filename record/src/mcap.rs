@@ -46,7 +46,7 @@ use std::fs::File;
 use std::io::{self, BufWriter};
 use std::path::{Path, PathBuf};
 
-use crate::channels::{nanos, reference_line, Encoder, Topic};
+use crate::channels::{nanos, reference_line, Encoder, MessageOut, Topic};
 pub use crate::channels::{quaternion_zyx, Streams};
 use crate::mcap_file::Writer;
 use quad_flight::Row;
@@ -85,14 +85,31 @@ struct Channels {
 
 impl Channels {
     fn write(&mut self, topic: Topic, t_ns: u64, data: &[u8]) {
+        At { c: self, t_ns }.put_bytes(topic, data);
+    }
+}
+
+/// The channels at one log time: where a tick's messages are encoded, in
+/// place in the open chunk.
+struct At<'a> {
+    c: &'a mut Channels,
+    t_ns: u64,
+}
+
+impl MessageOut for At<'_> {
+    fn put(&mut self, topic: Topic, max_len: usize, fill: impl FnOnce(&mut [u8]) -> usize) {
+        let c = &mut *self.c;
         let i = topic.index();
-        let (Some(channel_id), None) = (self.ids[i], &self.error) else {
+        let (Some(channel_id), None) = (c.ids[i], &c.error) else {
             return;
         };
-        self.seq[i] += 1;
-        match self.writer.write(channel_id, self.seq[i], t_ns, data) {
-            Ok(()) => self.messages += 1,
-            Err(e) => self.error = Some(e),
+        c.seq[i] += 1;
+        match c
+            .writer
+            .write_with(channel_id, c.seq[i], self.t_ns, max_len, fill)
+        {
+            Ok(()) => c.messages += 1,
+            Err(e) => c.error = Some(e),
         }
     }
 }
@@ -194,8 +211,7 @@ impl McapLog {
         if let Some(c) = &mut self.channels {
             let t = nanos(r.t_s);
             let scene = r.tick.is_multiple_of(self.scene_stride);
-            self.encoder
-                .row(r, scene, &mut |topic, data| c.write(topic, t, data));
+            self.encoder.row_into(r, scene, &mut At { c, t_ns: t });
         }
     }
 

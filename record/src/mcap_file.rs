@@ -123,22 +123,32 @@ impl Chunk {
         }
     }
 
-    fn push(&mut self, channel: u16, sequence: u32, log_ns: u64, data: &[u8]) {
+    /// Append a message record whose data `fill` writes in place (into at
+    /// least `max_len` bytes; it returns how many it wrote).
+    fn push_with(
+        &mut self,
+        channel: u16,
+        sequence: u32,
+        log_ns: u64,
+        max_len: usize,
+        fill: impl FnOnce(&mut [u8]) -> usize,
+    ) {
         let (a, b) = self.time.unwrap_or((log_ns, log_ns));
         self.time = Some((a.min(log_ns), b.max(log_ns)));
-        self.index[usize::from(channel)].push((log_ns, self.records.len() as u64));
-        // The record's header in one copy: opcode, length, channel,
-        // sequence, log and publish time.
-        let mut h = [0u8; MESSAGE_HEADER];
+        let start = self.records.len();
+        self.index[usize::from(channel)].push((log_ns, start as u64));
+        self.records.resize(start + MESSAGE_HEADER + max_len, 0);
+        let (h, data) = self.records[start..].split_at_mut(MESSAGE_HEADER);
+        let len = fill(data).min(max_len);
+        // The record's header: opcode, length, channel, sequence, log and
+        // publish time.
         h[0] = op::MESSAGE;
-        h[1..9].copy_from_slice(&((MESSAGE_HEADER - 9 + data.len()) as u64).to_le_bytes());
+        h[1..9].copy_from_slice(&((MESSAGE_HEADER - 9 + len) as u64).to_le_bytes());
         h[9..11].copy_from_slice(&channel.to_le_bytes());
         h[11..15].copy_from_slice(&sequence.to_le_bytes());
         h[15..23].copy_from_slice(&log_ns.to_le_bytes());
         h[23..31].copy_from_slice(&log_ns.to_le_bytes());
-        self.records.reserve(MESSAGE_HEADER + data.len());
-        self.records.extend_from_slice(&h);
-        self.records.extend_from_slice(data);
+        self.records.truncate(start + MESSAGE_HEADER + len);
     }
 }
 
@@ -263,10 +273,28 @@ impl<W: Write + Send + 'static> Writer<W> {
         log_ns: u64,
         data: &[u8],
     ) -> io::Result<()> {
+        self.write_with(channel, sequence, log_ns, data.len(), |out| {
+            out[..data.len()].copy_from_slice(data);
+            data.len()
+        })
+    }
+
+    /// [`Writer::write`] of a message that `fill` encodes in place, into
+    /// the open chunk: it is given at least `max_len` bytes and returns
+    /// how many it wrote (no more than `max_len` are kept).
+    pub fn write_with(
+        &mut self,
+        channel: u16,
+        sequence: u32,
+        log_ns: u64,
+        max_len: usize,
+        fill: impl FnOnce(&mut [u8]) -> usize,
+    ) -> io::Result<()> {
         if channel == 0 || usize::from(channel) >= self.chunk.index.len() {
             return Err(io::Error::other(format!("no channel {channel}")));
         }
-        self.chunk.push(channel, sequence, log_ns, data);
+        self.chunk
+            .push_with(channel, sequence, log_ns, max_len, fill);
         if self.chunk.records.len() >= self.chunk_bytes {
             self.ship()?;
         }

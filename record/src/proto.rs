@@ -54,24 +54,51 @@ impl MessageDef {
     /// (cleared first). `values` of another length is a bug: the extra are
     /// dropped, the missing not written.
     pub fn encode_f64(&self, tick: u64, values: &[f64], buf: &mut Vec<u8>) {
+        buf.clear();
+        buf.resize(f64_message_len(values.len()), 0);
+        let n = self.encode_f64_into(tick, values, buf);
+        buf.truncate(n);
+    }
+
+    /// [`MessageDef::encode_f64`] in place: the message at the start of
+    /// `out` (at least [`f64_message_len`] of the values long, or the
+    /// encoding stops short), and the bytes it took. This is how
+    /// `flight.mcap` writes a message straight into its open chunk.
+    pub fn encode_f64_into(&self, tick: u64, values: &[f64], out: &mut [u8]) -> usize {
         debug_assert_eq!((self.kind, values.len()), (Kind::F64, self.fields.len()));
-        encode_tick(tick, buf);
-        // Written in place into room made once (a key of at most 2 bytes,
-        // field numbers below 2048, and 8), then cut to what was written.
-        let values = &values[..values.len().min(self.fields.len())];
-        let start = buf.len();
-        buf.resize(start + values.len() * 10, 0);
-        let out = &mut buf[start..];
-        let mut at = 0;
+        let values = &values[..values.len().min(self.fields.len()).min(MAX_VALUES)];
+        if out.len() < f64_message_len(values.len()) {
+            return 0;
+        }
+        let mut at = tick_into(tick, out);
+        let base = out.as_mut_ptr();
         for (i, v) in values.iter().enumerate() {
             let bits = v.to_bits();
             if bits != 0 {
-                at += fixed64_key(i as u32 + 2, &mut out[at..]);
-                out[at..at + 8].copy_from_slice(&bits.to_le_bytes());
+                let key = ((i as u32 + 2) << 3) | WireType::SixtyFourBit as u32;
+                // SAFETY: `out` holds at least `11 + 10 n` bytes (checked
+                // above); the tick took at most 11 and each value before
+                // this one at most 10 (a key of at most 2 bytes, field
+                // numbers below 2048 by `MAX_VALUES`, and 8), so the at
+                // most 10 written here are inside `out`.
+                unsafe {
+                    if key < 0x80 {
+                        *base.add(at) = key as u8;
+                        at += 1;
+                    } else {
+                        *base.add(at) = (key as u8) | 0x80;
+                        *base.add(at + 1) = (key >> 7) as u8;
+                        at += 2;
+                    }
+                    base.add(at)
+                        .cast::<[u8; 8]>()
+                        .write_unaligned(bits.to_le_bytes());
+                }
                 at += 8;
             }
         }
-        buf.truncate(start + at);
+        debug_assert!(at <= f64_message_len(values.len()));
+        at
     }
 
     /// [`MessageDef::encode_f64`] for a message of `uint64` values.
@@ -110,23 +137,32 @@ impl MessageDef {
     }
 }
 
-/// The key of a 64-bit field (wire type 1) `number`, as
-/// [`encode_key`] writes it, without its general varint loop: one byte
-/// for fields 1-15, two up to 2047 (what the encoder's profile showed as
-/// a third of its time).
-/// The key of a `double` field `number` (`< 2048`) at the start of `out`
-/// (at least 2 bytes); the bytes it took.
-fn fixed64_key(number: u32, out: &mut [u8]) -> usize {
-    debug_assert!(number < 2048);
-    let key = (number << 3) | WireType::SixtyFourBit as u32;
-    if key < 0x80 {
-        out[0] = key as u8;
-        1
-    } else {
-        out[0] = (key as u8) | 0x80;
-        out[1] = (key >> 7) as u8;
-        2
+/// Values a message may have at most: their field numbers (from 2) stay
+/// below 2048, so each key takes at most 2 bytes.
+const MAX_VALUES: usize = 2046;
+
+/// The most bytes a message of `n` doubles takes: `tick` (a key and a
+/// varint of at most 10 bytes), then per value a key of at most 2 bytes
+/// (field numbers below 2048) and 8.
+pub const fn f64_message_len(n: usize) -> usize {
+    11 + 10 * n
+}
+
+/// `tick` as field 1 (a varint) at the start of `out` (at least 11 bytes;
+/// nothing for 0, as proto3 leaves it out); the bytes it took.
+fn tick_into(tick: u64, out: &mut [u8]) -> usize {
+    if tick == 0 {
+        return 0;
     }
+    out[0] = (1 << 3) | WireType::Varint as u8;
+    let (mut v, mut at) = (tick, 1);
+    while v >= 0x80 {
+        out[at] = (v as u8) | 0x80;
+        v >>= 7;
+        at += 1;
+    }
+    out[at] = v as u8;
+    at + 1
 }
 
 fn encode_tick(tick: u64, buf: &mut Vec<u8>) {
@@ -315,17 +351,56 @@ mod tests {
         assert_eq!(buf.len(), 2 + 9 + 9 + 10);
     }
 
+    /// Every message, with its values zero, positive, negative and `-0.0`
+    /// in turn, encodes to the bytes prost's own key and double encoders give.
     #[test]
-    fn the_short_key_is_prosts() {
-        for number in [1, 2, 15, 16, 19, 1000, 2047] {
-            let mut ours = [0u8; 2];
-            let n = fixed64_key(number, &mut ours);
-            let mut theirs = Vec::new();
-            encode_key(number, WireType::SixtyFourBit, &mut theirs);
-            assert_eq!(&ours[..n], &theirs[..], "field {number}");
+    fn every_message_encodes_as_prost_does() {
+        for def in ALL.iter().filter(|d| d.kind == Kind::F64) {
+            let values: Vec<f64> = (0..def.fields.len())
+                .map(|i| [0.0, 1.5 + i as f64, -2.0e-9, -0.0][i % 4])
+                .collect();
+            for tick in [0, 9, 300_000] {
+                let mut ours = Vec::new();
+                def.encode_f64(tick, &values, &mut ours);
+                let mut theirs = Vec::new();
+                encode_tick(tick, &mut theirs);
+                for (i, v) in values.iter().enumerate() {
+                    if v.to_bits() != 0 {
+                        encode_key(i as u32 + 2, WireType::SixtyFourBit, &mut theirs);
+                        theirs.extend_from_slice(&v.to_le_bytes());
+                    }
+                }
+                assert_eq!(ours, theirs, "{} at tick {tick}", def.name);
+            }
         }
-        // Every message's field numbers are in the range of the short key.
-        assert!(ALL.iter().all(|m| m.fields.len() + 1 < 2048));
+        assert!(ALL.iter().all(|m| m.fields.len() <= MAX_VALUES));
+    }
+
+    #[test]
+    fn the_tick_in_place_is_prosts_varint_and_a_short_slice_gets_nothing() {
+        for tick in [
+            0,
+            1,
+            127,
+            128,
+            300,
+            16_383,
+            16_384,
+            u32::MAX as u64,
+            u64::MAX,
+        ] {
+            let mut ours = [0u8; 11];
+            let n = tick_into(tick, &mut ours);
+            let mut theirs = Vec::new();
+            encode_tick(tick, &mut theirs);
+            assert_eq!(&ours[..n], &theirs[..], "tick {tick}");
+        }
+        let values = [1.5; 12];
+        let mut short = [0u8; f64_message_len(12) - 1];
+        assert_eq!(TRUE_STATE.encode_f64_into(u64::MAX, &values, &mut short), 0);
+        let mut room = [0u8; f64_message_len(12)];
+        let n = TRUE_STATE.encode_f64_into(u64::MAX, &values, &mut room);
+        assert_eq!(n, 11 + 12 * 9, "the longest tick and twelve one-byte keys");
     }
 
     #[test]

@@ -58,6 +58,10 @@ pub const QUEUE_LEN: usize = 4096;
 /// a short spin), so that it wakes once per refill rather than once per row
 /// (about a millisecond of the recorder's work).
 const REFILL: usize = QUEUE_LEN / 16;
+/// Entries a consumer takes at a time, where they lie in its queue (no
+/// copy out), before it frees their slots: a fraction of [`REFILL`], so a
+/// waiting producer is woken about as soon as with one entry at a time.
+const BATCH: usize = 64;
 /// How long the recorder sleeps when its queue is empty.
 const IDLE: Duration = Duration::from_millis(1);
 /// How long the log thread sleeps when its queue is empty: longer, since
@@ -248,11 +252,11 @@ fn log_entry(log: &mut McapLog, e: &Entry, dt_s: f64) {
 /// handle is gone, then finish the file.
 fn write_log(mut log: McapLog, mut queue: Receiver<Entry>, dt_s: f64) -> io::Result<()> {
     loop {
-        match queue.pop() {
-            Some(e) => log_entry(&mut log, &e, dt_s),
-            None if queue.is_done() => return log.finish(),
+        match queue.drain_with(BATCH, |e| log_entry(&mut log, e, dt_s)) {
+            0 if queue.is_done() => return log.finish(),
             // Woken early by the recorder, and at once by [`LogThread::finish`].
-            None => queue.idle(LOG_IDLE),
+            0 => queue.idle(LOG_IDLE),
+            _ => {}
         }
     }
 }
@@ -272,11 +276,11 @@ fn record(
         core.log = Some(LogThread::start(log, core.dt_s));
     }
     loop {
-        match queue.pop() {
-            Some(e) => core.push(&e),
-            None if queue.is_done() => break,
+        match queue.drain_with(BATCH, |e| core.push(e)) {
+            0 if queue.is_done() => break,
             // Woken at once by [`FlightRecord::finish`].
-            None => queue.idle(IDLE),
+            0 => queue.idle(IDLE),
+            _ => {}
         }
     }
     core.finish()
