@@ -18,15 +18,18 @@
 //! message), the `mcap` crate 8-14 at level 1 (each record in several small
 //! writes through a streaming zstd encoder, each message booked in maps),
 //! all on the recorder thread, while the flight loop itself takes 2-3 us.
-//! [`crate::mcap_file`] appends each message to the open chunk (one copy)
+//! [`crate::mcap_file`] has each `quadpipe.v1` message encoded in place in
+//! the open chunk (no copy; the 3-D ones, one tick in ten, are copied once)
 //! and compresses whole chunks on a thread of its own.
 //!
 //! What it costs (instructions per tick of scenario B under callgrind, the
 //! README's *Cutting the log's CPU*): the 3-D channels ([`Topic::SCENE`])
-//! at [`SCENE_RATE_HZ`] rather than every tick, 3.7 k for the encoding
-//! (9.0 k before) and 8.8 k on the compressing thread (26 k before) at
-//! zstd level [`ZSTD_LEVEL`] -8 in chunks of [`CHUNK_BYTES`]; 693 B/tick in
-//! `sim`, 751 in `launch` (with `/timing`). zstd's fast levels are not
+//! at [`SCENE_RATE_HZ`] rather than every tick, 2.8 k for the encoding on
+//! the log thread (9.0 k at first, 4.4 k before it encoded in place) and
+//! 9.0 k on the compressing thread (26 k at first) at
+//! zstd level [`ZSTD_LEVEL`] in chunks of [`CHUNK_BYTES`] (with [`ZSTD_HASH_LOG`]
+//! and [`ZSTD_MIN_MATCH`]); 696 B/tick in
+//! `sim`, 745 in `launch` (with `/timing`). zstd's fast levels are not
 //! monotonic on these records (random mantissas of doubles among
 //! repeated headers): -6 and -7 give larger files than -8 for more CPU.
 //!
@@ -55,13 +58,19 @@ use quad_latency::TickLatencies;
 /// Target size of one chunk, before compression [bytes]. Foxglove and the
 /// MCAP readers load one chunk at a time; larger chunks compress better.
 pub const CHUNK_BYTES: usize = 256 << 10;
-/// The chunks' zstd level (negative: zstd's fast levels).
-pub const ZSTD_LEVEL: i32 = -8;
-/// zstd's hash table at [`ZSTD_LEVEL`]: `2^11` entries, and matches of at
-/// least [`ZSTD_MIN_MATCH`] bytes (`Writer::narrow_search`). Measured on
-/// scenario B's chunks (README, *Scheduling the record*): about a fifth less
-/// compression time than the level's own search, for 0.7 % more bytes.
-pub const ZSTD_HASH_LOG: u32 = 11;
+/// The chunks' zstd level (negative: zstd's fast levels; -10 skips ahead
+/// faster than -8 through the random mantissas, where there is nothing to
+/// find). Measured under callgrind on scenario B's chunks against -8 with a
+/// hash log of 11 (the README's *Cutting the log's CPU*): 7 % fewer
+/// instructions in `sim` and 12 % in `launch`, for 4 and 10 more B/tick.
+pub const ZSTD_LEVEL: i32 = -10;
+/// zstd's hash table at [`ZSTD_LEVEL`]: `2^12` entries, and matches of at
+/// least [`ZSTD_MIN_MATCH`] bytes (`Writer::narrow_search`): records of
+/// doubles have few long matches (headers, keys) among random mantissas,
+/// where this narrower search finds the same ones for less (README,
+/// *Scheduling the record*: about a fifth less compression time than the
+/// level's own search at -8, for 0.7 % more bytes).
+pub const ZSTD_HASH_LOG: u32 = 12;
 /// See [`ZSTD_HASH_LOG`].
 pub const ZSTD_MIN_MATCH: u32 = 5;
 /// `/pose`, `/tf` and `/reference_pose` ([`Topic::SCENE`], the 3-D view's
