@@ -111,6 +111,8 @@ pub enum Cmd {
     Merge(crate::cmd::sweep::MergeArgs),
     /// Which shards of a sweep folder are done, partial or missing (exit 1 unless all are done).
     SweepStatus(crate::cmd::sweep::StatusArgs),
+    /// Serve a flight that is running to Foxglove, as an observer of its telemetry (run id: `launch` prints it).
+    Live(crate::cmd::observe::ObserveArgs),
 }
 
 /// `--controller`, `--to`: the built-in control laws.

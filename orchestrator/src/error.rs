@@ -83,6 +83,14 @@ pub enum CliError {
     /// (exit 128 + `signal`: 130, 143).
     #[error("{msg}")]
     Interrupted { signal: i32, msg: String },
+    /// `live RUN_ID`: the run's telemetry could not be opened (no such run
+    /// flying, or it ended).
+    #[error("run {run}: cannot watch it: {source}")]
+    Observe {
+        run: String,
+        #[source]
+        source: quad_wire::transport::TransportError,
+    },
     /// A run that failed for a reason its own layer already described
     /// (e.g. `check-clean` finding leftovers).
     #[error("{0}")]
@@ -114,6 +122,7 @@ impl CliError {
             | CliError::Sweep(_)
             | CliError::Bench(_)
             | CliError::Pong(_)
+            | CliError::Observe { .. }
             | CliError::Failed(_) => EXIT_FAILED,
         }
     }

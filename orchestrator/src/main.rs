@@ -59,6 +59,7 @@ fn main() -> ExitCode {
         Cmd::Sweep(a) => cmd::sweep::sweep(&a),
         Cmd::Merge(a) => cmd::sweep::merge(&a),
         Cmd::SweepStatus(a) => cmd::sweep::status(&a),
+        Cmd::Live(a) => cmd::observe::observe(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -41,6 +41,7 @@ mod restart;
 pub mod shape;
 mod spawner;
 mod swap;
+pub mod telemetry;
 mod tick;
 
 use std::time::Duration;

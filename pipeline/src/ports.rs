@@ -53,26 +53,7 @@ impl Ports {
         if self.telemetry.subscribers() == 0 {
             return; // no observer: one shared-memory read per tick, nothing sent
         }
-        let run_id = self.node.run_id();
-        let mut m = TelemetryMsg {
-            header: wire::Header::new(wire::who::ORCHESTRATOR, run_id, row.tick, row.t_s),
-            ..TelemetryMsg::default()
-        };
-        m.truth.copy_from_slice(row.truth.as_slice());
-        m.meas_angles = row.meas.angles;
-        m.meas_gyro = row.meas.gyro;
-        m.meas_pos = row.meas.pos;
-        m.meas_vel = row.meas.vel;
-        m.est_angles = row.est.angles;
-        m.est_rates = row.est.rates;
-        m.est_pos = row.est.pos;
-        m.est_vel = row.est.vel;
-        m.u = row.cmd.u;
-        m.omega = row.omega;
-        m.angle_ref = row.cmd.angle_ref;
-        m.ref_pos = row.reference.pos;
-        m.ref_vel = row.reference.vel;
-        m.ref_acc = row.reference.acc;
+        let m = crate::telemetry::message(row, self.node.run_id());
         let _ = self.telemetry.send(m);
     }
 

@@ -1,10 +1,11 @@
-"""The live view (``--live``) reached by a real client of the Foxglove protocol.
+"""The live views reached by a real client of the Foxglove protocol.
 
 A ``websockets`` client speaking ``foxglove.sdk.v1`` subscribes to ``/pose``
 of a ``sim --live 127.0.0.1:0 --live-wait`` flight (the flight's first tick
 waits for the subscription, so the client sees it from the start), decodes
 every message with the schema the server advertised, and compares each with
-the row of its tick in ``trajectory.csv``.
+the row of its tick in ``trajectory.csv``; and the same of an observer,
+``orchestrator live RUN_ID``, attached to a real-time ``launch``.
 
 The flight is flown by the release build of the orchestrator
 (``cargo build --release --workspace`` first; ``QUADPIPE_ORCHESTRATOR``
@@ -21,7 +22,7 @@ import re
 import struct
 import subprocess
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -54,8 +55,11 @@ def decoder(channel: dict[str, Any]) -> Callable[[bytes], Any]:
     return decode
 
 
-def watch(uri: str) -> tuple[list[tuple[int, Any]], list[int], dict[str, Any]]:
-    """Subscribe to ``/pose`` at ``uri``; the decoded poses, the time messages, the advertised channel."""
+def watch(uri: str, last_ns: int | None = LAST_NS) -> tuple[list[tuple[int, Any]], list[int], dict[str, Any]]:
+    """Subscribe to ``/pose`` at ``uri``; the decoded poses, the time messages, the advertised channel.
+
+    Until the pose and the time message of ``last_ns`` are in, or (``None``) until the server closes.
+    """
     poses: list[tuple[int, Any]] = []
     times: list[int] = []
     with connect(uri, subprotocols=[Subprotocol("foxglove.sdk.v1")], max_size=None) as ws:
@@ -68,7 +72,7 @@ def watch(uri: str) -> tuple[list[tuple[int, Any]], list[int], dict[str, Any]]:
         decode = decoder(pose)
         ws.send(json.dumps({"op": "subscribe", "subscriptions": [{"id": 7, "channelId": pose["id"]}]}))
         # Until the last served tick's pose and time message are both in (they come in either order).
-        while not poses or poses[-1][0] < LAST_NS or not times or times[-1] < LAST_NS:
+        while last_ns is None or not poses or poses[-1][0] < last_ns or not times or times[-1] < last_ns:
             try:
                 msg = ws.recv(timeout=RECV_TIMEOUT_S)
             except ConnectionClosed:
@@ -82,6 +86,65 @@ def watch(uri: str) -> tuple[list[tuple[int, Any]], list[int], dict[str, Any]]:
             elif msg[0] == TIME:
                 times.append(struct.unpack_from("<Q", msg, 1)[0])
     return poses, times, pose
+
+
+def read_table(path: Path) -> dict[int, dict[str, float]]:
+    """``trajectory.csv`` by tick."""
+    with open(path, newline="") as f:
+        return {int(r["tick"]): {k: float(v) for k, v in r.items()} for r in csv.DictReader(f)}
+
+
+def first_match(stream: Iterable[str], pattern: str, lines: list[str]) -> re.Match[str]:
+    """Read ``stream`` (collected in ``lines``) up to the first line matching ``pattern``."""
+    for line in stream:
+        lines.append(line)
+        m = re.search(pattern, line)
+        if m:
+            return m
+    raise AssertionError("".join(lines))
+
+
+def test_an_observer_serves_a_running_launch_to_a_foxglove_client(orchestrator: Path) -> None:
+    """``live RUN_ID`` attached to a real-time ``launch``: every pose it serves is its tick's row."""
+    with tempfile.TemporaryDirectory(prefix="quadpipe-observe-") as d:
+        args = ["launch", "--scenario", "B", "--seed", "7", "--duration", "4", "--rate", "500", "--out", d]
+        run = subprocess.Popen(
+            [str(orchestrator), *args], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+        )
+        run_lines: list[str] = []
+        obs_lines: list[str] = []
+        try:
+            assert run.stderr is not None
+            run_id = first_match(run.stderr, r"run ([0-9a-f]{16}): stages connected", run_lines).group(1)
+            obs = subprocess.Popen(
+                [str(orchestrator), "live", run_id, "--addr", "127.0.0.1:0", "--idle", "2"],
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+            )
+            try:
+                assert obs.stderr is not None
+                uri = first_match(obs.stderr, r"live view of run \S+ on (ws://\S+)", obs_lines).group(1)
+                poses, times, channel = watch(uri, last_ns=None)
+            finally:
+                _, obs_rest = obs.communicate(timeout=RECV_TIMEOUT_S)
+        finally:
+            _, run_rest = run.communicate(timeout=RECV_TIMEOUT_S)
+        assert run.returncode == 0, "".join(run_lines) + run_rest
+        assert obs.returncode == 0, "".join(obs_lines) + obs_rest
+        assert "samples seen" in obs_rest, obs_rest
+        table = read_table(Path(d) / "trajectory.csv")
+    assert channel["schemaName"] == "foxglove.PoseInFrame"
+    tick_at = {round(r["t"] * 1e9): k for k, r in table.items()}
+    assert len(poses) >= 100, len(poses)
+    ticks = [tick_at[t] for t, _ in poses]
+    assert all(k % STRIDE == 0 for k in ticks), ticks[:20]
+    assert ticks == sorted(set(ticks)), "each served tick once, in order"
+    for (log_time, msg), k in zip(poses, ticks):
+        row, p = table[k], msg.pose.position
+        assert int(msg.timestamp.seconds) * 10**9 + int(msg.timestamp.nanos) == log_time
+        assert (p.x, p.y, p.z) == (row["x"], row["y"], row["z"]), k
+    assert times == sorted(times)
 
 
 def test_a_foxglove_client_sees_every_served_pose_equal_to_its_row(orchestrator: Path) -> None:
@@ -104,8 +167,7 @@ def test_a_foxglove_client_sees_every_served_pose_equal_to_its_row(orchestrator:
         finally:
             _, rest = proc.communicate(timeout=RECV_TIMEOUT_S)
         assert proc.returncode == 0, "".join(lines) + rest
-        with open(Path(d) / "trajectory.csv", newline="") as f:
-            table = {int(r["tick"]): {k: float(v) for k, v in r.items()} for r in csv.DictReader(f)}
+        table = read_table(Path(d) / "trajectory.csv")
     assert channel["schemaName"] == "foxglove.PoseInFrame"
     assert len(table) == TICKS
     tick_at = {round(r["t"] * 1e9): k for k, r in table.items()}

@@ -131,7 +131,8 @@ pub struct LiveView {
     runtime: Option<tokio::runtime::Runtime>,
     subscribed: Arc<Subscribed>,
     addr: SocketAddr,
-    path: SceneUpdate,
+    /// `/trajectory`, if there is a path to draw.
+    path: Option<SceneUpdate>,
     stride: u64,
     served: u64,
     wait: bool,
@@ -184,7 +185,7 @@ impl LiveView {
             runtime: Some(runtime),
             subscribed,
             addr,
-            path: reference_line(path_m),
+            path: (!path_m.is_empty()).then(|| reference_line(path_m)),
             stride: stride(opts.rate_hz, dt_s),
             served: 0,
             wait: opts.wait,
@@ -231,8 +232,12 @@ impl LiveView {
         }
         let ch = &self.channels;
         let mut log = |topic, data: &[u8]| ch.log(topic, t, data);
-        if self.served.is_multiple_of(PATH_EVERY) {
-            self.encoder.path(&self.path, &mut log);
+        if let Some(path) = self
+            .path
+            .as_ref()
+            .filter(|_| self.served.is_multiple_of(PATH_EVERY))
+        {
+            self.encoder.path(path, &mut log);
         }
         self.encoder.row(r, true, &mut log);
         self.served += 1;

@@ -52,8 +52,7 @@ fn check_orphans() -> Result<(), CliError> {
 }
 
 fn check_run_clean(run_id: &str) -> Result<(), CliError> {
-    let id = u64::from_str_radix(run_id, 16)
-        .map_err(|_| CliError::Usage(format!("`{run_id}` is not a run id (16 hex digits)")))?;
+    let id = parse_run_id(run_id)?;
     let mut found: Vec<String> = quad_wire::host::processes_mentioning(run_id)
         .into_iter()
         .map(|(pid, cmd)| format!("process {pid}: {cmd}"))
@@ -70,4 +69,10 @@ fn check_run_clean(run_id: &str) -> Result<(), CliError> {
         "run {run_id}: {} things left behind",
         found.len()
     )))
+}
+
+/// A run id as `launch` prints it (16 hex digits).
+pub fn parse_run_id(run_id: &str) -> Result<u64, CliError> {
+    u64::from_str_radix(run_id, 16)
+        .map_err(|_| CliError::Usage(format!("`{run_id}` is not a run id (16 hex digits)")))
 }

@@ -9,6 +9,7 @@ pub mod compare;
 pub mod compare_latency;
 pub mod launch;
 pub mod live;
+pub mod observe;
 pub mod plot;
 pub mod sim;
 pub mod sweep;

@@ -228,3 +228,27 @@ fn a_run_that_fails_before_its_first_tick_prints_the_error_alone() {
         stderr(&o)
     );
 }
+
+/// `live RUN_ID`: a malformed id and a bad `--idle` are refused (exit 2),
+/// a run that is not flying is a failure naming it (exit 1), and the
+/// observer leaves nothing in shared memory.
+#[test]
+fn live_refuses_a_bad_run_id_and_names_a_run_that_is_not_flying() {
+    let _lock = e2e_tests::serial::shared();
+    let o = orchestrator(&["live", "not-hex"], LIMIT);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("not a run id"), "{}", stderr(&o));
+    let o = orchestrator(&["live", "0123456789abcdef", "--idle", "0"], LIMIT);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--idle"), "{}", stderr(&o));
+    let o = orchestrator(&["live", "0123456789abcdef", "--idle", "0.2"], LIMIT);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("run 0123456789abcdef: cannot watch it") && err.contains("telemetry"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+    let o = orchestrator(&["check-clean", "0123456789abcdef"], LIMIT);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+}
