@@ -8,8 +8,10 @@ use crate::trig;
 pub type AngleTrig = [(f64, f64); 3];
 
 /// sin and cos of the state's three angles: [`crate::trig::sin_cos3`], the
-/// bits of the `libm` crate's (docs/decisions.md I1).
-#[inline]
+/// bits of the `libm` crate's (docs/decisions.md I1). `#[inline(always)]`,
+/// like [`derivative`]: with the plant in one codegen unit the inliner would
+/// otherwise keep it out of [`crate::Plant::advance`]'s AVX2 build (issue 18).
+#[inline(always)]
 pub fn angle_trig(x: &State) -> AngleTrig {
     trig::sin_cos3([x[PHI], x[THETA], x[PSI]])
 }
@@ -41,13 +43,13 @@ pub fn angle_trig(x: &State) -> AngleTrig {
 /// Pure and allocation free.
 ///
 /// The sines and cosines are [`angle_trig`]'s (docs/decisions.md I1).
-#[inline]
+#[inline(always)]
 pub fn derivative(x: &State, u: &[f64; 4], omega: f64, d: &[f64; 6], c: &Coeffs) -> State {
     derivative_with_trig(x, &angle_trig(x), u, omega, d, c)
 }
 
 /// [`derivative`] with `trig = angle_trig(x)` given.
-#[inline]
+#[inline(always)]
 pub fn derivative_with_trig(
     x: &State,
     trig: &AngleTrig,

@@ -74,6 +74,21 @@ pub struct NoiseSnapshot {
     pub measurement_word_pos: u128,
 }
 
+/// Fill `out` with standard normal draws from `rng`, in order
+/// (`rand_distr::StandardNormal`, one after another: the values and the
+/// stream position are those of `out.len()` calls of `rng.sample`).
+///
+/// The only call of the sampler in the crate, kept out of line, so that the
+/// compiler inlines the ziggurat into this loop instead of calling it once
+/// per draw (issue 18: the 18 draws a tick). That needs the plant in one
+/// codegen unit (`[profile.release.package.plant]` of the workspace).
+#[inline(never)]
+fn standard_normals(rng: &mut ChaCha8Rng, out: &mut [f64]) {
+    for v in out {
+        *v = rng.sample(StandardNormal);
+    }
+}
+
 /// Seeded, deterministic noise source.
 #[derive(Debug, Clone)]
 pub struct Noise {
@@ -103,8 +118,9 @@ impl Noise {
     pub fn disturbance(&mut self) -> [f64; 6] {
         let mut d = [0.0; 6];
         if self.cfg.enabled {
-            for (di, s) in d.iter_mut().zip(self.cfg.disturbance_std.iter()) {
-                let n: f64 = self.dist_rng.sample(StandardNormal);
+            let mut n = [0.0; 6];
+            standard_normals(&mut self.dist_rng, &mut n);
+            for ((di, s), n) in d.iter_mut().zip(self.cfg.disturbance_std.iter()).zip(n) {
                 *di = s * n;
             }
         }
@@ -124,15 +140,18 @@ impl Noise {
         };
         if self.cfg.enabled {
             let c = self.cfg;
-            let rng = &mut self.meas_rng;
-            for (group, s) in [
+            let mut n = [0.0; 12];
+            standard_normals(&mut self.meas_rng, &mut n);
+            for ((group, s), n) in [
                 (&mut m.angles, c.angle_std_rad),
                 (&mut m.gyro, c.gyro_std_radps),
                 (&mut m.pos, c.pos_std_m),
                 (&mut m.vel, c.vel_std_mps),
-            ] {
-                for v in group.iter_mut() {
-                    let n: f64 = rng.sample(StandardNormal);
+            ]
+            .into_iter()
+            .zip(n.chunks_exact(3))
+            {
+                for (v, n) in group.iter_mut().zip(n) {
                     *v += s * n;
                 }
             }
@@ -303,6 +322,23 @@ mod tests {
             assert_eq!(a.disturbance(), b.disturbance());
             assert_eq!(a.measure(&x), b.measure(&x));
         }
+    }
+
+    #[test]
+    fn standard_normals_are_the_samplers_draws_in_order() {
+        // The batch is one `rng.sample(StandardNormal)` after another: the
+        // same values and the same stream position afterwards, across a
+        // ChaCha block refill (64 words; 200 draws take at least 200 words).
+        let mut a = ChaCha8Rng::seed_from_u64(5);
+        a.set_stream(MEASUREMENT_STREAM);
+        let mut b = a.clone();
+        let mut batch = [0.0; 200];
+        standard_normals(&mut a, &mut batch[..7]);
+        standard_normals(&mut a, &mut batch[7..]);
+        let one_by_one: Vec<f64> = (0..200).map(|_| b.sample(StandardNormal)).collect();
+        assert_eq!(batch.to_vec(), one_by_one);
+        assert_eq!(a.get_word_pos(), b.get_word_pos());
+        assert!(a.get_word_pos() >= 200);
     }
 
     #[test]
