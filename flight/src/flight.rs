@@ -127,14 +127,26 @@ impl Flight {
         self.tick
     }
 
-    /// One control tick; allocation-free.
+    /// One control tick; allocation-free. [`Flight::step_into`] into a new row.
     pub fn step(&mut self) -> Result<Row, FlightError> {
+        let mut row = Row::zeroed();
+        self.step_into(&mut row).map(|()| row)
+    }
+
+    /// One control tick, its row written into `row` (every field; on an
+    /// error the row of the failed tick is also in the error, as
+    /// [`Flight::step`] returns it). Allocation-free on the good path. [`fly`]
+    /// reuses one row for a whole flight: no row is built and then copied
+    /// into a result a tick (issue 18).
+    pub fn step_into(&mut self, row: &mut Row) -> Result<(), FlightError> {
         let k = self.tick;
         let t_s = tick_time(k, self.dt_s);
-        let truth = self.plant.state();
-        let meas = self.plant.measure();
-        let est = self.estimator.correct(&meas);
-        let reference = self.reference.eval(t_s);
+        row.tick = k;
+        row.t_s = t_s;
+        row.truth = self.plant.state();
+        row.meas = self.plant.measure();
+        row.est = self.estimator.correct(&row.meas);
+        row.reference = self.reference.eval(t_s);
         if self.swap.as_ref().is_some_and(|(at, _)| *at == k) {
             if let Some((_, mut next)) = self.swap.take() {
                 // The new law takes over the previous command and its Omega (C4).
@@ -142,33 +154,21 @@ impl Flight {
                 self.controller = next;
             }
         }
-        let cmd = self.controller.step(&est, &reference);
+        row.cmd = self.controller.step(&row.est, &row.reference);
         // `Omega(u_k)` with the nominal params (eq 2), as the controller keeps it for
         // the next tick: the bits of `quad_common::mixing::residual_omega(cmd.u, &params)`.
-        let omega = self.controller.snapshot().prev_omega;
-        self.estimator.propagate_with_omega(cmd.u, omega);
-        let advanced = self.plant.advance(cmd.u);
-        // The row is built where it is returned (no copy of it on the good path).
-        let row = || Row {
-            tick: k,
-            t_s,
-            truth,
-            meas,
-            est,
-            cmd,
-            omega,
-            reference,
-        };
-        match advanced {
+        row.omega = self.controller.snapshot().prev_omega;
+        self.estimator.propagate_with_omega(row.cmd.u, row.omega);
+        match self.plant.advance(row.cmd.u) {
             Ok(_) => {
                 self.tick += 1;
-                Ok(row())
+                Ok(())
             }
             Err(cause) => Err(FlightError {
                 tick: k + 1,
                 t_s: tick_time(k + 1, self.dt_s),
                 cause,
-                row: Some(Box::new(row())),
+                row: Some(Box::new(*row)),
             }),
         }
     }
@@ -180,9 +180,10 @@ impl Flight {
 /// complete, as the pipeline keeps it) and the error is returned.
 pub fn fly(cfg: &FlightConfig, record: &mut impl RowSink) -> Option<FlightError> {
     let mut f = Flight::new(cfg);
+    let mut row = Row::zeroed();
     for _ in 0..cfg.ticks() {
-        match f.step() {
-            Ok(ref r) => record.push(r),
+        match f.step_into(&mut row) {
+            Ok(()) => record.push(&row),
             Err(mut e) => {
                 if let Some(r) = e.row.take() {
                     record.push(&r);
@@ -205,6 +206,96 @@ pub fn run(cfg: &FlightConfig) -> (Vec<Row>, Option<FlightError>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::{load, parse_set, Overrides, Scenario};
+
+    fn cfg(sets: &[&str]) -> FlightConfig {
+        load(&Overrides {
+            scenario: Some(Scenario::A),
+            config_file: None,
+            sets: sets.iter().map(|s| parse_set(s).expect("set")).collect(),
+        })
+        .expect("config")
+    }
+
+    /// A row with every number NaN: a field `step_into` did not write stays NaN.
+    fn nan_row() -> Row {
+        let mut r = Row::zeroed();
+        r.tick = u64::MAX;
+        for v in r.truth.iter_mut().chain(&mut r.est.angles) {
+            *v = f64::NAN;
+        }
+        let m = &mut r.meas;
+        for v in m
+            .angles
+            .iter_mut()
+            .chain(&mut m.gyro)
+            .chain(&mut m.pos)
+            .chain(&mut m.vel)
+        {
+            *v = f64::NAN;
+        }
+        let e = &mut r.est;
+        for v in e
+            .rates
+            .iter_mut()
+            .chain(&mut e.angle_dot)
+            .chain(&mut e.accel_corr)
+        {
+            *v = f64::NAN;
+        }
+        for v in e.pos.iter_mut().chain(&mut e.vel) {
+            *v = f64::NAN;
+        }
+        let c = &mut r.cmd;
+        for v in c.u.iter_mut().chain(&mut c.sliding).chain(&mut c.angle_ref) {
+            *v = f64::NAN;
+        }
+        let q = &mut r.reference;
+        for v in q.pos.iter_mut().chain(&mut q.vel).chain(&mut q.acc) {
+            *v = f64::NAN;
+        }
+        r.t_s = f64::NAN;
+        r.omega = f64::NAN;
+        r
+    }
+
+    #[test]
+    fn step_into_writes_every_field_of_the_row_step_returns() {
+        // The paper-literal Jr diverges within the first second (docs/decisions.md P3).
+        for sets in [
+            &["controller=\"smc\""][..],
+            &["plant.params.paper_literal_jr=true"],
+        ] {
+            let c = cfg(sets);
+            let (mut a, mut b) = (Flight::new(&c), Flight::new(&c));
+            let mut row = nan_row();
+            for k in 0..c.ticks() {
+                let (x, y) = (a.step(), b.step_into(&mut row));
+                match (x, y) {
+                    (Ok(x), Ok(())) => assert_eq!(x, row, "{sets:?} tick {k}"),
+                    (Err(x), Err(y)) => {
+                        assert_eq!(x.row, y.row, "{sets:?}: the failed tick's row");
+                        assert_eq!(y.row.as_deref(), Some(&row));
+                        assert_eq!((x.tick, x.cause), (y.tick, y.cause));
+                        break;
+                    }
+                    (x, y) => panic!("{sets:?} tick {k}: {:?} vs {:?}", x.err(), y.err()),
+                }
+                row = nan_row();
+            }
+            // `fly` (one row reused) records what `step` returns.
+            let (rows, err) = run(&c);
+            let mut f = Flight::new(&c);
+            let want: Vec<Row> = (0..rows.len())
+                .map(|_| match f.step() {
+                    Ok(r) => r,
+                    Err(e) => *e.row.expect("the failed tick's row"),
+                })
+                .collect();
+            assert_eq!(rows, want, "{sets:?}");
+            assert_eq!(err.is_some(), sets[0].contains("literal"), "{sets:?}");
+        }
+    }
 
     #[test]
     fn the_error_text_is_unchanged_and_the_plant_error_is_its_source() {
