@@ -28,8 +28,8 @@
 //! the log thread (9.0 k at first, 4.4 k before it encoded in place) and
 //! 9.0 k on the compressing thread (26 k at first) at
 //! zstd level [`ZSTD_LEVEL`] in chunks of [`CHUNK_BYTES`] (with [`ZSTD_HASH_LOG`]
-//! and [`ZSTD_MIN_MATCH`]); 696 B/tick in
-//! `sim`, 745 in `launch` (with `/timing`). zstd's fast levels are not
+//! and [`ZSTD_MIN_MATCH`]); 700 B/tick in
+//! `sim`, 751-757 in `launch` (with `/timing`). zstd's fast levels are not
 //! monotonic on these records (random mantissas of doubles among
 //! repeated headers): -6 and -7 give larger files than -8 for more CPU.
 //!
