@@ -219,43 +219,31 @@ mod tests {
 
     /// A row with every number NaN: a field `step_into` did not write stays NaN.
     fn nan_row() -> Row {
+        const NAN: f64 = f64::NAN;
         let mut r = Row::zeroed();
-        r.tick = u64::MAX;
-        for v in r.truth.iter_mut().chain(&mut r.est.angles) {
-            *v = f64::NAN;
+        (r.tick, r.t_s, r.omega) = (u64::MAX, NAN, NAN);
+        r.truth.fill(NAN);
+        let (m, e, c, q) = (&mut r.meas, &mut r.est, &mut r.cmd, &mut r.reference);
+        for v in [
+            &mut m.angles,
+            &mut m.gyro,
+            &mut m.pos,
+            &mut m.vel,
+            &mut e.angles,
+            &mut e.rates,
+            &mut e.angle_dot,
+            &mut e.accel_corr,
+            &mut e.pos,
+            &mut e.vel,
+            &mut c.angle_ref,
+            &mut q.pos,
+            &mut q.vel,
+            &mut q.acc,
+        ] {
+            v.fill(NAN);
         }
-        let m = &mut r.meas;
-        for v in m
-            .angles
-            .iter_mut()
-            .chain(&mut m.gyro)
-            .chain(&mut m.pos)
-            .chain(&mut m.vel)
-        {
-            *v = f64::NAN;
-        }
-        let e = &mut r.est;
-        for v in e
-            .rates
-            .iter_mut()
-            .chain(&mut e.angle_dot)
-            .chain(&mut e.accel_corr)
-        {
-            *v = f64::NAN;
-        }
-        for v in e.pos.iter_mut().chain(&mut e.vel) {
-            *v = f64::NAN;
-        }
-        let c = &mut r.cmd;
-        for v in c.u.iter_mut().chain(&mut c.sliding).chain(&mut c.angle_ref) {
-            *v = f64::NAN;
-        }
-        let q = &mut r.reference;
-        for v in q.pos.iter_mut().chain(&mut q.vel).chain(&mut q.acc) {
-            *v = f64::NAN;
-        }
-        r.t_s = f64::NAN;
-        r.omega = f64::NAN;
+        c.u.fill(NAN);
+        c.sliding.fill(NAN);
         r
     }
 

@@ -147,15 +147,13 @@ impl<T> Receiver<T> {
     /// waiting producer once `refill` entries are free; how many there were.
     pub(crate) fn drain_with(&mut self, max: usize, mut f: impl FnMut(&T)) -> usize {
         let n = self.queue.slots().min(max);
-        let Ok(chunk) = self.queue.read_chunk(n) else {
+        let Some(chunk) = self.queue.read_chunk(n).ok().filter(|_| n > 0) else {
             return 0;
         };
         let (a, b) = chunk.as_slices();
         a.iter().chain(b).for_each(&mut f);
         chunk.commit_all();
-        if n > 0 {
-            self.wake_producer();
-        }
+        self.wake_producer();
         n
     }
 

@@ -26,7 +26,7 @@
 //! README's *Cutting the log's CPU*): the 3-D channels ([`Topic::SCENE`])
 //! at [`SCENE_RATE_HZ`] rather than every tick, 2.8 k for the encoding on
 //! the log thread (9.0 k at first, 4.4 k before it encoded in place) and
-//! 9.0 k on the compressing thread (26 k at first) at
+//! 8.4 k on the compressing thread (26 k at first) at
 //! zstd level [`ZSTD_LEVEL`] in chunks of [`CHUNK_BYTES`] (with [`ZSTD_HASH_LOG`]
 //! and [`ZSTD_MIN_MATCH`]); 700 B/tick in
 //! `sim`, 751-757 in `launch` (with `/timing`). zstd's fast levels are not

@@ -104,7 +104,10 @@ impl MessageDef {
     /// [`MessageDef::encode_f64`] for a message of `uint64` values.
     pub fn encode_u64(&self, tick: u64, values: &[u64], buf: &mut Vec<u8>) {
         debug_assert_eq!((self.kind, values.len()), (Kind::U64, self.fields.len()));
-        encode_tick(tick, buf);
+        buf.clear();
+        buf.resize(f64_message_len(0), 0);
+        let n = tick_into(tick, buf);
+        buf.truncate(n);
         for (i, &v) in values.iter().take(self.fields.len()).enumerate() {
             if v != 0 {
                 encode_key(i as u32 + 2, WireType::Varint, buf);
@@ -163,14 +166,6 @@ fn tick_into(tick: u64, out: &mut [u8]) -> usize {
     }
     out[at] = v as u8;
     at + 1
-}
-
-fn encode_tick(tick: u64, buf: &mut Vec<u8>) {
-    buf.clear();
-    if tick != 0 {
-        encode_key(1, WireType::Varint, buf);
-        encode_varint(tick, buf);
-    }
 }
 
 /// True state `x_k` of eq (3).
@@ -301,6 +296,15 @@ pub fn proto_text() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `tick` as prost writes field 1 (the reference of [`tick_into`]).
+    fn encode_tick(tick: u64, buf: &mut Vec<u8>) {
+        buf.clear();
+        if tick != 0 {
+            encode_key(1, WireType::Varint, buf);
+            encode_varint(tick, buf);
+        }
+    }
     use prost::Message;
 
     #[test]
