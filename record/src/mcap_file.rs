@@ -107,7 +107,10 @@ struct ChunkIndex {
 
 /// One chunk's message records as they are appended, with their index.
 struct Chunk {
+    /// The records are its first `len` bytes; what follows is room already
+    /// zeroed once (it is never shrunk, so a message is not zeroed first).
     records: Vec<u8>,
+    len: usize,
     /// Per channel (by id): (log time, offset in `records`) of its messages.
     index: Vec<Vec<(u64, u64)>>,
     /// First and last log time.
@@ -118,9 +121,15 @@ impl Chunk {
     fn new(bytes: usize, channels: usize) -> Self {
         Chunk {
             records: Vec::with_capacity(bytes + (64 << 10)),
+            len: 0,
             index: vec![Vec::new(); channels + 1],
             time: None,
         }
+    }
+
+    /// The message records.
+    fn bytes(&self) -> &[u8] {
+        &self.records[..self.len]
     }
 
     /// Append a message record whose data `fill` writes in place (into at
@@ -135,10 +144,13 @@ impl Chunk {
     ) {
         let (a, b) = self.time.unwrap_or((log_ns, log_ns));
         self.time = Some((a.min(log_ns), b.max(log_ns)));
-        let start = self.records.len();
+        let start = self.len;
         self.index[usize::from(channel)].push((log_ns, start as u64));
-        self.records.resize(start + MESSAGE_HEADER + max_len, 0);
-        let (h, data) = self.records[start..].split_at_mut(MESSAGE_HEADER);
+        let end = start + MESSAGE_HEADER + max_len;
+        if self.records.len() < end {
+            self.records.resize(end, 0);
+        }
+        let (h, data) = self.records[start..end].split_at_mut(MESSAGE_HEADER);
         let len = fill(data).min(max_len);
         // The record's header: opcode, length, channel, sequence, log and
         // publish time.
@@ -148,7 +160,7 @@ impl Chunk {
         h[11..15].copy_from_slice(&sequence.to_le_bytes());
         h[15..23].copy_from_slice(&log_ns.to_le_bytes());
         h[23..31].copy_from_slice(&log_ns.to_le_bytes());
-        self.records.truncate(start + MESSAGE_HEADER + len);
+        self.len = start + MESSAGE_HEADER + len;
     }
 }
 
@@ -295,7 +307,7 @@ impl<W: Write + Send + 'static> Writer<W> {
         }
         self.chunk
             .push_with(channel, sequence, log_ns, max_len, fill);
-        if self.chunk.records.len() >= self.chunk_bytes {
+        if self.chunk.len >= self.chunk_bytes {
             self.ship()?;
         }
         Ok(())
@@ -450,15 +462,15 @@ impl<W: Write> File<W> {
         };
         self.compressed.clear();
         self.zstd
-            .compress_to_buffer(&c.records, &mut self.compressed)?;
+            .compress_to_buffer(c.bytes(), &mut self.compressed)?;
         let mut b = std::mem::take(&mut self.scratch);
         b.clear();
         let compressed = &self.compressed;
         record(&mut b, op::CHUNK, |b| {
             u64le(b, start_ns);
             u64le(b, end_ns);
-            u64le(b, c.records.len() as u64);
-            u32le(b, crc32fast::hash(&c.records));
+            u64le(b, c.len as u64);
+            u32le(b, crc32fast::hash(c.bytes()));
             bytes32(b, b"zstd");
             u64le(b, compressed.len() as u64);
         });
@@ -500,9 +512,9 @@ impl<W: Write> File<W> {
             message_indexes,
             message_index_length: (b.len() - indexes_at) as u64,
             compressed: compressed.len() as u64,
-            uncompressed: c.records.len() as u64,
+            uncompressed: c.len as u64,
         });
-        c.records.clear();
+        c.len = 0;
         let c = std::mem::take(&mut self.compressed);
         let r = (self.put_data(&b[..indexes_at]))
             .and_then(|()| self.put_data(&c))

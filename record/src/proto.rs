@@ -63,7 +63,10 @@ impl MessageDef {
     /// [`MessageDef::encode_f64`] in place: the message at the start of
     /// `out` (at least [`f64_message_len`] of the values long, or the
     /// encoding stops short), and the bytes it took. This is how
-    /// `flight.mcap` writes a message straight into its open chunk.
+    /// `flight.mcap` writes a message straight into its open chunk. Inlined,
+    /// so that at a call with an array the loop unrolls with its keys
+    /// known.
+    #[inline(always)]
     pub fn encode_f64_into(&self, tick: u64, values: &[f64], out: &mut [u8]) -> usize {
         debug_assert_eq!((self.kind, values.len()), (Kind::F64, self.fields.len()));
         let values = &values[..values.len().min(self.fields.len()).min(MAX_VALUES)];
@@ -74,28 +77,22 @@ impl MessageDef {
         let base = out.as_mut_ptr();
         for (i, v) in values.iter().enumerate() {
             let bits = v.to_bits();
-            if bits != 0 {
-                let key = ((i as u32 + 2) << 3) | WireType::SixtyFourBit as u32;
-                // SAFETY: `out` holds at least `11 + 10 n` bytes (checked
-                // above); the tick took at most 11 and each value before
-                // this one at most 10 (a key of at most 2 bytes, field
-                // numbers below 2048 by `MAX_VALUES`, and 8), so the at
-                // most 10 written here are inside `out`.
-                unsafe {
-                    if key < 0x80 {
-                        *base.add(at) = key as u8;
-                        at += 1;
-                    } else {
-                        *base.add(at) = (key as u8) | 0x80;
-                        *base.add(at + 1) = (key >> 7) as u8;
-                        at += 2;
-                    }
-                    base.add(at)
-                        .cast::<[u8; 8]>()
-                        .write_unaligned(bits.to_le_bytes());
-                }
-                at += 8;
+            let (key, key_len) = f64_key(i);
+            // SAFETY: `out` holds at least `11 + 10 n` bytes (checked
+            // above); the tick took at most 11 and each value before this
+            // one at most 10 (a key of at most 2 bytes, field numbers below
+            // 2048 by `MAX_VALUES`, and 8), so the 2 + 8 bytes written from
+            // `at` here (the key's 2, of which the value overwrites the
+            // second when the key has one) are inside `out`.
+            unsafe {
+                base.add(at).cast::<[u8; 2]>().write_unaligned(key);
+                base.add(at + key_len)
+                    .cast::<[u8; 8]>()
+                    .write_unaligned(bits.to_le_bytes());
             }
+            // Written always, kept unless `+0.0` (proto3 leaves it out):
+            // no branch on the value.
+            at += (key_len + 8) * usize::from(bits != 0);
         }
         debug_assert!(at <= f64_message_len(values.len()));
         at
@@ -149,6 +146,18 @@ const MAX_VALUES: usize = 2046;
 /// (field numbers below 2048) and 8.
 pub const fn f64_message_len(n: usize) -> usize {
     11 + 10 * n
+}
+
+/// The key of the `i`-th value (field `i + 2`, wire type 64-bit) as
+/// protobuf's varint, in two bytes, and how many of them it takes.
+#[inline(always)]
+fn f64_key(i: usize) -> ([u8; 2], usize) {
+    let key = ((i as u32 + 2) << 3) | WireType::SixtyFourBit as u32;
+    if key < 0x80 {
+        ([key as u8, 0], 1)
+    } else {
+        ([(key as u8) | 0x80, (key >> 7) as u8], 2)
+    }
 }
 
 /// `tick` as field 1 (a varint) at the start of `out` (at least 11 bytes;
