@@ -19,6 +19,10 @@ use serde::{Deserialize, Serialize};
 use crate::flight::Row;
 use quad_common::idx;
 
+mod settle;
+
+use settle::{pruning_band, BlockRow, SettleStack, BLOCK, T};
+
 /// Metrics of one channel. `None` (JSON `null`) where the metric does not apply.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ChannelMetrics {
@@ -248,58 +252,6 @@ pub fn table(m: &Metrics, task: Task) -> String {
     s
 }
 
-/// Suffix maxima of `|e|` of one channel above its current band:
-/// `(index, |e|, t of the next row)`, `|e|` strictly decreasing from bottom
-/// to top (see [`Accumulator`]). The band only grows (the scale is a running
-/// max), so what falls below it can never be the last excursion and is
-/// pruned; the stack stays small (`O(log n)` for noisy errors; at worst as
-/// long as a strictly decreasing run of errors above the band).
-#[derive(Debug, Clone)]
-struct SettleStack {
-    stack: Vec<(u64, f64, f64)>,
-    /// The largest band the stack was pruned at: every entry lies above it,
-    /// so a tick whose band is not larger has nothing to prune.
-    pruned: f64,
-}
-
-impl SettleStack {
-    fn new() -> Self {
-        SettleStack {
-            stack: Vec::with_capacity(64),
-            pruned: f64::NEG_INFINITY,
-        }
-    }
-
-    /// Row `n` with `|e| = a` at time `t_s`, against the band `0.02 scale`.
-    #[inline]
-    fn push(&mut self, n: u64, a: f64, t_s: f64, scale: f64) {
-        if let Some(top) = self.stack.last_mut() {
-            if top.0 + 1 == n {
-                top.2 = t_s;
-            }
-        }
-        // A NaN band compares false with everything: keep every candidate then.
-        let band = 0.02 * scale;
-        let band = if band.is_nan() {
-            f64::NEG_INFINITY
-        } else {
-            band
-        };
-        if band > self.pruned {
-            while self.stack.last().is_some_and(|top| top.1 <= band) {
-                self.stack.pop();
-            }
-            self.pruned = band;
-        }
-        if a > band {
-            while self.stack.last().is_some_and(|top| top.1 <= a) {
-                self.stack.pop();
-            }
-            self.stack.push((n, a, f64::NAN));
-        }
-    }
-}
-
 /// Value and reference of the six channels of a row ([`channel`] of each).
 #[inline(always)]
 fn channels6(r: &Row) -> ([f64; 6], [f64; 6]) {
@@ -318,11 +270,13 @@ fn channels6(r: &Row) -> ([f64; 6], [f64; 6]) {
 }
 
 /// The metrics of a flight computed while its rows stream in: constant
-/// memory (a ring of one second of errors and a small stack per channel),
-/// exactly the bits of [`compute`] on the same rows (each channel's sums in
-/// the same order). The running figures are kept channel by channel in
-/// arrays (one loop over the six channels a row) and the ring holds the six
-/// `|e|` of a row side by side (one 48-byte write a row).
+/// memory (a block of the last rows, a ring of one second of errors and a
+/// small stack per channel), exactly the bits of [`compute`] on the same
+/// rows (each channel's sums in the same order). The running figures are
+/// kept channel by channel in arrays (one loop over the six channels a
+/// row); a row's six `|e|` and its time go side by side into a block of
+/// [`BLOCK`] rows, which, once full, goes into the ring and the settling
+/// stacks at once (issue 18: the stacks' work and the ring's once a block).
 #[derive(Debug, Clone)]
 pub struct Accumulator {
     dt_s: f64,
@@ -337,7 +291,10 @@ pub struct Accumulator {
     sum_sq: [f64; 6],
     max_abs: [f64; 6],
     stacks: [SettleStack; 6],
-    /// `|e|` of the last `ring.len()` rows; `ring_next` is the oldest.
+    /// The rows since the last full block (`block_len` of them): `|e|` and time.
+    block: [BlockRow; BLOCK],
+    block_len: usize,
+    /// `|e|` of the last `ring.len()` rows before the block; `ring_next` is the oldest.
     ring: Vec<[f64; 6]>,
     ring_next: usize,
     tv: [f64; 4],
@@ -360,6 +317,8 @@ impl Accumulator {
             sum_sq: [0.0; 6],
             max_abs: [0.0; 6],
             stacks: std::array::from_fn(|_| SettleStack::new()),
+            block: [[0.0; 8]; BLOCK],
+            block_len: 0,
             ring: vec![[0.0; 6]; window.max(1)],
             ring_next: 0,
             tv: [0.0; 4],
@@ -403,7 +362,7 @@ impl Accumulator {
             self.y0 = y;
             self.r0 = yr;
         }
-        let mut a = [0.0; 6];
+        let mut a: BlockRow = [0.0; 8];
         for c in 0..6 {
             let e = y[c] - yr[c];
             self.r_end[c] = yr[c];
@@ -415,18 +374,11 @@ impl Accumulator {
             a[c] = e.abs();
             self.max_abs[c] = self.max_abs[c].max(a[c]);
         }
-        for (c, &ac) in a.iter().enumerate() {
-            let scale = self.scale(c);
-            self.stacks[c].push(self.n, ac, r.t_s, scale);
-        }
-        // A compare, not `% len` (no integer division a row).
-        if let Some(slot) = self.ring.get_mut(self.ring_next) {
+        a[T] = r.t_s;
+        if let Some(slot) = self.block.get_mut(self.block_len) {
             *slot = a;
         }
-        self.ring_next += 1;
-        if self.ring_next >= self.ring.len() {
-            self.ring_next = 0;
-        }
+        self.block_len += 1;
         if let Some(p) = self.prev_u {
             for (i, t) in self.tv.iter_mut().enumerate() {
                 *t += (r.cmd.u[i] - p[i]).abs();
@@ -434,6 +386,32 @@ impl Accumulator {
         }
         self.prev_u = Some(r.cmd.u);
         self.n += 1;
+        if self.block_len >= BLOCK {
+            self.flush_block();
+        }
+    }
+
+    /// The full block into the ring and the settling stacks (the band of
+    /// each channel's scale now: no larger than the final one).
+    #[inline(never)]
+    fn flush_block(&mut self) {
+        let rows = &self.block[..self.block_len.min(BLOCK)];
+        let n0 = self.n - rows.len() as u64;
+        for c in 0..6 {
+            let band = pruning_band(self.scale(c));
+            self.stacks[c].merge(n0, rows, c, band);
+        }
+        // A compare, not `% len` (no integer division a row).
+        for r in rows {
+            if let Some(slot) = self.ring.get_mut(self.ring_next) {
+                slot.copy_from_slice(&r[..6]);
+            }
+            self.ring_next += 1;
+            if self.ring_next >= self.ring.len() {
+                self.ring_next = 0;
+            }
+        }
+        self.block_len = 0;
     }
 
     /// Channel `c`'s metrics of the rows so far, bit-identical to [`channel_metrics`].
@@ -446,14 +424,8 @@ impl Accumulator {
         let settling_time_s = if scale < MIN_SCALE {
             None
         } else {
-            let band = 0.02 * scale;
-            let last = self.stacks[c].stack.iter().rev().find(|s| s.1 > band);
-            match last {
-                _ if band.is_nan() => Some(0.0),
-                None => Some(0.0),
-                Some(s) if s.0 + 1 >= n => None,
-                Some(s) => Some(s.2),
-            }
+            let pending = &self.block[..self.block_len.min(BLOCK)];
+            self.stacks[c].settling_time(pending, c, n, 0.02 * scale)
         };
         let step = self.r_end[c] - self.y0[c];
         let overshoot_pct = if step.abs() < MIN_SCALE {
@@ -475,9 +447,17 @@ impl Accumulator {
             .min((n_us / 10).max(1))
             .max(1);
         let w = self.ring.len();
-        // The last `tail` values, oldest first (tail <= w and tail <= n).
-        let sum = (0..tail)
-            .map(|i| self.ring[(self.ring_next + w - tail + i) % w][c])
+        // The last `tail` values, oldest first (tail <= w and tail <= n):
+        // those before the block from the ring, then the block's.
+        let pending = &self.block[..self.block_len.min(BLOCK)];
+        let from_ring = tail.saturating_sub(pending.len());
+        let sum = (0..from_ring)
+            .map(|i| self.ring[(self.ring_next + w - from_ring + i) % w][c])
+            .chain(
+                pending[pending.len() - (tail - from_ring)..]
+                    .iter()
+                    .map(|r| r[c]),
+            )
             .sum::<f64>();
         ChannelMetrics {
             settling_time_s,
@@ -577,6 +557,58 @@ mod tests {
                     &compute(p, dt),
                     &streamed(p, dt),
                     &format!("{what}, first {n}"),
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn every_prefix_across_block_boundaries_gives_the_definitions_bits() {
+        // Noisy errors on six channels with growing reference ranges, late
+        // bumps, runs of decreasing errors longer than a block, a NaN row and
+        // exact ties: every prefix length up to five blocks and a half, so
+        // that the last excursion falls in the unmerged rows, on a block's
+        // last row, on the first row after it, and in the stacks.
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut noise = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let mut rows = Vec::new();
+        for k in 0..(5 * BLOCK as u64 + BLOCK as u64 / 2) {
+            let mut r = Row::zeroed();
+            r.tick = k;
+            r.t_s = k as f64 * 1e-2;
+            r.cmd.u = [noise(), noise(), noise(), noise()];
+            let decay = (-(k as f64) / 40.0).exp();
+            r.truth[idx::PHI] = decay + 1e-3 * noise();
+            r.truth[idx::THETA] = if (100..200).contains(&k) {
+                0.5 - k as f64 * 1e-3
+            } else {
+                0.0
+            };
+            // Excursions on the last row of the first three blocks, none in
+            // the fourth, one on the first row of the fifth.
+            r.cmd.angle_ref[2] = if k < 10 { 0.0 } else { 1.0 };
+            let b = BLOCK as u64;
+            let bump = (k % b == b - 1 && k < 3 * b) || k == 4 * b;
+            r.truth[idx::PSI] = r.cmd.angle_ref[2] + if bump { 0.3 } else { 0.0 };
+            r.truth[idx::Z] = 1e-3 * noise();
+            r.truth[idx::X] = if k == 150 { f64::NAN } else { 0.01 * noise() };
+            r.truth[idx::Y] = if k % 2 == 0 { 0.25 } else { -0.25 };
+            r.cmd.angle_ref[1] = if k > 250 { 0.4 } else { 0.0 };
+            r.reference.pos[0] = if k > 300 { 1.0 } else { 0.0 };
+            rows.push(r);
+        }
+        for dt in [1e-2, 0.25] {
+            for n in 0..=rows.len() {
+                let p = &rows[..n];
+                assert_same_bits(
+                    &compute(p, dt),
+                    &streamed(p, dt),
+                    &format!("dt {dt}, first {n}"),
                 );
             }
         }
