@@ -147,9 +147,9 @@ pub struct PlantSnapshot {
 }
 
 /// The body of [`Plant::advance`], expanded once for the baseline CPU and
-/// once in an AVX2 function: a macro, not a function, so that the
-/// right-hand side's closure is defined inside each (a closure inherits its
-/// function's target features; issue 18).
+/// once in an AVX2 function, the integrator and the right-hand side
+/// ([`dynamics::HeldRhs`], `#[inline(always)]`) inlined into each, so
+/// compiled with its target features (issue 18).
 macro_rules! advance_body {
     ($plant:ident, $u:ident) => {{
         let omega = mixing::residual_omega($u, &$plant.params);
@@ -159,7 +159,12 @@ macro_rules! advance_body {
         // tick before computed them at the same angles): with the kernels
         // vectorised, computing them again costs less than keeping and
         // comparing a cache (issue 18, callgrind). The same bits either way.
-        let f = |x: &State| dynamics::derivative(x, &$u, omega, &d, &c);
+        let f = dynamics::HeldRhs {
+            u: $u,
+            omega,
+            d,
+            c: &c,
+        };
         let t_end = ($plant.ticks + 1) as f64 * $plant.dt_s;
         let (x_new, stats) = match $plant.integrator.kind {
             IntegratorKind::Rk4 => (
@@ -305,16 +310,49 @@ impl Plant {
     }
 }
 
-/// First component of `x` that is non-finite or out of bounds.
-fn check_bounds(x: &State, t_s: f64) -> Result<(), PlantError> {
-    for i in 0..12 {
-        let v = x[i];
-        let limit = match i {
+/// The bound of `|x_i|` of each state component (eq 3 order).
+const LIMITS: [f64; 12] = {
+    let mut l = [0.0; 12];
+    let mut i = 0;
+    while i < 12 {
+        l[i] = match i {
             PHI | THETA | PSI => MAX_ABS_ANGLE_RAD,
             PHIDOT | THETADOT | PSIDOT => MAX_ABS_RATE_RADPS,
             Z | X | Y => MAX_ABS_POS_M,
             _ => MAX_ABS_VEL_MPS,
         };
+        i += 1;
+    }
+    l
+};
+
+/// `true` when every component of `x` is within its bound (a NaN is not):
+/// one comparison a component and no branch, so that the tick's check is a
+/// few vector instructions (issue 18); [`check_bounds`] names the culprit.
+#[inline(always)]
+fn within_bounds(x: &State) -> bool {
+    let mut ok = true;
+    for (v, limit) in x.iter().zip(LIMITS) {
+        ok &= v.abs() <= limit;
+    }
+    ok
+}
+
+/// First component of `x` that is non-finite or out of bounds.
+#[inline(always)]
+fn check_bounds(x: &State, t_s: f64) -> Result<(), PlantError> {
+    if within_bounds(x) {
+        return Ok(());
+    }
+    out_of_bounds(x, t_s)
+}
+
+/// [`check_bounds`] of a state that is not [`within_bounds`].
+#[cold]
+#[inline(never)]
+fn out_of_bounds(x: &State, t_s: f64) -> Result<(), PlantError> {
+    for (i, limit) in LIMITS.into_iter().enumerate() {
+        let v = x[i];
         if !v.is_finite() || v.abs() > limit {
             return Err(PlantError::Diverged {
                 t_s,

@@ -239,3 +239,39 @@ fn the_avx2_build_of_advance_gives_the_baseline_bits() {
         assert!(base.x[PHI].abs() < 0.5, "{kind:?}: phi {}", base.x[PHI]);
     }
 }
+
+#[test]
+fn the_bounds_check_fails_exactly_where_a_component_is_out_and_names_the_first() {
+    let t_s = 0.5;
+    let inside = State::from_fn(|i, _| LIMITS[i] * if i % 2 == 0 { 1.0 } else { -1.0 });
+    assert!(within_bounds(&inside), "|x_i| = limit is inside");
+    assert_eq!(check_bounds(&inside, t_s), Ok(()));
+    for i in 0..12 {
+        for bad in [
+            LIMITS[i].next_up(),
+            -LIMITS[i].next_up(),
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+        ] {
+            let mut x = inside;
+            x[i] = bad;
+            // A second culprit after the first: the first is named.
+            if i < 11 {
+                x[11] = f64::NAN;
+            }
+            assert!(!within_bounds(&x), "component {i} = {bad}");
+            match check_bounds(&x, t_s) {
+                Err(PlantError::Diverged {
+                    t_s: t,
+                    what,
+                    value,
+                }) => {
+                    assert_eq!((t, what), (t_s, STATE_NAMES[i]), "component {i} = {bad}");
+                    assert_eq!(value.to_bits(), bad.to_bits());
+                }
+                other => panic!("component {i} = {bad}: {other:?}"),
+            }
+        }
+    }
+}
