@@ -48,26 +48,6 @@ pub fn derivative(x: &State, u: &[f64; 4], omega: f64, d: &[f64; 6], c: &Coeffs)
     derivative_with_trig(x, &angle_trig(x), u, omega, d, c)
 }
 
-/// The plant's right-hand side over one tick, [`derivative`] with `u`,
-/// `Omega` and the disturbance held (the zero-order hold of
-/// docs/decisions.md I1), for the integrators. A type, not a closure, so
-/// that its `#[inline(always)]` evaluation inlines into every stage of
-/// [`crate::Plant::advance`]'s AVX2 build (issue 18).
-#[derive(Debug, Clone, Copy)]
-pub struct HeldRhs<'a> {
-    pub u: [f64; 4],
-    pub omega: f64,
-    pub d: [f64; 6],
-    pub c: &'a Coeffs,
-}
-
-impl crate::integrate::Rhs<12> for HeldRhs<'_> {
-    #[inline(always)]
-    fn eval(&mut self, x: &State) -> State {
-        derivative(x, &self.u, self.omega, &self.d, self.c)
-    }
-}
-
 /// [`derivative`] with `trig = angle_trig(x)` given.
 #[inline(always)]
 pub fn derivative_with_trig(

@@ -106,39 +106,18 @@ impl fmt::Display for IntegrateError {
 
 impl std::error::Error for IntegrateError {}
 
-/// The right-hand side `f` of an autonomous ODE `x' = f(x)`: any
-/// `FnMut(&x) -> x'`, or a type of its own whose `eval` is
-/// `#[inline(always)]` (the plant's, [`crate::dynamics::Rhs`]): a closure's
-/// body is a function of its own that the compiler calls at each of the
-/// seven stages of a Dormand-Prince step, where a method that must inline
-/// runs in the integrator's registers (issue 18).
-pub trait Rhs<const N: usize> {
-    /// `f(x)`.
-    fn eval(&mut self, x: &SVector<f64, N>) -> SVector<f64, N>;
-}
-
-impl<const N: usize, F> Rhs<N> for F
-where
-    F: FnMut(&SVector<f64, N>) -> SVector<f64, N>,
-{
-    #[inline(always)]
-    fn eval(&mut self, x: &SVector<f64, N>) -> SVector<f64, N> {
-        self(x)
-    }
-}
-
 /// One classical fourth-order Runge-Kutta step of length `h` [s] for the
 /// autonomous ODE `x' = f(x)`. Local error `O(h^5)`, global `O(h^4)`.
 /// The alternative integrator of docs/decisions.md I1 (`kind = "rk4"`).
 #[inline]
 pub fn rk4_step<const N: usize, F>(mut f: F, x: &SVector<f64, N>, h: f64) -> SVector<f64, N>
 where
-    F: Rhs<N>,
+    F: FnMut(&SVector<f64, N>) -> SVector<f64, N>,
 {
-    let k1 = f.eval(x);
-    let k2 = f.eval(&(x + k1 * (0.5 * h)));
-    let k3 = f.eval(&(x + k2 * (0.5 * h)));
-    let k4 = f.eval(&(x + k3 * h));
+    let k1 = f(x);
+    let k2 = f(&(x + k1 * (0.5 * h)));
+    let k3 = f(&(x + k2 * (0.5 * h)));
+    let k4 = f(&(x + k3 * h));
     x + (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0)
 }
 
@@ -188,6 +167,9 @@ const FAC_MAX: f64 = 5.0;
 /// operations and their order are those of the vector expressions they
 /// replace, `x + (k1 a1 + k2 a2 + ...) h` summed left to right, so the bits
 /// are the same (Rust never contracts `a * b + c` into an FMA).
+/// `#[inline(always)]`, as [`error_norm`]: with `#[inline]` alone the
+/// inliner may leave them out of [`crate::Plant::advance`]'s AVX2 build,
+/// and a tick costs 90 instructions more (issue 18, callgrind).
 #[inline(always)]
 fn dopri5_trial<const N: usize, F>(
     f: &mut F,
@@ -196,35 +178,35 @@ fn dopri5_trial<const N: usize, F>(
     h: f64,
 ) -> (SVector<f64, N>, SVector<f64, N>, SVector<f64, N>)
 where
-    F: Rhs<N>,
+    F: FnMut(&SVector<f64, N>) -> SVector<f64, N>,
 {
     let mut s = SVector::<f64, N>::zeros();
     let h21 = h * A21;
     for i in 0..N {
         s[i] = x[i] + k1[i] * h21;
     }
-    let k2 = f.eval(&s);
+    let k2 = f(&s);
     for i in 0..N {
         s[i] = x[i] + (k1[i] * A31 + k2[i] * A32) * h;
     }
-    let k3 = f.eval(&s);
+    let k3 = f(&s);
     for i in 0..N {
         s[i] = x[i] + (k1[i] * A41 + k2[i] * A42 + k3[i] * A43) * h;
     }
-    let k4 = f.eval(&s);
+    let k4 = f(&s);
     for i in 0..N {
         s[i] = x[i] + (k1[i] * A51 + k2[i] * A52 + k3[i] * A53 + k4[i] * A54) * h;
     }
-    let k5 = f.eval(&s);
+    let k5 = f(&s);
     for i in 0..N {
         s[i] = x[i] + (k1[i] * A61 + k2[i] * A62 + k3[i] * A63 + k4[i] * A64 + k5[i] * A65) * h;
     }
-    let k6 = f.eval(&s);
+    let k6 = f(&s);
     let mut y = SVector::<f64, N>::zeros();
     for i in 0..N {
         y[i] = x[i] + (k1[i] * B1 + k3[i] * B3 + k4[i] * B4 + k5[i] * B5 + k6[i] * B6) * h;
     }
-    let k7 = f.eval(&y);
+    let k7 = f(&y);
     let mut err = SVector::<f64, N>::zeros();
     for i in 0..N {
         err[i] = (k1[i] * E1 + k3[i] * E3 + k4[i] * E4 + k5[i] * E5 + k6[i] * E6 + k7[i] * E7) * h;
@@ -270,7 +252,7 @@ pub fn dopri5_step<const N: usize, F>(
     cfg: &IntegratorConfig,
 ) -> Result<(SVector<f64, N>, StepStats), IntegrateError>
 where
-    F: Rhs<N>,
+    F: FnMut(&SVector<f64, N>) -> SVector<f64, N>,
 {
     if !(dt.is_finite() && dt > 0.0) {
         return Err(IntegrateError::BadTick { dt_s: dt });
@@ -278,7 +260,7 @@ where
     let mut stats = StepStats::default();
     let mut t = 0.0_f64;
     let mut y = *x;
-    let mut k1 = f.eval(&y);
+    let mut k1 = f(&y);
     let mut h = dt;
     let mut just_rejected = false;
     let h_min = 1e-12 * dt;

@@ -147,9 +147,9 @@ pub struct PlantSnapshot {
 }
 
 /// The body of [`Plant::advance`], expanded once for the baseline CPU and
-/// once in an AVX2 function, the integrator and the right-hand side
-/// ([`dynamics::HeldRhs`], `#[inline(always)]`) inlined into each, so
-/// compiled with its target features (issue 18).
+/// once in an AVX2 function: a macro, not a function, so that the
+/// right-hand side's closure is defined inside each (a closure inherits its
+/// function's target features; issue 18).
 macro_rules! advance_body {
     ($plant:ident, $u:ident) => {{
         let omega = mixing::residual_omega($u, &$plant.params);
@@ -159,12 +159,7 @@ macro_rules! advance_body {
         // tick before computed them at the same angles): with the kernels
         // vectorised, computing them again costs less than keeping and
         // comparing a cache (issue 18, callgrind). The same bits either way.
-        let f = dynamics::HeldRhs {
-            u: $u,
-            omega,
-            d,
-            c: &c,
-        };
+        let f = |x: &State| dynamics::derivative(x, &$u, omega, &d, &c);
         let t_end = ($plant.ticks + 1) as f64 * $plant.dt_s;
         let (x_new, stats) = match $plant.integrator.kind {
             IntegratorKind::Rk4 => (
