@@ -167,7 +167,10 @@ const FAC_MAX: f64 = 5.0;
 /// operations and their order are those of the vector expressions they
 /// replace, `x + (k1 a1 + k2 a2 + ...) h` summed left to right, so the bits
 /// are the same (Rust never contracts `a * b + c` into an FMA).
-#[inline]
+/// `#[inline(always)]`, as [`error_norm`]: with `#[inline]` alone the
+/// inliner may leave them out of [`crate::Plant::advance`]'s AVX2 build,
+/// and a tick costs 90 instructions more (issue 18, callgrind).
+#[inline(always)]
 fn dopri5_trial<const N: usize, F>(
     f: &mut F,
     x: &SVector<f64, N>,
@@ -212,7 +215,7 @@ where
 }
 
 /// Standard RMS error norm `sqrt(mean((e_i / (atol + rtol max(|x_i|, |y_i|)))^2))`.
-#[inline]
+#[inline(always)]
 fn error_norm<const N: usize>(
     e: &SVector<f64, N>,
     x: &SVector<f64, N>,

@@ -305,16 +305,49 @@ impl Plant {
     }
 }
 
-/// First component of `x` that is non-finite or out of bounds.
-fn check_bounds(x: &State, t_s: f64) -> Result<(), PlantError> {
-    for i in 0..12 {
-        let v = x[i];
-        let limit = match i {
+/// The bound of `|x_i|` of each state component (eq 3 order).
+const LIMITS: [f64; 12] = {
+    let mut l = [0.0; 12];
+    let mut i = 0;
+    while i < 12 {
+        l[i] = match i {
             PHI | THETA | PSI => MAX_ABS_ANGLE_RAD,
             PHIDOT | THETADOT | PSIDOT => MAX_ABS_RATE_RADPS,
             Z | X | Y => MAX_ABS_POS_M,
             _ => MAX_ABS_VEL_MPS,
         };
+        i += 1;
+    }
+    l
+};
+
+/// `true` when every component of `x` is within its bound (a NaN is not):
+/// one comparison a component and no branch, so that the tick's check is a
+/// few vector instructions (issue 18); [`check_bounds`] names the culprit.
+#[inline(always)]
+fn within_bounds(x: &State) -> bool {
+    let mut ok = true;
+    for (v, limit) in x.iter().zip(LIMITS) {
+        ok &= v.abs() <= limit;
+    }
+    ok
+}
+
+/// First component of `x` that is non-finite or out of bounds.
+#[inline(always)]
+fn check_bounds(x: &State, t_s: f64) -> Result<(), PlantError> {
+    if within_bounds(x) {
+        return Ok(());
+    }
+    out_of_bounds(x, t_s)
+}
+
+/// [`check_bounds`] of a state that is not [`within_bounds`].
+#[cold]
+#[inline(never)]
+fn out_of_bounds(x: &State, t_s: f64) -> Result<(), PlantError> {
+    for (i, limit) in LIMITS.into_iter().enumerate() {
+        let v = x[i];
         if !v.is_finite() || v.abs() > limit {
             return Err(PlantError::Diverged {
                 t_s,
