@@ -20,11 +20,10 @@ write. It prints one table:
   connected that subscribes to every channel and never reads (`--rt-runs`
   runs each, interleaved; the client needs `websockets`, which the
   project's `python[test]` installs: run the script with `.venv/bin/python`;
-  without it that row is left out), each with how many of its misses
-  `latency.json` does not put down to the machine (`late_ticks_by_cause`):
-  the VM stalls every core now and then, so the total moves from run to run
-  with the machine; the misses the pipeline or the record could cause are
-  the others. Target: no added misses.
+  without it that row is left out), each with its misses' causes as
+  `latency.json` gives them (`late_ticks_by_cause`: the machine, when the
+  stall probe has a core to watch from; a stall of a pipeline core; a
+  stage's overrun; unexplained). Target: no added misses.
 
 Runs with and without the log are interleaved so that a change of the
 machine's load hits both alike. Every output folder is removed afterwards.
@@ -107,10 +106,10 @@ def watch_stderr(stderr: IO[str], found: list[str], lines: list[str]) -> None:
             found.append(m.group(1))
 
 
-def realtime(binary: Path, tmp: Path, mode: str) -> tuple[int, int]:
-    """Deadline misses of a 1 kHz real-time launch, and how many of them
-    `latency.json` does not put down to the machine (`late_ticks_by_cause`:
-    a pipeline core's own stall, a stage's overrun, or unexplained).
+def realtime(binary: Path, tmp: Path, mode: str) -> str:
+    """Deadline misses of a 1 kHz real-time launch, with their causes as
+    `latency.json` gives them (`late_ticks_by_cause.deadline_misses`), e.g.
+    `23 (machine 0, core 20, stage 3, unexplained 0)`.
 
     `mode`: `log`, `nolog` or `live` (the log and a client that never reads).
     """
@@ -143,8 +142,11 @@ def realtime(binary: Path, tmp: Path, mode: str) -> tuple[int, int]:
         raise SystemExit(f"no live view address printed:\n{''.join(lines)}")
     lat = json.loads((out / "latency.json").read_text())
     causes = lat["late_ticks_by_cause"]["deadline_misses"]
-    not_machine = causes["pipeline_core"] + sum(causes["stage_overrun"].values()) + causes["unexplained"]
-    return int(lat["deadline_misses"]), int(not_machine)
+    stage = sum(causes["stage_overrun"].values())
+    return (
+        f"{lat['deadline_misses']} (machine {causes['machine']}, core {causes['pipeline_core']}, "
+        f"stage {stage}, unexplained {causes['unexplained']})"
+    )
 
 
 def can_watch() -> bool:
@@ -195,14 +197,14 @@ def main() -> None:
     waits = max(r["record_waits"] for r in launches[True])
     print(f"| record_waits, launch with the log (max) | {waits:.0f} | - | - | - |")
     modes = ["log", "nolog", *(["live"] if can_watch() else [])]
-    misses: dict[str, list[tuple[int, int]]] = {m: [] for m in modes}
+    misses: dict[str, list[str]] = {m: [] for m in modes}
     with tempfile.TemporaryDirectory(prefix="record-targets-rt-") as d:
         for _ in range(a.rt_runs):
             for m in modes:
                 misses[m].append(realtime(a.bin, Path(d), m))
     if a.rt_runs > 0:
-        each = {m: "/".join(f"{n} ({k})" for n, k in v) for m, v in misses.items()}
-        row = "| real-time 1 kHz B 10 s, deadline misses per run (not the machine's)"
+        each = {m: "; ".join(v) for m, v in misses.items()}
+        row = "| real-time 1 kHz B 10 s, deadline misses per run (their causes)"
         print(f"{row} | {each['log']} | {each['nolog']} | - | no added |")
         if "live" in each:
             row = "| the same, and a live client that never reads"
