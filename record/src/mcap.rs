@@ -24,7 +24,7 @@
 //!
 //! What it costs (instructions per tick of scenario B under callgrind, the
 //! README's *Cutting the log's CPU*): the 3-D channels ([`Topic::SCENE`])
-//! at [`SCENE_RATE_HZ`] rather than every tick, 2.8 k for the encoding on
+//! at [`SCENE_RATE_HZ`] rather than every tick, 2.7 k for the encoding on
 //! the log thread (9.0 k at first, 4.4 k before it encoded in place) and
 //! 8.4 k on the compressing thread (26 k at first) at
 //! zstd level [`ZSTD_LEVEL`] in chunks of [`CHUNK_BYTES`] (with [`ZSTD_HASH_LOG`]

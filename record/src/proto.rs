@@ -102,7 +102,7 @@ impl MessageDef {
     pub fn encode_u64(&self, tick: u64, values: &[u64], buf: &mut Vec<u8>) {
         debug_assert_eq!((self.kind, values.len()), (Kind::U64, self.fields.len()));
         buf.clear();
-        buf.resize(f64_message_len(0), 0);
+        buf.resize(TICK_ROOM, 0);
         let n = tick_into(tick, buf);
         buf.truncate(n);
         for (i, &v) in values.iter().take(self.fields.len()).enumerate() {
@@ -141,11 +141,13 @@ impl MessageDef {
 /// below 2048, so each key takes at most 2 bytes.
 const MAX_VALUES: usize = 2046;
 
-/// The most bytes a message of `n` doubles takes: `tick` (a key and a
-/// varint of at most 10 bytes), then per value a key of at most 2 bytes
-/// (field numbers below 2048) and 8.
+/// The most bytes `tick` takes as field 1: a key and a varint of at most 10 bytes.
+const TICK_ROOM: usize = 11;
+
+/// The most bytes a message of `n` doubles takes: `tick` ([`TICK_ROOM`]),
+/// then per value a key of at most 2 bytes (field numbers below 2048) and 8.
 pub const fn f64_message_len(n: usize) -> usize {
-    11 + 10 * n
+    TICK_ROOM + 10 * n
 }
 
 /// The key of the `i`-th value (field `i + 2`, wire type 64-bit) as
@@ -160,7 +162,7 @@ fn f64_key(i: usize) -> ([u8; 2], usize) {
     }
 }
 
-/// `tick` as field 1 (a varint) at the start of `out` (at least 11 bytes;
+/// `tick` as field 1 (a varint) at the start of `out` (at least [`TICK_ROOM`] bytes;
 /// nothing for 0, as proto3 leaves it out); the bytes it took.
 fn tick_into(tick: u64, out: &mut [u8]) -> usize {
     if tick == 0 {
