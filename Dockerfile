@@ -17,7 +17,7 @@ RUN apt-get update \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR /src
 COPY . .
-RUN cargo build --release --locked -p orchestrator -p plant -p estimator -p controller
+RUN cargo build --release --locked -p quad-orchestrator -p quad-plant -p quad-estimator -p quad-controller
 
 # --- runtime: the binaries side by side (the orchestrator finds the stage
 # binaries next to itself), the font, the sweep specs.

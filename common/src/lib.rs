@@ -62,9 +62,9 @@ pub fn tick_time(k: u64, dt_s: f64) -> f64 {
 }
 
 /// Length of the estimator's resume snapshot [f64 words] (`EstimateMsg::state`
-/// on the wire; `estimator::job::state_to_wire`). Here, not in `quad-wire`,
+/// on the wire; `quad_estimator::job::state_to_wire`). Here, not in `quad-wire`,
 /// because the estimator library packs it without depending on the transport.
 pub const ESTIMATOR_STATE_LEN: usize = 19;
 /// Length of the controller's resume snapshot [f64 words] (`CommandMsg::state`
-/// on the wire; `controller::job::state_to_wire`).
+/// on the wire; `quad_controller::job::state_to_wire`).
 pub const CONTROLLER_STATE_LEN: usize = 11;

@@ -3,10 +3,10 @@
 
 use std::hint::black_box;
 
-use controller::{Controller, ControllerConfig, ControllerKind, Trajectory};
 use criterion::{criterion_group, criterion_main, Criterion};
 use quad_common::scenario::Scenario;
 use quad_common::{Estimate, QuadParams};
+use quad_controller::{Controller, ControllerConfig, ControllerKind, Trajectory};
 
 fn bench(c: &mut Criterion) {
     let p = QuadParams::default();

@@ -7,9 +7,9 @@
 
 use std::process::ExitCode;
 
-use controller::job::{self, ControllerJob};
-use controller::Controller;
 use quad_common::CONTROLLER_STATE_LEN;
+use quad_controller::job::{self, ControllerJob};
+use quad_controller::Controller;
 use quad_wire::controller::{Command, Estimate, Law, Reference};
 use quad_wire::wire::CommandMsg;
 use quad_wire::{Fault, JobError};

@@ -3,8 +3,8 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use estimator::{Estimator, EstimatorConfig, EstimatorKind};
 use quad_common::{Measurement, QuadParams};
+use quad_estimator::{Estimator, EstimatorConfig, EstimatorKind};
 
 fn bench(c: &mut Criterion) {
     let p = QuadParams::default();

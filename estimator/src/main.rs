@@ -6,7 +6,7 @@
 
 use std::process::ExitCode;
 
-use estimator::{job::EstimatorJob, Estimator};
+use quad_estimator::{job::EstimatorJob, Estimator};
 use quad_wire::stage::{self, Fault, JobError, Role, Step};
 use quad_wire::wire::{who, CommandMsg, EstimateMsg, MeasurementMsg};
 
@@ -51,7 +51,7 @@ impl Step for EstimatorStep {
         let e = self.est.correct(&m.measurement());
         self.pending = true;
         out.set(&e);
-        out.state = estimator::job::state_to_wire(&self.est.snapshot());
+        out.state = quad_estimator::job::state_to_wire(&self.est.snapshot());
         Ok(())
     }
 }

@@ -1,11 +1,11 @@
 //! Criterion benchmark of the whole in-process tick (plant + estimator +
 //! controller), with RK4 and with Dormand-Prince, on scenario B.
-//! Target (issue 2): RK4 tick median <= 2 us, Dormand-Prince <= 5 us.
+//! Target: RK4 tick median <= 2 us, Dormand-Prince <= 5 us.
 //!
 //! `tick/a_*`: the four flights of `sweeps/throughput-a.toml` (scenario A,
 //! Dormand-Prince, each law with its observer), whose mean is the per-tick
-//! cost of the sweep's throughput target (issue 18,
-//! `scripts/sweep_throughput.py`).
+//! cost of the sweep's throughput target
+//! (`scripts/sweep_throughput.py`).
 //!
 //! `tick/a_*_metrics`: the same four flights with what the sweep's
 //! metrics-only sink adds a tick (the row handed to the incremental

@@ -14,11 +14,11 @@
 //! tick `k + 1` and step 5 in the plant process on tick `k + 1`: the same
 //! operations on the same values, so the same bits.
 
-use controller::reference::Trajectory;
-use controller::Controller;
-use estimator::Estimator;
-use plant::{Plant, PlantError};
 use quad_common::{tick_time, Command, Estimate, Measurement, Reference, State};
+use quad_controller::reference::Trajectory;
+use quad_controller::Controller;
+use quad_estimator::Estimator;
+use quad_plant::{Plant, PlantError};
 
 use crate::config::FlightConfig;
 
@@ -137,7 +137,7 @@ impl Flight {
     /// error the row of the failed tick is also in the error, as
     /// [`Flight::step`] returns it). Allocation-free on the good path. [`fly`]
     /// reuses one row for a whole flight: no row is built and then copied
-    /// into a result a tick (issue 18).
+    /// into a result a tick.
     pub fn step_into(&mut self, row: &mut Row) -> Result<(), FlightError> {
         let k = self.tick;
         let t_s = tick_time(k, self.dt_s);
@@ -150,7 +150,7 @@ impl Flight {
         if self.swap.as_ref().is_some_and(|(at, _)| *at == k) {
             if let Some((_, mut next)) = self.swap.take() {
                 // The new law takes over the previous command and its Omega (C4).
-                next.restore(controller::job::handover(&self.controller.snapshot()));
+                next.restore(quad_controller::job::handover(&self.controller.snapshot()));
                 self.controller = next;
             }
         }

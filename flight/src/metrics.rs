@@ -195,8 +195,8 @@ pub enum Task {
 
 impl Task {
     /// The task of a reference trajectory: `MinJerk` tracks, `Hold` and `Step` regulate.
-    pub fn of(reference: &controller::reference::Trajectory) -> Self {
-        use controller::reference::Trajectory;
+    pub fn of(reference: &quad_controller::reference::Trajectory) -> Self {
+        use quad_controller::reference::Trajectory;
         match reference {
             Trajectory::MinJerk { .. } => Task::Tracking,
             Trajectory::Hold { .. } | Trajectory::Step { .. } => Task::Regulation,
@@ -276,7 +276,7 @@ fn channels6(r: &Row) -> ([f64; 6], [f64; 6]) {
 /// kept channel by channel in arrays (one loop over the six channels a
 /// row); a row's six `|e|` and its time go side by side into a block of
 /// [`BLOCK`] rows, which, once full, goes into the ring and the settling
-/// stacks at once (issue 18: the stacks' work and the ring's once a block).
+/// stacks at once (the stacks' work and the ring's once a block).
 #[derive(Debug, Clone)]
 pub struct Accumulator {
     dt_s: f64,
@@ -346,8 +346,8 @@ impl Accumulator {
         self.push_impl(r)
     }
 
-    /// [`Accumulator::push`] compiled for AVX2 (issue 18, as
-    /// `plant::Plant::advance`): the same operations, the same bits.
+    /// [`Accumulator::push`] compiled for AVX2 (as
+    /// `quad_plant::Plant::advance`): the same operations, the same bits.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx,avx2")]
     fn push_avx2(&mut self, r: &Row) {

@@ -1,4 +1,4 @@
-//! Where a tick's time goes (issue 9 item 6): the chain's hops, the stages'
+//! Where a tick's time goes: the chain's hops, the stages'
 //! computes and their own overheads, and (lockstep) the orchestrator's work
 //! between two ticks, as medians. Per tick, the hops, computes and overheads
 //! add up exactly to the end-to-end time (each stage's `publish_ns -

@@ -1,4 +1,4 @@
-//! Latency budgets (issue 16 item 4): limits per histogram and percentile,
+//! Latency budgets: limits per histogram and percentile,
 //! either absolute [us] or relative to the run's own floor (the raw hop it
 //! measured before its first tick, `floor.raw_hop_p50_ns` in
 //! `latency.json`), checked against a run's `latency.json`. A relative

@@ -1,4 +1,4 @@
-//! One cause per late tick, explained by length (issue 16 item 1): a pure
+//! One cause per late tick, explained by length: a pure
 //! function of the late ticks with their per-tick timings, the run's
 //! medians, and the stalls the probes saw.
 //!

@@ -1,4 +1,4 @@
-//! Two runs compared with their noise known (issue 16 item 5): for each
+//! Two runs compared with their noise known: for each
 //! histogram, p50/p99/p99.9 of both runs and their ratios, and a 95 %
 //! interval for the ratio of the medians from a bootstrap over the
 //! intervals of the two `latency.hlog` files (each run's intervals drawn

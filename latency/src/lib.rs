@@ -38,7 +38,7 @@ pub enum Metric {
     HopOrchestratorToPlant,
     ComputePlant,
     /// A stage's own work besides computing: `publish_ns - recv_ns - compute_ns`
-    /// (taking the input, loaning and stamping the output; issue 9 item 6).
+    /// (taking the input, loaning and stamping the output).
     OverheadPlant,
     HopPlantToEstimator,
     ComputeEstimator,

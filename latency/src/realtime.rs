@@ -1,4 +1,4 @@
-//! Whether a real-time run held real time (issue 16 item 3): more than
+//! Whether a real-time run held real time: more than
 //! `max_miss_rate` of its ticks missing their deadline is a result, stated
 //! in one line that names the breakdown of the misses and their main cause.
 

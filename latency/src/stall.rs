@@ -65,8 +65,8 @@ pub struct Stalls {
     pub cores: Vec<CoreStalls>,
 }
 
-/// The gaps of the orchestrator's own spin wait for a deadline (issue 16
-/// item 2): while it waits, the chain is idle, so a gap between two of its
+/// The gaps of the orchestrator's own spin wait for a deadline:
+/// while it waits, the chain is idle, so a gap between two of its
 /// clock reads longer than the threshold is a stall of the pipeline's core.
 /// Kept like a probe's, in a buffer written before the flight.
 #[derive(Debug, Clone, Default)]

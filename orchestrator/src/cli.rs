@@ -8,9 +8,9 @@
 use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use controller::ControllerKind;
-use estimator::EstimatorKind;
-use plant::IntegratorKind;
+use quad_controller::ControllerKind;
+use quad_estimator::EstimatorKind;
+use quad_plant::IntegratorKind;
 
 use quad_flight::config::{
     self, parse_set, CpuBudget, FailurePolicy, FlightConfig, LoadError, Named, Overrides,

@@ -1,4 +1,4 @@
-//! The run's own floor (issue 16 item 4): a raw one-hop ping-pong over
+//! The run's own floor: a raw one-hop ping-pong over
 //! iceoryx2, measured for about 100 ms after the chain connected and
 //! before the first tick, with the run's placement and wait strategies
 //! (the orchestrator's thread pings, a thread pinned to the plant's core

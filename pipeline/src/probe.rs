@@ -1,4 +1,4 @@
-//! The machine's own stalls, measured while a run flies (issue 9 item 3;
+//! The machine's own stalls, measured while a run flies (
 //! the idea of jitterdebugger and hwlatdetect): one probe thread per probed
 //! core, pinned, SCHED_OTHER, reading CLOCK_MONOTONIC in a tight loop. Any
 //! gap between two reads longer than the threshold is time the core was

@@ -110,7 +110,7 @@ fn json_report(
         "memory": o.memory,
         "swap": cfg.swap,
     });
-    // Issue 19: the shape as configured and as settled (beside the rest:
+    // The shape as configured and as settled (beside the rest:
     // one json! of them all exceeds the macro's recursion limit).
     let extra = [
         ("placement_setting", json!(p.placement.to_string())),

@@ -3,9 +3,9 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use controller::job::ControllerJob;
-use estimator::job::EstimatorJob;
-use plant::job::PlantJob;
+use quad_controller::job::ControllerJob;
+use quad_estimator::job::EstimatorJob;
+use quad_plant::job::PlantJob;
 use quad_wire::stage::StageArgs;
 use quad_wire::wire::{CommandMsg, EstimateMsg, MeasurementMsg};
 
@@ -115,7 +115,7 @@ pub(super) struct Last {
 /// The controller process currently flying, and the one waiting to take over.
 #[derive(Clone, Copy)]
 pub(super) struct ControllerPlan {
-    pub(super) kind: controller::ControllerKind,
+    pub(super) kind: quad_controller::ControllerKind,
     pub(super) slot: u32,
     /// Run the hot-swap target program (`StageCommands::swap_to`) instead of the controller.
     pub(super) external: bool,
@@ -156,7 +156,7 @@ impl Spawner<'_> {
     ) -> Result<(), PipelineError> {
         let c = self.cfg;
         let resume = last.map(|l| {
-            plant::job::snapshot_from_wire(
+            quad_plant::job::snapshot_from_wire(
                 &l.meas.truth,
                 &l.meas.noise_pos,
                 l.meas.header.tick,
@@ -180,7 +180,7 @@ impl Spawner<'_> {
         last: Option<&Last>,
     ) -> Result<(), PipelineError> {
         let c = self.cfg;
-        let resume = last.map(|l| estimator::job::state_from_wire(&l.est.state));
+        let resume = last.map(|l| quad_estimator::job::state_from_wire(&l.est.state));
         let job = Self::json(&EstimatorJob {
             kind: c.observer_kind(),
             dt_s: c.dt_s,
@@ -201,7 +201,7 @@ impl Spawner<'_> {
         takeover_tick: Option<u64>,
     ) -> Result<(), PipelineError> {
         let c = self.cfg;
-        let resume = last.map(|l| controller::job::state_from_wire(&l.cmd.state));
+        let resume = last.map(|l| quad_controller::job::state_from_wire(&l.cmd.state));
         let job = Self::json(&ControllerJob {
             kind: plan.kind,
             dt_s: c.dt_s,

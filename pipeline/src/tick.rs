@@ -417,7 +417,7 @@ impl<'a> TickLoop<'a> {
             m.recv_ns.saturating_sub(sent_ns),
         );
         rec.record(Metric::ComputePlant, m.compute_ns);
-        // Each stage's own time besides computing (issue 9 item 6): the
+        // Each stage's own time besides computing: the
         // hops, computes and overheads of a tick add up to its end to end.
         for (h, o) in [
             (m, Metric::OverheadPlant),

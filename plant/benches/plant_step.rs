@@ -1,8 +1,8 @@
 //! Cost of one plant tick: `advance` with RK4 and with Dormand-Prince, and `measure`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use plant::{IntegratorKind, Plant, PlantConfig};
 use quad_common::idx::*;
+use quad_plant::{IntegratorKind, Plant, PlantConfig};
 use std::hint::black_box;
 
 fn cfg(kind: IntegratorKind) -> PlantConfig {

@@ -10,7 +10,7 @@ pub type AngleTrig = [(f64, f64); 3];
 /// sin and cos of the state's three angles: [`crate::trig::sin_cos3`], the
 /// bits of the `libm` crate's (docs/decisions.md I1). `#[inline(always)]`,
 /// like [`derivative`]: with the plant in one codegen unit the inliner would
-/// otherwise keep it out of [`crate::Plant::advance`]'s AVX2 build (issue 18).
+/// otherwise keep it out of [`crate::Plant::advance`]'s AVX2 build.
 #[inline(always)]
 pub fn angle_trig(x: &State) -> AngleTrig {
     trig::sin_cos3([x[PHI], x[THETA], x[PSI]])

@@ -163,13 +163,13 @@ const FAC_MAX: f64 = 5.0;
 /// `k7 = f(x_new)` (first stage of the next step: FSAL).
 ///
 /// Each stage's argument is one loop over the components, no vector
-/// temporaries (issue 18: the sweep's per-tick cost). Per component the
+/// temporaries (the sweep's per-tick cost). Per component the
 /// operations and their order are those of the vector expressions they
 /// replace, `x + (k1 a1 + k2 a2 + ...) h` summed left to right, so the bits
 /// are the same (Rust never contracts `a * b + c` into an FMA).
 /// `#[inline(always)]`, as [`error_norm`]: with `#[inline]` alone the
 /// inliner may leave them out of [`crate::Plant::advance`]'s AVX2 build,
-/// and a tick costs 90 instructions more (issue 18, callgrind).
+/// and a tick costs 90 instructions more (callgrind).
 #[inline(always)]
 fn dopri5_trial<const N: usize, F>(
     f: &mut F,
@@ -243,7 +243,7 @@ fn error_norm<const N: usize>(
 /// is ignored. Returns the state at the end of the tick and the substep counts.
 ///
 /// `#[inline(always)]`: inlined into [`crate::Plant::advance`]'s AVX2 build
-/// its stages run in 256-bit registers (issue 18).
+/// its stages run in 256-bit registers.
 #[inline(always)]
 pub fn dopri5_step<const N: usize, F>(
     mut f: F,

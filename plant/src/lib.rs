@@ -149,7 +149,7 @@ pub struct PlantSnapshot {
 /// The body of [`Plant::advance`], expanded once for the baseline CPU and
 /// once in an AVX2 function: a macro, not a function, so that the
 /// right-hand side's closure is defined inside each (a closure inherits its
-/// function's target features; issue 18).
+/// function's target features).
 macro_rules! advance_body {
     ($plant:ident, $u:ident) => {{
         let omega = mixing::residual_omega($u, &$plant.params);
@@ -158,7 +158,7 @@ macro_rules! advance_body {
         // No cache of the first stage's sin and cos (the last stage of the
         // tick before computed them at the same angles): with the kernels
         // vectorised, computing them again costs less than keeping and
-        // comparing a cache (issue 18, callgrind). The same bits either way.
+        // comparing a cache (callgrind). The same bits either way.
         let f = |x: &State| dynamics::derivative(x, &$u, omega, &d, &c);
         let t_end = ($plant.ticks + 1) as f64 * $plant.dt_s;
         let (x_new, stats) = match $plant.integrator.kind {
@@ -268,7 +268,7 @@ impl Plant {
         self.advance_impl(u)
     }
 
-    /// [`Plant::advance`] compiled for AVX2 (issue 18: the sweep's per-tick
+    /// [`Plant::advance`] compiled for AVX2 (the sweep's per-tick
     /// cost): the Dormand-Prince stages and the right-hand side in 256-bit
     /// registers. The same operations in the same order, and Rust never
     /// contracts `a * b + c` into an FMA (nor is FMA enabled), so the same
@@ -323,7 +323,7 @@ const LIMITS: [f64; 12] = {
 
 /// `true` when every component of `x` is within its bound (a NaN is not):
 /// one comparison a component and no branch, so that the tick's check is a
-/// few vector instructions (issue 18); [`check_bounds`] names the culprit.
+/// few vector instructions; [`check_bounds`] names the culprit.
 #[inline(always)]
 fn within_bounds(x: &State) -> bool {
     let mut ok = true;

@@ -5,7 +5,7 @@
 
 use std::process::ExitCode;
 
-use plant::{job::PlantJob, Plant};
+use quad_plant::{job::PlantJob, Plant};
 use quad_wire::stage::{self, Fault, Role, Step};
 use quad_wire::wire::{who, CommandMsg, MeasurementMsg, TickMsg};
 
@@ -49,7 +49,7 @@ impl Step for PlantStep {
             )));
         }
         out.set(&self.0.state(), &self.0.measure());
-        out.noise_pos = plant::job::noise_to_wire(&self.0.snapshot().noise);
+        out.noise_pos = quad_plant::job::noise_to_wire(&self.0.snapshot().noise);
         Ok(())
     }
 }

@@ -80,7 +80,7 @@ pub struct NoiseSnapshot {
 ///
 /// The only call of the sampler in the crate, kept out of line, so that the
 /// compiler inlines the ziggurat into this loop instead of calling it once
-/// per draw (issue 18: the 18 draws a tick). That needs the plant in one
+/// per draw (the 18 draws a tick). That needs the plant in one
 /// codegen unit (`[profile.release.package.plant]` of the workspace).
 #[inline(never)]
 fn standard_normals(rng: &mut ChaCha8Rng, out: &mut [f64]) {

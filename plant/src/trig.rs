@@ -78,7 +78,7 @@ fn high_abs(x: f64) -> u32 {
 /// angles at once in `wide`'s four-lane vectors (the third angle twice; SSE2:
 /// two lanes an instruction), each lane with `k_sin`'s and `k_cos`'s
 /// operations in their order: IEEE products and sums, lane by lane, so the
-/// same bits (issue 18: the plant's right-hand side was a quarter of a
+/// same bits (the plant's right-hand side was a quarter of a
 /// sweep's time, its scalar sin and cos the larger part of it).
 #[inline(always)]
 pub fn sin_cos3(a: [f64; 3]) -> [(f64, f64); 3] {

@@ -1,5 +1,4 @@
-//! The flight log's writers measured side by side on one flight (issue 17
-//! item 2): the recorder thread's CPU time per tick and the file's bytes per
+//! The flight log's writers measured side by side on one flight: the recorder thread's CPU time per tick and the file's bytes per
 //! tick for the same messages ([`quad_record::channels::Encoder`]'s bytes)
 //! written by
 //!

@@ -1,7 +1,7 @@
 //! The flight record: one [`Row`](quad_flight::Row) per tick, streamed to
 //! `trajectory.csv` while the flight runs, with the metrics computed
 //! incrementally and a bounded, decimated copy of the rows kept for the
-//! plots. Memory is independent of the flight's length (issue 8 point 3).
+//! plots. Memory is independent of the flight's length.
 //!
 //! * [`csv`]: the file format, its writer and a typed streaming reader;
 //! * [`sink`]: [`FlightRecord`], the one sink `sim` and `launch` both record

@@ -12,7 +12,7 @@
 //! Why neither Foxglove's SDK (`foxglove` crate, which still serves the
 //! live view) nor the `mcap` crate's writer it is built on: measured side by
 //! side on the same messages (`cargo run --release -p quad-record --example
-//! log_backends`, the README's flight-log table, on a shared machine), the
+//! log_backends`, the flight-log table of docs/performance.md, on a shared machine), the
 //! SDK cost 15-25 us of CPU per tick at its zstd level 3 (about a third less
 //! at level 1: channel and sink lookups, a mutex, its own buffers per
 //! message), the `mcap` crate 8-14 at level 1 (each record in several small
@@ -23,10 +23,10 @@
 //! and compresses whole chunks on a thread of its own.
 //!
 //! What it costs (instructions per tick of scenario B under callgrind, the
-//! README's *Cutting the log's CPU*): the 3-D channels ([`Topic::SCENE`])
+//! docs/performance.md, *Cutting the log's CPU*): the 3-D channels ([`Topic::SCENE`])
 //! at [`SCENE_RATE_HZ`] rather than every tick, 2.7 k for the encoding on
-//! the log thread (9.0 k at first, 4.4 k before it encoded in place) and
-//! 8.4 k on the compressing thread (26 k at first) at
+//! the log thread and
+//! 8.4 k on the compressing thread at
 //! zstd level [`ZSTD_LEVEL`] in chunks of [`CHUNK_BYTES`] (with [`ZSTD_HASH_LOG`]
 //! and [`ZSTD_MIN_MATCH`]); 700 B/tick in
 //! `sim`, 751-757 in `launch` (with `/timing`). zstd's fast levels are not
@@ -61,13 +61,13 @@ pub const CHUNK_BYTES: usize = 256 << 10;
 /// The chunks' zstd level (negative: zstd's fast levels; -10 skips ahead
 /// faster than -8 through the random mantissas, where there is nothing to
 /// find). Measured under callgrind on scenario B's chunks against -8 with a
-/// hash log of 11 (the README's *Cutting the log's CPU*): 7 % fewer
+/// hash log of 11 (docs/performance.md, *Cutting the log's CPU*): 7 % fewer
 /// instructions in `sim` and 12 % in `launch`, for 4 and 10 more B/tick.
 pub const ZSTD_LEVEL: i32 = -10;
 /// zstd's hash table at [`ZSTD_LEVEL`]: `2^12` entries, and matches of at
 /// least [`ZSTD_MIN_MATCH`] bytes (`Writer::narrow_search`): records of
 /// doubles have few long matches (headers, keys) among random mantissas,
-/// where this narrower search finds the same ones for less (README,
+/// where this narrower search finds the same ones for less (docs/performance.md,
 /// *Scheduling the record*: about a fifth less compression time than the
 /// level's own search at -8, for 0.7 % more bytes).
 pub const ZSTD_HASH_LOG: u32 = 12;

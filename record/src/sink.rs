@@ -12,7 +12,7 @@
 //! Why the log has a thread of its own: the CSV's formatting and the log's
 //! encoding and compression are each about as much work as the flight's
 //! step, so on one thread the log made the recorder the slowest stage;
-//! apart, the work spreads over both cores (README, *Scheduling the record*).
+//! apart, the work spreads over both cores (docs/performance.md, *Scheduling the record*).
 //!
 //! Lossless: when the queue is full the tick thread waits for room (a short
 //! spin, then it parks until the recorder has freed [`REFILL`] entries and

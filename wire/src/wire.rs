@@ -228,7 +228,7 @@ pub struct EstimateMsg {
     pub pos: [f64; 3],
     pub vel: [f64; 3],
     /// Resume snapshot: the estimator's state after this correction
-    /// (`estimator::job::state_to_wire`).
+    /// (`quad_estimator::job::state_to_wire`).
     pub state: [f64; ESTIMATOR_STATE_LEN],
 }
 

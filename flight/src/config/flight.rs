@@ -1,12 +1,12 @@
 //! The flight: [`FlightConfig`] (everything `sim` and `launch` fly, built
 //! from a catalog scenario), the hot swap and the checks across fields.
 
-use controller::reference::Trajectory;
-use controller::{ControllerConfig, ControllerKind};
-use estimator::{EstimatorConfig, EstimatorKind};
-use plant::PlantConfig;
 use quad_common::scenario::Scenario;
 use quad_common::ConfigError;
+use quad_controller::reference::Trajectory;
+use quad_controller::{ControllerConfig, ControllerKind};
+use quad_estimator::{EstimatorConfig, EstimatorKind};
+use quad_plant::PlantConfig;
 use serde::{Deserialize, Serialize};
 
 use super::{EventChoice, PipelineConfig};

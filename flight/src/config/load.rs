@@ -137,7 +137,7 @@ pub fn load_with(o: &Overrides, named: &Named) -> Result<FlightConfig, LoadError
         // yielding stages ended real-time runs on the tick timeout during
         // machine stalls. `ahead` sleeps too, but wakes shortly before each
         // sample is due and polls for it, so that a hop is not a wake-up from
-        // idle (issue 19: 13 us against 4.5 us a hop on the AMD EPYC VM).
+        // idle (several times a polled hop: see the performance chapter).
         cfg.pipeline.wait = Wait::all(WaitStrategy::Ahead {
             lead_ns: 0,
             period_ns: 0,
@@ -236,8 +236,8 @@ fn set_path(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), String
 #[cfg(test)]
 mod tests {
     use super::*;
-    use controller::ControllerKind;
-    use estimator::EstimatorKind;
+    use quad_controller::ControllerKind;
+    use quad_estimator::EstimatorKind;
 
     fn sets(v: &[&str]) -> Overrides {
         Overrides {

@@ -270,9 +270,8 @@ pub struct PipelineConfig {
     /// window of a few lead lengths around each sample's due time)?
     pub cpu_budget: CpuBudget,
     /// How every process waits for its next sample. Default `yield` (all on
-    /// core 0): medians of 3 interleaved `orchestrator bench` runs on the
-    /// 2-vCPU VM gave tick p50 12.6 us / 59 400 ticks/s against 30.9 us /
-    /// 20 800 for `block` (README, "Measured"). In real time the default is
+    /// core 0): in lockstep a faster tick than `block` on the machines
+    /// measured (docs/performance.md, "Wait strategies"). In real time the default is
     /// `ahead` (each process sleeps until shortly before its next sample is
     /// due, then polls: docs/iceoryx2.md, "The `ahead` wait"); `ahead` needs `rate_hz`.
     pub wait: Wait,
@@ -351,7 +350,7 @@ impl Default for PipelineConfig {
             event: EventChoice::Auto,
             cpu_budget: CpuBudget::Idle,
             // Lockstep: yield on one core, the fastest with one core busy
-            // (README "Measured"). Real time: ahead unless told otherwise (load.rs).
+            // (docs/performance.md, "Wait strategies"). Real time: ahead unless told otherwise (load.rs).
             wait: Wait::all(WaitStrategy::Yield),
             rate_hz: None,
             connect_timeout_ms: 5000,
@@ -361,7 +360,7 @@ impl Default for PipelineConfig {
             on_stage_failure: FailurePolicy::Stop,
             max_restarts: 3,
             // Busy-wait the whole period: on a quiet machine the best jitter and
-            // the fewest misses at 1 kHz (README "Measured"); it costs one core.
+            // the fewest misses at 1 kHz (docs/performance.md, "Wait strategies"); it costs one core.
             rt_clock: RtClock::Spin,
             rt_spin_us: None,
             rt_priority: None,

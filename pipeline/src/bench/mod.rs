@@ -4,7 +4,7 @@
 //! Prints a table and writes `bench.json` and `bench.md`. A benchmark, not a
 //! test: it reports what it measures and asserts nothing.
 //!
-//! Beside the rows (issue 9 items 3 and 6): the machine-stall probe
+//! Beside the rows: the machine-stall probe
 //! ([`crate::probe`]) runs during each row on the cores its placement leaves
 //! idle (none for placements using every core; its CPU is taken out of the
 //! row's), and each row's tick is broken into hops, computes, stage
@@ -161,7 +161,7 @@ pub struct BenchRow {
     pub auto_choice: bool,
 }
 
-/// The controller's share of a row (issue 10: what a Python controller costs).
+/// The controller's share of a row (what a Python controller costs).
 #[derive(Debug, Clone, Serialize)]
 pub struct ControllerFigures {
     /// `built-in` or the `--controller-cmd` program.
@@ -176,7 +176,7 @@ pub struct ControllerFigures {
     pub hop_out_p99_us: f64,
 }
 
-/// What the stall probe saw during one bench row (issue 9 item 3).
+/// What the stall probe saw during one bench row.
 #[derive(Debug, Clone, Serialize)]
 pub struct RowStalls {
     /// The probed cores, e.g. `1` (none: the placement leaves no core idle).

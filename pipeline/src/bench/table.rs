@@ -100,7 +100,7 @@ fn rows_table(rows: &[BenchRow]) -> String {
     s
 }
 
-/// The stall probe's figures and the tick breakdown beside the rows (issue 9 items 3 and 6).
+/// The stall probe's figures and the tick breakdown beside the rows.
 fn side_tables(rows: &[BenchRow]) -> String {
     let mut s = String::from(
         "\nMachine stalls during each row (probe on the cores the placement leaves idle; gaps over the threshold):\n\n| placement | wait | probed cores | stalls/s | > 100 us | max [us] |\n|---|---|---|---:|---:|---:|\n",

@@ -1,4 +1,4 @@
-//! Settling the run's shape before the first tick (issue 19): the wake-up
+//! Settling the run's shape before the first tick: the wake-up
 //! event (`pipeline.event`, see `FlightConfig::wake_event`) and, with
 //! `pipeline.placement = "auto"` (the default), the placement (and in real
 //! time with `--cpu-budget busy` the wait strategy) that is fastest on the
@@ -121,8 +121,7 @@ fn idles(wait: &Wait) -> bool {
 }
 
 /// The orchestrator spinning alone on its core, the stages blocking on the
-/// other: in lockstep on some machines the fastest of all (41 149 against
-/// 28 954 ticks/s for alternate / yield in one bench on the AMD EPYC VM).
+/// other: in lockstep on some machines the fastest of all.
 const SPIN_BLOCK: Wait = Wait([
     WaitStrategy::Spin,
     WaitStrategy::Block,
@@ -153,8 +152,7 @@ pub fn candidates(goal: Goal, cores: usize, wait: Wait) -> Vec<Candidate> {
     }
     // Lockstep with the default wait: blocking too. With the futex event a
     // blocked chain on one core is a directed hand-off (each process wakes
-    // the next), and in one bench it was the best row (58 086 against
-    // 55 044 ticks/s for orch-alone / yield, AMD EPYC VM, 2026-12-22).
+    // the next), and on some machines it is the fastest row.
     if goal == Goal::Rate && wait == Wait::all(WaitStrategy::Yield) {
         waits.push(Wait::all(WaitStrategy::Block));
     }

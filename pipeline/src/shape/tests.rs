@@ -26,7 +26,7 @@ fn m(placement: &str, wait: &str, figures: Result<Figures, String>) -> Measured 
     }
 }
 
-/// The AMD EPYC figures: alternate is the fastest in lockstep.
+/// Figures of a machine where alternate is the fastest in lockstep.
 #[test]
 fn lockstep_takes_the_highest_rate() {
     let ms = [

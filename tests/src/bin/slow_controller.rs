@@ -1,7 +1,7 @@
 //! A controller that takes too long: a PD hover law that sleeps
 //! `SLOW_CONTROLLER_US` (default 5000; 0: no sleep) microseconds in every
 //! step, then computes (spins) for `SLOW_CONTROLLER_SPIN_US` (default 0),
-//! for the tests of the late-tick causes (issue 16: a 5 ms controller at
+//! for the tests of the late-tick causes (a 5 ms controller at
 //! 1 kHz must be reported as `stage_overrun compute.controller`) and of
 //! `compare-latency` (50 us of added compute must read `slower`).
 

@@ -2,7 +2,7 @@
 
 use std::time::Duration;
 
-use e2e_tests::{orchestrator, out_dir, stderr, stdout};
+use quad_e2e::{orchestrator, out_dir, stderr, stdout};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
@@ -14,7 +14,7 @@ fn sim(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
 
 #[test]
 fn sim_writes_trajectory_and_metrics_with_the_documented_columns() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sim-cols");
     let o = sim(&out, &["--scenario", "A"]);
     assert!(o.status.success(), "sim failed: {}", stderr(&o));
@@ -68,7 +68,7 @@ fn sim_writes_trajectory_and_metrics_with_the_documented_columns() {
 
 #[test]
 fn same_seed_gives_byte_identical_trajectory_other_seed_does_not() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let (a, b, c) = (out_dir("det-a"), out_dir("det-b"), out_dir("det-c"));
     for (d, seed) in [(&a, "5"), (&b, "5"), (&c, "6")] {
         let o = sim(d, &["--scenario", "B", "--duration", "5", "--seed", seed]);
@@ -87,7 +87,7 @@ fn same_seed_gives_byte_identical_trajectory_other_seed_does_not() {
 
 #[test]
 fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let cases: &[(&[&str], &str)] = &[
         (&["--set", "plant.params.mass_kg=0"], "plant.params.mass_kg"),
         (&["--dt", "-0.001"], "dt_s"),
@@ -135,7 +135,7 @@ fn bad_values_are_refused_with_the_field_named_and_exit_code_2() {
 
 #[test]
 fn a_toml_file_is_read_and_unknown_keys_in_it_refused() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("toml");
     let good = out.join("good.toml");
     std::fs::write(
@@ -158,7 +158,7 @@ fn a_toml_file_is_read_and_unknown_keys_in_it_refused() {
 /// is written (as `orchestrator sim | head -0`); returns exit code and stderr.
 fn with_closed_stdout(args: &[&str]) -> (Option<i32>, String) {
     use std::io::Read;
-    let mut c = std::process::Command::new(e2e_tests::bin("orchestrator"));
+    let mut c = std::process::Command::new(quad_e2e::bin("orchestrator"));
     c.args(args)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped());
@@ -174,7 +174,7 @@ fn with_closed_stdout(args: &[&str]) -> (Option<i32>, String) {
 
 #[test]
 fn a_closed_stdout_ends_the_printing_quietly_with_exit_0() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("closed-stdout");
     let o = out.to_str().expect("utf8 path");
     let runs: [&[&str]; 3] = [
@@ -198,10 +198,10 @@ fn a_closed_stdout_ends_the_printing_quietly_with_exit_0() {
 
 #[test]
 fn a_run_that_fails_before_its_first_tick_prints_the_error_alone() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("fails-at-once");
     // Stages that exit at once: the pipeline fails before its first tick.
-    let stages = e2e_tests::fake_stage_dir("fails-at-once-stages", None);
+    let stages = quad_e2e::fake_stage_dir("fails-at-once-stages", None);
     let o = orchestrator(
         &[
             "launch",
@@ -234,7 +234,7 @@ fn a_run_that_fails_before_its_first_tick_prints_the_error_alone() {
 /// observer leaves nothing in shared memory.
 #[test]
 fn live_refuses_a_bad_run_id_and_names_a_run_that_is_not_flying() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let o = orchestrator(&["live", "not-hex"], LIMIT);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("not a run id"), "{}", stderr(&o));

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use e2e_tests::{orchestrator, out_dir, stderr, stdout};
+use quad_e2e::{orchestrator, out_dir, stderr, stdout};
 
 const LIMIT: Duration = Duration::from_secs(300);
 
@@ -21,7 +21,7 @@ fn check_png(p: &Path) {
 
 #[test]
 fn compare_scenario_a_has_one_row_per_controller_and_valid_plots() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("compare-a");
     let o = orchestrator(
         &[
@@ -86,7 +86,7 @@ fn compare_scenario_a_has_one_row_per_controller_and_valid_plots() {
 
 #[test]
 fn compare_refuses_bad_options_with_exit_code_2() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     for args in [
         &["--scenario", "D"][..],
         &["--set", "plant.params.mass_kg=-1"][..],

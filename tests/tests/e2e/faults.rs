@@ -10,7 +10,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use e2e_tests::{
+use quad_e2e::{
     alive, assert_continuous, assert_same_trajectory, bin, fake_stage_dir, leftovers, markers,
     out_dir, read_json, run_processes, signal, wait_for, Launched, OutDir,
 };
@@ -188,33 +188,33 @@ fn stage_killed_as(process: &str, stage: &str, extra: &[&str]) {
 
 #[test]
 fn killed_plant_stops_the_run_within_a_second() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     stage_killed("plant", &[]);
 }
 
 #[test]
 fn killed_estimator_stops_the_run_within_a_second() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     stage_killed("estimator", &[]);
 }
 
 #[test]
 fn killed_controller_stops_the_run_within_a_second() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     stage_killed("controller", &[]);
 }
 
 #[test]
 fn killed_estimator_in_real_time_stops_the_run_within_a_second() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     stage_killed("estimator", &["--rate", "1000"]);
 }
 
 #[test]
 fn killed_python_controller_stops_the_run_within_a_second() {
-    let _lock = e2e_tests::serial::exclusive();
-    let py = e2e_tests::python::python();
-    let script = e2e_tests::workspace_root().join("python/examples/nsmc.py");
+    let _lock = quad_e2e::serial::exclusive();
+    let py = quad_e2e::python::python();
+    let script = quad_e2e::workspace_root().join("python/examples/nsmc.py");
     let cmd = format!("{} {}", py.display(), script.display());
     // The stage is found by its program's name.
     let name = py
@@ -226,16 +226,16 @@ fn killed_python_controller_stops_the_run_within_a_second() {
 
 #[test]
 fn killed_controller_under_yield_stops_the_run_within_a_second() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     stage_killed("controller", &["--wait", "yield"]);
 }
 
-/// Issue 19: a killed stage is noticed within 100 ms whatever shape the run
+/// A killed stage is noticed within 100 ms whatever shape the run
 /// flies: either wake-up event, blocking or yielding, each placement `auto`
 /// may choose (the defaults above fly `auto` with the futex event).
 #[test]
 fn a_killed_stage_is_noticed_under_every_event_and_placement() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     for (stage, placement, wait, event) in [
         ("controller", "one-core", "block", "socket"),
         ("estimator", "alternate", "block", "futex"),
@@ -254,7 +254,7 @@ fn a_killed_stage_is_noticed_under_every_event_and_placement() {
 
 #[test]
 fn stages_exit_by_themselves_when_the_orchestrator_is_killed() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     orchestrator_killed("orch-kill", &[]);
 }
 
@@ -265,7 +265,7 @@ fn stages_exit_by_themselves_when_the_orchestrator_is_killed() {
 /// at node creation).
 #[test]
 fn yielding_stages_exit_by_themselves_when_the_orchestrator_is_killed() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     orchestrator_killed("orch-kill-yield", &["--wait", "yield"]);
 }
 
@@ -349,13 +349,13 @@ fn interrupted_by(sig: i32) {
 
 #[test]
 fn sigint_stops_the_orchestrator_gracefully() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     interrupted_by(libc::SIGINT);
 }
 
 #[test]
 fn sigterm_stops_the_orchestrator_gracefully() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     interrupted_by(libc::SIGTERM);
 }
 
@@ -364,7 +364,7 @@ fn sigterm_stops_the_orchestrator_gracefully() {
 
 #[test]
 fn a_stopped_estimator_misses_the_tick_deadline() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     let (mut l, run_id, _out) = start_long("hang", &["--tick-timeout-ms", "100"]);
     let victim = l.stage("estimator");
     let t0 = Instant::now();
@@ -444,13 +444,13 @@ fn restarted_after_kill(stage: &str) {
 
 #[test]
 fn restart_policy_survives_a_killed_estimator_exactly() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     restarted_after_kill("estimator");
 }
 
 #[test]
 fn restart_policy_survives_a_killed_plant_exactly() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     restarted_after_kill("plant");
 }
 
@@ -462,7 +462,7 @@ fn hot_swap_equals_sim(
     extra: &[&str],
 ) -> (
     Launched,
-    Vec<(e2e_tests::StageProc, Instant, Instant)>,
+    Vec<(quad_e2e::StageProc, Instant, Instant)>,
     Instant,
 ) {
     let args = [
@@ -480,7 +480,7 @@ fn hot_swap_equals_sim(
     launch_args.extend_from_slice(extra);
     let mut l = Launched::start("launch", &out, &patient(&launch_args), &[]);
     // Watch the run's processes while it flies: when each stage pid was first and last seen.
-    let mut seen: Vec<(e2e_tests::StageProc, Instant, Instant)> = Vec::new();
+    let mut seen: Vec<(quad_e2e::StageProc, Instant, Instant)> = Vec::new();
     let start = Instant::now();
     let end = loop {
         for p in l.stages() {
@@ -518,7 +518,7 @@ fn hot_swap_equals_sim(
 
 #[test]
 fn hot_swap_to_pid_equals_sim_and_retires_the_old_controller() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     // Lockstep, exactly as documented.
     hot_swap_equals_sim("pid", &[]);
     // In real time (4 s) the processes can be watched: the old controller goes at the swap.
@@ -564,13 +564,13 @@ fn hot_swap_to_pid_equals_sim_and_retires_the_old_controller() {
 
 #[test]
 fn hot_swap_nsmc_to_smc_equals_sim() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     hot_swap_equals_sim("smc", &[]);
 }
 
 #[test]
 fn hot_swap_to_an_external_controller_flies_on_without_a_missed_tick() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let pd = bin("pd-controller");
     let pd = pd.to_str().expect("utf8");
     let out = out_dir("swap-ext");
@@ -617,7 +617,7 @@ fn hot_swap_to_an_external_controller_flies_on_without_a_missed_tick() {
 
 #[test]
 fn bad_input_is_refused_in_one_line_with_exit_2_and_no_stage_started() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let fake = fake_stage_dir("fake-stages", None);
     let no_estimator = fake_stage_dir("fake-no-est", None);
     std::fs::remove_file(no_estimator.join("estimator")).expect("leave the estimator out");
@@ -818,25 +818,25 @@ fn malformed(mode: &str, names: &[&str]) {
 
 #[test]
 fn a_non_finite_command_is_refused_as_malformed() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     malformed("nan", &["non-finite"]);
 }
 
 #[test]
 fn a_command_of_another_run_is_refused_as_malformed() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     malformed("wrong_run", &["belongs to run"]);
 }
 
 #[test]
 fn a_command_of_another_protocol_is_refused_as_malformed() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     malformed("wrong_protocol", &["protocol"]);
 }
 
 #[test]
 fn a_diverging_plant_says_when_and_keeps_the_rows_up_to_then() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("diverge");
     let (code, err) = run(
         "launch",
@@ -890,7 +890,7 @@ fn a_diverging_plant_says_when_and_keeps_the_rows_up_to_then() {
 
 #[test]
 fn two_runs_at_once_each_equal_their_own_sim() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let seeds = ["101", "202"];
     let outs: Vec<_> = seeds
         .iter()

@@ -1,4 +1,4 @@
-//! The latency report CI can gate on (issue 16): a slow controller named as
+//! The latency report CI can gate on: a slow controller named as
 //! the cause of its late ticks and `--require-realtime` exiting 3; a budget
 //! that holds and one that is breached, with the JUnit file read back by
 //! `junitparser` (PyPI).
@@ -6,14 +6,14 @@
 use std::path::Path;
 use std::time::Duration;
 
-use e2e_tests::python::run_script;
-use e2e_tests::{bin, orchestrator, out_dir, read_json, stderr, workspace_root};
+use quad_e2e::python::run_script;
+use quad_e2e::{bin, orchestrator, out_dir, read_json, stderr, workspace_root};
 
 const LIMIT: Duration = Duration::from_secs(120);
 
 #[test]
 fn a_5_ms_controller_at_1_khz_is_named_and_fails_require_realtime() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("slow-controller");
     let ctrl = bin("slow-controller");
     let o = orchestrator(
@@ -71,7 +71,7 @@ for suite in JUnitXml.fromfile(sys.argv[1]):
 
 #[test]
 fn check_latency_holds_a_budget_and_names_the_breach_of_another() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("check-latency");
     let run = out.join("run");
     let o = orchestrator(
@@ -121,7 +121,7 @@ fn check_latency_holds_a_budget_and_names_the_breach_of_another() {
         if relative_only {
             c.arg("--relative-only");
         }
-        e2e_tests::run_with_limit(c, LIMIT)
+        quad_e2e::run_with_limit(c, LIMIT)
     };
     let all = check(false);
     assert_eq!(all.status.code(), Some(1), "{}", stderr(&all));
@@ -157,13 +157,13 @@ fn check_latency_holds_a_budget_and_names_the_breach_of_another() {
         let mut c = std::process::Command::new(bin("orchestrator"));
         c.arg("check-latency").args(dirs).arg("--relative-only");
         c.args(["--budget", budget.to_str().expect("utf-8")]);
-        e2e_tests::run_with_limit(c, LIMIT)
+        quad_e2e::run_with_limit(c, LIMIT)
     };
     let alone = repeats(&[&noisy]);
     assert_eq!(alone.status.code(), Some(1), "{}", stderr(&alone));
     let both = repeats(&[&noisy, &run]);
     assert_eq!(both.status.code(), Some(0), "{}", stderr(&both));
-    let said = e2e_tests::stdout(&both);
+    let said = quad_e2e::stdout(&both);
     assert!(said.contains("held in 1 of 2 repeats"), "{said}");
     // A budget naming a histogram that does not exist is refused (exit 2).
     std::fs::write(
@@ -201,7 +201,7 @@ fn fly_spinning(dir: &Path, spin_us: u32) {
         .arg(dir)
         .env("SLOW_CONTROLLER_US", "0")
         .env("SLOW_CONTROLLER_SPIN_US", spin_us.to_string());
-    let o = e2e_tests::run_with_limit(c, LIMIT);
+    let o = quad_e2e::run_with_limit(c, LIMIT);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
@@ -250,7 +250,7 @@ fn verdict(json: &Path, histogram: &str) -> String {
 /// the same-build check judges the chain and the controller's compute.
 #[test]
 fn compare_latency_reads_the_same_build_as_same_and_50_us_of_compute_as_slower() {
-    let _lock = e2e_tests::serial::exclusive();
+    let _lock = quad_e2e::serial::exclusive();
     let out = out_dir("compare-latency");
     let run = |name: &str| out.join(name).to_str().expect("utf-8").to_string();
     const REPEATS: usize = 4;
@@ -269,7 +269,7 @@ fn compare_latency_reads_the_same_build_as_same_and_50_us_of_compute_as_slower()
 
     let same_json = out.join("same.json");
     let same = compare_latency(&base, &again, &same_json, "50", true);
-    let said = e2e_tests::stdout(&same);
+    let said = quad_e2e::stdout(&same);
     assert_eq!(same.status.code(), Some(0), "{said}\n{}", stderr(&same));
     assert!(said.contains("4 and 4 repeats"), "{said}");
     assert!(said.contains("no regression beyond 50 %"), "{said}");
@@ -280,7 +280,7 @@ fn compare_latency_reads_the_same_build_as_same_and_50_us_of_compute_as_slower()
 
     let slow_json = out.join("slowed.json");
     let slow = compare_latency(&base, &slowed, &slow_json, "20", false);
-    assert_eq!(slow.status.code(), Some(1), "{}", e2e_tests::stdout(&slow));
+    assert_eq!(slow.status.code(), Some(1), "{}", quad_e2e::stdout(&slow));
     let err = stderr(&slow);
     assert!(
         err.contains("slower by more than 20 % beyond the noise"),

@@ -1,9 +1,9 @@
 //! The end-to-end tests: one test binary, one module per topic area.
 //!
-//! Every test takes a lock of [`e2e_tests::serial`] before it starts any
-//! process and holds it to its end: [`e2e_tests::serial::shared`] for most
+//! Every test takes a lock of [`quad_e2e::serial`] before it starts any
+//! process and holds it to its end: [`quad_e2e::serial::shared`] for most
 //! of them, which run side by side (threads under `cargo test`, processes
-//! under `cargo nextest`), and [`e2e_tests::serial::exclusive`] for the few
+//! under `cargo nextest`), and [`quad_e2e::serial::exclusive`] for the few
 //! that assert how fast the product reacts (a killed stage noticed within
 //! 100 ms, a hung one at its deadline, a graceful stop within 2 s), which
 //! run alone. `.config/nextest.toml` names the same exclusive tests, so

@@ -6,7 +6,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use e2e_tests::{orchestrator, out_dir, python, read_json, stderr};
+use quad_e2e::{orchestrator, out_dir, python, read_json, stderr};
 
 const LIMIT: Duration = Duration::from_secs(180);
 
@@ -113,7 +113,7 @@ fn assert_run(r: &serde_json::Value, want: &[(&str, &str)], ticks: u64, dt_ns: u
 
 #[test]
 fn flight_mcap_reads_back_with_the_mcap_reader_and_agrees_with_the_trajectory() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let (s, l) = (out_dir("mcap-sim"), out_dir("mcap-launch"));
     let args = ["--scenario", "A", "--seed", "7", "--duration", "4"];
     fly("sim", &s, &args);
@@ -140,7 +140,7 @@ fn flight_mcap_reads_back_with_the_mcap_reader_and_agrees_with_the_trajectory() 
 
 #[test]
 fn no_mcap_writes_no_flight_log_and_the_same_trajectory() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let (with, without) = (out_dir("mcap-on"), out_dir("mcap-off"));
     let args = ["--scenario", "C", "--duration", "0.3"];
     fly("sim", &with, &args);
@@ -155,7 +155,7 @@ fn no_mcap_writes_no_flight_log_and_the_same_trajectory() {
 
 #[test]
 fn a_real_time_launch_logs_every_ticks_start_jitter() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("mcap-rt");
     fly(
         "launch",

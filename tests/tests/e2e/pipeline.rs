@@ -4,7 +4,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use e2e_tests::{bin, leftovers, orchestrator, out_dir, processes_mentioning, read_json, stderr};
+use quad_e2e::{bin, leftovers, orchestrator, out_dir, processes_mentioning, read_json, stderr};
 
 const LIMIT: Duration = Duration::from_secs(180);
 
@@ -87,7 +87,7 @@ fn same_bytes(a: &Path, b: &Path) {
 
 #[test]
 fn launch_equals_sim_bit_for_bit_for_every_controller() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     for (ctl, scenario, dur) in [
         ("nsmc", "A", "2"),
         ("smc", "A", "2"),
@@ -118,7 +118,7 @@ fn launch_equals_sim_bit_for_bit_for_every_controller() {
 
 #[test]
 fn launch_with_other_observers_and_integrator_equals_sim() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let args = [
         "--scenario",
         "C",
@@ -141,7 +141,7 @@ fn launch_with_other_observers_and_integrator_equals_sim() {
 
 #[test]
 fn real_time_run_keeps_the_rate_and_reports_jitter() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let l = out_dir("rt");
     run(
         "launch",
@@ -169,7 +169,7 @@ fn real_time_run_keeps_the_rate_and_reports_jitter() {
 
 #[test]
 fn an_external_controller_binary_can_be_swapped_in() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let l = out_dir("ext");
     let pd = bin("pd-controller");
     let cmd = pd.to_str().expect("utf8").to_string();
@@ -203,7 +203,7 @@ fn an_external_controller_binary_can_be_swapped_in() {
 
 #[test]
 fn latency_markdown_is_a_readable_table() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let l = out_dir("md");
     run("launch", &l, &["--scenario", "A", "--duration", "0.5"]);
     let md = std::fs::read_to_string(l.join("latency.md")).expect("md");
@@ -216,12 +216,12 @@ fn latency_markdown_is_a_readable_table() {
     );
 }
 
-/// Issue 19: every shape a run may fly (every placement preset, blocking
+/// Every shape a run may fly (every placement preset, blocking
 /// and yielding, both wake-up events) flies the same ticks as `sim`, loses
 /// no sample and leaves nothing behind.
 #[test]
 fn every_placement_wait_and_event_equals_sim() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let args = ["--scenario", "A", "--seed", "7", "--duration", "0.5"];
     let s = out_dir("shape-sim");
     run("sim", &s, &args);
@@ -250,7 +250,7 @@ fn every_placement_wait_and_event_equals_sim() {
 /// and in real time with either CPU budget.
 #[test]
 fn auto_states_its_choice_flies_it_and_equals_sim() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let args = ["--scenario", "A", "--seed", "7", "--duration", "0.5"];
     let s = out_dir("auto-sim");
     run("sim", &s, &args);

@@ -7,8 +7,8 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use e2e_tests::python::{python, run_script};
-use e2e_tests::{
+use quad_e2e::python::{python, run_script};
+use quad_e2e::{
     assert_continuous, bin, leftovers, out_dir, read_json, run_processes, stdout, wait_for,
     workspace_root, Launched,
 };
@@ -66,9 +66,9 @@ fn assert_gone(run_id: &str) {
 
 #[test]
 fn python_mirrors_match_the_wire_schema() {
-    let _lock = e2e_tests::serial::shared();
-    let o = e2e_tests::orchestrator(&["wire-schema"], LIMIT);
-    assert!(o.status.success(), "{}", e2e_tests::stderr(&o));
+    let _lock = quad_e2e::serial::shared();
+    let o = quad_e2e::orchestrator(&["wire-schema"], LIMIT);
+    assert!(o.status.success(), "{}", quad_e2e::stderr(&o));
     let schema: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
     let py = run_script(
         r#"
@@ -158,7 +158,7 @@ print(json.dumps(out))
 
 #[test]
 fn python_nsmc_flies_scenario_a_like_the_rust_nsmc() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let args = ["--scenario", "A", "--seed", "3"];
     let sim = out_dir("py-nsmc-sim");
     run_ok("sim", &sim, &args);
@@ -190,7 +190,7 @@ fn python_nsmc_flies_scenario_a_like_the_rust_nsmc() {
 
 #[test]
 fn hot_swap_to_the_python_pd_flies_like_the_rust_pd() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let args = ["--scenario", "A", "--duration", "3", "--seed", "5"];
     let swap_to = |tag: &str, to: &str| {
         let out = out_dir(tag);
@@ -260,7 +260,7 @@ os._exit(0)  # dies with its ports still attached
 
 #[test]
 fn a_foreign_reader_is_refused_and_an_observer_cannot_stop_the_run() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     // Real time, 4 s: long enough for the reader to start and read.
     let args = ["--scenario", "B", "--duration", "4", "--seed", "4"];
     let out = out_dir("py-foreign");
@@ -299,13 +299,13 @@ fn a_foreign_reader_is_refused_and_an_observer_cannot_stop_the_run() {
     assert_eq!(rep["lost_samples"].as_u64(), Some(0), "{rep}");
     let sim = out_dir("py-foreign-sim");
     run_ok("sim", &sim, &args);
-    e2e_tests::assert_same_trajectory(&sim, &out);
+    quad_e2e::assert_same_trajectory(&sim, &out);
     assert_gone(&run_id);
 }
 
 #[test]
 fn the_latency_log_reads_back_with_the_pypi_hdrhistogram_reader() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("py-hlog");
     run_ok("launch", &out, &["--scenario", "B", "--duration", "3"]);
     let rep = read_json(&out.join("latency.json"));
@@ -366,11 +366,11 @@ fn controller_script(out: &std::path::Path, body: &str, args: &str) -> String {
     format!("{} {} {args}", python().display(), script.display())
 }
 
-/// Issue 15: `--controller-cmd "python mine.py --kp 30"` was refused with
+/// `--controller-cmd "python mine.py --kp 30"` must not be refused with
 /// "unknown argument `--kp`"; the user's arguments reach the user's program.
 #[test]
 fn a_python_controllers_own_arguments_reach_it() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("py-user-args");
     let body = r#"
 import argparse
@@ -408,13 +408,12 @@ if __name__ == "__main__":
     assert_gone(rep["run_id"].as_str().expect("run id"));
 }
 
-/// Issue 15: `print()` in a controller went nowhere (the stage's stdout was
-/// discarded). It reaches the orchestrator's stderr while the run flies, and
+/// `print()` in a controller reaches the orchestrator's stderr while the run flies, and
 /// the report on stdout stays the orchestrator's alone; the run is labelled
 /// by the controller's command, not by the built-in law it replaced.
 #[test]
 fn a_python_controllers_prints_reach_stderr_and_the_run_is_labelled_by_its_command() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("py-prints");
     let body = r#"
 class Mine(Pd):
@@ -453,12 +452,12 @@ if __name__ == "__main__":
     assert_gone(rep["run_id"].as_str().expect("run id"));
 }
 
-/// Issue 15: an exception in `step` showed no traceback and the run ended
+/// An exception in `step` showed no traceback and the run ended
 /// with "failed at tick 100: failed". The traceback and the exception's
 /// name come first, then the orchestrator's line naming the stage and tick.
 #[test]
 fn an_exception_in_a_python_step_shows_its_traceback() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("py-raises");
     let body = r#"
 class Mine(Pd):
@@ -504,13 +503,13 @@ if __name__ == "__main__":
     assert_gone(rep["run_id"].as_str().expect("run id"));
 }
 
-/// Issue 16: a Python controller that sleeps 5 ms in `step` at 1 kHz: its
+/// A Python controller that sleeps 5 ms in `step` at 1 kHz: its
 /// late ticks are the controller's compute (`stage_overrun
 /// compute.controller`), the run ends with `real time not held` and
 /// `--require-realtime` makes that exit 3.
 #[test]
 fn a_slow_python_controller_is_named_as_the_cause_of_its_late_ticks() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("py-slow");
     let body = r#"
 import time

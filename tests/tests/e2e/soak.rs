@@ -6,7 +6,7 @@ use std::io::Read;
 use std::path::Path;
 use std::time::Duration;
 
-use e2e_tests::{orchestrator, out_dir, read_json, stderr};
+use quad_e2e::{orchestrator, out_dir, read_json, stderr};
 
 fn same_file(a: &Path, b: &Path) -> bool {
     let (Ok(fa), Ok(fb)) = (std::fs::File::open(a), std::fs::File::open(b)) else {
@@ -38,7 +38,7 @@ fn read_all(p: &Path) -> Vec<u8> {
 
 #[test]
 fn soak_one_million_lockstep_ticks() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let limit = Duration::from_secs(600);
     let (l, s) = (out_dir("soak-launch"), out_dir("soak-sim"));
     // Without flight.mcap: two 3.1 GB logs are not what this tests, and the

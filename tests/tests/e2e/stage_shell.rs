@@ -2,14 +2,14 @@
 //! protocol version is refused at once, a stage killed while it creates
 //! its iceoryx2 node leaves nothing that `check-clean` misses or that the
 //! clean-up keeps, and launches whose plant is killed during start-up leave
-//! no node files once the next launch has run (issue 15, item 7).
+//! no node files once the next launch has run (item 7).
 
 use std::io::Write;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use e2e_tests::{
+use quad_e2e::{
     bin, leftovers, out_dir, processes_mentioning, run_with_limit, signal, stderr, Launched,
 };
 use quad_wire::transport::{self, HalfCreatedNode};
@@ -24,7 +24,7 @@ fn run_id_hex() -> String {
 
 #[test]
 fn a_stage_refuses_an_orchestrator_of_another_protocol_with_its_version() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let theirs = PROTOCOL_VERSION + 1;
     let mut c = Command::new(bin("plant"));
     c.args(["--run-id", &run_id_hex(), "--wait", "block"])
@@ -51,7 +51,7 @@ fn a_stage_refuses_an_orchestrator_of_another_protocol_with_its_version() {
 /// orchestrator passes, with the exit code of its version. (Without that
 /// argument it would wait for ticks on its own version's services, as a real
 /// v2 stage does, and the run would end in a connect timeout.)
-fn stage_dir_with_newer_plant(tag: &str) -> e2e_tests::OutDir {
+fn stage_dir_with_newer_plant(tag: &str) -> quad_e2e::OutDir {
     use std::os::unix::fs::PermissionsExt;
     let d = out_dir(tag);
     let v = PROTOCOL_VERSION + 1;
@@ -76,10 +76,10 @@ fn stage_dir_with_newer_plant(tag: &str) -> e2e_tests::OutDir {
 
 #[test]
 fn a_stage_of_another_protocol_is_named_at_once_not_after_the_connect_timeout() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let dir = stage_dir_with_newer_plant("v2-plant");
     let out = out_dir("v2-plant-out");
-    let o = e2e_tests::orchestrator(
+    let o = quad_e2e::orchestrator(
         &[
             "launch",
             "--scenario",
@@ -103,7 +103,7 @@ fn a_stage_of_another_protocol_is_named_at_once_not_after_the_connect_timeout() 
     assert!(!err.contains("did not connect"), "{err}");
     // The v1 stages that did start are gone, with their resources.
     // A run that fails before its first tick prints the error alone; its id is in latency.json.
-    let run = e2e_tests::read_json(&out.join("latency.json"))["run_id"]
+    let run = quad_e2e::read_json(&out.join("latency.json"))["run_id"]
         .as_str()
         .unwrap_or_default()
         .to_string();
@@ -168,7 +168,7 @@ fn half_created_of(pid: u32) -> Vec<HalfCreatedNode> {
 
 #[test]
 fn a_stage_killed_while_creating_its_node_is_seen_by_check_clean_and_removed() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let nodes = transport::node_dir();
     let mut half = 0;
     let mut named = 0;
@@ -185,7 +185,7 @@ fn a_stage_killed_while_creating_its_node_is_seen_by_check_clean_and_removed() {
                 assert!(name.contains(&run), "{name} names run {run}");
                 // `check-clean RUN` sees it (unless another process's clean-up,
                 // e.g. a launch running beside this test, removed it meanwhile).
-                let o = e2e_tests::orchestrator(&["check-clean", &run], LIMIT);
+                let o = quad_e2e::orchestrator(&["check-clean", &run], LIMIT);
                 let reported = leftovers(&run);
                 if half_created_of(pid).is_empty() {
                     continue;
@@ -270,7 +270,7 @@ fn launch_and_kill_the_plant(after: Duration) -> (Vec<u32>, String) {
 
 #[test]
 fn plants_killed_during_start_up_leave_no_node_files_after_the_next_launch() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let mut pids = Vec::new();
     let mut runs = Vec::new();
     for ms in 0..8u64 {
@@ -283,7 +283,7 @@ fn plants_killed_during_start_up_leave_no_node_files_after_the_next_launch() {
         node_files_of(&pids).len()
     );
     let out = out_dir("after-kill-at-start");
-    let o = e2e_tests::orchestrator(
+    let o = quad_e2e::orchestrator(
         &[
             "launch",
             "--out",
@@ -309,13 +309,13 @@ fn plants_killed_during_start_up_leave_no_node_files_after_the_next_launch() {
     for run in &runs {
         assert!(leftovers(run).is_empty(), "{run}: {:#?}", leftovers(run));
     }
-    let o = e2e_tests::orchestrator(&["check-clean", "--orphans"], LIMIT);
+    let o = quad_e2e::orchestrator(&["check-clean", "--orphans"], LIMIT);
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
 #[test]
 fn check_clean_orphans_removes_a_dead_processs_node_and_keeps_a_live_ones() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let dead = {
         let mut c = Command::new("true").spawn().expect("true");
         let pid = c.id();
@@ -330,8 +330,8 @@ fn check_clean_orphans_removes_a_dead_processs_node_and_keeps_a_live_ones() {
         dir
     };
     let (orphan, live) = (fake(dead), fake(std::process::id()));
-    let o = e2e_tests::orchestrator(&["check-clean", "--orphans"], LIMIT);
-    let text = e2e_tests::stdout(&o);
+    let o = quad_e2e::orchestrator(&["check-clean", "--orphans"], LIMIT);
+    let text = quad_e2e::stdout(&o);
     assert_eq!(o.status.code(), Some(0), "{text}{}", stderr(&o));
     assert!(text.contains("no orphan node left"), "{text}");
     assert!(!orphan.exists(), "the dead process's node is removed");

@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Duration;
 
-use e2e_tests::python::run_script;
-use e2e_tests::{bin, orchestrator, out_dir, run_with_limit, stderr, stdout};
+use quad_e2e::python::run_script;
+use quad_e2e::{bin, orchestrator, out_dir, run_with_limit, stderr, stdout};
 
 const LIMIT: Duration = Duration::from_secs(600);
 
@@ -100,7 +100,7 @@ fn runs_of(p: &Path) -> Vec<u64> {
 
 #[test]
 fn sweep_sharded_four_ways_and_merged_equals_the_unsharded_sweep() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-merge");
     let spec = write_spec(&out, "spec.toml", SPEC);
     let whole = out.join("whole");
@@ -152,7 +152,7 @@ fn sweep_sharded_four_ways_and_merged_equals_the_unsharded_sweep() {
 
 #[test]
 fn runs_parquet_reads_in_pyarrow_with_draws_metrics_and_failures() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-pyarrow");
     let spec = write_spec(&out, "spec.toml", SPEC);
     ok(&sweep(&spec, &out.join("r"), &[], &[]), "sweep");
@@ -191,7 +191,7 @@ print(len(failed))
 
 #[test]
 fn the_replay_command_of_summary_md_reproduces_the_metrics_exactly() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-replay");
     let spec = write_spec(&out, "spec.toml", SPEC);
     let r = out.join("r");
@@ -263,7 +263,7 @@ type SchedCase<'a> = (&'a [(&'a str, &'a str)], &'a [&'a str], u64, u64, &'a str
 
 #[test]
 fn each_scheduler_variable_picks_its_shard() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-sched");
     let spec = write_spec(&out, "spec.toml", SPEC);
     let cases: &[SchedCase] = &[
@@ -355,7 +355,7 @@ fn each_scheduler_variable_picks_its_shard() {
 
 #[test]
 fn bad_specs_and_mismatched_shards_are_refused_with_exit_2() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-bad");
     // (replaced text, replacement, what the one-line message must name)
     let cases: [(&str, &str, &[&str]); 10] = [
@@ -373,7 +373,7 @@ fn bad_specs_and_mismatched_shards_are_refused_with_exit_2() {
             &["massx"],
         ),
         ("seed = 5", "seed = 5\nrunz = 1", &["runz"]),
-        // Issue 15: a field of another distribution, a mean outside the
+        // A field of another distribution, a mean outside the
         // clip range, a bad key in a controller's `set`.
         (
             "low = 0.8",
@@ -452,7 +452,7 @@ fn bad_specs_and_mismatched_shards_are_refused_with_exit_2() {
 /// exit 2 naming the flag, before any flight; `--jobs 1` flies.
 #[test]
 fn jobs_0_is_refused_with_exit_2() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-jobs");
     let spec = write_spec(&out, "spec.toml", &SPEC.replace("runs = 8", "runs = 1"));
     let o = sweep(&spec, &out.join("j0"), &["--jobs", "0"], &[]);
@@ -475,7 +475,7 @@ fn jobs_0_is_refused_with_exit_2() {
 /// real one-node Slurm: `.ci/run`.)
 #[test]
 fn the_slurm_script_submits_an_array_and_a_dependent_merge_that_works() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-slurm");
     let spec = write_spec(&out, "spec.toml", SPEC);
     let fake = out.join("bin");
@@ -494,7 +494,7 @@ fn the_slurm_script_submits_an_array_and_a_dependent_merge_that_works() {
         .args(["+x", s(&sbatch)])
         .status()
         .expect("chmod");
-    let script = e2e_tests::workspace_root().join("deploy/slurm/sweep.sbatch");
+    let script = quad_e2e::workspace_root().join("deploy/slurm/sweep.sbatch");
     let res = out.join("res");
     let path = format!(
         "{}:{}",
@@ -568,7 +568,7 @@ fn the_slurm_script_submits_an_array_and_a_dependent_merge_that_works() {
 /// the plant process through its job): the same rows as in process.
 #[test]
 fn a_pipeline_sweep_writes_the_rows_of_the_in_process_sweep() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-pipeline");
     let text = SPEC
         .replace("runs = 8", "runs = 2")

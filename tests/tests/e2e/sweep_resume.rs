@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use e2e_tests::{bin, orchestrator, out_dir, run_with_limit, stderr, stdout};
+use quad_e2e::{bin, orchestrator, out_dir, run_with_limit, stderr, stdout};
 
 const LIMIT: Duration = Duration::from_secs(600);
 
@@ -117,7 +117,7 @@ fn wait_for_parts(child: &mut Child, dir: &Path, before: usize, extra_ms: u64) -
 
 #[test]
 fn a_sweep_sigkilled_at_random_points_and_resumed_writes_the_uninterrupted_bytes() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-kill-resume");
     let spec = out.join("spec.toml");
     std::fs::write(&spec, SPEC).expect("spec");
@@ -191,7 +191,7 @@ fn a_sweep_sigkilled_at_random_points_and_resumed_writes_the_uninterrupted_bytes
 /// folder; `--resume` finishes with the uninterrupted bytes.
 #[test]
 fn sigterm_and_sigint_write_what_is_done_and_exit_143_and_130() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-signals");
     let spec = out.join("spec.toml");
     std::fs::write(&spec, SPEC).expect("spec");
@@ -249,7 +249,7 @@ fn sigterm_and_sigint_write_what_is_done_and_exit_143_and_130() {
 /// by `merge --spec`.
 #[test]
 fn sweep_status_and_merge_name_the_partial_and_missing_shards() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-status");
     let spec = out.join("spec.toml");
     std::fs::write(&spec, SPEC.replace("runs = 1200", "runs = 9")).expect("spec");
@@ -400,7 +400,7 @@ fn sweep_status_and_merge_name_the_partial_and_missing_shards() {
 /// uninterrupted bytes.
 #[test]
 fn a_sweep_killed_before_its_description_was_in_place_resumes() {
-    let _lock = e2e_tests::serial::shared();
+    let _lock = quad_e2e::serial::shared();
     let out = out_dir("sweep-resume-early-kill");
     let spec = out.join("spec.toml");
     std::fs::write(&spec, SPEC.replace("runs = 1200", "runs = 9")).expect("spec");
