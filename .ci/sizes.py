@@ -1,6 +1,9 @@
 #!/usr/bin/env python3
-"""The size rules of the project, checked: no non-test Rust source file over
-700 lines, no non-test function over 80 lines (signature to closing brace).
+"""The layout rules of the project, checked: no non-test Rust source file over
+700 lines, no non-test function over 80 lines (signature to closing brace);
+no source, manifest or script that narrates history ("issue 12", "sitting":
+history lives in commit messages, the changelog and the book's performance
+chapter); and `#![warn(missing_docs)]` on every library crate.
 
 Test code is left out: files under a `tests/` folder, `tests.rs`,
 `*_tests.rs`, and `#[cfg(test)]` modules. Prints every breach and exits 1
@@ -67,6 +70,41 @@ def functions(lines: list[str]) -> list[tuple[str, int, int]]:
     return out
 
 
+HISTORY = re.compile(r"\bissue #?[0-9]|\bsitting", re.IGNORECASE)
+HISTORY_FILES = ("*.rs", "*.toml", "*.py", "*.pyi", "*.sh", "*.sbatch", "*.yaml", "*.yml", "Dockerfile")
+SKIP = ("target", ".git", ".venv", "book")
+
+
+def skipped(p: pathlib.Path, root: pathlib.Path) -> bool:
+    """Build outputs, the venv and the book (where measurements are dated on purpose)."""
+    rel = p.relative_to(root).parts
+    return any(part in SKIP for part in rel) or (len(rel) > 0 and rel[0] == "docs")
+
+
+def history(root: pathlib.Path) -> list[str]:
+    """Lines of sources, manifests and scripts that cite issues or sittings."""
+    out: list[str] = []
+    for pattern in HISTORY_FILES:
+        for p in sorted(root.rglob(pattern)):
+            if skipped(p, root) or p.name == "sizes.py":
+                continue
+            for i, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
+                if HISTORY.search(line):
+                    out.append(f"{p}:{i}: narrates history (say why the code is as it is now): {line.strip()}")
+    return out
+
+
+def undocumented_libraries(root: pathlib.Path) -> list[str]:
+    """Library crates of the workspace whose lib.rs lacks #![warn(missing_docs)]."""
+    out: list[str] = []
+    for lib in sorted(root.glob("*/src/lib.rs")):
+        if skipped(lib, root) or lib.parts[-3] == "tests":  # the e2e tests' helpers
+            continue
+        if "#![warn(missing_docs)]" not in lib.read_text():
+            out.append(f"{lib}: a library crate without #![warn(missing_docs)]")
+    return out
+
+
 def main() -> int:
     root = pathlib.Path(sys.argv[1] if len(sys.argv) > 1 else ".")
     breaches: list[str] = []
@@ -83,6 +121,7 @@ def main() -> int:
             biggest_fn = max(biggest_fn, (n, f"{p}:{start} {name}"))
             if n > MAX_FN:
                 breaches.append(f"{p}:{start}: fn {name} is {n} lines (limit {MAX_FN})")
+    breaches += history(root) + undocumented_libraries(root)
     for b in breaches:
         print(b)
     print(f"largest file: {biggest_file[1]} ({biggest_file[0]} lines); "
