@@ -33,10 +33,16 @@ FENCE = re.compile(r"^ {0,3}(`{3,}|~{3,})")
 ATX = re.compile(r"^ {0,3}(#{1,6})[ \t]+(.*?)[ \t]*#*[ \t]*$")
 SETEXT = re.compile(r"^ {0,3}(=+|-+)[ \t]*$")
 CODE_SPAN = re.compile(r"(`+)(.+?)\1")
-INLINE_LINK = re.compile(r"!?\[((?:[^\[\]]|\[[^\[\]]*\])*)\]\(\s*<?([^)\s>]*)>?(?:\s+\"[^\"]*\")?\s*\)")
+INLINE_LINK = re.compile(
+    r"!?\[((?:[^\[\]]|\[[^\[\]]*\])*)\]\(\s*<?([^)\s>]*)>?(?:\s+\"[^\"]*\")?\s*\)"
+)
 REF_DEF = re.compile(r"^ {0,3}\[[^\]]+\]:\s*<?(\S+?)>?(?:\s+.*)?$")
-HTML_ATTR = re.compile(r"""<(?:a|img)\b[^>]*?\b(?:href|src)\s*=\s*["']([^"']+)["']""", re.I)
-HTML_ID = re.compile(r"""<[a-z]+\b[^>]*?\b(?:id|name)\s*=\s*["']([^"']+)["']""", re.I)
+HTML_ATTR = re.compile(
+    r"""<(?:a|img)\b[^>]*?\b(?:href|src)\s*=\s*["']([^"']+)["']""", re.IGNORECASE
+)
+HTML_ID = re.compile(
+    r"""<[a-z]+\b[^>]*?\b(?:id|name)\s*=\s*["']([^"']+)["']""", re.IGNORECASE
+)
 EXPLICIT_ID = re.compile(r"\s*\{#([^}\s]+)[^}]*\}\s*$")
 SCHEME = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*:")
 
@@ -74,7 +80,7 @@ def slug(text: str) -> str:
 
 def strip_code(lines: list[str]) -> list[tuple[int, str]]:
     """The lines outside fenced code blocks, numbered from 1."""
-    kept = []
+    kept: list[tuple[int, str]] = []
     fence = None
     for n, line in enumerate(lines, 1):
         m = FENCE.match(line)
@@ -114,7 +120,11 @@ def anchors(path: Path, cache: dict[Path, set[str]]) -> set[str]:
         m = ATX.match(line)
         if m:
             add(m.group(2))
-        elif SETEXT.match(line) and prev.strip() and not re.match(r"^\s*([|>*+-]|\d+\.)", prev):
+        elif (
+            SETEXT.match(line)
+            and prev.strip()
+            and not re.match(r"^\s*([|>*+-]|\d+\.)", prev)
+        ):
             add(prev.strip())
         for m in HTML_ID.finditer(line):
             found.add(m.group(1))
@@ -161,9 +171,8 @@ def resolve(page: Path, target: str, cache: dict[Path, set[str]]) -> str | None:
         return "outside the repository"
     if not dest.exists():
         return "no such file"
-    if anchor and dest.suffix == ".md":
-        if unquote(anchor) not in anchors(dest, cache):
-            return f"no heading with anchor #{anchor} in {dest.relative_to(ROOT)}"
+    if anchor and dest.suffix == ".md" and unquote(anchor) not in anchors(dest, cache):
+        return f"no heading with anchor #{anchor} in {dest.relative_to(ROOT)}"
     return None
 
 
@@ -184,7 +193,9 @@ def main() -> int:
     for b in broken:
         print(b)
     if broken:
-        print(f"{len(broken)} broken link(s) in {len(checked)} page(s)", file=sys.stderr)
+        print(
+            f"{len(broken)} broken link(s) in {len(checked)} page(s)", file=sys.stderr
+        )
         return 1
     print(f"links: {len(checked)} pages, every relative link resolves")
     return 0
