@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Measure issue 17's targets for the flight record, side by side in one sitting.
+"""What the flight log (`flight.mcap`) costs, against its budgets, in one table.
 
     python3 scripts/record_targets.py [--runs 6] [--rt-runs 2] [--bin target/release/orchestrator]
 
@@ -7,13 +7,12 @@ Run it on a quiet machine (nothing compiling): it only reads what the runs
 write. It prints one table:
 
 * bytes per tick of flight.mcap (`sim` and lockstep `launch`, scenario B, 30 s;
-  target <= 800);
+  budget <= 800);
 * `sim --scenario B --duration 30` time with the log over `--no-mcap` (the
-  median of the flight loop's own time, which `sim` prints; target <= 1.3);
+  median of the flight loop's own time, which `sim` prints; budget <= 1.3);
 * lockstep `launch --scenario B --duration 20`: the orchestrator's time between
   a command and the next tick (latency.json `tick_breakdown.between_ticks_p50_us`)
-  with the log over without (target <= 1.2), ticks/s and `record_waits`.
-
+  with the log over without (budget <= 1.2), ticks/s and `record_waits`;
 * real-time misses (latency.json `deadline_misses`) of
   `launch --scenario B --rate 1000 --duration 10` with the log, without it
   (`--no-mcap`), and with the log and `--live 127.0.0.1:0` with a client
@@ -23,10 +22,11 @@ write. It prints one table:
   without it that row is left out), each with its misses' causes as
   `latency.json` gives them (`late_ticks_by_cause`: the machine, when the
   stall probe has a core to watch from; a stall of a pipeline core; a
-  stage's overrun; unexplained). Target: no added misses.
+  stage's overrun; unexplained). Budget: no added misses.
 
 Runs with and without the log are interleaved so that a change of the
 machine's load hits both alike. Every output folder is removed afterwards.
+Its figures go in docs/performance.md, "Cutting the log's CPU".
 """
 
 from __future__ import annotations

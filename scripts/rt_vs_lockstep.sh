@@ -1,9 +1,11 @@
 #!/bin/sh
-# Issue 19 target: real-time 1 kHz end-to-end p50 against lockstep p50, side by side, interleaved.
+# Real time at 1 kHz against lockstep: tick.end_to_end p50 per mode, interleaved.
 # Usage: scripts/rt_vs_lockstep.sh target/release/orchestrator OUTDIR [REPEATS]
 # Modes: lockstep (the default), rt-idle (the real-time default: wait ahead), rt-block
 # (--wait block: every process sleeps until woken), rt-busy (--cpu-budget busy).
-# Prints a table of tick.end_to_end p50 per mode and the ratios to lockstep. Run it on a quiet machine.
+# Prints a table of tick.end_to_end p50 per mode and the ratios to lockstep (the goal: real
+# time at most 1.3 times lockstep). Run it on a quiet machine. Its figures go in
+# docs/performance.md, "The `ahead` wait: real time against lockstep".
 B=$1; O=$2; N=${3:-3}
 mkdir -p "$O"
 i=1

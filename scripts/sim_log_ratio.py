@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Issue 17's `sim` ratio for several builds, side by side in one sitting.
+"""`sim` with the flight log over `sim` without it, for several builds, interleaved.
 
     python3 scripts/sim_log_ratio.py [--rounds 11] BIN [BIN ...]
 
@@ -11,8 +11,8 @@ the log and their ratio, and the median of the per-round ratios (each
 with-log run over the run without it that followed it: on a VM whose speed
 changes from one second to the next, the pair shares the machine's state).
 
-Issue 17's target is a ratio of at most 1.3. Every output folder is
-removed afterwards.
+The log's budget is a ratio of at most 1.3 (docs/performance.md,
+"Scheduling the record"). Every output folder is removed afterwards.
 """
 
 from __future__ import annotations

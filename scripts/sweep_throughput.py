@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Measure issue 18's sweep throughput against the in-process tick bench of the same build.
+"""A sweep's flights/s against the in-process tick bench of the same build.
 
     python3 scripts/sweep_throughput.py [--runs 5] [--jobs 2] [--bin target/release/orchestrator]
 
@@ -8,18 +8,19 @@ Run it on a quiet machine (nothing compiling). It runs, in this order:
 * `cargo bench -p quad-flight --bench tick -- tick/a_`: the per-tick cost of
   each of the four flights of `sweeps/throughput-a.toml` (scenario A,
   Dormand-Prince, criterion's estimate); their mean is the sweep's per-tick
-  cost (`tick/a_*`: the flight's step alone, issue 18's figure), and the mean
-  of `tick/a_*_metrics` (the step with the incremental metrics the sweep
+  cost (`tick/a_*`: the flight's step alone), and the mean of
+  `tick/a_*_metrics` (the step with the incremental metrics the sweep
   computes every tick) its whole per-tick work;
 * `orchestrator sweep sweeps/throughput-a.toml --no-plots --jobs J`, `--runs`
   times, each into a fresh folder that is removed afterwards.
 
 It prints every sweep's flights/s, the median, the ideal
-`J / (ticks x per-tick cost)` and the median's share of it (issue 18: at least
-500 flights/s with two threads, within 80 % of the ideal), against both bench
-rows. `--bench-us US` (and `--bench-metrics-us US`) give the per-tick costs
-instead of running the bench (e.g. to measure another binary against the
-same figures).
+`J / (ticks x per-tick cost)` and the median's share of it, against both
+bench rows, beside the project's goals (at least 500 flights/s with two
+threads, at least 80 % of the ideal). `--bench-us US` (and
+`--bench-metrics-us US`) give the per-tick costs instead of running the
+bench (e.g. to measure another binary against the same figures). Its
+figures go in docs/performance.md, "Sweep throughput".
 """
 
 from __future__ import annotations
@@ -109,12 +110,12 @@ def main() -> None:
             print(f"sweep {i + 1}: {rate:.1f} flights/s")
             rates.append(rate)
     med = statistics.median(rates)
-    print(f"median {med:.1f} flights/s with {a.jobs} threads (target >= 500 flights/s)")
+    print(f"median {med:.1f} flights/s with {a.jobs} threads (goal >= 500 flights/s)")
     for name, us in rows:
         ideal = a.jobs / (a.ticks * us * 1e-6)
         print(
             f"against {name}: ideal {a.jobs} / ({a.ticks} x {us:.3f} us) = {ideal:.1f} flights/s;"
-            f" share {100 * med / ideal:.0f} % (target >= 80 %)"
+            f" share {100 * med / ideal:.0f} % (goal >= 80 %)"
         )
 
 
