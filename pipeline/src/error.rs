@@ -96,8 +96,9 @@ pub enum PipelineError {
         refused_by_stage: bool,
         what: String,
     },
-    /// A stage reported another failure on its output; its own message says what.
-    #[error("stage {stage} failed at tick {tick}: it reported an internal error; its message above says what")]
+    /// A stage reported another failure on its output (a controller's
+    /// exception or its law's fault); its own message says what.
+    #[error("stage {stage} failed at tick {tick}: the {stage} reported its own error (its message above says what)")]
     StageFailed { stage: &'static str, tick: u64 },
     /// The orchestrator's own consistency checks.
     #[error("stage orchestrator failed at tick {tick}: command arrived without its measurement or estimate")]

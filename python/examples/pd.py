@@ -20,13 +20,13 @@ class Pd(Controller):
 
     def step(self, est: Estimate, ref: Reference) -> Command:
         p = self.params
-        inertia = np.array([p["ix_kgm2"], p["iy_kgm2"], p["iz_kgm2"]])
+        inertia = np.array([p.ix_kgm2, p.iy_kgm2, p.iz_kgm2])
         alpha = -KP * est.angles - KD * est.rates  # [rad/s^2]
-        m, g = p["mass_kg"], p["gravity_mps2"]
+        m, g = p.mass_kg, p.gravity_mps2
         az = -KPZ * est.pos[2] - KDZ * est.vel[2]
         tilt = max(np.cos(est.angles[0]) * np.cos(est.angles[1]), 0.3)
         u4 = min(max(m * (g + az) / tilt, 0.0), 3.0 * m * g)
-        return Command(u=[*(alpha * inertia / p["arm_m"]), u4])
+        return Command(u=[*(alpha * inertia / p.arm_m), u4])
 
 
 if __name__ == "__main__":

@@ -10,16 +10,18 @@
     if __name__ == "__main__":
         run(Hover)
 
-``run`` speaks the stage protocol (``wire/src/stage.rs``) over iceoryx2;
+``run`` speaks the stage protocol (``wire/src/stage/``) over iceoryx2;
 ``quadpipe.wire`` mirrors the wire types; ``quadpipe.model`` and
 ``quadpipe.reference`` give the model's coefficients and the reference;
-``quadpipe.testing`` steps a controller without a pipeline. Units and the
-keys of ``Controller.params``: see :class:`quadpipe.Controller`.
+``quadpipe.testing`` steps a controller without a pipeline. Units: see
+:class:`quadpipe.Controller`; ``Controller.params`` is a frozen
+:class:`quadpipe.QuadParams` (``self.params.mass_kg`` [kg], ...).
 """
 
 from .args import user_args
 from .controller import Command, Controller, Estimate, Job
 from .errors import CommandError, JobError, StageExit, StepFailure
+from .model import QuadParams
 from .reference import Reference, Trajectory
 from .stage import run, serve
 
@@ -30,6 +32,7 @@ __all__ = [
     "Estimate",
     "Job",
     "JobError",
+    "QuadParams",
     "Reference",
     "StageExit",
     "StepFailure",

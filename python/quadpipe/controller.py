@@ -12,6 +12,7 @@ the yaw torque divided by ``l`` (yaw torque = ``l * u3``, docs/decisions.md P5) 
 from __future__ import annotations
 
 import math
+import numbers
 import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -22,10 +23,12 @@ from numpy.typing import NDArray
 
 from . import model, reference, wire
 from .errors import CommandError, JobError, StepFailure
+from .model import QuadParams
 
 #: A numpy vector of float64, the type of every array the SDK hands over.
 FloatArray = NDArray[np.float64]
-#: What :meth:`Controller.step` may return besides a :class:`Command`: the four inputs.
+#: What :meth:`Controller.step` may return besides a :class:`Command`: the four inputs,
+#: a list, a tuple or a numpy array of numbers (a string is refused).
 Inputs = Union[Sequence[float], FloatArray]
 
 
@@ -68,7 +71,7 @@ class Job:
 
     ``raw`` is the whole document; ``kind`` the law the run asked for
     (``"nsmc"``, ``"smc"`` or ``"pid"``); ``dt_s`` the control period [s];
-    ``params`` the quadrotor (see :class:`Controller`); ``control`` the
+    ``params`` the quadrotor (:class:`quadpipe.QuadParams`); ``control`` the
     gains of the built-in laws (``nsmc``, ``pid``, ``horizontal_loop``);
     ``reference`` the position reference (``kind`` ``hold``, ``min_jerk`` or
     ``step``, see :class:`quadpipe.Trajectory`); ``slot`` the hot-swap slot
@@ -81,7 +84,7 @@ class Job:
     raw: dict[str, Any]
     kind: str
     dt_s: float
-    params: dict[str, Any]
+    params: QuadParams
     control: dict[str, Any]
     reference: dict[str, Any]
     slot: int
@@ -91,7 +94,10 @@ class Job:
 
     @classmethod
     def from_json(cls, doc: object, args: Sequence[str] = ()) -> Job:
-        """The job from its JSON document; raises :class:`JobError` naming a missing or bad field."""
+        """The job from its JSON document; raises :class:`JobError` naming a missing or bad field.
+
+        ``params`` must hold every field of :class:`QuadParams` and no other.
+        """
         if not isinstance(doc, dict):
             raise JobError(f"the job is a JSON object, got {type(doc).__name__}")
         try:
@@ -100,7 +106,7 @@ class Job:
                 raw=doc,
                 kind=str(doc.get("kind", "nsmc")),
                 dt_s=float(doc["dt_s"]),
-                params=_object(doc, "params"),
+                params=_params(doc),
                 control=_object(doc, "control", required=False),
                 reference=_object(doc, "reference"),
                 slot=int(doc.get("slot") or 0),
@@ -108,10 +114,21 @@ class Job:
                 resume=doc.get("resume"),
                 args=list(args),
             )
+        except JobError:
+            raise
         except KeyError as e:
             raise JobError(f"missing field {e}") from e
         except (TypeError, ValueError) as e:
             raise JobError(f"bad field: {e}") from e
+
+
+def _params(doc: dict[str, Any]) -> QuadParams:
+    try:
+        return QuadParams.from_json(_object(doc, "params"))
+    except ValueError as e:
+        if isinstance(e, JobError):
+            raise
+        raise JobError(f"`params`: {e}") from e
 
 
 def _object(doc: dict[str, Any], key: str, required: bool = True) -> dict[str, Any]:
@@ -131,15 +148,15 @@ class Controller:
     - ``self.args``: the user's own command-line arguments (a list of
       strings): those of ``--controller-cmd`` after the program, without
       the SDK's stage arguments.
-    - ``self.params``: the quadrotor (Rust ``QuadParams``), a dict with
-      ``mass_kg`` (m [kg]), ``arm_m`` (l [m]), ``ix_kgm2``, ``iy_kgm2``,
-      ``iz_kgm2`` (Ix, Iy, Iz [kg m^2]), ``jr_kgm2`` (rotor inertia Jr
-      [kg m^2]), ``gravity_mps2`` (g [m/s^2]), ``thrust_factor_ns2``
-      (thrust factor t of eq (2) [N s^2]), ``drag_torque_nms2`` (rotor drag
-      torque coefficient [N m s^2]; eq (2)'s ``d`` is this over ``l``),
-      ``paper_literal_gyro_sign`` and ``paper_literal_jr`` (bool switches of
-      docs/decisions.md P2 and P3). :func:`quadpipe.model.coeffs` turns them into
-      the eq (4) coefficients.
+    - ``self.params``: the quadrotor, a frozen :class:`quadpipe.QuadParams`
+      (Rust ``QuadParams``): ``mass_kg`` (m [kg]), ``arm_m`` (l [m]),
+      ``ix_kgm2``, ``iy_kgm2``, ``iz_kgm2`` (Ix, Iy, Iz [kg m^2]),
+      ``jr_kgm2`` (rotor inertia Jr [kg m^2]), ``gravity_mps2`` (g [m/s^2]),
+      ``thrust_factor_ns2`` (thrust factor t of eq (2) [N s^2]),
+      ``drag_torque_nms2`` (rotor drag torque coefficient [N m s^2]; eq (2)'s
+      ``d`` is this over ``l``), ``paper_literal_gyro_sign`` and
+      ``paper_literal_jr`` (the switches of docs/decisions.md P2 and P3).
+      :func:`quadpipe.model.coeffs` turns them into the eq (4) coefficients.
 
     ``print()`` works: the SDK makes standard output line-buffered.
     """
@@ -156,9 +173,10 @@ class Controller:
 
         ``est`` is the :class:`Estimate` of this tick, ``ref`` the
         :class:`quadpipe.Reference` at the tick's time. Return a
-        :class:`Command` (or just the four inputs ``u``, [N]). An exception
-        ends the run: its traceback is printed on stderr and the run fails
-        at this tick.
+        :class:`Command` (or just the four inputs ``u`` [N]: a list, a tuple
+        or a numpy array of 4 finite numbers). An exception ends the run: its
+        traceback, its type and its message are printed on stderr and the
+        run fails at this tick.
         """
         raise NotImplementedError
 
@@ -181,26 +199,41 @@ class Controller:
 def as_command(result: Command | Inputs) -> Command:
     """The answer of :meth:`Controller.step` as a checked :class:`Command` of float64 arrays.
 
-    Raises :class:`CommandError` unless ``u`` has 4 finite values, ``sliding``
-    6 and ``angle_ref`` 3 (when given).
+    Raises :class:`CommandError` unless ``u`` is 4 finite numbers, ``sliding``
+    6 and ``angle_ref`` 3 (when given), each a list, a tuple or a 1-D numpy
+    array of numbers: a string such as ``"1234"`` is refused, not read digit by digit.
     """
     cmd = result if isinstance(result, Command) else Command(u=result)
     u = _floats("u", cmd.u, 4)
     if not all(math.isfinite(x) for x in u):
-        raise CommandError(f"is not finite: {list(u)}")
+        raise CommandError(f"`u` is not finite: {list(u)}")
     sliding = None if cmd.sliding is None else _floats("sliding", cmd.sliding, 6)
     angle_ref = None if cmd.angle_ref is None else _floats("angle_ref", cmd.angle_ref, 3)
     return Command(u=u, sliding=sliding, angle_ref=angle_ref)
 
 
-def _floats(name: str, values: Inputs, n: int) -> FloatArray:
-    try:
-        v = np.array([float(x) for x in values], dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise CommandError(f"`{name}` is not a sequence of numbers: {e}") from e
+def _floats(name: str, values: object, n: int) -> FloatArray:
+    if isinstance(values, np.ndarray):
+        if values.ndim != 1 or values.dtype.kind not in "iuf":
+            what = f"{values.dtype} array of shape {values.shape}"
+            raise CommandError(f"`{name}` is a 1-D numpy array of numbers, got a {what}")
+        items: Sequence[object] = list(values)
+    elif isinstance(values, (list, tuple)):
+        items = values
+    else:
+        what = f"{type(values).__name__} {values!r}"
+        raise CommandError(f"`{name}` is a list, a tuple or a numpy array of numbers, got {what}")
+    v = np.array([_number(name, x) for x in items], dtype=np.float64)
     if v.shape != (n,):
         raise CommandError(f"`{name}` has {n} values, got {len(v)}")
     return v
+
+
+def _number(name: str, x: object) -> float:
+    # bool is an int to Python, and a True thrust a slip: refused with the strings.
+    if isinstance(x, bool) or not isinstance(x, numbers.Real):
+        raise CommandError(f"`{name}` holds numbers only, got {type(x).__name__} {x!r}")
+    return float(x)
 
 
 def estimate_from_msg(msg: wire.EstimateMsg) -> Estimate:
@@ -219,7 +252,7 @@ def estimate_from_msg(msg: wire.EstimateMsg) -> Estimate:
     )
 
 
-def fill(out: wire.CommandMsg, cmd: Command, params: dict[str, Any]) -> None:
+def fill(out: wire.CommandMsg, cmd: Command, params: QuadParams) -> None:
     """Write the checked ``cmd`` (see :func:`as_command`) into the wire sample ``out``."""
     u = [float(x) for x in cmd.u]
     out.u[:] = u
@@ -254,14 +287,32 @@ class Stepper:
         if not all(math.isfinite(x) for a in (est.angles, est.rates, est.pos, est.vel) for x in a):
             raise StepFailure(wire.ERROR_MALFORMED, f"estimate of tick {tick} has non-finite values")
         try:
+            ref = self.trajectory.eval(est.t_s)
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            what = f"the job's reference cannot be evaluated at tick {tick}: {type(e).__name__} {e}"
+            raise StepFailure(wire.ERROR_INTERNAL, what) from e
+        method = "take_over"
+        try:
             if not self.active:
                 self.controller.take_over(last_seen)
                 self.active = True
-            result = self.controller.step(est, self.trajectory.eval(est.t_s))
+            method = "step"
+            result = self.controller.step(est, ref)
         except Exception as e:
-            what = f"the controller raised {type(e).__name__} at tick {tick}: {e}"
-            raise StepFailure(wire.ERROR_INTERNAL, what, traceback.format_exc()) from e
+            raise StepFailure(wire.ERROR_INTERNAL, raised(e, method, tick), traceback.format_exc()) from e
         try:
             return as_command(result)
         except CommandError as e:
-            raise StepFailure(wire.ERROR_INTERNAL, f"command of tick {tick} {e}") from e
+            what = f"the controller's command of tick {tick} is refused: {e}"
+            raise StepFailure(wire.ERROR_INTERNAL, what) from e
+
+
+def raised(e: BaseException, method: str, tick: int | None = None) -> str:
+    """What the stage says of the exception ``e`` out of the controller's ``method``.
+
+    ``"the controller's step raised KeyError at tick 100: 'gain'"``: the
+    exception is the controller's, named by its type and its message.
+    """
+    at = "" if tick is None else f" at tick {tick}"
+    text = str(e)
+    return f"the controller's {method} raised {type(e).__name__}{at}" + (f": {text}" if text else "")

@@ -1,6 +1,6 @@
 """The stage protocol for a controller written in Python.
 
-This is the Python twin of ``wire/src/stage.rs`` (``stage::serve`` with the
+This is the Python twin of ``wire/src/stage/`` (``stage::serve`` with the
 ``Controller`` role): the orchestrator starts the program as
 
     PROGRAM [USER ARGS] --run-id <16 hex digits> --wait block|spin|yield|hybrid[:us]
@@ -30,13 +30,14 @@ import os
 import signal
 import sys
 import time
+import traceback
 from collections.abc import Sequence
 from types import FrameType
 from typing import Any, Callable, NoReturn
 
 from . import wire
 from .args import StageArgs, parse_args, user_args
-from .controller import Controller, Job, Stepper, estimate_from_msg, fill
+from .controller import Controller, Job, Stepper, estimate_from_msg, fill, raised
 from .errors import JobError, StageExit, StepFailure
 
 #: How often a waiting stage checks that the orchestrator is alive [s].
@@ -307,6 +308,22 @@ class _Loop:
             raise StageExit(1)
 
 
+def _start(controller_class: ControllerFactory, job: Job) -> Controller:
+    """The controller made and resumed; its exception ends the stage with its traceback."""
+    method = "__init__"
+    try:
+        controller = controller_class(job)
+        if job.resume:
+            method = "resume"
+            controller.resume(job.resume)
+    except StageExit:
+        raise
+    except Exception as e:
+        sys.stderr.write(traceback.format_exc())
+        raise StageExit(1, f"error: {raised(e, method)}") from e
+    return controller
+
+
 def run(controller_class: ControllerFactory, argv: Sequence[str] | None = None) -> NoReturn:
     """Run ``controller_class`` as the pipeline's controller process and exit with the stage's code.
 
@@ -337,9 +354,7 @@ def serve(controller_class: ControllerFactory, argv: Sequence[str]) -> int:
             job = Job.from_json(json.load(sys.stdin), mine)
         except (JobError, ValueError) as e:
             raise StageExit(1, f"error: job: {e}") from e
-        controller = controller_class(job)
-        if job.resume:
-            controller.resume(job.resume)
+        controller = _start(controller_class, job)
         ports = _Ports(iox, stage.node, args, standby=job.takeover_tick is not None)
         return _Loop(stage, ports, controller, job, name).run()
     except _Terminated:

@@ -23,8 +23,9 @@ import json
 from collections.abc import Sequence
 from typing import Any, Callable, Generic, TypeVar
 
-from . import model, wire
+from . import wire
 from .controller import Command, Controller, Estimate, Job, Stepper, estimate_from_msg, fill
+from .model import QuadParams
 
 C = TypeVar("C", bound=Controller)
 #: The control period the orchestrator uses by default [s].
@@ -35,7 +36,7 @@ def job_document(
     *,
     kind: str = "nsmc",
     dt_s: float = DEFAULT_DT_S,
-    params: dict[str, Any] | None = None,
+    params: QuadParams | None = None,
     control: dict[str, Any] | None = None,
     reference: dict[str, Any] | None = None,
     slot: int = 0,
@@ -44,13 +45,13 @@ def job_document(
 ) -> dict[str, Any]:
     """A job document as the orchestrator writes it on the controller's stdin.
 
-    ``params`` entries override :data:`quadpipe.model.DEFAULT_PARAMS`; the
-    reference defaults to holding the origin.
+    ``params`` defaults to ``QuadParams()`` (e.g. ``QuadParams(mass_kg=0.5)``
+    for a heavier vehicle); the reference defaults to holding the origin.
     """
     return {
         "kind": kind,
         "dt_s": dt_s,
-        "params": {**model.DEFAULT_PARAMS, **(params or {})},
+        "params": (QuadParams() if params is None else params).to_json(),
         "control": copy.deepcopy(control or {}),
         "reference": copy.deepcopy(reference or {"kind": "hold", "pos": [0.0, 0.0, 0.0]}),
         "resume": resume,

@@ -8,11 +8,11 @@ from typing import Any
 
 import pytest
 
-from quadpipe import model
+from quadpipe import QuadParams, model
 from quadpipe.testing import ControllerHarness
 
-P = model.DEFAULT_PARAMS
-M, G, L = P["mass_kg"], P["gravity_mps2"], P["arm_m"]
+P = QuadParams()
+M, G, L = P.mass_kg, P.gravity_mps2, P.arm_m
 
 
 def test_pd_drives_a_tilted_estimate_back(pd_example: ModuleType) -> None:
@@ -20,14 +20,14 @@ def test_pd_drives_a_tilted_estimate_back(pd_example: ModuleType) -> None:
     cmd = h.step(h.estimate(0, angles=[0.1, -0.2, 0.05]))
     u1, u2, u3, u4 = cmd.u
     assert (u1 < 0.0, u2 > 0.0, u3 < 0.0) == (True, True, True)
-    assert u1 == pytest.approx(-pd_example.KP * 0.1 * P["ix_kgm2"] / L)
+    assert u1 == pytest.approx(-pd_example.KP * 0.1 * P.ix_kgm2 / L)
     assert u4 == pytest.approx(M * G / (math.cos(0.1) * math.cos(-0.2)))
 
 
 def test_pd_damps_rates_and_holds_altitude(pd_example: ModuleType) -> None:
     h = ControllerHarness(pd_example.Pd)
     cmd = h.step(h.estimate(0, rates=[1.0, 0.0, 0.0], pos=[0.0, 0.0, -0.5], vel=[0.0, 0.0, 0.2]))
-    assert cmd.u[0] == pytest.approx(-pd_example.KD * 1.0 * P["ix_kgm2"] / L)
+    assert cmd.u[0] == pytest.approx(-pd_example.KD * 1.0 * P.ix_kgm2 / L)
     az = -pd_example.KPZ * -0.5 - pd_example.KDZ * 0.2  # below the reference, climbing slowly: push up
     assert cmd.u[3] == pytest.approx(M * (G + az))
     assert cmd.u[3] > M * G

@@ -2,29 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import Any
 
 import pytest
 
-from quadpipe import model
+from quadpipe import QuadParams, model
 
 # An asymmetric vehicle, so that c1, c3, c5 are not zero and a swapped index shows.
-ODD: dict[str, Any] = {
-    **model.DEFAULT_PARAMS,
-    "ix_kgm2": 4.0e-3,
-    "iy_kgm2": 6.0e-3,
-    "iz_kgm2": 9.0e-3,
-    "arm_m": 0.2,
-    "jr_kgm2": 2.0e-5,
-}
+ODD = QuadParams(ix_kgm2=4.0e-3, iy_kgm2=6.0e-3, iz_kgm2=9.0e-3, arm_m=0.2, jr_kgm2=2.0e-5)
 
 
 def test_defaults_are_table_1_with_p3() -> None:
-    p = model.DEFAULT_PARAMS
-    assert (p["mass_kg"], p["arm_m"], p["gravity_mps2"]) == (0.23, 0.215, 9.8)
-    assert (p["ix_kgm2"], p["iy_kgm2"], p["iz_kgm2"]) == (5.136e-3, 5.136e-3, 1.0616e-2)
-    assert p["jr_kgm2"] == pytest.approx(1.4193e-5)  # P3: the exponent restored
+    p = QuadParams()
+    assert (p.mass_kg, p.arm_m, p.gravity_mps2) == (0.23, 0.215, 9.8)
+    assert (p.ix_kgm2, p.iy_kgm2, p.iz_kgm2) == (5.136e-3, 5.136e-3, 1.0616e-2)
+    assert p.jr_kgm2 == pytest.approx(1.4193e-5)  # P3: the exponent restored
 
 
 def test_coefficients_follow_eq_4_with_p1_and_p2() -> None:
@@ -43,14 +36,14 @@ def test_coefficients_follow_eq_4_with_p1_and_p2() -> None:
 
 
 def test_paper_literal_switches() -> None:
-    c = model.coeffs({**ODD, "paper_literal_gyro_sign": True, "paper_literal_jr": True})
+    c = model.coeffs(dataclasses.replace(ODD, paper_literal_gyro_sign=True, paper_literal_jr=True))
     assert c.s_p == 1.0
     assert c.c2 == pytest.approx(1.4193 / 4.0e-3)
 
 
-def _mix(o: list[float], p: dict[str, Any]) -> list[float]:
+def _mix(o: list[float], p: QuadParams) -> list[float]:
     """Eq (2) forward, from rotor speeds [rad/s]: u1..u4 [N] with d = kd_torque / l (P5)."""
-    t, d = p["thrust_factor_ns2"], p["drag_torque_nms2"] / p["arm_m"]
+    t, d = p.thrust_factor_ns2, p.drag_torque_nms2 / p.arm_m
     s = [w * w for w in o]
     return [
         t * (s[3] - s[1]),
@@ -68,16 +61,16 @@ def test_mixing_inverts_eq_2() -> None:
 
 
 def test_hover_has_no_residual_speed() -> None:
-    p = model.DEFAULT_PARAMS
-    u4 = p["mass_kg"] * p["gravity_mps2"]
+    p = QuadParams()
+    u4 = p.mass_kg * p.gravity_mps2
     sq = model.omega_squared([0.0, 0.0, 0.0, u4], p)
-    assert sq == pytest.approx([u4 / (4 * p["thrust_factor_ns2"])] * 4)
+    assert sq == pytest.approx([u4 / (4 * p.thrust_factor_ns2)] * 4)
     assert model.residual_omega([0.0, 0.0, 0.0, u4], p) == pytest.approx(0.0, abs=1e-9)
 
 
 def test_negative_squared_speeds_are_clipped() -> None:
     # A roll input far beyond what the thrust can give: rotor 2 would need a negative square.
-    sq = model.omega_squared([1.0, 0.0, 0.0, 0.1], model.DEFAULT_PARAMS)
+    sq = model.omega_squared([1.0, 0.0, 0.0, 0.1], QuadParams())
     assert sq[1] == 0.0
     assert all(x >= 0.0 for x in sq)
-    assert math.isfinite(model.residual_omega([1.0, 0.0, 0.0, 0.1], model.DEFAULT_PARAMS))
+    assert math.isfinite(model.residual_omega([1.0, 0.0, 0.0, 0.1], QuadParams()))

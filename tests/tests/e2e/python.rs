@@ -452,9 +452,9 @@ if __name__ == "__main__":
     assert_gone(rep["run_id"].as_str().expect("run id"));
 }
 
-/// An exception in `step` showed no traceback and the run ended
-/// with "failed at tick 100: failed". The traceback and the exception's
-/// name come first, then the orchestrator's line naming the stage and tick.
+/// An exception in `step` is the controller's: its traceback, then its
+/// type and message at its tick, then the orchestrator's line naming the
+/// stage and the tick (and no "internal error").
 #[test]
 fn an_exception_in_a_python_step_shows_its_traceback() {
     let _lock = quad_e2e::serial::shared();
@@ -487,10 +487,13 @@ if __name__ == "__main__":
     let err = l.stderr();
     assert!(!st.success(), "{err}");
     let traceback = err.find("Traceback (most recent call last):");
-    let named = err.find("error: the controller raised KeyError at tick 100: 'gain'");
-    let orchestrator =
-        err.find("stage controller failed at tick 100: it reported an internal error");
+    let named = err.find("error: the controller's step raised KeyError at tick 100: 'gain'");
+    let orchestrator = err.find(
+        "stage controller failed at tick 100: the controller reported its own error \
+         (its message above says what)",
+    );
     assert!(err.contains("in broken"), "{err}");
+    assert!(!err.contains("internal error"), "{err}");
     assert!(
         traceback.is_some() && named.is_some() && orchestrator.is_some(),
         "{err}"
@@ -499,6 +502,59 @@ if __name__ == "__main__":
         traceback < named && named < orchestrator,
         "in this order: {err}"
     );
+    let rep = read_json(&out.join("latency.json"));
+    assert_gone(rep["run_id"].as_str().expect("run id"));
+}
+
+/// A command that is not 4 numbers (the string "1234", which Python would
+/// read digit by digit) is refused at its tick: the run fails there, and no
+/// row of the trajectory flies `u = [1, 2, 3, 4]`.
+#[test]
+fn a_python_command_that_is_a_string_is_refused_at_its_tick() {
+    let _lock = quad_e2e::serial::shared();
+    let out = out_dir("py-string-command");
+    let body = r#"
+class Mine(Pd):
+    def step(self, est, ref):
+        if est.tick == 100:
+            return "1234"
+        return super().step(est, ref)
+
+if __name__ == "__main__":
+    run(Mine)
+"#;
+    let cmd = controller_script(&out, body, "");
+    let mut a = vec![
+        "--scenario",
+        "A",
+        "--duration",
+        "0.5",
+        "--controller-cmd",
+        &cmd,
+    ];
+    a.extend_from_slice(&PATIENT);
+    let mut l = Launched::start("launch", &out, &a, &[]);
+    let st = l.wait_exit(LIMIT).expect("the run ends");
+    let err = l.stderr();
+    assert!(!st.success(), "{err}");
+    assert!(
+        err.contains(
+            "error: the controller's command of tick 100 is refused: `u` is a list, a tuple \
+             or a numpy array of numbers, got str '1234'"
+        ),
+        "{err}"
+    );
+    assert!(
+        err.contains("stage controller failed at tick 100: "),
+        "{err}"
+    );
+    let u1 = column(&out.join("trajectory.csv"), "u1");
+    assert!(
+        !u1.is_empty() && u1.len() <= 100,
+        "{} rows: ticks 0-99 flew",
+        u1.len()
+    );
+    assert!(u1.iter().all(|&x| x != 1.0), "u1 = 1 flew");
     let rep = read_json(&out.join("latency.json"));
     assert_gone(rep["run_id"].as_str().expect("run id"));
 }
