@@ -1,12 +1,14 @@
 //! The Python the end-to-end tests run: the project's virtual environment
 //! with the `quadpipe` SDK and the readers of the field (`mcap`, `pyarrow`,
-//! `hdrhistogram`) installed, as the README's test command sets it up.
+//! `hdrhistogram`, `junitparser`: tests/python/requirements.txt) installed,
+//! as the README's test command sets it up.
 
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
 /// The one command that makes the environment, from the workspace root.
-pub const SETUP: &str = "python3 -m venv .venv && .venv/bin/pip install -e 'python[test]'";
+pub const SETUP: &str = "python3 -m venv .venv && \
+    .venv/bin/pip install -e 'python[test]' -r tests/python/requirements.txt";
 
 /// `QUADPIPE_PYTHON` when set, else `<workspace>/.venv/bin/python`.
 ///
@@ -21,7 +23,7 @@ pub fn python() -> PathBuf {
     assert!(
         venv.exists(),
         "no Python environment for the tests at {}: run `{SETUP}` in the workspace root \
-         (or point QUADPIPE_PYTHON at a python with `pip install -e 'python[test]'`)",
+         (or point QUADPIPE_PYTHON at a python with both installed)",
         venv.display()
     );
     venv
