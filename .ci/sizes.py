@@ -85,8 +85,10 @@ def main() -> int:
                 breaches.append(f"{p}:{start}: fn {name} is {n} lines (limit {MAX_FN})")
     for b in breaches:
         print(b)
-    print(f"largest file: {biggest_file[1]} ({biggest_file[0]} lines); "
-          f"longest function: {biggest_fn[1]} ({biggest_fn[0]} lines)")
+    print(
+        f"largest file: {biggest_file[1]} ({biggest_file[0]} lines); "
+        f"longest function: {biggest_fn[1]} ({biggest_fn[0]} lines)"
+    )
     return 1 if breaches else 0
 
 

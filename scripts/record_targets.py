@@ -187,10 +187,14 @@ def main() -> None:
     print(f"| flight.mcap bytes per tick, sim B 30 s | {sim_bytes:.0f} | - | - | <= 800 |")
     lb = med(r["bytes_per_tick"] for r in launches[True])
     print(f"| flight.mcap bytes per tick, launch B 20 s | {lb:.0f} | - | - | <= 800 |")
-    print(f"| sim B 30 s, flight loop [s] (median) | {med(sims[True]):.3f} | {med(sims[False]):.3f} "
-          f"| {sim_ratio:.2f} | <= 1.3 |")
-    print(f"| lockstep between ticks p50 [us] (median) | {b_on:.2f} | {b_off:.2f} "
-          f"| {b_on / b_off:.2f} | <= 1.2 |")
+    print(
+        f"| sim B 30 s, flight loop [s] (median) | {med(sims[True]):.3f} | {med(sims[False]):.3f} "
+        f"| {sim_ratio:.2f} | <= 1.3 |"
+    )
+    print(
+        f"| lockstep between ticks p50 [us] (median) | {b_on:.2f} | {b_off:.2f} "
+        f"| {b_on / b_off:.2f} | <= 1.2 |"
+    )
     t_on = med(r["ticks_per_s"] for r in launches[True])
     t_off = med(r["ticks_per_s"] for r in launches[False])
     print(f"| lockstep ticks/s (median) | {t_on:.0f} | {t_off:.0f} | {t_on / t_off:.2f} | - |")

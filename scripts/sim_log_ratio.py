@@ -35,9 +35,7 @@ def flight_loop_s(binary: str, log: bool, out: Path) -> float:
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
     m = TIME_RE.search(done.stdout + done.stderr)
     if done.returncode != 0 or m is None:
-        raise SystemExit(
-            f"{' '.join(cmd)} failed (rc {done.returncode}):\n{done.stderr}"
-        )
+        raise SystemExit(f"{' '.join(cmd)} failed (rc {done.returncode}):\n{done.stderr}")
     return float(m.group(1))
 
 

@@ -77,7 +77,10 @@ def main() -> None:
     p.add_argument("--bin", type=Path, default=ROOT / "target" / "release" / "orchestrator")
     p.add_argument("--bench-us", type=float, default=None, help="per-tick cost [us]; skips the bench")
     p.add_argument(
-        "--bench-metrics-us", type=float, default=None, help="per-tick cost with the metrics [us] (with --bench-us)"
+        "--bench-metrics-us",
+        type=float,
+        default=None,
+        help="per-tick cost with the metrics [us] (with --bench-us)",
     )
     a = p.parse_args()
     if a.runs < 1 or a.jobs < 1:
@@ -89,7 +92,10 @@ def main() -> None:
             print(f"{name}: {us:.3f} us/tick")
         step = [us for n, us in costs.items() if not n.endswith("_metrics")]
         full = [us for n, us in costs.items() if n.endswith("_metrics")]
-        rows = [("tick/a_* (step)", statistics.mean(step)), ("tick/a_*_metrics (step + metrics)", statistics.mean(full))]
+        rows = [
+            ("tick/a_* (step)", statistics.mean(step)),
+            ("tick/a_*_metrics (step + metrics)", statistics.mean(full)),
+        ]
     else:
         rows = [("tick/a_* (step, given)", a.bench_us)]
         if a.bench_metrics_us is not None:

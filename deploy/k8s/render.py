@@ -47,7 +47,9 @@ def parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--sweep-id", help="a DNS label (default: sweep-<UTC time>)")
     p.add_argument("--cpus", type=positive, default=2, help="CPUs (and --jobs) of each sweep pod")
     p.add_argument("--backoff-limit", type=positive, default=4, help="pod retries of the sweep Job")
-    p.add_argument("--merge-wait-s", type=positive, default=3 * 3600, help="how long the merge waits for the shards")
+    p.add_argument(
+        "--merge-wait-s", type=positive, default=3 * 3600, help="how long the merge waits for the shards"
+    )
     a = p.parse_args(argv)
     if a.sweep_id is None:
         a.sweep_id = datetime.datetime.now(datetime.timezone.utc).strftime("sweep-%Y%m%d-%H%M%S")

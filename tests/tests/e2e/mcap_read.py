@@ -84,7 +84,9 @@ def check_timing(msg, problems):
     hops = [k for k in msg if k.endswith("_ns") and k != "start_jitter_ns"]
     if any(not isinstance(msg[k], int) or msg[k] <= 0 for k in hops):
         problems.append(f"tick {msg['tick']}: timing values not positive integers: {msg}")
-    elif msg["end_to_end_ns"] < max(msg["hop_orchestrator_to_plant_ns"], msg["hop_controller_to_orchestrator_ns"]):
+    elif msg["end_to_end_ns"] < max(
+        msg["hop_orchestrator_to_plant_ns"], msg["hop_controller_to_orchestrator_ns"]
+    ):
         problems.append(f"tick {msg['tick']}: a hop is longer than the whole tick: {msg}")
 
 
@@ -101,7 +103,9 @@ def check_message(topic, msg, tick, rows, problems, compared):
         if t == topic:
             compared[topic] = compared.get(topic, 0) + 1
             if field(msg, name) != float(row[column]):
-                problems.append(f"tick {tick}: {topic}.{name} = {field(msg, name)}, trajectory.csv {column} = {row[column]}")
+                problems.append(
+                    f"tick {tick}: {topic}.{name} = {field(msg, name)}, trajectory.csv {column} = {row[column]}"
+                )
 
 
 def read(run_dir):
@@ -140,7 +144,9 @@ def read(run_dir):
             check_message(topic, msg, tick, rows, problems, compared)
             want_ns = round(float(rows[tick]["t"]) * 1e9)
             if (m.log_time, m.publish_time) != (want_ns, want_ns):
-                problems.append(f"{topic} tick {tick}: log/publish time {m.log_time}/{m.publish_time}, t = {want_ns} ns")
+                problems.append(
+                    f"{topic} tick {tick}: log/publish time {m.log_time}/{m.publish_time}, t = {want_ns} ns"
+                )
             if m.log_time < last_log_time:
                 problems.append(f"{topic} tick {tick}: log time goes back")
             last_log_time = m.log_time
