@@ -18,6 +18,11 @@ import kubernetes_validate  # type: ignore[import-untyped]
 import pytest
 import yaml  # type: ignore[import-untyped]
 
+if sys.version_info >= (3, 11):
+    import tomllib
+else:
+    import tomli as tomllib
+
 ROOT = Path(__file__).resolve().parents[2]
 RENDER = ROOT / "deploy" / "k8s" / "render.py"
 # The oldest Kubernetes the manifests are meant for, and the validator's newest.
@@ -106,15 +111,26 @@ def test_bad_options_are_refused(bad: list[str]) -> None:
     assert r.returncode == 2, r.stderr
 
 
+def package_manifests() -> dict[str, str]:
+    """The workspace's packages: name -> the text of its Cargo.toml."""
+    members = tomllib.loads((ROOT / "Cargo.toml").read_text(encoding="utf-8"))["workspace"]["members"]
+    out: dict[str, str] = {}
+    for m in members:
+        text = (ROOT / m / "Cargo.toml").read_text(encoding="utf-8")
+        out[tomllib.loads(text)["package"]["name"]] = text
+    return out
+
+
 def test_every_path_and_binary_of_the_dockerfile_exists() -> None:
     text = (ROOT / "Dockerfile").read_text(encoding="utf-8")
     build = re.search(r"cargo build --release --locked((?: -p [\w-]+)+)", text)
     assert build is not None
     packages = build.group(1).split()[1::2]
+    manifests = package_manifests()
     bins: set[str] = set()
     for p in packages:
-        manifest = (ROOT / p / "Cargo.toml").read_text(encoding="utf-8")
-        bins |= set(re.findall(r'\[\[bin\]\]\s*name = "([\w-]+)"', manifest))
+        assert p in manifests, (p, sorted(manifests))
+        bins |= set(re.findall(r'\[\[bin\]\]\s*name = "([\w-]+)"', manifests[p]))
     copies = re.findall(r"^COPY (.+?)\s*\n(?!\s)", text.replace("\\\n", " "), flags=re.M)
     assert copies
     for line in copies:

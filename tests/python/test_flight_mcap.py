@@ -24,7 +24,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 TICKS = 2000
-#: The issue's target for the whole log [bytes per tick].
+#: The budget of the whole log [bytes per tick].
 MAX_BYTES_PER_TICK = 800
 
 #: The 3-D view's channels: written every SCENE_EVERY-th tick (100 Hz of
