@@ -156,6 +156,8 @@ print(json.dumps(out))
     assert_eq!(got, want, "protocol constants");
 }
 
+/// `python/examples/nsmc.py` flies scenario A byte for byte like the Rust
+/// NSMC (`sim`): the same trajectory.csv.
 #[test]
 fn python_nsmc_flies_scenario_a_like_the_rust_nsmc() {
     let _lock = quad_e2e::serial::shared();
@@ -173,15 +175,12 @@ fn python_nsmc_flies_scenario_a_like_the_rust_nsmc() {
     for col in ["phi", "theta", "psi", "phidot", "thetadot", "psidot"] {
         worst = worst.max(max_diff(&column(&s, col), &column(&l, col)));
     }
-    let identical = std::fs::read(&s).ok() == std::fs::read(&l).ok();
-    eprintln!("[python] NSMC in numpy vs Rust, scenario A: max |angle or rate difference| {worst:e}, byte-identical: {identical}");
+    let thrust = max_diff(&column(&s, "u4"), &column(&l, "u4"));
+    // The same IEEE-754 operations in the same order: the same bits.
     assert!(
-        worst <= 1e-9,
-        "the Python NSMC strays {worst:e} rad from the Rust one"
-    );
-    assert!(
-        max_diff(&column(&s, "u4"), &column(&l, "u4")) <= 1e-9,
-        "thrust"
+        std::fs::read(&s).expect("sim") == std::fs::read(&l).expect("launch"),
+        "trajectory.csv of the Python NSMC differs from the Rust NSMC's: \
+         max |angle or rate difference| {worst:e} rad, thrust {thrust:e} N"
     );
     let rep = read_json(&out.join("latency.json"));
     assert_eq!(rep["lost_samples"].as_u64(), Some(0), "{rep}");
