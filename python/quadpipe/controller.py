@@ -123,11 +123,10 @@ class Job:
 
 
 def _params(doc: dict[str, Any]) -> QuadParams:
+    params = _object(doc, "params")
     try:
-        return QuadParams.from_json(_object(doc, "params"))
+        return QuadParams.from_json(params)
     except ValueError as e:
-        if isinstance(e, JobError):
-            raise
         raise JobError(f"`params`: {e}") from e
 
 
