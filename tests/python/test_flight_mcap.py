@@ -24,7 +24,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 TICKS = 2000
-#: The issue's target for the whole log [bytes per tick].
+#: The budget of the whole log [bytes per tick].
 MAX_BYTES_PER_TICK = 800
 
 #: The 3-D view's channels: written every SCENE_EVERY-th tick (100 Hz of
@@ -50,19 +50,38 @@ COLUMNS = {
     "/state": {
         f"{n}{u}": n
         for n, u in [
-            ("phi", "_rad"), ("phidot", "_rad_s"), ("theta", "_rad"), ("thetadot", "_rad_s"),
-            ("psi", "_rad"), ("psidot", "_rad_s"), ("z", "_m"), ("zdot", "_m_s"),
-            ("x", "_m"), ("xdot", "_m_s"), ("y", "_m"), ("ydot", "_m_s"),
+            ("phi", "_rad"),
+            ("phidot", "_rad_s"),
+            ("theta", "_rad"),
+            ("thetadot", "_rad_s"),
+            ("psi", "_rad"),
+            ("psidot", "_rad_s"),
+            ("z", "_m"),
+            ("zdot", "_m_s"),
+            ("x", "_m"),
+            ("xdot", "_m_s"),
+            ("y", "_m"),
+            ("ydot", "_m_s"),
         ]
     },
     "/measurement": {"phi_rad": "phi_meas", "theta_rad": "theta_meas", "psi_rad": "psi_meas"},
     "/estimate": {
-        "phi_rad": "phi_hat", "theta_rad": "theta_hat", "psi_rad": "psi_hat",
-        "phidot_rad_s": "phidot_hat", "thetadot_rad_s": "thetadot_hat", "psidot_rad_s": "psidot_hat",
+        "phi_rad": "phi_hat",
+        "theta_rad": "theta_hat",
+        "psi_rad": "psi_hat",
+        "phidot_rad_s": "phidot_hat",
+        "thetadot_rad_s": "thetadot_hat",
+        "psidot_rad_s": "psidot_hat",
     },
     "/command": {
-        "u1_N": "u1", "u2_N": "u2", "u3_N": "u3", "u4_N": "u4", "omega_rad_s": "Omega",
-        "phi_d_rad": "phi_d", "theta_d_rad": "theta_d", "psi_d_rad": "psi_d",
+        "u1_N": "u1",
+        "u2_N": "u2",
+        "u3_N": "u3",
+        "u4_N": "u4",
+        "omega_rad_s": "Omega",
+        "phi_d_rad": "phi_d",
+        "theta_d_rad": "theta_d",
+        "psi_d_rad": "psi_d",
         **{f"s_{c}": f"s_{c}" for c in ("phi", "theta", "psi", "z", "x", "y")},
     },
     "/reference": {"x_m": "x_ref", "y_m": "y_ref", "z_m": "z_ref"},
