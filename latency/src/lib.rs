@@ -22,6 +22,7 @@ pub mod breakdown;
 pub mod budget;
 pub mod cause;
 pub mod compare;
+pub mod cost;
 pub mod hlog;
 pub mod realtime;
 pub mod recorder;

@@ -94,6 +94,10 @@ pub enum Cmd {
     CheckClean(crate::cmd::check_clean::CheckCleanArgs),
     /// Check a run's latency against a budget file (exit 1 naming each breached line).
     CheckLatency(crate::cmd::check_latency::CheckLatencyArgs),
+    /// The exact tier: instructions per tick of each stage's compute and transport, under callgrind.
+    Cost(crate::cmd::cost::CostArgs),
+    /// Compare two `cost` reports line by line (exit 1 when a gated line is slower).
+    CompareCost(crate::cmd::compare_cost::CompareCostArgs),
     /// Compare two runs' latency, with a bootstrap interval over their logs
     /// (verdict faster, slower or same per histogram).
     CompareLatency(crate::cmd::compare_latency::CompareLatencyArgs),

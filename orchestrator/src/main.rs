@@ -53,6 +53,8 @@ fn main() -> ExitCode {
         Cmd::CheckClean(a) => cmd::check_clean::check_clean(a.run_id.as_deref(), a.orphans),
         Cmd::CheckLatency(a) => cmd::check_latency::check_latency(&a),
         Cmd::CompareLatency(a) => cmd::compare_latency::compare_latency(&a),
+        Cmd::Cost(a) => cmd::cost::cost(&a),
+        Cmd::CompareCost(a) => cmd::compare_cost::compare_cost(&a),
         Cmd::Plot(a) => cmd::plot::cli(&a),
         Cmd::Compare(a) => cmd::compare::cli(&a),
         Cmd::WireSchema => cmd::wire_schema::wire_schema(),

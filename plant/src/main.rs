@@ -9,7 +9,22 @@ use quad_plant::{job::PlantJob, Plant};
 use quad_wire::stage::{self, Fault, Role, Step};
 use quad_wire::wire::{who, CommandMsg, MeasurementMsg, TickMsg};
 
-struct PlantStep(Plant);
+/// The plant and the extra loop iterations a tick of [`EXTRA_WORK_VAR`].
+struct PlantStep(Plant, u32);
+
+/// A test hook of the cost tier: this many iterations of an empty loop are
+/// added to every tick's compute, so that `compare-cost`'s own test can
+/// build a "slower plant" without a second build. Unset (the normal case)
+/// it costs one comparison a tick.
+const EXTRA_WORK_VAR: &str = "QUADPIPE_TEST_PLANT_EXTRA_WORK";
+
+/// `n` iterations the optimiser cannot remove.
+#[inline(never)]
+fn extra_work(n: u32) {
+    for i in 0..n {
+        std::hint::black_box(i);
+    }
+}
 
 impl Step for PlantStep {
     type In = TickMsg;
@@ -48,6 +63,9 @@ impl Step for PlantStep {
                 "tick {k} is behind the plant (at tick {at})"
             )));
         }
+        if self.1 > 0 {
+            extra_work(self.1);
+        }
         out.set(&self.0.state(), &self.0.measure());
         out.noise_pos = quad_plant::job::noise_to_wire(&self.0.snapshot().noise);
         Ok(())
@@ -64,6 +82,12 @@ fn main() -> ExitCode {
         if let Some(s) = &job.resume {
             p.restore(s);
         }
-        Ok(PlantStep(p))
+        let extra = match std::env::var(EXTRA_WORK_VAR) {
+            Ok(v) => v.parse::<u32>().map_err(|e| {
+                stage::JobError::Refused(format!("{EXTRA_WORK_VAR}={v}: {e}").into())
+            })?,
+            Err(_) => 0,
+        };
+        Ok(PlantStep(p, extra))
     })
 }

@@ -258,11 +258,31 @@ fn answer<S: Step>(
     if let (Role::Chain, Some(commands)) = (step.role(), &ports.commands) {
         while let Some(want) = step.command_needed(k) {
             let cmd = wait_command(st, commands, want)?;
-            step.apply_command(k, &cmd, out)?;
+            compute_command(step, k, &cmd, out)?;
         }
     }
-    step.step(input, out)?;
+    compute(step, input, out)?;
     Ok(())
+}
+
+/// The stage's own computation of one input. Never inlined: `orchestrator
+/// cost` counts a stage's compute as the instructions of this function and
+/// [`compute_command`] under callgrind, by their symbol names.
+#[inline(never)]
+fn compute<S: Step>(step: &mut S, input: &S::In, out: &mut S::Out) -> Result<(), Fault> {
+    step.step(input, out)
+}
+
+/// A command applied to the stage's state (the plant integrates it, the
+/// estimator propagates with it); never inlined, as [`compute`].
+#[inline(never)]
+fn compute_command<S: Step>(
+    step: &mut S,
+    k: u64,
+    cmd: &CommandMsg,
+    out: &mut S::Out,
+) -> Result<(), Fault> {
+    step.apply_command(k, cmd, out)
 }
 
 /// The command of tick `want` (the one wait for the command of tick `k - 1`

@@ -121,6 +121,8 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
     /// Zero-copy send: loan a slot in shared memory, write `value` into it, stamp
     /// `header.publish_ns` (CLOCK_MONOTONIC) last, publish, notify. Returns the
     /// number of subscribers it was delivered to and the `publish_ns` stamped.
+    /// Never inlined: `orchestrator cost` counts a stage's send by this symbol.
+    #[inline(never)]
     pub fn send(&self, value: T) -> Result<Sent, TransportError> {
         let (delivered, publish_ns) = on_event!(&self.ports, |p| p.publish(value, self.notify))
             .map_err(|reason| TransportError::Send {
@@ -341,6 +343,8 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
     }
 
     /// Takes one sample if one is queued (copied out, slot released at once).
+    /// Never inlined, as [`Outbox::send`].
+    #[inline(never)]
     pub fn try_recv(&self) -> Result<Option<T>, TransportError> {
         on_event!(&self.ports, |p| p.try_recv()).map_err(|e| self.err(e))
     }
