@@ -6,8 +6,10 @@
 //! a short lockstep run with blocking waits, each stage process under
 //! `valgrind --tool=callgrind`, and reads each process's inclusive counts
 //! of a few functions by name ([`LINES`]). What depends on timing (how
-//! often an empty queue was polled before the sample came) is kept apart:
-//! those lines are reported, never gated.
+//! often an empty queue was polled before the sample came, how much of a
+//! subscriber's queue the sender found to reclaim) is kept apart: those
+//! lines are reported, never gated. The gated lines, each stage's compute,
+//! are the same to the instruction for the same build and inputs.
 //!
 //! This module is the pure part: reading a callgrind profile's inclusive
 //! counts, building the per-tick lines, and comparing two reports.
@@ -40,6 +42,9 @@ const COMPUTE: &[&str] = &[
     "quad_wire::stage::serve::compute_command",
 ];
 /// Loaning, stamping and sending a sample, and notifying its listener.
+/// Not gated: iceoryx2's delivery (`send_sample`) does more or less work
+/// depending on how far each subscriber has drained its queue, which is
+/// timing (a few percent between runs of one build).
 const SEND: &[&str] = &["quad_wire::transport::ports::Outbox<T>::send"];
 /// Taking samples: includes the polls of an empty queue, whose number
 /// depends on timing.
@@ -50,9 +55,9 @@ pub const LINES: &[LineSpec] = &[
     line("compute.plant", "plant", COMPUTE, true),
     line("compute.estimator", "estimator", COMPUTE, true),
     line("compute.controller", "controller", COMPUTE, true),
-    line("send.plant", "plant", SEND, true),
-    line("send.estimator", "estimator", SEND, true),
-    line("send.controller", "controller", SEND, true),
+    line("send.plant", "plant", SEND, false),
+    line("send.estimator", "estimator", SEND, false),
+    line("send.controller", "controller", SEND, false),
     line("receive.plant", "plant", RECEIVE, false),
     line("receive.estimator", "estimator", RECEIVE, false),
     line("receive.controller", "controller", RECEIVE, false),

@@ -121,8 +121,8 @@ fn the_same_counts_are_same_and_two_percent_more_is_slower() {
         rows.iter()
             .filter(|r| r.verdict == CostVerdict::Diagnostic)
             .count(),
-        3,
-        "the receive lines are not gated"
+        6,
+        "the send and receive lines are not gated"
     );
     // 2 % more compute in the plant's step: 5.6 M -> 5.712 M.
     let slow = report(2_112_000);
@@ -135,7 +135,7 @@ fn the_same_counts_are_same_and_two_percent_more_is_slower() {
     assert_eq!(slower.len(), 3, "every stage's compute: {slower:?}");
     assert!(slower.contains(&"compute.plant"));
     let x = junit(&rows, "cost");
-    assert_eq!(x.matches("<testcase").count(), 6);
+    assert_eq!(x.matches("<testcase").count(), 3);
     assert_eq!(x.matches("<failure").count(), 3);
     assert!(markdown(&rows, 0.01).contains("| compute.plant | 5600.0 | 5712.0 |"));
     // Within a 6 % threshold (the other stages, without compute_command, grew 5.6 %) it is the same.

@@ -14,6 +14,7 @@
 
 mod cli;
 mod compare;
+mod cost;
 mod faults;
 mod latency_report;
 mod mcap;
