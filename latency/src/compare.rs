@@ -6,10 +6,15 @@
 //! two medians, `resamples` times). The verdict is `slower` (or `faster`)
 //! only when the whole interval lies beyond the tolerance.
 //!
-//! What the interval knows is the noise *within* each run (a second of a
-//! burst against a quiet second); what it cannot know is a machine that was
-//! steadily slower during one whole run. The tolerance is there for that,
-//! and `compare-latency` on the same build twice measures it.
+//! The resampling is over blocks, never single ticks (consecutive ticks are
+//! not independent): the repeats of a side, then each drawn repeat's
+//! intervals. With one run a side the noise *between* runs of one build is
+//! unknown (the intervals of one run all sit on the same machine state), so
+//! the verdict is [`Verdict::Unknown`] with that reason, whatever the
+//! interval: give repeats, or gate on the instruction counts
+//! ([`crate::cost`]), which one run measures exactly. No interval is
+//! narrower than the histograms' resolution at the medians, and a tail
+//! percentile is compared only when both sides recorded enough values for it.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -83,13 +88,21 @@ pub struct Compared {
     pub histogram: String,
     pub base: Tails,
     pub new: Tails,
-    /// `new / base` of p50, p99 and p99.9.
+    /// `new / base` of p50, p99 and p99.9; a tail's ratio is `None` when a
+    /// side recorded fewer than [`min_samples`] values for it.
     pub ratio_p50: f64,
-    pub ratio_p99: f64,
-    pub ratio_p999: f64,
-    /// The 95 % interval of the p50 ratio (`None` when [`Verdict::Unknown`]).
+    /// See `ratio_p50`.
+    pub ratio_p99: Option<f64>,
+    /// See `ratio_p50`.
+    pub ratio_p999: Option<f64>,
+    /// The 95 % interval of the p50 ratio (`None` with too few intervals).
     pub p50_ratio_95: Option<(f64, f64)>,
+    /// The verdict on the median.
     pub verdict: Verdict,
+    /// Why the verdict is [`Verdict::Unknown`], if it is.
+    pub reason: Option<String>,
+    /// Whether this histogram is gated (its verdict decides the exit code).
+    pub gated: bool,
 }
 
 /// How to compare.
@@ -115,6 +128,16 @@ impl Default for Options {
 
 /// Fewest intervals per run the bootstrap resamples.
 pub const MIN_INTERVALS: usize = 5;
+
+/// Fewest repeats a side for a verdict: with one run a side the noise
+/// between runs of one build is unknown.
+pub const MIN_REPEATS: usize = 2;
+
+/// Fewest values a side must hold to compare quantile `q`: ten beyond it
+/// (1 000 for p99, 10 000 for p99.9; the median needs 20).
+pub fn min_samples(q: f64) -> u64 {
+    (10.0 / (1.0 - q).min(q)).ceil() as u64
+}
 
 /// One histogram's intervals in each repeat of one side.
 type Side<'a> = Vec<&'a [Histogram<u64>]>;
@@ -169,25 +192,59 @@ fn ratio(new: u64, base: u64) -> f64 {
     new as f64 / base.max(1) as f64
 }
 
+/// The relative resolution of `h` at `v`: the width of the bucket holding
+/// it over the value (HdrHistogram keeps values to a few significant digits).
+fn resolution(h: &Histogram<u64>, v: u64) -> f64 {
+    let v = v.max(1);
+    (h.highest_equivalent(v) - h.lowest_equivalent(v) + 1) as f64 / v as f64
+}
+
 fn compare_one(tag: &str, b: &Side, n: &Side, o: &Options, rng: &mut ChaCha8Rng) -> Compared {
     let (tb, tn) = (tails(b), tails(n));
-    let p50_ratio_95 = (tb.intervals >= MIN_INTERVALS && tn.intervals >= MIN_INTERVALS)
-        .then(|| bootstrap_p50_ratio(b, n, o.resamples.max(1), rng));
-    let verdict = match p50_ratio_95 {
-        None => Verdict::Unknown,
-        Some((lo, _)) if lo > 1.0 + o.tolerance => Verdict::Slower,
-        Some((_, hi)) if hi < 1.0 / (1.0 + o.tolerance) => Verdict::Faster,
-        Some(_) => Verdict::Same,
+    let ratio_p50 = ratio(tn.p50_ns, tb.p50_ns);
+    let p50_ratio_95 =
+        (tb.intervals >= MIN_INTERVALS && tn.intervals >= MIN_INTERVALS).then(|| {
+            let (lo, hi) = bootstrap_p50_ratio(b, n, o.resamples.max(1), rng);
+            // Never narrower than the two histograms' buckets at the medians.
+            let r = resolution(&merged(b), tb.p50_ns) + resolution(&merged(n), tn.p50_ns);
+            (lo.min(ratio_p50 / (1.0 + r)), hi.max(ratio_p50 * (1.0 + r)))
+        });
+    let reason = if p50_ratio_95.is_none() {
+        Some(format!(
+            "{} and {} intervals in a run ({MIN_INTERVALS} needed)",
+            tb.intervals, tn.intervals
+        ))
+    } else if tb.repeats < MIN_REPEATS || tn.repeats < MIN_REPEATS {
+        Some(format!(
+            "{} and {} runs: with one run a side the noise between runs of one build is unknown \
+             (give {MIN_REPEATS} or more repeats a side, or gate on `orchestrator cost`)",
+            tb.repeats, tn.repeats
+        ))
+    } else if tb.count < min_samples(0.5) || tn.count < min_samples(0.5) {
+        Some(format!("too few samples ({} and {})", tb.count, tn.count))
+    } else {
+        None
+    };
+    let verdict = match (p50_ratio_95, &reason) {
+        (_, Some(_)) | (None, _) => Verdict::Unknown,
+        (Some((lo, _)), None) if lo > 1.0 + o.tolerance => Verdict::Slower,
+        (Some((_, hi)), None) if hi < 1.0 / (1.0 + o.tolerance) => Verdict::Faster,
+        (Some(_), None) => Verdict::Same,
+    };
+    let tail = |q: f64, new: u64, base: u64| {
+        (tb.count >= min_samples(q) && tn.count >= min_samples(q)).then(|| ratio(new, base))
     };
     Compared {
         histogram: tag.to_string(),
         base: tb,
         new: tn,
-        ratio_p50: ratio(tn.p50_ns, tb.p50_ns),
-        ratio_p99: ratio(tn.p99_ns, tb.p99_ns),
-        ratio_p999: ratio(tn.p999_ns, tb.p999_ns),
+        ratio_p50,
+        ratio_p99: tail(0.99, tn.p99_ns, tb.p99_ns),
+        ratio_p999: tail(0.999, tn.p999_ns, tb.p999_ns),
         p50_ratio_95,
         verdict,
+        reason,
+        gated: false,
     }
 }
 
@@ -297,8 +354,14 @@ pub fn markdown(rows: &[Compared], o: &Options) -> String {
                 r.base.intervals, r.new.intervals
             ),
         };
+        let tail = |t: Option<f64>| t.map_or("too few samples".to_string(), |t| format!("{t:.3}"));
+        let verdict = match (&r.reason, r.gated) {
+            (Some(why), _) => format!("unknown: {why}"),
+            (None, true) => format!("**{}** (gated)", r.verdict.name()),
+            (None, false) => r.verdict.name().to_string(),
+        };
         s.push_str(&format!(
-            "| {} | {} / {} / {} | {} / {} / {} | {:.3} / {:.3} / {:.3} | {ci} | {} |\n",
+            "| {} | {} / {} / {} | {} / {} / {} | {:.3} / {} / {} | {ci} | {verdict} |\n",
             r.histogram,
             us(r.base.p50_ns),
             us(r.base.p99_ns),
@@ -307,127 +370,28 @@ pub fn markdown(rows: &[Compared], o: &Options) -> String {
             us(r.new.p99_ns),
             us(r.new.p999_ns),
             r.ratio_p50,
-            r.ratio_p99,
-            r.ratio_p999,
-            r.verdict.name()
+            tail(r.ratio_p99),
+            tail(r.ratio_p999),
         ));
     }
     s
 }
 
-/// Histograms whose whole p50-ratio interval is above `1 + threshold`.
+/// Gated histograms whose verdict is known and whose whole p50-ratio
+/// interval is above `1 + threshold`.
 pub fn regressions(rows: &[Compared], threshold: f64) -> Vec<&Compared> {
     rows.iter()
+        .filter(|r| r.gated && r.reason.is_none())
         .filter(|r| matches!(r.p50_ratio_95, Some((lo, _)) if lo > 1.0 + threshold))
         .collect()
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// `k` intervals of `per` values around `center_ns` (a spread of +-20 %),
-    /// one interval in five a burst (1.5 times as long).
-    fn run(k: usize, per: u64, center_ns: u64, seed: u64) -> Intervals {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let hs = (0..k)
-            .map(|_| {
-                let mut h = Histogram::new_with_bounds(1, 60_000_000_000, 2).expect("bounds");
-                let burst = rng.random_bool(0.2); // one interval in five is noisy
-                for _ in 0..per {
-                    let f: f64 = rng.random_range(0.8..1.2) * if burst { 1.5 } else { 1.0 };
-                    h.record((center_ns as f64 * f) as u64).expect("in range");
-                }
-                h
-            })
-            .collect();
-        let mut by_tag = BTreeMap::new();
-        by_tag.insert("tick.end_to_end".to_string(), hs);
-        Intervals { by_tag }
-    }
-
-    #[test]
-    fn the_same_distribution_reads_same_and_a_slower_one_slower() {
-        let o = Options::default();
-        let a = run(20, 500, 25_000, 1);
-        let b = run(20, 500, 25_000, 2);
-        let r = &compare(std::slice::from_ref(&a), std::slice::from_ref(&b), &o)[0];
-        assert_eq!(r.verdict, Verdict::Same, "{r:?}");
-        let (lo, hi) = r.p50_ratio_95.expect("an interval");
-        assert!(lo < 1.0 && hi > 1.0, "{lo} {hi}");
-        // 50 us more on 25 us: three times as long.
-        let slow = run(20, 500, 75_000, 3);
-        let r = &compare(std::slice::from_ref(&a), std::slice::from_ref(&slow), &o)[0];
-        assert_eq!(r.verdict, Verdict::Slower, "{r:?}");
-        assert!((r.ratio_p50 - 3.0).abs() < 0.2, "{r:?}");
-        assert_eq!(regressions(std::slice::from_ref(r), 0.5).len(), 1);
-        assert!(
-            regressions(std::slice::from_ref(r), 3.0).is_empty(),
-            "within the threshold"
-        );
-        let r = &compare(std::slice::from_ref(&slow), std::slice::from_ref(&a), &o)[0];
-        assert_eq!(r.verdict, Verdict::Faster, "{r:?}");
-    }
-
-    #[test]
-    fn a_difference_within_the_tolerance_is_same() {
-        let o = Options::default();
-        let a = run(30, 2000, 25_000, 4);
-        let b = run(30, 2000, 26_000, 5); // 4 % slower
-        let r = &compare(std::slice::from_ref(&a), std::slice::from_ref(&b), &o)[0];
-        assert_eq!(r.verdict, Verdict::Same, "{r:?}");
-        // With no tolerance a 10 % shift is seen through the bursts.
-        let strict = Options {
-            tolerance: 0.0,
-            ..o
-        };
-        let r = &compare(
-            std::slice::from_ref(&a),
-            &[run(30, 2000, 27_500, 6)],
-            &strict,
-        )[0];
-        assert_eq!(r.verdict, Verdict::Slower, "{r:?}");
-    }
-
-    #[test]
-    fn repeats_bring_the_noise_between_runs_into_the_interval() {
-        let o = Options::default();
-        // Runs of one build that settle 40 % apart (seen with one-core hops).
-        let (a1, a2) = (run(20, 500, 25_000, 1), run(20, 500, 35_000, 2));
-        let (b1, b2) = (run(20, 500, 35_000, 3), run(20, 500, 25_000, 4));
-        // One run a side: the within-run interval is narrow, the verdict wrong.
-        assert_eq!(
-            compare(std::slice::from_ref(&a1), std::slice::from_ref(&b1), &o)[0].verdict,
-            Verdict::Slower
-        );
-        // Two repeats a side: the interval knows the spread.
-        let r = &compare(&[a1.clone(), a2.clone()], &[b1, b2], &o)[0];
-        assert_eq!(r.verdict, Verdict::Same, "{r:?}");
-        assert_eq!(r.base.repeats, 2);
-        let slow = [run(20, 500, 80_000, 5), run(20, 500, 90_000, 6)];
-        let r = &compare(&[a1, a2], &slow, &o)[0];
-        assert_eq!(r.verdict, Verdict::Slower, "{r:?}");
-    }
-
-    #[test]
-    fn too_few_intervals_are_unknown_not_same() {
-        let o = Options::default();
-        let r = &compare(&[run(3, 500, 25_000, 1)], &[run(20, 500, 75_000, 2)], &o)[0];
-        assert_eq!(r.verdict, Verdict::Unknown);
-        assert!(regressions(std::slice::from_ref(r), 0.0).is_empty());
-        assert!(markdown(std::slice::from_ref(r), &o).contains("3 and 20 intervals"));
-    }
-
-    #[test]
-    fn the_interval_is_reproducible_and_the_median_weighted() {
-        let o = Options::default();
-        let (a, b) = (run(10, 100, 10_000, 7), run(10, 100, 20_000, 8));
-        assert_eq!(
-            compare(std::slice::from_ref(&a), std::slice::from_ref(&b), &o),
-            compare(std::slice::from_ref(&a), std::slice::from_ref(&b), &o)
-        );
-        assert_eq!(weighted_median(&[1, 2, 3], &[1, 1, 5]), 3);
-        assert_eq!(weighted_median(&[1, 2, 3], &[5, 1, 1]), 1);
-        assert_eq!(weighted_median(&[1, 2, 3], &[1, 1, 0]), 1);
+/// Mark the gated histograms (the others are diagnostics).
+pub fn gate(rows: &mut [Compared], gated: &[String]) {
+    for r in rows {
+        r.gated = gated.contains(&r.histogram);
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -27,6 +27,7 @@ pub mod hlog;
 pub mod realtime;
 pub mod recorder;
 pub mod sequence;
+pub mod shape;
 pub mod stall;
 
 pub use breakdown::Breakdown;

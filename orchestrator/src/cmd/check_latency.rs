@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 
 use quad_latency::budget::{self, Budget, RunFigures};
+use quad_latency::shape::{self, RunShape};
 
 use crate::error::CliError;
 use crate::say;
@@ -28,10 +29,42 @@ pub struct CheckLatencyArgs {
     /// Check only the lines relative to the run's floor (what holds on any machine).
     #[arg(long)]
     pub relative_only: bool,
+    /// Take repeats that flew different shapes (placement, wait, event,
+    /// mode, rate, scenario, controller or machine).
+    #[arg(long)]
+    pub allow_different_shape: bool,
+}
+
+/// The runs' shapes must agree ([`quad_latency::shape`]): a usage error
+/// naming every difference, unless `allow`; then the differences, to be said.
+pub fn same_shape<'a>(
+    dirs: impl Iterator<Item = &'a PathBuf>,
+    allow: bool,
+) -> Result<Vec<String>, CliError> {
+    let runs = dirs
+        .map(|d| RunShape::load(d).map(|s| (d.clone(), s)))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    let m = shape::mismatches(&runs);
+    if m.is_empty() || allow {
+        return Ok(m);
+    }
+    Err(CliError::Usage(format!(
+        "the runs flew different shapes, so their latency is not comparable: {} \
+         (pin them with --placement and --wait, or pass --allow-different-shape)",
+        m.join("; ")
+    )))
 }
 
 pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
     let mut b = Budget::load(&a.budget)?;
+    let shapes = same_shape(a.run_dirs.iter(), a.allow_different_shape)?;
+    if !shapes.is_empty() {
+        say!(
+            "note: the repeats flew different shapes: {}",
+            shapes.join("; ")
+        );
+    }
     if a.relative_only {
         b.lines.retain(|l| l.is_relative());
     }

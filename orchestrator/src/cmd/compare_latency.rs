@@ -31,6 +31,14 @@ pub struct CompareLatencyArgs {
     /// Only these histograms (repeatable), e.g. `--histogram tick.end_to_end`.
     #[arg(long = "histogram")]
     pub histograms: Vec<String>,
+    /// The histograms whose verdict decides the exit code (repeatable;
+    /// default `tick.end_to_end`); the others are diagnostics.
+    #[arg(long = "gate", value_name = "HISTOGRAM")]
+    pub gates: Vec<String>,
+    /// Compare runs that flew different shapes (placement, wait, event,
+    /// mode, rate, scenario, controller or machine); the verdict says so.
+    #[arg(long)]
+    pub allow_different_shape: bool,
     /// Also write the comparison as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -55,7 +63,12 @@ pub fn compare_latency(a: &CompareLatencyArgs) -> Result<(), CliError> {
         .fail_on_regression
         .map(|v| percent("--fail-on-regression", v))
         .transpose()?;
-    for h in &a.histograms {
+    let gates = if a.gates.is_empty() {
+        vec![quad_latency::Metric::EndToEnd.name().to_string()]
+    } else {
+        a.gates.clone()
+    };
+    for h in a.histograms.iter().chain(&gates) {
         if !quad_latency::Metric::ALL.iter().any(|m| m.name() == h) {
             return Err(CliError::Usage(format!(
                 "--histogram {h}: no such histogram (see latency.json's `histograms`)"
@@ -67,8 +80,13 @@ pub fn compare_latency(a: &CompareLatencyArgs) -> Result<(), CliError> {
             .map(|d| Intervals::load(&d.join("latency.hlog")))
             .collect::<Result<Vec<_>, _>>()
     };
+    let shapes = super::check_latency::same_shape(
+        a.base_dir.iter().chain(&a.new_dir),
+        a.allow_different_shape,
+    )?;
     let (base, new) = (load(&a.base_dir)?, load(&a.new_dir)?);
     let mut rows = compare::compare(&base, &new, &o);
+    compare::gate(&mut rows, &gates);
     if !a.histograms.is_empty() {
         rows.retain(|r| a.histograms.contains(&r.histogram));
     }
@@ -80,13 +98,14 @@ pub fn compare_latency(a: &CompareLatencyArgs) -> Result<(), CliError> {
         )));
     }
     let table = compare::markdown(&rows, &o);
+    let headline = headline(&rows, base.len(), new.len(), &shapes);
     say!("{table}");
-    say!("{}", headline(&rows, base.len(), new.len()));
+    say!("{headline}");
     super::check_latency::append_step_summary(&format!(
         "### Latency of {} against {}\n\n{table}\n{}\n",
         names(&a.new_dir),
         names(&a.base_dir),
-        headline(&rows, base.len(), new.len())
+        headline
     ));
     if let Some(path) = &a.json {
         let text =
@@ -105,8 +124,7 @@ fn judge(rows: &[compare::Compared], threshold: Option<f64>) -> Result<(), CliEr
         .count();
     if unknown > 0 {
         eprintln!(
-            "warning: {unknown} histogram(s) with fewer than {} intervals in a run: no interval, verdict unknown",
-            compare::MIN_INTERVALS
+            "warning: {unknown} histogram(s) with verdict unknown (see the table's reasons); unknown never fails the gate"
         );
     }
     let Some(t) = threshold else {
@@ -142,26 +160,47 @@ fn names(dirs: &[PathBuf]) -> String {
         .join(",")
 }
 
-/// The verdict on the chain (`tick.end_to_end`), and what the interval knows.
-fn headline(rows: &[compare::Compared], base_runs: usize, new_runs: usize) -> String {
-    let chain = quad_latency::Metric::EndToEnd.name();
-    let verdict = rows.iter().find(|r| r.histogram == chain).map_or_else(
-        || format!("no {chain} in both runs"),
-        |r| match r.p50_ratio_95 {
-            Some((lo, hi)) => format!(
-                "{chain}: {} (p50 x{:.3}, 95 % interval {lo:.3}-{hi:.3})",
+/// The verdict on the gated histograms, what the interval knows, and
+/// whether the shapes differed: the line the exit code agrees with.
+fn headline(
+    rows: &[compare::Compared],
+    base_runs: usize,
+    new_runs: usize,
+    shapes: &[String],
+) -> String {
+    let gated: Vec<String> = rows
+        .iter()
+        .filter(|r| r.gated)
+        .map(|r| match (&r.reason, r.p50_ratio_95) {
+            (Some(why), _) => format!("{}: unknown ({why})", r.histogram),
+            (None, Some((lo, hi))) => format!(
+                "{}: {} (p50 x{:.3}, 95 % interval {lo:.3}-{hi:.3})",
+                r.histogram,
                 r.verdict.name(),
                 r.ratio_p50
             ),
-            None => format!("{chain}: unknown (too few intervals)"),
-        },
-    );
+            (None, None) => format!("{}: unknown", r.histogram),
+        })
+        .collect();
+    let verdict = if gated.is_empty() {
+        "no gated histogram in both runs".to_string()
+    } else {
+        gated.join("; ")
+    };
     let knows = if base_runs > 1 && new_runs > 1 {
         format!("{base_runs} and {new_runs} repeats: the interval knows the noise within and between runs")
     } else {
-        "one run on a side: the interval knows the noise within each run, not how far two runs of \
-         one build differ (give repeats, comma separated, for that)"
+        "one run on a side: the noise between runs is unknown, so no verdict (give repeats, comma \
+         separated, or gate on `orchestrator cost`)"
             .to_string()
     };
-    format!("verdict: {verdict}; {knows}")
+    let shape = if shapes.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; DIFFERENT SHAPES (--allow-different-shape): {}",
+            shapes.join(", ")
+        )
+    };
+    format!("verdict: {verdict}; {knows}{shape}")
 }

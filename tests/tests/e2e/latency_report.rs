@@ -205,7 +205,8 @@ fn fly_spinning(dir: &Path, spin_us: u32) {
     assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
 }
 
-/// `compare-latency`; `chain_only`: judge the chain and the controller's compute alone.
+/// `compare-latency`, gating the chain and the controller's compute;
+/// `chain_only`: show those two alone.
 fn compare_latency(
     base: &str,
     new: &str,
@@ -221,6 +222,10 @@ fn compare_latency(
         fail_pct,
         "--json",
         json.to_str().expect("utf-8"),
+        "--gate",
+        "tick.end_to_end",
+        "--gate",
+        "compute.controller",
     ];
     if chain_only {
         a.extend([
