@@ -22,10 +22,12 @@ pub mod breakdown;
 pub mod budget;
 pub mod cause;
 pub mod compare;
+pub mod cost;
 pub mod hlog;
 pub mod realtime;
 pub mod recorder;
 pub mod sequence;
+pub mod shape;
 pub mod stall;
 
 pub use breakdown::Breakdown;
