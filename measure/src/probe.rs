@@ -26,6 +26,7 @@ use std::sync::{Arc, Barrier};
 use std::thread::JoinHandle;
 
 use hdrhistogram::Histogram;
+use quad_flight::config::{FlightConfig, StallProbeWhen};
 use quad_latency::stall::{CoreStalls, Gap, Stalls, GAP_CAPACITY, HIST_FLOOR_NS};
 use quad_wire::wire;
 
@@ -56,6 +57,37 @@ impl StallProbe {
             threads,
             threshold_ns,
         })
+    }
+
+    /// The probe of a run of `cfg`, if `pipeline.stall_probe` asks for one
+    /// (`auto`: real-time runs) and there is a core to probe (default: the
+    /// cores the placement leaves idle). A probe that cannot start is a
+    /// warning, not a failure.
+    pub fn for_run(cfg: &FlightConfig) -> Option<StallProbe> {
+        let p = &cfg.pipeline;
+        let wanted = match p.stall_probe {
+            StallProbeWhen::Auto => p.rate_hz.is_some(),
+            StallProbeWhen::On => true,
+            StallProbeWhen::Off => false,
+        };
+        if !wanted {
+            return None;
+        }
+        let cores = p
+            .stall_probe_cores
+            .clone()
+            .unwrap_or_else(|| idle_cores(&p.placement.cores()));
+        if cores.is_empty() {
+            eprintln!("orchestrator: no stall probe: the placement leaves no core idle (set pipeline.stall_probe_cores to probe a pipeline core; it then competes with the stages)");
+            return None;
+        }
+        match StallProbe::start(&cores, p.stall_threshold_us * 1000) {
+            Ok(probe) => Some(probe),
+            Err(e) => {
+                eprintln!("orchestrator: no stall probe: cannot start its threads: {e}");
+                None
+            }
+        }
     }
 
     /// Stop the probes and collect what they saw.

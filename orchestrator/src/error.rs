@@ -2,7 +2,7 @@
 //! (config [`quad_flight::config::LoadError`], pipeline set-up
 //! [`quad_pipeline::SetupError`], run [`quad_pipeline::PipelineError`],
 //! flight [`quad_flight::FlightError`], plots [`quad_plot::PlotError`],
-//! sweeps [`quad_sweep::SweepError`], bench [`quad_pipeline::bench::BenchError`]);
+//! sweeps [`quad_sweep::SweepError`], bench [`quad_measure::bench::BenchError`]);
 //! this one only sorts them into the two outcomes a caller can act on, and
 //! the binary's `main` is the one place that turns them into exit codes.
 
@@ -65,10 +65,10 @@ pub enum CliError {
     #[error(transparent)]
     Sweep(#[from] quad_sweep::SweepError),
     #[error(transparent)]
-    Bench(#[from] quad_pipeline::bench::BenchError),
+    Bench(#[from] quad_measure::bench::BenchError),
     /// The hidden `pong` side of bench's raw ping-pong.
     #[error("pong: {0}")]
-    Pong(#[source] quad_pipeline::bench::BenchError),
+    Pong(#[source] quad_measure::bench::BenchError),
     /// A latency budget file refused (`check-latency --budget`).
     #[error(transparent)]
     Budget(#[from] quad_latency::budget::BudgetError),
@@ -156,7 +156,7 @@ mod tests {
             CliError::Pipeline(quad_pipeline::PipelineError::Interrupted { tick: 1 }).exit_code(),
             1
         );
-        let silent = || quad_pipeline::bench::BenchError::PingSilent { secs: 5 };
+        let silent = || quad_measure::bench::BenchError::PingSilent { secs: 5 };
         assert_eq!(CliError::from(silent()).exit_code(), 1);
         let pong = CliError::Pong(silent());
         assert_eq!(pong.exit_code(), 1);

@@ -49,7 +49,7 @@ fn main() -> ExitCode {
             save,
             out,
         } => cmd::bench::bench(&flight, ticks, budget, &only, controller_cmd, save, &out),
-        Cmd::Pong { args } => quad_pipeline::bench::pong(&args).map_err(CliError::Pong),
+        Cmd::Pong { args } => quad_measure::bench::pong(&args).map_err(CliError::Pong),
         Cmd::CheckClean(a) => cmd::check_clean::check_clean(a.run_id.as_deref(), a.orphans),
         Cmd::CheckLatency(a) => cmd::check_latency::check_latency(&a),
         Cmd::CompareLatency(a) => cmd::compare_latency::compare_latency(&a),

@@ -1,4 +1,5 @@
-//! `orchestrator launch`: the flight as a multi-process pipeline.
+//! Running a flight as processes: `orchestrator launch`, the flight as a
+//! multi-process pipeline over iceoryx2.
 //!
 //! The orchestrator creates its ports, spawns the three stage processes
 //! (handing each its validated job on stdin), waits until every port of the
@@ -21,24 +22,25 @@
 //! * [`tick`]: the tick loop (lockstep, or paced by [`clock`] in real time);
 //! * [`swap`] and [`restart`]: hot swap and the restart policy, between two ticks;
 //! * [`diagnose`]: naming the stage to blame; [`error`]: why a run ended;
-//! * [`probe`]: the machine-stall probe threads (their analysis is `quad_latency::stall`);
-//! * [`shape`]: settling `placement = "auto"` and the wake-up event before the first tick;
-//! * [`floor`]: the run's raw hop, measured before the first tick (relative latency budgets);
 //! * [`report`]: the latency report (`latency.json`, `latency.md`, `latency.hlog`);
-//! * [`bench`]: `orchestrator bench`, the tick time of each placement and wait strategy.
+//! * [`telemetry`]: what the orchestrator publishes for a live view.
+//!
+//! What a run measures of the machine is `quad_measure`'s: before the first
+//! tick [`launch`] settles the shape there (`placement = "auto"`, the
+//! wake-up event, an `ahead` lead: `quad_measure::shape`, handed this
+//! crate's clock) and measures the floor (`quad_measure::floor`); while it
+//! flies, the stall probe runs (`quad_measure::probe`).
 
-pub mod bench;
+#![warn(missing_docs)]
+
 mod children;
 mod clock;
 mod diagnose;
 pub mod error;
-pub mod floor;
 mod outcome;
 mod ports;
-pub mod probe;
 pub mod report;
 mod restart;
-pub mod shape;
 mod spawner;
 mod swap;
 pub mod telemetry;
@@ -55,11 +57,12 @@ pub use outcome::{Outcome, Restart, RtProcess, PROCESSES};
 pub use spawner::{check_placement, stage_commands, StageCommands};
 pub use tick::MEMORY_SAMPLE_TICK;
 
-use crate::probe::StallProbe;
 use children::Children;
-use quad_flight::config::{FlightConfig, StallProbeWhen};
+use quad_flight::config::FlightConfig;
 use quad_latency::stall::CoreGaps;
 use quad_latency::Recorder;
+use quad_measure::probe::StallProbe;
+use quad_measure::RunClock;
 use quad_record::FlightRecord;
 use spawner::Spawner;
 use tick::TickLoop;
@@ -68,7 +71,8 @@ use tick::TickLoop;
 /// `progress(ticks_done)` is called every 64 ticks; returning `false` stops
 /// the run early (it then ends with [`PipelineError::Aborted`]).
 /// With `pipeline.placement = "auto"` the shape is settled first (at most
-/// [`shape::AUTO_BUDGET`] of measurement, see [`shape`]); [`Outcome::settled`] says how.
+/// [`quad_measure::shape::AUTO_BUDGET`] of measurement, see
+/// [`quad_measure::shape`]); [`Outcome::settled`] says how.
 pub fn launch(
     cfg: &FlightConfig,
     cmds: &StageCommands,
@@ -78,7 +82,7 @@ pub fn launch(
     let run_id = transport::unique_run_id();
     // Resources of crashed earlier runs must not block this one.
     transport::cleanup_dead_nodes();
-    let (settled_cfg, settled) = shape::settle(cfg);
+    let (settled_cfg, settled) = quad_measure::shape::settle(cfg, RUN_CLOCK);
     let cfg = &settled_cfg;
     let mut children = Children::new();
     let mut out = Outcome {
@@ -100,7 +104,7 @@ pub fn launch(
     };
     let mask = quad_wire::host::affinity();
     let sched = quad_wire::rt::Saved::now();
-    let probe = start_stall_probe(cfg);
+    let probe = StallProbe::for_run(cfg);
     let spawner = Spawner { cfg, cmds, run_id };
     let result = TickLoop::start(cfg, spawner, &mut children, &mut out)
         .and_then(|mut flight| flight.fly(progress));
@@ -130,32 +134,13 @@ pub fn launch(
     out
 }
 
-/// The machine-stall probe of a run, if `pipeline.stall_probe` asks for one
-/// (`auto`: real-time runs) and there is a core to probe (default: the cores
-/// the placement leaves idle). A probe that cannot start is a warning, not a failure.
-fn start_stall_probe(cfg: &FlightConfig) -> Option<StallProbe> {
-    let p = &cfg.pipeline;
-    let wanted = match p.stall_probe {
-        StallProbeWhen::Auto => p.rate_hz.is_some(),
-        StallProbeWhen::On => true,
-        StallProbeWhen::Off => false,
-    };
-    if !wanted {
-        return None;
-    }
-    let cores = p
-        .stall_probe_cores
-        .clone()
-        .unwrap_or_else(|| crate::probe::idle_cores(&p.placement.cores()));
-    if cores.is_empty() {
-        eprintln!("orchestrator: no stall probe: the placement leaves no core idle (set pipeline.stall_probe_cores to probe a pipeline core; it then competes with the stages)");
-        return None;
-    }
-    match StallProbe::start(&cores, p.stall_threshold_us * 1000) {
-        Ok(probe) => Some(probe),
-        Err(e) => {
-            eprintln!("orchestrator: no stall probe: cannot start its threads: {e}");
-            None
-        }
-    }
-}
+/// The clock a run waits with ([`clock`]), for the shape calibration of a
+/// real-time run: its rounds are paced, and an `ahead` lead settled, as
+/// the run will wait.
+const RUN_CLOCK: RunClock = RunClock {
+    sleep_until: |deadline_ns, spin_ns| {
+        // The calibration's own waits are not the run's stalls: no gaps kept.
+        clock::sleep_until(deadline_ns, spin_ns, &mut CoreGaps::default())
+    },
+    timer_overshoots: clock::timer_overshoots,
+};

@@ -10,7 +10,6 @@ use quad_record::FlightRecord;
 
 use crate::children::Memory;
 use crate::error::PipelineError;
-use crate::floor;
 
 /// The processes of a pipeline, in the order of [`quad_flight::config::Placement`].
 pub const PROCESSES: [&str; 4] = ["orchestrator", "plant", "estimator", "controller"];
@@ -37,7 +36,7 @@ pub struct Outcome {
     pub restarts: Vec<Restart>,
     /// Resident memory [kB] of each process after the first 1000 ticks and at the end.
     pub memory: Vec<Memory>,
-    /// What the machine-stall probe saw during the run (`None`: not probed), see [`crate::probe`].
+    /// What the machine-stall probe saw during the run (`None`: not probed), see `quad_measure::probe`.
     pub stalls: Option<Stalls>,
     /// The scheduling and memory locking every process ran with (read back
     /// from the kernel once the chain was connected; see `pipeline.rt_priority`).
@@ -45,9 +44,9 @@ pub struct Outcome {
     /// The gaps of the orchestrator's own spin wait: stalls of the pipeline's core.
     pub core_gaps: CoreGaps,
     /// The raw hop measured before the first tick: the run's floor (`None`: not measured).
-    pub floor: Option<floor::Floor>,
+    pub floor: Option<quad_measure::floor::Floor>,
     /// The shape the run flew (placement, wait, event) and how it was settled.
-    pub settled: crate::shape::Settled,
+    pub settled: quad_measure::shape::Settled,
 }
 
 /// What one process got of the real-time privileges asked for.

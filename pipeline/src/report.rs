@@ -163,7 +163,7 @@ fn rt_lines(cfg: &FlightConfig, o: &Outcome) -> String {
 }
 
 /// The placement as `latency.md` states it: the cores, and how `auto` chose them.
-fn placement_line(s: &crate::shape::Settled) -> String {
+fn placement_line(s: &quad_measure::shape::Settled) -> String {
     match &s.auto {
         None => s.placement.to_string(),
         Some(a) => format!(
@@ -182,7 +182,7 @@ fn placement_line(s: &crate::shape::Settled) -> String {
 }
 
 /// `auto`'s candidates and their figures (empty for a fixed placement).
-fn auto_table(s: &crate::shape::Settled) -> String {
+fn auto_table(s: &quad_measure::shape::Settled) -> String {
     let Some(a) = &s.auto else {
         return String::new();
     };

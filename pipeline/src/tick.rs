@@ -95,9 +95,9 @@ fn take_rt_privileges(
 }
 
 /// The run's floor (`pipeline.floor_ms` of raw ping-pong, see
-/// [`super::floor`]) from the orchestrator's pinned thread; a floor that
+/// [`quad_measure::floor`]) from the orchestrator's pinned thread; a floor that
 /// cannot be measured is a warning.
-fn measure_floor(cfg: &FlightConfig) -> Option<super::floor::Floor> {
+fn measure_floor(cfg: &FlightConfig) -> Option<quad_measure::floor::Floor> {
     let (p, event) = (&cfg.pipeline, cfg.wake_event().0);
     if p.floor_ms == 0 {
         return None;
@@ -105,7 +105,7 @@ fn measure_floor(cfg: &FlightConfig) -> Option<super::floor::Floor> {
     let waits = p.wait.0;
     let budget = Duration::from_millis(p.floor_ms);
     let cores = p.placement.cores();
-    match super::floor::measure(budget, waits[0], cores[1], waits[1], event) {
+    match quad_measure::floor::measure(budget, waits[0], cores[1], waits[1], event) {
         Ok(f) => Some(f),
         Err(e) => {
             eprintln!("orchestrator: warning: no floor measured: {e}");
@@ -181,7 +181,7 @@ impl<'a> TickLoop<'a> {
         wait_connected(&ports, children, connect_timeout, &|p: &Ports| p.missing(3))?;
         // The recorder starts unpinned and SCHED_OTHER, before the orchestrator
         // pins itself and turns real-time: on the first idle core, if any.
-        let idle = crate::probe::idle_cores(&p.placement.cores())
+        let idle = quad_measure::probe::idle_cores(&p.placement.cores())
             .first()
             .copied();
         if let Err(e) = out.rows.start(idle) {

@@ -9,64 +9,107 @@
 //! idle (none for placements using every core; its CPU is taken out of the
 //! row's), and each row's tick is broken into hops, computes, stage
 //! overheads and the orchestrator's share ([`quad_latency::breakdown`]).
+//!
+//! The rows are flown by the caller's [`Fly`] (the pipeline's `launch`);
+//! the raw hop is the one ping-pong ([`crate::pingpong::in_process`]) with
+//! this executable's hidden `pong` ([`pong`]) as its relay.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use hdrhistogram::Histogram;
-use quad_wire::stage::{StageArgs, StageError};
-use quad_wire::transport::{self, Node, TransportError, WakeEvent};
-use quad_wire::wire::{self, who, CommandMsg, Header, TickMsg};
+use quad_wire::stage::StageError;
+use quad_wire::transport::{self, TransportError, WakeEvent};
 use serde::Serialize;
 
 use quad_flight::config::StallProbeWhen;
 use quad_flight::config::{EventChoice, FlightConfig, Placement, Wait};
 use quad_latency::stall::Stalls;
-use quad_latency::{Breakdown, Metric, Summary};
+use quad_latency::{Breakdown, Metric, Recorder, Summary};
+
+use crate::pingpong::{self, Patience, PingError, Sides};
+use crate::shape::Settled;
 
 /// Why the bench (or its `pong` side) stopped. A failed pipeline run is
 /// not one of them: it is reported in its row ([`BenchRow::failed`]).
 #[derive(Debug, thiserror::Error)]
 pub enum BenchError {
-    /// The stage programs could not be found or checked.
+    /// The pipeline could not be made ready to fly (e.g. its stage programs
+    /// could not be found or checked).
     #[error(transparent)]
-    Setup(#[from] crate::SetupError),
+    Fly(Box<dyn std::error::Error + Send + Sync>),
     /// The pong process is this executable: its path is needed.
     #[error("cannot locate this executable (to start the pong process): {0}")]
     CurrentExe(#[source] std::io::Error),
     /// Writing `bench.md` or `bench.json`.
     #[error("writing {}: {source}", path.display())]
     Write {
+        /// The file.
         path: PathBuf,
+        /// Why it could not be written.
         #[source]
         source: std::io::Error,
     },
+    /// Encoding `bench.json`.
     #[error("bench.json: {0}")]
     Json(#[from] serde_json::Error),
     /// The raw ping-pong's node, services or ports (the error names them).
     #[error("raw ping-pong: {0}")]
     Transport(#[from] TransportError),
+    /// The pong process could not be started.
     #[error("raw ping-pong: cannot start the pong process: {0}")]
     SpawnPong(#[source] std::io::Error),
+    /// The pong process did not attach its ports in time.
     #[error("raw ping-pong: pong did not connect within {secs} s")]
-    PongConnect { secs: u64 },
+    PongConnect {
+        /// How long it was waited for [s].
+        secs: u64,
+    },
+    /// The pong process did not answer a tick in time.
     #[error("raw ping-pong: pong did not answer tick {tick}")]
-    PongSilent { tick: u64 },
+    PongSilent {
+        /// The unanswered tick.
+        tick: u64,
+    },
     /// The pong side heard nothing for `secs` seconds.
     #[error("ping went silent for {secs} s")]
-    PingSilent { secs: u64 },
+    PingSilent {
+        /// How long it heard nothing [s].
+        secs: u64,
+    },
     /// The pong side's command line.
     #[error(transparent)]
     Args(#[from] StageError),
     /// Pinning to a core (the message names the core).
     #[error("{0}")]
     Pin(String),
+    /// The raw ping-pong's histogram.
     #[error("raw ping-pong: histogram: {0}")]
     Histogram(#[from] hdrhistogram::CreationError),
     /// `--save`: the cache of `placement = "auto"`.
     #[error("bench --save: {0}")]
     Cache(#[from] crate::shape::cache::CacheError),
+    /// The raw ping-pong ended otherwise.
+    #[error("raw ping-pong: {0}")]
+    PingPong(#[source] PingError),
+}
+
+impl From<PingError> for BenchError {
+    fn from(e: PingError) -> Self {
+        match e {
+            PingError::Transport(e) => BenchError::Transport(e),
+            PingError::Connect => BenchError::PongConnect { secs: CONNECT_S },
+            PingError::Unanswered { tick } => BenchError::PongSilent { tick },
+            PingError::Unheard => BenchError::PingSilent {
+                secs: PING_SILENT_S,
+            },
+            PingError::Pin(e) => BenchError::Pin(e.to_string()),
+            PingError::Spawn(e) => BenchError::SpawnPong(e),
+            PingError::Args(e) => BenchError::Args(e),
+            e @ (PingError::StopLost | PingError::Panicked) => BenchError::PingPong(e),
+        }
+    }
 }
 
 mod table;
@@ -76,13 +119,48 @@ pub use table::table;
 const CONNECT_S: u64 = 5;
 /// How long pong waits for the next tick of ping [s].
 const PING_SILENT_S: u64 = 5;
+/// How long each side of the raw ping-pong waits for the other.
+const PATIENCE: Patience = Patience {
+    connect: Duration::from_secs(CONNECT_S),
+    answer: Duration::from_secs(2),
+    relay: Duration::from_secs(PING_SILENT_S),
+};
+
+/// What the bench reads of one lockstep flight of the pipeline.
+pub struct Flown {
+    /// Ticks completed.
+    pub ticks: u64,
+    /// Wall time of the tick loop [s].
+    pub loop_s: f64,
+    /// The flight's latency histograms.
+    pub latency: Recorder,
+    /// What the machine-stall probe saw (`None`: not probed).
+    pub stalls: Option<Stalls>,
+    /// The shape it flew, and how it was settled.
+    pub settled: Settled,
+    /// It was ended early by its time budget (`keep_going` said `false`).
+    pub truncated: bool,
+    /// Why it failed, when it failed otherwise.
+    pub failed: Option<String>,
+}
+
+/// How the bench flies a row: the pipeline's `launch`, implemented by the
+/// caller (this crate starts no stage process).
+pub trait Fly {
+    /// Fly `cfg` (lockstep, recording no file); `keep_going(ticks_done)`
+    /// returning `false` ends the flight early ([`Flown::truncated`]).
+    fn fly(&mut self, cfg: &FlightConfig, keep_going: &mut dyn FnMut(u64) -> bool) -> Flown;
+}
 
 /// One shape the bench measures: where the processes run, how they wait,
 /// which event wakes them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct BenchShape {
+    /// Where the four processes run.
     pub placement: Placement,
+    /// How each of them waits.
     pub wait: Wait,
+    /// The wake-up event.
     pub event: WakeEvent,
 }
 
@@ -128,10 +206,13 @@ pub fn default_matrix(events: &[WakeEvent]) -> Vec<BenchShape> {
 /// One row of the bench table.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRow {
+    /// The placement, as written in a config (or `default: ...` for the default launch).
     pub placement: String,
+    /// The wait strategies, as written in a config.
     pub wait: String,
     /// The wake-up event (`socket`, `futex`).
     pub event: String,
+    /// Ticks flown.
     pub ticks: u64,
     /// The run hit its time budget before all ticks were done.
     pub truncated: bool,
@@ -139,8 +220,11 @@ pub struct BenchRow {
     /// spinners on one core); its figures cover the ticks done until then.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub failed: Option<String>,
+    /// Ticks per second of the tick loop.
     pub ticks_per_s: f64,
+    /// Median end-to-end tick [us].
     pub tick_p50_us: f64,
+    /// 99th percentile of the end-to-end tick [us].
     pub tick_p99_us: f64,
     /// Median of the four hops' medians.
     pub hop_p50_us: f64,
@@ -150,6 +234,7 @@ pub struct BenchRow {
     pub hop_over_raw: f64,
     /// CPU time of all processes over wall time, in cores (2.0 = both cores busy).
     pub cpu_cores: f64,
+    /// Samples lost on the way (0 in a sound run).
     pub lost_samples: u64,
     /// The machine-stall probe during this row (on the cores the placement leaves idle).
     pub stalls: Option<RowStalls>,
@@ -166,13 +251,17 @@ pub struct BenchRow {
 pub struct ControllerFigures {
     /// `built-in` or the `--controller-cmd` program.
     pub program: String,
+    /// Median compute of the controller [us].
     pub compute_p50_us: f64,
+    /// 99th percentile of the compute of the controller [us].
     pub compute_p99_us: f64,
     /// Estimator -> controller.
     pub hop_in_p50_us: f64,
+    /// 99th percentile of the hop estimator -> controller [us].
     pub hop_in_p99_us: f64,
     /// Controller -> orchestrator (and plant, estimator).
     pub hop_out_p50_us: f64,
+    /// 99th percentile of the hop controller -> orchestrator [us].
     pub hop_out_p99_us: f64,
 }
 
@@ -237,6 +326,7 @@ pub struct BenchOptions {
 /// What the bench found: the matrix rows, then the default launch's.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
+    /// The matrix rows, in the order measured.
     pub rows: Vec<BenchRow>,
     /// The default launch (`placement = "auto"`): its row and what auto chose.
     pub default_launch: Option<DefaultLaunch>,
@@ -247,29 +337,31 @@ pub struct BenchReport {
 /// The default launch beside the best row.
 #[derive(Debug, Clone, Serialize)]
 pub struct DefaultLaunch {
+    /// Its row.
     pub row: BenchRow,
-    pub settled: crate::shape::Settled,
+    /// The shape it flew, and how `auto` settled it.
+    pub settled: Settled,
     /// Index of the matrix row of the highest ticks/s.
     pub best_row: Option<usize>,
     /// The default launch's ticks/s over the best row's.
     pub of_best: Option<f64>,
 }
 
-/// Run the bench.
+/// Run the bench, flying each row with `fly`: `ticks` a row, or `budget`.
 pub fn run(
     base: &FlightConfig,
+    fly: &mut dyn Fly,
     matrix: &[BenchShape],
     (ticks, budget): (u64, Duration),
     opts: BenchOptions,
     out: &Path,
     progress: &dyn Fn(u64),
 ) -> Result<BenchReport, BenchError> {
-    let cmds = crate::stage_commands(base)?;
     let me = std::env::current_exe().map_err(BenchError::CurrentExe)?;
     let mut rows = Vec::new();
     for (i, shape) in matrix.iter().enumerate() {
         let cfg = row_config(base, shape, ticks);
-        rows.push(bench_one(&cfg, &cmds, &me, ticks, budget)?.0);
+        rows.push(bench_one(&cfg, fly, &me, ticks, budget)?.0);
         progress(i as u64 + 1);
     }
     let saved_to = match opts.save {
@@ -279,7 +371,7 @@ pub fn run(
         false => None,
     };
     let default_launch = match opts.default_launch {
-        true => Some(default_row(base, &cmds, &me, &mut rows, (ticks, budget))?),
+        true => Some(default_row(base, fly, &me, &mut rows, (ticks, budget))?),
         false => None,
     };
     progress(matrix.len() as u64 + 1);
@@ -306,7 +398,7 @@ pub fn run(
 /// the matrix row it chose marked and the best row named.
 fn default_row(
     base: &FlightConfig,
-    cmds: &crate::StageCommands,
+    fly: &mut dyn Fly,
     me: &Path,
     rows: &mut [BenchRow],
     (ticks, budget): (u64, Duration),
@@ -314,7 +406,7 @@ fn default_row(
     let mut cfg = base.clone();
     cfg.duration_s = ticks as f64 * cfg.dt_s;
     cfg.pipeline.rate_hz = None;
-    let (mut row, settled) = bench_one(&cfg, cmds, me, ticks, budget)?;
+    let (mut row, settled) = bench_one(&cfg, fly, me, ticks, budget)?;
     row.placement = format!("default: {}", cfg.pipeline.placement);
     let (p, w, e) = (
         settled.placement.to_string(),
@@ -359,19 +451,14 @@ fn cached(r: &BenchRow) -> crate::shape::cache::CachedShape {
 /// and the raw ping-pong of the shape it flew.
 fn bench_one(
     cfg: &FlightConfig,
-    cmds: &crate::StageCommands,
+    fly: &mut dyn Fly,
     me: &Path,
     ticks: u64,
     budget: Duration,
-) -> Result<(BenchRow, crate::shape::Settled), BenchError> {
+) -> Result<(BenchRow, Settled), BenchError> {
     let cpu0 = cpu_seconds();
     let started = Instant::now();
-    let o = crate::launch(
-        cfg,
-        cmds,
-        quad_record::FlightRecord::without_file(cfg.dt_s),
-        &mut |_| started.elapsed() < budget,
-    );
+    let o = fly.fly(cfg, &mut |_| started.elapsed() < budget);
     let wall = started.elapsed().as_secs_f64();
     // The probe's own CPU is not the pipeline's.
     let probe_cpu_s: f64 = o
@@ -381,12 +468,6 @@ fn bench_one(
         .map(|c| c.cpu_ns as f64 * 1e-9)
         .sum();
     let cpu = (cpu_seconds() - cpu0 - probe_cpu_s) / wall.max(1e-9);
-    let truncated = matches!(o.error, Some(crate::PipelineError::Aborted { .. }));
-    let failed = o
-        .error
-        .as_ref()
-        .filter(|_| !truncated)
-        .map(|e| e.to_string());
     let q = |m: Metric, at: f64| o.latency.histogram(m).value_at_quantile(at) as f64 / 1000.0;
     let med = |m: Metric| q(m, 0.5);
     let mut hops = Metric::HOPS.map(med);
@@ -399,14 +480,14 @@ fn bench_one(
         event: o.settled.event,
     };
     let raw = raw_hop(me, &shape, ticks.min(20_000), budget)?;
-    let n = o.rows.len();
+    let n = o.ticks;
     let row = BenchRow {
         placement: shape.placement.to_string(),
         wait: shape.wait.to_string(),
         event: shape.event.to_string(),
         ticks: n,
-        truncated,
-        failed,
+        truncated: o.truncated,
+        failed: o.failed,
         ticks_per_s: n as f64 / o.loop_s.max(1e-9),
         tick_p50_us: e2e.p50_ns as f64 / 1000.0,
         tick_p99_us: e2e.p99_ns as f64 / 1000.0,
@@ -462,108 +543,23 @@ impl ControllerFigures {
 /// orchestrator's core, waiting as it does) and a `pong` child (on the
 /// plant's core, waiting as it does), woken by the shape's event.
 fn raw_hop(me: &Path, shape: &BenchShape, n: u64, budget: Duration) -> Result<f64, BenchError> {
-    let [ping_core, pong_core, ..] = shape.placement.cores;
-    let [ping_wait, pong_wait, ..] = shape.wait.0;
-    let event = shape.event;
-    let run_id = transport::unique_run_id();
-    let node = Node::new(run_id, "ping", event)?;
-    let _services = node.create_services(&quad_wire::wire::RunLimits::default())?;
-    let mut out = node.outbox::<TickMsg>()?;
-    out.set_notify(pong_wait.needs_notify());
-    let inbox = node.inbox::<CommandMsg>()?;
-    let args = StageArgs {
-        run_id,
-        wait: pong_wait,
-        core: pong_core,
-        notify: ping_wait.needs_notify(),
-        rt_priority: None,
-        mlock: false,
-        event,
-    };
-    let mut child = Command::new(me)
-        .arg("pong")
-        .args(args.to_args())
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .spawn()
-        .map_err(BenchError::SpawnPong)?;
-    let mask = quad_wire::host::affinity();
-    let result = (|| {
-        let until = Instant::now() + Duration::from_secs(CONNECT_S);
-        while inbox.publishers() < 1 || out.subscribers() < 1 {
-            if Instant::now() > until {
-                return Err(BenchError::PongConnect { secs: CONNECT_S });
-            }
-            std::thread::sleep(Duration::from_millis(1));
+    let sides = Sides::first_hop(&shape.placement, &shape.wait, shape.event);
+    let mut pong = Command::new(me);
+    pong.arg("pong");
+    let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
+    pingpong::in_process(pong, sides, PATIENCE, (n, budget), |r| {
+        for hop in r.hops() {
+            h.saturating_record(hop);
         }
-        if let Some(c) = ping_core {
-            quad_wire::host::pin_to_core(c).map_err(|e| BenchError::Pin(e.to_string()))?;
-        }
-        let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)?;
-        let started = Instant::now();
-        for k in 0..n {
-            let sent = out.send(TickMsg {
-                header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0),
-                ..Default::default()
-            })?;
-            let r = inbox
-                .recv(ping_wait, Some(Instant::now() + Duration::from_secs(2)))?
-                .ok_or(BenchError::PongSilent { tick: k })?;
-            let now = wire::monotonic_ns();
-            h.saturating_record(r.header.recv_ns.saturating_sub(sent.publish_ns).max(1));
-            h.saturating_record(now.saturating_sub(r.header.publish_ns).max(1));
-            if k % 64 == 63 && started.elapsed() > budget {
-                break;
-            }
-        }
-        let mut stop = Header::new(who::ORCHESTRATOR, run_id, n, 0.0);
-        stop.flags = wire::flags::STOP;
-        let _ = out.send(TickMsg {
-            header: stop,
-            ..Default::default()
-        });
-        Ok(h.value_at_quantile(0.5) as f64 / 1000.0)
-    })();
-    let until = Instant::now() + Duration::from_secs(2);
-    while child.try_wait().ok().flatten().is_none() && Instant::now() < until {
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    // Unpin again for the next pipeline run.
-    quad_wire::host::set_affinity(&mask);
-    result
+        Ok::<(), BenchError>(())
+    })?;
+    Ok(h.value_at_quantile(0.5) as f64 / 1000.0)
 }
 
 /// The pong side of the raw ping-pong (`orchestrator pong`, hidden): echo
 /// every tick as a command, stamping when it arrived.
 pub fn pong(args: &[String]) -> Result<(), BenchError> {
-    let a = StageArgs::parse(args.iter().cloned())?;
-    if let Some(c) = a.core {
-        quad_wire::host::pin_to_core(c).map_err(|e| BenchError::Pin(e.to_string()))?;
-    }
-    let node = Node::new(a.run_id, "pong", a.event)?;
-    let inbox = node.inbox::<TickMsg>()?;
-    let mut out = node.outbox::<CommandMsg>()?;
-    out.set_notify(a.notify);
-    let silent = Duration::from_secs(PING_SILENT_S);
-    loop {
-        let Some(t) = inbox.recv(a.wait, Some(Instant::now() + silent))? else {
-            return Err(BenchError::PingSilent {
-                secs: PING_SILENT_S,
-            });
-        };
-        let recv_ns = wire::monotonic_ns();
-        if t.header.is_stop() {
-            return Ok(());
-        }
-        let mut h = Header::new(who::CONTROLLER, a.run_id, t.header.tick, 0.0);
-        h.recv_ns = recv_ns;
-        out.send(CommandMsg {
-            header: h,
-            ..Default::default()
-        })?;
-    }
+    pingpong::pong_process(args, PATIENCE.relay).map_err(BenchError::from)
 }
 
 #[cfg(test)]

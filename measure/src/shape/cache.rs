@@ -19,8 +19,11 @@ pub const FILE: &str = "shapes.json";
 /// Which machine figures were measured on.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct MachineKey {
+    /// The CPU model, from `/proc/cpuinfo`.
     pub cpu_model: String,
+    /// Online cores.
     pub cores: usize,
+    /// Kernel release.
     pub kernel: String,
 }
 
@@ -44,8 +47,11 @@ impl MachineKey {
 pub struct CachedShape {
     /// As written in the config, e.g. `alternate`.
     pub placement: String,
+    /// As written in the config, e.g. `block`.
     pub wait: String,
+    /// The wake-up event, e.g. `futex`.
     pub event: String,
+    /// What the bench measured of it.
     #[serde(flatten)]
     pub figures: CachedFigures,
 }
@@ -53,32 +59,43 @@ pub struct CachedShape {
 /// [`Figures`] as stored.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CachedFigures {
+    /// The bench's ticks per second.
     pub per_s: f64,
+    /// The bench's median tick [ns].
     pub p50_ns: u64,
+    /// The bench's 99th-percentile tick [ns].
     pub p99_ns: u64,
+    /// Ticks measured.
     pub rounds: u64,
 }
 
 /// One machine's entry.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Entry {
+    /// Which machine the figures are from.
     pub machine: MachineKey,
     /// When it was written [s since the Unix epoch].
     pub written_unix_s: u64,
+    /// The bench rows.
     pub shapes: Vec<CachedShape>,
 }
 
 /// Why the cache could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum CacheError {
+    /// No folder to keep the cache in.
     #[error("no cache folder: set QUADPIPE_CACHE_DIR, XDG_CACHE_HOME or HOME")]
     NoDir,
+    /// The file could not be written.
     #[error("writing {}: {source}", path.display())]
     Write {
+        /// The file.
         path: PathBuf,
+        /// Why it could not be written.
         #[source]
         source: std::io::Error,
     },
+    /// The entries could not be encoded.
     #[error("encoding the cache: {0}")]
     Json(#[from] serde_json::Error),
 }

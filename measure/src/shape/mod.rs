@@ -7,9 +7,11 @@
 //! * [`candidates`]: the shapes worth measuring for the mode and the cores;
 //! * [`ring`]: measuring each candidate's raw chain (a token round the four
 //!   roles on the candidate's cores, with its wait strategies and event,
-//!   no stage computing), [`AUTO_BUDGET`] in all; in real time at the run's
-//!   own rate ([`ring::Pace`]), with its `ahead` waits settled first
-//!   ([`AheadLead`]: the lead from the machine's timer overshoot);
+//!   no stage computing: the ping-pong of [`crate::pingpong`] with three
+//!   relays), [`AUTO_BUDGET`] in all; in real time at the run's own rate
+//!   ([`crate::pingpong::Pace`], with the run's [`RunClock`]), with its
+//!   `ahead` waits settled first ([`AheadLead`]: the lead from the
+//!   machine's timer overshoot);
 //! * [`cache`]: or, in lockstep, the figures `orchestrator bench --save`
 //!   wrote for this machine (CPU model, core count, kernel);
 //! * [`choose`]: the pure choice from the figures: lockstep the highest
@@ -28,6 +30,9 @@ use serde::Serialize;
 use quad_flight::config::{CpuBudget, FlightConfig, Placement, PlacementChoice, Wait, WakeEvent};
 use quad_wire::transport::WaitStrategy;
 
+use crate::pingpong::Pace;
+use crate::RunClock;
+
 /// The whole calibration's time budget: measuring every candidate, their
 /// set-up included, before the first tick (the issue allows 300 ms; a
 /// quiet machine takes about 15 ms more than this, a loaded one more).
@@ -36,8 +41,10 @@ pub const AUTO_BUDGET: Duration = Duration::from_millis(200);
 /// One shape `auto` may choose.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Candidate {
+    /// Where the four processes run.
     #[serde(serialize_with = "as_text")]
     pub placement: Placement,
+    /// How each of them waits.
     #[serde(serialize_with = "as_text")]
     pub wait: Wait,
 }
@@ -83,7 +90,9 @@ impl Figures {
 /// A candidate and what was found of it (`Err`: why it could not be measured).
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Measured {
+    /// The shape measured.
     pub candidate: Candidate,
+    /// Its figures, or why it could not be measured.
     pub figures: Result<Figures, String>,
 }
 
@@ -205,10 +214,13 @@ pub fn choose(goal: Goal, measured: &[Measured]) -> Option<usize> {
 /// How the run's shape was settled, for the report.
 #[derive(Debug, Clone, Serialize)]
 pub struct Settled {
+    /// Where the four processes run.
     #[serde(serialize_with = "as_text")]
     pub placement: Placement,
+    /// How each of them waits.
     #[serde(serialize_with = "as_text")]
     pub wait: Wait,
+    /// The wake-up event of every port.
     #[serde(serialize_with = "as_text")]
     pub event: WakeEvent,
     /// Why this event (`pipeline.event`, or what `auto` saw).
@@ -228,8 +240,9 @@ pub struct AheadLead {
     pub period_us: f64,
     /// `pipeline.wait` (`ahead:<us>`), or measured: the timer sleeps' overshoot.
     pub source: &'static str,
-    /// Median and 90th percentile of the measured overshoots [us] (0 when given).
+    /// Median of the measured overshoots [us] (0 when given).
     pub wake_p50_us: f64,
+    /// 90th percentile of the measured overshoots [us] (0 when given).
     pub wake_p90_us: f64,
 }
 
@@ -243,10 +256,10 @@ const LEAD_MARGIN_NS: u64 = 10_000;
 const LEAD_MIN_NS: u64 = 20_000;
 
 /// Settles every `ahead` wait of `cfg` (period from the rate; a lead not
-/// given is measured from this machine's timer wake-ups: 40 sleeps of
-/// 200 us, about 9 ms); the controller's becomes `block` when the
-/// controller is an outside program (it may not know `ahead`).
-fn settle_ahead(cfg: &mut FlightConfig) -> Option<AheadLead> {
+/// given is measured from this machine's timer wake-ups with the run's
+/// `clock`: 40 sleeps of 200 us, about 9 ms); the controller's becomes
+/// `block` when the controller is an outside program (it may not know `ahead`).
+fn settle_ahead(cfg: &mut FlightConfig, clock: RunClock) -> Option<AheadLead> {
     let rate = cfg.pipeline.rate_hz?;
     let period_ns = (1e9 / rate).round() as u64;
     let given = cfg.pipeline.wait.0.iter().find_map(|w| match *w {
@@ -262,7 +275,7 @@ fn settle_ahead(cfg: &mut FlightConfig) -> Option<AheadLead> {
             wake_p90_us: 0.0,
         }
     } else {
-        let o = super::clock::timer_overshoots(LEAD_SAMPLES, LEAD_SLEEP_NS);
+        let o = (clock.timer_overshoots)(LEAD_SAMPLES, LEAD_SLEEP_NS);
         let (p50, p90) = (o[o.len() / 2], o[o.len() * 9 / 10]);
         let ns = (LEAD_P90_TIMES * p90 + LEAD_MARGIN_NS)
             .clamp(LEAD_MIN_NS, (period_ns / 4).max(LEAD_MIN_NS));
@@ -293,28 +306,31 @@ fn settle_ahead(cfg: &mut FlightConfig) -> Option<AheadLead> {
 /// What `auto` measured (or read) and chose.
 #[derive(Debug, Clone, Serialize)]
 pub struct AutoChoice {
+    /// What the choice optimised.
     #[serde(serialize_with = "as_text")]
     pub goal: Goal,
     /// `measured before the first tick` or the cache file's path.
     pub source: String,
     /// How long settling took [ms] (measuring, or reading the cache).
     pub took_ms: f64,
+    /// Every candidate and its figures.
     pub candidates: Vec<Measured>,
     /// Index into `candidates`; `None`: nothing could be measured, the fallback (one-core) was taken.
     pub chosen: Option<usize>,
 }
 
 /// The run's config with its shape settled (placement fixed, wait as
-/// chosen), and how. A fixed placement is kept as it is.
-pub fn settle(cfg: &FlightConfig) -> (FlightConfig, Settled) {
+/// chosen), and how. A fixed placement is kept as it is. A real-time run
+/// is measured with its `clock`.
+pub fn settle(cfg: &FlightConfig, clock: RunClock) -> (FlightConfig, Settled) {
     let (event, event_reason) = cfg.wake_event();
     let mut out = cfg.clone();
     // `ahead` first: the candidates are measured with the waits the run flies.
-    let ahead = settle_ahead(&mut out);
+    let ahead = settle_ahead(&mut out, clock);
     let auto = match cfg.pipeline.placement {
         PlacementChoice::Fixed(_) => None,
         PlacementChoice::Auto => {
-            let a = auto_choice(&out, event);
+            let a = auto_choice(&out, event, clock);
             let pick = a
                 .chosen
                 .map(|i| a.candidates[i].candidate)
@@ -344,18 +360,20 @@ pub fn online_cores() -> usize {
     unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize
 }
 
-/// A real-time run's pacing (its candidates are measured at its deadlines).
-fn pace_of(cfg: &FlightConfig) -> Option<ring::Pace> {
+/// A real-time run's pacing (its candidates are measured at its deadlines,
+/// waiting with its `clock`).
+fn pace_of(cfg: &FlightConfig, clock: RunClock) -> Option<Pace> {
     let period_ns = (1e9 / cfg.pipeline.rate_hz?).round() as u64;
-    Some(ring::Pace {
+    Some(Pace {
         period_ns,
         spin_ns: cfg.pipeline.rt_clock.spin_ns(period_ns),
+        clock,
     })
 }
 
 /// The cache's figures for this machine if they cover the candidates,
 /// else a measurement of each; then the choice.
-fn auto_choice(cfg: &FlightConfig, event: WakeEvent) -> AutoChoice {
+fn auto_choice(cfg: &FlightConfig, event: WakeEvent, clock: RunClock) -> AutoChoice {
     let started = Instant::now();
     let goal = Goal::of(cfg);
     let cands = candidates(goal, online_cores(), cfg.pipeline.wait);
@@ -369,7 +387,7 @@ fn auto_choice(cfg: &FlightConfig, event: WakeEvent) -> AutoChoice {
         Some((path, m)) => (format!("cache {}", path.display()), m),
         None => (
             "measured before the first tick".to_string(),
-            ring::measure_all(&cands, event, AUTO_BUDGET, pace_of(cfg)),
+            ring::measure_all(&cands, event, AUTO_BUDGET, pace_of(cfg, clock)),
         ),
     };
     let chosen = choose(goal, &candidates);

@@ -7,9 +7,11 @@
 //! processes: nothing is spawned, and the machine's scheduler treats them
 //! the same (`sched_yield` hands the core round-robin among all of them).
 //!
-//! The services and the four threads are set up once and serve every
-//! candidate in turn (each re-pins itself and takes the candidate's wait):
-//! creating iceoryx2 services is what takes milliseconds, not the rounds.
+//! The head is the sender of the one ping-pong ([`crate::pingpong`]), the
+//! three stages its relays. The services and the four threads are set up
+//! once and serve every candidate in turn (each re-pins itself and takes the
+//! candidate's wait): creating iceoryx2 services is what takes
+//! milliseconds, not the rounds.
 
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::thread::JoinHandle;
@@ -18,12 +20,11 @@ use std::time::{Duration, Instant};
 use hdrhistogram::Histogram;
 use iceoryx2::prelude::ZeroCopySend;
 
-use quad_wire::transport::{self, Inbox, Node, Outbox, TransportError, WaitStrategy, WakeEvent};
-use quad_wire::wire::{
-    self, who, CommandMsg, EstimateMsg, Header, MeasurementMsg, RunLimits, TickMsg, WireMsg,
-};
+use quad_wire::transport::{self, TransportError, WaitStrategy, WakeEvent};
+use quad_wire::wire::{who, CommandMsg, EstimateMsg, MeasurementMsg, TickMsg, WireMsg};
 
 use super::{Candidate, Figures, Measured};
+use crate::pingpong::{Pace, Ping, PingError, Plan, Relay};
 
 /// Rounds discarded before measuring (first wake-ups, page faults).
 const WARM_UP_ROUNDS: u64 = 32;
@@ -36,16 +37,17 @@ const MIN_ROUNDS: u64 = 256;
 const OVERRUN_SHARES: u32 = 1;
 /// How long a role waits for its next sample or order before it gives up [s].
 const SILENT: Duration = Duration::from_secs(2);
-/// The tick number of the token that ends a candidate's rounds.
-const END: u64 = u64::MAX;
 
 /// Why a candidate could not be measured.
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum RingError {
+    /// A node, service or port of the ring (the message names it).
     #[error("{0}")]
     Transport(String),
+    /// A role could not pin itself to the candidate's core.
     #[error("cannot pin a ring thread: {0}")]
     Pin(String),
+    /// A role's thread did not start, answer or measure.
     #[error("a ring thread {0}")]
     Thread(&'static str),
 }
@@ -56,8 +58,28 @@ impl From<TransportError> for RingError {
     }
 }
 
+impl From<PingError> for RingError {
+    fn from(e: PingError) -> Self {
+        match e {
+            PingError::Transport(e) => e.into(),
+            PingError::Pin(e) => RingError::Pin(e.to_string()),
+            PingError::Unanswered { .. } => RingError::Thread("went silent"),
+            PingError::StopLost => RingError::Thread("lost the end token"),
+            PingError::Unheard => RingError::Thread("heard nothing"),
+            PingError::Connect => RingError::Thread("did not connect"),
+            PingError::Spawn(_) => RingError::Thread("cannot start"),
+            PingError::Panicked => RingError::Thread("panicked"),
+            PingError::Args(_) => RingError::Thread("was given bad arguments"),
+        }
+    }
+}
+
 /// Every candidate measured in turn on one ring, `budget` in all (set-up
-/// included), each candidate an equal share of what is left.
+/// included), each candidate an equal share of what is left. A real-time
+/// run's candidates are measured at its `pace`: the head starts round `k`
+/// at the `k`-th deadline, waiting as the run's clock does, so that each
+/// role sleeps between rounds as the run's processes do (an idle core is
+/// halted on a VM, and waking it is what a real-time hop costs).
 pub fn measure_all(
     cands: &[Candidate],
     event: WakeEvent,
@@ -86,18 +108,6 @@ pub fn measure_all(
     out
 }
 
-/// A real-time run's pacing, which its candidates are measured at: the head
-/// starts round `k` at the `k`-th deadline, waiting as the run's clock does,
-/// so that each role sleeps between rounds as the run's processes do (an
-/// idle core is halted on a VM, and waking it is what a real-time hop costs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Pace {
-    /// The run's tick period [ns].
-    pub period_ns: u64,
-    /// How long before each deadline the run's clock spins instead of sleeping [ns].
-    pub spin_ns: u64,
-}
-
 /// What a role is told for one candidate.
 #[derive(Debug, Clone, Copy)]
 struct Order {
@@ -105,14 +115,10 @@ struct Order {
     wait: WaitStrategy,
     /// Whether its sends wake the next role (which blocks).
     notify: bool,
-    /// The head only: measure until then (and at least `MIN_ROUNDS`)...
-    until: Instant,
-    /// ...but never past this.
-    hard_until: Instant,
+    /// The head only: the candidate's rounds.
+    plan: Plan,
     /// Rounds count once `WARM_UP_ROUNDS` are done or this has passed.
     warm_until: Instant,
-    /// The head only: rounds at the run's deadlines, or back to back.
-    pace: Option<Pace>,
 }
 
 /// One role's thread, its orders and its answers (a relay answers `None`
@@ -164,13 +170,15 @@ impl Ring {
         head.answer()?;
         let mut roles = vec![head];
         roles.push(Role::spawn("auto-plant", move |o, a| {
-            relay::<TickMsg, MeasurementMsg>(run_id, "auto-plant", event, o, a);
+            relay::<TickMsg, MeasurementMsg>(run_id, ("auto-plant", who::PLANT), event, o, a);
         })?);
         roles.push(Role::spawn("auto-estimator", move |o, a| {
-            relay::<MeasurementMsg, EstimateMsg>(run_id, "auto-estimator", event, o, a);
+            let name = ("auto-estimator", who::ESTIMATOR);
+            relay::<MeasurementMsg, EstimateMsg>(run_id, name, event, o, a);
         })?);
         roles.push(Role::spawn("auto-controller", move |o, a| {
-            relay::<EstimateMsg, CommandMsg>(run_id, "auto-controller", event, o, a);
+            let name = ("auto-controller", who::CONTROLLER);
+            relay::<EstimateMsg, CommandMsg>(run_id, name, event, o, a);
         })?);
         for r in &roles[1..] {
             r.answer()?;
@@ -193,16 +201,21 @@ impl Ring {
             Some(_) => until,
             None => until + budget * OVERRUN_SHARES,
         };
+        let plan = Plan {
+            max_rounds: u64::MAX,
+            until,
+            min_rounds: WARM_UP_ROUNDS + MIN_ROUNDS,
+            hard_until,
+            pace,
+        };
         let warm_until = Instant::now() + budget / 4;
         let waits = c.wait.0;
         let order = |i: usize| Order {
             core: c.placement.cores[i],
             wait: waits[i],
             notify: waits[(i + 1) % 4].needs_notify(),
-            until,
-            hard_until,
+            plan,
             warm_until,
-            pace,
         };
         for i in (0..4).rev() {
             let role = &self.roles[i];
@@ -246,28 +259,22 @@ fn pin(core: Option<usize>) -> Result<(), RingError> {
     }
 }
 
-/// The orchestrator's role: create the services, then for each order send a
-/// tick and wait for its command, round after round, then the END token.
+/// The orchestrator's role: create the services, then for each order go
+/// round, round after round, then send the STOP round.
 fn head(
     run_id: u64,
     event: WakeEvent,
     orders: Receiver<Order>,
     answers: &Sender<Result<Option<Figures>, RingError>>,
 ) {
-    let set_up = || -> Result<_, RingError> {
-        let node = Node::new(run_id, "auto-orchestrator", event)?;
-        let services = node.create_services(&RunLimits::default())?;
-        let out = node.outbox::<TickMsg>()?;
-        let inbox = node.inbox::<CommandMsg>()?;
-        Ok((node, services, out, inbox))
-    };
-    let Some((_node, _services, mut out, inbox)) = announce(set_up(), answers) else {
+    let set_up = Ping::open(run_id, "auto-orchestrator", event).map_err(RingError::from);
+    let Some(mut ping) = announce(set_up, answers) else {
         return;
     };
     while let Ok(o) = orders.recv() {
         let r = pin(o.core).and_then(|()| {
-            out.set_notify(o.notify);
-            rounds(run_id, &out, &inbox, o)
+            ping.set_notify(o.notify);
+            rounds(&ping, o)
         });
         if answers.send(r.map(Some)).is_err() {
             return;
@@ -275,52 +282,18 @@ fn head(
     }
 }
 
-/// The head's rounds for one order, closed by the END token coming back.
-fn rounds(
-    run_id: u64,
-    out: &Outbox<TickMsg>,
-    inbox: &Inbox<CommandMsg>,
-    o: Order,
-) -> Result<Figures, RingError> {
+/// The head's rounds for one order, closed by the STOP coming back.
+fn rounds(ping: &Ping, o: Order) -> Result<Figures, RingError> {
     let mut h = Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3)
         .map_err(|_| RingError::Thread("histogram"))?;
-    let tick = |k: u64| TickMsg {
-        header: Header::new(who::ORCHESTRATOR, run_id, k, 0.0),
-        ..Default::default()
-    };
-    let mut k = 0;
-    let start_ns = wire::monotonic_ns();
-    let mut gaps = quad_latency::stall::CoreGaps::new(u64::MAX / 2);
-    loop {
-        let now = Instant::now();
-        let more = now < o.until || (k < WARM_UP_ROUNDS + MIN_ROUNDS && now < o.hard_until);
-        if !more {
-            break;
-        }
-        if let Some(p) = o.pace {
-            let due = start_ns + (k + 1) * p.period_ns;
-            crate::clock::sleep_until(due, p.spin_ns, &mut gaps);
-        }
-        let sent = out.send(tick(k))?;
-        inbox
-            .recv(o.wait, Some(Instant::now() + SILENT))?
-            .ok_or(RingError::Thread("went silent"))?;
-        if k >= WARM_UP_ROUNDS || now >= o.warm_until {
-            let round_ns = wire::monotonic_ns().saturating_sub(sent.publish_ns).max(1);
-            h.record(round_ns)
+    ping.rounds(&o.plan, o.wait, SILENT, |r| {
+        if r.k >= WARM_UP_ROUNDS || r.began >= o.warm_until {
+            h.record(r.round_ns())
                 .map_err(|_| RingError::Thread("took a round over the histogram's 60 s"))?;
         }
-        k += 1;
-    }
-    out.send(tick(END))?;
-    loop {
-        let back = inbox
-            .recv(o.wait, Some(Instant::now() + SILENT))?
-            .ok_or(RingError::Thread("lost the end token"))?;
-        if back.header.tick == END {
-            break;
-        }
-    }
+        Ok::<(), RingError>(())
+    })?;
+    ping.stop_and_drain(o.wait, SILENT)?;
     if h.is_empty() {
         return Err(RingError::Thread(
             "measured no round past the warm-up in its time",
@@ -339,11 +312,11 @@ fn rounds(
     })
 }
 
-/// A stage's role: for each order, pass every sample of `I` on as an `O` of
-/// the same tick until the END token (passed on too).
+/// A stage's role: for each order, answer every sample of `I` with an `O`
+/// of the same tick until the STOP (passed on too).
 fn relay<I, O>(
     run_id: u64,
-    name: &str,
+    (name, stage): (&str, u32),
     event: WakeEvent,
     orders: Receiver<Order>,
     answers: &Sender<Result<Option<Figures>, RingError>>,
@@ -351,43 +324,19 @@ fn relay<I, O>(
     I: WireMsg + ZeroCopySend,
     O: WireMsg + ZeroCopySend + Default,
 {
-    let set_up = || -> Result<_, RingError> {
-        let node = Node::new(run_id, name, event)?;
-        let inbox = node.inbox::<I>()?;
-        let out = node.outbox::<O>()?;
-        Ok((node, inbox, out))
-    };
-    let Some((_node, inbox, mut out)) = announce(set_up(), answers) else {
+    let set_up = Relay::<I, O>::open(run_id, name, event, stage).map_err(RingError::from);
+    let Some(mut relay) = announce(set_up, answers) else {
         return;
     };
     while let Ok(o) = orders.recv() {
-        out.set_notify(o.notify);
+        relay.set_notify(o.notify);
         let set = pin(o.core);
         let failed = set.is_err();
         if answers.send(set.map(|()| None)).is_err() || failed {
             return;
         }
-        if pass_on(&inbox, &out, o.wait).is_err() {
+        if relay.serve(o.wait, SILENT).is_err() {
             return;
-        }
-    }
-}
-
-/// Passes samples on until the END token has gone by.
-fn pass_on<I, O>(inbox: &Inbox<I>, out: &Outbox<O>, wait: WaitStrategy) -> Result<(), RingError>
-where
-    I: WireMsg + ZeroCopySend,
-    O: WireMsg + ZeroCopySend + Default,
-{
-    loop {
-        let v = inbox
-            .recv(wait, Some(Instant::now() + SILENT))?
-            .ok_or(RingError::Thread("heard nothing"))?;
-        let mut o = O::default();
-        *o.header_mut() = *v.header();
-        out.send(o)?;
-        if v.header().tick == END {
-            return Ok(());
         }
     }
 }

@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
-use quad_flight::config::{Placement, Wait, WakeEvent};
+use quad_flight::config::{FlightConfig, Placement, Wait, WakeEvent};
+use quad_measure::bench::{self, BenchShape, Flown};
 use quad_pipeline as pipeline;
-use quad_pipeline::bench::BenchShape;
 
 use super::prepare_out;
 use crate::cli::{self, FlightArgs};
@@ -37,7 +37,7 @@ pub fn bench(
         WakeEvent::Futex => &WakeEvent::ALL,
         WakeEvent::Socket => &[WakeEvent::Socket],
     };
-    let mut matrix = quad_pipeline::bench::default_matrix(events);
+    let mut matrix = bench::default_matrix(events);
     if !only.is_empty() {
         matrix = only
             .iter()
@@ -58,12 +58,16 @@ pub fn bench(
     }
     prepare_out(out)?;
     let bar = crate::progress::Progress::new(matrix.len() as u64 + 1, "bench");
-    let opts = quad_pipeline::bench::BenchOptions {
+    let opts = bench::BenchOptions {
         save,
         default_launch: true,
     };
-    let report = quad_pipeline::bench::run(
+    let mut launch = Launch {
+        cmds: pipeline::stage_commands(&cfg).map_err(|e| bench::BenchError::Fly(Box::new(e)))?,
+    };
+    let report = bench::run(
         &cfg,
+        &mut launch,
         &matrix,
         (ticks, std::time::Duration::from_secs_f64(budget)),
         opts,
@@ -72,13 +76,35 @@ pub fn bench(
     )?;
     bar.finish();
     say!("{}\n", quad_latency::cpu_description());
-    say!("{}", quad_pipeline::bench::table(&report));
+    say!("{}", bench::table(&report));
     say!(
         "wrote {}/bench.md and {}/bench.json",
         out.display(),
         out.display()
     );
     Ok(())
+}
+
+/// The bench's flights: the pipeline's `launch`, recording no file.
+struct Launch {
+    cmds: pipeline::StageCommands,
+}
+
+impl bench::Fly for Launch {
+    fn fly(&mut self, cfg: &FlightConfig, keep_going: &mut dyn FnMut(u64) -> bool) -> Flown {
+        let rows = quad_record::FlightRecord::without_file(cfg.dt_s);
+        let o = pipeline::launch(cfg, &self.cmds, rows, keep_going);
+        let truncated = matches!(o.error, Some(pipeline::PipelineError::Aborted { .. }));
+        Flown {
+            ticks: o.rows.len(),
+            loop_s: o.loop_s,
+            failed: o.error.filter(|_| !truncated).map(|e| e.to_string()),
+            truncated,
+            latency: o.latency,
+            stalls: o.stalls,
+            settled: o.settled,
+        }
+    }
 }
 
 /// `bench --only PLACEMENT/WAIT[/EVENT]`, e.g. `one-core/block/futex`
