@@ -1,4 +1,4 @@
-//! Run the stall probe alone: `cargo run --release -p quad-pipeline --example
+//! Run the stall probe alone: `cargo run --release -p quad-measure --example
 //! stall_probe -- [SECONDS] [CORES] [THRESHOLD_US]` (defaults 20, every
 //! online core, 10). Prints each core's gaps and how many of one core's
 //! gaps over 50 us overlap a gap over the threshold on another core (how
@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use quad_pipeline::probe::StallProbe;
+use quad_measure::probe::StallProbe;
 
 fn main() -> Result<(), String> {
     let args: Vec<String> = std::env::args().skip(1).collect();

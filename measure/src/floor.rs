@@ -28,13 +28,13 @@ const PATIENCE: Patience = Patience {
 /// What the floor measurement found.
 #[derive(Debug, Clone, Serialize)]
 pub struct Floor {
-    /// Median of the one-way hops (both directions) [ns].
+    /// Median of the one-way hops (both directions) \[ns].
     pub raw_hop_p50_ns: u64,
-    /// 99th percentile of the one-way hops [ns].
+    /// 99th percentile of the one-way hops \[ns].
     pub raw_hop_p99_ns: u64,
     /// Round trips measured.
     pub round_trips: u64,
-    /// How long it was measured [ms].
+    /// How long it was measured \[ms].
     pub measured_ms: f64,
     /// How it was measured, for the report.
     pub method: &'static str,

@@ -12,7 +12,7 @@
 //!   ping-pong, or the figures `orchestrator bench --save` cached);
 //! * [`probe`]: the machine-stall probe threads (their analysis is
 //!   `quad_latency::stall`);
-//! * [`bench`]: `orchestrator bench`, the lockstep tick time of each
+//! * [`bench`](mod@bench): `orchestrator bench`, the lockstep tick time of each
 //!   placement and wait strategy beside its raw hop.
 //!
 //! The crate starts no stage process. `quad-pipeline` settles its shape,
@@ -38,7 +38,7 @@ pub struct RunClock {
     /// last `spin_ns`.
     pub sleep_until: fn(deadline_ns: u64, spin_ns: u64),
     /// `n` absolute timer sleeps of `sleep_ns`, one after the other: how
-    /// late each ended [ns], sorted.
+    /// late each ended \[ns], sorted.
     pub timer_overshoots: fn(n: usize, sleep_ns: u64) -> Vec<u64>,
 }
 

@@ -105,7 +105,7 @@ impl StallProbe {
     }
 }
 
-/// CPU time of the calling thread [ns].
+/// CPU time of the calling thread \[ns].
 fn thread_cpu_ns() -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,

@@ -14,12 +14,15 @@ use super::error::StartError;
 /// Resident set size of one process at the start and at the end of the run.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Memory {
+    /// The process (`orchestrator`, `plant`, ...).
     pub process: &'static str,
+    /// After the first ticks ([`crate::MEMORY_SAMPLE_TICK`]) \[kB].
     pub rss_kb_start: u64,
+    /// At the end of the run \[kB].
     pub rss_kb_end: u64,
 }
 
-/// VmRSS of a process [kB] from /proc.
+/// VmRSS of a process \[kB] from /proc.
 pub(super) fn rss_kb(pid: u32) -> u64 {
     std::fs::read_to_string(format!("/proc/{pid}/status"))
         .ok()

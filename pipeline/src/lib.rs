@@ -16,12 +16,13 @@
 //! The orchestrator records every tick's truth, estimate and command (the
 //! same rows as `sim`) and the hop and compute latencies.
 //!
-//! * [`spawner`]: finding the stage programs and spawning each with its job;
-//! * [`children`]: the stage processes, always reaped;
-//! * [`ports`]: the orchestrator's own ports;
-//! * [`tick`]: the tick loop (lockstep, or paced by [`clock`] in real time);
-//! * [`swap`] and [`restart`]: hot swap and the restart policy, between two ticks;
-//! * [`diagnose`]: naming the stage to blame; [`error`]: why a run ended;
+//! * `spawner`: finding the stage programs and spawning each with its job
+//!   ([`stage_commands`]);
+//! * `children`: the stage processes, always reaped;
+//! * `ports`: the orchestrator's own ports;
+//! * `tick`: the tick loop (lockstep, or paced by `clock` in real time);
+//! * `swap` and `restart`: hot swap and the restart policy, between two ticks;
+//! * `diagnose`: naming the stage to blame; [`error`]: why a run ended;
 //! * [`report`]: the latency report (`latency.json`, `latency.md`, `latency.hlog`);
 //! * [`telemetry`]: what the orchestrator publishes for a live view.
 //!
@@ -134,7 +135,7 @@ pub fn launch(
     out
 }
 
-/// The clock a run waits with ([`clock`]), for the shape calibration of a
+/// The clock a run waits with (`clock`), for the shape calibration of a
 /// real-time run: its rounds are paced, and an `ahead` lead settled, as
 /// the run will wait.
 const RUN_CLOCK: RunClock = RunClock {

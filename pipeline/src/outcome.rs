@@ -16,14 +16,17 @@ pub const PROCESSES: [&str; 4] = ["orchestrator", "plant", "estimator", "control
 
 /// Everything a pipeline run produced.
 pub struct Outcome {
+    /// The run's id (in its service and node names).
     pub run_id: u64,
     /// The flight record: every completed tick's row, streamed to disk.
     pub rows: FlightRecord,
+    /// The hop and compute latencies of every tick.
     pub latency: Recorder,
+    /// Why the run ended early (`None`: it flew every tick).
     pub error: Option<PipelineError>,
-    /// Wall time of the tick loop [s].
+    /// Wall time of the tick loop \[s].
     pub loop_s: f64,
-    /// CLOCK_MONOTONIC [ns] at which the run's failure was noticed: when the
+    /// CLOCK_MONOTONIC \[ns] at which the run's failure was noticed: when the
     /// tick loop met it (a dead or silent stage), before anything is stopped
     /// or written (comparable with other processes' clocks: tests measure
     /// detection with it).
@@ -34,7 +37,8 @@ pub struct Outcome {
     pub exits: Vec<(&'static str, Option<ExitStatus>)>,
     /// Restarts of the stage processes (`on_stage_failure = restart`).
     pub restarts: Vec<Restart>,
-    /// Resident memory [kB] of each process after the first 1000 ticks and at the end.
+    /// Resident memory \[kB] of each process after the first
+    /// [`crate::MEMORY_SAMPLE_TICK`] ticks and at the end.
     pub memory: Vec<Memory>,
     /// What the machine-stall probe saw during the run (`None`: not probed), see `quad_measure::probe`.
     pub stalls: Option<Stalls>,
@@ -52,7 +56,9 @@ pub struct Outcome {
 /// What one process got of the real-time privileges asked for.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RtProcess {
+    /// The process (`orchestrator`, `plant`, ...).
     pub process: &'static str,
+    /// Its scheduling policy and locked memory, as the kernel reports them.
     #[serde(flatten)]
     pub state: quad_wire::rt::RtState,
 }
@@ -60,6 +66,8 @@ pub struct RtProcess {
 /// One restart, for the latency report.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Restart {
+    /// The tick that failed (the restarted chain flies it again).
     pub tick: u64,
+    /// The failure that was restarted.
     pub reason: String,
 }

@@ -277,6 +277,7 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
 
 /// The causes of a run's late ticks and, in real time, whether it held real time.
 pub struct Judgement {
+    /// How many late ticks each cause explains.
     pub causes: LateCauses,
     /// The first late ticks with their lateness and cause (JSON).
     pub listed: serde_json::Value,

@@ -17,7 +17,9 @@ use quad_flight::config::FlightConfig;
 /// The programs to start for the three stages.
 #[derive(Debug, Clone)]
 pub struct StageCommands {
+    /// The plant's program.
     pub plant: PathBuf,
+    /// The estimator's program.
     pub estimator: PathBuf,
     /// Program and arguments of the controller process.
     pub controller: (PathBuf, Vec<String>),

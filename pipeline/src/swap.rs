@@ -9,7 +9,7 @@ use super::spawner::{wait_connected, ControllerPlan};
 use super::tick::TickLoop;
 use quad_flight::config::FlightConfig;
 
-/// The stand-by controller starts this long before it takes over [s].
+/// The stand-by controller starts this long before it takes over \[s].
 const STANDBY_LEAD_S: f64 = 0.2;
 
 /// A planned swap and how far it got.

@@ -63,7 +63,7 @@ pub enum BenchError {
     /// The pong process did not attach its ports in time.
     #[error("raw ping-pong: pong did not connect within {secs} s")]
     PongConnect {
-        /// How long it was waited for [s].
+        /// How long it was waited for \[s].
         secs: u64,
     },
     /// The pong process did not answer a tick in time.
@@ -75,7 +75,7 @@ pub enum BenchError {
     /// The pong side heard nothing for `secs` seconds.
     #[error("ping went silent for {secs} s")]
     PingSilent {
-        /// How long it heard nothing [s].
+        /// How long it heard nothing \[s].
         secs: u64,
     },
     /// The pong side's command line.
@@ -115,9 +115,9 @@ impl From<PingError> for BenchError {
 mod table;
 pub use table::table;
 
-/// How long the raw ping-pong waits for pong to connect [s].
+/// How long the raw ping-pong waits for pong to connect \[s].
 const CONNECT_S: u64 = 5;
-/// How long pong waits for the next tick of ping [s].
+/// How long pong waits for the next tick of ping \[s].
 const PING_SILENT_S: u64 = 5;
 /// How long each side of the raw ping-pong waits for the other.
 const PATIENCE: Patience = Patience {
@@ -130,7 +130,7 @@ const PATIENCE: Patience = Patience {
 pub struct Flown {
     /// Ticks completed.
     pub ticks: u64,
-    /// Wall time of the tick loop [s].
+    /// Wall time of the tick loop \[s].
     pub loop_s: f64,
     /// The flight's latency histograms.
     pub latency: Recorder,
@@ -222,9 +222,9 @@ pub struct BenchRow {
     pub failed: Option<String>,
     /// Ticks per second of the tick loop.
     pub ticks_per_s: f64,
-    /// Median end-to-end tick [us].
+    /// Median end-to-end tick \[us].
     pub tick_p50_us: f64,
-    /// 99th percentile of the end-to-end tick [us].
+    /// 99th percentile of the end-to-end tick \[us].
     pub tick_p99_us: f64,
     /// Median of the four hops' medians.
     pub hop_p50_us: f64,
@@ -251,17 +251,17 @@ pub struct BenchRow {
 pub struct ControllerFigures {
     /// `built-in` or the `--controller-cmd` program.
     pub program: String,
-    /// Median compute of the controller [us].
+    /// Median compute of the controller \[us].
     pub compute_p50_us: f64,
-    /// 99th percentile of the compute of the controller [us].
+    /// 99th percentile of the compute of the controller \[us].
     pub compute_p99_us: f64,
     /// Estimator -> controller.
     pub hop_in_p50_us: f64,
-    /// 99th percentile of the hop estimator -> controller [us].
+    /// 99th percentile of the hop estimator -> controller \[us].
     pub hop_in_p99_us: f64,
     /// Controller -> orchestrator (and plant, estimator).
     pub hop_out_p50_us: f64,
-    /// 99th percentile of the hop controller -> orchestrator [us].
+    /// 99th percentile of the hop controller -> orchestrator \[us].
     pub hop_out_p99_us: f64,
 }
 
@@ -274,7 +274,7 @@ pub struct RowStalls {
     pub per_s: f64,
     /// Gaps over 100 us.
     pub over_100us: u64,
-    /// Longest gap [us].
+    /// Longest gap \[us].
     pub max_us: f64,
 }
 
@@ -539,7 +539,7 @@ impl ControllerFigures {
     }
 }
 
-/// Median one-way hop [us] of a ping-pong between this process (on the
+/// Median one-way hop \[us] of a ping-pong between this process (on the
 /// orchestrator's core, waiting as it does) and a `pong` child (on the
 /// plant's core, waiting as it does), woken by the shape's event.
 fn raw_hop(me: &Path, shape: &BenchShape, n: u64, budget: Duration) -> Result<f64, BenchError> {

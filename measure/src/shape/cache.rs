@@ -61,9 +61,9 @@ pub struct CachedShape {
 pub struct CachedFigures {
     /// The bench's ticks per second.
     pub per_s: f64,
-    /// The bench's median tick [ns].
+    /// The bench's median tick \[ns].
     pub p50_ns: u64,
-    /// The bench's 99th-percentile tick [ns].
+    /// The bench's 99th-percentile tick \[ns].
     pub p99_ns: u64,
     /// Ticks measured.
     pub rounds: u64,

@@ -59,11 +59,11 @@ fn as_text<T: std::fmt::Display, S: serde::Serializer>(v: &T, s: S) -> Result<S:
 pub struct Figures {
     /// Rounds per second: 1 / the median round (from the cache: the bench's ticks/s).
     pub per_s: f64,
-    /// Median round [ns].
+    /// Median round \[ns].
     pub p50_ns: u64,
-    /// 90th percentile of a round [ns].
+    /// 90th percentile of a round \[ns].
     pub p90_ns: u64,
-    /// 99th percentile of a round [ns].
+    /// 99th percentile of a round \[ns].
     pub p99_ns: u64,
     /// Rounds measured.
     pub rounds: u64,
@@ -73,7 +73,7 @@ pub struct Figures {
 pub const P99_ROUNDS: u64 = 500;
 
 impl Figures {
-    /// The tail real time is judged by [ns]: the p99 of [`P99_ROUNDS`] rounds
+    /// The tail real time is judged by \[ns]: the p99 of [`P99_ROUNDS`] rounds
     /// or more, else the p90. The p99 of the 40 or so rounds a real-time
     /// candidate has at 1 kHz is its largest round or two: one machine stall
     /// in a candidate's 70 ms decided the choice (one-core chosen at a round
@@ -142,7 +142,7 @@ const SPIN_BLOCK: Wait = Wait([
 /// waiting with `wait`: one-core always; orch-alone and alternate with two
 /// cores or more; in real time with a busy budget each also yielding; in
 /// lockstep with the default wait (`yield`) each also blocking, and with two
-/// cores or more also orch-alone with [`SPIN_BLOCK`].
+/// cores or more also orch-alone with `SPIN_BLOCK`.
 pub fn candidates(goal: Goal, cores: usize, wait: Wait) -> Vec<Candidate> {
     let preset = |n: &str| {
         Placement::PRESETS
@@ -234,19 +234,19 @@ pub struct Settled {
 /// How an `ahead` wait's lead was settled (docs/iceoryx2.md, "The `ahead` wait").
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct AheadLead {
-    /// The lead every `ahead` process wakes with before its sample is due [us].
+    /// The lead every `ahead` process wakes with before its sample is due \[us].
     pub lead_us: u64,
-    /// The period the samples are due at [us].
+    /// The period the samples are due at \[us].
     pub period_us: f64,
     /// `pipeline.wait` (`ahead:<us>`), or measured: the timer sleeps' overshoot.
     pub source: &'static str,
-    /// Median of the measured overshoots [us] (0 when given).
+    /// Median of the measured overshoots \[us] (0 when given).
     pub wake_p50_us: f64,
-    /// 90th percentile of the measured overshoots [us] (0 when given).
+    /// 90th percentile of the measured overshoots \[us] (0 when given).
     pub wake_p90_us: f64,
 }
 
-/// Timer sleeps measured for an `ahead` lead, and their length [ns].
+/// Timer sleeps measured for an `ahead` lead, and their length \[ns].
 const LEAD_SAMPLES: usize = 40;
 const LEAD_SLEEP_NS: u64 = 200_000;
 /// The lead: this many times the 90th-percentile timer overshoot, plus
@@ -311,7 +311,7 @@ pub struct AutoChoice {
     pub goal: Goal,
     /// `measured before the first tick` or the cache file's path.
     pub source: String,
-    /// How long settling took [ms] (measuring, or reading the cache).
+    /// How long settling took \[ms] (measuring, or reading the cache).
     pub took_ms: f64,
     /// Every candidate and its figures.
     pub candidates: Vec<Measured>,

@@ -35,7 +35,7 @@ const WARM_UP_ROUNDS: u64 = 32;
 const MIN_ROUNDS: u64 = 256;
 /// How far past its share a candidate may go for its `MIN_ROUNDS`, in shares.
 const OVERRUN_SHARES: u32 = 1;
-/// How long a role waits for its next sample or order before it gives up [s].
+/// How long a role waits for its next sample or order before it gives up \[s].
 const SILENT: Duration = Duration::from_secs(2);
 
 /// Why a candidate could not be measured.

@@ -20,18 +20,19 @@
 //! answer's arrival minus the answer's `publish_ns` (CLOCK_MONOTONIC,
 //! comparable across processes).
 
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::ZeroCopySend;
 
-use quad_flight::config::{Placement, Wait};
 use quad_wire::host::{self, PinError};
-use quad_wire::stage::{StageArgs, StageError};
+use quad_wire::stage::StageError;
 use quad_wire::transport::{
-    self, Inbox, Node, Outbox, RunServices, TransportError, WaitStrategy, WakeEvent,
+    Inbox, Node, Outbox, RunServices, TransportError, WaitStrategy, WakeEvent,
 };
 use quad_wire::wire::{self, flags, who, CommandMsg, Header, RunLimits, TickMsg, WireMsg};
+
+mod one_hop;
+pub use one_hop::{in_process, in_thread, pong_process, Patience, Side, Sides};
 
 /// How often the sender looks whether its relay has connected.
 const CONNECT_POLL: Duration = Duration::from_micros(200);
@@ -71,60 +72,13 @@ pub enum PingError {
     Args(StageError),
 }
 
-/// Where one side runs and how it waits.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Side {
-    /// The core it is pinned to (`None`: where the scheduler puts it).
-    pub core: Option<usize>,
-    /// How it waits for its next sample.
-    pub wait: WaitStrategy,
-}
-
-/// The two sides of a one-hop ping-pong and the event that wakes them.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Sides {
-    /// The sender.
-    pub ping: Side,
-    /// The relay.
-    pub pong: Side,
-    /// The wake-up event of both.
-    pub event: WakeEvent,
-}
-
-impl Sides {
-    /// A run's first hop: the orchestrator pings, the plant answers, placed
-    /// and waiting as `placement` and `wait` say.
-    pub fn first_hop(placement: &Placement, wait: &Wait, event: WakeEvent) -> Self {
-        let side = |i: usize| Side {
-            core: placement.cores[i],
-            wait: wait.0[i],
-        };
-        Sides {
-            ping: side(0),
-            pong: side(1),
-            event,
-        }
-    }
-}
-
-/// How long each side waits for the other.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Patience {
-    /// The sender, for the relay's ports to attach.
-    pub connect: Duration,
-    /// The sender, for each answer.
-    pub answer: Duration,
-    /// A relay, for its next sample.
-    pub relay: Duration,
-}
-
 /// A paced ping-pong: round `k` starts at the `k + 1`-th deadline after
 /// the first round's start, waiting for it with the run's clock.
 #[derive(Debug, Clone, Copy)]
 pub struct Pace {
-    /// The run's tick period [ns].
+    /// The run's tick period \[ns].
     pub period_ns: u64,
-    /// How long before each deadline the run's clock spins instead of sleeping [ns].
+    /// How long before each deadline the run's clock spins instead of sleeping \[ns].
     pub spin_ns: u64,
     /// The clock the run waits with.
     pub clock: crate::RunClock,
@@ -382,6 +336,7 @@ where
     }
 }
 
+/// Pins the calling thread to `core`, if one is given.
 fn pin(core: Option<usize>) -> Result<(), PingError> {
     match core {
         Some(c) => host::pin_to_core(c).map_err(PingError::Pin),
@@ -389,261 +344,5 @@ fn pin(core: Option<usize>) -> Result<(), PingError> {
     }
 }
 
-/// A one-hop ping-pong from this thread (placed and waiting as
-/// `sides.ping` says already) to a relay thread, nodes `{name}-ping` and
-/// `{name}-pong` on the services of a fresh run, gone when this returns.
-pub fn in_thread<E: From<PingError>>(
-    name: &str,
-    sides: Sides,
-    patience: Patience,
-    (max_rounds, budget): (u64, Duration),
-    each: impl FnMut(&Round) -> Result<(), E>,
-) -> Result<Ran, E> {
-    let run_id = transport::unique_run_id();
-    let mut ping =
-        Ping::open(run_id, &format!("{name}-ping"), sides.event).map_err(PingError::from)?;
-    ping.set_notify(sides.pong.wait.needs_notify());
-    let (pong, notify_back) = (sides.pong, sides.ping.wait.needs_notify());
-    let relay_name = format!("{name}-pong");
-    let relay = std::thread::Builder::new()
-        .name(relay_name.clone())
-        .spawn(move || -> Result<(), PingError> {
-            pin(pong.core)?;
-            let mut r = Relay::<TickMsg, CommandMsg>::open(
-                run_id,
-                &relay_name,
-                sides.event,
-                who::CONTROLLER,
-            )?;
-            r.set_notify(notify_back);
-            r.serve(pong.wait, patience.relay)
-        })
-        .map_err(PingError::Spawn)?;
-    let result = ping
-        .connect(patience.connect)
-        .map_err(E::from)
-        .and_then(|()| {
-            ping.rounds(
-                &Plan::within(max_rounds, budget),
-                sides.ping.wait,
-                patience.answer,
-                each,
-            )
-        });
-    ping.stop();
-    let served = relay.join().map_err(|_| PingError::Panicked)?;
-    let ran = result?;
-    served?;
-    Ok(ran)
-}
-
-/// A one-hop ping-pong from this thread to a relay process started as
-/// `relay` with a stage's arguments ([`StageArgs`], for [`pong_process`])
-/// appended. This thread pins itself to `sides.ping.core` once the relay
-/// is connected, and takes its affinity back before it returns.
-pub fn in_process<E: From<PingError>>(
-    mut relay: Command,
-    sides: Sides,
-    patience: Patience,
-    (max_rounds, budget): (u64, Duration),
-    each: impl FnMut(&Round) -> Result<(), E>,
-) -> Result<Ran, E> {
-    let run_id = transport::unique_run_id();
-    let mut ping = Ping::open(run_id, "ping", sides.event).map_err(PingError::from)?;
-    ping.set_notify(sides.pong.wait.needs_notify());
-    let args = StageArgs {
-        run_id,
-        wait: sides.pong.wait,
-        core: sides.pong.core,
-        notify: sides.ping.wait.needs_notify(),
-        rt_priority: None,
-        mlock: false,
-        event: sides.event,
-    };
-    let child = relay
-        .args(args.to_args())
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .spawn()
-        .map_err(PingError::Spawn)?;
-    let mask = host::affinity();
-    let result = ping
-        .connect(patience.connect)
-        .and_then(|()| pin(sides.ping.core))
-        .map_err(E::from)
-        .and_then(|()| {
-            ping.rounds(
-                &Plan::within(max_rounds, budget),
-                sides.ping.wait,
-                patience.answer,
-                each,
-            )
-        });
-    ping.stop();
-    reap(child, Duration::from_secs(2));
-    // Unpinned again for what this thread does next.
-    host::set_affinity(&mask);
-    result
-}
-
-/// Waits up to `grace` for `child` to end by itself, then kills it.
-fn reap(mut child: Child, grace: Duration) {
-    let until = Instant::now() + grace;
-    while child.try_wait().ok().flatten().is_none() && Instant::now() < until {
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-}
-
-/// The relay process of [`in_process`]: `args` are a stage's
-/// ([`StageArgs`]); it pins itself, opens node `pong` and answers every
-/// tick until the STOP, waiting at most `silent` for each.
-pub fn pong_process(args: &[String], silent: Duration) -> Result<(), PingError> {
-    let a = StageArgs::parse(args.iter().cloned()).map_err(PingError::Args)?;
-    pin(a.core)?;
-    let mut relay = Relay::<TickMsg, CommandMsg>::open(a.run_id, "pong", a.event, who::CONTROLLER)?;
-    relay.set_notify(a.notify);
-    relay.serve(a.wait, silent)
-}
-
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use quad_wire::wire::MeasurementMsg;
-
-    #[test]
-    fn a_plan_ends_at_its_count_its_time_or_after_its_minimum() {
-        let now = Instant::now();
-        let p = Plan::within(3, Duration::from_secs(60));
-        assert!(p.more(0, now) && p.more(2, now));
-        assert!(!p.more(3, now), "three rounds at most");
-        let late = now + Duration::from_secs(61);
-        assert!(!p.more(0, late), "the budget is spent");
-        let p = Plan {
-            max_rounds: u64::MAX,
-            until: now,
-            min_rounds: 10,
-            hard_until: now + Duration::from_secs(1),
-            pace: None,
-        };
-        assert!(p.more(9, now), "past `until`, short of the minimum");
-        assert!(!p.more(10, now), "the minimum done");
-        assert!(
-            !p.more(0, now + Duration::from_secs(2)),
-            "past `hard_until`"
-        );
-    }
-
-    #[test]
-    fn a_round_reads_its_hops_from_both_clocks() {
-        let mut answer = Header::new(who::CONTROLLER, 1, 0, 0.0);
-        answer.recv_ns = 1_500;
-        answer.publish_ns = 1_700;
-        let r = Round {
-            k: 0,
-            began: Instant::now(),
-            sent_ns: 1_000,
-            answer,
-            back_ns: 2_000,
-        };
-        assert_eq!(r.hops(), [500, 300]);
-        assert_eq!(r.round_ns(), 1_000);
-        // Clocks that do not agree give 1 ns, never an underflow.
-        answer.recv_ns = 900;
-        let skewed = Round { answer, ..r };
-        assert_eq!(skewed.hops()[0], 1);
-    }
-
-    fn patience() -> Patience {
-        Patience {
-            connect: Duration::from_secs(10),
-            answer: Duration::from_secs(10),
-            relay: Duration::from_secs(10),
-        }
-    }
-
-    /// One relay on a thread answers every tick with a command of the same
-    /// tick, stamped with its arrival.
-    #[test]
-    fn a_relay_thread_answers_every_tick() {
-        let block = Side {
-            core: None,
-            wait: WaitStrategy::Block,
-        };
-        let sides = Sides {
-            ping: block,
-            pong: block,
-            event: WakeEvent::Socket,
-        };
-        let mut ticks = Vec::new();
-        let ran = in_thread(
-            "pingpong-test",
-            sides,
-            patience(),
-            (40, Duration::from_secs(60)),
-            |r| {
-                assert!(r.answer.recv_ns >= r.sent_ns && r.back_ns >= r.answer.publish_ns);
-                assert_eq!(r.answer.stage, who::CONTROLLER);
-                ticks.push(r.answer.tick);
-                Ok::<(), PingError>(())
-            },
-        )
-        .expect("ping-pong");
-        assert_eq!(ran.rounds, 40);
-        assert_eq!(ticks, (0..40).collect::<Vec<u64>>());
-    }
-
-    /// Two relays in a chain: the STOP goes round and comes back, and the
-    /// relays end.
-    #[test]
-    fn the_stop_goes_round_a_chain_of_relays() {
-        let run_id = transport::unique_run_id();
-        let ping = Ping::open(run_id, "chain-test-ping", WakeEvent::Socket).expect("ping");
-        let first = std::thread::spawn(move || {
-            Relay::<TickMsg, MeasurementMsg>::open(
-                run_id,
-                "chain-test-a",
-                WakeEvent::Socket,
-                who::PLANT,
-            )
-            .expect("relay a")
-            .serve(WaitStrategy::Block, Duration::from_secs(10))
-        });
-        let second = std::thread::spawn(move || {
-            Relay::<MeasurementMsg, CommandMsg>::open(
-                run_id,
-                "chain-test-b",
-                WakeEvent::Socket,
-                who::CONTROLLER,
-            )
-            .expect("relay b")
-            .serve(WaitStrategy::Block, Duration::from_secs(10))
-        });
-        // Each relay opens its input before its output: both ends attached
-        // to the sender means the whole chain is.
-        ping.connect(Duration::from_secs(10)).expect("connected");
-        let ran = ping
-            .rounds(
-                &Plan::within(10, Duration::from_secs(60)),
-                WaitStrategy::Block,
-                Duration::from_secs(10),
-                |r| {
-                    assert_eq!(r.answer.tick, r.k);
-                    Ok::<(), PingError>(())
-                },
-            )
-            .expect("rounds");
-        assert_eq!(ran.rounds, 10);
-        ping.stop_and_drain(WaitStrategy::Block, Duration::from_secs(10))
-            .expect("the STOP came back");
-        first
-            .join()
-            .expect("relay a")
-            .expect("relay a ended at the STOP");
-        second
-            .join()
-            .expect("relay b")
-            .expect("relay b ended at the STOP");
-    }
-}
+mod tests;
