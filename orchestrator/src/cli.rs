@@ -39,7 +39,7 @@ pub enum Cmd {
         #[command(flatten)]
         flight: FlightArgs,
         #[command(flatten)]
-        live: Box<crate::cmd::live::LiveArgs>,
+        live: Box<crate::live_view::LiveViewArgs>,
         /// Output folder for trajectory.csv and metrics.json.
         #[arg(long, default_value = "out")]
         out: PathBuf,
@@ -49,7 +49,7 @@ pub enum Cmd {
         #[command(flatten)]
         flight: FlightArgs,
         #[command(flatten)]
-        live: Box<crate::cmd::live::LiveArgs>,
+        live: Box<crate::live_view::LiveViewArgs>,
         #[command(flatten)]
         pipeline: PipelineArgs,
         /// Output folder for trajectory.csv, metrics.json and the latency report.
@@ -108,11 +108,11 @@ pub enum Cmd {
     /// Monte Carlo sweep: fly every controller over runs drawn from a spec (metrics only; shardable).
     Sweep(crate::cmd::sweep::SweepArgs),
     /// Merge the shards of a sweep into what one unsharded sweep writes.
-    Merge(crate::cmd::sweep::MergeArgs),
+    Merge(crate::cmd::merge::MergeArgs),
     /// Which shards of a sweep folder are done, partial or missing (exit 1 unless all are done).
-    SweepStatus(crate::cmd::sweep::StatusArgs),
+    SweepStatus(crate::cmd::sweep_status::SweepStatusArgs),
     /// Serve a flight that is running to Foxglove, as an observer of its telemetry (run id: `launch` prints it).
-    Live(crate::cmd::observe::ObserveArgs),
+    Live(crate::cmd::live::LiveArgs),
 }
 
 /// `--controller`, `--to`: the built-in control laws.

@@ -12,7 +12,7 @@ use crate::error::CliError;
 
 /// The live view's options.
 #[derive(Debug, Clone, Args)]
-pub struct LiveArgs {
+pub struct LiveViewArgs {
     /// Serve the flight live to the Foxglove app (WebSocket, `foxglove.sdk.v1`)
     /// on IP:PORT [default: 127.0.0.1:8765; port 0: any free port].
     #[arg(long, value_name = "IP:PORT", num_args = 0..=1, default_missing_value = DEFAULT_ADDR)]
@@ -26,7 +26,7 @@ pub struct LiveArgs {
     pub live_wait: bool,
 }
 
-impl LiveArgs {
+impl LiveViewArgs {
     /// The options, when `--live` was given.
     pub fn options(&self) -> Option<LiveOptions> {
         self.live.map(|addr| LiveOptions {
@@ -41,7 +41,7 @@ impl LiveArgs {
 /// with `--live-wait`, return once a client has subscribed.
 pub fn attach(
     record: FlightRecord,
-    args: &LiveArgs,
+    args: &LiveViewArgs,
     cfg: &FlightConfig,
     streams: Streams,
 ) -> Result<FlightRecord, CliError> {

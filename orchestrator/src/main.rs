@@ -8,6 +8,8 @@
 mod cli;
 mod cmd;
 mod error;
+mod job_summary;
+mod live_view;
 mod progress;
 mod say;
 mod signals;
@@ -57,9 +59,9 @@ fn main() -> ExitCode {
         Cmd::Compare(a) => cmd::compare::cli(&a),
         Cmd::WireSchema => cmd::wire_schema::wire_schema(),
         Cmd::Sweep(a) => cmd::sweep::sweep(&a),
-        Cmd::Merge(a) => cmd::sweep::merge(&a),
-        Cmd::SweepStatus(a) => cmd::sweep::status(&a),
-        Cmd::Live(a) => cmd::observe::observe(&a),
+        Cmd::Merge(a) => cmd::merge::merge(&a),
+        Cmd::SweepStatus(a) => cmd::sweep_status::sweep_status(&a),
+        Cmd::Live(a) => cmd::live::live(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,7 +5,7 @@
 //! in one of them does not fail the gate. The checking is
 //! `quad_latency::budget`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use quad_latency::budget::{self, Budget, RunFigures};
 
@@ -47,7 +47,7 @@ pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
         let suite = format!("latency budget {}", a.budget.display());
         std::fs::write(path, budget::junit(&results, &suite)).map_err(CliError::write(path))?;
     }
-    append_step_summary(&format!(
+    crate::job_summary::append(&format!(
         "### Latency budget {} on {}\n\n{table}",
         a.budget.display(),
         a.run_dirs
@@ -67,24 +67,4 @@ pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
         results.len(),
         breaches.join("; ")
     )))
-}
-
-/// Append `md` to the CI job summary when `GITHUB_STEP_SUMMARY` names a
-/// file (GitHub Actions); a failure to write it is a warning.
-pub fn append_step_summary(md: &str) {
-    let Some(path) = std::env::var_os("GITHUB_STEP_SUMMARY") else {
-        return;
-    };
-    let path = Path::new(&path);
-    let written = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{md}\n").as_bytes()));
-    if let Err(e) = written {
-        eprintln!(
-            "warning: cannot append to GITHUB_STEP_SUMMARY {}: {e}",
-            path.display()
-        );
-    }
 }

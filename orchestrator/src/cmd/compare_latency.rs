@@ -82,7 +82,7 @@ pub fn compare_latency(a: &CompareLatencyArgs) -> Result<(), CliError> {
     let table = compare::markdown(&rows, &o);
     say!("{table}");
     say!("{}", headline(&rows, base.len(), new.len()));
-    super::check_latency::append_step_summary(&format!(
+    crate::job_summary::append(&format!(
         "### Latency of {} against {}\n\n{table}\n{}\n",
         names(&a.new_dir),
         names(&a.base_dir),

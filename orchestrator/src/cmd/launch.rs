@@ -6,15 +6,15 @@ use quad_flight::metrics::{self, Task};
 use quad_pipeline as pipeline;
 use quad_record::Streams;
 
-use super::live::LiveArgs;
 use super::{create_record, plots, prepare_out};
 use crate::cli::{self, FlightArgs, PipelineArgs};
 use crate::error::CliError;
+use crate::live_view::{self, LiveViewArgs};
 use crate::say;
 
 pub fn launch(
     args: &FlightArgs,
-    live: &LiveArgs,
+    live: &LiveViewArgs,
     pargs: &PipelineArgs,
     out: &Path,
     require_realtime: bool,
@@ -29,7 +29,7 @@ pub fn launch(
     pipeline::check_placement(&cfg)?;
     prepare_out(out)?;
     let record = create_record(out, &cfg, Streams::FlightAndTiming)?;
-    let record = super::live::attach(record, live, &cfg, Streams::FlightAndTiming)?;
+    let record = live_view::attach(record, live, &cfg, Streams::FlightAndTiming)?;
     let started = std::time::SystemTime::now();
     let bar = crate::progress::Progress::new(cfg.ticks(), "launch");
     let mut outcome = pipeline::launch(&cfg, &cmds, record, &mut |k| {
@@ -60,7 +60,7 @@ pub fn launch(
         );
         plots(out, &cfg, &fin.plot_rows, true);
     }
-    super::check_latency::append_step_summary(&md);
+    crate::job_summary::append(&md);
     if let Some(e) = outcome.error {
         return Err(e.into());
     }

@@ -1,4 +1,5 @@
-//! One module per subcommand; each turns its arguments into a validated
+//! One module per subcommand, named after it (`check_latency` is
+//! `orchestrator check-latency`); each turns its arguments into a validated
 //! config, calls the libraries and prints what they did. Shared here: the
 //! output folder, the flight record and the plots next to the results.
 
@@ -9,10 +10,11 @@ pub mod compare;
 pub mod compare_latency;
 pub mod launch;
 pub mod live;
-pub mod observe;
+pub mod merge;
 pub mod plot;
 pub mod sim;
 pub mod sweep;
+pub mod sweep_status;
 pub mod wire_schema;
 
 use std::path::Path;

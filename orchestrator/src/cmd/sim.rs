@@ -5,13 +5,13 @@ use std::path::Path;
 use quad_flight::metrics::{self, Task};
 use quad_record::Streams;
 
-use super::live::LiveArgs;
 use super::{create_record, plots, prepare_out};
 use crate::cli::{self, FlightArgs};
 use crate::error::CliError;
+use crate::live_view::{self, LiveViewArgs};
 use crate::say;
 
-pub fn sim(args: &FlightArgs, live: &LiveArgs, out: &Path) -> Result<(), CliError> {
+pub fn sim(args: &FlightArgs, live: &LiveViewArgs, out: &Path) -> Result<(), CliError> {
     let cfg = cli::load_config(args, None)?;
     if cfg.swap.as_ref().is_some_and(|s| s.to_cmd.is_some()) {
         return Err(CliError::Usage(
@@ -20,7 +20,7 @@ pub fn sim(args: &FlightArgs, live: &LiveArgs, out: &Path) -> Result<(), CliErro
     }
     prepare_out(out)?;
     let record = create_record(out, &cfg, Streams::Flight)?;
-    let mut record = super::live::attach(record, live, &cfg, Streams::Flight)?;
+    let mut record = live_view::attach(record, live, &cfg, Streams::Flight)?;
     let started = std::time::Instant::now();
     let err = quad_flight::fly(&cfg, &mut record);
     let fin = quad_record::write_flight(

@@ -1,7 +1,7 @@
-//! `orchestrator sweep SPEC --out DIR`, `orchestrator merge DIR... --out DIR`
-//! and `orchestrator sweep-status DIR`: the command-line side of
-//! `quad_sweep` (its options, the progress, signals, what is printed, the
-//! figures of `quad_plot::sweep`).
+//! `orchestrator sweep SPEC --out DIR`: the command-line side of
+//! `quad_sweep`'s flying (its options, the progress, signals, what is
+//! printed, the figures of `quad_plot::sweep`). `merge` writes its results
+//! the same way ([`write_results`]).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -59,7 +59,7 @@ pub struct SweepArgs {
 }
 
 /// A number of seconds above zero (`--flush-every`, `--progress-every`).
-fn positive_seconds(s: &str) -> Result<f64, String> {
+pub(super) fn positive_seconds(s: &str) -> Result<f64, String> {
     match s.parse::<f64>() {
         Ok(x) if x > 0.0 && x.is_finite() => Ok(x),
         Ok(_) => Err("must be a number of seconds above 0".into()),
@@ -74,40 +74,6 @@ fn worker_threads(s: &str) -> Result<usize, String> {
         Ok(n) => Ok(n),
         Err(e) => Err(e.to_string()),
     }
-}
-
-/// `orchestrator merge`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct MergeArgs {
-    /// Shard folders (each with sweep.json and runs.parquet), or folders holding `shard-*` folders.
-    #[arg(required = true)]
-    pub dirs: Vec<PathBuf>,
-    /// Output folder.
-    #[arg(long, default_value = "sweep")]
-    pub out: PathBuf,
-    /// Skip the figures.
-    #[arg(long)]
-    pub no_plots: bool,
-    /// Merge only shards whose sweep.json carries this id (`sweep --sweep-id`).
-    #[arg(long, value_name = "ID")]
-    pub sweep_id: Option<String>,
-    /// Merge only shards of this spec (its hash, with `--runs` as the shards were flown).
-    #[arg(long, value_name = "SPEC")]
-    pub spec: Option<PathBuf>,
-    /// With --spec: the `--runs` the shards were flown with.
-    #[arg(long, requires = "spec")]
-    pub runs: Option<u64>,
-    /// Wait at most this long for every shard to be done (`sweep-status`),
-    /// then merge, or fail naming the shards not done.
-    #[arg(long, value_name = "SECONDS", value_parser = positive_seconds)]
-    pub wait: Option<f64>,
-}
-
-/// `orchestrator sweep-status`.
-#[derive(Debug, Clone, clap::Args)]
-pub struct StatusArgs {
-    /// A sweep's --out folder (its shard-* folders).
-    pub dir: PathBuf,
 }
 
 /// `orchestrator sweep SPEC --out DIR`: fly the shard's runs (those not
@@ -233,7 +199,7 @@ fn fly_todo(
 }
 
 /// Write the tables (and for a whole sweep `summary.md`, printed), then the figures if `plots`.
-fn write_results(
+pub(super) fn write_results(
     dir: &Path,
     spec: &Spec,
     info: &SweepInfo,
@@ -261,92 +227,4 @@ fn write_results(
         );
     }
     Ok(())
-}
-
-/// `orchestrator merge DIR... --out DIR`: checks the shards and what the
-/// figures need (the font) before it writes anything.
-pub fn merge(a: &MergeArgs) -> Result<(), CliError> {
-    if let Some(secs) = a.wait {
-        wait_done(&a.dirs, Duration::from_secs_f64(secs));
-    }
-    let m = quad_sweep::merge::merge(&a.dirs, a.sweep_id.as_deref()).map_err(SweepError::from)?;
-    if let Some(path) = &a.spec {
-        let (spec, _) = quad_sweep::read_spec(path, a.runs)?;
-        if spec.hash() != m.info.spec_hash {
-            return Err(CliError::Usage(format!(
-                "merge: the shards' spec hash is {}, but {}'s is {}: shards of another spec; nothing written",
-                m.info.spec_hash,
-                path.display(),
-                spec.hash()
-            )));
-        }
-    }
-    if !a.no_plots {
-        quad_plot::ensure_font().map_err(|e| {
-            CliError::Usage(format!("{e} (or merge with --no-plots); nothing written"))
-        })?;
-    }
-    std::fs::create_dir_all(&a.out).map_err(|source| CliError::Output {
-        path: a.out.clone(),
-        what: "cannot create folder",
-        source,
-    })?;
-    eprintln!("merge: {} shards, {} rows", m.shards, m.rows.len());
-    write_results(&a.out, &m.spec, &m.info, &m.rows, !a.no_plots)
-}
-
-/// Wait until every folder of `dirs` is a sweep folder whose shards are
-/// all done, or `limit` has passed (then `merge` names those not done).
-/// Prints the shards not done every minute.
-fn wait_done(dirs: &[PathBuf], limit: Duration) {
-    const POLL: Duration = Duration::from_secs(2);
-    const REPORT: Duration = Duration::from_secs(60);
-    let start = std::time::Instant::now();
-    let mut reported = start;
-    loop {
-        let pending: Vec<String> = dirs
-            .iter()
-            .filter_map(|d| match quad_sweep::status::status(d) {
-                Ok(st) if st.complete() => None,
-                Ok(st) => Some(format!("{}: not done: {}", d.display(), st.not_done())),
-                Err(e) => Some(e.to_string()),
-            })
-            .collect();
-        if pending.is_empty() || start.elapsed() >= limit {
-            return;
-        }
-        if reported.elapsed() >= REPORT {
-            reported = std::time::Instant::now();
-            eprintln!(
-                "merge: waiting ({:.0} of {:.0} s): {}",
-                start.elapsed().as_secs_f64(),
-                limit.as_secs_f64(),
-                pending.join("; ")
-            );
-        }
-        std::thread::sleep(POLL.min(limit.saturating_sub(start.elapsed())));
-    }
-}
-
-/// `orchestrator sweep-status DIR`: one line per shard (done, partial with
-/// its runs on disk, missing); exit 0 when every shard is done, 1 otherwise.
-pub fn status(a: &StatusArgs) -> Result<(), CliError> {
-    let st = quad_sweep::status::status(&a.dir).map_err(|e| CliError::Usage(e.to_string()))?;
-    for l in st.lines() {
-        say!("{l}");
-    }
-    if st.complete() {
-        say!(
-            "all {} shards done: `orchestrator merge {}` merges them",
-            st.count,
-            a.dir.display()
-        );
-        Ok(())
-    } else {
-        Err(CliError::Failed(format!(
-            "{}: not done: {}",
-            a.dir.display(),
-            st.not_done()
-        )))
-    }
 }

@@ -28,7 +28,7 @@ const POLL: Duration = Duration::from_millis(1);
 
 /// `live RUN_ID`'s options.
 #[derive(Debug, Clone, Args)]
-pub struct ObserveArgs {
+pub struct LiveArgs {
     /// The run to watch: the 16 hex digits `launch` prints (`run 0056c019772cca97: stages connected`).
     pub run_id: String,
     /// Serve on IP:PORT (port 0: any free port).
@@ -45,7 +45,7 @@ pub struct ObserveArgs {
 /// Watch run `a.run_id` until it stops sending (or SIGINT/SIGTERM), then
 /// release iceoryx2's global segment if nothing else uses it (as the
 /// orchestrator does at the end of a run: the observer may be the last).
-pub fn observe(a: &ObserveArgs) -> Result<(), CliError> {
+pub fn live(a: &LiveArgs) -> Result<(), CliError> {
     let id = parse_run_id(&a.run_id)?;
     if !(a.idle.is_finite() && a.idle > 0.0) {
         return Err(CliError::Usage(format!(
@@ -58,7 +58,7 @@ pub fn observe(a: &ObserveArgs) -> Result<(), CliError> {
     watched
 }
 
-fn watch(a: &ObserveArgs, id: u64, idle: Duration) -> Result<(), CliError> {
+fn watch(a: &LiveArgs, id: u64, idle: Duration) -> Result<(), CliError> {
     let (node, inbox) = open(id).map_err(|source| CliError::Observe {
         run: a.run_id.clone(),
         source,
