@@ -79,8 +79,8 @@ pub enum CliError {
     /// `launch --require-realtime`: the `real time not held: ...` line.
     #[error("{0}")]
     RealtimeNotHeld(String),
-    /// A sweep stopped by SIGINT or SIGTERM after writing what was done
-    /// (exit 128 + `signal`: 130, 143).
+    /// A command stopped by SIGINT or SIGTERM after writing what was done
+    /// (exit 128 + `signal`: 130, 143; see [`crate::signals`]).
     #[error("{msg}")]
     Interrupted { signal: i32, msg: String },
     /// `live RUN_ID`: the run's telemetry could not be opened (no such run
@@ -100,7 +100,8 @@ pub enum CliError {
 impl CliError {
     /// The process exit code: [`EXIT_USAGE`] for refused input,
     /// [`EXIT_FAILED`] for a failed run or a breached budget,
-    /// [`EXIT_REALTIME`] for real time not held.
+    /// [`EXIT_REALTIME`] for real time not held, `128 + signal` for a
+    /// command stopped by a signal.
     pub fn exit_code(&self) -> u8 {
         match self {
             CliError::Config(_)
@@ -112,7 +113,7 @@ impl CliError {
             | CliError::Budget(_)
             | CliError::Hlog(_) => EXIT_USAGE,
             CliError::RealtimeNotHeld(_) => EXIT_REALTIME,
-            CliError::Interrupted { signal, .. } => (128 + (*signal).clamp(1, 127)) as u8,
+            CliError::Interrupted { signal, .. } => crate::signals::exit_code(*signal),
             CliError::Sweep(e) if e.is_usage() => EXIT_USAGE,
             CliError::Flight(_)
             | CliError::Pipeline(_)

@@ -2,8 +2,8 @@
 //! multi-process pipeline (`launch`). This file only dispatches the
 //! subcommands and is the one place where an error becomes an exit code
 //! ([`CliError::exit_code`]: 2 for refused input, 1 for a failed run or a
-//! breached latency budget, 3 for real time not held under `--require-realtime`, 130/143 for a
-//! sweep stopped by SIGINT/SIGTERM).
+//! breached latency budget, 3 for real time not held under `--require-realtime`, 128 + signal
+//! for a command stopped by SIGINT or SIGTERM: 130, 143).
 
 mod cli;
 mod cmd;

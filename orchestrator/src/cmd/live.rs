@@ -22,6 +22,7 @@ use quad_wire::wire::TelemetryMsg;
 
 use crate::cmd::check_clean::parse_run_id;
 use crate::error::CliError;
+use crate::signals;
 
 /// How often the observer looks for samples.
 const POLL: Duration = Duration::from_millis(1);
@@ -42,9 +43,10 @@ pub struct LiveArgs {
     pub idle: f64,
 }
 
-/// Watch run `a.run_id` until it stops sending (or SIGINT/SIGTERM), then
-/// release iceoryx2's global segment if nothing else uses it (as the
-/// orchestrator does at the end of a run: the observer may be the last).
+/// Watch run `a.run_id` until it stops sending (or SIGINT/SIGTERM, which
+/// end it with `128 + signal`), then release iceoryx2's global segment if
+/// nothing else uses it (as the orchestrator does at the end of a run: the
+/// observer may be the last).
 pub fn live(a: &LiveArgs) -> Result<(), CliError> {
     let id = parse_run_id(&a.run_id)?;
     if !(a.idle.is_finite() && a.idle > 0.0) {
@@ -53,12 +55,37 @@ pub fn live(a: &LiveArgs) -> Result<(), CliError> {
             a.idle
         )));
     }
+    signals::catch_stop_over_iceoryx2()
+        .map_err(|e| CliError::Failed(format!("catching SIGINT/SIGTERM: {e}")))?;
     let watched = watch(a, id, Duration::from_secs_f64(a.idle));
     transport::release_idle_domain();
-    watched
+    let served = watched?;
+    match (signals::caught(), served) {
+        (Some(signal), served) => {
+            let served = served.unwrap_or(0);
+            eprintln!(
+                "orchestrator: run {}: {served} samples seen; stopped by signal {signal}",
+                a.run_id
+            );
+            Err(CliError::Interrupted {
+                signal,
+                msg: format!("live view of run {} stopped by signal {signal}", a.run_id),
+            })
+        }
+        (None, Some(served)) => {
+            eprintln!(
+                "orchestrator: run {}: {served} samples seen; nothing for {} s, done",
+                a.run_id, a.idle
+            );
+            Ok(())
+        }
+        (None, None) => Ok(()),
+    }
 }
 
-fn watch(a: &LiveArgs, id: u64, idle: Duration) -> Result<(), CliError> {
+/// Serve the run's samples until it stops sending or a signal comes; how
+/// many were served (`None`: nothing came, no view was started).
+fn watch(a: &LiveArgs, id: u64, idle: Duration) -> Result<Option<u64>, CliError> {
     let (node, inbox) = open(id).map_err(|source| CliError::Observe {
         run: a.run_id.clone(),
         source,
@@ -77,7 +104,7 @@ fn watch(a: &LiveArgs, id: u64, idle: Duration) -> Result<(), CliError> {
                 break m.header.sim_time_s / m.header.tick as f64;
             }
             Some(m) => early.push(m),
-            None => return Ok(()),
+            None => return Ok(None),
         }
     };
     let mut view = LiveView::start(&opts, Streams::Flight, dt_s, &[])?;
@@ -97,11 +124,7 @@ fn watch(a: &LiveArgs, id: u64, idle: Duration) -> Result<(), CliError> {
         served += 1;
     }
     view.finish();
-    eprintln!(
-        "orchestrator: run {}: {served} samples seen; nothing for {} s, done",
-        a.run_id, a.idle
-    );
-    Ok(())
+    Ok(Some(served))
 }
 
 /// The run's telemetry, on whichever event its processes use.

@@ -136,7 +136,13 @@ pub fn sweep(a: &SweepArgs) -> Result<(), CliError> {
         Some(c) => run::Mode::Pipeline(c),
         None => run::Mode::InProcess { threads: a.jobs },
     };
-    signals::catch_stop().map_err(|e| CliError::Failed(format!("catching SIGINT/SIGTERM: {e}")))?;
+    // A pipeline sweep runs iceoryx2 nodes, whose handler would replace ours.
+    let caught = if a.pipeline {
+        signals::catch_stop_over_iceoryx2()
+    } else {
+        signals::catch_stop()
+    };
+    caught.map_err(|e| CliError::Failed(format!("catching SIGINT/SIGTERM: {e}")))?;
     fly_todo(&plan, &todo, &mode, &mut parts, done.len() as u64, a)?;
     if let Some(sig) = signals::caught() {
         parts.flush().map_err(SweepError::from)?;

@@ -335,8 +335,8 @@ fn interrupted_by(sig: i32) {
     );
     assert_eq!(
         st.code(),
-        Some(1),
-        "non-zero exit (and not killed by the signal): {st:?} {}",
+        Some(128 + sig),
+        "exit 128 + signal, as a sweep (and not killed by the signal): {st:?} {}",
         l.stderr()
     );
     let err = error_line(&l.stderr());
