@@ -201,12 +201,21 @@ impl Budget {
     }
 }
 
-/// What a budget is checked against: a run's histograms and floor.
+/// What a budget is checked against: a run's histograms and floor, and
+/// what names the run in the results (its id, its hot swap).
 #[derive(Debug, Clone, Default, Deserialize)]
 pub struct RunFigures {
+    /// Each histogram's summary, by [`crate::Metric::name`].
     pub histograms: BTreeMap<String, Summary>,
+    /// The run's floor, for the lines relative to it.
     #[serde(default)]
     pub floor: Option<FloorFigure>,
+    /// The run's id (16 hex digits).
+    #[serde(default)]
+    pub run_id: Option<String>,
+    /// The run's hot swap, if it had one.
+    #[serde(default)]
+    pub hot_swap: Option<crate::HotSwap>,
 }
 
 /// The part of `latency.json`'s `floor` a relative budget uses.
@@ -422,6 +431,7 @@ max_us = 50
         RunFigures {
             histograms,
             floor: floor.map(|f| FloorFigure { raw_hop_p50_ns: f }),
+            ..RunFigures::default()
         }
     }
 

@@ -16,7 +16,8 @@
 //! * [`compare`]: two runs compared, with a bootstrap interval over their logs' intervals;
 //! * [`budget`]: latency budgets (absolute or relative to the run's floor), JUnit and markdown results;
 //! * [`realtime`]: whether a real-time run held real time, in one line;
-//! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share).
+//! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share);
+//! * [`swap`]: a hot swap's tick, controllers and missed ticks, in one line.
 
 pub mod breakdown;
 pub mod budget;
@@ -27,10 +28,12 @@ pub mod realtime;
 pub mod recorder;
 pub mod sequence;
 pub mod stall;
+pub mod swap;
 
 pub use breakdown::Breakdown;
 pub use recorder::{Recorder, Summary, TickLatencies};
 pub use sequence::{Seen, SequenceCheck};
+pub use swap::HotSwap;
 
 /// What is measured, in chain order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -9,7 +9,7 @@ use crate::outcome::{Outcome, PROCESSES};
 use quad_flight::config::FlightConfig;
 use quad_latency::cause::{self, LateCauses, Rules};
 use quad_latency::realtime::{self, Verdict};
-use quad_latency::{cpu_description, markdown_table, Metric, Summary};
+use quad_latency::{cpu_description, markdown_table, HotSwap, Metric, Summary};
 
 /// Write the latency report of a pipeline run (`latency.json`,
 /// `latency.md`, `latency.hlog`); returns the markdown.
@@ -118,6 +118,7 @@ fn json_report(
         ("event_reason", json!(o.settled.event_reason)),
         ("placement_auto", value(&o.settled.auto)?),
         ("ahead", value(&o.settled.ahead)?),
+        ("hot_swap", value(&hot_swap(cfg, o))?),
     ];
     if let Some(map) = doc.as_object_mut() {
         map.extend(extra.into_iter().map(|(k, v)| (k.to_string(), v)));
@@ -229,7 +230,7 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         md.push_str(&format!("Run stopped early: {e}\n\n"));
     }
     md.push_str(&format!(
-        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- wake-up event: {} ({})\n- ticks: {} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n- record waits (tick thread waited for the recorder's queue): {}\n\nAll times in microseconds.\n\n",
+        "- machine: {}\n- placement (orchestrator, plant, estimator, controller): {}\n- wait strategy: {}\n- wake-up event: {} ({})\n- ticks: {} of {} in {:.3} s ({:.0} ticks/s)\n- lost / duplicate / out-of-order samples: {} / {} / {}\n- deadline misses: {}\n- record waits (tick thread waited for the recorder's queue): {}\n",
         cpu_description(),
         placement_line(&o.settled),
         o.settled.wait,
@@ -245,6 +246,10 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         o.latency.deadline_misses,
         o.rows.record_waits(),
     ));
+    if let Some(h) = hot_swap(cfg, o) {
+        md.push_str(&format!("- {h}\n"));
+    }
+    md.push_str("\nAll times in microseconds.\n\n");
     md.push_str(&rt_lines(cfg, o));
     md.push_str(&auto_table(&o.settled));
     md.push_str(&markdown_table(summaries));
@@ -263,7 +268,8 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
     if !o.memory.is_empty() {
         md.push_str(&format!(
             "\n| process | RSS after {} ticks [kB] | RSS at the end [kB] |\n|---|---:|---:|\n",
-            crate::MEMORY_SAMPLE_TICK
+            // Sampled at this tick, or at the last one of a shorter flight.
+            crate::MEMORY_SAMPLE_TICK.min(cfg.ticks())
         ));
         for m in &o.memory {
             md.push_str(&format!(
@@ -273,6 +279,20 @@ fn markdown_report(cfg: &FlightConfig, o: &Outcome, summaries: &[(Metric, Summar
         }
     }
     md
+}
+
+/// The run's hot swap, if it had one: its tick, controllers and the ticks
+/// it missed (in real time, the deadline misses from the stand-by's start
+/// to as long after the swap).
+pub fn hot_swap(cfg: &FlightConfig, o: &Outcome) -> Option<HotSwap> {
+    let sw = cfg.swap.as_ref()?;
+    let (from, to) = (cfg.controller_label(), sw.to_label());
+    let mut h = HotSwap::new(sw.tick(cfg.dt_s), sw.at_s, from, to, o.rows.len());
+    if cfg.pipeline.rate_hz.is_some() {
+        let window = crate::swap::lead_ticks(cfg.dt_s);
+        h.count_misses(&o.latency.late, window, o.latency.late_not_kept > 0);
+    }
+    Some(h)
 }
 
 /// The causes of a run's late ticks and, in real time, whether it held real time.

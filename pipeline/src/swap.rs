@@ -12,6 +12,11 @@ use quad_flight::config::FlightConfig;
 /// The stand-by controller starts this long before it takes over [s].
 const STANDBY_LEAD_S: f64 = 0.2;
 
+/// How many ticks of `dt_s` [s] the stand-by starts ahead of its tick.
+pub(super) fn lead_ticks(dt_s: f64) -> u64 {
+    ((STANDBY_LEAD_S / dt_s).round() as u64).max(1)
+}
+
 /// A planned swap and how far it got.
 pub(super) struct SwapPlan {
     /// The first tick flown by the new law.
@@ -28,7 +33,7 @@ impl SwapPlan {
         let sw = cfg.swap.as_ref()?;
         Some(SwapPlan {
             tick: sw.tick(cfg.dt_s),
-            lead: ((STANDBY_LEAD_S / cfg.dt_s).round() as u64).max(1),
+            lead: lead_ticks(cfg.dt_s),
             to: ControllerPlan {
                 kind: sw.to.unwrap_or(cfg.controller),
                 slot: 1,

@@ -94,6 +94,16 @@ impl SwapConfig {
         (self.at_s / dt_s).round() as u64
     }
 
+    /// What the flight swaps to, as reports name it: the built-in law's
+    /// config name, or the external controller's command.
+    pub fn to_label(&self) -> String {
+        match (&self.to_cmd, self.to) {
+            (Some(cmd), _) => cmd.clone(),
+            (None, Some(law)) => law_name(law).to_string(),
+            (None, None) => "nothing".to_string(),
+        }
+    }
+
     /// The swap lies within a flight of `duration_s` [s] at `dt_s` [s] per
     /// tick and names exactly one target; field names are `swap.*`.
     pub fn validate(&self, dt_s: f64, duration_s: f64) -> Result<(), ConfigError> {
@@ -125,7 +135,16 @@ impl SwapConfig {
     }
 }
 
-/// The default estimator for a controller (issue: smo for nsmc, fd for smc, gyro for pid).
+/// A built-in law by its config name (`nsmc`, `smc`, `pid`).
+pub fn law_name(c: ControllerKind) -> &'static str {
+    match c {
+        ControllerKind::Nsmc => "nsmc",
+        ControllerKind::Smc => "smc",
+        ControllerKind::Pid => "pid",
+    }
+}
+
+/// The default estimator for a controller (smo for nsmc, fd for smc, gyro for pid).
 pub fn default_observer(c: ControllerKind) -> EstimatorKind {
     match c {
         ControllerKind::Nsmc => EstimatorKind::Smo,
@@ -203,12 +222,16 @@ impl FlightConfig {
     pub fn controller_label(&self) -> String {
         match &self.pipeline.controller_cmd {
             Some(cmd) => cmd.clone(),
-            None => match self.controller {
-                ControllerKind::Nsmc => "nsmc",
-                ControllerKind::Smc => "smc",
-                ControllerKind::Pid => "pid",
-            }
-            .to_string(),
+            None => law_name(self.controller).to_string(),
+        }
+    }
+
+    /// The estimator actually used, by its config name (`smo`, `fd`, `gyro`).
+    pub fn observer_label(&self) -> &'static str {
+        match self.observer_kind() {
+            EstimatorKind::Smo => "smo",
+            EstimatorKind::Fd => "fd",
+            EstimatorKind::Gyro => "gyro",
         }
     }
 

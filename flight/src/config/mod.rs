@@ -22,7 +22,7 @@ pub mod pipeline;
 pub mod shape;
 
 pub use error::LoadError;
-pub use flight::{default_observer, FlightConfig, RecordConfig, SwapConfig};
+pub use flight::{default_observer, law_name, FlightConfig, RecordConfig, SwapConfig};
 pub use load::{load, load_with, parse_set, Named, Overrides};
 pub use pipeline::{
     FailurePolicy, PipelineConfig, Placement, RtClock, StallProbeWhen, Wait, MAX_RATE_HZ,

@@ -48,13 +48,14 @@ pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
         std::fs::write(path, budget::junit(&results, &suite)).map_err(CliError::write(path))?;
     }
     crate::job_summary::append(&format!(
-        "### Latency budget {} on {}\n\n{table}",
+        "### Latency budget {} on {}\n\n{}{table}",
         a.budget.display(),
         a.run_dirs
             .iter()
             .map(|d| d.display().to_string())
             .collect::<Vec<_>>()
-            .join(", ")
+            .join(", "),
+        runs_named(&a.run_dirs, &runs)
     ));
     let breaches: Vec<String> = results.iter().filter_map(|r| r.breach.clone()).collect();
     if breaches.is_empty() {
@@ -67,4 +68,20 @@ pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
         results.len(),
         breaches.join("; ")
     )))
+}
+
+/// One line per run for the job summary: its folder, its id and its hot
+/// swap, if it had one.
+fn runs_named(dirs: &[PathBuf], runs: &[RunFigures]) -> String {
+    let mut s = String::new();
+    for (d, r) in dirs.iter().zip(runs) {
+        let id = r.run_id.as_deref().unwrap_or("(no id)");
+        s.push_str(&format!("- `{}`: run `{id}`", d.display()));
+        if let Some(h) = &r.hot_swap {
+            s.push_str(&format!("; {h}"));
+        }
+        s.push('\n');
+    }
+    s.push('\n');
+    s
 }

@@ -25,6 +25,18 @@ use quad_record::{FlightRecord, Streams};
 use crate::error::CliError;
 use crate::say;
 
+/// What a run's first line says of its flight: `scenario B controller
+/// nsmc observer smo seed 1` (each by its config name).
+pub fn run_header(cfg: &FlightConfig) -> String {
+    format!(
+        "scenario {} controller {} observer {} seed {}",
+        cfg.scenario.name(),
+        cfg.controller_label(),
+        cfg.observer_label(),
+        cfg.seed
+    )
+}
+
 /// Make sure the output folder exists and is writable before anything runs.
 pub fn prepare_out(out: &Path) -> Result<(), CliError> {
     let refused = |what| {

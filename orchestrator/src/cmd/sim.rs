@@ -2,7 +2,9 @@
 
 use std::path::Path;
 
+use quad_flight::config::FlightConfig;
 use quad_flight::metrics::{self, Task};
+use quad_latency::HotSwap;
 use quad_record::Streams;
 
 use super::{create_record, plots, prepare_out};
@@ -35,17 +37,22 @@ pub fn sim(args: &FlightArgs, live: &LiveViewArgs, out: &Path) -> Result<(), Cli
     let elapsed = started.elapsed();
     if fin.ticks > 0 {
         say!(
-            "scenario {} controller {} observer {:?} seed {}: {} ticks in {:.3} s",
-            cfg.scenario.name(),
-            cfg.controller_label(),
-            cfg.observer_kind(),
-            cfg.seed,
+            "{}: {} ticks in {:.3} s",
+            super::run_header(&cfg),
             fin.ticks,
             elapsed.as_secs_f64()
         );
+        if let Some(h) = hot_swap(&cfg, fin.ticks) {
+            say!("{h}");
+        }
         say!("{}", metrics::table(&fin.metrics, Task::of(&cfg.reference)));
+        let mcap = if cfg.record.mcap {
+            format!(", {}/flight.mcap", out.display())
+        } else {
+            String::new()
+        };
         say!(
-            "wrote {}/trajectory.csv and {}/metrics.json",
+            "wrote {}/trajectory.csv{mcap} and {}/metrics.json",
             out.display(),
             out.display()
         );
@@ -55,4 +62,18 @@ pub fn sim(args: &FlightArgs, live: &LiveViewArgs, out: &Path) -> Result<(), Cli
         Some(e) => Err(e.into()),
         None => Ok(()),
     }
+}
+
+/// The flight's hot swap, if it has one: in one process every tick gets
+/// its command, so none is missed.
+fn hot_swap(cfg: &FlightConfig, ticks_flown: u64) -> Option<HotSwap> {
+    let sw = cfg.swap.as_ref()?;
+    let (from, to) = (cfg.controller_label(), sw.to_label());
+    Some(HotSwap::new(
+        sw.tick(cfg.dt_s),
+        sw.at_s,
+        from,
+        to,
+        ticks_flown,
+    ))
 }

@@ -19,6 +19,7 @@ mod latency_report;
 mod mcap;
 mod pipeline;
 mod python;
+mod run_reports;
 mod soak;
 mod stage_shell;
 mod sweep;
