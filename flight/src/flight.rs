@@ -41,16 +41,21 @@ impl RowSink for Vec<Row> {
 /// Everything recorded about one tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Row {
+    /// The tick `k`.
     pub tick: u64,
-    /// `t_k = k dt` [s].
+    /// `t_k = k dt` \[s\].
     pub t_s: f64,
     /// True state `x_k` (eq 3 order).
     pub truth: State,
+    /// What the plant measured at `t_k`.
     pub meas: Measurement,
+    /// The estimator's estimate from `meas`.
     pub est: Estimate,
+    /// The controller's command `u_k`.
     pub cmd: Command,
     /// Residual rotor speed of `u_k` [rad/s] (eq 2).
     pub omega: f64,
+    /// The position reference at `t_k`.
     pub reference: Reference,
 }
 
@@ -76,7 +81,9 @@ impl Row {
 #[derive(Debug, Clone, thiserror::Error)]
 #[error("flight stopped at tick {tick} (t = {t_s:.3} s): {cause}")]
 pub struct FlightError {
+    /// The tick the plant could not step to.
     pub tick: u64,
+    /// Its time `t = tick dt` \[s\].
     pub t_s: f64,
     /// Why the plant's step failed.
     #[source]
@@ -90,9 +97,13 @@ pub struct FlightError {
 /// The three stages in one process.
 #[derive(Clone)]
 pub struct Flight {
+    /// The plant (truth, noise, integrator).
     pub plant: Plant,
+    /// The estimator of the configured kind.
     pub estimator: Estimator,
+    /// The control law flown (until a hot swap).
     pub controller: Controller,
+    /// The position reference.
     pub reference: Trajectory,
     dt_s: f64,
     tick: u64,
@@ -101,6 +112,7 @@ pub struct Flight {
 }
 
 impl Flight {
+    /// A flight of `cfg`, at tick 0: every stage built from the config, the hot swap's law ready.
     pub fn new(cfg: &FlightConfig) -> Self {
         let params = cfg.plant.params;
         Flight {

@@ -6,6 +6,8 @@
 //! No command line, no transport, no plotting: `sim`, `launch`, the sweep
 //! and the plots all build on this crate.
 
+#![warn(missing_docs)]
+
 pub mod config;
 pub mod flight;
 pub mod metrics;

@@ -26,7 +26,7 @@ use settle::{pruning_band, BlockRow, SettleStack, BLOCK, T};
 /// Metrics of one channel. `None` (JSON `null`) where the metric does not apply.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ChannelMetrics {
-    /// Time after which `|e|` stays within 2 % of the channel's scale [s];
+    /// Time after which `|e|` stays within 2 % of the channel's scale \[s\];
     /// the scale is `max(|e(0)|, range of the reference)`. `None`: no
     /// motion to settle (scale < [`MIN_SCALE`]) or never settled.
     pub settling_time_s: Option<f64>,
@@ -46,11 +46,17 @@ pub struct ChannelMetrics {
 /// All metrics of one flight.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
+    /// Roll \[rad\].
     pub phi: ChannelMetrics,
+    /// Pitch \[rad\].
     pub theta: ChannelMetrics,
+    /// Yaw \[rad\].
     pub psi: ChannelMetrics,
+    /// Altitude \[m\].
     pub z: ChannelMetrics,
+    /// x position \[m\].
     pub x: ChannelMetrics,
+    /// y position \[m\].
     pub y: ChannelMetrics,
     /// Total variation of `u1..u4` per second of flight [N/s].
     pub chattering_per_s: [f64; 4],
@@ -62,6 +68,7 @@ pub struct Metrics {
 }
 
 impl Metrics {
+    /// The channels with their names, in the order `(phi, theta, psi, z, x, y)`.
     pub fn channels(&self) -> [(&'static str, &ChannelMetrics); 6] {
         [
             ("phi", &self.phi),
@@ -275,7 +282,7 @@ fn channels6(r: &Row) -> ([f64; 6], [f64; 6]) {
 /// rows (each channel's sums in the same order). The running figures are
 /// kept channel by channel in arrays (one loop over the six channels a
 /// row); a row's six `|e|` and its time go side by side into a block of
-/// [`BLOCK`] rows, which, once full, goes into the ring and the settling
+/// `settle::BLOCK` rows, which, once full, goes into the ring and the settling
 /// stacks at once (the stacks' work and the ring's once a block).
 #[derive(Debug, Clone)]
 pub struct Accumulator {
@@ -302,6 +309,7 @@ pub struct Accumulator {
 }
 
 impl Accumulator {
+    /// An empty accumulator for a flight at `dt_s` \[s\] per tick.
     pub fn new(dt_s: f64) -> Self {
         let window = (1.0 / dt_s).round() as usize;
         Accumulator {

@@ -9,10 +9,12 @@ use serde::Serialize;
 
 use super::{Metric, Recorder};
 
-/// One part of a tick and its median [us].
+/// One part of a tick and its median \[us\].
 #[derive(Debug, Clone, Serialize)]
 pub struct Part {
+    /// The part, as [`Metric::name`] names it.
     pub name: &'static str,
+    /// Its median over the run \[us\].
     pub p50_us: f64,
 }
 
@@ -22,11 +24,11 @@ pub struct Part {
 pub struct Breakdown {
     /// Hops, computes and overheads in chain order.
     pub chain: Vec<Part>,
-    /// Sum of the chain parts' medians [us].
+    /// Sum of the chain parts' medians \[us\].
     pub chain_sum_p50_us: f64,
-    /// Median of the end-to-end time [us].
+    /// Median of the end-to-end time \[us\].
     pub end_to_end_p50_us: f64,
-    /// Lockstep: median of the orchestrator's time from a command to the next tick [us].
+    /// Lockstep: median of the orchestrator's time from a command to the next tick \[us\].
     pub between_ticks_p50_us: Option<f64>,
 }
 
@@ -59,15 +61,15 @@ impl Recorder {
 }
 
 impl Breakdown {
-    /// Sum of the four hops' medians [us].
+    /// Sum of the four hops' medians \[us\].
     pub fn hops_us(&self) -> f64 {
         self.sum(|n| n.starts_with("hop."))
     }
-    /// Sum of the three computes' medians [us].
+    /// Sum of the three computes' medians \[us\].
     pub fn computes_us(&self) -> f64 {
         self.sum(|n| n.starts_with("compute."))
     }
-    /// Sum of the three stage overheads' medians [us].
+    /// Sum of the three stage overheads' medians \[us\].
     pub fn overheads_us(&self) -> f64 {
         self.sum(|n| n.starts_with("overhead."))
     }

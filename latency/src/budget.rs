@@ -1,5 +1,5 @@
 //! Latency budgets: limits per histogram and percentile,
-//! either absolute [us] or relative to the run's own floor (the raw hop it
+//! either absolute \[us\] or relative to the run's own floor (the raw hop it
 //! measured before its first tick, `floor.raw_hop_p50_ns` in
 //! `latency.json`), checked against a run's `latency.json`. A relative
 //! limit holds on a machine twice as slow as the one it was written on.
@@ -26,29 +26,44 @@ use crate::Summary;
 /// A budget file or a run's report that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum BudgetError {
+    /// A budget file or report that cannot be read.
     #[error("cannot read {}: {source}", path.display())]
     Read {
+        /// The file.
         path: PathBuf,
+        /// Why.
         #[source]
         source: std::io::Error,
     },
+    /// A budget file that is not TOML of `[[budget]]` lines.
     #[error("budget file {}: {}", path.display(), one_line(&source.to_string()))]
     Parse {
+        /// The file.
         path: PathBuf,
+        /// toml's error.
         #[source]
         source: toml::de::Error,
     },
+    /// A budget line refused.
     #[error("budget file {}: budget {index} ({histogram} {percentile}): {what}", path.display())]
     Line {
+        /// The file.
         path: PathBuf,
+        /// The line, counted from 1.
         index: usize,
+        /// Its histogram.
         histogram: String,
+        /// Its percentile.
         percentile: String,
+        /// What is wrong with it.
         what: &'static str,
     },
+    /// A `latency.json` without what a budget needs.
     #[error("{}: not a latency report: {source}", path.display())]
     Report {
+        /// The file.
         path: PathBuf,
+        /// serde's error.
         #[source]
         source: serde_json::Error,
     },
@@ -61,19 +76,25 @@ fn one_line(s: &str) -> String {
 /// Which figure of a histogram a line limits.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
 pub enum Percentile {
+    /// The median.
     #[serde(rename = "p50")]
     P50,
+    /// The 90th percentile.
     #[serde(rename = "p90")]
     P90,
+    /// The 99th percentile.
     #[serde(rename = "p99")]
     P99,
+    /// The 99.9th percentile.
     #[serde(rename = "p99.9")]
     P999,
+    /// The largest value.
     #[serde(rename = "max")]
     Max,
 }
 
 impl Percentile {
+    /// As budget files write it (`p50`, `p99.9`, `max`).
     pub fn name(self) -> &'static str {
         match self {
             Percentile::P50 => "p50",
@@ -123,8 +144,11 @@ pub enum Limit {
 /// One validated budget line.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Line {
+    /// The histogram limited, by [`crate::Metric::name`].
     pub histogram: String,
+    /// Its figure limited.
     pub percentile: Percentile,
+    /// The limit.
     pub limit: Limit,
 }
 
@@ -138,6 +162,7 @@ impl Line {
         format!("{} {} <= {limit}", self.histogram, self.percentile.name())
     }
 
+    /// Whether the limit is relative to the run's floor (holds on any machine).
     pub fn is_relative(&self) -> bool {
         matches!(self.limit, Limit::Floors(_))
     }
@@ -146,10 +171,12 @@ impl Line {
 /// A budget file: its lines in order.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Budget {
+    /// The lines, in file order.
     pub lines: Vec<Line>,
 }
 
 impl Budget {
+    /// Read and validate the budget file `path`.
     pub fn load(path: &Path) -> Result<Budget, BudgetError> {
         let text = std::fs::read_to_string(path).map_err(|source| BudgetError::Read {
             path: path.to_path_buf(),
@@ -221,6 +248,7 @@ pub struct RunFigures {
 /// The part of `latency.json`'s `floor` a relative budget uses.
 #[derive(Debug, Clone, Copy, Deserialize)]
 pub struct FloorFigure {
+    /// The raw one-hop ping-pong median \[ns\] (bounded by the fastest hop of the run).
     pub raw_hop_p50_ns: u64,
 }
 
@@ -241,15 +269,17 @@ impl RunFigures {
 /// How one line fared.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Checked {
+    /// The line.
     pub line: Line,
-    /// The limit [ns] in the judged repeat, when it could be computed.
+    /// The limit \[ns\] in the judged repeat, when it could be computed.
     pub limit_ns: Option<f64>,
-    /// The judged repeat's value [ns], when it has the histogram.
+    /// The judged repeat's value \[ns\], when it has the histogram.
     pub value_ns: Option<u64>,
     /// `None`: held; otherwise why not.
     pub breach: Option<String>,
     /// How many repeats were checked, and in how many the line held.
     pub repeats: usize,
+    /// In how many of `repeats` it held.
     pub held_in: usize,
 }
 

@@ -89,13 +89,13 @@ pub fn listed(late: &[Late], causes: &[Cause], period_ns: u64) -> serde_json::Va
 /// What the attribution needs besides the late ticks.
 #[derive(Debug, Clone)]
 pub struct Rules {
-    /// The tick period [ns].
+    /// The tick period \[ns\].
     pub period_ns: u64,
-    /// How late a tick may leave and still be on time: the late-start threshold [ns].
+    /// How late a tick may leave and still be on time: the late-start threshold \[ns\].
     pub start_allowance_ns: u64,
-    /// The run's median of each chain part [ns] (0: not recorded).
+    /// The run's median of each chain part \[ns\] (0: not recorded).
     pub medians: TickLatencies,
-    /// An explanation may fall short of the lateness by this much [ns]
+    /// An explanation may fall short of the lateness by this much \[ns\]
     /// (plus [`SLACK_FRACTION`] of the lateness).
     pub slack_ns: u64,
 }
@@ -106,7 +106,7 @@ impl Rules {
             .max((lateness_ns as f64 * SLACK_FRACTION) as u64)
     }
 
-    /// Each chain part's share of the period [ns], in [`CHAIN`] order.
+    /// Each chain part's share of the period \[ns\], in [`CHAIN`] order.
     pub fn shares(&self) -> [u64; CHAIN.len()] {
         let medians = CHAIN.map(|m| self.medians.get(m).unwrap_or(0));
         water_fill(

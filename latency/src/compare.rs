@@ -24,6 +24,7 @@ use crate::hlog::{for_each_interval, HlogError};
 /// A run's interval log, by histogram: its intervals in log order.
 #[derive(Debug, Clone, Default)]
 pub struct Intervals {
+    /// Each histogram's intervals, by its tag in the log.
     pub by_tag: BTreeMap<String, Vec<Histogram<u64>>>,
 }
 
@@ -55,6 +56,7 @@ pub enum Verdict {
 }
 
 impl Verdict {
+    /// As the report writes it (`faster`, `slower`, `same`, `unknown`).
     pub fn name(self) -> &'static str {
         match self {
             Verdict::Faster => "faster",
@@ -65,30 +67,41 @@ impl Verdict {
     }
 }
 
-/// p50, p99 and p99.9 of one run's histogram [ns].
+/// p50, p99 and p99.9 of one run's histogram \[ns\].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Tails {
+    /// Median.
     pub p50_ns: u64,
+    /// 99th percentile.
     pub p99_ns: u64,
+    /// 99.9th percentile.
     pub p999_ns: u64,
     /// Values recorded; the fewest intervals of a repeat; the repeats.
     pub count: u64,
+    /// The fewest intervals of a repeat.
     pub intervals: usize,
+    /// The repeats (runs) merged.
     pub repeats: usize,
 }
 
 /// One histogram of the two runs, compared.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Compared {
+    /// The histogram, by its tag.
     pub histogram: String,
+    /// The base run (or repeats).
     pub base: Tails,
+    /// The new run (or repeats).
     pub new: Tails,
     /// `new / base` of p50, p99 and p99.9.
     pub ratio_p50: f64,
+    /// `new / base` of the p99.
     pub ratio_p99: f64,
+    /// `new / base` of the p99.9.
     pub ratio_p999: f64,
     /// The 95 % interval of the p50 ratio (`None` when [`Verdict::Unknown`]).
     pub p50_ratio_95: Option<(f64, f64)>,
+    /// Faster, slower, same or unknown, from the p50 interval.
     pub verdict: Verdict,
 }
 

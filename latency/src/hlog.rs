@@ -18,35 +18,51 @@ use super::Recorder;
 /// An interval log that cannot be read.
 #[derive(Debug, thiserror::Error)]
 pub enum HlogError {
+    /// The log cannot be read.
     #[error("cannot read {}: {source}", path.display())]
     Read {
+        /// The log.
         path: PathBuf,
+        /// Why.
         #[source]
         source: io::Error,
     },
+    /// An interval's histogram is not base64.
     #[error("{}: bad base64 in an interval: {source}", path.display())]
     Base64 {
+        /// The log.
         path: PathBuf,
+        /// base64's error.
         #[source]
         source: base64::DecodeError,
     },
+    /// An interval's histogram does not decode.
     #[error("{}: bad histogram: {source}", path.display())]
     Histogram {
+        /// The log.
         path: PathBuf,
+        /// hdrhistogram's error.
         #[source]
         source: hdrhistogram::serialization::DeserializeError,
     },
     /// A line of the interval log that does not parse (`offset` in bytes).
     #[error("{}: bad interval log at byte {offset}", path.display())]
-    IntervalLog { path: PathBuf, offset: usize },
+    IntervalLog {
+        /// The log.
+        path: PathBuf,
+        /// Where the bad line starts \[bytes\].
+        offset: usize,
+    },
 }
 
 /// One interval of an interval log.
 #[derive(Debug, Clone)]
 pub struct LoggedInterval {
+    /// Its histogram, by [`crate::Metric::name`].
     pub tag: String,
-    /// Start relative to the log's base time [s].
+    /// Start relative to the log's base time \[s\].
     pub start_s: f64,
+    /// The interval's values \[ns\].
     pub hist: Histogram<u64>,
 }
 

@@ -19,6 +19,8 @@
 //! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share);
 //! * [`swap`]: a hot swap's tick, controllers and missed ticks, in one line.
 
+#![warn(missing_docs)]
+
 pub mod breakdown;
 pub mod budget;
 pub mod cause;
@@ -38,17 +40,26 @@ pub use swap::HotSwap;
 /// What is measured, in chain order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Metric {
+    /// Orchestrator to plant: the tick sample in flight.
     HopOrchestratorToPlant,
+    /// The plant's step (measure, then advance).
     ComputePlant,
     /// A stage's own work besides computing: `publish_ns - recv_ns - compute_ns`
     /// (taking the input, loaning and stamping the output).
     OverheadPlant,
+    /// Plant to estimator: the measurement in flight.
     HopPlantToEstimator,
+    /// The estimator's step.
     ComputeEstimator,
+    /// The estimator's own work besides computing (as [`Metric::OverheadPlant`]).
     OverheadEstimator,
+    /// Estimator to controller: the estimate in flight.
     HopEstimatorToController,
+    /// The controller's step.
     ComputeController,
+    /// The controller's own work besides computing (as [`Metric::OverheadPlant`]).
     OverheadController,
+    /// Controller to orchestrator: the command in flight.
     HopControllerToOrchestrator,
     /// Lockstep only: the orchestrator's own work between taking command
     /// `k` and publishing tick `k + 1` (checks, the row, the next tick).
@@ -75,6 +86,7 @@ impl Metric {
         Metric::HopControllerToOrchestrator,
     ];
 
+    /// Every metric, the chain first ([`Metric::CHAIN`]), then the rest.
     pub const ALL: [Metric; 13] = [
         Metric::HopOrchestratorToPlant,
         Metric::ComputePlant,

@@ -62,7 +62,7 @@ pub(super) struct Interval {
     pub(super) encoded: Vec<u8>,
 }
 
-/// What was recorded for each metric during one tick [ns] (for the
+/// What was recorded for each metric during one tick \[ns\] (for the
 /// flight log's per-tick timing channel, `quad_record::mcap`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TickLatencies([u64; Metric::ALL.len()]);
@@ -74,7 +74,7 @@ impl TickLatencies {
         Some(self.0[m.index()]).filter(|v| *v != 0)
     }
 
-    /// Set the value of `m` [ns] (0: not recorded).
+    /// Set the value of `m` \[ns\] (0: not recorded).
     pub fn set(&mut self, m: Metric, ns: u64) {
         self.0[m.index()] = ns;
     }
@@ -111,6 +111,7 @@ pub struct Recorder {
 }
 
 impl Recorder {
+    /// An empty recorder whose first interval starts at `start_ns` [ns, CLOCK_MONOTONIC].
     pub fn new(start_ns: u64) -> Self {
         Recorder {
             total: Metric::ALL.iter().map(|_| new_hist()).collect(),
@@ -256,11 +257,12 @@ impl Recorder {
         self.run_start_ns
     }
 
+    /// The whole run's histogram of `m` \[ns\].
     pub fn histogram(&self, m: Metric) -> &Histogram<u64> {
         &self.total[m.index()]
     }
 
-    /// The median of every histogram [ns] (0 where nothing was recorded).
+    /// The median of every histogram \[ns\] (0 where nothing was recorded).
     pub fn medians(&self) -> TickLatencies {
         let mut t = TickLatencies::default();
         for m in Metric::ALL {
@@ -282,21 +284,31 @@ impl Recorder {
     }
 }
 
-/// The figures of one histogram [ns].
+/// The figures of one histogram \[ns\].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Summary {
+    /// Values recorded.
     pub count: u64,
+    /// Smallest.
     pub min_ns: u64,
+    /// Median.
     pub p50_ns: u64,
+    /// 90th percentile.
     pub p90_ns: u64,
+    /// 99th percentile.
     pub p99_ns: u64,
+    /// 99.9th percentile.
     pub p999_ns: u64,
+    /// Largest.
     pub max_ns: u64,
+    /// Mean.
     pub mean_ns: f64,
+    /// Standard deviation.
     pub stdev_ns: f64,
 }
 
 impl Summary {
+    /// The figures of `h`.
     pub fn of(h: &Histogram<u64>) -> Self {
         Summary {
             count: h.len(),
@@ -339,9 +351,13 @@ pub enum Lateness {
 /// the command's arrival (a miss) or to the tick's departure (a late start).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
 pub struct Late {
+    /// The late tick.
     pub tick: u64,
+    /// A deadline miss or a late start.
     pub kind: Lateness,
+    /// Its window: from its deadline \[ns\] ...
     pub from_ns: u64,
+    /// ... to its command's arrival (a miss) or its departure (a late start) \[ns\].
     pub to_ns: u64,
     /// A deadline miss: what the tick's parts took (for [`crate::cause::attribute`]);
     /// a late start: empty (the tick's chain had not run yet).

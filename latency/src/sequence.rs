@@ -21,6 +21,7 @@ pub enum Seen {
 }
 
 impl SequenceCheck {
+    /// A check that expects `tick` first.
     pub fn starting_at(tick: u64) -> Self {
         SequenceCheck {
             next: tick,
@@ -28,6 +29,7 @@ impl SequenceCheck {
         }
     }
 
+    /// Take tick `tick`: in order, ahead (a gap), a duplicate or out of order.
     pub fn observe(&mut self, tick: u64) -> Seen {
         if !self.started {
             self.started = true;

@@ -16,9 +16,9 @@ use crate::Summary;
 pub const GAP_CAPACITY: usize = 262_144;
 /// Gaps listed in `latency.json` (all of them go into the histogram and the attribution).
 pub const LISTED_GAPS: usize = 1000;
-/// Bucket bounds of the gap counts in the report [us].
+/// Bucket bounds of the gap counts in the report \[us\].
 pub const BUCKETS_US: [u64; 6] = [10, 20, 50, 100, 1000, 10_000];
-/// Smallest gap recorded into the histogram [ns].
+/// Smallest gap recorded into the histogram \[ns\].
 pub const HIST_FLOOR_NS: u64 = 1000;
 
 /// One gap in a probe's clock reads.
@@ -26,7 +26,7 @@ pub const HIST_FLOOR_NS: u64 = 1000;
 pub struct Gap {
     /// The last read before the gap [ns, CLOCK_MONOTONIC].
     pub start_ns: u64,
-    /// Length of the gap [ns].
+    /// Length of the gap \[ns\].
     pub len_ns: u64,
 }
 
@@ -48,11 +48,11 @@ pub struct CoreStalls {
     pub gaps: Vec<Gap>,
     /// Gaps over the threshold that did not fit into `gaps`.
     pub dropped: u64,
-    /// Every gap of 1 us or more [ns].
+    /// Every gap of 1 us or more \[ns\].
     pub hist: Histogram<u64>,
-    /// How long the probe ran [ns].
+    /// How long the probe ran \[ns\].
     pub probed_ns: u64,
-    /// CPU time the probe thread used [ns] (to take out of a bench row's CPU figure).
+    /// CPU time the probe thread used \[ns\] (to take out of a bench row's CPU figure).
     pub cpu_ns: u64,
     /// Pinning failed: what was refused (the probe then did not run).
     pub refused: Option<String>,
@@ -60,7 +60,7 @@ pub struct CoreStalls {
 
 /// The stalls of every probed core, for the report.
 pub struct Stalls {
-    /// Gaps over this are stalls [ns].
+    /// Gaps over this are stalls \[ns\].
     pub threshold_ns: u64,
     pub cores: Vec<CoreStalls>,
 }
@@ -71,13 +71,13 @@ pub struct Stalls {
 /// Kept like a probe's, in a buffer written before the flight.
 #[derive(Debug, Clone, Default)]
 pub struct CoreGaps {
-    /// Gaps over this are stalls [ns] (0: not recording).
+    /// Gaps over this are stalls \[ns\] (0: not recording).
     pub threshold_ns: u64,
     /// Gaps over the threshold, in time order (at most [`GAP_CAPACITY`]).
     pub gaps: Vec<Gap>,
     /// Gaps over the threshold that did not fit into `gaps`.
     pub dropped: u64,
-    /// Time spent spinning, i.e. watched [ns].
+    /// Time spent spinning, i.e. watched \[ns\].
     pub watched_ns: u64,
 }
 
@@ -94,7 +94,7 @@ impl CoreGaps {
         }
     }
 
-    /// Two consecutive clock reads of the wait loop [ns].
+    /// Two consecutive clock reads of the wait loop \[ns\].
     #[inline]
     pub fn observe(&mut self, prev_ns: u64, now_ns: u64) {
         let len_ns = now_ns.saturating_sub(prev_ns);

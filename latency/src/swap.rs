@@ -14,7 +14,7 @@ use crate::recorder::{Late, Lateness};
 pub struct HotSwap {
     /// The first tick flown by the new controller.
     pub tick: u64,
-    /// When, as configured [s] (`swap.at_s`).
+    /// When, as configured \[s\] (`swap.at_s`).
     pub at_s: f64,
     /// The controller flown before (its config name or command).
     pub from: String,
@@ -29,7 +29,7 @@ pub struct HotSwap {
     /// and in process: 0, every tick waits for its command.
     pub ticks_missed: u64,
     /// Real time: the half-width of the window the misses are counted in
-    /// [ticks] (the stand-by controller's start ahead of its tick); 0 otherwise.
+    /// \[ticks\] (the stand-by controller's start ahead of its tick); 0 otherwise.
     pub window_ticks: u64,
     /// Whether late ticks beyond the recorder's list went uncounted, so that
     /// `ticks_missed` is a lower bound.
@@ -37,7 +37,7 @@ pub struct HotSwap {
 }
 
 impl HotSwap {
-    /// A swap to `to` at `tick` (`at_s` [s] as configured) of a flight of
+    /// A swap to `to` at `tick` (`at_s` \[s\] as configured) of a flight of
     /// `from` that flew `ticks_flown` ticks; no tick missed (yet: see
     /// [`HotSwap::count_misses`]).
     pub fn new(tick: u64, at_s: f64, from: String, to: String, ticks_flown: u64) -> Self {

@@ -11,19 +11,36 @@ pub enum LoadError {
     /// The `--config` file could not be read.
     #[error("cannot read config file {}: {err}", path.display())]
     Io {
+        /// The file.
         path: PathBuf,
+        /// Why it could not be read.
         #[source]
         err: std::io::Error,
     },
     /// The `--config` file is not TOML.
     #[error("config file {} is not valid TOML: {}", path.display(), one_line(msg))]
-    Parse { path: PathBuf, msg: String },
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// toml's message.
+        msg: String,
+    },
     /// A `--set KEY=VALUE` argument that is not one, or whose key cannot be set.
     #[error("bad --set `{arg}`: {msg}")]
-    Set { arg: String, msg: String },
+    Set {
+        /// The argument as given.
+        arg: String,
+        /// What is wrong with it.
+        msg: String,
+    },
     /// A command-line option that needs another one (e.g. `--swap-controller-at` without `--to`).
     #[error("bad {option}: {msg}")]
-    Option { option: String, msg: String },
+    Option {
+        /// The option, e.g. `--swap-controller-at`.
+        option: String,
+        /// What it needs.
+        msg: String,
+    },
     /// A value refused by deserialisation or validation, named by its dotted path.
     #[error(transparent)]
     Field(#[from] ConfigError),

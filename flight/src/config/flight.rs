@@ -27,9 +27,9 @@ pub struct FlightConfig {
     pub observer: Option<EstimatorKind>,
     /// Seed of the disturbance and measurement-noise generators.
     pub seed: u64,
-    /// Flight duration [s].
+    /// Flight duration \[s\].
     pub duration_s: f64,
-    /// Control period [s] (docs/decisions.md I1: 1 ms).
+    /// Control period \[s\] (docs/decisions.md I1: 1 ms).
     pub dt_s: f64,
     /// Plant: physical parameters, integrator, noise, initial state.
     pub plant: PlantConfig,
@@ -77,7 +77,7 @@ impl Default for RecordConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SwapConfig {
-    /// When [s]; rounded to the nearest tick.
+    /// When \[s\]; rounded to the nearest tick.
     pub at_s: f64,
     /// The built-in law flown from then on (with the same estimator).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -104,7 +104,7 @@ impl SwapConfig {
         }
     }
 
-    /// The swap lies within a flight of `duration_s` [s] at `dt_s` [s] per
+    /// The swap lies within a flight of `duration_s` \[s\] at `dt_s` \[s\] per
     /// tick and names exactly one target; field names are `swap.*`.
     pub fn validate(&self, dt_s: f64, duration_s: f64) -> Result<(), ConfigError> {
         quad_common::validate::positive("swap.at_s", self.at_s)?;

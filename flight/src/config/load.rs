@@ -49,7 +49,9 @@ impl Named {
 /// What the command line says about the config, before merging.
 #[derive(Debug, Clone, Default)]
 pub struct Overrides {
+    /// The built-in scenario of `--scenario`, which supplies the defaults.
     pub scenario: Option<Scenario>,
+    /// The `--config` TOML file, merged over the defaults.
     pub config_file: Option<PathBuf>,
     /// `(dotted.key, value)` pairs, applied in order after the file. The
     /// named options of `sim` (`--controller`, `--seed`, ...) come first.

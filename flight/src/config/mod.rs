@@ -7,7 +7,7 @@
 //!   [`Wait`], [`FailurePolicy`]);
 //! * [`shape`]: `pipeline.placement` (`auto` or cores), `pipeline.event`,
 //!   `pipeline.cpu_budget`, as written before `launch` settles them;
-//! * [`load`]: scenario defaults, a TOML file, the named command-line options
+//! * [`load`](mod@load): scenario defaults, a TOML file, the named command-line options
 //!   ([`Named`]) and `--set key=value` overrides ([`Overrides`]), merged in that
 //!   order, deserialised once into typed values and validated;
 //! * [`error`]: [`LoadError`]. Every refusal names the field by its dotted

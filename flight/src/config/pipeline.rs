@@ -28,6 +28,7 @@ pub enum FailurePolicy {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub struct Placement {
+    /// The core of orchestrator, plant, estimator and controller (`None`: not pinned).
     pub cores: [Option<usize>; 4],
 }
 
@@ -125,6 +126,7 @@ impl std::str::FromStr for Placement {
 pub struct Wait(pub [WaitStrategy; 4]);
 
 impl Wait {
+    /// The same strategy for every process.
     pub fn all(w: WaitStrategy) -> Self {
         Wait([w; 4])
     }
@@ -189,14 +191,17 @@ pub enum RtClock {
     Spin,
     /// `hybrid[:us]`: a timer sleep to `spin_us` before the deadline, then a
     /// busy wait (`hybrid` alone: [`RtClock::HYBRID_SPIN_US`]).
-    Hybrid { spin_us: u64 },
+    Hybrid {
+        /// How long before the deadline the busy wait starts \[us\].
+        spin_us: u64,
+    },
 }
 
 impl RtClock {
-    /// Spin window of a bare `hybrid` [us] (the earlier `rt_spin_us` default).
+    /// Spin window of a bare `hybrid` \[us\] (the earlier `rt_spin_us` default).
     pub const HYBRID_SPIN_US: u64 = 200;
 
-    /// How long before each deadline the wait stops sleeping and spins [ns],
+    /// How long before each deadline the wait stops sleeping and spins \[ns\],
     /// for a period of `period_ns` (`spin`: all of it).
     pub fn spin_ns(self, period_ns: u64) -> u64 {
         match self {
@@ -275,13 +280,13 @@ pub struct PipelineConfig {
     /// `ahead` (each process sleeps until shortly before its next sample is
     /// due, then polls: docs/iceoryx2.md, "The `ahead` wait"); `ahead` needs `rate_hz`.
     pub wait: Wait,
-    /// Real-time tick rate [Hz]; absent: lockstep (next tick as soon as the last command arrives).
+    /// Real-time tick rate \[Hz\]; absent: lockstep (next tick as soon as the last command arrives).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rate_hz: Option<f64>,
-    /// How long the stages may take to start and connect [ms].
+    /// How long the stages may take to start and connect \[ms\].
     pub connect_timeout_ms: u64,
     /// Deadline for one tick's chain (tick to command) before the run is
-    /// declared failed [ms]: how long a hung stage goes unnoticed. A stage
+    /// declared failed \[ms\]: how long a hung stage goes unnoticed. A stage
     /// that dies is noticed within 10 ms regardless (its process status is
     /// polled). Default 500: a shared machine can stall a process for tens
     /// of milliseconds.
@@ -317,16 +322,16 @@ pub struct PipelineConfig {
     /// process is pinned to (a probe on a pipeline core steals it from the stages).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stall_probe_cores: Option<Vec<usize>>,
-    /// A gap in the probe's clock reads longer than this is a machine stall [us].
+    /// A gap in the probe's clock reads longer than this is a machine stall \[us\].
     pub stall_threshold_us: u64,
-    /// Real time: a tick leaving later than this after its deadline is a late start [us].
+    /// Real time: a tick leaving later than this after its deadline is a late start \[us\].
     pub late_start_us: u64,
     /// Real time: a run whose deadline misses exceed this fraction of its
     /// ticks did not hold real time (`launch` says so in one line, and exits
     /// 3 with `--require-realtime`). 0..=1; default 0.01.
     pub max_miss_rate: f64,
     /// How long the run measures its floor (a raw one-hop ping-pong with
-    /// its placement and wait strategies) before the first tick [ms]; 0:
+    /// its placement and wait strategies) before the first tick \[ms\]; 0:
     /// not measured (budgets relative to the floor then cannot be checked).
     pub floor_ms: u64,
 }
@@ -340,6 +345,7 @@ pub enum StallProbeWhen {
     Auto,
     /// In every run, lockstep too.
     On,
+    /// Never.
     Off,
 }
 
@@ -375,7 +381,7 @@ impl Default for PipelineConfig {
     }
 }
 
-/// Fastest real-time rate accepted [Hz]: a period below 50 us is shorter
+/// Fastest real-time rate accepted \[Hz\]: a period below 50 us is shorter
 /// than the chain's four hops plus compute on any machine this was measured
 /// on (lockstep p50 about 20 us on a 2-core VM); use lockstep instead.
 pub const MAX_RATE_HZ: f64 = 20_000.0;
@@ -386,6 +392,7 @@ impl PipelineConfig {
         self.mlock.unwrap_or(self.rt_priority.is_some())
     }
 
+    /// Refuse values that cannot run, naming the field (below `pipeline`).
     pub fn validate(&self) -> Result<(), ConfigError> {
         if let Some(r) = self.rate_hz {
             quad_common::validate::positive("rate_hz", r)?;

@@ -16,8 +16,10 @@ use super::pipeline::Placement;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(try_from = "String", into = "String")]
 pub enum PlacementChoice {
+    /// Settled by `launch` on the machine it runs on.
     #[default]
     Auto,
+    /// These cores.
     Fixed(Placement),
 }
 
@@ -87,8 +89,10 @@ impl From<Placement> for PlacementChoice {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(try_from = "String", into = "String")]
 pub enum EventChoice {
+    /// Futex unless a stage is an outside program, then socket.
     #[default]
     Auto,
+    /// This event.
     Fixed(WakeEvent),
 }
 
