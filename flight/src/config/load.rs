@@ -119,12 +119,12 @@ pub fn load_with(o: &Overrides, named: &Named) -> Result<FlightConfig, LoadError
         merge(&mut merged, t);
     }
     for (k, v) in &named.0 {
-        set_path(&mut merged, k, v.clone()).map_err(|msg| ConfigError::new(*k, msg))?;
+        set_path(&mut merged, k, v.clone()).map_err(|e| ConfigError::new(*k, e.to_string()))?;
     }
     for (k, v) in &o.sets {
-        set_path(&mut merged, k, parse_value(v)).map_err(|msg| LoadError::Set {
+        set_path(&mut merged, k, parse_value(v)).map_err(|e| LoadError::Set {
             arg: format!("{k}={v}"),
-            msg,
+            msg: e.to_string(),
         })?;
     }
     merged.insert(
@@ -210,10 +210,22 @@ fn merge(base: &mut toml::Table, over: toml::Table) {
     }
 }
 
-fn set_path(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), String> {
+/// Why a dotted key cannot be set in the merged table.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+enum SetPathError {
+    /// `a..b`, `.a`, `a.`.
+    #[error("empty key segment")]
+    EmptySegment,
+    /// A segment before the last one holds a value, not a table.
+    #[error("`{0}` is not a table")]
+    NotATable(String),
+}
+
+/// Set the dotted `key` of `t` to `v` (tables merged, anything else replaced).
+fn set_path(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), SetPathError> {
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err("empty key segment".into());
+        return Err(SetPathError::EmptySegment);
     }
     let mut cur = t;
     for (i, p) in parts[..parts.len() - 1].iter().enumerate() {
@@ -222,7 +234,7 @@ fn set_path(t: &mut toml::Table, key: &str, v: toml::Value) -> Result<(), String
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         cur = match entry {
             toml::Value::Table(t) => t,
-            _ => return Err(format!("`{}` is not a table", parts[..=i].join("."))),
+            _ => return Err(SetPathError::NotATable(parts[..=i].join("."))),
         };
     }
     let last = parts[parts.len() - 1];
@@ -300,6 +312,20 @@ mod tests {
         assert_eq!(load(&sets(&[])).expect("load").pipeline.max_miss_rate, 0.01);
         let c = load(&sets(&["pipeline.max_miss_rate=0"])).expect("load");
         assert_eq!(c.pipeline.max_miss_rate, 0.0);
+    }
+
+    #[test]
+    fn a_key_through_a_value_or_with_an_empty_segment_is_refused() {
+        for (set, msg) in [
+            ("seed.x=1", "bad --set `seed.x=1`: `seed` is not a table"),
+            (
+                "plant..mass_kg=1",
+                "bad --set `plant..mass_kg=1`: empty key segment",
+            ),
+        ] {
+            let e = load(&sets(&[set])).expect_err("refused").to_string();
+            assert_eq!(e, msg);
+        }
     }
 
     #[test]
