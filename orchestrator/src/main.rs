@@ -11,6 +11,8 @@ mod error;
 mod job_summary;
 mod live_view;
 mod progress;
+#[cfg(test)]
+mod reference;
 mod say;
 mod signals;
 

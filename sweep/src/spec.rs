@@ -292,6 +292,28 @@ impl Spec {
     }
 }
 
+/// The keys a spec may hold, as its checks know them (for the reference,
+/// docs/reference/sweep-spec.md).
+pub struct SpecKeys {
+    /// The fields serde takes for the spec, its `[[controllers]]` and
+    /// `[success]` (a `[[params]]` entry is a table to serde).
+    pub fields: Vec<quad_flight::config::keys::Field>,
+    /// The fields of every parameter (`TARGET_FIELDS`).
+    pub param_fields: &'static [&'static str],
+    /// The fields of each distribution, by its `dist` name (`DIST_FIELDS`).
+    pub dist_fields: Vec<(&'static str, &'static [&'static str])>,
+}
+
+/// The keys of a spec, read from the definitions and tables its checks use.
+pub fn keys() -> SpecKeys {
+    let sample = toml::Value::Table(toml::Table::new());
+    SpecKeys {
+        fields: quad_flight::config::keys::trace::<RawSpec>(&sample),
+        param_fields: TARGET_FIELDS,
+        dist_fields: DIST_FIELDS.iter().map(|(k, f)| (k.name(), *f)).collect(),
+    }
+}
+
 /// Column names a parameter cannot take.
 pub const RESERVED: &[&str] = &[
     "run",

@@ -10,6 +10,8 @@
 //! * [`load`](mod@load): scenario defaults, a TOML file, the named command-line options
 //!   ([`Named`]) and `--set key=value` overrides ([`Overrides`]), merged in that
 //!   order, deserialised once into typed values and validated;
+//! * [`keys`]: every key, as the serde definitions that refuse unknown
+//!   ones know it, with its defaults and refusals (the reference's table);
 //! * [`error`]: [`LoadError`]. Every refusal names the field by its dotted
 //!   path; the binary turns it into exit code 2.
 //!
@@ -17,6 +19,7 @@
 
 pub mod error;
 pub mod flight;
+pub mod keys;
 pub mod load;
 pub mod pipeline;
 pub mod shape;
