@@ -16,7 +16,10 @@
 //! * [`compare`]: two runs compared, with a bootstrap interval over their logs' intervals;
 //! * [`budget`]: latency budgets (absolute or relative to the run's floor), JUnit and markdown results;
 //! * [`realtime`]: whether a real-time run held real time, in one line;
-//! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share).
+//! * [`breakdown`]: where a tick's time goes (hops, computes, overheads, the orchestrator's share);
+//! * [`swap`]: a hot swap's tick, controllers and missed ticks, in one line.
+
+#![warn(missing_docs)]
 
 pub mod breakdown;
 pub mod budget;
@@ -29,25 +32,36 @@ pub mod recorder;
 pub mod sequence;
 pub mod shape;
 pub mod stall;
+pub mod swap;
 
 pub use breakdown::Breakdown;
 pub use recorder::{Recorder, Summary, TickLatencies};
 pub use sequence::{Seen, SequenceCheck};
+pub use swap::HotSwap;
 
 /// What is measured, in chain order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Metric {
+    /// Orchestrator to plant: the tick sample in flight.
     HopOrchestratorToPlant,
+    /// The plant's step (measure, then advance).
     ComputePlant,
     /// A stage's own work besides computing: `publish_ns - recv_ns - compute_ns`
     /// (taking the input, loaning and stamping the output).
     OverheadPlant,
+    /// Plant to estimator: the measurement in flight.
     HopPlantToEstimator,
+    /// The estimator's step.
     ComputeEstimator,
+    /// The estimator's own work besides computing (as [`Metric::OverheadPlant`]).
     OverheadEstimator,
+    /// Estimator to controller: the estimate in flight.
     HopEstimatorToController,
+    /// The controller's step.
     ComputeController,
+    /// The controller's own work besides computing (as [`Metric::OverheadPlant`]).
     OverheadController,
+    /// Controller to orchestrator: the command in flight.
     HopControllerToOrchestrator,
     /// Lockstep only: the orchestrator's own work between taking command
     /// `k` and publishing tick `k + 1` (checks, the row, the next tick).
@@ -74,6 +88,7 @@ impl Metric {
         Metric::HopControllerToOrchestrator,
     ];
 
+    /// Every metric, the chain first ([`Metric::CHAIN`]), then the rest.
     pub const ALL: [Metric; 13] = [
         Metric::HopOrchestratorToPlant,
         Metric::ComputePlant,

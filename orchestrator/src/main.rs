@@ -2,13 +2,17 @@
 //! multi-process pipeline (`launch`). This file only dispatches the
 //! subcommands and is the one place where an error becomes an exit code
 //! ([`CliError::exit_code`]: 2 for refused input, 1 for a failed run or a
-//! breached latency budget, 3 for real time not held under `--require-realtime`, 130/143 for a
-//! sweep stopped by SIGINT/SIGTERM).
+//! breached latency budget, 3 for real time not held under `--require-realtime`, 128 + signal
+//! for a command stopped by SIGINT or SIGTERM: 130, 143).
 
 mod cli;
 mod cmd;
 mod error;
+mod job_summary;
+mod live_view;
 mod progress;
+#[cfg(test)]
+mod reference;
 mod say;
 mod signals;
 
@@ -59,9 +63,9 @@ fn main() -> ExitCode {
         Cmd::Compare(a) => cmd::compare::cli(&a),
         Cmd::WireSchema => cmd::wire_schema::wire_schema(),
         Cmd::Sweep(a) => cmd::sweep::sweep(&a),
-        Cmd::Merge(a) => cmd::sweep::merge(&a),
-        Cmd::SweepStatus(a) => cmd::sweep::status(&a),
-        Cmd::Live(a) => cmd::observe::observe(&a),
+        Cmd::Merge(a) => cmd::merge::merge(&a),
+        Cmd::SweepStatus(a) => cmd::sweep_status::sweep_status(&a),
+        Cmd::Live(a) => cmd::live::live(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -5,7 +5,7 @@
 //! in one of them does not fail the gate. The checking is
 //! `quad_latency::budget`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use quad_latency::budget::{self, Budget, RunFigures};
 use quad_latency::shape::{self, RunShape};
@@ -80,14 +80,15 @@ pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
         let suite = format!("latency budget {}", a.budget.display());
         std::fs::write(path, budget::junit(&results, &suite)).map_err(CliError::write(path))?;
     }
-    append_step_summary(&format!(
-        "### Latency budget {} on {}\n\n{table}",
+    crate::job_summary::append(&format!(
+        "### Latency budget {} on {}\n\n{}{table}",
         a.budget.display(),
         a.run_dirs
             .iter()
             .map(|d| d.display().to_string())
             .collect::<Vec<_>>()
-            .join(", ")
+            .join(", "),
+        runs_named(&a.run_dirs, &runs)
     ));
     let breaches: Vec<String> = results.iter().filter_map(|r| r.breach.clone()).collect();
     if breaches.is_empty() {
@@ -102,22 +103,18 @@ pub fn check_latency(a: &CheckLatencyArgs) -> Result<(), CliError> {
     )))
 }
 
-/// Append `md` to the CI job summary when `GITHUB_STEP_SUMMARY` names a
-/// file (GitHub Actions); a failure to write it is a warning.
-pub fn append_step_summary(md: &str) {
-    let Some(path) = std::env::var_os("GITHUB_STEP_SUMMARY") else {
-        return;
-    };
-    let path = Path::new(&path);
-    let written = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(path)
-        .and_then(|mut f| std::io::Write::write_all(&mut f, format!("{md}\n").as_bytes()));
-    if let Err(e) = written {
-        eprintln!(
-            "warning: cannot append to GITHUB_STEP_SUMMARY {}: {e}",
-            path.display()
-        );
+/// One line per run for the job summary: its folder, its id and its hot
+/// swap, if it had one.
+fn runs_named(dirs: &[PathBuf], runs: &[RunFigures]) -> String {
+    let mut s = String::new();
+    for (d, r) in dirs.iter().zip(runs) {
+        let id = r.run_id.as_deref().unwrap_or("(no id)");
+        s.push_str(&format!("- `{}`: run `{id}`", d.display()));
+        if let Some(h) = &r.hot_swap {
+            s.push_str(&format!("; {h}"));
+        }
+        s.push('\n');
     }
+    s.push('\n');
+    s
 }

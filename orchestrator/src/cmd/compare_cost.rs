@@ -54,7 +54,7 @@ pub fn compare_cost(a: &CompareCostArgs) -> Result<(), CliError> {
     } else {
         format!("cost: slower: {}", slower.join(", "))
     };
-    super::check_latency::append_step_summary(&format!(
+    crate::job_summary::append(&format!(
         "### Instructions per tick of {} against {}\n\n{table}\n{headline}\n",
         a.new.display(),
         a.base.display()

@@ -1,4 +1,5 @@
-//! One module per subcommand; each turns its arguments into a validated
+//! One module per subcommand, named after it (`check_latency` is
+//! `orchestrator check-latency`); each turns its arguments into a validated
 //! config, calls the libraries and prints what they did. Shared here: the
 //! output folder, the flight record and the plots next to the results.
 
@@ -11,10 +12,11 @@ pub mod compare_latency;
 pub mod cost;
 pub mod launch;
 pub mod live;
-pub mod observe;
+pub mod merge;
 pub mod plot;
 pub mod sim;
 pub mod sweep;
+pub mod sweep_status;
 pub mod wire_schema;
 
 use std::path::Path;
@@ -24,6 +26,18 @@ use quad_record::{FlightRecord, Streams};
 
 use crate::error::CliError;
 use crate::say;
+
+/// What a run's first line says of its flight: `scenario B controller
+/// nsmc observer smo seed 1` (each by its config name).
+pub fn run_header(cfg: &FlightConfig) -> String {
+    format!(
+        "scenario {} controller {} observer {} seed {}",
+        cfg.scenario.name(),
+        cfg.controller_label(),
+        cfg.observer_label(),
+        cfg.seed
+    )
+}
 
 /// Make sure the output folder exists and is writable before anything runs.
 pub fn prepare_out(out: &Path) -> Result<(), CliError> {
