@@ -25,9 +25,9 @@ fn ecdf(mut vals: Vec<f64>, n: usize) -> (Vec<f64>, Vec<f64>) {
     (vals, y)
 }
 
-fn rows_of<'a>(rows: &'a [RunRow], sc: Scenario, law: &str) -> Vec<&'a RunRow> {
+fn rows_of<'a>(rows: &'a [RunRow], sc: Scenario, name: &str) -> Vec<&'a RunRow> {
     rows.iter()
-        .filter(|r| r.scenario == sc && r.law == law)
+        .filter(|r| r.scenario == sc && r.controller_name == name)
         .collect()
 }
 
@@ -130,7 +130,7 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[RunRow]) -> Result<Vec<PathBuf>, P
             spec,
             rows,
             sc,
-            "pos_rms_m",
+            quad_sweep::row::POS_RMS,
             true,
             "RMS position error [m]",
         )];
@@ -139,7 +139,7 @@ pub fn write(dir: &Path, spec: &Spec, rows: &[RunRow]) -> Result<Vec<PathBuf>, P
                 spec,
                 rows,
                 sc,
-                "settling_s",
+                quad_sweep::row::SETTLING,
                 false,
                 "settling 2% roll and pitch [s]",
             ));

@@ -11,9 +11,11 @@ use crate::spec::Success;
 pub struct RunRow {
     pub run: u64,
     pub scenario: Scenario,
-    /// The controller's label in the spec (`nsmc-smo`, `nsmc-smo-linear`).
-    pub law: String,
+    /// The controller's name in the spec (`nsmc-smo`, `nsmc-smo-linear`).
+    pub controller_name: String,
+    /// Its control law, as `metrics.json` names it (`nsmc`, `smc`, `pid`).
     pub controller: String,
+    /// Its observer, as `metrics.json` names it (`smo`, `fd`, `gyro`).
     pub observer: String,
     /// The flight's seed (`--seed`).
     pub seed: u64,
@@ -32,29 +34,45 @@ pub struct RunRow {
     pub replay: String,
 }
 
-/// Per-channel metric columns, `<channel>_<suffix>`.
-const CHANNEL_SUFFIXES: [&str; 5] = ["settling_s", "overshoot_pct", "rms", "final", "max"];
+/// Per-channel metric columns, `<channel>_<field>`: the fields of
+/// `metrics.json`'s channels ([`ChannelMetrics`]), in their order.
+const CHANNEL_FIELDS: [&str; 5] = [
+    "settling_time_s",
+    "overshoot_pct",
+    "rms_error",
+    "final_error",
+    "max_error",
+];
 const CHANNELS: [&str; 6] = ["phi", "theta", "psi", "z", "x", "y"];
 
-/// Names of the metric columns, in order: per channel (phi, theta, psi in
-/// rad; z, x, y in m) the 2 % settling time [s], overshoot [%], RMS, final
-/// and max error; chattering per input [N/s]; then the summary figures of
-/// `compare`: `settling_s` (the later of roll and pitch settling),
-/// `pos_rms_m`, `pos_final_m` (Euclidean norm over x, y, z; scenario A: z
-/// only, its horizontal loop is open).
+/// Names of the metric columns, in order, in `metrics.json`'s words: per
+/// channel (phi, theta, psi in rad; z, x, y in m) the 2 % settling time
+/// [s], overshoot [%], RMS, final and max error (`phi_settling_time_s` ...
+/// `y_max_error`); chattering per input [N/s] (`chattering_u1_per_s` ...,
+/// `chattering_u1_u2_per_s`); then the summary figures of `compare`:
+/// `settling_time_s` (the later of roll and pitch settling),
+/// `pos_rms_error_m`, `pos_final_error_m` (Euclidean norm over x, y, z;
+/// scenario A: z only, its horizontal loop is open).
 pub fn metric_names() -> Vec<String> {
     let mut v = Vec::new();
     for c in CHANNELS {
-        for s in CHANNEL_SUFFIXES {
+        for s in CHANNEL_FIELDS {
             v.push(format!("{c}_{s}"));
         }
     }
     for u in ["u1", "u2", "u3", "u4", "u1_u2"] {
         v.push(format!("chattering_{u}_per_s"));
     }
-    v.extend(["settling_s", "pos_rms_m", "pos_final_m"].map(String::from));
+    v.extend([SETTLING, POS_RMS, POS_FINAL].map(String::from));
     v
 }
+
+/// The later of roll and pitch settling [s] (regulation's success).
+pub const SETTLING: &str = "settling_time_s";
+/// The RMS position error [m] (tracking's success).
+pub const POS_RMS: &str = "pos_rms_error_m";
+/// The final position error [m].
+pub const POS_FINAL: &str = "pos_final_error_m";
 
 /// Index of a metric column by name.
 pub fn metric_index(name: &str) -> Option<usize> {
@@ -120,11 +138,9 @@ impl RunRow {
         }
         match task {
             Task::Regulation => self
-                .metric("settling_s")
+                .metric(SETTLING)
                 .is_some_and(|t| t <= s.settle_within_s),
-            Task::Tracking => self
-                .metric("pos_rms_m")
-                .is_some_and(|e| e <= s.max_pos_rms_m),
+            Task::Tracking => self.metric(POS_RMS).is_some_and(|e| e <= s.max_pos_rms_m),
         }
     }
 }
@@ -134,7 +150,84 @@ impl RunRow {
 pub fn sort_rows(spec: &crate::spec::Spec, rows: &mut [RunRow]) {
     rows.sort_by_key(|r| {
         let s = spec.scenarios.iter().position(|s| *s == r.scenario);
-        let v = spec.variants.iter().position(|v| v.name == r.law);
+        let v = spec
+            .variants
+            .iter()
+            .position(|v| v.name == r.controller_name);
         (r.run, s.unwrap_or(usize::MAX), v.unwrap_or(usize::MAX))
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A flight's metrics with a different value in every field.
+    fn distinct() -> Metrics {
+        let c = |k: f64| ChannelMetrics {
+            settling_time_s: Some(k + 0.1),
+            overshoot_pct: Some(k + 0.2),
+            rms_error: k + 0.3,
+            final_error: k + 0.4,
+            max_error: k + 0.5,
+        };
+        Metrics {
+            phi: c(1.0),
+            theta: c(2.0),
+            psi: c(3.0),
+            z: c(4.0),
+            x: c(5.0),
+            y: c(6.0),
+            chattering_per_s: [7.1, 7.2, 7.3, 7.4],
+            chattering_u1_u2_per_s: 7.5,
+        }
+    }
+
+    #[test]
+    fn every_metric_column_is_named_and_valued_as_in_metrics_json() {
+        let m = distinct();
+        let row = RunRow {
+            run: 0,
+            scenario: Scenario::B,
+            controller_name: "nsmc-smo".into(),
+            controller: "nsmc".into(),
+            observer: "smo".into(),
+            seed: 1,
+            params: vec![],
+            failed: false,
+            fail_tick: None,
+            fail_time_s: None,
+            fail_reason: None,
+            metrics: metric_values(Some(&m), Scenario::B),
+            success: false,
+            replay: String::new(),
+        };
+        let json = serde_json::to_value(&m).expect("metrics as JSON");
+        let mut named = 0;
+        for (channel, _) in m.channels() {
+            let fields = json[channel].as_object().expect("a channel is an object");
+            assert_eq!(fields.len(), CHANNEL_FIELDS.len(), "{channel}");
+            for (key, value) in fields {
+                let column = format!("{channel}_{key}");
+                assert_eq!(row.metric(&column), value.as_f64(), "{column}");
+                named += 1;
+            }
+        }
+        for (i, v) in json["chattering_per_s"]
+            .as_array()
+            .expect("chattering per input")
+            .iter()
+            .enumerate()
+        {
+            let column = format!("chattering_u{}_per_s", i + 1);
+            assert_eq!(row.metric(&column), v.as_f64(), "{column}");
+            named += 1;
+        }
+        let both = "chattering_u1_u2_per_s";
+        assert_eq!(row.metric(both), json[both].as_f64());
+        assert_eq!(named + 1 + 3, metric_names().len());
+        assert_eq!(row.metric(SETTLING), Some(2.1));
+        let rms = (5.3f64.powi(2) + 6.3f64.powi(2) + 4.3f64.powi(2)).sqrt();
+        assert_eq!(row.metric(POS_RMS), Some(rms));
+    }
 }

@@ -360,7 +360,7 @@ fn fly_one(plan: &Plan, si: usize, vi: usize, d: &Draw, mode: &Mode<'_>) -> RunR
     let mut row = RunRow {
         run: d.index,
         scenario: *scenario,
-        law: v.name.clone(),
+        controller_name: v.name.clone(),
         controller: v.controller.clone(),
         observer: v.observer.clone(),
         seed: d.seed,

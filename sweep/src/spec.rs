@@ -298,7 +298,7 @@ pub const RESERVED: &[&str] = &[
     "scenario",
     "controller",
     "observer",
-    "law",
+    "controller_name",
     "seed",
     "failed",
     "fail_tick",

@@ -5,7 +5,7 @@
 use quad_flight::config::{FlightConfig, Scenario};
 use quad_flight::metrics::Task;
 
-use crate::row::RunRow;
+use crate::row::{RunRow, POS_FINAL, POS_RMS, SETTLING};
 use crate::spec::{Dist, Spec};
 
 /// The task a scenario sets (regulation for A and C, tracking for B).
@@ -31,14 +31,15 @@ pub fn badness(r: &RunRow, task: Task) -> (u8, f64) {
         return (3, -r.fail_time_s.unwrap_or(0.0));
     }
     match task {
-        Task::Regulation => match r.metric("settling_s") {
+        Task::Regulation => match r.metric(SETTLING) {
             None => (
                 2,
-                r.metric("phi_rms").unwrap_or(0.0) + r.metric("theta_rms").unwrap_or(0.0),
+                r.metric("phi_rms_error").unwrap_or(0.0)
+                    + r.metric("theta_rms_error").unwrap_or(0.0),
             ),
             Some(t) => (1, t),
         },
-        Task::Tracking => (1, r.metric("pos_rms_m").unwrap_or(f64::INFINITY)),
+        Task::Tracking => (1, r.metric(POS_RMS).unwrap_or(f64::INFINITY)),
     }
 }
 
@@ -55,17 +56,17 @@ type Col = (&'static str, &'static str, usize, bool);
 
 /// Regulation (A, C): the 2 % settling, the final attitude errors, the chattering.
 const REGULATION: [Col; 4] = [
-    ("settling_s", "settling 2% φ,θ [s]", 3, true),
-    ("phi_final", "final φ error [rad]", 5, false),
-    ("theta_final", "final θ error [rad]", 5, false),
+    (SETTLING, "settling 2% φ,θ [s]", 3, true),
+    ("phi_final_error", "final φ error [rad]", 5, false),
+    ("theta_final_error", "final θ error [rad]", 5, false),
     ("chattering_u1_u2_per_s", "chattering u1+u2 [N/s]", 1, false),
 ];
 
 /// Tracking (B): the position errors, the chattering.
 const TRACKING: [Col; 4] = [
-    ("pos_rms_m", "RMS position error [m]", 4, false),
-    ("pos_final_m", "final position error [m]", 4, false),
-    ("z_max", "max z error [m]", 4, false),
+    (POS_RMS, "RMS position error [m]", 4, false),
+    (POS_FINAL, "final position error [m]", 4, false),
+    ("z_max_error", "max z error [m]", 4, false),
     ("chattering_u1_u2_per_s", "chattering u1+u2 [N/s]", 1, false),
 ];
 
@@ -149,7 +150,7 @@ fn scenario_table(spec: &Spec, rows: &[RunRow], sc: Scenario) -> String {
     for v in &spec.variants {
         let mine: Vec<&RunRow> = rows
             .iter()
-            .filter(|r| r.scenario == sc && r.law == v.name)
+            .filter(|r| r.scenario == sc && r.controller_name == v.name)
             .collect();
         let n = mine.len();
         let ok = mine.iter().filter(|r| r.success).count();
@@ -188,7 +189,7 @@ fn scenario_table(spec: &Spec, rows: &[RunRow], sc: Scenario) -> String {
                 .then(x.1.total_cmp(&y.1))
                 .then(b.run.cmp(&a.run))
         }) {
-            worst.push_str(&worst_line(w));
+            worst.push_str(&worst_line(w, t));
         }
     }
     s.push_str(&format!(
@@ -198,22 +199,42 @@ fn scenario_table(spec: &Spec, rows: &[RunRow], sc: Scenario) -> String {
     s
 }
 
-fn worst_line(w: &RunRow) -> String {
-    let what = match (
-        &w.fail_reason,
-        w.metric("settling_s"),
-        w.metric("pos_rms_m"),
-    ) {
-        (Some(r), _, _) => format!("stopped: {r}"),
-        (None, st, rms) => format!(
-            "settling {}, RMS position error {}",
-            st.map_or("never".into(), |t| format!("{t:.3} s")),
-            rms.map_or("-".into(), |e| format!("{e:.4} m"))
+/// A figure of the worst-run line, or `-` where it is undefined.
+fn figure(v: Option<f64>, digits: usize, unit: &str) -> String {
+    v.map_or("-".into(), |x| format!("{x:.digits$} {unit}"))
+}
+
+/// What the worst run did, in the figures its scenario's task asks for (as
+/// the metrics table of `sim` does): for regulation the 2 % settling of
+/// roll and pitch and their overshoot, for tracking the RMS position error
+/// and the max error of each position channel.
+fn worst_figures(w: &RunRow, task: Task) -> String {
+    match task {
+        Task::Regulation => format!(
+            "settling {}, overshoot φ {}, θ {}",
+            w.metric(SETTLING)
+                .map_or("never".into(), |t| format!("{t:.3} s")),
+            figure(w.metric("phi_overshoot_pct"), 2, "%"),
+            figure(w.metric("theta_overshoot_pct"), 2, "%"),
         ),
+        Task::Tracking => format!(
+            "RMS position error {}, max error x {}, y {}, z {}",
+            figure(w.metric(POS_RMS), 4, "m"),
+            figure(w.metric("x_max_error"), 4, "m"),
+            figure(w.metric("y_max_error"), 4, "m"),
+            figure(w.metric("z_max_error"), 4, "m"),
+        ),
+    }
+}
+
+fn worst_line(w: &RunRow, task: Task) -> String {
+    let what = match &w.fail_reason {
+        Some(r) => format!("stopped: {r}"),
+        None => worst_figures(w, task),
     };
     format!(
         "- {} run {} (seed {}): {}\n\n  ```sh\n  {}\n  ```\n\n",
-        w.law,
+        w.controller_name,
         w.run,
         w.seed,
         what.replace('|', "/"),
@@ -224,6 +245,77 @@ fn worst_line(w: &RunRow) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::row::{metric_index, metric_names};
+
+    /// A flown row of `scenario` with the metric columns `set` (all others undefined).
+    fn row(scenario: Scenario, set: &[(&str, f64)]) -> RunRow {
+        let mut metrics = vec![None; metric_names().len()];
+        for (name, v) in set {
+            metrics[metric_index(name).expect("a metric column")] = Some(*v);
+        }
+        RunRow {
+            run: 3,
+            scenario,
+            controller_name: "nsmc-smo".into(),
+            controller: "nsmc".into(),
+            observer: "smo".into(),
+            seed: 9,
+            params: vec![],
+            failed: false,
+            fail_tick: None,
+            fail_time_s: None,
+            fail_reason: None,
+            metrics,
+            success: false,
+            replay: "orchestrator sim --seed 9".into(),
+        }
+    }
+
+    #[test]
+    fn the_worst_tracking_run_reads_in_tracking_errors() {
+        let w = row(
+            Scenario::B,
+            &[
+                (SETTLING, 59.999),
+                (POS_RMS, 0.0123),
+                ("x_max_error", 0.02),
+                ("y_max_error", 0.03),
+                ("z_max_error", 0.04),
+            ],
+        );
+        let line = worst_line(&w, task(Scenario::B));
+        assert!(
+            line.starts_with(
+                "- nsmc-smo run 3 (seed 9): RMS position error 0.0123 m, max error x 0.0200 m, y 0.0300 m, z 0.0400 m\n"
+            ),
+            "{line}"
+        );
+        assert!(!line.contains("settling"), "{line}");
+    }
+
+    #[test]
+    fn the_worst_regulation_run_reads_in_settling_and_overshoot() {
+        let w = row(
+            Scenario::A,
+            &[(SETTLING, 1.25), (POS_RMS, 0.5), ("phi_overshoot_pct", 3.5)],
+        );
+        let line = worst_line(&w, task(Scenario::A));
+        assert!(
+            line.starts_with(
+                "- nsmc-smo run 3 (seed 9): settling 1.250 s, overshoot φ 3.50 %, θ -\n"
+            ),
+            "{line}"
+        );
+        let never = worst_line(&row(Scenario::C, &[]), task(Scenario::C));
+        assert!(
+            never.contains(": settling never, overshoot φ -, θ -\n"),
+            "{never}"
+        );
+        assert!(
+            !line.contains("RMS") && !never.contains("RMS"),
+            "{line}{never}"
+        );
+    }
 
     #[test]
     fn nearest_rank_quantiles() {

@@ -8,8 +8,9 @@
 //! pyarrow read everywhere. The file is one row group written in one go,
 //! so the same rows always give the same bytes (`merge` relies on it).
 //!
-//! Columns: `run` (u64), `scenario`, `law` (the spec's controller label),
-//! `controller`, `observer` (strings), `seed` (u64), one column per drawn
+//! Columns: `run` (u64), `scenario`, `controller_name` (the spec's name of
+//! the controller), `controller`, `observer` (strings, as `metrics.json`
+//! names them), `seed` (u64), one column per drawn
 //! parameter (f64, or the `--set` text of a non-numeric choice), `failed`,
 //! `fail_tick`, `fail_time_s`, `fail_reason`, the metrics of
 //! [`super::row::metric_names`] (f64, null where undefined), `success`,
@@ -97,7 +98,7 @@ fn schema(spec: &Spec) -> Schema {
     let mut f = vec![
         Field::new("run", DataType::UInt64, false),
         Field::new("scenario", DataType::Utf8, false),
-        Field::new("law", DataType::Utf8, false),
+        Field::new("controller_name", DataType::Utf8, false),
         Field::new("controller", DataType::Utf8, false),
         Field::new("observer", DataType::Utf8, false),
         Field::new("seed", DataType::UInt64, false),
@@ -139,7 +140,7 @@ fn batch(spec: &Spec, rows: &[RunRow]) -> Result<RecordBatch, ArrowError> {
             rows.iter().map(|r| r.run).collect::<Vec<_>>(),
         )),
         strs(&|r| r.scenario.name().to_string()),
-        strs(&|r| r.law.clone()),
+        strs(&|r| r.controller_name.clone()),
         strs(&|r| r.controller.clone()),
         strs(&|r| r.observer.clone()),
         Arc::new(UInt64Array::from(
@@ -262,7 +263,8 @@ pub fn read(path: &Path, spec: &Spec) -> Result<Vec<RunRow>, TableError> {
 fn rows_of(b: &RecordBatch, path: &Path, spec: &Spec) -> Result<Vec<RunRow>, TableError> {
     let run = column::<UInt64Array>(b, path, "run")?;
     let s = |n| column::<StringArray>(b, path, n);
-    let (scen, law, ctrl, obs) = (s("scenario")?, s("law")?, s("controller")?, s("observer")?);
+    let (scen, name) = (s("scenario")?, s("controller_name")?);
+    let (ctrl, obs) = (s("controller")?, s("observer")?);
     let seed = column::<UInt64Array>(b, path, "seed")?;
     let failed = column::<BooleanArray>(b, path, "failed")?;
     let ft = column::<UInt64Array>(b, path, "fail_tick")?;
@@ -297,7 +299,7 @@ fn rows_of(b: &RecordBatch, path: &Path, spec: &Spec) -> Result<Vec<RunRow>, Tab
                     path: path.to_path_buf(),
                     reason,
                 })?,
-            law: law.value(i).to_string(),
+            controller_name: name.value(i).to_string(),
             controller: ctrl.value(i).to_string(),
             observer: obs.value(i).to_string(),
             seed: seed.value(i),

@@ -164,10 +164,10 @@ assert b'quadpipe.spec_hash' in meta and b'quadpipe.version' in meta, meta
 t = f.read()
 assert t.num_rows == 16
 names = t.column_names
-for c in ['run', 'scenario', 'law', 'seed', 'mass', 'disturbance', 'inertia', 'failed', 'fail_tick', 'fail_time_s', 'phi_settling_s', 'pos_rms_m', 'chattering_u1_u2_per_s', 'success', 'replay']:
+for c in ['run', 'scenario', 'controller_name', 'controller', 'observer', 'seed', 'mass', 'disturbance', 'inertia', 'failed', 'fail_tick', 'fail_time_s', 'phi_settling_time_s', 'phi_rms_error', 'settling_time_s', 'pos_rms_error_m', 'chattering_u1_u2_per_s', 'success', 'replay']:
     assert c in names, c
 rows = t.to_pylist()
-assert set(r['law'] for r in rows) == {'nsmc-smo', 'pid-gyro'}
+assert set(r['controller_name'] for r in rows) == {'nsmc-smo', 'pid-gyro'}
 assert all(0.8 <= r['mass'] < 1.2 for r in rows)
 # every controller flies the same draws
 for r in range(8):
@@ -224,12 +224,13 @@ m = doc['metrics']
 if row['failed']:
     assert doc['error'] and doc['ticks_completed'] < doc['ticks_planned'], doc['error']
 for ch in ['phi', 'theta', 'psi', 'z', 'x', 'y']:
-    for col, key in [('settling_s', 'settling_time_s'), ('overshoot_pct', 'overshoot_pct'), ('rms', 'rms_error'), ('final', 'final_error'), ('max', 'max_error')]:
-        a, b = row[ch + '_' + col], m[ch][key]
-        assert a == b, (ch, col, a, b)
+    for key in m[ch]:
+        a, b = row[ch + '_' + key], m[ch][key]
+        assert a == b, (ch, key, a, b)
 assert row['chattering_u1_u2_per_s'] == m['chattering_u1_u2_per_s']
 assert [row['chattering_u%d_per_s' % k] for k in range(1, 5)] == m['chattering_per_s']
 assert row['seed'] == doc['seed']
+assert (row['controller'], row['observer']) == (doc['controller'], doc['observer'])
 assert doc['config']['plant']['mismatch']['mass'] == row['mass']
 print('failed' if row['failed'] else 'flown')
 "#;
