@@ -2,16 +2,14 @@
 //! tick for the same messages ([`quad_record::channels::Encoder`]'s bytes)
 //! written by
 //!
-//! * Foxglove's SDK (`foxglove` crate, what `flight.mcap` was written with
-//!   before): raw channels on a context with an MCAP sink, zstd level 3
-//!   (its default) and 1;
+//! * Foxglove's SDK (`foxglove` crate): raw channels on a context with an
+//!   MCAP sink, zstd level 3 (its default) and 1;
 //! * the `mcap` crate's writer, zstd level 1;
 //! * quadpipe's own writer ([`quad_record::mcap_file`], what `flight.mcap`
-//!   is written with now, at zstd level -1), zstd levels 1 to -3 and two
-//!   chunk sizes;
+//!   is written with), zstd levels 1 to -7, chunk sizes and 3-D rates;
 //!
-//! and `trajectory.csv`'s row formatting with `std::fmt` (before) and
-//! `zmij` (now).
+//! and `trajectory.csv`'s row formatting with `std::fmt` and with `zmij`
+//! (what `trajectory.csv` is written with).
 //!
 //!     cargo run --release -p quad-record --example log_backends [-- RUNS [SECONDS [NAME]]]
 //!
@@ -150,7 +148,7 @@ fn own(rows: &[Row], file: &Path, level: i32, path_m: &[[f64; 3]], chunk: usize,
     log.finish().expect("finish");
 }
 
-/// `trajectory.csv`'s rows as `std::fmt` wrote them before.
+/// `trajectory.csv`'s rows formatted with `std::fmt`.
 fn csv_std(rows: &[Row], file: &Path) {
     let mut w = BufWriter::with_capacity(1 << 20, std::fs::File::create(file).expect("create"));
     let mut line = String::new();
@@ -169,7 +167,7 @@ fn csv_std(rows: &[Row], file: &Path) {
     w.flush().expect("flush");
 }
 
-/// `trajectory.csv`'s rows as they are written now.
+/// `trajectory.csv`'s rows as [`quad_record::format_row`] writes them.
 fn csv_zmij(rows: &[Row], file: &Path) {
     let mut w = BufWriter::with_capacity(1 << 20, std::fs::File::create(file).expect("create"));
     let mut line = String::new();
@@ -186,11 +184,11 @@ fn cases() -> Vec<(&'static str, Case)> {
     const MIB: usize = 1 << 20;
     const KIB256: usize = 256 << 10;
     vec![
-        ("Foxglove SDK, zstd 3 (before)", Case::Sdk(3)),
+        ("Foxglove SDK, zstd 3 (its default)", Case::Sdk(3)),
         ("Foxglove SDK, zstd 1", Case::Sdk(1)),
         ("mcap crate, zstd 1", Case::Crate(1)),
         ("own writer, zstd 1", Case::Own(1, MIB, 1)),
-        ("own writer, zstd -1 (before)", Case::Own(-1, MIB, 1)),
+        ("own writer, zstd -1", Case::Own(-1, MIB, 1)),
         ("own writer, zstd -2", Case::Own(-2, MIB, 1)),
         ("own writer, zstd -3", Case::Own(-3, MIB, 1)),
         (
@@ -220,8 +218,8 @@ fn cases() -> Vec<(&'static str, Case)> {
             "own, 3-D 1/10, zstd -3, 64 KiB",
             Case::Own(-3, 64 << 10, 10),
         ),
-        ("csv, std::fmt (before)", Case::CsvStd),
-        ("csv, zmij (now)", Case::CsvZmij),
+        ("csv, std::fmt", Case::CsvStd),
+        ("csv, zmij", Case::CsvZmij),
     ]
 }
 

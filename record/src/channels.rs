@@ -1,6 +1,6 @@
 //! The flight's channels ([`Topic`]) and their messages' bytes
 //! ([`Encoder`]): what `flight.mcap` ([`crate::mcap`]) and the live view
-//! ([`crate::live`]) both publish, encoded by the same code so the file and
+//! (`live`) both publish, encoded by the same code so the file and
 //! the live view hold the same messages.
 //!
 //! | topic | schema | what |
@@ -49,15 +49,25 @@ pub enum Streams {
 /// One channel of the flight (the table above), in the order the file declares them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic {
+    /// `/pose`: the true pose in frame `world`.
     Pose,
+    /// `/tf`: `world` -> `body`.
     Tf,
+    /// `/reference_pose`: the reference position, level attitude.
     ReferencePose,
+    /// `/trajectory`: the reference path as a 3-D line.
     Trajectory,
+    /// `/state`: the true state.
     State,
+    /// `/measurement`: what the plant measured.
     Measurement,
+    /// `/estimate`: the observer's estimate.
     Estimate,
+    /// `/command`: the controller's command.
     Command,
+    /// `/reference`: the position reference and its derivatives.
     Reference,
+    /// `/timing`: the tick's hop and compute times (`launch` only).
     Timing,
 }
 
@@ -92,6 +102,7 @@ impl Topic {
         self as usize
     }
 
+    /// Its topic name (`/pose` ...).
     pub fn name(self) -> &'static str {
         match self {
             Topic::Pose => "/pose",
@@ -145,6 +156,12 @@ pub fn quaternion_zyx(phi: f64, theta: f64, psi: f64) -> Quaternion {
     }
 }
 
+/// Ticks kept by a view of `rate_hz` over ticks of `dt_s`: every
+/// `stride`-th (the 3-D channels of `flight.mcap`, the live view).
+pub fn stride(rate_hz: f64, dt_s: f64) -> u64 {
+    (1.0 / (rate_hz * dt_s)).round().max(1.0) as u64
+}
+
 /// Simulated time `t` [s] as MCAP nanoseconds (rounded; `t >= 0`).
 pub(crate) fn nanos(t_s: f64) -> u64 {
     (t_s * 1e9).round() as u64
@@ -181,6 +198,7 @@ pub struct Encoder {
 /// `max_len` long) and returns how many it wrote. `flight.mcap` gives it
 /// room in its open chunk, so a message is encoded in place, never copied.
 pub trait MessageOut {
+    /// Write the message of `topic`, at most `max_len` bytes, with `fill`.
     fn put(&mut self, topic: Topic, max_len: usize, fill: impl FnOnce(&mut [u8]) -> usize);
 
     /// A message already encoded.
@@ -253,6 +271,7 @@ fn pose_in(frame: &str) -> PoseInFrame {
 }
 
 impl Encoder {
+    /// An encoder with its messages' frame names set.
     pub fn new() -> Self {
         Encoder {
             pose: pose_in("world"),
@@ -443,6 +462,15 @@ fn reference(r: &Row) -> [f64; 9] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_stride_keeps_the_asked_rate_and_never_less_than_every_tick() {
+        assert_eq!(stride(100.0, 1e-3), 10);
+        assert_eq!(stride(100.0, 5e-3), 2);
+        assert_eq!(stride(1000.0, 1e-3), 1);
+        assert_eq!(stride(5000.0, 1e-3), 1);
+        assert_eq!(stride(30.0, 1e-3), 33);
+    }
 
     #[test]
     fn every_path_of_the_foxglove_layout_names_a_field_of_its_channel() {

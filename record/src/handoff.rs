@@ -5,10 +5,9 @@
 //!
 //! One wake-up per refill, and none at all while there is room: the
 //! producer makes no system call for the hand-off until the queue is full.
-//! Polling with short sleeps instead (what the tick thread did before) woke
-//! the producer every 50 us on the consumer's core, and at a lower nice
-//! value the consumer lost the core each time: in `sim` the recorder ran
-//! about half of the flight's wall time.
+//! A producer polling with short sleeps instead would wake on the
+//! consumer's core many times a millisecond, and a consumer at a lower nice
+//! value would lose the core each time.
 //!
 //! A consumer that finds the queue empty parks itself for at most its own
 //! time-out ([`Receiver::idle`]); the producer wakes it early once `wake`

@@ -9,29 +9,24 @@
 //! `sim` and `launch` write the same messages on them, and the same flight
 //! gives the same file.
 //!
-//! Why neither Foxglove's SDK (`foxglove` crate, which still serves the
-//! live view) nor the `mcap` crate's writer it is built on: measured side by
-//! side on the same messages (`cargo run --release -p quad-record --example
-//! log_backends`, the flight-log table of docs/performance.md, on a shared machine), the
-//! SDK cost 15-25 us of CPU per tick at its zstd level 3 (about a third less
-//! at level 1: channel and sink lookups, a mutex, its own buffers per
-//! message), the `mcap` crate 8-14 at level 1 (each record in several small
-//! writes through a streaming zstd encoder, each message booked in maps),
-//! all on the recorder thread, while the flight loop itself takes 2-3 us.
+//! Why its own writer ([`crate::mcap_file`]) rather than Foxglove's SDK
+//! (`foxglove` crate) or the `mcap` crate's: on the recorder thread both
+//! cost several times the flight loop's CPU per tick (channel and sink
+//! lookups, a mutex and buffers per message in the SDK; small writes
+//! through a streaming zstd encoder and maps per message in the crate).
 //! [`crate::mcap_file`] has each `quadpipe.v1` message encoded in place in
 //! the open chunk (no copy; the 3-D ones, one tick in ten, are copied once)
-//! and compresses whole chunks on a thread of its own.
+//! and compresses whole chunks on a thread of its own. `cargo run --release
+//! -p quad-record --example log_backends` measures the three side by side
+//! (docs/performance.md, *Cutting the log's CPU*).
 //!
-//! What it costs (instructions per tick of scenario B under callgrind, the
-//! docs/performance.md, *Cutting the log's CPU*): the 3-D channels ([`Topic::SCENE`])
-//! at [`SCENE_RATE_HZ`] rather than every tick, 2.7 k for the encoding on
-//! the log thread and
-//! 8.4 k on the compressing thread at
-//! zstd level [`ZSTD_LEVEL`] in chunks of [`CHUNK_BYTES`] (with [`ZSTD_HASH_LOG`]
-//! and [`ZSTD_MIN_MATCH`]); 700 B/tick in
-//! `sim`, 751-757 in `launch` (with `/timing`). zstd's fast levels are not
-//! monotonic on these records (random mantissas of doubles among
-//! repeated headers): -6 and -7 give larger files than -8 for more CPU.
+//! What keeps it cheap: the 3-D channels ([`Topic::SCENE`]) at
+//! [`SCENE_RATE_HZ`] rather than every tick, and zstd at level
+//! [`ZSTD_LEVEL`] in chunks of [`CHUNK_BYTES`] with a narrow search
+//! ([`ZSTD_HASH_LOG`], [`ZSTD_MIN_MATCH`]); docs/performance.md, *Cutting
+//! the log's CPU*, gives the instructions and bytes per tick. zstd's fast
+//! levels are not monotonic on these records (random mantissas of doubles
+//! among repeated headers): -6 and -7 give larger files than -8 for more CPU.
 //!
 //! Where it runs: on the log thread ([`crate::sink`]: the recorder hands it
 //! each row), never the tick thread, and its compressing thread; both are
@@ -60,16 +55,14 @@ use quad_latency::TickLatencies;
 pub const CHUNK_BYTES: usize = 256 << 10;
 /// The chunks' zstd level (negative: zstd's fast levels; -10 skips ahead
 /// faster than -8 through the random mantissas, where there is nothing to
-/// find). Measured under callgrind on scenario B's chunks against -8 with a
-/// hash log of 11 (docs/performance.md, *Cutting the log's CPU*): 7 % fewer
-/// instructions in `sim` and 12 % in `launch`, for 4 and 10 more B/tick.
+/// find, for a few more bytes a tick: docs/performance.md, *Cutting the
+/// log's CPU*).
 pub const ZSTD_LEVEL: i32 = -10;
 /// zstd's hash table at [`ZSTD_LEVEL`]: `2^12` entries, and matches of at
 /// least [`ZSTD_MIN_MATCH`] bytes (`Writer::narrow_search`): records of
 /// doubles have few long matches (headers, keys) among random mantissas,
-/// where this narrower search finds the same ones for less (docs/performance.md,
-/// *Scheduling the record*: about a fifth less compression time than the
-/// level's own search at -8, for 0.7 % more bytes).
+/// where this narrower search finds the same ones in less compression
+/// time, for slightly more bytes (docs/performance.md, *Scheduling the record*).
 pub const ZSTD_HASH_LOG: u32 = 12;
 /// See [`ZSTD_HASH_LOG`].
 pub const ZSTD_MIN_MATCH: u32 = 5;
@@ -144,7 +137,7 @@ impl McapLog {
         dt_s: f64,
     ) -> io::Result<Self> {
         let mut log = Self::with_level(path, streams, path_m, ZSTD_LEVEL, CHUNK_BYTES)?;
-        log.scene_stride = crate::live::stride(SCENE_RATE_HZ, dt_s);
+        log.scene_stride = crate::channels::stride(SCENE_RATE_HZ, dt_s);
         if let Some(c) = &mut log.channels {
             c.writer.narrow_search(ZSTD_HASH_LOG, ZSTD_MIN_MATCH)?;
         }

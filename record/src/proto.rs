@@ -29,7 +29,9 @@ pub const FILE: &str = "quadpipe/v1/flight.proto";
 /// The protobuf type of a message's values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// `double` fields.
     F64,
+    /// `uint64` fields.
     U64,
 }
 
@@ -38,7 +40,9 @@ pub enum Kind {
 pub struct MessageDef {
     /// Name in [`PACKAGE`].
     pub name: &'static str,
+    /// Its comment in the `.proto` file.
     pub doc: &'static str,
+    /// The type of its fields.
     pub kind: Kind,
     /// Field names, numbered from 2.
     pub fields: &'static [&'static str],

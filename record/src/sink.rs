@@ -2,7 +2,7 @@
 //! thread only hands the row, as plain data, to the **recorder thread**
 //! through a bounded lock-free single-producer queue ([`crate::handoff`],
 //! [`QUEUE_LEN`] entries); the recorder formats `trajectory.csv` (1 MiB
-//! buffer), serves the live view ([`super::live`]), keeps the incremental
+//! buffer), serves the live view (`live`, with the `live` feature), keeps the incremental
 //! metrics ([`quad_flight::metrics::Accumulator`]) and the bounded plot
 //! series ([`Decimated`]), and hands each row on, through a second such
 //! queue, to the **log thread**, which encodes `flight.mcap`
@@ -11,8 +11,8 @@
 //!
 //! Why the log has a thread of its own: the CSV's formatting and the log's
 //! encoding and compression are each about as much work as the flight's
-//! step, so on one thread the log made the recorder the slowest stage;
-//! apart, the work spreads over both cores (docs/performance.md, *Scheduling the record*).
+//! step, so on one thread with the log the recorder would be the slowest
+//! stage; apart, the work spreads over both cores (docs/performance.md, *Scheduling the record*).
 //!
 //! Lossless: when the queue is full the tick thread waits for room (a short
 //! spin, then it parks until the recorder has freed [`REFILL`] entries and
@@ -28,8 +28,8 @@
 //! pins itself, `SCHED_OTHER` at nice [`RECORDER_NICE`], below the tick
 //! thread) or at the first row (`sim`, `compare`: no real-time tick to
 //! protect, so at the caller's priority, where the scheduler shares both
-//! cores fairly; at nice 10 the recorder lost its core to each wake-up of
-//! the tick thread). The log thread and the compressing thread are started
+//! cores fairly; at nice 10 the recorder would lose its core to each
+//! wake-up of the tick thread). The log thread and the compressing thread are started
 //! by the recorder, so they inherit its priority and CPU mask.
 //!
 //! The same record, the same bytes: `sim` and `launch` push the same rows
@@ -42,6 +42,7 @@ use std::time::Duration;
 
 use super::csv::{format_row, header};
 use super::handoff::{self, Receiver, Sender};
+#[cfg(feature = "live")]
 use super::live::LiveView;
 use super::mcap::{McapLog, Streams};
 use super::Decimated;
@@ -78,6 +79,7 @@ const PATH_POINTS: usize = 4000;
 pub struct Finished {
     /// Rows recorded.
     pub ticks: u64,
+    /// The flight's metrics (`metrics.json`).
     pub metrics: Metrics,
     /// A bounded, evenly decimated copy of the rows for the figures.
     pub plot_rows: Vec<Row>,
@@ -125,6 +127,7 @@ struct Core {
     /// The log thread, or why it could not start (reported at the end).
     log: Option<io::Result<LogThread>>,
     /// The live view, when asked for.
+    #[cfg(feature = "live")]
     live: Option<LiveView>,
     /// Control period [s] (the time of a tick's latencies).
     dt_s: f64,
@@ -143,11 +146,14 @@ impl Core {
         }
         match e {
             Entry::Row(r) => self.push_row(r),
+            #[cfg(feature = "live")]
             Entry::Latencies(tick, l) => {
                 if let Some(v) = &mut self.live {
                     v.push_latencies(*tick, quad_common::tick_time(*tick, self.dt_s), l);
                 }
             }
+            #[cfg(not(feature = "live"))]
+            Entry::Latencies(..) => {}
         }
     }
 
@@ -159,6 +165,7 @@ impl Core {
                 self.error = Some(e);
             }
         }
+        #[cfg(feature = "live")]
         if let Some(v) = &mut self.live {
             v.push(r);
         }
@@ -178,6 +185,7 @@ impl Core {
             (None, Some(m)) => m.finish(),
             (None, None) => Ok(()),
         };
+        #[cfg(feature = "live")]
         if let Some(v) = &mut self.live {
             v.finish();
         }
@@ -341,6 +349,7 @@ impl FlightRecord {
                 plot: Decimated::new(),
                 mcap: None,
                 log: None,
+                #[cfg(feature = "live")]
                 live: None,
                 dt_s,
                 ticks: 0,
@@ -375,6 +384,7 @@ impl FlightRecord {
 
     /// Also serve the flight on `view` while it runs. Before
     /// [`FlightRecord::start`] only.
+    #[cfg(feature = "live")]
     pub fn with_live(mut self, view: LiveView) -> Self {
         if let State::Ready(core) = &mut self.state {
             self.timing |= view.has_timing();
@@ -441,6 +451,7 @@ impl FlightRecord {
         self.len
     }
 
+    /// Whether no row was recorded yet.
     pub fn is_empty(&self) -> bool {
         self.len == 0
     }

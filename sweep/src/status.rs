@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::parts::{self, PartsError, PARTS, PARTS_INFO};
-use crate::spec::Spec;
+use crate::spec::{Spec, SpecError};
 use crate::table;
 use crate::SweepInfo;
 
@@ -82,8 +82,24 @@ pub enum StatusError {
     Counts { dir: PathBuf, a: u64, b: u64 },
     #[error(transparent)]
     Parts(#[from] PartsError),
-    #[error("{}: spec: {msg}", path.display())]
-    Spec { path: PathBuf, msg: String },
+    /// The spec a shard's `parts/info.json` holds is not TOML.
+    #[error("{}: spec: {source}", path.display())]
+    SpecToml {
+        /// The `info.json`.
+        path: PathBuf,
+        /// What the TOML parser said.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// The spec a shard's `parts/info.json` holds is refused.
+    #[error("{}: spec: {source}", path.display())]
+    Spec {
+        /// The `info.json`.
+        path: PathBuf,
+        /// Why the spec is refused.
+        #[source]
+        source: SpecError,
+    },
 }
 
 /// `shard-IIII-of-NNNN` → (I, N).
@@ -153,15 +169,17 @@ fn shard_state(dir: &Path) -> Result<ShardState, StatusError> {
         });
     }
     let info: SweepInfo = parts::read_info(&info_path)?;
-    let spec = info
+    let table = info
         .spec_toml
         .parse::<toml::Table>()
-        .map_err(|e| e.to_string())
-        .and_then(|t| Spec::from_table(t).map_err(|e| e.to_string()))
-        .map_err(|msg| StatusError::Spec {
+        .map_err(|source| StatusError::SpecToml {
             path: info_path.clone(),
-            msg,
+            source,
         })?;
+    let spec = Spec::from_table(table).map_err(|source| StatusError::Spec {
+        path: info_path.clone(),
+        source,
+    })?;
     let per_run = (spec.scenarios.len() * spec.variants.len()).max(1) as u64;
     let mut rows = 0;
     let rd = std::fs::read_dir(&pdir).map_err(|source| StatusError::Read {
