@@ -23,6 +23,7 @@ pub const PALETTE: [RGBColor; 10] = [
     RGBColor(0x7f, 0x7f, 0x7f),
     RGBColor(0xbc, 0xbd, 0x22),
 ];
+/// The reference's colour.
 pub const REF_COLOR: RGBColor = RGBColor(0, 0, 0);
 
 /// One line of a panel.

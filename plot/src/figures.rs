@@ -25,7 +25,9 @@ const TIME: &str = "time t [s]";
 pub struct Run<'a> {
     /// Its name in an overlay's legend (`nsmc + smo`).
     pub legend: &'a str,
+    /// Its rows (decimated: [`quad_record::Decimated`]).
     pub rows: &'a [Row],
+    /// Its lines' colour.
     pub color: RGBColor,
 }
 

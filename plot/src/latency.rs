@@ -17,13 +17,16 @@ use super::draw::{err, write_both, write_figure, Backend, DrawFail, Panel, Serie
 
 pub use quad_latency::hlog::{for_each_interval, LoggedInterval};
 
-/// Tick start jitter of one logged interval [µs].
+/// Tick start jitter of one logged interval \[µs\].
 #[derive(Debug, Clone, Copy)]
 pub struct JitterInterval {
-    /// Start relative to the log's first interval [s].
+    /// Start relative to the log's first interval \[s\].
     pub start_s: f64,
+    /// The median start jitter \[µs\].
     pub p50_us: f64,
+    /// Its 99th percentile \[µs\].
     pub p99_us: f64,
+    /// Its largest value \[µs\].
     pub max_us: f64,
 }
 

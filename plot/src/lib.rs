@@ -10,6 +10,8 @@
 //! * [`latency`]: the HLOG reader and the latency figures;
 //! * [`sweep`]: the figures of a sweep (distributions, success against each drawn parameter).
 
+#![warn(missing_docs)]
+
 pub mod draw;
 pub mod figures;
 pub mod font;
@@ -36,20 +38,29 @@ pub enum PlotError {
         "no usable TrueType font for the plots: install fonts-dejavu-core (apt-get install fonts-dejavu-core) or set QUAD_PLOT_FONT=/path/to/font.ttf; looked at {}",
         tried.join(", ")
     )]
-    Font { tried: Vec<String> },
+    Font {
+        /// The paths tried.
+        tried: Vec<String>,
+    },
     /// The drawing backend failed on `figure` (its title) while writing `path`.
     #[error("drawing {figure} into {}: {source}", path.display())]
     Draw {
+        /// The file being written.
         path: PathBuf,
+        /// The figure's title.
         figure: String,
+        /// What the backend said.
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
     /// Reading `trajectory.csv` or `latency.hlog`, or creating the folder of the figures.
     #[error("{what} {}: {source}", path.display())]
     Io {
+        /// `reading` or `creating`.
         what: &'static str,
+        /// The file or folder.
         path: PathBuf,
+        /// What failed.
         #[source]
         source: std::io::Error,
     },

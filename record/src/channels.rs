@@ -14,11 +14,11 @@
 //! | `/estimate` | `quadpipe.v1.Estimate` | the observer's estimate (eq 7, 8) |
 //! | `/command` | `quadpipe.v1.Command` | `u_k`, `Omega` (eq 2), desired angles (eq 20), sliding variables |
 //! | `/reference` | `quadpipe.v1.Reference` | position reference and its derivatives |
-//! | `/timing` | `quadpipe.v1.TickTiming` | `launch` only: the tick's hop and compute times [ns] |
+//! | `/timing` | `quadpipe.v1.TickTiming` | `launch` only: the tick's hop and compute times \[ns\] |
 //!
 //! The `foxglove.*` schemas are the SDK's own descriptors; the
 //! `quadpipe.v1.*` ones are [`crate::proto`]'s explicit, versioned schema.
-//! Every message is stamped with the simulated time `t_k` [ns].
+//! Every message is stamped with the simulated time `t_k` \[ns\].
 //!
 //! Orientation: the state's Euler angles are Z-Y-X (yaw `psi`, pitch
 //! `theta`, roll `phi`), body to world with `z` up: the body's thrust axis in
@@ -142,7 +142,7 @@ impl Topic {
     }
 }
 
-/// Unit quaternion of the Z-Y-X Euler angles `(phi, theta, psi)` [rad]:
+/// Unit quaternion of the Z-Y-X Euler angles `(phi, theta, psi)` \[rad\]:
 /// `qz(psi) qy(theta) qx(phi)`, the rotation body -> world of eq (4).
 pub fn quaternion_zyx(phi: f64, theta: f64, psi: f64) -> Quaternion {
     let (sr, cr) = (0.5 * phi).sin_cos();

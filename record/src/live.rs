@@ -12,7 +12,7 @@
 //!   dropped when full). A slow or stalled client loses only its own
 //!   messages; a client that stops reading altogether is disconnected once
 //!   its queue of time messages is full.
-//! * The server ([`server`]) runs on its own one-worker tokio runtime
+//! * The server (`server`) runs on its own one-worker tokio runtime
 //!   (`live` thread, at the recorder's lowered priority), not on the tick
 //!   thread.
 //! * It advertises only what it sends: `/timing` with the tick's latencies
@@ -41,9 +41,9 @@ use server::Server;
 
 /// Where `--live` serves without an address.
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
-/// Served ticks per second of simulated time [Hz] without `--live-rate`.
+/// Served ticks per second of simulated time \[Hz\] without `--live-rate`.
 pub const DEFAULT_RATE_HZ: f64 = 100.0;
-/// How long the end of a `wait` view waits for its clients to leave [s].
+/// How long the end of a `wait` view waits for its clients to leave \[s\].
 pub const LINGER_S: u64 = 10;
 /// Messages each client's queue holds before the oldest are dropped.
 pub const BACKLOG: usize = 1024;
@@ -57,7 +57,7 @@ pub const SUBPROTOCOL: &str = "foxglove.sdk.v1";
 pub struct LiveOptions {
     /// Address to listen on (port 0: any free port, see [`LiveView::addr`]).
     pub addr: SocketAddr,
-    /// Served ticks per second of simulated time [Hz].
+    /// Served ticks per second of simulated time \[Hz\].
     pub rate_hz: f64,
     /// Hold the first tick until a client subscribes, and the end until the clients leave.
     pub wait: bool,
@@ -130,7 +130,7 @@ pub struct LiveView {
 
 impl LiveView {
     /// Serve the channels of `streams` at `opts.addr`, for ticks of `dt_s`
-    /// [s] along the reference path `path_m` [m] (none: no `/trajectory`).
+    /// \[s\] along the reference path `path_m` \[m\] (none: no `/trajectory`).
     pub fn start(
         opts: &LiveOptions,
         streams: Streams,

@@ -1,6 +1,6 @@
 //! `flight.mcap`: the flight as an MCAP log in the field's own encoding,
 //! written by [`crate::mcap_file`]: protobuf messages in zstd-compressed
-//! chunks, stamped with the simulated time `t_k` [ns] as log and publish
+//! chunks, stamped with the simulated time `t_k` \[ns\] as log and publish
 //! time. Foxglove opens it with no setup. The channels, their schemas and
 //! the messages' bytes are [`crate::channels`]' (the live view serves the
 //! same bytes); the reference path is logged once on `/trajectory` at t = 0.
@@ -50,7 +50,7 @@ use crate::mcap_file::Writer;
 use quad_flight::Row;
 use quad_latency::TickLatencies;
 
-/// Target size of one chunk, before compression [bytes]. Foxglove and the
+/// Target size of one chunk, before compression \[bytes\]. Foxglove and the
 /// MCAP readers load one chunk at a time; larger chunks compress better.
 pub const CHUNK_BYTES: usize = 256 << 10;
 /// The chunks' zstd level (negative: zstd's fast levels; -10 skips ahead
@@ -67,7 +67,7 @@ pub const ZSTD_HASH_LOG: u32 = 12;
 /// See [`ZSTD_HASH_LOG`].
 pub const ZSTD_MIN_MATCH: u32 = 5;
 /// `/pose`, `/tf` and `/reference_pose` ([`Topic::SCENE`], the 3-D view's
-/// channels) are written for the ticks at this rate of simulated time [Hz]
+/// channels) are written for the ticks at this rate of simulated time \[Hz\]
 /// (every 10th tick at `dt = 1 ms`; every tick if `dt` is longer), the
 /// live view's default rate: what the 3-D panel draws, while the values
 /// they show are on `/state` and `/reference` at every tick.
@@ -127,8 +127,8 @@ pub struct McapLog {
 }
 
 impl McapLog {
-    /// Create `path` for a flight of control period `dt_s` [s], declare its
-    /// channels and log the reference path `path_m` (points in `world` [m])
+    /// Create `path` for a flight of control period `dt_s` \[s\], declare its
+    /// channels and log the reference path `path_m` (points in `world` \[m\])
     /// on `/trajectory` at t = 0.
     pub fn create(
         path: &Path,
@@ -217,7 +217,7 @@ impl McapLog {
         }
     }
 
-    /// Write tick `tick`'s hop and compute times at `t_s` [s] (`launch`); a
+    /// Write tick `tick`'s hop and compute times at `t_s` \[s\] (`launch`); a
     /// log without the timing channel ignores them.
     pub fn push_latencies(&mut self, tick: u64, t_s: f64, l: &TickLatencies) {
         if let Some(c) = &mut self.channels {

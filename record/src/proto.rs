@@ -148,7 +148,7 @@ const MAX_VALUES: usize = 2046;
 /// The most bytes `tick` takes as field 1: a key and a varint of at most 10 bytes.
 const TICK_ROOM: usize = 11;
 
-/// The most bytes a message of `n` doubles takes: `tick` ([`TICK_ROOM`]),
+/// The most bytes a message of `n` doubles takes: `tick` (`TICK_ROOM`),
 /// then per value a key of at most 2 bytes (field numbers below 2048) and 8.
 pub const fn f64_message_len(n: usize) -> usize {
     TICK_ROOM + 10 * n

@@ -1,6 +1,6 @@
 //! [`FlightRecord`]: where `sim` and `launch` put each tick's row. The tick
 //! thread only hands the row, as plain data, to the **recorder thread**
-//! through a bounded lock-free single-producer queue ([`crate::handoff`],
+//! through a bounded lock-free single-producer queue (`handoff`,
 //! [`QUEUE_LEN`] entries); the recorder formats `trajectory.csv` (1 MiB
 //! buffer), serves the live view (`live`, with the `live` feature), keeps the incremental
 //! metrics ([`quad_flight::metrics::Accumulator`]) and the bounded plot
@@ -15,7 +15,7 @@
 //! stage; apart, the work spreads over both cores (docs/performance.md, *Scheduling the record*).
 //!
 //! Lossless: when the queue is full the tick thread waits for room (a short
-//! spin, then it parks until the recorder has freed [`REFILL`] entries and
+//! spin, then it parks until the recorder has freed `REFILL` entries and
 //! wakes it) and counts the push as a *record wait*
 //! ([`FlightRecord::record_waits`], `record_waits` in `latency.json`); a row
 //! is never dropped. The recorder waits for the log thread the same way. A
@@ -315,7 +315,7 @@ pub(crate) fn lower_priority(core: Option<usize>) {
     }
 }
 
-/// The reference path of `cfg` as points [m], at most [`PATH_POINTS`],
+/// The reference path of `cfg` as points \[m\], at most `PATH_POINTS`,
 /// evenly spaced in time over the flight (both ends included).
 pub fn reference_path(cfg: &FlightConfig) -> Vec<[f64; 3]> {
     let duration_s = cfg.ticks() as f64 * cfg.dt_s;

@@ -19,6 +19,7 @@ use crate::spec::{Dist, Param, Spec, SpecError};
 /// What run `index` drew.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Draw {
+    /// The run's index in the sweep.
     pub index: u64,
     /// The flight's seed (`--seed`).
     pub seed: u64,
@@ -111,12 +112,21 @@ fn num(v: &toml::Value) -> Option<f64> {
 /// fit the config: refused input).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ApplyError {
+    /// A relative parameter's key holds no number.
     #[error("`{0}` is not a number, so it cannot be relative")]
     NotNumber(String),
+    /// An indexed parameter's array is shorter than its index.
     #[error("`{key}` has no element {index}")]
-    NoElement { key: String, index: usize },
+    NoElement {
+        /// The config key.
+        key: String,
+        /// The parameter's `index`.
+        index: usize,
+    },
+    /// An indexed parameter's key holds no array.
     #[error("`{0}` is not an array, so `index` does not apply")]
     NotArray(String),
+    /// A relative parameter's key is not in the scenario's config.
     #[error("`{0}` has no value to be relative to")]
     NoBase(String),
 }

@@ -27,12 +27,16 @@ pub enum SweepError {
     /// Writing `runs.parquet` (the error names it).
     #[error(transparent)]
     Table(#[from] TableError),
+    /// Writing one of the sweep's files.
     #[error("writing {}: {source}", path.display())]
     Write {
+        /// The file.
         path: PathBuf,
+        /// Why it could not be written.
         #[source]
         source: std::io::Error,
     },
+    /// `sweep.json` could not be encoded.
     #[error("sweep.json: {0}")]
     Json(#[source] serde_json::Error),
     /// The worker threads of the in-process flights could not be started.

@@ -18,6 +18,8 @@
 //! sweep.json}`, and `merge` turns the shards into exactly the files of the
 //! unsharded sweep.
 
+#![warn(missing_docs)]
+
 pub mod build;
 pub mod draw;
 pub mod error;
@@ -42,11 +44,14 @@ use spec::{Spec, SpecError};
 /// `DIR/sweep.json`: what produced a `runs.parquet`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SweepInfo {
+    /// The spec's hash ([`Spec::hash`]): shards of two specs do not merge.
     pub spec_hash: String,
     /// The tool and its build ([`table::tool_version`]): shards of two
     /// builds do not merge.
     pub version: String,
+    /// This shard's index, from 0.
     pub shard_index: u64,
+    /// The number of shards of the sweep (1: a whole sweep).
     pub shard_count: u64,
     /// The spec as flown (TOML), so that `merge` can summarise without it.
     pub spec_toml: String,
@@ -94,7 +99,9 @@ pub fn shard_dir(out: &Path, sh: shard::Shard) -> PathBuf {
 /// What [`write_tables`] wrote.
 #[derive(Debug, Clone)]
 pub struct Written {
+    /// `runs.parquet`.
     pub parquet: PathBuf,
+    /// `sweep.json`.
     pub info: PathBuf,
     /// `summary.md` and its text, for a whole sweep (not for a shard).
     pub summary: Option<(PathBuf, String)>,

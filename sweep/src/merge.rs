@@ -13,61 +13,95 @@ use crate::SweepInfo;
 /// Why shards cannot be merged.
 #[derive(Debug, thiserror::Error)]
 pub enum MergeError {
+    /// A folder or file could not be read.
     #[error("merge: {}: {source}", path.display())]
     Read {
+        /// The folder or file.
         path: PathBuf,
+        /// Why it could not be read.
         #[source]
         source: std::io::Error,
     },
+    /// A folder given is neither a shard nor a folder of shards.
     #[error("merge: {} has no sweep.json and no shard-* folder", .0.display())]
     NoShards(PathBuf),
+    /// A shard's `sweep.json` is not what a sweep writes.
     #[error("merge: {}: {source}", path.display())]
     Info {
+        /// The `sweep.json`.
         path: PathBuf,
+        /// What the JSON parser said.
         #[source]
         source: serde_json::Error,
     },
     /// A shard's `runs.parquet` (the error names it).
     #[error("merge: {0}")]
     Table(#[from] TableError),
+    /// Two shards of different specs or builds.
     #[error("merge: {} has {what} {this} but {} has {first}: shards of different sweeps", dir.display(), first_dir.display())]
     Mismatch {
+        /// The shard that differs.
         dir: PathBuf,
+        /// The first shard.
         first_dir: PathBuf,
+        /// What differs (`spec hash`, `version`).
         what: &'static str,
+        /// Its value in `dir`.
         this: String,
+        /// Its value in `first_dir`.
         first: String,
     },
+    /// A shard whose `runs.parquet` is not the one its `sweep.json` describes.
     #[error("merge: {}: runs.parquet and sweep.json disagree on the spec hash or version", .0.display())]
     Disagree(PathBuf),
+    /// Shards of sweeps cut into different numbers of shards.
     #[error("merge: {} is a shard of {count} but {} of {first_count}", dir.display(), first_dir.display())]
     Count {
+        /// The shard that differs.
         dir: PathBuf,
+        /// Its number of shards.
         count: u64,
+        /// The first shard.
         first_dir: PathBuf,
+        /// The first shard's number of shards.
         first_count: u64,
     },
+    /// A shard missing or given more than once.
     #[error(
         "merge: shard {index}/{count} given {times} times (need each of the {count} shards once)"
     )]
     Shard {
+        /// The shard's index.
         index: u64,
+        /// The number of shards.
         count: u64,
+        /// How many times it was given.
         times: usize,
     },
     /// Some shards of the sweep folder are not done (a task failed, or runs still).
     #[error(
         "merge: a sweep of {count} shards, not done: {not_done} (see `orchestrator sweep-status`)"
     )]
-    Incomplete { count: u64, not_done: String },
+    Incomplete {
+        /// The number of shards.
+        count: u64,
+        /// The shards not done ([`crate::status::Status::not_done`]).
+        not_done: String,
+    },
+    /// `--sweep-id` given, and a shard of another sweep.
     #[error("merge: {} has sweep id {theirs:?}, expected {ours:?}: a shard of another sweep", dir.display())]
     SweepId {
+        /// The shard.
         dir: PathBuf,
+        /// Its sweep id.
         theirs: Option<String>,
+        /// The one asked for.
         ours: String,
     },
+    /// The spec in the shards' `sweep.json` is refused.
     #[error("merge: spec in sweep.json: {0}")]
     Spec(#[source] SpecError),
+    /// The spec in the shards' `sweep.json` does not hash to its `spec_hash`.
     #[error("merge: the spec in sweep.json does not match its hash (written by another version?)")]
     Hash,
 }
@@ -75,11 +109,13 @@ pub enum MergeError {
 /// The shards of one sweep, read back.
 #[derive(Debug)]
 pub struct Merged {
+    /// The sweep's spec.
     pub spec: Spec,
     /// The merged sweep's `sweep.json` (shard 0 of 1).
     pub info: SweepInfo,
     /// Every row, in the order of the unsharded sweep.
     pub rows: Vec<RunRow>,
+    /// The number of shards merged.
     pub shards: usize,
 }
 

@@ -34,44 +34,74 @@ pub const PARTS_INFO: &str = "info.json";
 /// Why a shard's parts could not be written or resumed.
 #[derive(Debug, thiserror::Error)]
 pub enum PartsError {
+    /// The folder holds the parts of a sweep, and `--resume` was not given.
     #[error("{}: an interrupted sweep is there ({PARTS}/): add --resume to finish it, or remove the folder", .0.display())]
     Interrupted(PathBuf),
+    /// `--resume` on the parts of another sweep.
     #[error("--resume: {}: {what} is `{theirs}` but this sweep's is `{ours}`: not the same sweep", path.display())]
     Mismatch {
+        /// The parts' `info.json`.
         path: PathBuf,
+        /// What differs (spec hash, build, shard).
         what: &'static str,
+        /// Its value on disk.
         theirs: String,
+        /// This sweep's.
         ours: String,
     },
+    /// A part holding a run with too few or too many rows.
     #[error("--resume: {}: run {run} has {rows} rows, expected {expected}", path.display())]
     Rows {
+        /// The part.
         path: PathBuf,
+        /// The run.
         run: u64,
+        /// Its rows in the part.
         rows: usize,
+        /// One per scenario and controller.
         expected: u64,
     },
+    /// A run in two parts.
     #[error("--resume: {}: run {run} is also in an earlier part", path.display())]
-    Twice { path: PathBuf, run: u64 },
+    Twice {
+        /// The later part.
+        path: PathBuf,
+        /// The run.
+        run: u64,
+    },
+    /// A part holding a run of another shard.
     #[error("--resume: {}: run {run} is not a run of shard {index}/{count}", path.display())]
     NotOurs {
+        /// The part.
         path: PathBuf,
+        /// The run.
         run: u64,
+        /// This shard's index.
         index: u64,
+        /// The number of shards.
         count: u64,
     },
+    /// Reading or writing the parts.
     #[error("{op} {}: {source}", path.display())]
     Io {
+        /// `reading`, `writing` ...
         op: &'static str,
+        /// The file or folder.
         path: PathBuf,
+        /// What failed.
         #[source]
         source: std::io::Error,
     },
+    /// The parts' `info.json` is not what a sweep writes.
     #[error("{}: {source}", path.display())]
     Json {
+        /// The `info.json`.
         path: PathBuf,
+        /// What the JSON parser said.
         #[source]
         source: serde_json::Error,
     },
+    /// A part could not be written or read.
     #[error(transparent)]
     Table(#[from] TableError),
 }

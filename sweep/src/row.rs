@@ -9,7 +9,9 @@ use crate::spec::Success;
 /// A (run, scenario, controller) result.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunRow {
+    /// The run's index in the sweep.
     pub run: u64,
+    /// The scenario flown.
     pub scenario: Scenario,
     /// The controller's name in the spec (`nsmc-smo`, `nsmc-smo-linear`).
     pub controller_name: String,
@@ -21,14 +23,18 @@ pub struct RunRow {
     pub seed: u64,
     /// The drawn values, in spec order (a factor when the parameter is relative).
     pub params: Vec<toml::Value>,
+    /// Whether the flight stopped before its end (diverged, or its config was refused).
     pub failed: bool,
     /// First tick that did not complete.
     pub fail_tick: Option<u64>,
-    /// Its time [s].
+    /// Its time \[s\].
     pub fail_time_s: Option<f64>,
+    /// Why it stopped.
     pub fail_reason: Option<String>,
-    /// [`METRICS`] in order; `None` where a metric does not apply or is undefined.
+    /// The columns of [`metric_names`] in order; `None` where a metric does
+    /// not apply or is undefined.
     pub metrics: Vec<Option<f64>>,
+    /// Whether the run met the spec's success criterion ([`RunRow::judge`]).
     pub success: bool,
     /// `orchestrator sim ...` that flies this row again.
     pub replay: String,
@@ -47,7 +53,7 @@ const CHANNELS: [&str; 6] = ["phi", "theta", "psi", "z", "x", "y"];
 
 /// Names of the metric columns, in order, in `metrics.json`'s words: per
 /// channel (phi, theta, psi in rad; z, x, y in m) the 2 % settling time
-/// [s], overshoot [%], RMS, final and max error (`phi_settling_time_s` ...
+/// \[s\], overshoot [%], RMS, final and max error (`phi_settling_time_s` ...
 /// `y_max_error`); chattering per input [N/s] (`chattering_u1_per_s` ...,
 /// `chattering_u1_u2_per_s`); then the summary figures of `compare`:
 /// `settling_time_s` (the later of roll and pitch settling),
@@ -67,11 +73,11 @@ pub fn metric_names() -> Vec<String> {
     v
 }
 
-/// The later of roll and pitch settling [s] (regulation's success).
+/// The later of roll and pitch settling \[s\] (regulation's success).
 pub const SETTLING: &str = "settling_time_s";
-/// The RMS position error [m] (tracking's success).
+/// The RMS position error \[m\] (tracking's success).
 pub const POS_RMS: &str = "pos_rms_error_m";
-/// The final position error [m].
+/// The final position error \[m\].
 pub const POS_FINAL: &str = "pos_final_error_m";
 
 /// Index of a metric column by name.

@@ -25,11 +25,14 @@ pub struct MetricsOnly {
 }
 
 impl MetricsOnly {
+    /// The metrics of a flight of control period `dt_s` \[s\].
     pub fn new(dt_s: f64) -> Self {
         MetricsOnly {
             acc: Accumulator::new(dt_s),
         }
     }
+
+    /// The metrics of the rows pushed so far.
     pub fn finish(&self) -> Metrics {
         self.acc.finish()
     }
@@ -45,7 +48,9 @@ impl RowSink for MetricsOnly {
 /// The spec made ready to fly: each scenario's base config table (its
 /// defaults with the spec's fixed `set`), on which relative draws act.
 pub struct Plan {
+    /// The spec.
     pub spec: Spec,
+    /// Each scenario's base config table, in spec order.
     pub bases: Vec<(Scenario, toml::Table)>,
 }
 
@@ -228,7 +233,9 @@ fn shell_word(w: &str) -> String {
 /// A flight's config could not be built.
 #[derive(Debug)]
 pub enum RunConfigError {
+    /// A drawn value does not fit its key.
     Spec(SpecError),
+    /// The config built from the draws is refused.
     Load(config::LoadError),
 }
 
@@ -244,7 +251,10 @@ impl std::fmt::Display for RunConfigError {
 /// How the flights fly.
 pub enum Mode<'a> {
     /// In process, on `threads` worker threads (`None`: one per core).
-    InProcess { threads: Option<usize> },
+    InProcess {
+        /// Worker threads (`None`: one per core).
+        threads: Option<usize>,
+    },
     /// Through the multi-process pipeline, one flight at a time.
     #[cfg(feature = "pipeline")]
     Pipeline(&'a quad_pipeline::StageCommands),

@@ -17,16 +17,22 @@ use std::collections::HashMap;
 /// Where the shard came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Source {
+    /// `--shard I/N`.
     Flag,
+    /// A Slurm job array.
     Slurm,
+    /// A Kubernetes Indexed Job.
     Kubernetes,
+    /// A HyperQueue task array.
     HyperQueue,
+    /// An AWS Batch array job.
     AwsBatch,
     /// Not sharded.
     None,
 }
 
 impl Source {
+    /// The source as the sweep's first line names it.
     pub fn describe(self) -> &'static str {
         match self {
             Source::Flag => "--shard",
@@ -42,12 +48,16 @@ impl Source {
 /// Runs with `run % count == index`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
+    /// This shard's index, from 0.
     pub index: u64,
+    /// The number of shards.
     pub count: u64,
+    /// Where `index` and `count` came from.
     pub source: Source,
 }
 
 impl Shard {
+    /// The whole sweep, not sharded.
     pub const WHOLE: Shard = Shard {
         index: 0,
         count: 1,
@@ -64,37 +74,61 @@ impl Shard {
 /// line naming the flag or variable.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum ShardError {
+    /// `--shard` that is not `I/N` with `0 <= I < N`.
     #[error("--shard `{0}`: expected I/N with 0 <= I < N")]
     Flag(String),
+    /// `--shards 0`.
     #[error("--shards must be at least 1")]
     ZeroShards,
     /// A scheduler variable that is not a non-negative integer.
     #[error("{name}=`{value}` is not a non-negative integer")]
     Var {
+        /// The variable.
         name: &'static str,
+        /// Its value.
         value: String,
+        /// Why it is not one.
         #[source]
         source: std::num::ParseIntError,
     },
     /// A scheduler gives an index but not the number of shards.
     #[error("{0} is set: give the number of shards with --shards N")]
     NeedShards(&'static str),
+    /// A Slurm task id below the array's first.
     #[error("SLURM_ARRAY_TASK_ID is below SLURM_ARRAY_TASK_MIN")]
     SlurmBelowMin,
     /// An array that is not `MIN-MAX:STEP` (e.g. `--array=1,2,7`): its
     /// task ids do not number the shards.
     #[error("SLURM_ARRAY_TASK_ID={id} is not SLURM_ARRAY_TASK_MIN={min} plus a multiple of SLURM_ARRAY_TASK_STEP={step}: use --array=MIN-MAX[:STEP]")]
-    SlurmStep { id: u64, min: u64, step: u64 },
+    SlurmStep {
+        /// `SLURM_ARRAY_TASK_ID`.
+        id: u64,
+        /// `SLURM_ARRAY_TASK_MIN`.
+        min: u64,
+        /// `SLURM_ARRAY_TASK_STEP`.
+        step: u64,
+    },
+    /// `--shards N` without a scheduler's index.
     #[error(
         "--shards {0} without a scheduler index (SLURM_ARRAY_TASK_ID, JOB_COMPLETION_INDEX, HQ_TASK_ID, AWS_BATCH_JOB_ARRAY_INDEX): use --shard I/N"
     )]
     NoIndex(u64),
+    /// `--shards N` and a scheduler's count that differ.
     #[error("--shards {shards} disagrees with the scheduler's count {count}")]
-    Disagree { shards: u64, count: u64 },
+    Disagree {
+        /// `--shards`.
+        shards: u64,
+        /// The scheduler's.
+        count: u64,
+    },
+    /// An index not below the number of shards.
     #[error("{}: index {index} is not below the count {count}", from.describe())]
     OutOfRange {
+        /// Where the index came from.
         from: Source,
+        /// The index.
         index: u64,
+        /// The number of shards.
         count: u64,
     },
 }

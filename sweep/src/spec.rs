@@ -2,9 +2,9 @@
 //! controllers, the number of runs, the base seed and the distributions of
 //! the drawn config keys. Read in two steps: serde into the raw tables
 //! (unknown fields refused, the field named by its path through
-//! `serde_path_to_error`), then [`Spec::from_raw`] checks each value and
+//! `serde_path_to_error`), then `Spec::from_raw` checks each value and
 //! builds the typed spec. A parameter's fields are those of one table,
-//! [`TARGET_FIELDS`] and its distribution's row of [`DIST_FIELDS`]: any
+//! `TARGET_FIELDS` and its distribution's row of `DIST_FIELDS`: any
 //! other is refused. Every refusal is one [`SpecError`] line naming the
 //! field (`params[2].high`, `controllers[0].controller`); `main` exits 2.
 
@@ -18,20 +18,35 @@ use quad_flight::config::Scenario;
 /// A spec that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum SpecError {
+    /// The spec file could not be read.
     #[error("cannot read sweep spec {}: {err}", path.display())]
     Io {
+        /// The spec file.
         path: PathBuf,
+        /// Why it could not be read.
         #[source]
         err: std::io::Error,
     },
+    /// The spec is not TOML.
     #[error("sweep spec {}: not valid TOML: {}", path.display(), quad_flight::config::error::one_line(msg))]
-    Parse { path: PathBuf, msg: String },
+    Parse {
+        /// The spec file.
+        path: PathBuf,
+        /// What the TOML parser said.
+        msg: String,
+    },
     /// A value refused, named by its path in the spec.
     #[error("invalid sweep spec: `{field}` {msg}")]
-    Field { field: String, msg: String },
+    Field {
+        /// Its path in the spec (`params[2].low`).
+        field: String,
+        /// What is wrong with it.
+        msg: String,
+    },
 }
 
 impl SpecError {
+    /// The value at `field` refused for `msg`.
     pub fn field(field: impl Into<String>, msg: impl Into<String>) -> Self {
         SpecError::Field {
             field: field.into(),
@@ -127,9 +142,9 @@ const DIST_FIELDS: &[(DistKind, &[&str])] = &[
 #[serde(deny_unknown_fields, default)]
 pub struct Success {
     /// Regulation scenarios (A, C): both roll and pitch inside the 2 % band
-    /// for good by this time [s].
+    /// for good by this time \[s\].
     pub settle_within_s: f64,
-    /// Tracking scenarios (B): RMS position error at most this [m] (the
+    /// Tracking scenarios (B): RMS position error at most this \[m\] (the
     /// Euclidean norm of the per-axis RMS errors).
     pub max_pos_rms_m: f64,
 }
@@ -147,16 +162,28 @@ impl Default for Success {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub enum Dist {
     /// Uniform on `[low, high)`.
-    Uniform { low: f64, high: f64 },
+    Uniform {
+        /// The lower bound (drawn).
+        low: f64,
+        /// The upper bound (never drawn).
+        high: f64,
+    },
     /// Normal, clipped to `[min, max]` (each optional).
     Normal {
+        /// The mean.
         mean: f64,
+        /// The standard deviation.
         std: f64,
+        /// The clip range's lower end (-infinity without one).
         min: f64,
+        /// The clip range's upper end (infinity without one).
         max: f64,
     },
     /// One of the values, each equally likely (TOML literals).
-    Choice { values: Vec<toml::Value> },
+    Choice {
+        /// The values.
+        values: Vec<toml::Value>,
+    },
 }
 
 /// One drawn parameter.
@@ -171,6 +198,7 @@ pub struct Param {
     /// The drawn value multiplies the scenario's value of each key
     /// (element-wise for arrays) instead of replacing it.
     pub relative: bool,
+    /// How its value is drawn.
     pub dist: Dist,
 }
 
@@ -210,7 +238,9 @@ fn is_number(v: &toml::Value) -> bool {
 pub struct Variant {
     /// Label in the results (`nsmc-smo`, or the spec's `name`).
     pub name: String,
+    /// Its control law (`nsmc`, `smc`, `pid`).
     pub controller: String,
+    /// Its observer (`smo`, `fd`, `gyro`).
     pub observer: String,
     /// Fixed overrides for this controller only, as `--set` text.
     pub sets: Vec<(String, String)>,
@@ -223,11 +253,15 @@ pub struct Spec {
     pub runs: u64,
     /// Base seed: run `i`'s draws come from (seed, i) alone.
     pub seed: u64,
+    /// The scenarios flown, in spec order.
     pub scenarios: Vec<Scenario>,
     /// Fixed overrides for every run, as `--set` text.
     pub sets: Vec<(String, String)>,
+    /// The compared controllers (the spec's `[[controllers]]`), in order.
     pub variants: Vec<Variant>,
+    /// The drawn parameters, in order.
     pub params: Vec<Param>,
+    /// When a run counts as a success.
     pub success: Success,
 }
 

@@ -16,7 +16,12 @@ pub enum ShardState {
     Done,
     /// Started: `runs_done` of its `runs` runs are on disk (`runs` is
     /// `None` before the shard wrote its `parts/info.json`).
-    Partial { runs_done: u64, runs: Option<u64> },
+    Partial {
+        /// Runs on disk.
+        runs_done: u64,
+        /// The shard's runs, once known.
+        runs: Option<u64>,
+    },
     /// No folder for it.
     Missing,
 }
@@ -70,16 +75,29 @@ impl Status {
 /// Why the folder could not be read as a sweep.
 #[derive(Debug, thiserror::Error)]
 pub enum StatusError {
+    /// The folder could not be read.
     #[error("{}: {source}", path.display())]
     Read {
+        /// The folder.
         path: PathBuf,
+        /// Why it could not be read.
         #[source]
         source: std::io::Error,
     },
+    /// The folder holds no sweep.
     #[error("{}: no shard-IIII-of-NNNN folder and no sweep", .0.display())]
     NoSweep(PathBuf),
+    /// Shards of sweeps cut into different numbers of shards.
     #[error("{}: shards of {a} and of {b} in one folder", dir.display())]
-    Counts { dir: PathBuf, a: u64, b: u64 },
+    Counts {
+        /// The folder.
+        dir: PathBuf,
+        /// One number of shards.
+        a: u64,
+        /// Another.
+        b: u64,
+    },
+    /// A shard's parts could not be read.
     #[error(transparent)]
     Parts(#[from] PartsError),
     /// The spec a shard's `parts/info.json` holds is not TOML.

@@ -44,32 +44,55 @@ pub const META_VERSION: &str = "quadpipe.version";
 /// the file (`op` is `writing` or `reading`).
 #[derive(Debug, thiserror::Error)]
 pub enum TableError {
+    /// Opening or creating the file.
     #[error("{op} {}: {source}", path.display())]
     Io {
+        /// `writing` or `reading`.
         op: &'static str,
+        /// The file.
         path: PathBuf,
+        /// What failed.
         #[source]
         source: std::io::Error,
     },
+    /// The Parquet writer or reader.
     #[error("{op} {}: {source}", path.display())]
     Parquet {
+        /// `writing` or `reading`.
         op: &'static str,
+        /// The file.
         path: PathBuf,
+        /// What failed.
         #[source]
         source: ParquetError,
     },
+    /// The Arrow batch of the rows.
     #[error("{op} {}: {source}", path.display())]
     Arrow {
+        /// `writing` or `reading`.
         op: &'static str,
+        /// The file.
         path: PathBuf,
+        /// What failed.
         #[source]
         source: ArrowError,
     },
+    /// A column missing, or of another type.
     #[error("reading {}: column `{name}` missing or of another type", path.display())]
-    Column { path: PathBuf, name: String },
+    Column {
+        /// The file.
+        path: PathBuf,
+        /// The column.
+        name: String,
+    },
     /// A `scenario` cell that is not A, B or C (`reason` is the scenario's own message).
     #[error("reading {}: column `scenario`: {reason}", path.display())]
-    Scenario { path: PathBuf, reason: String },
+    Scenario {
+        /// The file.
+        path: PathBuf,
+        /// What the scenario's parser said.
+        reason: String,
+    },
 }
 
 const WRITING: &str = "writing";
@@ -206,7 +229,9 @@ pub fn write(path: &Path, spec: &Spec, rows: &[RunRow]) -> Result<(), TableError
 /// What a `runs.parquet` says about itself.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FileMeta {
+    /// Its [`META_SPEC_HASH`].
     pub spec_hash: Option<String>,
+    /// Its [`META_VERSION`].
     pub version: Option<String>,
     /// Rows in the file.
     pub rows: u64,
