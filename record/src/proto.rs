@@ -29,7 +29,9 @@ pub const FILE: &str = "quadpipe/v1/flight.proto";
 /// The protobuf type of a message's values.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// `double` fields.
     F64,
+    /// `uint64` fields.
     U64,
 }
 
@@ -38,7 +40,9 @@ pub enum Kind {
 pub struct MessageDef {
     /// Name in [`PACKAGE`].
     pub name: &'static str,
+    /// Its comment in the `.proto` file.
     pub doc: &'static str,
+    /// The type of its fields.
     pub kind: Kind,
     /// Field names, numbered from 2.
     pub fields: &'static [&'static str],
@@ -144,7 +148,7 @@ const MAX_VALUES: usize = 2046;
 /// The most bytes `tick` takes as field 1: a key and a varint of at most 10 bytes.
 const TICK_ROOM: usize = 11;
 
-/// The most bytes a message of `n` doubles takes: `tick` ([`TICK_ROOM`]),
+/// The most bytes a message of `n` doubles takes: `tick` (`TICK_ROOM`),
 /// then per value a key of at most 2 bytes (field numbers below 2048) and 8.
 pub const fn f64_message_len(n: usize) -> usize {
     TICK_ROOM + 10 * n

@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::parts::{self, PartsError, PARTS, PARTS_INFO};
-use crate::spec::Spec;
+use crate::spec::{Spec, SpecError};
 use crate::table;
 use crate::SweepInfo;
 
@@ -16,7 +16,12 @@ pub enum ShardState {
     Done,
     /// Started: `runs_done` of its `runs` runs are on disk (`runs` is
     /// `None` before the shard wrote its `parts/info.json`).
-    Partial { runs_done: u64, runs: Option<u64> },
+    Partial {
+        /// Runs on disk.
+        runs_done: u64,
+        /// The shard's runs, once known.
+        runs: Option<u64>,
+    },
     /// No folder for it.
     Missing,
 }
@@ -70,20 +75,49 @@ impl Status {
 /// Why the folder could not be read as a sweep.
 #[derive(Debug, thiserror::Error)]
 pub enum StatusError {
+    /// The folder could not be read.
     #[error("{}: {source}", path.display())]
     Read {
+        /// The folder.
         path: PathBuf,
+        /// Why it could not be read.
         #[source]
         source: std::io::Error,
     },
+    /// The folder holds no sweep.
     #[error("{}: no shard-IIII-of-NNNN folder and no sweep", .0.display())]
     NoSweep(PathBuf),
+    /// Shards of sweeps cut into different numbers of shards.
     #[error("{}: shards of {a} and of {b} in one folder", dir.display())]
-    Counts { dir: PathBuf, a: u64, b: u64 },
+    Counts {
+        /// The folder.
+        dir: PathBuf,
+        /// One number of shards.
+        a: u64,
+        /// Another.
+        b: u64,
+    },
+    /// A shard's parts could not be read.
     #[error(transparent)]
     Parts(#[from] PartsError),
-    #[error("{}: spec: {msg}", path.display())]
-    Spec { path: PathBuf, msg: String },
+    /// The spec a shard's `parts/info.json` holds is not TOML.
+    #[error("{}: spec: {source}", path.display())]
+    SpecToml {
+        /// The `info.json`.
+        path: PathBuf,
+        /// What the TOML parser said.
+        #[source]
+        source: toml::de::Error,
+    },
+    /// The spec a shard's `parts/info.json` holds is refused.
+    #[error("{}: spec: {source}", path.display())]
+    Spec {
+        /// The `info.json`.
+        path: PathBuf,
+        /// Why the spec is refused.
+        #[source]
+        source: SpecError,
+    },
 }
 
 /// `shard-IIII-of-NNNN` → (I, N).
@@ -153,15 +187,17 @@ fn shard_state(dir: &Path) -> Result<ShardState, StatusError> {
         });
     }
     let info: SweepInfo = parts::read_info(&info_path)?;
-    let spec = info
+    let table = info
         .spec_toml
         .parse::<toml::Table>()
-        .map_err(|e| e.to_string())
-        .and_then(|t| Spec::from_table(t).map_err(|e| e.to_string()))
-        .map_err(|msg| StatusError::Spec {
+        .map_err(|source| StatusError::SpecToml {
             path: info_path.clone(),
-            msg,
+            source,
         })?;
+    let spec = Spec::from_table(table).map_err(|source| StatusError::Spec {
+        path: info_path.clone(),
+        source,
+    })?;
     let per_run = (spec.scenarios.len() * spec.variants.len()).max(1) as u64;
     let mut rows = 0;
     let rd = std::fs::read_dir(&pdir).map_err(|source| StatusError::Read {

@@ -8,8 +8,9 @@
 //! pyarrow read everywhere. The file is one row group written in one go,
 //! so the same rows always give the same bytes (`merge` relies on it).
 //!
-//! Columns: `run` (u64), `scenario`, `law` (the spec's controller label),
-//! `controller`, `observer` (strings), `seed` (u64), one column per drawn
+//! Columns: `run` (u64), `scenario`, `controller_name` (the spec's name of
+//! the controller), `controller`, `observer` (strings, as `metrics.json`
+//! names them), `seed` (u64), one column per drawn
 //! parameter (f64, or the `--set` text of a non-numeric choice), `failed`,
 //! `fail_tick`, `fail_time_s`, `fail_reason`, the metrics of
 //! [`super::row::metric_names`] (f64, null where undefined), `success`,
@@ -43,32 +44,55 @@ pub const META_VERSION: &str = "quadpipe.version";
 /// the file (`op` is `writing` or `reading`).
 #[derive(Debug, thiserror::Error)]
 pub enum TableError {
+    /// Opening or creating the file.
     #[error("{op} {}: {source}", path.display())]
     Io {
+        /// `writing` or `reading`.
         op: &'static str,
+        /// The file.
         path: PathBuf,
+        /// What failed.
         #[source]
         source: std::io::Error,
     },
+    /// The Parquet writer or reader.
     #[error("{op} {}: {source}", path.display())]
     Parquet {
+        /// `writing` or `reading`.
         op: &'static str,
+        /// The file.
         path: PathBuf,
+        /// What failed.
         #[source]
         source: ParquetError,
     },
+    /// The Arrow batch of the rows.
     #[error("{op} {}: {source}", path.display())]
     Arrow {
+        /// `writing` or `reading`.
         op: &'static str,
+        /// The file.
         path: PathBuf,
+        /// What failed.
         #[source]
         source: ArrowError,
     },
+    /// A column missing, or of another type.
     #[error("reading {}: column `{name}` missing or of another type", path.display())]
-    Column { path: PathBuf, name: String },
+    Column {
+        /// The file.
+        path: PathBuf,
+        /// The column.
+        name: String,
+    },
     /// A `scenario` cell that is not A, B or C (`reason` is the scenario's own message).
     #[error("reading {}: column `scenario`: {reason}", path.display())]
-    Scenario { path: PathBuf, reason: String },
+    Scenario {
+        /// The file.
+        path: PathBuf,
+        /// What the scenario's parser said.
+        reason: String,
+    },
 }
 
 const WRITING: &str = "writing";
@@ -97,7 +121,7 @@ fn schema(spec: &Spec) -> Schema {
     let mut f = vec![
         Field::new("run", DataType::UInt64, false),
         Field::new("scenario", DataType::Utf8, false),
-        Field::new("law", DataType::Utf8, false),
+        Field::new("controller_name", DataType::Utf8, false),
         Field::new("controller", DataType::Utf8, false),
         Field::new("observer", DataType::Utf8, false),
         Field::new("seed", DataType::UInt64, false),
@@ -139,7 +163,7 @@ fn batch(spec: &Spec, rows: &[RunRow]) -> Result<RecordBatch, ArrowError> {
             rows.iter().map(|r| r.run).collect::<Vec<_>>(),
         )),
         strs(&|r| r.scenario.name().to_string()),
-        strs(&|r| r.law.clone()),
+        strs(&|r| r.controller_name.clone()),
         strs(&|r| r.controller.clone()),
         strs(&|r| r.observer.clone()),
         Arc::new(UInt64Array::from(
@@ -205,7 +229,9 @@ pub fn write(path: &Path, spec: &Spec, rows: &[RunRow]) -> Result<(), TableError
 /// What a `runs.parquet` says about itself.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FileMeta {
+    /// Its [`META_SPEC_HASH`].
     pub spec_hash: Option<String>,
+    /// Its [`META_VERSION`].
     pub version: Option<String>,
     /// Rows in the file.
     pub rows: u64,
@@ -262,7 +288,8 @@ pub fn read(path: &Path, spec: &Spec) -> Result<Vec<RunRow>, TableError> {
 fn rows_of(b: &RecordBatch, path: &Path, spec: &Spec) -> Result<Vec<RunRow>, TableError> {
     let run = column::<UInt64Array>(b, path, "run")?;
     let s = |n| column::<StringArray>(b, path, n);
-    let (scen, law, ctrl, obs) = (s("scenario")?, s("law")?, s("controller")?, s("observer")?);
+    let (scen, name) = (s("scenario")?, s("controller_name")?);
+    let (ctrl, obs) = (s("controller")?, s("observer")?);
     let seed = column::<UInt64Array>(b, path, "seed")?;
     let failed = column::<BooleanArray>(b, path, "failed")?;
     let ft = column::<UInt64Array>(b, path, "fail_tick")?;
@@ -297,7 +324,7 @@ fn rows_of(b: &RecordBatch, path: &Path, spec: &Spec) -> Result<Vec<RunRow>, Tab
                     path: path.to_path_buf(),
                     reason,
                 })?,
-            law: law.value(i).to_string(),
+            controller_name: name.value(i).to_string(),
             controller: ctrl.value(i).to_string(),
             observer: obs.value(i).to_string(),
             seed: seed.value(i),
