@@ -1,9 +1,7 @@
-//! The command line: every subcommand and its flight and pipeline options. Two steps, as
-//! in ripgrep: clap checks what the user typed into typed values (value enums for the laws,
-//! estimators, integrators and failure policies; `FromStr` parsers for scenario, placement
-//! and wait strategy), then [`load_config`] turns them into config layers, the named
-//! options as typed values ([`Named`], serialised with serde) and `--set` as `KEY=VALUE`
-//! text, and loads the one validated [`FlightConfig`].
+//! The command line: every subcommand and its options. Two steps, as in ripgrep: clap
+//! parses what the user typed into typed values (value enums, `FromStr` parsers), then
+//! [`load_config`] turns them into config layers ([`Named`] values and `--set` text) and
+//! loads the one validated [`FlightConfig`].
 
 use std::path::PathBuf;
 
@@ -94,9 +92,7 @@ pub enum Cmd {
     CheckClean(crate::cmd::check_clean::CheckCleanArgs),
     /// Check a run's latency against a budget file (exit 1 naming each breached line).
     CheckLatency(crate::cmd::check_latency::CheckLatencyArgs),
-    /// The exact tier: instructions per tick of each stage's compute and transport, under callgrind.
     Cost(crate::cmd::cost::CostArgs),
-    /// Compare two `cost` reports line by line (exit 1 when a gated line is slower).
     CompareCost(crate::cmd::compare_cost::CompareCostArgs),
     /// Compare two runs' latency, with a bootstrap interval over their logs
     /// (verdict faster, slower or same per histogram).

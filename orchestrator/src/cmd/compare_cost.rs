@@ -11,7 +11,7 @@ use quad_latency::cost::{self, CostReport, CostVerdict};
 use crate::error::CliError;
 use crate::say;
 
-/// Options of `orchestrator compare-cost`.
+/// Compare two `cost` reports line by line (exit 1 when a gated line is slower).
 #[derive(Debug, clap::Args)]
 pub struct CompareCostArgs {
     /// The baseline's cost.json, or the folder holding it.

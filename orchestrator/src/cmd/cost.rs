@@ -18,7 +18,7 @@ use crate::say;
 /// The stage processes profiled.
 const STAGES: [&str; 3] = ["plant", "estimator", "controller"];
 
-/// Options of `orchestrator cost`.
+/// The exact tier: instructions per tick of each stage's compute and transport, under callgrind.
 #[derive(Debug, clap::Args)]
 pub struct CostArgs {
     /// Built-in scenario (A, B or C).
