@@ -12,7 +12,7 @@ use quad_controller::job::{self, ControllerJob};
 use quad_controller::Controller;
 use quad_wire::controller::{Command, Estimate, Law, Reference};
 use quad_wire::wire::CommandMsg;
-use quad_wire::{Fault, JobError};
+use quad_wire::{Fault, JobError, StageError};
 
 struct Builtin(Controller);
 
@@ -43,6 +43,9 @@ impl Law for Builtin {
 
 fn main() -> ExitCode {
     quad_wire::controller::serve("controller", |job| {
+        if let Some(a) = job.args.first() {
+            return Err(StageError::Args(format!("unknown argument `{a}`")));
+        }
         let job: ControllerJob = job.parse()?;
         job.control
             .validate()

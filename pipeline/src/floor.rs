@@ -56,7 +56,7 @@ pub fn measure(
     let _services = node.create_services(&RunLimits::default())?;
     let mut out = node.outbox::<TickMsg>()?;
     out.set_notify(pong_wait.needs_notify());
-    let inbox = node.inbox::<CommandMsg>()?;
+    let inbox = node.inbox::<CommandMsg>().open()?;
     let notify_back = ping_wait.needs_notify();
     let pong = std::thread::Builder::new()
         .name("floor-pong".into())
@@ -127,7 +127,7 @@ fn pong(
         quad_wire::host::pin_to_core(c).map_err(FloorError::Pin)?;
     }
     let node = Node::new(run_id, "floor-pong", event)?;
-    let inbox = node.inbox::<TickMsg>()?;
+    let inbox = node.inbox::<TickMsg>().open()?;
     let mut out = node.outbox::<CommandMsg>()?;
     out.set_notify(notify);
     loop {

@@ -38,9 +38,9 @@ impl Ports {
         let telemetry = node.outbox()?;
         Ok(Ports {
             ticks: node.outbox()?,
-            meas: node.inbox_polled()?,
-            est: node.inbox_polled()?,
-            cmd: node.inbox()?,
+            meas: node.inbox().polled().open()?,
+            est: node.inbox().polled().open()?,
+            cmd: node.inbox().open()?,
             telemetry,
             node,
             _services: services,

@@ -227,8 +227,26 @@ impl Spawner<'_> {
     }
 }
 
-/// Wait until `missing()` reports every port connected.
+/// Wait until `missing()` reports every port connected. On failure the
+/// stages are stopped here, while the run's services still exist: a stage
+/// that is still opening its ports then ends by the termination request
+/// (silently), instead of failing on services removed under it and
+/// printing errors of its own beside the one that matters.
 pub(super) fn wait_connected(
+    ports: &Ports,
+    children: &mut Children,
+    timeout: Duration,
+    missing: &dyn Fn(&Ports) -> Option<&'static str>,
+) -> Result<(), PipelineError> {
+    let r = connect(ports, children, timeout, missing);
+    if matches!(r, Err(PipelineError::Start(_))) {
+        children.stop(Duration::ZERO);
+    }
+    r
+}
+
+/// [`wait_connected`]'s wait.
+fn connect(
     ports: &Ports,
     children: &mut Children,
     timeout: Duration,

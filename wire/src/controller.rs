@@ -27,9 +27,12 @@
 //! }
 //! ```
 //!
-//! Run it with `orchestrator launch --controller-cmd PATH` (or
-//! `--swap-controller-at T --to-cmd PATH`). `tests/src/bin/pd_controller.rs`
-//! is a complete example; the built-in `controller` binary runs on this too.
+//! Run it with `orchestrator launch --controller-cmd "PATH ARGS..."` (or
+//! `--swap-controller-at T --to-cmd "PATH ARGS..."`); its own arguments
+//! (`ARGS`, without the stage options the orchestrator appends) are
+//! [`Job::args`]. `examples/rust-controller/` in the repository is a
+//! complete example and a template crate to copy into a repository of
+//! one's own; the built-in `controller` binary runs on this too.
 //! A program that needs the samples themselves (headers included)
 //! implements [`crate::stage::Step`] instead.
 
@@ -88,6 +91,12 @@ pub struct Job {
     pub takeover_tick: Option<u64>,
     /// The whole document (`kind`, `control`, `resume`, ...), see [`Job::parse`].
     pub raw: serde_json::Value,
+    /// The controller's own command-line arguments, in order: those of
+    /// `--controller-cmd "my-controller --kp 30"` after the program
+    /// (`["--kp", "30"]`), without the stage options (whose names are
+    /// reserved, see [`crate::stage::WITH_VALUE`]). Python: `self.args`.
+    /// Set by [`serve`]; empty from [`Job::from_json`].
+    pub args: Vec<String>,
 }
 
 /// The typed part of [`Job`]; other fields are left to [`Job::raw`].
@@ -125,6 +134,7 @@ impl Job {
             slot: f.slot,
             takeover_tick: f.takeover_tick,
             raw,
+            args: Vec::new(),
         })
     }
 
@@ -143,10 +153,14 @@ pub fn handover_state(cmd: &Command, params: &QuadParams) -> [f64; CONTROLLER_ST
 }
 
 /// Run the controller stage `name` with the law `build` makes from the
-/// job; what the binary's `main` returns (the exit code of the stage).
+/// job and the controller's own arguments ([`Job::args`]); what the
+/// binary's `main` returns (the exit code of the stage). `build` refuses
+/// bad arguments with [`StageError::Args`] (exit 2, the message printed
+/// as `NAME: error: ...`).
 pub fn serve<L: Law>(name: &str, build: impl FnOnce(&Job) -> Result<L, StageError>) -> ExitCode {
-    stage::serve(name, |_| {
-        let job = Job::read()?;
+    stage::serve(name, |st| {
+        let mut job = Job::read()?;
+        job.args = st.user_args.clone();
         let law = build(&job)?;
         Ok(LawStep { law, job })
     })
@@ -162,6 +176,7 @@ impl<L: Law> Step for LawStep<L> {
     type In = EstimateMsg;
     type Out = CommandMsg;
     const WHO: u32 = who::CONTROLLER;
+    const USER_ARGS: bool = true;
 
     fn role(&self) -> Role {
         Role::Controller {

@@ -165,21 +165,45 @@ impl Header {
     }
 
     /// Refuse a sample of another run or protocol version.
-    pub fn check(&self, run_id: u64) -> Result<(), String> {
+    pub fn check(&self, run_id: u64) -> Result<(), HeaderError> {
         if self.protocol != PROTOCOL_VERSION {
-            return Err(format!(
-                "sample of tick {} speaks protocol v{}, this process v{PROTOCOL_VERSION}",
-                self.tick, self.protocol
-            ));
+            return Err(HeaderError::Protocol {
+                tick: self.tick,
+                theirs: self.protocol,
+            });
         }
         if self.run_id != run_id {
-            return Err(format!(
-                "sample of tick {} belongs to run {:016x}, not {run_id:016x}",
-                self.tick, self.run_id
-            ));
+            return Err(HeaderError::Run {
+                tick: self.tick,
+                theirs: self.run_id,
+                ours: run_id,
+            });
         }
         Ok(())
     }
+}
+
+/// Why [`Header::check`] refused a sample.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HeaderError {
+    /// The sample speaks another protocol version.
+    #[error("sample of tick {tick} speaks protocol v{theirs}, this process v{PROTOCOL_VERSION}")]
+    Protocol {
+        /// The sample's tick.
+        tick: u64,
+        /// The sample's `Header::protocol`.
+        theirs: u32,
+    },
+    /// The sample belongs to another run.
+    #[error("sample of tick {tick} belongs to run {theirs:016x}, not {ours:016x}")]
+    Run {
+        /// The sample's tick.
+        tick: u64,
+        /// The sample's `Header::run_id`.
+        theirs: u64,
+        /// This process's run.
+        ours: u64,
+    },
 }
 
 /// Orchestrator -> stages: advance or stop.
@@ -626,6 +650,30 @@ mod tests {
             );
         }
         assert!(Topic::Telemetry.lossy() && !Topic::Command.lossy());
+    }
+
+    #[test]
+    fn a_header_of_another_run_or_protocol_is_refused() {
+        let mut h = Header::new(who::PLANT, 7, 3, 0.003);
+        assert_eq!(h.check(7), Ok(()));
+        assert_eq!(
+            h.check(8),
+            Err(HeaderError::Run {
+                tick: 3,
+                theirs: 7,
+                ours: 8
+            })
+        );
+        h.protocol = PROTOCOL_VERSION + 1;
+        let e = h.check(7).expect_err("another protocol");
+        assert!(
+            matches!(e, HeaderError::Protocol { tick: 3, theirs } if theirs == PROTOCOL_VERSION + 1)
+        );
+        assert!(
+            e.to_string()
+                .contains(&format!("v{}", PROTOCOL_VERSION + 1)),
+            "{e}"
+        );
     }
 
     #[test]

@@ -110,7 +110,7 @@ fn open(id: u64) -> Result<(Node, Inbox<TelemetryMsg>), quad_wire::transport::Tr
     let mut last = None;
     for event in WakeEvent::ALL {
         let node = Node::new(id, &name, event)?;
-        match node.observe() {
+        match node.inbox::<TelemetryMsg>().open() {
             Ok(inbox) => return Ok((node, inbox)),
             Err(e) => last = Some(e),
         }

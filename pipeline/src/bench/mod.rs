@@ -470,7 +470,7 @@ fn raw_hop(me: &Path, shape: &BenchShape, n: u64, budget: Duration) -> Result<f6
     let _services = node.create_services(&quad_wire::wire::RunLimits::default())?;
     let mut out = node.outbox::<TickMsg>()?;
     out.set_notify(pong_wait.needs_notify());
-    let inbox = node.inbox::<CommandMsg>()?;
+    let inbox = node.inbox::<CommandMsg>().open()?;
     let args = StageArgs {
         run_id,
         wait: pong_wait,
@@ -543,7 +543,7 @@ pub fn pong(args: &[String]) -> Result<(), BenchError> {
         quad_wire::host::pin_to_core(c).map_err(|e| BenchError::Pin(e.to_string()))?;
     }
     let node = Node::new(a.run_id, "pong", a.event)?;
-    let inbox = node.inbox::<TickMsg>()?;
+    let inbox = node.inbox::<TickMsg>().open()?;
     let mut out = node.outbox::<CommandMsg>()?;
     out.set_notify(a.notify);
     let silent = Duration::from_secs(PING_SILENT_S);

@@ -258,7 +258,7 @@ fn head(
         let node = Node::new(run_id, "auto-orchestrator", event)?;
         let services = node.create_services(&RunLimits::default())?;
         let out = node.outbox::<TickMsg>()?;
-        let inbox = node.inbox::<CommandMsg>()?;
+        let inbox = node.inbox::<CommandMsg>().open()?;
         Ok((node, services, out, inbox))
     };
     let Some((_node, _services, mut out, inbox)) = announce(set_up(), answers) else {
@@ -353,7 +353,7 @@ fn relay<I, O>(
 {
     let set_up = || -> Result<_, RingError> {
         let node = Node::new(run_id, name, event)?;
-        let inbox = node.inbox::<I>()?;
+        let inbox = node.inbox::<I>().open()?;
         let out = node.outbox::<O>()?;
         Ok((node, inbox, out))
     };

@@ -21,6 +21,7 @@ pub fn protocol_of_exit(code: i32) -> Option<u32> {
 pub struct StageArgs {
     /// Run id (hex on the command line).
     pub run_id: u64,
+    /// How to wait for the input (`--wait`).
     pub wait: WaitStrategy,
     /// Core to pin this process to.
     pub core: Option<usize>,
@@ -36,20 +37,71 @@ pub struct StageArgs {
     pub event: WakeEvent,
 }
 
+/// The stage options that take a value (the argument after them). Their
+/// names, and those of [`FLAGS`], are reserved: a stage's own arguments
+/// (see [`StageArgs::parse_with_user`]) cannot use them.
+pub const WITH_VALUE: [&str; 6] = [
+    "--run-id",
+    "--wait",
+    "--core",
+    "--rt-priority",
+    "--event",
+    "--protocol",
+];
+
+/// The stage options without a value.
+pub const FLAGS: [&str; 2] = ["--no-notify", "--mlock"];
+
+/// `args` split into the stage options (each of [`WITH_VALUE`] with the
+/// argument after it, when there is one) and the rest, both in order.
+/// Nothing is validated here. The Python SDK splits the same way.
+pub fn split_args<I: IntoIterator<Item = String>>(args: I) -> (Vec<String>, Vec<String>) {
+    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+    let mut it = args.into_iter();
+    while let Some(a) = it.next() {
+        if WITH_VALUE.contains(&a.as_str()) {
+            ours.push(a);
+            ours.extend(it.next());
+        } else if FLAGS.contains(&a.as_str()) {
+            ours.push(a);
+        } else {
+            theirs.push(a);
+        }
+    }
+    (ours, theirs)
+}
+
 impl StageArgs {
     /// Parse `--run-id HEX --wait S [--core N] [--no-notify] [--rt-priority P]
     /// [--mlock] [--event socket|futex] [--protocol V]` from
     /// `args` (without the program name). `--protocol` other than this
     /// process's [`PROTOCOL_VERSION`] is refused with [`StageError::Protocol`];
-    /// anything else that is wrong with [`StageError::Args`].
+    /// anything else that is wrong, an argument that is not a stage option
+    /// included, with [`StageError::Args`].
     pub fn parse<I: IntoIterator<Item = String>>(args: I) -> Result<Self, StageError> {
-        Self::parse_inner(args).map_err(|e| match e {
+        let (parsed, user) = Self::parse_with_user(args)?;
+        match user.first() {
+            Some(other) => Err(StageError::Args(format!("unknown argument `{other}`"))),
+            None => Ok(parsed),
+        }
+    }
+
+    /// [`StageArgs::parse`] for a stage that takes arguments of its own:
+    /// every argument that is not a stage option (see [`split_args`]) is
+    /// returned, in order, for the stage to parse, e.g. `["--kp", "30"]` of
+    /// `--controller-cmd "my-controller --kp 30"`.
+    pub fn parse_with_user<I: IntoIterator<Item = String>>(
+        args: I,
+    ) -> Result<(Self, Vec<String>), StageError> {
+        let (ours, user) = split_args(args);
+        let parsed = Self::parse_inner(ours).map_err(|e| match e {
             ArgsOrProtocol::Args(s) => StageError::Args(s),
             ArgsOrProtocol::Protocol(theirs) => StageError::Protocol {
                 ours: PROTOCOL_VERSION,
                 theirs,
             },
-        })
+        })?;
+        Ok((parsed, user))
     }
 
     fn parse_inner<I: IntoIterator<Item = String>>(args: I) -> Result<Self, ArgsOrProtocol> {
@@ -149,7 +201,7 @@ impl StageArgs {
     }
 }
 
-/// Why [`StageArgs::parse_inner`] refused.
+/// Why `StageArgs::parse_inner` refused.
 enum ArgsOrProtocol {
     Args(String),
     Protocol(u32),
@@ -193,6 +245,39 @@ mod tests {
             + 1;
         bad[i] = "0".into();
         assert!(matches!(StageArgs::parse(bad), Err(StageError::Args(m)) if m.contains("1..=99")));
+    }
+
+    #[test]
+    fn a_stages_own_arguments_are_kept_apart_in_order() {
+        let a = StageArgs {
+            run_id: 0xabc,
+            wait: WaitStrategy::Yield,
+            core: Some(1),
+            notify: false,
+            rt_priority: None,
+            mlock: true,
+            event: WakeEvent::Socket,
+        };
+        let mut argv: Vec<String> = ["--kp", "30", "-v", "gains.toml"].map(String::from).into();
+        argv.extend(a.to_args());
+        let (parsed, user) = StageArgs::parse_with_user(argv.clone()).expect("parse");
+        assert_eq!(parsed, a);
+        assert_eq!(user, ["--kp", "30", "-v", "gains.toml"]);
+        // A stage without arguments of its own refuses the first one.
+        let e = StageArgs::parse(argv).expect_err("refused");
+        assert!(
+            matches!(&e, StageError::Args(m) if m == "unknown argument `--kp`"),
+            "{e:?}"
+        );
+        // A stage option's value is never the user's, whatever it looks like.
+        let (ours, theirs) = split_args(["--core", "--kp", "x"].map(String::from));
+        assert_eq!(
+            (ours, theirs),
+            (
+                vec!["--core".to_string(), "--kp".into()],
+                vec!["x".to_string()]
+            )
+        );
     }
 
     #[test]

@@ -39,7 +39,7 @@
 //! [`serve`] does all of this; a stage binary implements [`Step`] for its
 //! library and calls it. A controller has a shorter way:
 //! [`crate::controller::serve`] over a [`crate::controller::Law`]
-//! (`tests/src/bin/pd_controller.rs` is a complete example).
+//! (`examples/rust-controller/` is a complete example, a template crate).
 
 use std::io::Read;
 use std::process::ExitCode;
@@ -47,13 +47,13 @@ use std::time::{Duration, Instant};
 
 use crate::host::{self, PinError};
 use crate::transport::{Inbox, Node, Outbox, TransportError};
-use crate::wire::{self, WireMsg};
+use crate::wire::{self, HeaderError, WireMsg};
 use iceoryx2::prelude::ZeroCopySend;
 
 mod args;
 mod serve;
 
-pub use args::{protocol_of_exit, StageArgs, PROTOCOL_EXIT_BASE};
+pub use args::{protocol_of_exit, split_args, StageArgs, FLAGS, PROTOCOL_EXIT_BASE, WITH_VALUE};
 pub use serve::{serve, Fault, Role, Step};
 
 /// Why a stage's job (JSON on stdin) was refused.
@@ -92,7 +92,12 @@ fn watch_parent() -> i32 {
 
 /// Everything a stage loop needs from the shell.
 pub struct Stage {
+    /// The stage options the orchestrator passed.
     pub args: StageArgs,
+    /// The stage's own arguments, in order: every argument that is not a
+    /// stage option (empty unless the stage takes some, see [`Step::USER_ARGS`]).
+    pub user_args: Vec<String>,
+    /// This process's iceoryx2 node.
     pub node: Node,
     parent: i32,
 }
@@ -125,8 +130,14 @@ pub enum StageError {
     #[error(transparent)]
     Transport(TransportError),
     /// A sample of another run or protocol version on `service`.
-    #[error("{service}: {what}")]
-    Malformed { service: String, what: String },
+    #[error("{service}: {source}")]
+    Malformed {
+        /// The service the sample came on.
+        service: String,
+        /// What is wrong with its header.
+        #[source]
+        source: HeaderError,
+    },
     /// An upstream stage flagged an error at `tick`; forwarded.
     #[error("upstream error at tick {tick}; stopping")]
     Upstream { tick: u64 },
@@ -159,9 +170,9 @@ impl StageError {
 
 impl From<TransportError> for StageError {
     fn from(e: TransportError) -> Self {
-        match e {
-            TransportError::Terminated { .. } => StageError::Terminated,
-            e => StageError::Transport(e),
+        match e.is_termination() {
+            true => StageError::Terminated,
+            false => StageError::Transport(e),
         }
     }
 }
@@ -174,11 +185,17 @@ impl Stage {
         Ok(o)
     }
 
-    /// Parse the arguments, watch the parent, pin, take the real-time
-    /// privileges asked for (refusals are not errors: the orchestrator reads
-    /// back and reports what this process got), create the node.
-    pub fn start(name: &str) -> Result<Self, StageError> {
-        let args = StageArgs::parse(std::env::args().skip(1))?;
+    /// Parse the arguments (with `user_args`, keeping the stage's own, see
+    /// [`StageArgs::parse_with_user`]; without, refusing any), watch the
+    /// parent, pin, take the real-time privileges asked for (refusals are
+    /// not errors: the orchestrator reads back and reports what this process
+    /// got), create the node.
+    pub fn start(name: &str, user_args: bool) -> Result<Self, StageError> {
+        let argv = std::env::args().skip(1);
+        let (args, user_args) = match user_args {
+            true => StageArgs::parse_with_user(argv)?,
+            false => (StageArgs::parse(argv)?, Vec::new()),
+        };
         let parent = watch_parent();
         if let Some(c) = args.core {
             host::pin_to_core(c)?;
@@ -188,7 +205,12 @@ impl Stage {
             crate::rt::precise_timers();
         }
         let node = Node::new(args.run_id, name, args.event)?;
-        Ok(Self { args, node, parent })
+        Ok(Self {
+            args,
+            user_args,
+            node,
+            parent,
+        })
     }
 
     fn orphaned(&self) -> bool {
@@ -199,9 +221,9 @@ impl Stage {
     fn check<T: WireMsg + ZeroCopySend>(&self, inbox: &Inbox<T>, v: &T) -> Result<(), StageError> {
         v.header()
             .check(self.args.run_id)
-            .map_err(|what| StageError::Malformed {
+            .map_err(|source| StageError::Malformed {
                 service: inbox.name().to_string(),
-                what,
+                source,
             })
     }
 
@@ -235,20 +257,30 @@ impl Stage {
     }
 }
 
-/// Run a stage: start the shell, run `body`, report. The only place where
+/// Run a stage: start the shell (`user_args`: keep the stage's own
+/// arguments, see [`Stage::start`]), run `body`, report. The only place where
 /// a stage's error becomes its exit code ([`StageError::exit_code`]).
-pub fn main<F>(name: &str, body: F) -> ExitCode
+///
+/// A transport failure after a termination request (the orchestrator
+/// stopping the run, e.g. because another stage refused to start) is the
+/// termination's doing: it ends the stage like the request itself, silently.
+pub fn main<F>(name: &str, user_args: bool, body: F) -> ExitCode
 where
     F: FnOnce(&Stage) -> Result<(), StageError>,
 {
-    let stage = match Stage::start(name) {
+    let stage = match Stage::start(name, user_args) {
         Ok(s) => s,
         Err(e) => {
-            eprintln!("{name}: error: {e}");
+            if !matches!(e, StageError::Terminated) {
+                eprintln!("{name}: error: {e}");
+            }
             return ExitCode::from(e.exit_code());
         }
     };
-    let r = body(&stage);
+    let r = match body(&stage) {
+        Err(StageError::Transport(_)) if stage.node.terminated() => Err(StageError::Terminated),
+        r => r,
+    };
     let orphaned = matches!(r, Err(StageError::Orphaned)) || stage.orphaned();
     drop(stage);
     if orphaned {

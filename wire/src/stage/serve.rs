@@ -65,6 +65,10 @@ pub trait Step {
     type Out: WireMsg + ZeroCopySend + Default;
     /// Publishing stage, see [`wire::who`].
     const WHO: u32;
+    /// Whether the stage takes arguments of its own ([`Stage::user_args`]);
+    /// without (the default), an argument that is not a stage option is
+    /// refused at start-up.
+    const USER_ARGS: bool = false;
 
     /// Ports and routing of this stage.
     fn role(&self) -> Role;
@@ -105,7 +109,7 @@ pub trait Step {
 /// and validate the job), then the protocol loop. This is what a stage
 /// binary's `main` returns.
 pub fn serve<S: Step>(name: &str, build: impl FnOnce(&Stage) -> Result<S, StageError>) -> ExitCode {
-    main(name, |st| {
+    main(name, S::USER_ARGS, |st| {
         let mut step = build(st)?;
         serve_loop(st, &mut step)
     })
@@ -125,8 +129,8 @@ impl<S: Step> Ports<S> {
     fn open(st: &Stage, role: Role) -> Result<Self, StageError> {
         Ok(match role {
             Role::Chain => {
-                let input = st.node.inbox::<S::In>()?;
-                let commands = Some(st.node.inbox_polled::<CommandMsg>()?);
+                let input = st.node.inbox::<S::In>().open()?;
+                let commands = Some(st.node.inbox::<CommandMsg>().polled().open()?);
                 let out = st.outbox::<S::Out>()?;
                 Self {
                     input,
@@ -136,13 +140,14 @@ impl<S: Step> Ports<S> {
             }
             Role::Controller { standby, .. } => {
                 let commands = match standby {
-                    true => Some(st.node.inbox_polled_watcher::<CommandMsg>()?),
+                    true => Some(st.node.inbox::<CommandMsg>().polled().watcher().open()?),
                     false => None,
                 };
                 let out = st.outbox::<S::Out>()?;
+                let input = st.node.inbox::<S::In>();
                 let input = match standby {
-                    true => st.node.inbox_watcher::<S::In>()?,
-                    false => st.node.inbox::<S::In>()?,
+                    true => input.watcher().open()?,
+                    false => input.open()?,
                 };
                 Self {
                     input,

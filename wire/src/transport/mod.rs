@@ -29,7 +29,6 @@ use std::rc::Rc;
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::Service;
 
@@ -39,6 +38,7 @@ use crate::wire::{
 };
 
 mod clean;
+mod error;
 mod futex;
 mod orphans;
 mod ports;
@@ -68,97 +68,21 @@ type Ipc = ipc::Service;
 type IoxNode<S> = iceoryx2::node::Node<S>;
 type EventFactory<S> = iceoryx2::service::port_factory::event::PortFactory<S>;
 
+pub use error::TransportError;
 pub use futex::Futex;
 pub use quad_common::wait::{WaitStrategy, WakeEvent};
 
-/// Transport failure, always naming the node or service concerned.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum TransportError {
-    /// The node could not be created.
-    #[error("cannot create iceoryx2 node '{node}': {reason}")]
-    Node { node: String, reason: String },
-    /// A service could not be opened or created. `hint` explains common causes.
-    #[error(
-        "cannot open service '{service}' with payload '{type_name}': {reason}{}",
-        hint_suffix(hint)
-    )]
-    Open {
-        service: String,
-        type_name: String,
-        reason: String,
-        hint: &'static str,
-    },
-    /// A port (publisher, subscriber, notifier, listener) could not be created.
-    #[error("cannot create {port} on service '{service}': {reason}")]
-    Port {
-        service: String,
-        port: &'static str,
-        reason: String,
-    },
-    /// Loan / send / notify failed.
-    #[error("send on service '{service}' failed: {reason}")]
-    Send { service: String, reason: String },
-    /// Delivered to fewer subscribers than are attached: a subscriber buffer was
-    /// full, the sample was dropped for it (no queued sample was overwritten).
-    #[error(
-        "overflow on service '{service}': delivered to {delivered} of {subscribers} \
-         subscribers (a subscriber buffer of {SUBSCRIBER_BUFFER} was full; sample dropped for it)"
-    )]
-    Overflow {
-        service: String,
-        delivered: usize,
-        subscribers: usize,
-    },
-    /// Receive / wait failed.
-    #[error("receive on service '{service}' failed: {reason}")]
-    Receive { service: String, reason: String },
-    /// SIGINT/SIGTERM arrived while waiting (iceoryx2 handles these signals;
-    /// drop the ports and exit so that the resources are removed).
-    #[error("termination requested while waiting on service '{service}'")]
-    Terminated { service: String },
-}
-
-fn hint_suffix(hint: &str) -> String {
-    if hint.is_empty() {
-        String::new()
-    } else {
-        format!(" ({hint})")
-    }
-}
-
-fn iox_service_name(name: &str) -> Result<ServiceName, String> {
-    ServiceName::new(name).map_err(|e| format!("invalid service name ({e:?})"))
-}
-
-fn open_hint(e: &PublishSubscribeOpenError) -> &'static str {
-    use PublishSubscribeOpenError as O;
-    match e {
-        O::IncompatibleTypes => {
-            "the service exists with a different payload type: the peer speaks another \
-             quadpipe protocol version or has a different struct layout \
-             (this process speaks protocol v1)"
-        }
-        O::DoesNotExist => {
-            "the run's services are created by the orchestrator before it starts its \
-             stages: is the run still going?"
-        }
-        O::ExceedsMaxNumberOfNodes => {
-            "the pipeline's services admit exactly the run's own processes; \
-             observers subscribe to the run's `telemetry` service"
-        }
-        O::IncompatibleOverflowBehavior
-        | O::DoesNotSupportRequestedMinBufferSize
-        | O::DoesNotSupportRequestedAmountOfPublishers
-        | O::DoesNotSupportRequestedAmountOfSubscribers
-        | O::DoesNotSupportRequestedMinHistorySize
-        | O::DoesNotSupportRequestedMinSubscriberBorrowedSamples => {
-            "the existing service was created with other QoS settings (not by quad_wire::transport?)"
-        }
-        O::ServiceInCorruptedState | O::HangsInCreation => {
-            "stale resources of a crashed process? run transport::cleanup_dead_nodes()"
-        }
-        _ => "",
-    }
+/// The iceoryx2 name of service `name`, or [`TransportError::ServiceName`]
+/// naming the payload `type_name`.
+fn iox_service_name(
+    name: &str,
+    type_name: impl FnOnce() -> String,
+) -> Result<ServiceName, TransportError> {
+    ServiceName::new(name).map_err(|source| TransportError::ServiceName {
+        service: name.to_string(),
+        type_name: type_name(),
+        source,
+    })
 }
 
 /// The services of one run, created by their one owner (the orchestrator)
@@ -211,10 +135,12 @@ impl Node {
         Ok(Self { node, run_id, name })
     }
 
+    /// The run this node belongs to.
     pub fn run_id(&self) -> u64 {
         self.run_id
     }
 
+    /// The node's iceoryx2 name, `quadpipe-v1-<run hex>-<stage_name>`.
     pub fn name(&self) -> &str {
         &self.name
     }
@@ -238,62 +164,31 @@ impl Node {
         Outbox::open(self, &wire::service_name(self.run_id, T::TOPIC), T::TOPIC)
     }
 
-    /// Subscriber of `T::TOPIC` for this run, with a listener to block on.
-    pub fn inbox<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(
-            self,
-            &wire::service_name(self.run_id, T::TOPIC),
-            true,
-            SUBSCRIBER_BUFFER,
-        )
-    }
-
-    /// Subscriber with a listener and a [`WATCHER_BUFFER`]-deep queue, for a
-    /// process that is not in the lockstep chain and may lag behind it.
-    pub fn inbox_watcher<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(
-            self,
-            &wire::service_name(self.run_id, T::TOPIC),
-            true,
-            WATCHER_BUFFER,
-        )
-    }
-
-    /// [`Node::inbox_polled`] with a [`WATCHER_BUFFER`]-deep queue.
-    pub fn inbox_polled_watcher<T: WireMsg + ZeroCopySend>(
-        &self,
-    ) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(
-            self,
-            &wire::service_name(self.run_id, T::TOPIC),
-            false,
-            WATCHER_BUFFER,
-        )
-    }
-
-    /// Subscriber of `T::TOPIC` without a listener, for samples that are
-    /// normally queued before they are looked for (the orchestrator's copies
-    /// of the measurement and estimate, the stages' copies of the command).
-    /// Publishers then wake one listener fewer: a syscall saved per sample.
-    /// [`Inbox::recv`] on it polls (yielding the core between polls).
-    pub fn inbox_polled<T: WireMsg + ZeroCopySend>(&self) -> Result<Inbox<T>, TransportError> {
-        Inbox::open(
-            self,
-            &wire::service_name(self.run_id, T::TOPIC),
-            false,
-            SUBSCRIBER_BUFFER,
-        )
-    }
-
-    /// An observer's subscriber of the run's `telemetry` (every completed
-    /// tick, [`OBSERVER_BUFFER`] deep, oldest overwritten when full), with a listener.
-    pub fn observe(&self) -> Result<Inbox<TelemetryMsg>, TransportError> {
-        Inbox::open(
-            self,
-            &wire::service_name(self.run_id, Topic::Telemetry),
-            true,
-            OBSERVER_BUFFER,
-        )
+    /// Subscriber of `T::TOPIC` for this run, opened by [`InboxBuilder::open`]:
+    /// by default with a listener to block on and the topic's queue depth
+    /// ([`SUBSCRIBER_BUFFER`]; [`OBSERVER_BUFFER`] for the observers'
+    /// lossy `telemetry`, whose oldest samples are overwritten when full).
+    ///
+    /// ```no_run
+    /// # use quad_wire::transport::{Node, WakeEvent};
+    /// # use quad_wire::wire::{CommandMsg, TickMsg};
+    /// # fn main() -> Result<(), quad_wire::TransportError> {
+    /// let node = Node::new(0x1234, "plant", WakeEvent::Socket)?;
+    /// let ticks = node.inbox::<TickMsg>().open()?;
+    /// let commands = node.inbox::<CommandMsg>().polled().open()?;
+    /// # Ok(()) }
+    /// ```
+    pub fn inbox<T: WireMsg + ZeroCopySend>(&self) -> InboxBuilder<'_, T> {
+        let depth = match T::TOPIC.lossy() {
+            true => OBSERVER_BUFFER,
+            false => SUBSCRIBER_BUFFER,
+        };
+        InboxBuilder {
+            node: self,
+            listener: true,
+            depth,
+            _payload: std::marker::PhantomData,
+        }
     }
 
     /// Create every service of the run with the run's limits (the owner,
@@ -306,24 +201,62 @@ impl Node {
     }
 }
 
+/// How [`Node::inbox`] subscribes: with or without a listener, how deep a queue.
+#[must_use = "an InboxBuilder subscribes only when opened"]
+pub struct InboxBuilder<'a, T> {
+    node: &'a Node,
+    listener: bool,
+    depth: usize,
+    _payload: std::marker::PhantomData<T>,
+}
+
+impl<T: WireMsg + ZeroCopySend> InboxBuilder<'_, T> {
+    /// Without a listener, for samples that are normally queued before they
+    /// are looked for (the orchestrator's copies of the measurement and
+    /// estimate, the stages' copies of the command). Publishers then wake one
+    /// listener fewer: a syscall saved per sample. [`Inbox::recv`] on it
+    /// polls (yielding the core between polls).
+    pub fn polled(mut self) -> Self {
+        self.listener = false;
+        self
+    }
+
+    /// With a [`WATCHER_BUFFER`]-deep queue, for a process that is not in
+    /// the lockstep chain and may lag behind it (the stand-by controller).
+    pub fn watcher(mut self) -> Self {
+        self.depth = WATCHER_BUFFER;
+        self
+    }
+
+    /// Subscribe (and, unless [`InboxBuilder::polled`], attach the listener).
+    pub fn open(self) -> Result<Inbox<T>, TransportError> {
+        let name = wire::service_name(self.node.run_id, T::TOPIC);
+        Inbox::open(self.node, &name, self.listener, self.depth)
+    }
+}
+
 /// The iceoryx2 node `name` of service type `S`, with its signal handler installed.
 fn create_node<S: Service>(name: &str) -> Result<IoxNode<S>, TransportError> {
-    let err = |reason: String| TransportError::Node {
+    let node_name = NodeName::new(name).map_err(|source| TransportError::NodeName {
         node: name.to_string(),
-        reason,
-    };
-    let node_name = NodeName::new(name).map_err(|e| err(format!("invalid node name ({e:?})")))?;
+        source,
+    })?;
     let node = NodeBuilder::new()
         .name(&node_name)
         .create::<S>()
-        .map_err(|e| err(e.to_string()))?;
+        .map_err(|source| TransportError::Node {
+            node: name.to_string(),
+            source,
+        })?;
     // iceoryx2 installs its SIGINT/SIGTERM handler lazily, at the first
     // termination check (`Node::wait`). A process that never waited long
     // enough to check (a yielding stage in lockstep polls only a few times
     // per sample) was killed by the default action of the parent-death
     // SIGTERM and left its node behind: install the handler now.
     if node.wait(Duration::ZERO).is_err() {
-        return Err(err("terminated (SIGINT/SIGTERM) while starting".into()));
+        return Err(TransportError::NodeTerminated {
+            node: name.to_string(),
+        });
     }
     Ok(node)
 }
@@ -354,8 +287,7 @@ fn create_pubsub<S: Service, P: WireMsg + ZeroCopySend>(
 ) -> Result<PubSubFactory<S, P, ()>, TransportError> {
     let topic = P::TOPIC;
     let name = wire::service_name(run_id, topic);
-    let err = |reason: String| open_error::<P>(&name, reason, "");
-    let sn = iox_service_name(&name).map_err(err)?;
+    let sn = iox_service_name(&name, wire::type_name_of::<P>)?;
     node.service_builder(&sn)
         .publish_subscribe::<P>()
         .history_size(0)
@@ -367,7 +299,11 @@ fn create_pubsub<S: Service, P: WireMsg + ZeroCopySend>(
         .max_subscribers(topic.max_subscribers(l))
         .max_nodes(topic.max_nodes(l))
         .create()
-        .map_err(|e| err(e.to_string()))
+        .map_err(|source| TransportError::Create {
+            service: name.clone(),
+            type_name: wire::type_name_of::<P>(),
+            source,
+        })
 }
 
 fn create_event<S: Service>(
@@ -377,16 +313,21 @@ fn create_event<S: Service>(
     l: &RunLimits,
 ) -> Result<EventFactory<S>, TransportError> {
     let name = wake_name(&wire::service_name(run_id, topic));
-    let err = |reason: String| event_error(&name, reason);
-    let sn = iox_service_name(&name).map_err(err)?;
+    let sn = iox_service_name(&name, || EVENT_TYPE.into())?;
     node.service_builder(&sn)
         .event()
         .max_notifiers(topic.max_publishers(l))
         .max_listeners(topic.max_subscribers(l))
         .max_nodes(topic.max_nodes(l))
         .create()
-        .map_err(|e| err(e.to_string()))
+        .map_err(|source| TransportError::CreateEvent {
+            service: name.clone(),
+            source,
+        })
 }
+
+/// What [`TransportError::ServiceName`] names as the payload of an event service.
+const EVENT_TYPE: &str = "event";
 
 /// Opens the pub/sub service `name` (created by the run's owner, see
 /// [`Node::create_services`]); its limits are the owner's.
@@ -394,11 +335,15 @@ pub(super) fn open_pubsub<S: Service, P: core::fmt::Debug + ZeroCopySend>(
     node: &IoxNode<S>,
     name: &str,
 ) -> Result<PubSubFactory<S, P, ()>, TransportError> {
-    let sn = iox_service_name(name).map_err(|r| open_error::<P>(name, r, ""))?;
+    let sn = iox_service_name(name, wire::type_name_of::<P>)?;
     node.service_builder(&sn)
         .publish_subscribe::<P>()
         .open()
-        .map_err(|e| open_error::<P>(name, e.to_string(), open_hint(&e)))
+        .map_err(|source| TransportError::Open {
+            service: name.to_string(),
+            type_name: wire::type_name_of::<P>(),
+            source,
+        })
 }
 
 /// Opens the wake-up event service of `service`.
@@ -407,41 +352,19 @@ pub(super) fn open_event<S: Service>(
     service: &str,
 ) -> Result<EventFactory<S>, TransportError> {
     let name = wake_name(service);
-    let err = |reason: String| event_error(&name, reason);
-    let sn = iox_service_name(&name).map_err(err)?;
+    let sn = iox_service_name(&name, || EVENT_TYPE.into())?;
     node.service_builder(&sn)
         .event()
         .open()
-        .map_err(|e| err(e.to_string()))
+        .map_err(|source| TransportError::OpenEvent {
+            service: name.clone(),
+            source,
+        })
 }
 
 /// The wake-up event service that goes with pub/sub service `service`.
 fn wake_name(service: &str) -> String {
     format!("{service}/wake")
-}
-
-/// [`TransportError::Open`] of pub/sub service `service` with payload `P`.
-fn open_error<P: ZeroCopySend>(
-    service: &str,
-    reason: String,
-    hint: &'static str,
-) -> TransportError {
-    TransportError::Open {
-        service: service.to_string(),
-        type_name: wire::type_name_of::<P>(),
-        reason,
-        hint,
-    }
-}
-
-/// [`TransportError::Open`] of event service `service`.
-fn event_error(service: &str, reason: String) -> TransportError {
-    TransportError::Open {
-        service: service.to_string(),
-        type_name: "event".into(),
-        reason,
-        hint: "",
-    }
 }
 
 /// The default `Config` (no config file) makes iceoryx2 warn on first use; keep

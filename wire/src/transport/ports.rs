@@ -4,7 +4,7 @@
 use std::rc::Rc;
 use std::time::{Duration, Instant};
 
-use iceoryx2::port::listener::Listener;
+use iceoryx2::port::listener::{Listener, ListenerWaitError};
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -33,21 +33,23 @@ impl<S: Service, T: WireMsg + ZeroCopySend> OutPorts<S, T> {
     fn open(node: &Rc<IoxNode<S>>, name: &str) -> Result<Self, TransportError> {
         let service = open_pubsub::<S, T>(node, name)?;
         let event = open_event(node, name)?;
-        let port_err = |port: &'static str, reason: String| TransportError::Port {
-            service: name.to_string(),
-            port,
-            reason,
-        };
         let publisher = service
             .publisher_builder()
             .max_loaned_samples(1)
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
-            .map_err(|e| port_err("publisher", e.to_string()))?;
-        let notifier = event
-            .notifier_builder()
-            .create()
-            .map_err(|e| port_err("notifier", e.to_string()))?;
+            .map_err(|source| TransportError::Publisher {
+                service: name.to_string(),
+                source,
+            })?;
+        let notifier =
+            event
+                .notifier_builder()
+                .create()
+                .map_err(|source| TransportError::Notifier {
+                    service: name.to_string(),
+                    source,
+                })?;
         Ok(Self {
             publisher,
             notifier,
@@ -62,18 +64,35 @@ impl<S: Service, T: WireMsg + ZeroCopySend> OutPorts<S, T> {
     }
 
     /// Loan, write, stamp `publish_ns` last, send, notify if asked:
-    /// (subscribers delivered to, `publish_ns`), or what failed.
-    fn publish(&self, value: T, notify: bool) -> Result<(usize, u64), String> {
+    /// (subscribers delivered to, `publish_ns`), or what failed on `service`.
+    fn publish(
+        &self,
+        value: T,
+        notify: bool,
+        service: &str,
+    ) -> Result<(usize, u64), TransportError> {
+        let service = || service.to_string();
         let sample = self
             .publisher
             .loan_uninit()
-            .map_err(|e| format!("loan: {e}"))?;
+            .map_err(|source| TransportError::Loan {
+                service: service(),
+                source,
+            })?;
         let mut sample = sample.write_payload(value);
         let publish_ns = monotonic_ns();
         sample.payload_mut().header_mut().publish_ns = publish_ns;
-        let delivered = sample.send().map_err(|e| format!("send: {e}"))?;
+        let delivered = sample.send().map_err(|source| TransportError::Send {
+            service: service(),
+            source,
+        })?;
         if notify {
-            self.notifier.notify().map_err(|e| format!("notify: {e}"))?;
+            self.notifier
+                .notify()
+                .map_err(|source| TransportError::Notify {
+                    service: service(),
+                    source,
+                })?;
         }
         Ok((delivered, publish_ns))
     }
@@ -122,11 +141,8 @@ impl<T: WireMsg + ZeroCopySend> Outbox<T> {
     /// `header.publish_ns` (CLOCK_MONOTONIC) last, publish, notify. Returns the
     /// number of subscribers it was delivered to and the `publish_ns` stamped.
     pub fn send(&self, value: T) -> Result<Sent, TransportError> {
-        let (delivered, publish_ns) = on_event!(&self.ports, |p| p.publish(value, self.notify))
-            .map_err(|reason| TransportError::Send {
-                service: self.name.clone(),
-                reason,
-            })?;
+        let (delivered, publish_ns) =
+            on_event!(&self.ports, |p| p.publish(value, self.notify, &self.name))?;
         if !self.lossy && delivered < self.subscribers() {
             // A subscriber did not get it. The stale port of a process that
             // died (iceoryx2 removes a dead node's ports only when asked)
@@ -176,23 +192,21 @@ impl<S: Service, T: WireMsg + ZeroCopySend> InPorts<S, T> {
     ) -> Result<Self, TransportError> {
         let service = open_pubsub::<S, T>(node, name)?;
         let event = open_event(node, name)?;
-        let port_err = |port: &'static str, reason: String| TransportError::Port {
-            service: name.to_string(),
-            port,
-            reason,
-        };
         let subscriber = service
             .subscriber_builder()
             .buffer_size(buffer)
             .create()
-            .map_err(|e| port_err("subscriber", e.to_string()))?;
+            .map_err(|source| TransportError::Subscriber {
+                service: name.to_string(),
+                source,
+            })?;
         let listener = match with_listener {
-            true => Some(
-                event
-                    .listener_builder()
-                    .create()
-                    .map_err(|e| port_err("listener", e.to_string()))?,
-            ),
+            true => Some(event.listener_builder().create().map_err(|source| {
+                TransportError::Listener {
+                    service: name.to_string(),
+                    source,
+                }
+            })?),
             false => None,
         };
         Ok(Self {
@@ -204,21 +218,22 @@ impl<S: Service, T: WireMsg + ZeroCopySend> InPorts<S, T> {
         })
     }
 
-    fn try_recv(&self) -> Result<Option<T>, String> {
+    /// One sample of `service` if one is queued (copied out, slot released at once).
+    fn try_recv(&self, service: &str) -> Result<Option<T>, TransportError> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(*sample.payload())),
             Ok(None) => Ok(None),
-            Err(e) => Err(e.to_string()),
+            Err(source) => Err(TransportError::Receive {
+                service: service.to_string(),
+                source,
+            }),
         }
     }
 
     /// Sleep on the listener for at most `slice` (without one: yield the core once).
-    fn wait(&self, slice: Duration) -> Result<(), String> {
+    fn wait(&self, slice: Duration) -> Result<(), ListenerWaitError> {
         match &self.listener {
-            Some(listener) => listener
-                .timed_wait(|_| {}, slice)
-                .map(|_| ())
-                .map_err(|e| e.to_string()),
+            Some(listener) => listener.timed_wait(|_| {}, slice).map(|_| ()),
             None => {
                 std::thread::yield_now();
                 Ok(())
@@ -233,14 +248,12 @@ impl<S: Service, T: WireMsg + ZeroCopySend> InPorts<S, T> {
     /// Takes every notification queued on the listener (without waiting):
     /// how many times a sender notified it.
     #[cfg(test)]
-    fn take_wakeups(&self) -> Result<u64, String> {
+    fn take_wakeups(&self) -> Result<u64, ListenerWaitError> {
         let Some(listener) = &self.listener else {
             return Ok(0);
         };
         let mut n = 0;
-        listener
-            .try_wait(|a| n += a.count)
-            .map_err(|e| e.to_string())?;
+        listener.try_wait(|a| n += a.count)?;
         Ok(n)
     }
 }
@@ -322,13 +335,6 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
             .number_of_subscribers())
     }
 
-    fn err(&self, reason: String) -> TransportError {
-        TransportError::Receive {
-            service: self.name.clone(),
-            reason,
-        }
-    }
-
     fn terminated(&self) -> bool {
         on_event!(&self.ports, |p| p.terminated())
     }
@@ -337,12 +343,20 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
     /// wake-ups reached it (a test of the event itself, not of the data).
     #[cfg(test)]
     pub(super) fn take_wakeups(&self) -> Result<u64, TransportError> {
-        on_event!(&self.ports, |p| p.take_wakeups()).map_err(|e| self.err(e))
+        on_event!(&self.ports, |p| p.take_wakeups()).map_err(|source| self.wait_error(source))
+    }
+
+    /// [`TransportError::Wait`] on this inbox's service.
+    fn wait_error(&self, source: ListenerWaitError) -> TransportError {
+        TransportError::Wait {
+            service: self.name.clone(),
+            source,
+        }
     }
 
     /// Takes one sample if one is queued (copied out, slot released at once).
     pub fn try_recv(&self) -> Result<Option<T>, TransportError> {
-        on_event!(&self.ports, |p| p.try_recv()).map_err(|e| self.err(e))
+        on_event!(&self.ports, |p| p.try_recv(&self.name))
     }
 
     /// Takes the oldest queued sample, waiting per `strategy` until `deadline`
@@ -442,7 +456,7 @@ impl<T: WireMsg + ZeroCopySend> Inbox<T> {
                         service: self.name.clone(),
                     });
                 }
-                return Err(self.err(format!("wait: {e}")));
+                return Err(self.wait_error(e));
             }
             // Fast path after a wake-up: the sample is there; check for a
             // termination request (a syscall) only when it is not.

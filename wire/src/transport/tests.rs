@@ -1,5 +1,6 @@
 use super::*;
 use crate::wire::{CommandMsg, Header, TelemetryMsg, TickMsg};
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
@@ -42,7 +43,7 @@ fn round_trip_and_clean_after_drop(event: WakeEvent) {
         assert_eq!(node.event(), event);
         let _services = node.create_services(&RunLimits::default()).unwrap();
         let out = node.outbox::<TickMsg>().unwrap();
-        let inbox = node.inbox::<TickMsg>().unwrap();
+        let inbox = node.inbox::<TickMsg>().open().unwrap();
         assert!(!leftovers(run).is_empty(), "resources visible while alive");
         for strategy in [
             WaitStrategy::Block,
@@ -94,11 +95,12 @@ fn services_admit_exactly_the_runs_processes_and_observers_apart() {
         let _services = owner.create_services(&RunLimits::default()).unwrap();
         let ticks = owner.outbox::<TickMsg>().unwrap();
         let plant = Node::new(run, "plant", WakeEvent::Socket).unwrap();
-        let _inbox = plant.inbox::<TickMsg>().unwrap();
+        let _inbox = plant.inbox::<TickMsg>().open().unwrap();
         // tick: the orchestrator and the plant, nobody else.
         let foreign = Node::new(run, "foreign", WakeEvent::Socket).unwrap();
         let e = foreign
             .inbox::<TickMsg>()
+            .open()
             .err()
             .expect("a third node is refused");
         assert!(
@@ -107,7 +109,7 @@ fn services_admit_exactly_the_runs_processes_and_observers_apart() {
         );
         // Observers have their own lossy service: a full queue never fails the sender.
         let telemetry = owner.outbox::<TelemetryMsg>().unwrap();
-        let watch = foreign.observe().unwrap();
+        let watch = foreign.inbox::<TelemetryMsg>().open().unwrap();
         for tick in 0..(2 * OBSERVER_BUFFER) as u64 {
             let mut m = TelemetryMsg::default();
             m.header.tick = tick;
@@ -131,7 +133,7 @@ fn overflow_is_reported_not_overwritten() {
         let node = Node::new(run, "test", WakeEvent::Socket).unwrap();
         let _services = node.create_services(&RunLimits::default()).unwrap();
         let out = node.outbox::<CommandMsg>().unwrap();
-        let inbox = node.inbox::<CommandMsg>().unwrap();
+        let inbox = node.inbox::<CommandMsg>().open().unwrap();
         let mut msg = CommandMsg::default();
         for tick in 0..SUBSCRIBER_BUFFER as u64 {
             msg.header.tick = tick;
@@ -182,6 +184,22 @@ fn version_mismatch_is_refused() {
         let err = on_event!(&node.node, |n| open_pubsub::<_, OldTickMsg>(n, &name)
             .map(|_| ()))
         .expect_err("must be refused");
+        // iceoryx2's own error is kept, typed, as the source.
+        assert!(
+            matches!(
+                err,
+                TransportError::Open {
+                    source: PublishSubscribeOpenError::IncompatibleTypes,
+                    ..
+                }
+            ),
+            "{err:?}"
+        );
+        let source = std::error::Error::source(&err).expect("a source");
+        assert_eq!(
+            source.downcast_ref::<PublishSubscribeOpenError>(),
+            Some(&PublishSubscribeOpenError::IncompatibleTypes)
+        );
         let text = err.to_string();
         eprintln!("version mismatch error: {text}");
         assert!(text.contains("IncompatibleTypes"), "{text}");
@@ -204,7 +222,7 @@ fn each_notified_sample_reaches_the_listener_with_either_event() {
             let _services = owner.create_services(&RunLimits::default()).unwrap();
             let mut out = owner.outbox::<TickMsg>().unwrap();
             let plant = Node::new(run, "plant", event).unwrap();
-            let inbox = plant.inbox::<TickMsg>().unwrap();
+            let inbox = plant.inbox::<TickMsg>().open().unwrap();
             assert_eq!(inbox.take_wakeups().unwrap(), 0, "{event}: none yet");
             for tick in 0..3 {
                 out.send(TickMsg {
@@ -270,7 +288,7 @@ fn an_ahead_wait_wakes_for_a_sample_that_comes_before_its_window() {
         let run = run_id();
         let node = Node::new(run, "test", event).unwrap();
         let _services = node.create_services(&RunLimits::default()).unwrap();
-        let inbox = node.inbox::<TickMsg>().unwrap();
+        let inbox = node.inbox::<TickMsg>().open().unwrap();
         let sender = std::thread::spawn(move || {
             let node = Node::new(run, "sender", event).unwrap();
             let out = node.outbox::<TickMsg>().unwrap();
@@ -322,7 +340,7 @@ fn child_leaves_a_futex_listener_behind() {
     let run = u64::from_str_radix(&run, 16).expect("hex run id");
     let node = Node::new(run, "dying", WakeEvent::Futex).unwrap();
     let _services = node.create_services(&RunLimits::default()).unwrap();
-    let _inbox = node.inbox::<TickMsg>().unwrap();
+    let _inbox = node.inbox::<TickMsg>().open().unwrap();
     // SAFETY: ends the process at once, as a kill would.
     unsafe { libc::_exit(0) };
 }
