@@ -201,6 +201,40 @@ fn an_external_controller_binary_can_be_swapped_in() {
     );
 }
 
+/// `--controller-cmd "pd-controller --kp 30"`: the template controller gets
+/// its own arguments (the stage options appended by the orchestrator kept
+/// apart), and they change its flight; the default gain given explicitly
+/// flies the default flight, byte for byte.
+#[test]
+fn a_rust_controller_takes_its_own_arguments() {
+    let _lock = quad_e2e::serial::shared();
+    let pd = bin("pd-controller");
+    let pd = pd.to_str().expect("utf8");
+    let fly = |tag: &str, cmd: &str| {
+        let out = out_dir(tag);
+        run(
+            "launch",
+            &out,
+            &[
+                "--scenario",
+                "A",
+                "--duration",
+                "1",
+                "--controller-cmd",
+                cmd,
+            ],
+        );
+        assert_clean_run(&out, 1000);
+        let csv = std::fs::read(out.join("trajectory.csv")).expect("trajectory");
+        (out, csv)
+    };
+    let (_d, default) = fly("args-default", pd);
+    let (_e, explicit) = fly("args-kp25", &format!("{pd} --kp 25"));
+    let (_f, stiffer) = fly("args-kp30", &format!("{pd} --kp 30 --kd 10"));
+    assert!(default == explicit, "--kp 25 is the default gain");
+    assert!(default != stiffer, "--kp 30 flies another flight");
+}
+
 #[test]
 fn latency_markdown_is_a_readable_table() {
     let _lock = quad_e2e::serial::shared();

@@ -117,6 +117,51 @@ fn a_stage_of_another_protocol_is_named_at_once_not_after_the_connect_timeout() 
     assert!(leftovers(&run).is_empty(), "{:#?}", leftovers(&run));
 }
 
+/// A stage that refuses to start (here the template controller, given an
+/// argument it does not take) is the only stage that says so: the others,
+/// stopped while they open their ports, end silently, instead of failing on
+/// the run's services removed under them ("DoesNotExist ... is the run
+/// still going?"). Three launches, since the other stages' timing varies.
+#[test]
+fn a_stage_refusing_to_start_is_the_only_error_printed() {
+    let _lock = quad_e2e::serial::shared();
+    let pd = bin("pd-controller");
+    let cmd = format!("{} --ki 1", pd.to_str().expect("utf8"));
+    for i in 0..3 {
+        let out = out_dir(&format!("refusal-{i}"));
+        let o = quad_e2e::orchestrator(
+            &[
+                "launch",
+                "--duration",
+                "0.5",
+                "--controller-cmd",
+                &cmd,
+                "--out",
+                out.to_str().expect("utf8"),
+            ],
+            LIMIT,
+        );
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+        assert_eq!(
+            lines,
+            [
+                "pd-controller: error: unknown argument `--ki` (this controller takes --kp and --kd)",
+                "error: pipeline did not start: controller exited with code 2 during start-up",
+            ],
+            "{err}"
+        );
+        let run = quad_e2e::read_json(&out.join("latency.json"))["run_id"]
+            .as_str()
+            .unwrap_or_default()
+            .to_string();
+        assert_eq!(run.len(), 16, "run id in latency.json");
+        assert!(processes_mentioning(&run).is_empty());
+        assert!(leftovers(&run).is_empty(), "{:#?}", leftovers(&run));
+    }
+}
+
 /// Start `plant` for run `run`, and SIGKILL it as soon as its node folder
 /// appears plus `extra` (spinning on the folder listing: the window between
 /// folder and monitor is short). Returns the plant's pid.
