@@ -6,7 +6,7 @@
 use crate::params::QuadParams;
 
 /// Eq (2) (docs/decisions.md R1, P5): inputs `[u1, u2, u3, u4]` from squared
-/// rotor speeds `Oi^2` [rad^2/s^2].
+/// rotor speeds `Oi^2` \[rad^2/s^2\].
 pub fn mix(omega_sq: [f64; 4], p: &QuadParams) -> [f64; 4] {
     let t = p.thrust_factor_ns2;
     let d = p.drag_factor();
@@ -19,7 +19,7 @@ pub fn mix(omega_sq: [f64; 4], p: &QuadParams) -> [f64; 4] {
     ]
 }
 
-/// Inverse of eq (2) (docs/decisions.md R1): squared rotor speeds `Oi^2` [rad^2/s^2] from `u`, each
+/// Inverse of eq (2) (docs/decisions.md R1): squared rotor speeds `Oi^2` \[rad^2/s^2\] from `u`, each
 /// clipped at zero (a rotor cannot produce negative thrust).
 #[inline]
 pub fn omega_squared(u: [f64; 4], p: &QuadParams) -> [f64; 4] {
@@ -40,7 +40,7 @@ pub fn omega_squared(u: [f64; 4], p: &QuadParams) -> [f64; 4] {
     [o1.max(0.0), o2.max(0.0), o3.max(0.0), o4.max(0.0)]
 }
 
-/// Residual rotor speed `Omega = O2 + O4 - O1 - O3` [rad/s] of eq (2) for
+/// Residual rotor speed `Omega = O2 + O4 - O1 - O3` \[rad/s\] of eq (2) for
 /// inputs `u` (docs/decisions.md R1).
 #[inline]
 pub fn residual_omega(u: [f64; 4], p: &QuadParams) -> f64 {

@@ -12,23 +12,23 @@ use crate::validate::{self, ConfigError};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct QuadParams {
-    /// Mass `m` [kg].
+    /// Mass `m` \[kg\].
     pub mass_kg: f64,
-    /// Lever arm `l` [m].
+    /// Lever arm `l` \[m\].
     pub arm_m: f64,
-    /// Body inertia about x, `Ix` [kg m^2].
+    /// Body inertia about x, `Ix` \[kg m^2\].
     pub ix_kgm2: f64,
-    /// Body inertia about y, `Iy` [kg m^2].
+    /// Body inertia about y, `Iy` \[kg m^2\].
     pub iy_kgm2: f64,
-    /// Body inertia about z, `Iz` [kg m^2].
+    /// Body inertia about z, `Iz` \[kg m^2\].
     pub iz_kgm2: f64,
-    /// Rotor inertia `Jr` [kg m^2]. docs/decisions.md P3: 1.4193e-5 (the paper prints 1.4193).
+    /// Rotor inertia `Jr` \[kg m^2\]. docs/decisions.md P3: 1.4193e-5 (the paper prints 1.4193).
     pub jr_kgm2: f64,
-    /// Gravity `g` [m/s^2].
+    /// Gravity `g` \[m/s^2\].
     pub gravity_mps2: f64,
-    /// Thrust factor `t` of eq (2) [N s^2] (chosen, docs/decisions.md R1).
+    /// Thrust factor `t` of eq (2) \[N s^2\] (chosen, docs/decisions.md R1).
     pub thrust_factor_ns2: f64,
-    /// Rotor drag torque coefficient [N m s^2]; the `d` of eq (2) is this over `l` (P5).
+    /// Rotor drag torque coefficient \[N m s^2\]; the `d` of eq (2) is this over `l` (P5).
     pub drag_torque_nms2: f64,
     /// Paper-literal switch for P2: `true` gives both gyroscopic terms a `+` sign
     /// (`s_p = +1`) as printed; the default `false` gives `s_p = -1`.
@@ -73,7 +73,7 @@ impl QuadParams {
         Ok(())
     }
 
-    /// Rotor inertia actually used [kg m^2] (P3 switch applied).
+    /// Rotor inertia actually used \[kg m^2\] (P3 switch applied).
     pub fn jr_effective(&self) -> f64 {
         if self.paper_literal_jr {
             PAPER_LITERAL_JR
@@ -82,7 +82,7 @@ impl QuadParams {
         }
     }
 
-    /// The `d` of eq (2): drag torque coefficient over arm length (P5) [N s^2].
+    /// The `d` of eq (2): drag torque coefficient over arm length (P5) \[N s^2\].
     pub fn drag_factor(&self) -> f64 {
         self.drag_torque_nms2 / self.arm_m
     }
@@ -118,36 +118,36 @@ impl QuadParams {
 /// mass and gravity needed by eq (5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Coeffs {
-    /// `(Iy - Iz)/Ix` [1].
+    /// `(Iy - Iz)/Ix` \[1\].
     pub c1: f64,
-    /// `Jr/Ix` [1].
+    /// `Jr/Ix` \[1\].
     pub c2: f64,
-    /// `(Iz - Ix)/Iy` [1] (P1).
+    /// `(Iz - Ix)/Iy` \[1\] (P1).
     pub c3: f64,
-    /// `Jr/Iy` [1].
+    /// `Jr/Iy` \[1\].
     pub c4: f64,
-    /// `(Ix - Iy)/Iz` [1].
+    /// `(Ix - Iy)/Iz` \[1\].
     pub c5: f64,
-    /// `l/Ix` [1/(kg m)].
+    /// `l/Ix` \[1/(kg m)\].
     pub c6: f64,
-    /// `l/Iy` [1/(kg m)].
+    /// `l/Iy` \[1/(kg m)\].
     pub c7: f64,
-    /// `l/Iz` [1/(kg m)] (P5).
+    /// `l/Iz` \[1/(kg m)\] (P5).
     pub c8: f64,
     /// Sign of the roll gyroscopic term (+1).
     pub s_r: f64,
     /// Sign of the pitch gyroscopic term (-1; +1 paper-literal, P2).
     pub s_p: f64,
-    /// Mass [kg].
+    /// Mass \[kg\].
     pub m: f64,
-    /// Gravity [m/s^2].
+    /// Gravity \[m/s^2\].
     pub g: f64,
 }
 
 impl Coeffs {
-    /// Angular accelerations of eq (5) without disturbance [rad/s^2], from
-    /// the rates `(phidot, thetadot, psidot)` [rad/s], the inputs `u1..u3` and
-    /// the residual rotor speed `omega` [rad/s]. Shared by the plant and the
+    /// Angular accelerations of eq (5) without disturbance \[rad/s^2\], from
+    /// the rates `(phidot, thetadot, psidot)` \[rad/s\], the inputs `u1..u3` and
+    /// the residual rotor speed `omega` \[rad/s\]. Shared by the plant and the
     /// observer's model term (docs/decisions.md §2), so that both use the same
     /// floating-point expression.
     #[inline]

@@ -9,7 +9,7 @@ use crate::validate::{finite, positive};
 use crate::{ConfigError, Reference};
 use serde::{Deserialize, Serialize};
 
-/// A position reference in `(x, y, z)` [m].
+/// A position reference in `(x, y, z)` \[m\].
 ///
 /// TOML form (internally tagged by `kind`):
 /// `kind = "hold"`, `pos = [..]`;
@@ -18,21 +18,30 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Trajectory {
-    /// Constant position [m].
-    Hold { pos: [f64; 3] },
+    /// Constant position.
+    Hold {
+        /// The position held `(x, y, z)` \[m\].
+        pos: [f64; 3],
+    },
     /// Minimum-jerk segments `s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5` of
-    /// `segment_s` [s] each between consecutive waypoints [m], starting at
-    /// `start_s` [s]; at rest at every waypoint; holds the first point before
+    /// `segment_s` \[s\] each between consecutive waypoints \[m\], starting at
+    /// `start_s` \[s\]; at rest at every waypoint; holds the first point before
     /// the start and the last point after the end.
     MinJerk {
+        /// The points passed through, in order, `(x, y, z)` \[m\].
         waypoints: Vec<[f64; 3]>,
+        /// When the first segment starts \[s\].
         start_s: f64,
+        /// Duration of each segment \[s\].
         segment_s: f64,
     },
-    /// Holds `from` [m] before `at_s` [s] and `to` [m] from `at_s` on.
+    /// Holds `from` \[m\] before `at_s` \[s\] and `to` \[m\] from `at_s` on.
     Step {
+        /// The position before the step `(x, y, z)` \[m\].
         from: [f64; 3],
+        /// The position from the step on `(x, y, z)` \[m\].
         to: [f64; 3],
+        /// When the step happens \[s\].
         at_s: f64,
     },
 }
@@ -112,7 +121,7 @@ impl Trajectory {
         }
     }
 
-    /// Time [s] at which the reference comes to its final rest.
+    /// Time \[s\] at which the reference comes to its final rest.
     pub fn end_s(&self) -> f64 {
         match self {
             Trajectory::Hold { .. } => 0.0,
@@ -125,7 +134,7 @@ impl Trajectory {
         }
     }
 
-    /// Reference position [m], velocity [m/s] and acceleration [m/s^2] at `t_s` [s]
+    /// Reference position \[m\], velocity \[m/s\] and acceleration \[m/s^2\] at `t_s` \[s\]
     /// (the `x_d`, `x_d'`, `x_d''` of eq 18, 19; docs/decisions.md SC-A..SC-C).
     pub fn eval(&self, t_s: f64) -> Reference {
         match self {

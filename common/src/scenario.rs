@@ -90,7 +90,7 @@ impl std::fmt::Display for Scenario {
     }
 }
 
-/// One degree [rad], as `PI / 180`.
+/// One degree \[rad\], as `PI / 180`.
 const DEG: f64 = std::f64::consts::PI / 180.0;
 
 /// Scenario A: `phi = theta = 17 deg`, everything else 0 (state layout of [`crate::State`]).
@@ -109,7 +109,7 @@ const BC_INITIAL_STATE: [f64; 12] = {
     x
 };
 
-/// Scenario B's turning points `(x, y, z)` [m].
+/// Scenario B's turning points `(x, y, z)` \[m\].
 const B_WAYPOINTS_M: [[f64; 3]; 5] = [
     [3.0, 3.0, 0.0],
     [5.0, 3.0, 1.25],
@@ -127,7 +127,7 @@ pub struct ScenarioSpec {
     pub initial_state: [f64; 12],
     /// The position reference.
     pub reference: ReferenceSpec,
-    /// Flight duration [s].
+    /// Flight duration \[s\].
     pub duration_s: f64,
     /// Whether the horizontal position loop (eq 19, 20) is closed; `false`
     /// holds level attitude (scenario A, paper Fig 5).
@@ -138,19 +138,28 @@ pub struct ScenarioSpec {
 /// `Trajectory` is built from it).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ReferenceSpec {
-    /// Constant position [m].
-    Hold { pos_m: [f64; 3] },
-    /// Minimum-jerk segments of `segment_s` [s] between consecutive
-    /// waypoints [m], starting at `start_s` [s].
+    /// Constant position.
+    Hold {
+        /// The position held `(x, y, z)` \[m\].
+        pos_m: [f64; 3],
+    },
+    /// Minimum-jerk segments of `segment_s` \[s\] between consecutive
+    /// waypoints \[m\], starting at `start_s` \[s\].
     MinJerk {
+        /// The points passed through, in order, `(x, y, z)` \[m\].
         waypoints_m: &'static [[f64; 3]],
+        /// When the first segment starts \[s\].
         start_s: f64,
+        /// Duration of each segment \[s\].
         segment_s: f64,
     },
-    /// `from_m` [m] before `at_s` [s], `to_m` [m] from then on.
+    /// `from_m` \[m\] before `at_s` \[s\], `to_m` \[m\] from then on.
     Step {
+        /// The position before the step `(x, y, z)` \[m\].
         from_m: [f64; 3],
+        /// The position from the step on `(x, y, z)` \[m\].
         to_m: [f64; 3],
+        /// When the step happens \[s\].
         at_s: f64,
     },
 }

@@ -13,6 +13,7 @@ pub struct ConfigError {
 }
 
 impl ConfigError {
+    /// The refusal of `field` (its dotted path) for `reason`.
     pub fn new(field: impl Into<String>, reason: impl Into<String>) -> Self {
         Self {
             field: field.into(),

@@ -19,7 +19,10 @@ pub enum WaitStrategy {
     /// checks as [`WaitStrategy::Spin`]; like it, needs no notification.
     Yield,
     /// Spin for `spin_ns`, then block.
-    Hybrid { spin_ns: u64 },
+    Hybrid {
+        /// How long to spin before blocking \[ns\].
+        spin_ns: u64,
+    },
     /// For a real-time run: block until `lead_ns` before the next sample is
     /// due, then poll with `sched_yield` (as [`WaitStrategy::Yield`]) until
     /// it comes, for at most `2 lead_ns` past its due time, then block. The
@@ -31,7 +34,12 @@ pub enum WaitStrategy {
     /// no previous sample it blocks. `lead_ns = 0` or `period_ns = 0`: not
     /// yet settled (the orchestrator sets both before a run: the lead from
     /// its measured timer wake-up latency, the period from the rate).
-    Ahead { lead_ns: u64, period_ns: u64 },
+    Ahead {
+        /// How long before the next sample is due the polling starts \[ns\].
+        lead_ns: u64,
+        /// The upstream's period \[ns\].
+        period_ns: u64,
+    },
 }
 
 impl WaitStrategy {

@@ -28,17 +28,23 @@ pub enum ControllerKind {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(from = "SmcConfigDe")]
 pub struct SmcConfig {
+    /// Gains of the roll channel `phi` (eq 9-19).
     pub phi: ChannelGains,
+    /// Gains of the pitch channel `theta`.
     pub theta: ChannelGains,
+    /// Gains of the yaw channel `psi`.
     pub psi: ChannelGains,
+    /// Gains of the height channel `z`.
     pub z: ChannelGains,
+    /// Gains of the horizontal channel `x` (eq 20's virtual input).
     pub x: ChannelGains,
+    /// Gains of the horizontal channel `y` (eq 20's virtual input).
     pub y: ChannelGains,
     /// Sliding surface of the NSMC (default eq 11, docs/decisions.md S1).
     pub surface: Surface,
-    /// Limit on the tilt commands `phi_d, theta_d` [deg] (C4: 30).
+    /// Limit on the tilt commands `phi_d, theta_d` \[deg\] (C4: 30).
     pub tilt_limit_deg: f64,
-    /// `u4` is clipped to `[0, u4_max_factor m g]` [1] (C4: 3).
+    /// `u4` is clipped to `[0, u4_max_factor m g]` \[1\] (C4: 3).
     pub u4_max_factor: f64,
 }
 
@@ -145,27 +151,27 @@ impl From<SmcConfigDe> for SmcConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PidConfig {
-    /// Position P [1/s]: velocity setpoint per metre of error. Default 0.95/0.95/1.0.
+    /// Position P \[1/s\]: velocity setpoint per metre of error. Default 0.95/0.95/1.0.
     pub pos_p: [f64; 3],
-    /// Velocity P [1/s]: acceleration per m/s of error. Default 1.8/1.8/4.0.
+    /// Velocity P \[1/s\]: acceleration per m/s of error. Default 1.8/1.8/4.0.
     pub vel_p: [f64; 3],
-    /// Velocity I [1/s^2]. Default 0.4/0.4/2.0.
+    /// Velocity I \[1/s^2\]. Default 0.4/0.4/2.0.
     pub vel_i: [f64; 3],
-    /// Attitude P [1/s]: rate setpoint per rad of error. Default 6.5/6.5/2.8.
+    /// Attitude P \[1/s\]: rate setpoint per rad of error. Default 6.5/6.5/2.8.
     pub att_p: [f64; 3],
-    /// Rate P [1/s]: angular acceleration per rad/s of error. Default 20/20/10.
+    /// Rate P \[1/s\]: angular acceleration per rad/s of error. Default 20/20/10.
     pub rate_p: [f64; 3],
-    /// Rate I [1/s^2]. Default 40/40/10.
+    /// Rate I \[1/s^2\]. Default 40/40/10.
     pub rate_i: [f64; 3],
     /// Optional anti-windup clamp on the velocity integral's contribution
-    /// `|vel_i * integral|` [m/s^2]. Default none.
+    /// `|vel_i * integral|` \[m/s^2\]. Default none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub vel_i_limit_mps2: Option<[f64; 3]>,
     /// Optional anti-windup clamp on the rate integral's contribution
-    /// `|rate_i * integral|` [rad/s^2]. Default none.
+    /// `|rate_i * integral|` \[rad/s^2\]. Default none.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rate_i_limit_radps2: Option<[f64; 3]>,
-    /// Limit on the tilt commands [deg]. Default 30 (as C4).
+    /// Limit on the tilt commands \[deg\]. Default 30 (as C4).
     pub tilt_limit_deg: f64,
     /// `u4` is clipped to `[0, u4_max_factor m g]`. Default 3 (as C4).
     pub u4_max_factor: f64,

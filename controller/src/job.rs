@@ -11,11 +11,13 @@ use crate::{ControllerConfig, ControllerKind, ControllerState};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ControllerJob {
+    /// The control law to run.
     pub kind: ControllerKind,
-    /// Control period [s].
+    /// Control period \[s\].
     pub dt_s: f64,
     /// The model the laws use.
     pub params: QuadParams,
+    /// The laws' gains and limits.
     pub control: ControllerConfig,
     /// Position reference, evaluated at `tick * dt_s`.
     pub reference: Trajectory,

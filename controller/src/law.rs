@@ -27,17 +27,17 @@ pub(crate) fn clip(v: f64, lo: f64, hi: f64) -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ChannelGains {
-    /// Slope `lambda` of the surface `sigma = e' + lambda e` (eq 9) [1/s].
+    /// Slope `lambda` of the surface `sigma = e' + lambda e` (eq 9) \[1/s\].
     pub lambda: f64,
-    /// Switching gain `mu_a` of the reaching law (eq 14, 16) [units of e/s^2].
+    /// Switching gain `mu_a` of the reaching law (eq 14, 16) \[units of e/s^2\].
     pub mu_a: f64,
-    /// Proportional gain `mu_b` of the reaching law [1/s].
+    /// Proportional gain `mu_b` of the reaching law \[1/s\].
     pub mu_b: f64,
-    /// Boundary-layer width `beta` of `sat(sighat/beta)` [units of e/s].
+    /// Boundary-layer width `beta` of `sat(sighat/beta)` \[units of e/s\].
     pub beta: f64,
-    /// Height `q` of the nonlinear term `h` (eq 11) [units of e/s]; `q = 0` is the linear SMC.
+    /// Height `q` of the nonlinear term `h` (eq 11) \[units of e/s\]; `q = 0` is the linear SMC.
     pub q: f64,
-    /// Steepness `a` of `h(p) = (q cos theta_s/2) tanh(a p/2)` [s/(units of e)].
+    /// Steepness `a` of `h(p) = (q cos theta_s/2) tanh(a p/2)` \[s/(units of e)\].
     pub a: f64,
 }
 
@@ -85,7 +85,7 @@ impl ChannelGains {
         }
     }
 
-    /// `theta_s = atan(1/lambda)` [rad], the rotation of eq (11), (12)
+    /// `theta_s = atan(1/lambda)` \[rad\], the rotation of eq (11), (12)
     /// (docs/decisions.md §3).
     pub fn theta_s(&self) -> f64 {
         (1.0 / self.lambda).atan()
@@ -213,9 +213,9 @@ pub fn sliding_law_with(
     }
 }
 
-/// Desired roll and pitch [rad] of eq (20) (docs/decisions.md §4 and C4, consistent with eq 4)
-/// from the normalised horizontal thrust components `ux, uy` [1] and the yaw
-/// `psi` [rad]:
+/// Desired roll and pitch \[rad\] of eq (20) (docs/decisions.md §4 and C4, consistent with eq 4)
+/// from the normalised horizontal thrust components `ux, uy` \[1\] and the yaw
+/// `psi` \[rad\]:
 /// `phi_d = asin(ux sin psi - uy cos psi)`,
 /// `theta_d = asin((ux cos psi + uy sin psi)/sqrt(1 - (ux sin psi - uy cos psi)^2))`,
 /// both asin arguments clipped to `+-sin_tilt` (C4: `sin(30 deg)`).
@@ -231,7 +231,7 @@ pub fn desired_angles(ux: f64, uy: f64, psi: f64, sin_tilt: f64) -> [f64; 2] {
     [a1.asin(), a2.asin()]
 }
 
-/// Wrap an angle to `[-pi, pi)` [rad].
+/// Wrap an angle to `[-pi, pi)` \[rad\].
 #[inline]
 pub fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::PI;

@@ -5,9 +5,11 @@
 //! * [`ControllerKind::Smc`]: conventional SMC, the same law with `q = 0` on
 //!   every channel (bit-identical to NSMC configured with all `q = 0`).
 //! * [`ControllerKind::Pid`]: the PX4-style cascade of docs/decisions.md B2.
-//! * [`reference`]: hold, minimum-jerk and step position references.
+//! * [`reference`](mod@reference): hold, minimum-jerk and step position references.
 //!
 //! [`Controller::step`] is pure and allocation-free; it never panics.
+
+#![warn(missing_docs)]
 
 pub mod config;
 pub mod job;
@@ -24,7 +26,7 @@ use quad_common::mixing::residual_omega;
 use quad_common::{Coeffs, Command, Estimate, QuadParams, Reference};
 use serde::{Deserialize, Serialize};
 
-/// Below this total thrust [N] the horizontal thrust direction is undefined
+/// Below this total thrust \[N\] the horizontal thrust direction is undefined
 /// and `ux = uy = 0` is used.
 const U4_EPS_N: f64 = 1e-6;
 /// Floor of `cos phi cos theta` in the thrust law (C4).
@@ -35,13 +37,13 @@ const MIN_TILT_COS: f64 = 0.3;
 /// command sequence bit for bit.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ControllerState {
-    /// The previous tick's command `u` [N] (zero before the first tick).
+    /// The previous tick's command `u` \[N\] (zero before the first tick).
     pub prev_u: [f64; 4],
-    /// `Omega` [rad/s] of `prev_u` (eq 2), used by the attitude law (C4).
+    /// `Omega` \[rad/s\] of `prev_u` (eq 2), used by the attitude law (C4).
     pub prev_omega: f64,
-    /// PID velocity-error integrals `(x, y, z)` [m].
+    /// PID velocity-error integrals `(x, y, z)` \[m\].
     pub vel_int: [f64; 3],
-    /// PID rate-error integrals `(phi, theta, psi)` [rad].
+    /// PID rate-error integrals `(phi, theta, psi)` \[rad\].
     pub rate_int: [f64; 3],
 }
 
@@ -66,7 +68,7 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// Build a controller of `kind` for the control period `dt_s` [s]. The
+    /// Build a controller of `kind` for the control period `dt_s` \[s\]. The
     /// config is expected to be validated ([`ControllerConfig::validate`]); an
     /// invalid one does not make `step` panic. For [`ControllerKind::Smc`]
     /// every `q` is set to 0 and the surface to eq (11) (docs/decisions.md B1).
@@ -133,7 +135,7 @@ impl Controller {
         cmd
     }
 
-    /// Total thrust [N] for a desired vertical acceleration `acc_z` [m/s^2]:
+    /// Total thrust \[N\] for a desired vertical acceleration `acc_z` \[m/s^2\]:
     /// `u4 = m (g + acc_z)/max(cos phi cos theta, 0.3)` clipped to `[0, u4_max]`
     /// (eq 18; docs/decisions.md C3, C4).
     #[inline]
@@ -143,8 +145,8 @@ impl Controller {
         clip(c.m * (c.g + acc_z) / tilt, 0.0, self.u4_max_n)
     }
 
-    /// Desired `(phi_d, theta_d)` [rad] from desired horizontal accelerations
-    /// [m/s^2]: `ux = m acc_x/u4`, `uy = m acc_y/u4` (eq 19, C3), then eq (20)
+    /// Desired `(phi_d, theta_d)` \[rad\] from desired horizontal accelerations
+    /// \[m/s^2\]: `ux = m acc_x/u4`, `uy = m acc_y/u4` (eq 19, C3), then eq (20)
     /// (docs/decisions.md C4); `(0, 0)` with the horizontal loop open (SC-A).
     #[inline]
     fn tilt_commands(&self, acc_x: f64, acc_y: f64, u4: f64, psi: f64) -> [f64; 2] {

@@ -9,11 +9,13 @@ use crate::{EstimatorConfig, EstimatorKind, EstimatorState};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorJob {
+    /// The estimator to run.
     pub kind: EstimatorKind,
-    /// Control period [s].
+    /// Control period \[s\].
     pub dt_s: f64,
     /// The model the SMO's prediction uses (docs/decisions.md §2).
     pub params: QuadParams,
+    /// The estimators' gains.
     pub estimator: EstimatorConfig,
     /// Resume from this state (restart): the state after the correction of
     /// the last completed tick, which is then propagated with that tick's command.

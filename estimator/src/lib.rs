@@ -13,6 +13,8 @@
 //! measurement, then the control law, then [`Estimator::propagate`] with that
 //! tick's input `u`. Both are pure, allocation-free and never panic.
 
+#![warn(missing_docs)]
+
 pub mod job;
 
 use quad_common::mixing::residual_omega;
@@ -61,18 +63,18 @@ impl SmoInner {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SmoConfig {
-    /// Levant constant `L` [rad/s^3]: bound on the derivative of the unknown
+    /// Levant constant `L` \[rad/s^3\]: bound on the derivative of the unknown
     /// angular acceleration the observer can track. Default 50.
     pub l: f64,
-    /// Width `delta` [rad] of the boundary layer in `sat(E/delta)`. Default 1e-3.
+    /// Width `delta` \[rad\] of the boundary layer in `sat(E/delta)`. Default 1e-3.
     pub delta_rad: f64,
-    /// Override of `k1` [rad^(1/3)/s]; default `2 L^(1/3)`.
+    /// Override of `k1` \[rad^(1/3)/s\]; default `2 L^(1/3)`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub k1: Option<f64>,
-    /// Override of `k2` [rad^(2/3)/s^2]; default `2.12 L^(2/3)`.
+    /// Override of `k2` \[rad^(2/3)/s^2\]; default `2.12 L^(2/3)`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub k2: Option<f64>,
-    /// Override of `k3` [rad/s^3]; default `1.1 L`.
+    /// Override of `k3` \[rad/s^3\]; default `1.1 L`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub k3: Option<f64>,
     /// Corrections inside the boundary layer (docs/decisions.md O3): `power`
@@ -145,17 +147,17 @@ impl EstimatorConfig {
 pub struct EstimatorState {
     /// False until the first measurement has been seen.
     pub initialized: bool,
-    /// SMO: estimated angles `x_hat_1,3,5` [rad]. FD: previous measured angles.
+    /// SMO: estimated angles `x_hat_1,3,5` \[rad\]. FD: previous measured angles.
     pub angles: [f64; 3],
-    /// Estimated rates `x_hat_2,4,6` [rad/s].
+    /// Estimated rates `x_hat_2,4,6` \[rad/s\].
     pub rates: [f64; 3],
-    /// SMO integral of the correction `w_j` [rad/s^2] (eq 7).
+    /// SMO integral of the correction `w_j` \[rad/s^2\] (eq 7).
     pub w: [f64; 3],
-    /// SMO corrections of the last `correct`: `z_a` [rad/s].
+    /// SMO corrections of the last `correct`: `z_a` \[rad/s\].
     pub z_a: [f64; 3],
-    /// `z_b` [rad/s^2].
+    /// `z_b` \[rad/s^2\].
     pub z_b: [f64; 3],
-    /// `z_c` [rad/s^3].
+    /// `z_c` \[rad/s^3\].
     pub z_c: [f64; 3],
 }
 
@@ -180,7 +182,7 @@ fn sat(s: f64) -> f64 {
 }
 
 /// SMO corrections of eq (7) (docs/decisions.md O1, O2) for an output error
-/// `E = o - x_hat` [rad]: `(z_a, z_b, z_c) = (k1 |E|^(2/3), k2 |E|^(1/3), k3) * sat(E/delta)`.
+/// `E = o - x_hat` \[rad\]: `(z_a, z_b, z_c) = (k1 |E|^(2/3), k2 |E|^(1/3), k3) * sat(E/delta)`.
 #[inline]
 pub fn smo_corrections(e: f64, k: [f64; 3], delta_rad: f64) -> (f64, f64, f64) {
     let s = sat(e / delta_rad);
@@ -210,7 +212,7 @@ pub fn smo_corrections_with(
 }
 
 impl Estimator {
-    /// Build an estimator of `kind` for the control period `dt_s` [s].
+    /// Build an estimator of `kind` for the control period `dt_s` \[s\].
     /// The config is expected to be validated; an invalid one does not panic.
     pub fn new(kind: EstimatorKind, cfg: &EstimatorConfig, params: &QuadParams, dt_s: f64) -> Self {
         Self {
@@ -308,7 +310,7 @@ impl Estimator {
     }
 
     /// Propagate the observer over one control period with the tick's input
-    /// `u = [u1, u2, u3, u4]` [N] (zero-order hold), explicit Euler
+    /// `u = [u1, u2, u3, u4]` \[N\] (zero-order hold), explicit Euler
     /// (eq 7, 8; docs/decisions.md E1):
     ///
     /// `x_hat' = rate_hat + z_a`, `rate_hat' = f(rate_hat, u, Omega) + w + z_b`,

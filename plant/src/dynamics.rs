@@ -20,9 +20,9 @@ pub fn angle_trig(x: &State) -> AngleTrig {
 ///
 /// * `x`: state `[phi, phidot, theta, thetadot, psi, psidot, z, zdot, X, Xdot, Y, Ydot]`
 ///   (rad, rad/s, m, m/s).
-/// * `u`: `[u1, u2, u3, u4]`: differential thrusts [N], yaw input [N] (yaw torque
-///   `l u3`, P5), total thrust [N].
-/// * `omega`: residual rotor speed `Omega = O2 + O4 - O1 - O3` [rad/s] (eq 2).
+/// * `u`: `[u1, u2, u3, u4]`: differential thrusts \[N\], yaw input \[N\] (yaw torque
+///   `l u3`, P5), total thrust \[N\].
+/// * `omega`: residual rotor speed `Omega = O2 + O4 - O1 - O3` \[rad/s\] (eq 2).
 /// * `d`: additive acceleration disturbance `[d_phi, d_theta, d_psi, d_z, d_x, d_y]`
 ///   (rad/s^2 for the angles, m/s^2 for z, X, Y; docs/decisions.md N1).
 /// * `c`: coefficients of eq (4), from `QuadParams::coeffs()` (P1 `c3 = (Iz-Ix)/Iy`,

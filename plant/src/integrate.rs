@@ -30,7 +30,7 @@ pub enum IntegratorKind {
 pub struct IntegratorConfig {
     /// `"rk4"` or `"dopri5"` (default `"dopri5"`, the paper's ODE45).
     pub kind: IntegratorKind,
-    /// Relative tolerance of Dormand-Prince [1] (default 1e-10). Unused by RK4.
+    /// Relative tolerance of Dormand-Prince \[1\] (default 1e-10). Unused by RK4.
     pub rtol: f64,
     /// Absolute tolerance of Dormand-Prince, in the units of each state
     /// component (rad, rad/s, m, m/s) (default 1e-12). Unused by RK4.
@@ -76,13 +76,29 @@ pub struct StepStats {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum IntegrateError {
     /// More than `limit` substeps were needed (stiff or exploding dynamics).
-    TooManySubsteps { limit: u32, t_into_tick_s: f64 },
-    /// The step size fell below `1e-12 dt` [s].
-    StepTooSmall { h_s: f64, t_into_tick_s: f64 },
+    TooManySubsteps {
+        /// The substep limit.
+        limit: u32,
+        /// How far into the tick the integration stopped \[s\].
+        t_into_tick_s: f64,
+    },
+    /// The step size fell below `1e-12 dt` \[s\].
+    StepTooSmall {
+        /// The step size it fell to \[s\].
+        h_s: f64,
+        /// How far into the tick the integration stopped \[s\].
+        t_into_tick_s: f64,
+    },
     /// The right-hand side or the trial solution became non-finite.
-    NonFinite { t_into_tick_s: f64 },
-    /// The tick length was not finite and positive [s].
-    BadTick { dt_s: f64 },
+    NonFinite {
+        /// How far into the tick the integration stopped \[s\].
+        t_into_tick_s: f64,
+    },
+    /// The tick length was not finite and positive \[s\].
+    BadTick {
+        /// The tick length asked for \[s\].
+        dt_s: f64,
+    },
 }
 
 impl fmt::Display for IntegrateError {
@@ -106,7 +122,7 @@ impl fmt::Display for IntegrateError {
 
 impl std::error::Error for IntegrateError {}
 
-/// One classical fourth-order Runge-Kutta step of length `h` [s] for the
+/// One classical fourth-order Runge-Kutta step of length `h` \[s\] for the
 /// autonomous ODE `x' = f(x)`. Local error `O(h^5)`, global `O(h^4)`.
 /// The alternative integrator of docs/decisions.md I1 (`kind = "rk4"`).
 #[inline]
@@ -233,7 +249,7 @@ fn error_norm<const N: usize>(
 }
 
 /// Integrate the autonomous ODE `x' = f(x)` over exactly one tick of length
-/// `dt` [s] with adaptive Dormand-Prince 5(4) (FSAL), like MATLAB ODE45:
+/// `dt` \[s\] with adaptive Dormand-Prince 5(4) (FSAL), like MATLAB ODE45:
 /// the default integrator of docs/decisions.md I1.
 ///
 /// The first trial substep is the whole tick; each substep is accepted when

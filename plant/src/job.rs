@@ -10,8 +10,9 @@ use crate::{PlantConfig, PlantSnapshot};
 pub struct PlantJob {
     /// Seed of the disturbance and measurement-noise streams.
     pub seed: u64,
-    /// Control period [s].
+    /// Control period \[s\].
     pub dt_s: f64,
+    /// The plant's model, initial state, integrator, disturbance and noise.
     pub plant: PlantConfig,
     /// Resume from this snapshot instead of the initial state (restart).
     #[serde(default)]

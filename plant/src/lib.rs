@@ -13,6 +13,8 @@
 //! Tick ordering used by the simulator: `meas_k = plant.measure()`, the
 //! estimator and controller compute `u_k`, then `plant.advance(u_k)`.
 
+#![warn(missing_docs)]
+
 pub mod dynamics;
 pub mod integrate;
 pub mod job;
@@ -70,27 +72,35 @@ impl PlantConfig {
 }
 
 /// Divergence bounds checked after every tick.
-/// Angles [rad]: far beyond any flight, but wrapping yaw may legitimately grow.
+/// Angles \[rad\]: far beyond any flight, but wrapping yaw may legitimately grow.
 pub const MAX_ABS_ANGLE_RAD: f64 = 100.0;
-/// Angular rates [rad/s].
+/// Angular rates \[rad/s\].
 pub const MAX_ABS_RATE_RADPS: f64 = 1e4;
-/// Positions [m].
+/// Positions \[m\].
 pub const MAX_ABS_POS_M: f64 = 1e5;
-/// Velocities [m/s].
+/// Velocities \[m/s\].
 pub const MAX_ABS_VEL_MPS: f64 = 1e4;
 
 /// Why a tick failed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum PlantError {
     /// A state component became non-finite or left its bound during the tick
-    /// ending at `t_s` [s]. `what` is the component name (`"phi"`, `"zdot"`, ...).
+    /// ending at `t_s` \[s\]. `what` is the component name (`"phi"`, `"zdot"`, ...).
     Diverged {
+        /// End of the tick \[s\].
         t_s: f64,
+        /// The state component's name.
         what: &'static str,
+        /// Its value (non-finite or out of bounds; the unit is the component's).
         value: f64,
     },
-    /// The integrator failed during the tick ending at `t_s` [s].
-    Integrator { t_s: f64, source: IntegrateError },
+    /// The integrator failed during the tick ending at `t_s` \[s\].
+    Integrator {
+        /// End of the tick \[s\].
+        t_s: f64,
+        /// What the integrator reported.
+        source: IntegrateError,
+    },
 }
 
 impl fmt::Display for PlantError {
@@ -126,7 +136,7 @@ impl std::error::Error for PlantError {
 pub struct StepInfo {
     /// The disturbance held over the tick, `(phi, theta, psi, z, x, y)` (rad/s^2, m/s^2).
     pub disturbance: [f64; 6],
-    /// The residual rotor speed `Omega` held over the tick [rad/s].
+    /// The residual rotor speed `Omega` held over the tick \[rad/s\].
     pub omega: f64,
     /// Integrator substeps (RK4: one accepted).
     pub stats: StepStats,
@@ -138,7 +148,7 @@ pub struct StepInfo {
 pub struct PlantSnapshot {
     /// State in eq (3) order.
     pub state: [f64; 12],
-    /// Simulated time [s] (`ticks * dt`).
+    /// Simulated time \[s\] (`ticks * dt`).
     pub time_s: f64,
     /// Ticks advanced since the start.
     pub ticks: u64,
@@ -209,7 +219,7 @@ pub struct Plant {
 
 impl Plant {
     /// A plant at `cfg.initial_state`, time 0, with noise seeded by `seed`, advanced
-    /// in ticks of `dt_s` [s], flying the true parameters
+    /// in ticks of `dt_s` \[s\], flying the true parameters
     /// `cfg.mismatch.apply(&cfg.params)`. Call `cfg.validate()` first; a
     /// non-positive `dt_s` makes every [`Plant::advance`] with Dormand-Prince fail.
     pub fn new(cfg: &PlantConfig, seed: u64, dt_s: f64) -> Plant {
@@ -230,7 +240,7 @@ impl Plant {
         self.x
     }
 
-    /// Simulated time [s] = ticks advanced times `dt` (no accumulated rounding).
+    /// Simulated time \[s\] = ticks advanced times `dt` (no accumulated rounding).
     pub fn time_s(&self) -> f64 {
         self.ticks as f64 * self.dt_s
     }
@@ -240,7 +250,7 @@ impl Plant {
         self.ticks
     }
 
-    /// Tick length [s].
+    /// Tick length \[s\].
     pub fn dt_s(&self) -> f64 {
         self.dt_s
     }
@@ -250,7 +260,7 @@ impl Plant {
         self.noise.measure(&self.x)
     }
 
-    /// Advance one tick with inputs `u = [u1, u2, u3, u4]` [N] held over it:
+    /// Advance one tick with inputs `u = [u1, u2, u3, u4]` \[N\] held over it:
     /// `Omega` from the inverse rotor mixing of eq (2), this tick's disturbance
     /// from the disturbance stream, then the configured integrator over `dt`.
     ///

@@ -27,13 +27,13 @@ pub struct NoiseConfig {
     /// Std of the acceleration disturbance, order `(phi, theta, psi, z, x, y)`:
     /// rad/s^2 on the angles, m/s^2 on z, x, y. Default `[1, 1, 1, 0.2, 0.2, 0.2]`.
     pub disturbance_std: [f64; 6],
-    /// Std of the measured angles [rad] (default 2e-3).
+    /// Std of the measured angles \[rad\] (default 2e-3).
     pub angle_std_rad: f64,
-    /// Std of the gyro rates [rad/s] (default 2e-2).
+    /// Std of the gyro rates \[rad/s\] (default 2e-2).
     pub gyro_std_radps: f64,
-    /// Std of the measured position [m] (default 2e-3).
+    /// Std of the measured position \[m\] (default 2e-3).
     pub pos_std_m: f64,
-    /// Std of the measured velocity [m/s] (default 5e-3).
+    /// Std of the measured velocity \[m/s\] (default 5e-3).
     pub vel_std_mps: f64,
 }
 

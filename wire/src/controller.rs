@@ -52,9 +52,9 @@ use quad_common::CONTROLLER_STATE_LEN;
 pub trait Law {
     /// One control tick: the estimate `est` of the tick and the reference
     /// `reference` at its time `tick * dt_s`. Returns the inputs
-    /// `u = [u1, u2, u3, u4]` (eq 2: `u1..u3` are the torques [N m] divided by
-    /// the arm `l` [m], i.e. [N]; `u4` the total thrust [N]), and, for the
-    /// record, the sliding variables and the desired angles [rad] (zero if
+    /// `u = [u1, u2, u3, u4]` (eq 2: `u1..u3` are the torques \[N m\] divided by
+    /// the arm `l` \[m\], i.e. \[N\]; `u4` the total thrust \[N\]), and, for the
+    /// record, the sliding variables and the desired angles \[rad\] (zero if
     /// the law has none). A [`Fault`] ends the run, naming the tick.
     fn step(&mut self, est: &Estimate, reference: &Reference) -> Result<Command, Fault>;
 
@@ -69,7 +69,7 @@ pub trait Law {
     /// The resume state published with every command (`CommandMsg::state`,
     /// what a controller that takes over from this one reads). `None`, the
     /// default, publishes what every law hands over: the command just given
-    /// and its residual rotor speed `Omega` [rad/s] (eq 2), the rest zero.
+    /// and its residual rotor speed `Omega` \[rad/s\] (eq 2), the rest zero.
     fn snapshot(&self) -> Option<[f64; CONTROLLER_STATE_LEN]> {
         None
     }
@@ -79,7 +79,7 @@ pub trait Law {
 /// the fields every controller needs, typed, and the whole document.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Job {
-    /// Control period [s].
+    /// Control period \[s\].
     pub dt_s: f64,
     /// The quadrotor model (mass, arm, inertias, gravity, rotor constants).
     pub params: QuadParams,

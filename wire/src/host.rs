@@ -24,10 +24,21 @@ pub fn pin_to_core(core: usize) -> Result<(), PinError> {
 /// Why [`pin_to_core`] failed.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PinError {
+    /// The core is not one of this machine's online cores.
     #[error("core {core} does not exist (this machine has {online})")]
-    NoSuchCore { core: usize, online: usize },
+    NoSuchCore {
+        /// The core asked for.
+        core: usize,
+        /// How many cores are online.
+        online: usize,
+    },
+    /// The kernel refused the affinity (e.g. the core is outside the
+    /// process's cpuset).
     #[error("cannot pin to core {core}")]
-    Refused { core: usize },
+    Refused {
+        /// The core asked for.
+        core: usize,
+    },
 }
 
 /// The calling thread's affinity mask, to restore later with [`set_affinity`].

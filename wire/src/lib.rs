@@ -18,6 +18,8 @@
 //! this crate; only their binaries (cargo feature `stage`) and the
 //! orchestrator do.
 
+#![warn(missing_docs)]
+
 pub mod controller;
 pub mod host;
 pub mod rt;

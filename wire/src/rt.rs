@@ -84,7 +84,7 @@ pub struct RtState {
     pub policy: String,
     /// Static priority (0 for the normal scheduler).
     pub priority: i32,
-    /// Locked memory [kB] (`VmLck`): non-zero once `mlockall` took effect.
+    /// Locked memory \[kB\] (`VmLck`): non-zero once `mlockall` took effect.
     pub locked_kb: u64,
 }
 
@@ -131,6 +131,7 @@ pub struct Saved {
 }
 
 impl Saved {
+    /// The calling process's scheduling policy and priority now.
     pub fn now() -> Self {
         let mut param = libc::sched_param { sched_priority: 0 };
         // SAFETY: plain getters on this process; param is ours.

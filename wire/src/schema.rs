@@ -16,15 +16,18 @@ use crate::wire::{
     TelemetryMsg, TickMsg, Topic, WireMsg, MAX_OBSERVERS, OBSERVER_BUFFER, PROTOCOL_VERSION,
 };
 
-/// One field of a sample: `count` values of `scalar` at `offset` [bytes].
+/// One field of a sample: `count` values of `scalar` at `offset` \[bytes\].
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Field {
+    /// The field's Rust name.
     pub name: &'static str,
+    /// Offset from the start of the sample \[bytes\].
     pub offset: usize,
     /// `u32`, `u64`, `f64`, or the type name of a nested struct (`Header`).
     pub scalar: &'static str,
     /// 1 for a scalar, the length for an array.
     pub count: usize,
+    /// Size of the whole field \[bytes\].
     pub size: usize,
 }
 
@@ -35,23 +38,29 @@ pub struct TypeSchema {
     pub name: &'static str,
     /// iceoryx2 type name, compared when a service is opened (`quadpipe.v1.EstimateMsg`).
     pub type_name: String,
+    /// `size_of` \[bytes\].
     pub size: usize,
+    /// `align_of` \[bytes\].
     pub align: usize,
     /// Topic this type travels on (`None` for the header).
     pub topic: Option<&'static str>,
+    /// Its fields, in memory order.
     pub fields: Vec<Field>,
 }
 
 /// The whole document.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Schema {
+    /// [`PROTOCOL_VERSION`].
     pub protocol: u32,
+    /// Root of every service and node name ([`wire::NAMESPACE`]).
     pub namespace: &'static str,
     /// `quadpipe/v1/<run id, 16 hex digits>/<topic>`; the wake-up event of a
     /// service is `<service>/wake`.
     pub service_pattern: String,
     /// `quadpipe-v1-<run id, 16 hex digits>-<stage>`.
     pub node_pattern: String,
+    /// Every sample type, the header first.
     pub types: Vec<TypeSchema>,
     /// `Header::stage` values.
     pub stages: Vec<(&'static str, u32)>,
@@ -63,12 +72,14 @@ pub struct Schema {
     pub tick_kinds: Vec<(&'static str, u32)>,
     /// A stage of protocol `V` refused exits with this plus `V`.
     pub protocol_exit_base: u8,
-    /// Queue depth of a lockstep subscriber and of a watcher (stand-by) [samples].
+    /// Queue depth of a lockstep subscriber \[samples\].
     pub subscriber_buffer: usize,
+    /// Queue depth of a watcher (a stand-by controller) \[samples\].
     pub watcher_buffer: usize,
-    /// Observers the `telemetry` service admits, and each one's queue depth
-    /// [samples] (oldest overwritten).
+    /// Observers the `telemetry` service admits (each one's queue's oldest
+    /// sample overwritten when full).
     pub max_observers: usize,
+    /// Queue depth of an observer \[samples\].
     pub observer_buffer: usize,
 }
 

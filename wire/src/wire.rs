@@ -34,9 +34,13 @@ pub const NAMESPACE: &str = "quadpipe";
 
 /// Who published a sample (`Header::stage`): the stage ids.
 pub mod who {
+    /// The orchestrator (ticks, its re-sent command after a restart).
     pub const ORCHESTRATOR: u32 = 0;
+    /// The plant process.
     pub const PLANT: u32 = 1;
+    /// The estimator process.
     pub const ESTIMATOR: u32 = 2;
+    /// A controller process (built in or external).
     pub const CONTROLLER: u32 = 3;
     /// Stage name used in node names.
     pub fn name(stage: u32) -> &'static str {
@@ -58,19 +62,20 @@ pub mod tick_kind {
     pub const STOP: u32 = 1;
 }
 
-/// Common header of every sample. 64 bytes, no padding.
+/// Common header of every sample. 72 bytes, no padding.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("quadpipe.v1.Header")]
 pub struct Header {
     /// [`PROTOCOL_VERSION`] of the writer.
     pub protocol: u32,
-    /// Publishing stage, see [`stage`].
+    /// Publishing stage, see [`who`].
     pub stage: u32,
+    /// The run the sample belongs to (the services' run id).
     pub run_id: u64,
     /// Lockstep tick; gaps downstream are losses.
     pub tick: u64,
-    /// Simulated time of the tick, `tick * dt` [s].
+    /// Simulated time of the tick, `tick * dt` \[s\].
     pub sim_time_s: f64,
     /// CLOCK_MONOTONIC ns just before the sample was handed to iceoryx2
     /// (stamped by `transport::Outbox::send`). Comparable across processes.
@@ -79,7 +84,7 @@ pub struct Header {
     /// answers (0 for the orchestrator's ticks). `recv_ns - upstream.publish_ns`
     /// is the hop latency.
     pub recv_ns: u64,
-    /// Time the stage spent computing this sample [ns].
+    /// Time the stage spent computing this sample \[ns\].
     pub compute_ns: u64,
     /// See [`flags`].
     pub flags: u32,
@@ -132,10 +137,12 @@ impl Header {
         }
     }
 
+    /// Whether the sample is flagged [`flags::STOP`].
     pub fn is_stop(&self) -> bool {
         self.flags & flags::STOP != 0
     }
 
+    /// Whether the sample is flagged [`flags::ERROR`].
     pub fn is_error(&self) -> bool {
         self.flags & flags::ERROR != 0
     }
@@ -211,11 +218,13 @@ pub enum HeaderError {
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("quadpipe.v1.TickMsg")]
 pub struct TickMsg {
+    /// The header (stage [`who::ORCHESTRATOR`]).
     pub header: Header,
     /// See [`tick_kind`].
     pub kind: u32,
     /// Explicit padding (keeps the sample free of uninitialised bytes); write 0.
     pub reserved: u32,
+    /// Free for the orchestrator; the stages do not read it.
     pub arg: [f64; 4],
 }
 
@@ -224,14 +233,22 @@ pub struct TickMsg {
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("quadpipe.v1.MeasurementMsg")]
 pub struct MeasurementMsg {
+    /// The header (stage [`who::PLANT`]).
     pub header: Header,
-    /// Full plant state in `quad_common::State` order.
+    /// Full plant state in `quad_common::State` order (eq 3; rad, rad/s, m, m/s).
     pub truth: [f64; 12],
+    /// Measured angles `(phi, theta, psi)` \[rad\].
     pub angles: [f64; 3],
+    /// Measured gyro rates \[rad/s\].
     pub gyro: [f64; 3],
+    /// Measured position `(x, y, z)` \[m\].
     pub pos: [f64; 3],
+    /// Measured velocity \[m/s\].
     pub vel: [f64; 3],
+    /// Room for the disturbance of the tick, `(phi, theta, psi, z, x, y)`
+    /// \[rad/s^2, m/s^2\]; the plant process leaves it 0.
     pub disturbance: [f64; 6],
+    /// Room for the residual rotor speed `Omega` \[rad/s\]; the plant process leaves it 0.
     pub omega: f64,
     /// Resume snapshot: the noise streams' word positions after this
     /// measurement (disturbance lo, hi, measurement lo, hi). With `truth`
@@ -244,12 +261,19 @@ pub struct MeasurementMsg {
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("quadpipe.v1.EstimateMsg")]
 pub struct EstimateMsg {
+    /// The header (stage [`who::ESTIMATOR`]).
     pub header: Header,
+    /// [`quad_common::Estimate::angles`] \[rad\].
     pub angles: [f64; 3],
+    /// [`quad_common::Estimate::rates`] \[rad/s\].
     pub rates: [f64; 3],
+    /// [`quad_common::Estimate::angle_dot`] \[rad/s\].
     pub angle_dot: [f64; 3],
+    /// [`quad_common::Estimate::accel_corr`] \[rad/s^2\].
     pub accel_corr: [f64; 3],
+    /// [`quad_common::Estimate::pos`] \[m\].
     pub pos: [f64; 3],
+    /// [`quad_common::Estimate::vel`] \[m/s\].
     pub vel: [f64; 3],
     /// Resume snapshot: the estimator's state after this correction
     /// (`quad_estimator::job::state_to_wire`).
@@ -261,9 +285,13 @@ pub struct EstimateMsg {
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("quadpipe.v1.CommandMsg")]
 pub struct CommandMsg {
+    /// The header (stage [`who::CONTROLLER`]).
     pub header: Header,
+    /// [`quad_common::Command::u`]: `[u1, u2, u3, u4]` of eq (2) \[N\].
     pub u: [f64; 4],
+    /// [`quad_common::Command::sliding`]: the sliding variables (0 for PID).
     pub sliding: [f64; 6],
+    /// [`quad_common::Command::angle_ref`]: the desired angles of eq (20) \[rad\].
     pub angle_ref: [f64; 3],
     /// Resume snapshot: the controller's state after this step
     /// (`controller::job::state_to_wire`).
@@ -279,27 +307,37 @@ pub struct CommandMsg {
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("quadpipe.v1.TelemetryMsg")]
 pub struct TelemetryMsg {
+    /// The header (stage [`who::ORCHESTRATOR`]).
     pub header: Header,
     /// True state `x_k`, `quad_common::State` order (eq 3).
     pub truth: [f64; 12],
-    /// Measured angles [rad], body rates [rad/s], position [m], velocity [m/s].
+    /// Measured angles \[rad\].
     pub meas_angles: [f64; 3],
+    /// Measured body rates \[rad/s\].
     pub meas_gyro: [f64; 3],
+    /// Measured position \[m\].
     pub meas_pos: [f64; 3],
+    /// Measured velocity \[m/s\].
     pub meas_vel: [f64; 3],
-    /// Estimated angles [rad], body rates [rad/s], position [m], velocity [m/s].
+    /// Estimated angles \[rad\].
     pub est_angles: [f64; 3],
+    /// Estimated body rates \[rad/s\].
     pub est_rates: [f64; 3],
+    /// Estimated position \[m\].
     pub est_pos: [f64; 3],
+    /// Estimated velocity \[m/s\].
     pub est_vel: [f64; 3],
-    /// Command `u_k` (eq 2) and its residual rotor speed [rad/s].
+    /// Command `u_k` (eq 2) \[N\].
     pub u: [f64; 4],
+    /// Its residual rotor speed `Omega` \[rad/s\] (eq 2).
     pub omega: f64,
-    /// Desired phi, theta, psi [rad] (eq 20).
+    /// Desired phi, theta, psi \[rad\] (eq 20).
     pub angle_ref: [f64; 3],
-    /// Reference position [m], velocity [m/s], acceleration [m/s^2].
+    /// Reference position \[m\].
     pub ref_pos: [f64; 3],
+    /// Reference velocity \[m/s\].
     pub ref_vel: [f64; 3],
+    /// Reference acceleration \[m/s^2\].
     pub ref_acc: [f64; 3],
 }
 
@@ -340,6 +378,7 @@ impl MeasurementMsg {
 }
 
 impl EstimateMsg {
+    /// The estimate, as a controller takes it.
     pub fn estimate(&self) -> quad_common::Estimate {
         quad_common::Estimate {
             angles: self.angles,
@@ -351,6 +390,7 @@ impl EstimateMsg {
         }
     }
 
+    /// Fill the payload from an estimate.
     pub fn set(&mut self, e: &quad_common::Estimate) {
         self.angles = e.angles;
         self.rates = e.rates;
@@ -360,6 +400,7 @@ impl EstimateMsg {
         self.vel = e.vel;
     }
 
+    /// All payload values finite (the resume snapshot aside).
     pub fn is_finite(&self) -> bool {
         [
             self.angles,
@@ -375,6 +416,7 @@ impl EstimateMsg {
 }
 
 impl CommandMsg {
+    /// The command, as the plant and the estimator take it.
     pub fn command(&self) -> quad_common::Command {
         quad_common::Command {
             u: self.u,
@@ -383,12 +425,14 @@ impl CommandMsg {
         }
     }
 
+    /// Fill the payload from a command.
     pub fn set(&mut self, c: &quad_common::Command) {
         self.u = c.u;
         self.sliding = c.sliding;
         self.angle_ref = c.angle_ref;
     }
 
+    /// All payload values finite (the resume snapshot aside).
     pub fn is_finite(&self) -> bool {
         quad_common::all_finite(&self.u)
             && quad_common::all_finite(&self.sliding)
@@ -399,9 +443,13 @@ impl CommandMsg {
 /// The pub/sub topics of a run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Topic {
+    /// Orchestrator -> plant ([`TickMsg`]).
     Tick,
+    /// Plant -> estimator and orchestrator ([`MeasurementMsg`]).
     Measurement,
+    /// Estimator -> controller and orchestrator ([`EstimateMsg`]).
     Estimate,
+    /// Controller -> plant, estimator and orchestrator ([`CommandMsg`]).
     Command,
     /// The observers' lossy copy of every completed tick ([`TelemetryMsg`]).
     Telemetry,
@@ -409,7 +457,7 @@ pub enum Topic {
 
 /// Observers the `telemetry` service admits at once.
 pub const MAX_OBSERVERS: usize = 8;
-/// Queue depth of an observer [samples]; older samples are overwritten.
+/// Queue depth of an observer \[samples\]; older samples are overwritten.
 pub const OBSERVER_BUFFER: usize = 256;
 
 /// Who uses the run's services: the orchestrator creates each one with
@@ -435,6 +483,7 @@ impl Default for RunLimits {
 }
 
 impl Topic {
+    /// Every topic, in chain order.
     pub const ALL: [Topic; 5] = [
         Topic::Tick,
         Topic::Measurement,
@@ -443,6 +492,7 @@ impl Topic {
         Topic::Telemetry,
     ];
 
+    /// The topic's part of the service name.
     pub fn as_str(self) -> &'static str {
         match self {
             Topic::Tick => "tick",
@@ -522,8 +572,11 @@ pub fn node_name_prefix(run_id: u64) -> String {
 
 /// Sample types with a [`Header`] and a fixed topic.
 pub trait WireMsg: Copy + core::fmt::Debug + 'static {
+    /// The topic the type travels on.
     const TOPIC: Topic;
+    /// The sample's header.
     fn header(&self) -> &Header;
+    /// The sample's header, to write.
     fn header_mut(&mut self) -> &mut Header;
     /// Whether this sample ends the run in order (flag STOP; a tick also by its kind).
     fn is_stop(&self) -> bool {
@@ -581,105 +634,4 @@ pub fn monotonic_ns() -> u64 {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn names() {
-        assert_eq!(
-            service_name(0xdead_beef, Topic::Tick),
-            "quadpipe/v1/00000000deadbeef/tick"
-        );
-        assert_eq!(
-            event_service_name(1, Topic::Command),
-            "quadpipe/v1/0000000000000001/command/wake"
-        );
-        assert_eq!(node_name(1, "plant"), "quadpipe-v1-0000000000000001-plant");
-    }
-
-    #[test]
-    fn layout_sizes() {
-        assert_eq!(core::mem::size_of::<Header>(), 72);
-        assert_eq!(core::mem::size_of::<TickMsg>(), 72 + 8 + 32);
-        assert_eq!(core::mem::size_of::<MeasurementMsg>(), 72 + 8 * 35);
-        assert_eq!(
-            core::mem::size_of::<EstimateMsg>(),
-            72 + 8 * (18 + ESTIMATOR_STATE_LEN)
-        );
-        assert_eq!(
-            core::mem::size_of::<CommandMsg>(),
-            72 + 8 * (13 + CONTROLLER_STATE_LEN)
-        );
-    }
-
-    #[test]
-    fn type_names_carry_version() {
-        let v = format!("quadpipe.v{PROTOCOL_VERSION}.");
-        unsafe {
-            for n in [
-                <Header as ZeroCopySend>::type_name(),
-                <TickMsg as ZeroCopySend>::type_name(),
-                <MeasurementMsg as ZeroCopySend>::type_name(),
-                <EstimateMsg as ZeroCopySend>::type_name(),
-                <CommandMsg as ZeroCopySend>::type_name(),
-                <TelemetryMsg as ZeroCopySend>::type_name(),
-            ] {
-                assert!(n.starts_with(&v), "{n} lacks {v}");
-            }
-        }
-    }
-
-    #[test]
-    fn limits_admit_exactly_the_runs_processes() {
-        let plain = RunLimits::default();
-        let swap = RunLimits {
-            controllers: 2,
-            orchestrator_commands: true,
-        };
-        // command: plant, estimator, orchestrator (+ a stand-by controller).
-        assert_eq!(Topic::Command.max_subscribers(&plain), 3);
-        assert_eq!(Topic::Command.max_subscribers(&swap), 4);
-        assert_eq!(Topic::Command.max_publishers(&plain), 1);
-        assert_eq!(Topic::Command.max_publishers(&swap), 3);
-        for t in Topic::ALL {
-            // Every node holds a publisher or a subscriber, or both (the orchestrator
-            // re-sending a command also subscribes): never more nodes than ports.
-            assert!(
-                t.max_nodes(&swap) <= t.max_publishers(&swap) + t.max_subscribers(&swap),
-                "{t:?}"
-            );
-        }
-        assert!(Topic::Telemetry.lossy() && !Topic::Command.lossy());
-    }
-
-    #[test]
-    fn a_header_of_another_run_or_protocol_is_refused() {
-        let mut h = Header::new(who::PLANT, 7, 3, 0.003);
-        assert_eq!(h.check(7), Ok(()));
-        assert_eq!(
-            h.check(8),
-            Err(HeaderError::Run {
-                tick: 3,
-                theirs: 7,
-                ours: 8
-            })
-        );
-        h.protocol = PROTOCOL_VERSION + 1;
-        let e = h.check(7).expect_err("another protocol");
-        assert!(
-            matches!(e, HeaderError::Protocol { tick: 3, theirs } if theirs == PROTOCOL_VERSION + 1)
-        );
-        assert!(
-            e.to_string()
-                .contains(&format!("v{}", PROTOCOL_VERSION + 1)),
-            "{e}"
-        );
-    }
-
-    #[test]
-    fn monotonic_advances() {
-        let a = monotonic_ns();
-        let b = monotonic_ns();
-        assert!(a > 0 && b >= a);
-    }
-}
+mod tests;

@@ -9,9 +9,9 @@
 use quad_wire::controller::{self, Command, Estimate, Law, QuadParams, Reference};
 use quad_wire::{Fault, StageError};
 
-/// Vertical acceleration [m/s^2] per m of height error.
+/// Vertical acceleration \[m/s^2\] per m of height error.
 const KPZ_PER_S2: f64 = 4.0;
-/// Vertical acceleration [m/s^2] per m/s of climb rate.
+/// Vertical acceleration \[m/s^2\] per m/s of climb rate.
 const KDZ_PER_S: f64 = 4.0;
 /// The thrust is divided by `cos(phi) cos(theta)` to hold the height
 /// while tilted, but never by less than this (near 73 deg of tilt).
@@ -22,9 +22,9 @@ const MAX_THRUST_PER_WEIGHT: f64 = 3.0;
 /// The attitude gains, the same on the three axes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Gains {
-    /// Angular acceleration [rad/s^2] per rad of angle (`--kp`).
+    /// Angular acceleration \[rad/s^2\] per rad of angle (`--kp`).
     kp_per_s2: f64,
-    /// Angular acceleration [rad/s^2] per rad/s of rate (`--kd`).
+    /// Angular acceleration \[rad/s^2\] per rad/s of rate (`--kd`).
     kd_per_s: f64,
 }
 

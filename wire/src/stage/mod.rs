@@ -59,8 +59,10 @@ pub use serve::{serve, Fault, Role, Step};
 /// Why a stage's job (JSON on stdin) was refused.
 #[derive(Debug, thiserror::Error)]
 pub enum JobError {
+    /// Standard input could not be read.
     #[error("reading the job from stdin: {0}")]
     Read(#[source] std::io::Error),
+    /// The job is not JSON, or not of the stage's job type.
     #[error("the job on stdin is not valid: {0}")]
     Parse(#[source] serde_json::Error),
     /// A value out of range, naming its field.
@@ -119,7 +121,12 @@ pub enum StageError {
     /// The orchestrator speaks another protocol version (exit
     /// [`PROTOCOL_EXIT_BASE`]` + ours`).
     #[error("this stage speaks protocol v{ours}, the orchestrator v{theirs}")]
-    Protocol { ours: u32, theirs: u32 },
+    Protocol {
+        /// This stage's [`PROTOCOL_VERSION`](crate::wire::PROTOCOL_VERSION).
+        ours: u32,
+        /// The orchestrator's (`--protocol`).
+        theirs: u32,
+    },
     /// The job on stdin is unreadable or invalid (exit 2).
     #[error(transparent)]
     Job(#[from] JobError),
@@ -140,7 +147,10 @@ pub enum StageError {
     },
     /// An upstream stage flagged an error at `tick`; forwarded.
     #[error("upstream error at tick {tick}; stopping")]
-    Upstream { tick: u64 },
+    Upstream {
+        /// The tick of the flagged sample.
+        tick: u64,
+    },
     /// The step failed (the message names the tick and the value).
     #[error("{0}")]
     Failed(String),

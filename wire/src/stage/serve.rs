@@ -13,25 +13,33 @@ use super::{main, since, Stage, StageError, COMMAND_WAIT};
 pub enum Fault {
     /// Publish the output flagged ERROR with `code` (a [`wire::error_code`]),
     /// then end the stage with `what`.
-    Flagged { code: u32, what: String },
+    Flagged {
+        /// The [`wire::error_code`] to flag.
+        code: u32,
+        /// The stage's message, naming the tick and the value.
+        what: String,
+    },
     /// End the stage with `what` without publishing: the failure is already
     /// visible to the orchestrator (e.g. an error command from the controller).
     Quiet(String),
 }
 
 impl Fault {
+    /// [`Fault::Flagged`] with [`wire::error_code::MALFORMED`]: the input was malformed.
     pub fn malformed(what: impl Into<String>) -> Self {
         Fault::Flagged {
             code: wire::error_code::MALFORMED,
             what: what.into(),
         }
     }
+    /// [`Fault::Flagged`] with [`wire::error_code::INTERNAL`]: any other failure.
     pub fn internal(what: impl Into<String>) -> Self {
         Fault::Flagged {
             code: wire::error_code::INTERNAL,
             what: what.into(),
         }
     }
+    /// [`Fault::Flagged`] with [`wire::error_code::DIVERGED`]: the plant diverged.
     pub fn diverged(what: impl Into<String>) -> Self {
         Fault::Flagged {
             code: wire::error_code::DIVERGED,
@@ -53,7 +61,12 @@ pub enum Role {
     /// subscribes to the commands (deep queue, drained every tick, the last
     /// one handed to [`Step::take_over`] on the first routed tick), then opens
     /// its output, then subscribes to its input with a deep queue.
-    Controller { slot: u32, standby: bool },
+    Controller {
+        /// The hot-swap slot served (`Header::route`).
+        slot: u32,
+        /// Whether this is the stand-by that takes over.
+        standby: bool,
+    },
 }
 
 /// One stage's computation, as [`serve`] drives it. The implementations are

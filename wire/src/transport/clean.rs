@@ -108,7 +108,7 @@ const STUCK_AFTER: Duration = Duration::from_secs(10);
 /// Removes every `/dev/shm/iox2_*.dynamic` that is empty (0 bytes) and not
 /// readable by its owner (mode `--w-------`: iceoryx2 creates a service's
 /// dynamic config so, sizes it at once and makes it readable once
-/// initialised) and older than [`STUCK_AFTER`]: what a process killed
+/// initialised) and older than `STUCK_AFTER` (10 s): what a process killed
 /// between creating and sizing the segment leaves. Run as root, iceoryx2
 /// 0.10 opens such a segment in spite of its mode, finds a zero size
 /// (`MappingSizeIsZero`) and retries every millisecond **without** its
@@ -157,6 +157,7 @@ pub struct HalfCreatedNode {
     pub name: Option<String>,
     /// Whether the creating process is still running.
     pub owner_alive: bool,
+    /// The node's folder.
     pub dir: std::path::PathBuf,
 }
 

@@ -57,7 +57,7 @@ pub enum TransportError {
         source: ServiceNameError,
     },
     /// A pub/sub service could not be opened; the message adds the common
-    /// causes of the refusal ([`open_hint`]).
+    /// causes of the refusal.
     #[error(
         "cannot open service '{service}' with payload '{type_name}': {source}{}",
         hint_suffix(open_hint(source))

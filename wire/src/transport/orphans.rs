@@ -46,7 +46,9 @@ pub enum OrphanScope {
 #[derive(Debug, thiserror::Error)]
 #[error("cannot remove {}: {source}", path.display())]
 pub struct RemoveFailure {
+    /// The file or folder.
     pub path: PathBuf,
+    /// Why it could not be removed.
     #[source]
     pub source: std::io::Error,
 }
