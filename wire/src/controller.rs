@@ -27,9 +27,12 @@
 //! }
 //! ```
 //!
-//! Run it with `orchestrator launch --controller-cmd PATH` (or
-//! `--swap-controller-at T --to-cmd PATH`). `tests/src/bin/pd_controller.rs`
-//! is a complete example; the built-in `controller` binary runs on this too.
+//! Run it with `orchestrator launch --controller-cmd "PATH ARGS..."` (or
+//! `--swap-controller-at T --to-cmd "PATH ARGS..."`); its own arguments
+//! (`ARGS`, without the stage options the orchestrator appends) are
+//! [`Job::args`]. `examples/rust-controller/` in the repository is a
+//! complete example and a template crate to copy into a repository of
+//! one's own; the built-in `controller` binary runs on this too.
 //! A program that needs the samples themselves (headers included)
 //! implements [`crate::stage::Step`] instead.
 
@@ -49,9 +52,9 @@ use quad_common::CONTROLLER_STATE_LEN;
 pub trait Law {
     /// One control tick: the estimate `est` of the tick and the reference
     /// `reference` at its time `tick * dt_s`. Returns the inputs
-    /// `u = [u1, u2, u3, u4]` (eq 2: `u1..u3` are the torques [N m] divided by
-    /// the arm `l` [m], i.e. [N]; `u4` the total thrust [N]), and, for the
-    /// record, the sliding variables and the desired angles [rad] (zero if
+    /// `u = [u1, u2, u3, u4]` (eq 2: `u1..u3` are the torques \[N m\] divided by
+    /// the arm `l` \[m\], i.e. \[N\]; `u4` the total thrust \[N\]), and, for the
+    /// record, the sliding variables and the desired angles \[rad\] (zero if
     /// the law has none). A [`Fault`] ends the run, naming the tick.
     fn step(&mut self, est: &Estimate, reference: &Reference) -> Result<Command, Fault>;
 
@@ -66,7 +69,7 @@ pub trait Law {
     /// The resume state published with every command (`CommandMsg::state`,
     /// what a controller that takes over from this one reads). `None`, the
     /// default, publishes what every law hands over: the command just given
-    /// and its residual rotor speed `Omega` [rad/s] (eq 2), the rest zero.
+    /// and its residual rotor speed `Omega` \[rad/s\] (eq 2), the rest zero.
     fn snapshot(&self) -> Option<[f64; CONTROLLER_STATE_LEN]> {
         None
     }
@@ -76,7 +79,7 @@ pub trait Law {
 /// the fields every controller needs, typed, and the whole document.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Job {
-    /// Control period [s].
+    /// Control period \[s\].
     pub dt_s: f64,
     /// The quadrotor model (mass, arm, inertias, gravity, rotor constants).
     pub params: QuadParams,
@@ -88,6 +91,12 @@ pub struct Job {
     pub takeover_tick: Option<u64>,
     /// The whole document (`kind`, `control`, `resume`, ...), see [`Job::parse`].
     pub raw: serde_json::Value,
+    /// The controller's own command-line arguments, in order: those of
+    /// `--controller-cmd "my-controller --kp 30"` after the program
+    /// (`["--kp", "30"]`), without the stage options (whose names are
+    /// reserved, see [`crate::stage::WITH_VALUE`]). Python: `self.args`.
+    /// Set by [`serve`]; empty from [`Job::from_json`].
+    pub args: Vec<String>,
 }
 
 /// The typed part of [`Job`]; other fields are left to [`Job::raw`].
@@ -125,6 +134,7 @@ impl Job {
             slot: f.slot,
             takeover_tick: f.takeover_tick,
             raw,
+            args: Vec::new(),
         })
     }
 
@@ -143,10 +153,14 @@ pub fn handover_state(cmd: &Command, params: &QuadParams) -> [f64; CONTROLLER_ST
 }
 
 /// Run the controller stage `name` with the law `build` makes from the
-/// job; what the binary's `main` returns (the exit code of the stage).
+/// job and the controller's own arguments ([`Job::args`]); what the
+/// binary's `main` returns (the exit code of the stage). `build` refuses
+/// bad arguments with [`StageError::Args`] (exit 2, the message printed
+/// as `NAME: error: ...`).
 pub fn serve<L: Law>(name: &str, build: impl FnOnce(&Job) -> Result<L, StageError>) -> ExitCode {
-    stage::serve(name, |_| {
-        let job = Job::read()?;
+    stage::serve(name, |st| {
+        let mut job = Job::read()?;
+        job.args = st.user_args.clone();
         let law = build(&job)?;
         Ok(LawStep { law, job })
     })
@@ -162,6 +176,7 @@ impl<L: Law> Step for LawStep<L> {
     type In = EstimateMsg;
     type Out = CommandMsg;
     const WHO: u32 = who::CONTROLLER;
+    const USER_ARGS: bool = true;
 
     fn role(&self) -> Role {
         Role::Controller {

@@ -175,7 +175,7 @@ impl Ping {
         let node = Node::new(run_id, name, event)?;
         let services = node.create_services(&RunLimits::default())?;
         let out = node.outbox::<TickMsg>()?;
-        let inbox = node.inbox::<CommandMsg>()?;
+        let inbox = node.inbox::<CommandMsg>().open()?;
         Ok(Ping {
             run_id,
             out,
@@ -297,7 +297,7 @@ where
         stage: u32,
     ) -> Result<Self, TransportError> {
         let node = Node::new(run_id, name, event)?;
-        let inbox = node.inbox::<I>()?;
+        let inbox = node.inbox::<I>().open()?;
         let out = node.outbox::<O>()?;
         Ok(Relay {
             out,

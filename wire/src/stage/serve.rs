@@ -13,25 +13,33 @@ use super::{main, since, Stage, StageError, COMMAND_WAIT};
 pub enum Fault {
     /// Publish the output flagged ERROR with `code` (a [`wire::error_code`]),
     /// then end the stage with `what`.
-    Flagged { code: u32, what: String },
+    Flagged {
+        /// The [`wire::error_code`] to flag.
+        code: u32,
+        /// The stage's message, naming the tick and the value.
+        what: String,
+    },
     /// End the stage with `what` without publishing: the failure is already
     /// visible to the orchestrator (e.g. an error command from the controller).
     Quiet(String),
 }
 
 impl Fault {
+    /// [`Fault::Flagged`] with [`wire::error_code::MALFORMED`]: the input was malformed.
     pub fn malformed(what: impl Into<String>) -> Self {
         Fault::Flagged {
             code: wire::error_code::MALFORMED,
             what: what.into(),
         }
     }
+    /// [`Fault::Flagged`] with [`wire::error_code::INTERNAL`]: any other failure.
     pub fn internal(what: impl Into<String>) -> Self {
         Fault::Flagged {
             code: wire::error_code::INTERNAL,
             what: what.into(),
         }
     }
+    /// [`Fault::Flagged`] with [`wire::error_code::DIVERGED`]: the plant diverged.
     pub fn diverged(what: impl Into<String>) -> Self {
         Fault::Flagged {
             code: wire::error_code::DIVERGED,
@@ -53,7 +61,12 @@ pub enum Role {
     /// subscribes to the commands (deep queue, drained every tick, the last
     /// one handed to [`Step::take_over`] on the first routed tick), then opens
     /// its output, then subscribes to its input with a deep queue.
-    Controller { slot: u32, standby: bool },
+    Controller {
+        /// The hot-swap slot served (`Header::route`).
+        slot: u32,
+        /// Whether this is the stand-by that takes over.
+        standby: bool,
+    },
 }
 
 /// One stage's computation, as [`serve`] drives it. The implementations are
@@ -65,6 +78,10 @@ pub trait Step {
     type Out: WireMsg + ZeroCopySend + Default;
     /// Publishing stage, see [`wire::who`].
     const WHO: u32;
+    /// Whether the stage takes arguments of its own ([`Stage::user_args`]);
+    /// without (the default), an argument that is not a stage option is
+    /// refused at start-up.
+    const USER_ARGS: bool = false;
 
     /// Ports and routing of this stage.
     fn role(&self) -> Role;
@@ -105,7 +122,7 @@ pub trait Step {
 /// and validate the job), then the protocol loop. This is what a stage
 /// binary's `main` returns.
 pub fn serve<S: Step>(name: &str, build: impl FnOnce(&Stage) -> Result<S, StageError>) -> ExitCode {
-    main(name, |st| {
+    main(name, S::USER_ARGS, |st| {
         let mut step = build(st)?;
         serve_loop(st, &mut step)
     })
@@ -125,8 +142,8 @@ impl<S: Step> Ports<S> {
     fn open(st: &Stage, role: Role) -> Result<Self, StageError> {
         Ok(match role {
             Role::Chain => {
-                let input = st.node.inbox::<S::In>()?;
-                let commands = Some(st.node.inbox_polled::<CommandMsg>()?);
+                let input = st.node.inbox::<S::In>().open()?;
+                let commands = Some(st.node.inbox::<CommandMsg>().polled().open()?);
                 let out = st.outbox::<S::Out>()?;
                 Self {
                     input,
@@ -136,13 +153,14 @@ impl<S: Step> Ports<S> {
             }
             Role::Controller { standby, .. } => {
                 let commands = match standby {
-                    true => Some(st.node.inbox_polled_watcher::<CommandMsg>()?),
+                    true => Some(st.node.inbox::<CommandMsg>().polled().watcher().open()?),
                     false => None,
                 };
                 let out = st.outbox::<S::Out>()?;
+                let input = st.node.inbox::<S::In>();
                 let input = match standby {
-                    true => st.node.inbox_watcher::<S::In>()?,
-                    false => st.node.inbox::<S::In>()?,
+                    true => input.watcher().open()?,
+                    false => input.open()?,
                 };
                 Self {
                     input,
