@@ -41,9 +41,3 @@ pub struct RunClock {
     /// late each ended \[ns], sorted.
     pub timer_overshoots: fn(n: usize, sleep_ns: u64) -> Vec<u64>,
 }
-
-/// Online cores of this machine (at least 1).
-pub fn online_cores() -> usize {
-    // SAFETY: sysconf has no preconditions.
-    unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize
-}
