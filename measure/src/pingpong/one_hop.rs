@@ -61,8 +61,9 @@ pub struct Patience {
     pub relay: Duration,
 }
 
-/// A one-hop ping-pong from this thread (placed and waiting as
-/// `sides.ping` says already) to a relay thread, nodes `{name}-ping` and
+/// A one-hop ping-pong from this thread (placed where the run wants it
+/// already: `sides.ping.core` is not used, only its wait) to a relay thread
+/// that pins itself to `sides.pong.core`, nodes `{name}-ping` and
 /// `{name}-pong` on the services of a fresh run, gone when this returns.
 pub fn in_thread<E: From<PingError>>(
     name: &str,
