@@ -47,6 +47,7 @@ pub enum Cause {
     Machine,
     /// The orchestrator's spin wait saw a gap as long as the lateness.
     PipelineCore,
+    /// Nothing measured covers the lateness.
     Unexplained,
 }
 
@@ -254,8 +255,11 @@ impl Mix {
 pub struct CauseCounts {
     /// By chain part (`compute.controller`, `hop.plant_to_estimator`, ...).
     pub stage_overrun: BTreeMap<&'static str, u64>,
+    /// Explained by a stall the probes saw on another core.
     pub machine: u64,
+    /// Explained by a gap of the orchestrator's own core.
     pub pipeline_core: u64,
+    /// Explained by nothing measured.
     pub unexplained: u64,
 }
 
@@ -269,6 +273,7 @@ impl CauseCounts {
         }
     }
 
+    /// Every late tick counted, whatever its cause.
     pub fn total(&self) -> u64 {
         self.stage_overrun.values().sum::<u64>()
             + self.machine
@@ -299,9 +304,12 @@ impl CauseCounts {
 /// The late ticks of a run by cause: all of them, and per kind.
 #[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
 pub struct LateCauses {
+    /// Every late tick.
     #[serde(flatten)]
     pub all: CauseCounts,
+    /// The ticks that missed their deadline.
     pub deadline_misses: CauseCounts,
+    /// The ticks that started late but met their deadline.
     pub late_starts: CauseCounts,
 }
 

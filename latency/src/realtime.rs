@@ -10,11 +10,15 @@ use crate::{Metric, TickLatencies};
 /// The verdict of a real-time run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Verdict {
+    /// Ticks flown.
     pub ticks: u64,
+    /// Ticks that missed their deadline.
     pub deadline_misses: u64,
     /// `deadline_misses / ticks` (0 without ticks).
     pub miss_rate: f64,
+    /// The largest miss rate that still holds real time (`pipeline.max_miss_rate`).
     pub max_miss_rate: f64,
+    /// Whether `miss_rate` stayed within `max_miss_rate`.
     pub held: bool,
     /// When not held: `real time not held: ...`.
     pub line: Option<String>,

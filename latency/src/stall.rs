@@ -31,6 +31,7 @@ pub struct Gap {
 }
 
 impl Gap {
+    /// When the gap ended (CLOCK_MONOTONIC) \[ns\].
     pub fn end_ns(&self) -> u64 {
         self.start_ns.saturating_add(self.len_ns)
     }
@@ -43,6 +44,7 @@ impl Gap {
 
 /// What one core's probe saw.
 pub struct CoreStalls {
+    /// The core probed.
     pub core: usize,
     /// Gaps over the threshold, in time order (at most [`GAP_CAPACITY`]).
     pub gaps: Vec<Gap>,
@@ -62,6 +64,7 @@ pub struct CoreStalls {
 pub struct Stalls {
     /// Gaps over this are stalls \[ns\].
     pub threshold_ns: u64,
+    /// Each probed core's stalls.
     pub cores: Vec<CoreStalls>,
 }
 
