@@ -7,9 +7,16 @@
 //! A stage is started by the orchestrator as
 //!
 //! ```text
-//! STAGE --run-id <16 hex digits> --wait block|spin|yield|hybrid[:us] [--core N] [--no-notify]
-//!       [--rt-priority P] [--mlock] [--protocol V]
+//! STAGE [OWN ARGS...] --run-id <16 hex digits> --wait block|spin|yield|hybrid[:us]
+//!       [--core N] [--no-notify] [--rt-priority P] [--mlock] [--event socket|futex]
+//!       [--protocol V]
 //! ```
+//!
+//! (`OWN ARGS`: those of an external program's `--controller-cmd "PROGRAM
+//! ARGS..."`; the stage options' names are reserved ([`WITH_VALUE`],
+//! [`FLAGS`]), every other argument is the stage's own, see
+//! [`Step::USER_ARGS`] and [`crate::controller::Job::args`]; a built-in
+//! stage takes none.)
 //!
 //! (`--rt-priority` and `--mlock` only when the run asks for real-time
 //! privileges: the stage makes itself SCHED_FIFO at `P` and locks its memory
@@ -34,7 +41,8 @@
 //! when the route moves away from it. Started as the stand-by (job
 //! `takeover_tick` set) it subscribes to the commands (to drain, and to take
 //! over the previous command) and then to the estimates, both with
-//! `Node::inbox_*watcher` queues, and stays silent until routed to.
+//! [`crate::transport::InboxBuilder::watcher`] queues, and stays silent
+//! until routed to.
 //!
 //! [`serve`] does all of this; a stage binary implements [`Step`] for its
 //! library and calls it. A controller has a shorter way:

@@ -6,7 +6,9 @@
 //!
 //! * [`Node`]: one iceoryx2 node per process, named `quadpipe-v1-<run>-<stage>`.
 //! * [`Outbox<T>`]: publisher of one topic + event notifier (wakes blocked receivers).
-//! * [`Inbox<T>`]: subscriber + event listener; [`Inbox::recv`] waits per [`WaitStrategy`].
+//! * [`Inbox<T>`]: subscriber + event listener, opened by the one builder
+//!   [`Node::inbox`] (polled, watcher); [`Inbox::recv`] waits per [`WaitStrategy`].
+//! * [`TransportError`]: what failed where, with iceoryx2's error as its source.
 //! * [`cleanup_dead_nodes`], [`leftovers`]: housekeeping after crashes / for tests,
 //!   including nodes a process was killed while creating ([`HalfCreatedNode`])
 //!   and node files whose owner is dead, whatever their state ([`orphan_nodes`]).
