@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The layout rules of the project, checked: no non-test Rust source file over
 700 lines, no non-test function over 80 lines (signature to closing brace);
-no source, manifest or script that narrates history ("issue 12", "sitting":
+no source, manifest or script that narrates history (issue numbers, dated runs:
 history lives in commit messages, the changelog and the book's performance
 chapter); and `#![warn(missing_docs)]` on every library crate.
 
@@ -70,7 +70,8 @@ def functions(lines: list[str]) -> list[tuple[str, int, int]]:
     return out
 
 
-HISTORY = re.compile(r"\bissue #?[0-9]|\bsitting", re.IGNORECASE)
+# The words are split so that this file does not match its own pattern.
+HISTORY = re.compile(r"\bissue #?[0-9]|\bsit" + "ting", re.IGNORECASE)
 HISTORY_FILES = ("*.rs", "*.toml", "*.py", "*.pyi", "*.sh", "*.sbatch", "*.yaml", "*.yml", "Dockerfile")
 SKIP = ("target", ".git", ".venv", "book")
 
@@ -82,7 +83,7 @@ def skipped(p: pathlib.Path, root: pathlib.Path) -> bool:
 
 
 def history(root: pathlib.Path) -> list[str]:
-    """Lines of sources, manifests and scripts that cite issues or sittings."""
+    """Lines of sources, manifests and scripts that cite issue numbers or dated runs."""
     out: list[str] = []
     for pattern in HISTORY_FILES:
         for p in sorted(root.rglob(pattern)):
