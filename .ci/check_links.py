@@ -33,16 +33,10 @@ FENCE = re.compile(r"^ {0,3}(`{3,}|~{3,})")
 ATX = re.compile(r"^ {0,3}(#{1,6})[ \t]+(.*?)[ \t]*#*[ \t]*$")
 SETEXT = re.compile(r"^ {0,3}(=+|-+)[ \t]*$")
 CODE_SPAN = re.compile(r"(`+)(.+?)\1")
-INLINE_LINK = re.compile(
-    r"!?\[((?:[^\[\]]|\[[^\[\]]*\])*)\]\(\s*<?([^)\s>]*)>?(?:\s+\"[^\"]*\")?\s*\)"
-)
+INLINE_LINK = re.compile(r"!?\[((?:[^\[\]]|\[[^\[\]]*\])*)\]\(\s*<?([^)\s>]*)>?(?:\s+\"[^\"]*\")?\s*\)")
 REF_DEF = re.compile(r"^ {0,3}\[[^\]]+\]:\s*<?(\S+?)>?(?:\s+.*)?$")
-HTML_ATTR = re.compile(
-    r"""<(?:a|img)\b[^>]*?\b(?:href|src)\s*=\s*["']([^"']+)["']""", re.IGNORECASE
-)
-HTML_ID = re.compile(
-    r"""<[a-z]+\b[^>]*?\b(?:id|name)\s*=\s*["']([^"']+)["']""", re.IGNORECASE
-)
+HTML_ATTR = re.compile(r"""<(?:a|img)\b[^>]*?\b(?:href|src)\s*=\s*["']([^"']+)["']""", re.IGNORECASE)
+HTML_ID = re.compile(r"""<[a-z]+\b[^>]*?\b(?:id|name)\s*=\s*["']([^"']+)["']""", re.IGNORECASE)
 EXPLICIT_ID = re.compile(r"\s*\{#([^}\s]+)[^}]*\}\s*$")
 SCHEME = re.compile(r"^[a-zA-Z][a-zA-Z0-9+.-]*:")
 
@@ -120,11 +114,7 @@ def anchors(path: Path, cache: dict[Path, set[str]]) -> set[str]:
         m = ATX.match(line)
         if m:
             add(m.group(2))
-        elif (
-            SETEXT.match(line)
-            and prev.strip()
-            and not re.match(r"^\s*([|>*+-]|\d+\.)", prev)
-        ):
+        elif SETEXT.match(line) and prev.strip() and not re.match(r"^\s*([|>*+-]|\d+\.)", prev):
             add(prev.strip())
         for m in HTML_ID.finditer(line):
             found.add(m.group(1))
@@ -193,9 +183,7 @@ def main() -> int:
     for b in broken:
         print(b)
     if broken:
-        print(
-            f"{len(broken)} broken link(s) in {len(checked)} page(s)", file=sys.stderr
-        )
+        print(f"{len(broken)} broken link(s) in {len(checked)} page(s)", file=sys.stderr)
         return 1
     print(f"links: {len(checked)} pages, every relative link resolves")
     return 0

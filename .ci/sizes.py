@@ -91,7 +91,9 @@ def history(root: pathlib.Path) -> list[str]:
                 continue
             for i, line in enumerate(p.read_text(errors="replace").splitlines(), 1):
                 if HISTORY.search(line):
-                    out.append(f"{p}:{i}: narrates history (say why the code is as it is now): {line.strip()}")
+                    out.append(
+                        f"{p}:{i}: narrates history (say why the code is as it is now): {line.strip()}"
+                    )
     return out
 
 
