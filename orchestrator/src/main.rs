@@ -5,6 +5,11 @@
 //! breached latency budget, 3 for real time not held under `--require-realtime`, 128 + signal
 //! for a command stopped by SIGINT or SIGTERM: 130, 143).
 
+// The doc comments of clap's arguments are the help text, where `[s]` is
+// a unit and `<us>` a placeholder, not a link or an HTML tag: rustdoc's
+// checks of those do not apply.
+#![allow(rustdoc::broken_intra_doc_links, rustdoc::invalid_html_tags)]
+
 mod cli;
 mod cmd;
 mod error;

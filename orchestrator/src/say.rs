@@ -19,7 +19,7 @@ pub fn say_fmt(args: std::fmt::Arguments<'_>) {
     }
 }
 
-/// `println!` that stops quietly on a closed stdout (see [`say_fmt`](crate::say::say_fmt)).
+/// `println!` that stops quietly on a closed stdout (see [`say_fmt`]).
 #[macro_export]
 macro_rules! say {
     () => { $crate::say::say_fmt(format_args!("")) };
