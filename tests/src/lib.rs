@@ -223,7 +223,7 @@ pub fn signal(pid: u32, sig: i32) -> bool {
     unsafe { libc::kill(pid as i32, sig) == 0 }
 }
 
-/// `(state, ppid)` of a process from /proc/<pid>/stat; `None` if it is gone.
+/// `(state, ppid)` of a process from `/proc/<pid>/stat`; `None` if it is gone.
 pub fn proc_stat(pid: u32) -> Option<(char, u32)> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // The command name is in parentheses and may contain spaces: parse after the last ')'.
@@ -249,7 +249,7 @@ fn cmdline(pid: u32) -> Option<Vec<String>> {
     )
 }
 
-/// A stage process: pid, program name (basename of argv[0]) and run id (from `--run-id`).
+/// A stage process: pid, program name (basename of `argv[0]`) and run id (from `--run-id`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct StageProc {
     pub pid: u32,

@@ -4,7 +4,7 @@
 //! field it is asked for, with its type, guided by the scenario defaults
 //! (the bottom layer of [`super::load_with`]) so that every value it hands
 //! back passes the types' own parsing. With the defaults of each scenario
-//! and the refusals of [`super::load`] for a few probe values, this is the
+//! and the refusals of [`super::load()`] for a few probe values, this is the
 //! key table of the reference (docs/reference/config.md).
 
 use std::cell::RefCell;
