@@ -343,7 +343,7 @@ pub struct PipelineArgs {
     /// Cores of orchestrator,plant,estimator,controller: auto (default: the fastest measured), a preset (one-core, orch-alone, alternate, unpinned) or e.g. `0,1,1,1`.
     #[arg(long)]
     pub placement: Option<PlacementChoice>,
-    /// Wait strategy of every process: block, spin, yield, hybrid or hybrid:<us>; or four, comma-separated.
+    /// Wait strategy of every process: block, spin, yield, hybrid or hybrid:MICROS; or four, comma-separated.
     #[arg(long)]
     pub wait: Option<Wait>,
     /// Real-time tick rate [Hz] (default: lockstep, as fast as the chain goes).
