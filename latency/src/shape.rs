@@ -78,10 +78,16 @@ fn text(v: &Value) -> String {
 
 impl RunShape {
     /// The shape of the run in `dir` (its `latency.json`, and `metrics.json`
-    /// for the scenario).
+    /// for the scenario: a folder holding only the latency report has the
+    /// scenario `-`, which matches only another such folder).
     pub fn load(dir: &Path) -> Result<RunShape, ShapeError> {
         let l = read(&dir.join("latency.json"))?;
-        let m = read(&dir.join("metrics.json"))?;
+        let metrics = dir.join("metrics.json");
+        let m = if metrics.exists() {
+            read(&metrics)?
+        } else {
+            Value::Null
+        };
         Ok(RunShape::of(&l, &m))
     }
 

@@ -226,6 +226,9 @@ fn compare_latency(
         "tick.end_to_end",
         "--gate",
         "compute.controller",
+        // Lockstep `auto` may settle another shape on a loaded machine; the
+        // refusal itself is tested in quad_latency::shape.
+        "--allow-different-shape",
     ];
     if chain_only {
         a.extend([
