@@ -1,6 +1,6 @@
 """A PD attitude and altitude hold in Python: level attitude, z = 0.
 
-The Python twin of tests/src/bin/pd_controller.rs.
+The Python twin of examples/rust-controller/src/main.rs.
 
     orchestrator launch --scenario A --controller-cmd "python3 python/examples/pd.py"
 """
