@@ -60,9 +60,9 @@ pub fn cost(a: &CostArgs) -> Result<(), CliError> {
             std::fs::remove_file(old.path()).map_err(CliError::write(&old.path()))?;
         }
     }
-    let stages = wrappers(a)?;
-    let run = a.out.join("run");
     let exe = std::env::current_exe().map_err(|e| CliError::Failed(format!("this binary: {e}")))?;
+    let stages = wrappers(a, &exe)?;
+    let run = a.out.join("run");
     let mut cmd = Command::new(&exe);
     cmd.arg("launch")
         .args(["--scenario", &a.scenario, "--controller", &a.controller])
@@ -123,9 +123,8 @@ fn tool_version(program: &Path) -> Result<String, CliError> {
 
 /// A stage folder whose `plant`, `estimator` and `controller` run this
 /// build's stage programs under callgrind, each profile to `OUT/callgrind.NAME.PID`.
-fn wrappers(a: &CostArgs) -> Result<PathBuf, CliError> {
+fn wrappers(a: &CostArgs, exe: &Path) -> Result<PathBuf, CliError> {
     use std::os::unix::fs::PermissionsExt;
-    let exe = std::env::current_exe().map_err(|e| CliError::Failed(format!("this binary: {e}")))?;
     let bin = exe.parent().unwrap_or(Path::new("."));
     let out = std::fs::canonicalize(&a.out).map_err(CliError::write(&a.out))?;
     let dir = out.join("stages");
